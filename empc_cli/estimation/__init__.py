@@ -1,1 +1,20 @@
-"""estimation"""
+"""State estimators of thesis section 5.2: KF, EKF and UKFs with a common interface.
+
+Per step k the closed loop calls ``est.update(y_k)`` (skipped if y_k has a NaN), reads
+``est.x_hat``, ``est.P``, ``est.gain``, then calls ``est.predict(u_k)``.
+"""
+
+from .ekf import ExtendedKalmanFilter, finite_difference_jacobian
+from .kalman import KalmanFilter
+from .ukf import AdditiveUKF, AugmentedUKF, SigmaPointError, sigma_points, unscented_weights
+
+__all__ = [
+    "AdditiveUKF",
+    "AugmentedUKF",
+    "ExtendedKalmanFilter",
+    "KalmanFilter",
+    "SigmaPointError",
+    "finite_difference_jacobian",
+    "sigma_points",
+    "unscented_weights",
+]

@@ -1,0 +1,111 @@
+"""Extended Kalman filter, thesis section 5.2.1, eqs (5.18)-(5.26)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
+
+# f(x, u, w) -> x_next and its Jacobians; h(x, v) -> y and its Jacobians (5.18).
+TransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
+MeasurementFn = Callable[[FloatArray, FloatArray], ArrayLike]
+
+
+def finite_difference_jacobian(
+    fun: Callable[[FloatArray], ArrayLike], x: ArrayLike, eps: float = 1e-6
+) -> FloatArray:
+    """Central-difference Jacobian of `fun` at `x`.
+
+    Parameters
+    ----------
+    fun : callable
+        Maps a 1-D array of length n to an array (or scalar) of length m.
+    x : array_like
+        Point of linearisation, length n.
+    eps : float
+        Step of the central difference.
+
+    Returns
+    -------
+    ndarray
+        Jacobian of shape (m, n).
+    """
+    x = as_vector(x)
+    columns = []
+    for i in range(x.size):
+        step = np.zeros_like(x)
+        step[i] = eps
+        columns.append((as_vector(fun(x + step)) - as_vector(fun(x - step))) / (2.0 * eps))
+    return np.column_stack(columns)
+
+
+class ExtendedKalmanFilter:
+    """Discrete-time EKF for x+ = f(x, u, w), y = h(x, v), eqs (5.19)-(5.26).
+
+    Per step: ``update(y_k)`` (eqs 5.23-5.26, Jacobians C_k, L_k at x_hat_{k|k-1},
+    v = 0), read ``x_hat``, ``P``, ``gain``, then ``predict(u_k)`` (eqs 5.20-5.22,
+    Jacobians A_k, G_k at x_hat_{k|k}, w = 0). Zero-mean noise is assumed.
+
+    Parameters
+    ----------
+    f, h : callable
+        ``f(x, u, w)`` and ``h(x, v)`` on 1-D arrays.
+    jac_f_x, jac_f_w : callable
+        ``(x, u, w) -> matrix``: df/dx (n, n) and df/dw (n, n_w).
+    jac_h_x, jac_h_v : callable
+        ``(x, v) -> matrix``: dh/dx (p, n) and dh/dv (p, n_v).
+    Q_w, R_v : array_like
+        Process and measurement noise covariances (5.11).
+    x0, P0 : array_like
+        Prior mean and covariance (5.19).
+    """
+
+    def __init__(
+        self,
+        f: TransitionFn,
+        h: MeasurementFn,
+        jac_f_x: TransitionFn,
+        jac_f_w: TransitionFn,
+        jac_h_x: MeasurementFn,
+        jac_h_v: MeasurementFn,
+        Q_w: ArrayLike,
+        R_v: ArrayLike,
+        x0: ArrayLike,
+        P0: ArrayLike,
+    ) -> None:
+        self.f, self.h = f, h
+        self.jac_f_x, self.jac_f_w = jac_f_x, jac_f_w
+        self.jac_h_x, self.jac_h_v = jac_h_x, jac_h_v
+        self.Q_w = as_matrix(Q_w)
+        self.R_v = as_matrix(R_v)
+        self.x_hat = as_vector(x0).copy()
+        self.P = as_matrix(P0).copy()
+        self._w0 = np.zeros(self.Q_w.shape[0])
+        self._v0 = np.zeros(self.R_v.shape[0])
+        self.gain = np.zeros((self.x_hat.size, self.R_v.shape[0]))
+
+    def update(self, y: ArrayLike) -> None:
+        """Filtering step (5.23)-(5.26); skipped (gain zero) if `y` has a NaN."""
+        y = as_vector(y)
+        if measurement_missing(y):
+            self.gain = np.zeros_like(self.gain)
+            return
+        x, P, v0 = self.x_hat, self.P, self._v0
+        C = as_matrix(self.jac_h_x(x, v0))  # (5.23)
+        L = as_matrix(self.jac_h_v(x, v0))
+        S = C @ P @ C.T + L @ self.R_v @ L.T
+        K = np.linalg.solve(S.T, (P @ C.T).T).T  # (5.24)
+        self.x_hat = x + K @ (y - as_vector(self.h(x, v0)))  # (5.25)
+        self.P = symmetrise((np.eye(x.size) - K @ C) @ P)  # (5.26)
+        self.gain = K
+
+    def predict(self, u: ArrayLike) -> None:
+        """Prediction step (5.20)-(5.22) with input `u`."""
+        x, u, w0 = self.x_hat, as_vector(u), self._w0
+        A = as_matrix(self.jac_f_x(x, u, w0))  # (5.20)
+        G = as_matrix(self.jac_f_w(x, u, w0))
+        self.x_hat = as_vector(self.f(x, u, w0))  # (5.21)
+        self.P = symmetrise(A @ self.P @ A.T + G @ self.Q_w @ G.T)  # (5.22)

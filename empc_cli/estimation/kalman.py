@@ -1,0 +1,102 @@
+"""Linear Kalman filter, thesis section 5.2, eqs (5.9)-(5.17)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solve_discrete_are
+
+FloatArray = NDArray[np.float64]
+
+
+def symmetrise(P: FloatArray) -> FloatArray:
+    """Return the symmetric part (P + P') / 2 of a square matrix."""
+    return 0.5 * (P + P.T)
+
+
+def as_vector(a: ArrayLike) -> FloatArray:
+    """Return `a` as a 1-D float array (scalars become length-1 vectors)."""
+    return np.atleast_1d(np.asarray(a, dtype=float)).ravel()
+
+
+def as_matrix(a: ArrayLike) -> FloatArray:
+    """Return `a` as a 2-D float array (scalars become 1x1 matrices)."""
+    return np.atleast_2d(np.asarray(a, dtype=float))
+
+
+def measurement_missing(y: FloatArray) -> bool:
+    """True if any entry of `y` is NaN: the measurement update is skipped."""
+    return bool(np.any(np.isnan(y)))
+
+
+class KalmanFilter:
+    """Kalman filter for x+ = A x + B u + G w, y = C x + v, eqs (5.9)-(5.10).
+
+    Per step: ``update(y_k)`` (filtering, eqs 5.15-5.17), read ``x_hat``, ``P``,
+    ``gain``, then ``predict(u_k)`` (eqs 5.13-5.14). ``A``, ``B``, ``C``, ``G`` may be
+    reassigned between steps (time-varying model).
+
+    Parameters
+    ----------
+    A, B, C : array_like
+        System matrices, shapes (n, n), (n, m), (p, n).
+    Q_w, R_v : array_like
+        Process and measurement noise covariances (5.11).
+    x0, P0 : array_like
+        Prior mean and covariance x_hat_{0|-1}, P_{0|-1} (5.12).
+    G : array_like, optional
+        Noise input matrix, identity (n, n) if omitted.
+    """
+
+    def __init__(
+        self,
+        A: ArrayLike,
+        B: ArrayLike,
+        C: ArrayLike,
+        Q_w: ArrayLike,
+        R_v: ArrayLike,
+        x0: ArrayLike,
+        P0: ArrayLike,
+        G: ArrayLike | None = None,
+    ) -> None:
+        self.A = as_matrix(A)
+        self.B = as_matrix(B)
+        self.C = as_matrix(C)
+        n = self.A.shape[0]
+        self.G = np.eye(n) if G is None else as_matrix(G)
+        self.Q_w = as_matrix(Q_w)
+        self.R_v = as_matrix(R_v)
+        self.x_hat = as_vector(x0).copy()
+        self.P = as_matrix(P0).copy()
+        self.gain = np.zeros((n, self.R_v.shape[0]))
+
+    def update(self, y: ArrayLike) -> None:
+        """Filtering step (5.15)-(5.17); skipped (gain zero) if `y` has a NaN."""
+        y = as_vector(y)
+        if measurement_missing(y):
+            self.gain = np.zeros_like(self.gain)
+            return
+        C, P = self.C, self.P
+        S = C @ P @ C.T + self.R_v
+        K = np.linalg.solve(S.T, (P @ C.T).T).T  # (5.15)
+        self.x_hat = self.x_hat + K @ (y - C @ self.x_hat)  # (5.16)
+        self.P = symmetrise((np.eye(P.shape[0]) - K @ C) @ P)  # (5.17)
+        self.gain = K
+
+    def predict(self, u: ArrayLike) -> None:
+        """Prediction step (5.13)-(5.14) with input `u`."""
+        A, G = self.A, self.G
+        self.x_hat = A @ self.x_hat + self.B @ as_vector(u)  # (5.13)
+        self.P = symmetrise(A @ self.P @ A.T + G @ self.Q_w @ G.T)  # (5.14)
+
+    def steady_state_gain(self) -> FloatArray:
+        """Stationary filter gain K = P C'(C P C' + R)^-1 of (5.15).
+
+        P is the a-priori solution of the DARE (scipy ``solve_discrete_are``) for the
+        current ``A``, ``C``, ``G``; this is the filter gain, not python-control's
+        ``dlqe`` predictor gain A K.
+        """
+        C = self.C
+        P = solve_discrete_are(self.A.T, C.T, self.G @ self.Q_w @ self.G.T, self.R_v)
+        S = C @ P @ C.T + self.R_v
+        return np.linalg.solve(S.T, (P @ C.T).T).T
