@@ -1,1 +1,65 @@
-"""claims"""
+"""Thesis claims as code: a statistic computed from traces, a threshold, PASS or FAIL.
+
+A claim resting on noise is evaluated on one trace per seed (seeds 0..N-1) and reports the
+fraction of seeds where it holds; it passes when that fraction reaches ``min_fraction``.
+A claim with ``expected = False`` is a documented finding: the thesis says it, our model
+does not show it, and its FAIL does not fail ``empc check``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from empc_cli.core.trace import Trace
+
+# per-trace (or per-seed) predicate: traces by case -> (holds, measured value)
+Predicate = Callable[[dict[str, Trace]], tuple[bool, float]]
+
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    figure: str
+    statement: str  # what the thesis says
+    statistic: str  # what is measured, in words
+    threshold: str  # the rule applied to the statistic
+    experiment: str
+    cases: tuple[str, ...]  # traces the predicate reads
+    predicate: Predicate
+    seeded: bool = False  # evaluated over --seeds runs
+    min_fraction: float = 0.9  # seeded claims: share of seeds that must hold
+    expected: bool = True  # False: a known finding (the thesis claim does not reproduce)
+
+
+@dataclass(frozen=True)
+class ClaimResult:
+    claim: Claim
+    passed: bool
+    fraction: float  # share of seeds (1 or 0 for an unseeded claim)
+    value: float  # median of the measured statistic over seeds
+    seeds: int
+
+    @property
+    def measured(self) -> str:
+        if self.claim.seeded:
+            return f"{self.fraction:.0%} of {self.seeds} seeds (median {self.value:.4g})"
+        return f"{self.value:.4g}"
+
+    @property
+    def verdict(self) -> str:
+        if self.passed:
+            return "PASS"
+        return "FAIL" if self.claim.expected else "FINDING"
+
+
+def evaluate(claim: Claim, per_seed: list[dict[str, Trace]]) -> ClaimResult:
+    """Apply the claim's predicate to each seed's traces (one entry when unseeded)."""
+    outcomes = [claim.predicate(traces) for traces in per_seed]
+    holds = np.array([h for h, _ in outcomes], dtype=bool)
+    values = np.array([v for _, v in outcomes], dtype=float)
+    fraction = float(holds.mean())
+    need = claim.min_fraction if claim.seeded else 1.0
+    return ClaimResult(claim, fraction >= need, fraction, float(np.median(values)), len(outcomes))

@@ -1,1 +1,151 @@
-"""runs"""
+"""Run wiring: experiment registry, spec resolution, resumable execution with progress.
+
+Each experiment family registers its run function, its figure cases (CLI overrides that
+make the case) and the figures each case feeds. Execution skips a run whose trace already
+exists with the same config hash, so an interrupted ``empc run all`` resumes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from empc_cli.config import config_sha256, get, load_spec, resolve, spec_path
+from empc_cli.core.loop import StepHook
+from empc_cli.core.trace import Trace, stored_config_sha256, write_trace
+from empc_cli.errors import EmpcError
+
+RESULTS_DIR = Path("results")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment family: how to run it and which cases the figures need."""
+
+    name: str
+    title: str
+    run: Callable[[dict[str, Any], list[StepHook] | None], Trace]
+    case_of: Callable[[dict[str, Any]], str]  # case name of a resolved config
+    cases: dict[str, dict[str, Any]]  # figure case -> overrides
+    figures: dict[str, tuple[str, ...]]  # figure case -> figure ids it feeds
+    steps_of: Callable[[dict[str, Any]], int]  # closed-loop steps, for the progress bar
+
+
+def _registry() -> dict[str, Experiment]:
+    from empc_cli.runs import unobservable
+
+    return {
+        "unobservable": Experiment(
+            name="unobservable",
+            title="Weakly unobservable system, EKF vs UKF in an NMPC loop (section 5.4)",
+            run=unobservable.run,
+            case_of=lambda c: c["estimator"]["filter"],
+            cases={f: {"estimator.filter": f} for f in unobservable.FILTERS},
+            figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
+            steps_of=lambda c: int(c["run"]["steps"]),
+        ),
+    }
+
+
+EXPERIMENTS: dict[str, Experiment] = _registry()
+
+
+def experiment(name: str) -> Experiment:
+    if name not in EXPERIMENTS:
+        raise EmpcError(f"unknown experiment {name!r} (choose from {', '.join(EXPERIMENTS)})")
+    return EXPERIMENTS[name]
+
+
+def resolve_config(
+    name: str, overrides: dict[str, Any], spec_file: Path | None = None
+) -> dict[str, Any]:
+    """Spec of experiment ``name`` with CLI ``overrides`` applied."""
+    return resolve(load_spec(spec_file or spec_path(name)), overrides)
+
+
+def trace_path(results: Path, name: str, case: str, seed: int | None = None) -> Path:
+    """``results/traces/<experiment>/<case>.h5``; seed sweeps go to ``.../seeds/``."""
+    folder = results / "traces" / name
+    if seed is None:
+        return folder / f"{case}.h5"
+    return folder / "seeds" / f"{case}-seed{seed}.h5"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    path: Path
+    skipped: bool
+    seconds: float
+
+
+@contextmanager
+def progress_bar(quiet: bool) -> Iterator[Progress | None]:
+    """One rich progress display for a command; ``None`` when quiet."""
+    if quiet:
+        yield None
+        return
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, transient=False) as bar:
+        yield bar
+
+
+def execute(
+    exp: Experiment,
+    config: dict[str, Any],
+    out: Path,
+    progress: Progress | None = None,
+    force: bool = False,
+) -> Outcome:
+    """Run one case and write its trace, unless a trace with the same config hash exists."""
+    if not force and out.exists() and stored_config_sha256(out) == config_sha256(config):
+        return Outcome(out, True, 0.0)
+    hooks: list[StepHook] = []
+    task = None
+    if progress is not None:
+        task = progress.add_task(f"{exp.name} {out.stem}", total=exp.steps_of(config))
+        hooks.append(lambda k, rec: progress.update(task, completed=k + 1))
+    start = time.perf_counter()
+    trace = exp.run(config, hooks)
+    write_trace(out, trace)
+    return Outcome(out, False, time.perf_counter() - start)
+
+
+def seed_key(config: dict[str, Any]) -> int:
+    return int(get(config, "run.seed"))
+
+
+def run_seeds(
+    exp: Experiment,
+    cases: tuple[str, ...],
+    seeds: int,
+    results: Path,
+    progress: Progress | None,
+    spec_file: Path | None = None,
+) -> list[dict[str, Path]]:
+    """Traces of ``cases`` for seeds 0..seeds-1 (one bar for the sweep), running missing ones."""
+    task = (
+        None
+        if progress is None
+        else progress.add_task(f"{exp.name} seeds {','.join(cases)}", total=seeds * len(cases))
+    )
+    per_seed: list[dict[str, Path]] = []
+    for seed in range(seeds):
+        paths = {}
+        for case in cases:
+            config = resolve_config(exp.name, {**exp.cases[case], "run.seed": seed}, spec_file)
+            paths[case] = execute(exp, config, trace_path(results, exp.name, case, seed)).path
+            if progress is not None and task is not None:
+                progress.advance(task)
+        per_seed.append(paths)
+    return per_seed

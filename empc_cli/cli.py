@@ -1,0 +1,187 @@
+"""The ``empc`` command line (Typer). Bad input ends with one line on stderr and exit code 2."""
+
+from __future__ import annotations
+
+import sys
+import time
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from typer._click.exceptions import NoArgsIsHelpError
+
+from empc_cli import __version__
+from empc_cli.errors import EmpcError
+from empc_cli.runs import (
+    EXPERIMENTS,
+    RESULTS_DIR,
+    execute,
+    experiment,
+    progress_bar,
+    resolve_config,
+    run_seeds,
+    trace_path,
+)
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Reproduce Marafioti (NTNU 2010), Enhanced MPC, from closed-loop runs.",
+)
+run_app = typer.Typer(no_args_is_help=True, help="Run one experiment case and write its trace.")
+app.add_typer(run_app, name="run")
+
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
+Results = Annotated[Path, typer.Option(help="Results folder (traces/, figures/, tables/).")]
+SpecFile = Annotated[Path | None, typer.Option("--spec", help="Spec file instead of the default.")]
+Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical trace exists.")]
+
+
+class FilterName(StrEnum):
+    ekf = "ekf"
+    ukf = "ukf"
+
+
+def _positive(name: str, value: int | None) -> int | None:
+    if value is not None and value <= 0:
+        raise EmpcError(f"{name} must be positive, got {value}")
+    return value
+
+
+def _report_outcome(outcome, quiet: bool) -> None:
+    if not quiet:
+        what = "kept (same config hash)" if outcome.skipped else f"{outcome.seconds:.2f} s"
+        typer.echo(f"{outcome.path}: {what}")
+
+
+@app.command("list")
+def list_experiments() -> None:
+    """Experiments, their figure cases and the figures each case feeds."""
+    for exp in EXPERIMENTS.values():
+        typer.echo(f"{exp.name}: {exp.title}")
+        for case in exp.cases:
+            typer.echo(f"  {case:<16} -> {', '.join(exp.figures.get(case, ())) or '-'}")
+
+
+@run_app.command("unobservable")
+def run_unobservable(
+    filter: Annotated[FilterName, typer.Option("--filter", help="State estimator.")],
+    seed: Annotated[int | None, typer.Option(help="Seed of the run's Generator.")] = None,
+    steps: Annotated[int | None, typer.Option(help="Closed-loop steps.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Trace file to write.")] = None,
+    results: Results = RESULTS_DIR,
+    spec: SpecFile = None,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Section 5.4: NMPC with an EKF or UKF on x+ = x + (0.1x+1)u + w, y = x^3 + v."""
+    exp = experiment("unobservable")
+    overrides = {
+        "estimator.filter": filter.value,
+        "run.seed": seed,
+        "run.steps": _positive("--steps", steps),
+    }
+    config = resolve_config(exp.name, overrides, spec)
+    with progress_bar(quiet) as bar:
+        outcome = execute(
+            exp, config, out or trace_path(results, exp.name, exp.case_of(config)), bar, force
+        )
+    _report_outcome(outcome, quiet)
+
+
+@run_app.command("all")
+def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet = False) -> None:
+    """Every run the figures need; runs whose trace exists with the same config are kept."""
+    start = time.perf_counter()
+    done = kept = 0
+    with progress_bar(quiet) as bar:
+        for exp in EXPERIMENTS.values():
+            for case, overrides in exp.cases.items():
+                config = resolve_config(exp.name, overrides)
+                outcome = execute(exp, config, trace_path(results, exp.name, case), bar, force)
+                kept += outcome.skipped
+                done += not outcome.skipped
+    typer.echo(f"runs: {done} done, {kept} kept, {time.perf_counter() - start:.1f} s")
+
+
+@app.command()
+def report(
+    results: Results = RESULTS_DIR,
+    out: Annotated[Path | None, typer.Option(help="Output folder (default: --results).")] = None,
+    only: Annotated[list[str] | None, typer.Option(help="Draw only this figure id.")] = None,
+) -> None:
+    """Draw figures (results/figures/) and tables (results/tables/) from the traces."""
+    from empc_cli.report import draw_figures
+
+    written = draw_figures(results, out or results, only)
+    typer.echo(f"figures: {len(written) // 2} written to {(out or results) / 'figures'}")
+
+
+@app.command()
+def check(
+    seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
+    results: Results = RESULTS_DIR,
+    quiet: Quiet = False,
+) -> None:
+    """Evaluate the thesis claims on traces (running missing seed runs); exit 1 on a FAIL."""
+    from empc_cli.claims import evaluate
+    from empc_cli.claims.registry import CLAIMS
+    from empc_cli.core.trace import read_trace
+
+    _positive("--seeds", seeds)
+    rows = []
+    with progress_bar(quiet) as bar:
+        for claim in CLAIMS:
+            exp = experiment(claim.experiment)
+            if claim.seeded:
+                per_seed = run_seeds(exp, claim.cases, seeds, results, bar)
+            else:
+                per_seed = [{c: trace_path(results, exp.name, c) for c in claim.cases}]
+            traces = [{c: read_trace(p) for c, p in paths.items()} for paths in per_seed]
+            rows.append(evaluate(claim, traces))
+    header = f"{'id':<28} {'figure':<8} {'verdict':<8} {'measured':<36} threshold  statement"
+    typer.echo(header)
+    for r in rows:
+        c = r.claim
+        rule = c.threshold + (f" in >= {c.min_fraction:.0%} of seeds" if c.seeded else "")
+        typer.echo(
+            f"{c.id:<28} {c.figure:<8} {r.verdict:<8} {r.measured:<36} "
+            f"{rule}  {c.statement} [{c.statistic}]"
+        )
+    failed = [r for r in rows if r.verdict == "FAIL"]
+    findings = [r for r in rows if r.verdict == "FINDING"]
+    passed = len(rows) - len(failed) - len(findings)
+    typer.echo(f"claims: {passed} pass, {len(failed)} fail, {len(findings)} findings")
+    if failed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def version() -> None:
+    """Print the empc version."""
+    typer.echo(__version__)
+
+
+def main() -> None:
+    """Console entry point: one-line errors, exit code 2 for bad input."""
+    command = typer.main.get_command(app)
+    try:
+        code = command.main(prog_name="empc", standalone_mode=False)
+    except NoArgsIsHelpError as exc:  # bare ``empc`` or ``empc run``: show the help
+        typer.echo(exc.format_message())
+        code = 0
+    except typer.Exit as exc:
+        code = exc.exit_code
+    except typer.TyperException as exc:  # usage errors: unknown option, bad choice, ...
+        message = " ".join(exc.format_message().split())
+        typer.echo(f"empc: error: {message}", err=True)
+        code = 2
+    except EmpcError as exc:
+        typer.echo(f"empc: error: {exc}", err=True)
+        code = 2
+    except typer.Abort:
+        typer.echo("empc: interrupted", err=True)
+        code = 130
+    sys.exit(code if isinstance(code, int) else 0)

@@ -1,0 +1,113 @@
+"""The closed loop every experiment shares: measure, estimate, control, step the plant.
+
+Per step k (do-mpc's three lines, plus recording):
+
+1. ``y_k = plant.measure(x_k, k, rng)``
+2. ``estimator.update(y_k)`` -> ``x_hat_k|k`` (full state feedback when there is no estimator)
+3. ``u_k, info = controller.control(x_hat_k, k)``; ``info`` is recorded under ``controller/``
+4. ``x_{k+1} = plant.step(x_k, u_k, k, rng)``; ``estimator.predict(u_k)``
+
+All randomness comes from the one ``numpy.random.Generator`` passed in. Arrays are
+preallocated on first use (no ``np.append`` per step).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+class Plant(Protocol):
+    def measure(self, x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray: ...
+
+    def step(
+        self, x: np.ndarray, u: np.ndarray, k: int, rng: np.random.Generator
+    ) -> np.ndarray: ...
+
+
+class Estimator(Protocol):
+    x_hat: np.ndarray
+    P: np.ndarray
+    gain: np.ndarray
+
+    def update(self, y: np.ndarray) -> None: ...
+
+    def predict(self, u: np.ndarray) -> None: ...
+
+
+class Controller(Protocol):
+    def control(self, x_hat: np.ndarray, k: int) -> tuple[np.ndarray, dict[str, object]]: ...
+
+
+class Recorder:
+    """Per-step values by name, in arrays of shape (T, ...) allocated on first use."""
+
+    def __init__(self, steps: int) -> None:
+        self.steps = steps
+        self.data: dict[str, np.ndarray] = {}
+
+    def put(self, name: str, k: int, value: object) -> None:
+        arr = self.data.get(name)
+        if arr is None:
+            v = np.asarray(value)
+            dtype = v.dtype if v.dtype.kind in "iub" else float
+            fill = -1 if v.dtype.kind in "iu" else (False if v.dtype.kind == "b" else np.nan)
+            arr = self.data[name] = np.full((self.steps, *v.shape), fill, dtype=dtype)
+        arr[k] = value
+
+    def group(self, prefix: str) -> dict[str, np.ndarray]:
+        """The recorded arrays whose names start with ``prefix/``, prefix stripped."""
+        cut = len(prefix) + 1
+        return {n[cut:]: a for n, a in self.data.items() if n.startswith(prefix + "/")}
+
+
+StepHook = Callable[[int, Recorder], None]
+
+
+@dataclass
+class LoopResult:
+    x: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    x_hat: np.ndarray
+    rec: Recorder
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    x0: np.ndarray,
+    steps: int,
+    rng: np.random.Generator,
+    estimator: Estimator | None = None,
+    hooks: list[StepHook] | None = None,
+) -> LoopResult:
+    """Run ``steps`` closed-loop steps from ``x0``; ``hooks`` run after each step."""
+    rec = Recorder(steps)
+    x = np.array(x0, dtype=float)
+    for k in range(steps):
+        y = np.atleast_1d(plant.measure(x, k, rng))
+        if estimator is not None:
+            estimator.update(y)
+            x_hat = np.array(estimator.x_hat, dtype=float)
+            rec.put("estimator/P", k, estimator.P)
+            rec.put("estimator/gain", k, estimator.gain)
+        else:
+            x_hat = x.copy()
+        u, info = controller.control(x_hat, k)
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        rec.put("x", k, x)
+        rec.put("u", k, u)
+        rec.put("y", k, y)
+        rec.put("x_hat", k, x_hat)
+        for name, value in info.items():
+            rec.put(f"controller/{name}", k, value)
+        for hook in hooks or ():
+            hook(k, rec)
+        x = np.asarray(plant.step(x, u, k, rng), dtype=float)
+        if estimator is not None:
+            estimator.predict(u)
+    return LoopResult(rec.data["x"], rec.data["u"], rec.data["y"], rec.data["x_hat"], rec)

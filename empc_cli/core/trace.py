@@ -1,0 +1,239 @@
+"""HDF5 trace I/O, contract ``empc-trace/1`` (shared/TRACE_SCHEMA.md).
+
+One closed-loop run is one HDF5 file of plain datasets and attributes. Writing goes to a
+temporary file in the same folder that is renamed into place only when complete, so a
+killed run never leaves a file that looks finished. The reader is strict: a foreign,
+truncated or inconsistent file raises :class:`EmpcError` naming the file and the item.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from empc_cli import __version__
+from empc_cli.config import canonical_json, config_sha256
+from empc_cli.errors import EmpcError
+
+SCHEMA = "empc-trace/1"
+ROOT_ATTRS = (
+    "schema",
+    "experiment",
+    "case",
+    "config",
+    "config_sha256",
+    "seed",
+    "empc_version",
+    "created_utc",
+)
+GROUPS = ("controller", "estimator", "adaptation", "pe", "data")
+
+
+@dataclass
+class Signal:
+    """A (T, k) time series with one name and one unit per column."""
+
+    values: np.ndarray
+    names: list[str]
+    units: list[str]
+
+    def __post_init__(self) -> None:
+        self.values = np.asarray(self.values, dtype=float)
+        if self.values.ndim == 1:
+            self.values = self.values[:, None]
+        k = self.values.shape[1]
+        if len(self.names) != k or len(self.units) != k:
+            raise ValueError(f"signal with {k} columns needs {k} names and units")
+
+    def col(self, name: str) -> np.ndarray:
+        """One column by name."""
+        return self.values[:, self.names.index(name)]
+
+
+@dataclass
+class Trace:
+    """Everything one run recorded; see TRACE_SCHEMA.md for the meaning of each item."""
+
+    experiment: str
+    case: str
+    config: dict[str, Any]
+    seed: int
+    t: np.ndarray
+    t_units: str
+    u: Signal
+    y: Signal
+    x: Signal | None = None
+    x_hat: Signal | None = None
+    extra: dict[str, Signal] = field(default_factory=dict)  # root datasets, e.g. position
+    groups: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    metrics: dict[str, float | int | str] = field(default_factory=dict)
+    config_sha256: str = ""
+    empc_version: str = __version__
+    created_utc: str = ""
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        if not self.config_sha256:
+            self.config_sha256 = config_sha256(self.config)
+
+    @property
+    def steps(self) -> int:
+        return int(self.t.shape[0])
+
+
+def _write_signal(h5: h5py.File, name: str, sig: Signal) -> None:
+    ds = h5.create_dataset(name, data=sig.values)
+    ds.attrs["names"] = sig.names
+    ds.attrs["units"] = sig.units
+
+
+def write_trace(path: Path, trace: Trace) -> Path:
+    """Write ``trace`` to ``path`` atomically (temporary file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.h5")
+    T = trace.steps
+    try:
+        with h5py.File(tmp, "w") as h5:
+            h5.attrs["schema"] = SCHEMA
+            h5.attrs["experiment"] = trace.experiment
+            h5.attrs["case"] = trace.case
+            h5.attrs["config"] = canonical_json(trace.config)
+            h5.attrs["config_sha256"] = trace.config_sha256
+            h5.attrs["seed"] = int(trace.seed)
+            h5.attrs["empc_version"] = trace.empc_version
+            h5.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
+            h5.create_dataset("t", data=np.asarray(trace.t, dtype=float)).attrs["units"] = (
+                trace.t_units
+            )
+            for name, sig in (
+                ("x", trace.x),
+                ("u", trace.u),
+                ("y", trace.y),
+                ("x_hat", trace.x_hat),
+                *trace.extra.items(),
+            ):
+                if sig is None:
+                    continue
+                if sig.values.shape[0] != T:
+                    raise ValueError(f"dataset {name} has {sig.values.shape[0]} rows, t has {T}")
+                _write_signal(h5, name, sig)
+            for gname, datasets in trace.groups.items():
+                grp = h5.create_group(gname)
+                for dname, data in datasets.items():
+                    grp.create_dataset(dname, data=np.asarray(data))
+            metrics = h5.create_group("metrics")
+            for key, value in trace.metrics.items():
+                metrics.attrs[key] = value
+            h5.flush()
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    trace.path = path
+    return path
+
+
+def _read_signal(h5: h5py.File, name: str, path: Path) -> Signal:
+    ds = h5[name]
+    for attr in ("names", "units"):
+        if attr not in ds.attrs:
+            raise EmpcError(f"trace {path}: dataset {name} lacks attribute {attr!r}")
+    return Signal(ds[()], [str(s) for s in ds.attrs["names"]], [str(s) for s in ds.attrs["units"]])
+
+
+def _attr(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def read_trace(path: Path) -> Trace:
+    """Read and validate a trace; every defect is an :class:`EmpcError` naming the item."""
+    path = Path(path)
+    if not path.is_file():
+        raise EmpcError(f"trace {path} does not exist")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError:
+        raise EmpcError(
+            f"trace {path} is not a readable HDF5 file (truncated or foreign)"
+        ) from None
+    try:
+        with h5:
+            for attr in ROOT_ATTRS:
+                if attr not in h5.attrs:
+                    raise EmpcError(f"trace {path}: missing root attribute {attr!r}")
+            schema = _attr(h5.attrs["schema"])
+            if schema != SCHEMA:
+                raise EmpcError(f"trace {path}: unknown schema {schema!r} (want {SCHEMA!r})")
+            config_text = _attr(h5.attrs["config"])
+            try:
+                config = json.loads(config_text)
+            except json.JSONDecodeError:
+                raise EmpcError(f"trace {path}: attribute 'config' is not JSON") from None
+            sha = _attr(h5.attrs["config_sha256"])
+            if sha != config_sha256(config):
+                raise EmpcError(f"trace {path}: config_sha256 does not match its config")
+            for name in ("t", "u", "y"):
+                if name not in h5:
+                    raise EmpcError(f"trace {path}: missing dataset {name!r}")
+            t = h5["t"][()]
+            T = t.shape[0]
+            signals = {}
+            for name in h5:
+                obj = h5[name]
+                if isinstance(obj, h5py.Dataset) and name != "t":
+                    signals[name] = _read_signal(h5, name, path)
+                    if signals[name].values.shape[0] != T:
+                        raise EmpcError(f"trace {path}: dataset {name} does not have {T} rows")
+            groups = {
+                g: {d: h5[g][d][()] for d in h5[g]}
+                for g in h5
+                if isinstance(h5[g], h5py.Group) and g != "metrics"
+            }
+            metrics = (
+                {k: _attr(v) for k, v in h5["metrics"].attrs.items()} if "metrics" in h5 else {}
+            )
+            return Trace(
+                experiment=_attr(h5.attrs["experiment"]),
+                case=_attr(h5.attrs["case"]),
+                config=config,
+                seed=int(_attr(h5.attrs["seed"])),
+                t=t,
+                t_units=str(_attr(h5["t"].attrs.get("units", ""))),
+                u=signals.pop("u"),
+                y=signals.pop("y"),
+                x=signals.pop("x", None),
+                x_hat=signals.pop("x_hat", None),
+                extra=signals,
+                groups=groups,
+                metrics=metrics,
+                config_sha256=sha,
+                empc_version=_attr(h5.attrs["empc_version"]),
+                created_utc=_attr(h5.attrs["created_utc"]),
+                path=path,
+            )
+    except (KeyError, OSError, ValueError) as exc:
+        raise EmpcError(f"trace {path} is corrupt: {exc}") from None
+
+
+def stored_config_sha256(path: Path) -> str | None:
+    """The config hash of an existing, readable trace, or None (used to skip finished runs)."""
+    try:
+        with h5py.File(path, "r") as h5:
+            if _attr(h5.attrs.get("schema")) != SCHEMA:
+                return None
+            return str(_attr(h5.attrs["config_sha256"]))
+    except (OSError, KeyError):
+        return None

@@ -1,0 +1,97 @@
+"""Run wiring of section 5.4: plant (5.61), EKF or UKF, NMPC (2.16), one closed loop."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from empc_cli.control.nmpc import ShootingNMPC
+from empc_cli.core.loop import StepHook, simulate
+from empc_cli.core.trace import Signal, Trace
+from empc_cli.errors import EmpcError
+from empc_cli.estimation import AugmentedUKF, ExtendedKalmanFilter
+from empc_cli.metrics.unobservable import unobservable_metrics
+from empc_cli.models import unobservable as model
+
+FILTERS = ("ekf", "ukf")
+
+
+def make_filter(est: dict[str, Any]) -> ExtendedKalmanFilter | AugmentedUKF:
+    x0 = np.array([est["x_hat0"]])
+    P0 = np.array([[est["P0"]]])
+    Q_w, R_v = np.array([[est["Q_w"]]]), np.array([[est["R_v"]]])
+    if est["filter"] == "ekf":  # eqs (5.19)-(5.26)
+        return ExtendedKalmanFilter(
+            model.f,
+            model.h,
+            model.jac_f_x,
+            model.jac_f_w,
+            model.jac_h_x,
+            model.jac_h_v,
+            Q_w,
+            R_v,
+            x0,
+            P0,
+        )
+    if est["filter"] == "ukf":  # eqs (5.27)-(5.43), L = n + dim w + dim v = 3
+        return AugmentedUKF(
+            model.f,
+            model.h,
+            Q_w,
+            R_v,
+            x0,
+            P0,
+            alpha=est["ukf_alpha"],
+            beta=est["ukf_beta"],
+            kappa=est["ukf_kappa"],
+        )
+    raise EmpcError(f"unknown filter {est['filter']!r} (choose from {', '.join(FILTERS)})")
+
+
+def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
+    """One closed-loop run of the configured filter; returns the trace (not yet written)."""
+    plant_cfg, ctl, run_cfg = config["plant"], config["controller"], config["run"]
+    steps, seed = int(run_cfg["steps"]), int(run_cfg["seed"])
+    if steps <= 0:
+        raise EmpcError(f"run.steps must be positive, got {steps}")
+    plant = model.UnobservablePlant(var_w=plant_cfg["var_w"], var_v=plant_cfg["var_v"])
+    zero_w = np.zeros(1)
+    nmpc = ShootingNMPC(
+        f=lambda x, u: model.f(x, u, zero_w),  # noise replaced by its zero mean (2.16b)
+        jac_x=lambda x, u: model.jac_f_x(x, u, zero_w),
+        jac_u=model.jac_f_u,
+        Q=ctl["q"],
+        R=ctl["r"],
+        S=ctl["terminal_weight"],
+        horizon=int(ctl["horizon"]),
+        u_min=ctl["u_min"],
+        u_max=ctl["u_max"],
+    )
+    estimator = make_filter(config["estimator"])
+    rng = np.random.default_rng(seed)
+    res = simulate(plant, nmpc, np.array([plant_cfg["x0"]]), steps, rng, estimator, hooks)
+    ctl_rec = res.rec.group("controller")
+    trace = Trace(
+        experiment="unobservable",
+        case=config["estimator"]["filter"],
+        config=config,
+        seed=seed,
+        t=np.arange(steps, dtype=float),
+        t_units="s",
+        x=Signal(res.x, ["x"], ["1"]),
+        u=Signal(res.u, ["u"], ["1"]),
+        y=Signal(res.y, ["y"], ["1"]),
+        x_hat=Signal(res.x_hat, ["x"], ["1"]),
+        groups={
+            "controller": {
+                "cost": ctl_rec["cost"],
+                "solve_time_s": ctl_rec["solve_time_s"],
+                "status": ctl_rec["status"],
+                "iterations": ctl_rec["iterations"],
+            },
+            "estimator": res.rec.group("estimator"),
+        },
+    )
+    trace.metrics = unobservable_metrics(trace)
+    return trace
