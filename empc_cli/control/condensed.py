@@ -1,0 +1,197 @@
+"""Condensed QP for linear and linear-time-varying MPC (thesis section 3.4.2, eqs 3.42-3.48).
+
+Prediction model over ``Np`` steps, affine and time varying (the LTV model (3.24)-(3.28) with
+the affine Taylor term; LTI is the same matrices repeated, see :func:`lti_sequence`)::
+
+    x_{j+1} = A_j x_j + B_j u_j + c_j,    j = 0, ..., Np - 1
+
+Stacking ``X = [x_1; ...; x_Np]`` and ``U = [u_0; ...; u_{Np-1}]`` gives the prediction (3.42)::
+
+    X = Phi x0 + Gamma U + w
+
+``Phi`` is the thesis's A-hat (3.48) and ``Gamma`` its B-hat. Block (i, j) of ``Gamma`` is
+``A_i ... A_{j+1} B_j`` for ``j <= i`` (``A^{i-j} B`` for LTI); (3.44) prints sums of powers
+(``AB + B``), the step-response (input-increment) form, which does not match (3.42) with the
+inputs as variables, so the (3.42) form is used.
+
+Cost convention -- the thesis's (3.30), the standard form of (3.29)::
+
+    J = sum_{i=0}^{Np-1} [(x_i - r_i)' Q (x_i - r_i) + (u_i - v_i)' R_i (u_i - v_i)]
+        + (x_Np - r_Np)' S (x_Np - r_Np)
+
+with state reference ``r_i`` and input reference ``v_i`` (stacked: ``Xref = [r_1; ...; r_Np]``,
+``V = [v_0; ...; v_{Np-1}]``; the thesis's (3.32) has both zero). The stage cost covers
+``x_0 ... x_{Np-1}`` and the terminal weight ``x_Np``. ``x_0`` is fixed,
+so on the predicted states ``x_1 ... x_Np`` the weight is ``Qhat = blkdiag(Q, ..., Q, S)``
+((3.45) with its last block replaced by ``S``, as (3.30) requires) and the ``x_0`` term goes
+into the constant. In ``U``::
+
+    J = 1/2 U' H U + g' U + const
+    H = 2 (Gamma' Qhat Gamma + Rhat),  Rhat = blkdiag(R_0, ..., R_{Np-1})   (3.43), (3.46)
+    g = 2 (Gamma' Qhat e - Rhat V),   e = Phi x0 + w - Xref   (2 G x0 with G of (3.47) when
+                                                              c = 0 and the references are 0)
+    const = e' Qhat e + V' Rhat V + (x0 - r_0)' Q (x0 - r_0)
+
+The factor 2 in ``H`` makes ``J`` equal to (3.30) itself; it does not change the condition
+number that chapter 3 reports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Stacked prediction ``X = Phi x0 + Gamma U + w`` (3.42) over ``x_1 ... x_Np``."""
+
+    Phi: FloatArray  # (Np n, n), A-hat of (3.48)
+    Gamma: FloatArray  # (Np n, Np m), B-hat of (3.42)
+    w: FloatArray  # (Np n,), response to the affine terms c_j
+
+    def states(self, x0: ArrayLike, U: ArrayLike) -> FloatArray:
+        """Predicted states ``x_1 ... x_Np`` as an (Np, n) array."""
+        n = self.Phi.shape[1]
+        X = self.Phi @ np.asarray(x0, dtype=float) + self.Gamma @ np.asarray(U, dtype=float)
+        return (X + self.w).reshape(-1, n)
+
+
+@dataclass(frozen=True)
+class CondensedQP:
+    """Box-constrained QP ``min 1/2 U'HU + g'U + const  s.t.  lb <= U <= ub`` ((2.8), (3.43))."""
+
+    H: FloatArray  # (Np m, Np m), symmetric positive definite when R > 0
+    g: FloatArray  # (Np m,)
+    const: float  # cost terms that do not depend on U, including the x_0 stage cost
+    lb: FloatArray  # (Np m,)
+    ub: FloatArray  # (Np m,)
+    x0: FloatArray  # (n,)
+    prediction: Prediction
+
+    def cost(self, U: ArrayLike) -> float:
+        """MPC cost (3.30) of the input sequence ``U``, constant term included."""
+        U = np.asarray(U, dtype=float)
+        return float(0.5 * U @ self.H @ U + self.g @ U + self.const)
+
+    def states(self, U: ArrayLike) -> FloatArray:
+        """Predicted states ``x_1 ... x_Np`` under ``U`` as an (Np, n) array."""
+        return self.prediction.states(self.x0, U)
+
+
+def lti_sequence(A: ArrayLike, B: ArrayLike, Np: int) -> tuple[FloatArray, FloatArray]:
+    """LTI model as an LTV sequence: ``A`` (n, n), ``B`` (n, m) repeated ``Np`` times (views)."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    return np.broadcast_to(A, (Np, *A.shape)), np.broadcast_to(B, (Np, *B.shape))
+
+
+def prediction_matrices(A: ArrayLike, B: ArrayLike, c: ArrayLike | None = None) -> Prediction:
+    """``Phi``, ``Gamma``, ``w`` of (3.42) for ``A`` (Np, n, n), ``B`` (Np, n, m), ``c`` (Np, n).
+
+    Row block ``i`` of ``[Phi | Gamma | w]`` is ``A_i`` times row block ``i - 1`` plus ``B_i``
+    in column block ``i`` and ``c_i`` in the last column: one (n, n) x (n, n + Np m + 1)
+    product per step, ~50 us for n = 5, m = 1, Np = 30 (benchmarks/bench_qp.py).
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    Np, n, m = B.shape
+    if A.shape != (Np, n, n):
+        raise ValueError(f"A must have shape {(Np, n, n)}, got {A.shape}")
+    c = np.zeros((Np, n)) if c is None else np.asarray(c, dtype=float)
+    if c.shape != (Np, n):
+        raise ValueError(f"c must have shape {(Np, n)}, got {c.shape}")
+    nu = Np * m
+    # Injections first (B_i in column block i, c_i in the last column), then the recursion.
+    M = np.zeros((Np, n, n + nu + 1))
+    blocks = np.arange(Np)
+    M[:, :, n : n + nu].reshape(Np, n, Np, m)[blocks, :, blocks, :] = B
+    M[:, :, -1] = c
+    M[0, :, :n] = A[0]
+    rows, A_list = list(M), list(A)  # views; list indexing is cheaper in the loop
+    for i in range(1, Np):
+        rows[i] += A_list[i] @ rows[i - 1]
+    return Prediction(
+        Phi=M[:, :, :n].reshape(Np * n, n),
+        Gamma=M[:, :, n : n + nu].reshape(Np * n, nu),
+        w=M[:, :, -1].reshape(Np * n),
+    )
+
+
+def _input_weights(R: ArrayLike, Np: int, m: int) -> FloatArray:
+    """``R`` as an (Np, m, m) sequence: scalar, (Np,) scalar per step, (m, m) or (Np, m, m)."""
+    R = np.asarray(R, dtype=float)
+    if R.ndim == 0:
+        return np.broadcast_to(R * np.eye(m), (Np, m, m))
+    if R.shape == (Np,):
+        return R[:, None, None] * np.eye(m)
+    if R.shape == (m, m):
+        return np.broadcast_to(R, (Np, m, m))
+    if R.shape == (Np, m, m):
+        return R
+    raise ValueError(f"R must be a scalar, ({Np},), ({m}, {m}) or ({Np}, {m}, {m}); got {R.shape}")
+
+
+def condense(
+    A: ArrayLike,
+    B: ArrayLike,
+    x0: ArrayLike,
+    Q: ArrayLike,
+    R: ArrayLike,
+    S: ArrayLike,
+    *,
+    c: ArrayLike | None = None,
+    x_ref: ArrayLike | None = None,
+    u_ref: ArrayLike | None = None,
+    u_min: ArrayLike = -np.inf,
+    u_max: ArrayLike = np.inf,
+) -> CondensedQP:
+    """Condensed MPC QP in ``U`` for cost (3.30) and the affine LTV prediction (3.42).
+
+    ``A`` (Np, n, n), ``B`` (Np, n, m), ``c`` (Np, n) or None; ``Q``, ``S`` (n, n) symmetric;
+    ``R`` symmetric: a scalar (times I_m), (Np,) one scalar per step, (m, m) or (Np, m, m);
+    ``x_ref`` (n,) or (Np + 1, n) for ``x_0 ... x_Np`` (default 0); ``u_ref`` (m,) or (Np, m)
+    (default 0); ``u_min``, ``u_max`` scalar, (m,) or (Np, m) (default unbounded).
+    """
+    pred = prediction_matrices(A, B, c)
+    Np, n, m = np.shape(B)
+    nu = Np * m
+    x0 = np.asarray(x0, dtype=float)
+    Q = np.asarray(Q, dtype=float)
+    Rseq = _input_weights(R, Np, m)
+    r = np.broadcast_to(np.zeros(n) if x_ref is None else np.asarray(x_ref, float), (Np + 1, n))
+    v = np.broadcast_to(np.zeros(m) if u_ref is None else np.asarray(u_ref, float), (Np, m))
+
+    W = np.empty((Np, n, n))  # diagonal blocks of Qhat on x_1 ... x_Np
+    W[:] = Q
+    W[-1] = S
+    WGamma = (W @ pred.Gamma.reshape(Np, n, nu)).reshape(Np * n, nu)
+    H = pred.Gamma.T @ WGamma
+    blocks = np.arange(Np)
+    H.reshape(Np, m, Np, m)[blocks, :, blocks, :] += Rseq
+    H = H + H.T  # = 2 (Gamma' Qhat Gamma + Rhat), exactly symmetric
+
+    e = pred.Phi @ x0 + pred.w - r[1:].ravel()
+    Rv = (Rseq @ v[:, :, None]).ravel()
+    g = 2.0 * (WGamma.T @ e - Rv)
+    e0 = x0 - r[0]
+    We = (W @ e.reshape(Np, n, 1)).ravel()
+    const = float(e @ We + v.ravel() @ Rv + e0 @ Q @ e0)
+
+    lb = np.broadcast_to(np.asarray(u_min, dtype=float), (Np, m)).ravel()
+    ub = np.broadcast_to(np.asarray(u_max, dtype=float), (Np, m)).ravel()
+    return CondensedQP(H=H, g=g, const=const, lb=lb, ub=ub, x0=x0, prediction=pred)
+
+
+def cond_hessian(H: ArrayLike) -> float:
+    """2-norm condition number (3.40) of a symmetric ``H``: largest over smallest eigenvalue.
+
+    Equal to ``np.linalg.cond(H, 2)`` for positive definite ``H`` but uses ``eigvalsh``
+    instead of an SVD; ``inf`` if ``H`` is not positive definite.
+    """
+    eig = np.linalg.eigvalsh(np.asarray(H, dtype=float))
+    return float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf")

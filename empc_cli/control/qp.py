@@ -1,0 +1,311 @@
+"""Solver layer for the dense box-constrained QP of condensed MPC ((2.8), (3.43)).
+
+    minimize 1/2 U' H U + g' U   subject to   lb <= U <= ub
+
+:func:`solve_box_qp` calls DAQP (dual active set, dense) or Clarabel (interior point) through
+their own Python APIs (:class:`ClarabelBoxQP` keeps one Clarabel solver and updates its
+data). DAQP is the default, chosen by measurement (``python benchmarks/bench_qp.py``): on
+the 30-variable AUV QP it takes ~27 us, ~18x less than Clarabel (~13x with ``update``),
+~70x less than cvxpy with DPP and ~200x less than rebuilding the cvxpy problem, and it
+agrees with them to ~1e-8 in ``u``. :func:`solve_box_qp_cvxpy` is the readable reference
+(the test oracle) and :class:`CvxpyDppBoxQP` the cvxpy problem built once with Parameters.
+
+No function here raises on a solver failure or returns NaN as if it were a solution: the
+status says what happened, ``u`` and ``obj`` are NaN unless the status is ``OPTIMAL``, and the
+caller falls back (e.g. to the shifted previous plan). Shape errors in the inputs, being
+programming errors, raise ``ValueError``. An optimal ``u`` is clipped into ``[lb, ub]``
+(removing violations within the solver tolerance, ~1e-16 for DAQP) and ``obj`` is
+recomputed from it, so all solvers report the same quantity.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Literal
+
+import clarabel
+import cvxpy as cp
+import daqp
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
+
+FloatArray = NDArray[np.float64]
+Method = Literal["daqp", "clarabel"]
+
+
+class QPStatus(IntEnum):
+    """Outcome of a QP solve; only ``OPTIMAL`` carries a solution."""
+
+    OPTIMAL = 0
+    INACCURATE = 1  # iteration / time limit, reduced accuracy, no progress, cycling
+    INFEASIBLE = 2  # primal infeasible, e.g. lb > ub
+    SOLVER_ERROR = 3  # exception, numerical error, unbounded or non-convex problem
+    NON_FINITE = 4  # NaN / inf in H or g, NaN bound, non-finite solution; infinite bound
+    #                 where finite ones are required (ClarabelBoxQP, CvxpyDppBoxQP)
+
+
+@dataclass(frozen=True)
+class QPResult:
+    """Solution ``u`` (NaN unless optimal), status, wall time of the whole call, objective."""
+
+    u: FloatArray
+    status: QPStatus
+    solve_time_s: float
+    iterations: int
+    obj: float  # 1/2 u'Hu + g'u, without the constant of the MPC cost
+
+    @property
+    def ok(self) -> bool:
+        """True when the solve is optimal and ``u`` can be applied."""
+        return self.status == QPStatus.OPTIMAL
+
+
+def _prepare(
+    H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Float arrays of matching shapes; bounds broadcast to the size of ``g``."""
+    H = np.array(H, dtype=float, order="C")  # copies: the solvers get their own buffers
+    g = np.array(g, dtype=float)
+    nu = g.shape[0] if g.ndim == 1 else -1
+    if nu < 0 or H.shape != (nu, nu):
+        raise ValueError(f"need H (n, n) and g (n,), got {H.shape} and {g.shape}")
+    bounds = np.empty((2, nu))  # fresh writable copies (DAQP's buffers must be writable)
+    bounds[0], bounds[1] = lb, ub
+    return H, g, bounds[0], bounds[1]
+
+
+def _data_finite(H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray) -> bool:
+    """Finite cost data and no NaN bound (infinite bounds mean unbounded)."""
+    cost_finite = np.isfinite(H).all() and np.isfinite(g).all()
+    return bool(cost_finite and not (np.isnan(lb).any() or np.isnan(ub).any()))
+
+
+def _result(
+    H: FloatArray,
+    g: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+    u: FloatArray | None,
+    status: QPStatus,
+    t0: float,
+    iterations: int,
+) -> QPResult:
+    """Final checks shared by all solvers: finite solution clipped into the box, objective."""
+    if status == QPStatus.OPTIMAL and (u is None or not np.isfinite(u).all()):
+        status = QPStatus.NON_FINITE
+    if status == QPStatus.OPTIMAL:
+        u = np.clip(u, lb, ub)  # remove bound violations within the solver tolerance
+        obj = float(0.5 * u @ H @ u + g @ u)
+    else:
+        u = np.full(g.shape, np.nan)
+        obj = float("nan")
+    return QPResult(u, status, time.perf_counter() - t0, iterations, obj)
+
+
+# DAQP exit flags (daqp constants.h): 1 optimal, 2 soft-constraint optimum (no soft
+# constraints are used here), -1 infeasible, -2 cycling, -3 unbounded, -4 iteration limit,
+# -5 non-convex, -6 over-determined initial active set.
+_DAQP_STATUS = {
+    1: QPStatus.OPTIMAL,
+    2: QPStatus.INACCURATE,
+    -1: QPStatus.INFEASIBLE,
+    -2: QPStatus.INACCURATE,
+    -4: QPStatus.INACCURATE,
+}  # others (-3, -5, -6) -> SOLVER_ERROR
+
+_CLARABEL_STATUS = {
+    "Solved": QPStatus.OPTIMAL,
+    "AlmostSolved": QPStatus.INACCURATE,
+    "MaxIterations": QPStatus.INACCURATE,
+    "MaxTime": QPStatus.INACCURATE,
+    "InsufficientProgress": QPStatus.INACCURATE,
+    "PrimalInfeasible": QPStatus.INFEASIBLE,
+    "AlmostPrimalInfeasible": QPStatus.INFEASIBLE,
+}  # others (DualInfeasible, NumericalError, ...) -> SOLVER_ERROR
+
+
+def _solve_daqp(
+    H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
+) -> tuple[FloatArray, QPStatus, int]:
+    nu = g.shape[0]
+    sense = np.zeros(nu, dtype=np.intc)  # 0: inequality; bounds only, so A has no rows
+    u, _, exitflag, info = daqp.solve(H, g, np.zeros((0, nu)), ub, lb, sense)
+    return u, _DAQP_STATUS.get(exitflag, QPStatus.SOLVER_ERROR), int(info["iterations"])
+
+
+def _upper_csc(H: FloatArray) -> sparse.csc_matrix:
+    """Dense upper triangle of ``H`` in CSC form (Clarabel reads only the upper triangle)."""
+    nu = H.shape[0]
+    col, row = np.tril_indices(nu)  # row-major over H.T's lower triangle = H's columns
+    indptr = np.concatenate(([0], np.cumsum(np.arange(1, nu + 1))))
+    return sparse.csc_matrix((H[row, col], row, indptr), shape=(nu, nu))
+
+
+def _box_rows(nu: int) -> sparse.csc_matrix:
+    """``[I; -I]`` in CSC form: ``[I; -I] U + s = [ub; -lb]``, ``s >= 0``."""
+    data = np.tile([1.0, -1.0], nu)
+    indices = np.column_stack((np.arange(nu), np.arange(nu) + nu)).ravel()
+    return sparse.csc_matrix((data, indices, np.arange(0, 2 * nu + 1, 2)), shape=(2 * nu, nu))
+
+
+# Clarabel's defaults (1e-8 relative gap) leave u ~1e-5 inside active bounds on AUV-sized
+# data; these tolerances give agreement with DAQP to ~1e-8 for one more iteration.
+_CLARABEL_TOL = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9)
+
+
+def _clarabel_solver(
+    H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, presolve: bool
+) -> clarabel.DefaultSolver:
+    """Clarabel set up for the box QP: ``[I; -I] U + s = [ub; -lb]``, ``s >= 0``."""
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.presolve_enable = presolve  # presolve drops infinite bounds, forbids update()
+    for key, value in _CLARABEL_TOL.items():
+        setattr(settings, key, value)
+    nu = g.shape[0]
+    b = np.concatenate((ub, -lb))
+    cones = [clarabel.NonnegativeConeT(2 * nu)]
+    return clarabel.DefaultSolver(_upper_csc(H), g, _box_rows(nu), b, cones, settings)
+
+
+def _clarabel_outcome(solver: clarabel.DefaultSolver) -> tuple[FloatArray, QPStatus, int]:
+    sol = solver.solve()
+    status = _CLARABEL_STATUS.get(str(sol.status), QPStatus.SOLVER_ERROR)
+    return np.asarray(sol.x), status, int(sol.iterations)
+
+
+def _solve_clarabel(
+    H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
+) -> tuple[FloatArray, QPStatus, int]:
+    return _clarabel_outcome(_clarabel_solver(H, g, lb, ub, presolve=True))
+
+
+_SOLVERS = {"daqp": _solve_daqp, "clarabel": _solve_clarabel}
+
+
+def solve_box_qp(
+    H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike, method: Method = "daqp"
+) -> QPResult:
+    """Solve ``min 1/2 U'HU + g'U  s.t.  lb <= U <= ub`` with DAQP or Clarabel (QP (2.8)).
+
+    ``H`` (n, n) symmetric positive definite (DAQP reports a non-convex ``H`` as
+    ``SOLVER_ERROR``; Clarabel does not check), ``g`` (n,), ``lb``/``ub`` scalar or (n,)
+    (+-inf for no bound). Never raises on solver failure; see :class:`QPStatus`.
+    """
+    t0 = time.perf_counter()
+    if method not in _SOLVERS:
+        raise ValueError(f"method must be one of {sorted(_SOLVERS)}, got {method!r}")
+    H, g, lb, ub = _prepare(H, g, lb, ub)
+    if not _data_finite(H, g, lb, ub):
+        return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+    try:
+        u, status, iterations = _SOLVERS[method](H, g, lb, ub)
+    except Exception:  # any solver-side failure becomes a status, never an exception
+        return _result(H, g, lb, ub, None, QPStatus.SOLVER_ERROR, t0, 0)
+    return _result(H, g, lb, ub, u, status, t0, iterations)
+
+
+class ClarabelBoxQP:
+    """One Clarabel solver kept between calls, new data through ``DefaultSolver.update``.
+
+    Same problem and statuses as ``solve_box_qp(..., method="clarabel")``; skips the solver
+    setup after the first call (presolve off, so finite bounds only). The size may change,
+    which sets up a new solver.
+    """
+
+    def __init__(self) -> None:
+        self._solver: clarabel.DefaultSolver | None = None
+        self._nu = -1
+
+    def solve(self, H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike) -> QPResult:
+        """Solve the box QP (2.8) with new ``H``, ``g``, ``lb``, ``ub``."""
+        t0 = time.perf_counter()
+        H, g, lb, ub = _prepare(H, g, lb, ub)
+        if not (_data_finite(H, g, lb, ub) and np.isfinite(lb).all() and np.isfinite(ub).all()):
+            return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+        try:
+            if self._solver is None or self._nu != g.shape[0]:
+                self._solver = _clarabel_solver(H, g, lb, ub, presolve=False)
+                self._nu = g.shape[0]
+            else:
+                self._solver.update(P=_upper_csc(H).data, q=g, b=np.concatenate((ub, -lb)))
+            u, status, iterations = _clarabel_outcome(self._solver)
+        except Exception:  # any solver-side failure becomes a status, never an exception
+            self._solver = None
+            return _result(H, g, lb, ub, None, QPStatus.SOLVER_ERROR, t0, 0)
+        return _result(H, g, lb, ub, u, status, t0, iterations)
+
+
+_CVXPY_STATUS = {
+    cp.OPTIMAL: QPStatus.OPTIMAL,
+    cp.OPTIMAL_INACCURATE: QPStatus.INACCURATE,
+    cp.USER_LIMIT: QPStatus.INACCURATE,
+    cp.INFEASIBLE: QPStatus.INFEASIBLE,
+    cp.INFEASIBLE_INACCURATE: QPStatus.INFEASIBLE,
+}  # others (unbounded, solver error) -> SOLVER_ERROR
+
+
+def _solve_cvxpy_problem(
+    problem: cp.Problem, U: cp.Variable
+) -> tuple[FloatArray | None, QPStatus, int]:
+    """Solve with Clarabel through cvxpy; failures become statuses."""
+    try:
+        problem.solve(solver=cp.CLARABEL, **_CLARABEL_TOL)
+    except Exception:  # cvxpy's SolverError and anything else: a status, never an exception
+        return None, QPStatus.SOLVER_ERROR, 0
+    status = _CVXPY_STATUS.get(problem.status, QPStatus.SOLVER_ERROR)
+    iterations = problem.solver_stats.num_iters or 0
+    return U.value, status, int(iterations)
+
+
+def solve_box_qp_cvxpy(H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike) -> QPResult:
+    """Reference formulation of the box QP (2.8) in cvxpy (solved by Clarabel): the test oracle."""
+    t0 = time.perf_counter()
+    H, g, lb, ub = _prepare(H, g, lb, ub)
+    if not _data_finite(H, g, lb, ub):
+        return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+    U = cp.Variable(g.shape[0])
+    lo, hi = np.flatnonzero(np.isfinite(lb)), np.flatnonzero(np.isfinite(ub))
+    constraints = []
+    if lo.size:
+        constraints.append(U[lo] >= lb[lo])
+    if hi.size:
+        constraints.append(U[hi] <= ub[hi])
+    cost = 0.5 * cp.quad_form(U, cp.psd_wrap(H)) + g @ U
+    u, status, iterations = _solve_cvxpy_problem(cp.Problem(cp.Minimize(cost), constraints), U)
+    return _result(H, g, lb, ub, u, status, t0, iterations)
+
+
+class CvxpyDppBoxQP:
+    """The box QP built once in cvxpy with Parameters and re-solved with new data (DPP).
+
+    ``1/2 U'HU = 1/2 ||L U||^2`` with ``L = chol(H)'``: ``sum_squares(L @ U)`` is DPP where
+    ``quad_form(U, H_param)`` is not. Finite bounds only.
+    """
+
+    def __init__(self, nu: int) -> None:
+        self.U = cp.Variable(nu)
+        self.L = cp.Parameter((nu, nu))
+        self.g = cp.Parameter(nu)
+        self.lb = cp.Parameter(nu)
+        self.ub = cp.Parameter(nu)
+        cost = 0.5 * cp.sum_squares(self.L @ self.U) + self.g @ self.U
+        constraints = [self.U >= self.lb, self.U <= self.ub]
+        self.problem = cp.Problem(cp.Minimize(cost), constraints)
+
+    def solve(self, H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike) -> QPResult:
+        """Set the Parameters from ``H``, ``g``, ``lb``, ``ub`` and re-solve."""
+        t0 = time.perf_counter()
+        H, g, lb, ub = _prepare(H, g, lb, ub)
+        if not (_data_finite(H, g, lb, ub) and np.isfinite(lb).all() and np.isfinite(ub).all()):
+            return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+        try:
+            self.L.value = np.linalg.cholesky(H).T
+        except np.linalg.LinAlgError:  # H not positive definite
+            return _result(H, g, lb, ub, None, QPStatus.SOLVER_ERROR, t0, 0)
+        self.g.value, self.lb.value, self.ub.value = g, lb, ub
+        u, status, iterations = _solve_cvxpy_problem(self.problem, self.U)
+        return _result(H, g, lb, ub, u, status, t0, iterations)

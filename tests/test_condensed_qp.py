@@ -1,0 +1,170 @@
+"""Condensed MPC QP (thesis eqs 3.42-3.48) and the box-QP solver layer."""
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from empc_cli.control.condensed import cond_hessian, condense, lti_sequence
+from empc_cli.control.qp import (
+    ClarabelBoxQP,
+    CvxpyDppBoxQP,
+    QPStatus,
+    solve_box_qp,
+    solve_box_qp_cvxpy,
+)
+
+NP, N, M = 12, 4, 2
+U_MAX = 0.5
+
+
+def ltv_problem(seed: int = 0) -> dict:
+    """Affine LTV MPC problem whose optimum hits the input bounds."""
+    rng = np.random.default_rng(seed)
+    A = np.eye(N) + 0.15 * rng.standard_normal((NP, N, N))
+    B = rng.standard_normal((NP, N, M))
+    c = 0.1 * rng.standard_normal((NP, N))
+    L = rng.standard_normal((N, N))
+    return dict(
+        A=A,
+        B=B,
+        c=c,
+        x0=3.0 * rng.standard_normal(N),
+        Q=L @ L.T + 0.1 * np.eye(N),
+        R=np.linspace(0.5, 2.0, NP),  # one scalar weight per step
+        S=5.0 * np.eye(N),
+        x_ref=0.2 * rng.standard_normal((NP + 1, N)),
+        u_ref=0.1 * rng.standard_normal((NP, M)),
+    )
+
+
+def direct_mpc(p: dict) -> tuple[np.ndarray, float]:
+    """Non-condensed MPC (3.30): states are variables, the dynamics equality constraints."""
+    X = cp.Variable((NP + 1, N))
+    U = cp.Variable((NP, M))
+    cost = cp.quad_form(X[NP] - p["x_ref"][NP], p["S"])
+    constraints = [X[0] == p["x0"], cp.abs(U) <= U_MAX]
+    for j in range(NP):
+        cost += cp.quad_form(X[j] - p["x_ref"][j], p["Q"])
+        cost += p["R"][j] * cp.sum_squares(U[j] - p["u_ref"][j])
+        constraints.append(X[j + 1] == p["A"][j] @ X[j] + p["B"][j] @ U[j] + p["c"][j])
+    problem = cp.Problem(cp.Minimize(cost), constraints)
+    problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11)
+    assert problem.status == cp.OPTIMAL
+    return U.value.ravel(), problem.value
+
+
+@pytest.fixture(scope="module")
+def ltv_qp():
+    p = ltv_problem()
+    return p, condense(**p, u_min=-U_MAX, u_max=U_MAX)
+
+
+def test_prediction_matches_step_by_step_simulation(ltv_qp):
+    p, qp = ltv_qp
+    U = np.random.default_rng(1).standard_normal((NP, M))
+    x, X = p["x0"], []
+    for j in range(NP):
+        x = p["A"][j] @ x + p["B"][j] @ U[j] + p["c"][j]
+        X.append(x)
+    np.testing.assert_allclose(qp.states(U.ravel()), np.array(X), rtol=1e-12, atol=1e-12)
+
+
+def test_condensed_matches_direct_formulation(ltv_qp):
+    p, qp = ltv_qp
+    u_direct, cost_direct = direct_mpc(p)
+    n_active = np.sum(np.abs(u_direct) > U_MAX - 1e-6)
+    assert 0 < n_active < NP * M  # some, not all, bounds active
+    res = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    assert res.status == QPStatus.OPTIMAL
+    np.testing.assert_allclose(res.u, u_direct, atol=1e-6)
+    assert qp.cost(res.u) == pytest.approx(cost_direct, rel=1e-6, abs=1e-6)
+    assert res.obj + qp.const == pytest.approx(qp.cost(res.u), rel=1e-12)
+
+
+@pytest.mark.parametrize("method", ["daqp", "clarabel"])
+def test_solvers_agree_with_cvxpy_oracle(ltv_qp, method):
+    _, qp = ltv_qp
+    oracle = solve_box_qp_cvxpy(qp.H, qp.g, qp.lb, qp.ub)
+    res = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=method)
+    assert oracle.status == res.status == QPStatus.OPTIMAL
+    np.testing.assert_allclose(res.u, oracle.u, atol=1e-6)
+    assert res.obj == pytest.approx(oracle.obj, rel=1e-6, abs=1e-6)
+    assert res.iterations > 0 and res.solve_time_s > 0
+
+
+def test_cvxpy_dpp_is_dpp_and_agrees(ltv_qp):
+    _, qp = ltv_qp
+    dpp = CvxpyDppBoxQP(qp.g.size)
+    assert dpp.problem.is_dpp()
+    oracle = solve_box_qp_cvxpy(qp.H, qp.g, qp.lb, qp.ub)
+    for scale in (1.0, 0.3):  # re-solve with new data
+        res = dpp.solve(qp.H, scale * qp.g, qp.lb, qp.ub)
+        assert res.status == QPStatus.OPTIMAL
+    np.testing.assert_allclose(dpp.solve(qp.H, qp.g, qp.lb, qp.ub).u, oracle.u, atol=1e-6)
+
+
+@pytest.mark.parametrize("Np", [1, 2, 7, 30])
+def test_unconstrained_lti_with_dare_terminal_weight_is_lqr(Np):
+    rng = np.random.default_rng(3)
+    A = np.array([[1.0, 0.2, 0.0], [0.0, 1.0, 0.2], [0.1, -0.3, 0.9]])
+    B = np.array([[0.0, 0.1], [0.2, 0.0], [0.05, 0.3]])
+    Q, R = np.diag([1.0, 0.5, 2.0]), np.array([[0.7, 0.1], [0.1, 1.3]])
+    S = solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A)
+    x0 = rng.standard_normal(3)
+    qp = condense(*lti_sequence(A, B, Np), x0, Q, R, S)
+    U = np.linalg.solve(qp.H, -qp.g)
+    np.testing.assert_allclose(U[:2], -K @ x0, atol=1e-8)
+    # the cost includes the stage cost of x_0, so the optimum is the LQR cost-to-go
+    assert qp.cost(U) == pytest.approx(x0 @ S @ x0, rel=1e-8)
+    res = solve_box_qp(qp.H, qp.g, -np.inf, np.inf)
+    np.testing.assert_allclose(res.u, U, atol=1e-8)
+
+
+def test_clarabel_update_agrees_with_oracle(ltv_qp):
+    _, qp = ltv_qp
+    solver = ClarabelBoxQP()
+    for scale in (0.3, 1.0):  # the second call goes through update()
+        res = solver.solve(qp.H, scale * qp.g, qp.lb, qp.ub)
+        oracle = solve_box_qp_cvxpy(qp.H, scale * qp.g, qp.lb, qp.ub)
+        assert res.status == QPStatus.OPTIMAL
+        np.testing.assert_allclose(res.u, oracle.u, atol=1e-6)
+
+
+def test_cond_hessian_equals_numpy_cond(ltv_qp):
+    _, qp = ltv_qp
+    assert cond_hessian(qp.H) == pytest.approx(np.linalg.cond(qp.H, 2), rel=1e-9)
+    assert cond_hessian(np.diag([1.0, -1.0])) == np.inf
+
+
+SOLVES = [
+    lambda H, g, lb, ub: solve_box_qp(H, g, lb, ub, method="daqp"),
+    lambda H, g, lb, ub: solve_box_qp(H, g, lb, ub, method="clarabel"),
+    solve_box_qp_cvxpy,
+    lambda H, g, lb, ub: CvxpyDppBoxQP(g.size).solve(H, g, lb, ub),
+    lambda H, g, lb, ub: ClarabelBoxQP().solve(H, g, lb, ub),
+]
+SOLVE_IDS = ["daqp", "clarabel", "cvxpy", "cvxpy-dpp", "clarabel-update"]
+
+
+@pytest.mark.parametrize("solve", SOLVES, ids=SOLVE_IDS)
+def test_nan_data_gives_status_4(solve):
+    g = np.array([1.0, np.nan, 0.0])
+    res = solve(np.eye(3), g, -np.ones(3), np.ones(3))
+    assert res.status == QPStatus.NON_FINITE == 4
+    assert not res.ok and np.isnan(res.u).all()
+
+
+@pytest.mark.parametrize("solve", SOLVES, ids=SOLVE_IDS)
+def test_infeasible_box_is_not_optimal(solve):
+    lb, ub = np.array([-1.0, 1.0, -1.0]), np.array([1.0, -1.0, 1.0])  # lb > ub in entry 1
+    res = solve(np.eye(3), np.ones(3), lb, ub)
+    assert res.status != QPStatus.OPTIMAL and not res.ok
+    assert np.isnan(res.u).all() and np.isnan(res.obj)
+
+
+@pytest.mark.parametrize("method", ["daqp", "clarabel"])
+def test_infeasible_box_reported_as_infeasible(method):
+    res = solve_box_qp(np.eye(2), np.ones(2), [0.0, 1.0], [1.0, 0.0], method=method)
+    assert res.status == QPStatus.INFEASIBLE
