@@ -24,4 +24,21 @@ def unobservable_metrics(trace: Trace) -> dict[str, float | int]:
         "rms_estimate_error_last_half": float(np.sqrt(np.mean((x[half] - x_hat[half]) ** 2))),
         "mean_abs_u_last_half": float(np.mean(np.abs(u[half]))),
         "max_abs_x": float(np.max(np.abs(x))),
+        "restoring_z_last_half": restoring_force_z(x[half]),
     }
+
+
+def restoring_force_z(x: np.ndarray) -> float:
+    """z-score of the mean-reversion coefficient c in x_{k+1} - x_k = -c x_k + e_k.
+
+    Least squares over the window: a regulating loop has c > 0 (z well above 2); a
+    drifting one (random walk, no control acting) has c = 0, so |z| < 2 in ~95 % of runs.
+    """
+    xs, dx = x[:-1], np.diff(x)
+    energy = float(np.sum(xs**2))
+    if xs.size < 3 or energy == 0.0:
+        return float("nan")  # undefined on a window this short
+    c = -float(np.sum(xs * dx)) / energy
+    resid = dx + c * xs
+    se = np.sqrt(np.sum(resid**2) / (resid.size - 1) / energy)
+    return c / se

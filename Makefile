@@ -1,0 +1,41 @@
+# Two entry points for a fresh machine with only Python: `make all-figures` and `make test`.
+# Both create (or reuse) the local virtual environment .venv and install empc into it.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+SEEDS ?= 50
+CI_SEEDS ?= 8
+
+.PHONY: all-figures test lint check-ci venv clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+## Every run, every figure and table, then the claim check.
+all-figures: $(STAMP)
+	$(BIN)/empc run all
+	$(BIN)/empc report
+	$(BIN)/empc check --seeds $(SEEDS)
+
+## Lint, unit tests, then a reduced claim check on short runs in a scratch folder.
+test: $(STAMP) lint
+	$(BIN)/python -m pytest -q
+	$(MAKE) --no-print-directory check-ci
+
+lint: $(STAMP)
+	$(BIN)/ruff check empc_cli tests benchmarks
+	$(BIN)/ruff format --check empc_cli tests benchmarks
+
+check-ci: $(STAMP)
+	rm -rf build/ci-results
+	$(BIN)/empc check --seeds $(CI_SEEDS) --results build/ci-results --quiet
+
+clean:
+	rm -rf build results/traces results/figures results/tables

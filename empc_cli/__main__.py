@@ -1,0 +1,3 @@
+from empc_cli.cli import main
+
+main()

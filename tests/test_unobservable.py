@@ -1,0 +1,84 @@
+"""Section 5.4 experiment: model derivatives, NMPC gradient, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import check_grad
+
+from empc_cli.control.nmpc import ShootingNMPC
+from empc_cli.estimation import finite_difference_jacobian
+from empc_cli.models import unobservable as m
+from empc_cli.runs import EXPERIMENTS, resolve_config
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_jacobians_match_finite_differences(seed):
+    x, u, w, v = np.random.default_rng(seed).normal(size=(4, 1))
+    fd = finite_difference_jacobian
+    np.testing.assert_allclose(m.jac_f_x(x, u, w), fd(lambda z: m.f(z, u, w), x), atol=1e-8)
+    np.testing.assert_allclose(m.jac_f_u(x, u), fd(lambda z: m.f(x, z, w), u), atol=1e-8)
+    np.testing.assert_allclose(m.jac_h_x(x, v), fd(lambda z: m.h(z, v), x), atol=1e-6)
+
+
+def test_nmpc_gradient_is_the_adjoint_of_the_cost():
+    zero = np.zeros(1)
+    nmpc = ShootingNMPC(
+        lambda x, u: m.f(x, u, zero),
+        lambda x, u: m.jac_f_x(x, u, zero),
+        m.jac_f_u,
+        Q=2.0,
+        R=1.0,
+        S=2.0,
+        horizon=10,
+    )
+    x0 = np.array([0.7])
+    U = np.random.default_rng(1).normal(size=10)
+    err = check_grad(
+        lambda z: nmpc.cost_and_grad(z, x0)[0], lambda z: nmpc.cost_and_grad(z, x0)[1], U
+    )
+    assert err < 1e-5
+
+
+def test_nmpc_first_move_drives_state_to_zero():
+    zero = np.zeros(1)
+    nmpc = ShootingNMPC(
+        lambda x, u: m.f(x, u, zero),
+        lambda x, u: m.jac_f_x(x, u, zero),
+        m.jac_f_u,
+        Q=2.0,
+        R=1.0,
+        S=2.0,
+        horizon=10,
+    )
+    u, info = nmpc.control(np.array([0.5]), 0)
+    assert info["status"] == 0
+    assert -0.5 < u[0] < 0  # pushes down, but weighs the input cost
+
+
+def test_same_seed_same_trace_other_seed_other_trace():
+    exp = EXPERIMENTS["unobservable"]
+    cfg = resolve_config("unobservable", {"estimator.filter": "ekf", "run.steps": 25})
+    a, b = exp.run(cfg, None), exp.run(cfg, None)
+    np.testing.assert_array_equal(a.x.values, b.x.values)
+    np.testing.assert_array_equal(a.x_hat.values, b.x_hat.values)
+    np.testing.assert_array_equal(a.y.values, b.y.values)
+    cfg2 = resolve_config(
+        "unobservable", {"estimator.filter": "ekf", "run.steps": 25, "run.seed": 2}
+    )
+    assert not np.array_equal(exp.run(cfg2, None).y.values, a.y.values)
+
+
+def test_ekf_and_ukf_see_the_same_noise():
+    exp = EXPERIMENTS["unobservable"]
+    runs = {
+        f: exp.run(resolve_config("unobservable", {"estimator.filter": f, "run.steps": 5}), None)
+        for f in ("ekf", "ukf")
+    }
+    noise = {f: r.y.values[:, 0] - r.x.values[:, 0] ** 3 for f, r in runs.items()}
+    np.testing.assert_allclose(noise["ekf"], noise["ukf"], atol=1e-12)
+    steps = {
+        f: np.diff(r.x.values[:, 0]) - (0.1 * r.x.values[:-1, 0] + 1) * r.u.values[:-1, 0]
+        for f, r in runs.items()
+    }  # w_k recovered from (5.61a)
+    np.testing.assert_allclose(steps["ekf"], steps["ukf"], atol=1e-12)
