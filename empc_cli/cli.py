@@ -20,7 +20,7 @@ from empc_cli.runs import (
     experiment,
     progress_bar,
     resolve_config,
-    run_seeds,
+    run_cases,
     trace_path,
 )
 
@@ -113,10 +113,14 @@ def report(
     only: Annotated[list[str] | None, typer.Option(help="Draw only this figure id.")] = None,
 ) -> None:
     """Draw figures (results/figures/) and tables (results/tables/) from the traces."""
-    from empc_cli.report import draw_figures
+    from empc_cli.report import draw_figures, write_tables
 
-    written = draw_figures(results, out or results, only)
-    typer.echo(f"figures: {len(written) // 2} written to {(out or results) / 'figures'}")
+    target = out or results
+    written = draw_figures(results, target, only)
+    typer.echo(f"figures: {len(written) // 2} written to {target / 'figures'}")
+    if not only:
+        tables = write_tables(results, target)
+        typer.echo(f"tables: {len(tables) // 2} written to {target / 'tables'}")
 
 
 @app.command()
@@ -135,10 +139,7 @@ def check(
     with progress_bar(quiet) as bar:
         for claim in CLAIMS:
             exp = experiment(claim.experiment)
-            if claim.seeded:
-                per_seed = run_seeds(exp, claim.cases, seeds, results, bar)
-            else:
-                per_seed = [{c: trace_path(results, exp.name, c) for c in claim.cases}]
+            per_seed = run_cases(exp, claim.cases, results, bar, seeds if claim.seeded else None)
             traces = [{c: read_trace(p) for c, p in paths.items()} for paths in per_seed]
             rows.append(evaluate(claim, traces))
     header = f"{'id':<28} {'figure':<8} {'verdict':<8} {'measured':<36} threshold  statement"

@@ -1,20 +1,24 @@
 """Figures and tables drawn from traces only (never from typed-in numbers).
 
-``FIGURES`` maps a figure id (``figC_NN``) to the traces it reads and its drawing function.
+``figure_specs()`` maps a figure id (``figC_NN``) to the traces it reads and its drawing
+function; which case feeds which figure comes from the run registry.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.report import style, unobservable
-from empc_cli.runs import trace_path
+from empc_cli.report import auv, style, tables, unobservable
+from empc_cli.runs import EXPERIMENTS, trace_path
+
+CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
 
 
 @dataclass(frozen=True)
@@ -25,19 +29,36 @@ class FigureSpec:
     draw: Callable[..., Figure]  # called with one Trace per case, in order
 
 
-FIGURES: dict[str, FigureSpec] = {
-    "fig5_06": FigureSpec("fig5_06", "unobservable", ("ekf",), unobservable.draw),
-    "fig5_07": FigureSpec("fig5_07", "unobservable", ("ukf",), unobservable.draw),
-}
+def figure_specs() -> dict[str, FigureSpec]:
+    specs = {
+        "fig5_06": FigureSpec("fig5_06", "unobservable", ("ekf",), unobservable.draw),
+        "fig5_07": FigureSpec("fig5_07", "unobservable", ("ukf",), unobservable.draw),
+    }
+    if "auv" in EXPERIMENTS:
+        for case, ids in EXPERIMENTS["auv"].figures.items():
+            state_id, io_id = ids[0], ids[1]
+            specs[state_id] = FigureSpec(
+                state_id, "auv", (case,), partial(auv.draw_state, fig_id=state_id)
+            )
+            specs[io_id] = FigureSpec(
+                io_id, "auv", (case,), partial(auv.draw_io_trajectory, fig_id=io_id)
+            )
+        for fig_id, offset in CONDITION_FIGURES.items():
+            cases = (f"C3-offset{offset}", f"C4-offset{offset}")
+            specs[fig_id] = FigureSpec(
+                fig_id, "auv", cases, partial(auv.draw_condition, fig_id=fig_id)
+            )
+    return dict(sorted(specs.items()))
 
 
 def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> list[Path]:
     """Draw every (or ``only`` the named) figure from the traces under ``results``."""
-    unknown = sorted(set(only or ()) - set(FIGURES))
+    specs = figure_specs()
+    unknown = sorted(set(only or ()) - set(specs))
     if unknown:
         raise EmpcError(f"unknown figure {unknown[0]!r} (see 'empc list')")
     written: list[Path] = []
-    for fig_id, spec in FIGURES.items():
+    for fig_id, spec in specs.items():
         if only and fig_id not in only:
             continue
         traces: list[Trace] = [
@@ -45,3 +66,15 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> lis
         ]
         written += style.save(spec.draw(*traces), out / "figures", fig_id)
     return written
+
+
+def write_tables(results: Path, out: Path) -> list[Path]:
+    """table3_1 (all 18 AUV runs) when the AUV experiment is registered."""
+    if "auv" not in EXPERIMENTS:
+        return []
+    traces = [read_trace(trace_path(results, "auv", case)) for case in EXPERIMENTS["auv"].cases]
+    note = (
+        "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
+        "traces; cond(H) over the transient (until settling)."
+    )
+    return tables.write_table(auv.table_rows(traces), out / "tables", "table3_1", auv.fmt, note)

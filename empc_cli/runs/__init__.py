@@ -125,27 +125,33 @@ def seed_key(config: dict[str, Any]) -> int:
     return int(get(config, "run.seed"))
 
 
-def run_seeds(
+def run_cases(
     exp: Experiment,
     cases: tuple[str, ...],
-    seeds: int,
     results: Path,
     progress: Progress | None,
-    spec_file: Path | None = None,
+    seeds: int | None = None,
 ) -> list[dict[str, Path]]:
-    """Traces of ``cases`` for seeds 0..seeds-1 (one bar for the sweep), running missing ones."""
-    task = (
-        None
-        if progress is None
-        else progress.add_task(f"{exp.name} seeds {','.join(cases)}", total=seeds * len(cases))
-    )
-    per_seed: list[dict[str, Path]] = []
-    for seed in range(seeds):
+    """Traces of ``cases`` (figure runs, or seeds 0..seeds-1), running the missing ones.
+
+    One progress bar for the whole batch. Returns one {case: path} dict per seed (a single
+    dict for the figure runs).
+    """
+    seed_list: list[int | None] = [None] if seeds is None else list(range(seeds))
+    task = None
+    if progress is not None:
+        label = f"{exp.name} {','.join(cases)}" + ("" if seeds is None else f" x {seeds} seeds")
+        task = progress.add_task(label[:60], total=len(seed_list) * len(cases))
+    batches: list[dict[str, Path]] = []
+    for seed in seed_list:
         paths = {}
         for case in cases:
-            config = resolve_config(exp.name, {**exp.cases[case], "run.seed": seed}, spec_file)
+            overrides = (
+                dict(exp.cases[case]) if seed is None else {**exp.cases[case], "run.seed": seed}
+            )
+            config = resolve_config(exp.name, overrides)
             paths[case] = execute(exp, config, trace_path(results, exp.name, case, seed)).path
             if progress is not None and task is not None:
                 progress.advance(task)
-        per_seed.append(paths)
-    return per_seed
+        batches.append(paths)
+    return batches

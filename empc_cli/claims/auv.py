@@ -1,0 +1,223 @@
+"""Claims of chapter 3 (Figs 3.2-3.35), on the 18 thesis runs (one trace each).
+
+The floor is the same fixed sequence in every run (as in the thesis); the altimeter noise is
+seeded by ``run.seed``. Statistics come from ``metrics.auv`` recomputed on the traces.
+"""
+
+from __future__ import annotations
+
+from empc_cli.claims import Claim
+from empc_cli.core.trace import Trace
+from empc_cli.metrics.auv import auv_metrics
+
+OFFSETS = (20, 50, 100)
+OSCILLATION_RATIO = 5.0  # "far above": total variation at least 5x the C4 run's
+SMOOTH_MAX_REVERSALS = 2  # "smooth": at most 2 large (> 0.05 rad) reversals of delta beta
+COND_RATIO = 0.5  # "well below": median cond(H) of C4 at most half of C3's
+NMP_MIN_RISE_M = 0.005  # a first rise of kappa by at least 5 mm counts as moving the wrong way
+EKF_MAX_RMS_M = 0.2  # EKF kappa error below the altimeter noise sd (the raw measurement)
+
+
+def case(controller: str, offset: int) -> str:
+    return f"{controller}-offset{offset}"
+
+
+def _metric(traces: dict[str, Trace], ctl: str, offset: int, key: str) -> float:
+    return float(auv_metrics(traces[case(ctl, offset)])[key])
+
+
+def _converged(ctls: tuple[str, ...], offsets: tuple[int, ...], want: bool):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        hits = [_metric(traces, c, o, "converged") == float(want) for c in ctls for o in offsets]
+        return all(hits), float(sum(hits))
+
+    return predicate
+
+
+def _c3_oscillates(traces: dict[str, Trace]) -> tuple[bool, float]:
+    ratios = [
+        _metric(traces, "C3", o, "input_total_variation")
+        / _metric(traces, "C4", o, "input_total_variation")
+        for o in (50, 100)
+    ]
+    rev_c3 = min(_metric(traces, "C3", o, "reversals") for o in (50, 100))
+    rev_c4 = max(_metric(traces, "C4", o, "reversals") for o in (50, 100))
+    return min(ratios) > OSCILLATION_RATIO and rev_c3 > 5 * max(rev_c4, 1.0), min(ratios)
+
+
+def _smooth(ctl: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        worst = max(_metric(traces, ctl, o, "reversals") for o in OFFSETS)
+        return worst <= SMOOTH_MAX_REVERSALS, worst
+
+    return predicate
+
+
+def _grows(ctl: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        tv = [_metric(traces, ctl, o, "input_total_variation") for o in OFFSETS]
+        reversals_100 = _metric(traces, ctl, 100, "reversals")
+        return tv[0] < tv[1] < tv[2] and reversals_100 > SMOOTH_MAX_REVERSALS, reversals_100
+
+    return predicate
+
+
+def _cond_lower(offset: int):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        ratio = _metric(traces, "C4", offset, "median_cond_hessian_transient") / _metric(
+            traces, "C3", offset, "median_cond_hessian_transient"
+        )
+        return ratio < COND_RATIO, ratio
+
+    return predicate
+
+
+def _non_minimum_phase(traces: dict[str, Trace]) -> tuple[bool, float]:
+    tr = traces[case("C1", 20)]
+    kappa = tr.x.col("kappa")
+    first = tr.t <= 2.0
+    rise = float(kappa[first].max() - kappa[0])
+    dives = tr.u.values[0, 0] > 0  # the first move pushes the nose down
+    return dives and rise > NMP_MIN_RISE_M, rise
+
+
+def _saturates(traces: dict[str, Trace]) -> tuple[bool, float]:
+    tr = traces[case("C1", 20)]
+    bound = tr.config["mpc"]["beta_max_rad"]
+    first = abs(float(tr.u.values[0, 0]))
+    return abs(first - bound) < 1e-9, first
+
+
+def _ekf_accurate(traces: dict[str, Trace]) -> tuple[bool, float]:
+    worst = 0.0
+    for tr in traces.values():
+        m = auv_metrics(tr)
+        if m["converged"]:
+            worst = max(worst, float(m["ekf_kappa_rms_error_m"]))
+    return worst < EKF_MAX_RMS_M, worst
+
+
+ALL = tuple(case(c, o) for c in ("C1", "C2", "C3", "C4", "C5", "C6") for o in OFFSETS)
+
+CLAIMS = [
+    Claim(
+        "auv-nmp-start",
+        "fig3_03",
+        "non-minimum phase: the first rudder move (dive) first lifts the vehicle",
+        "max kappa over the first 2 s minus kappa_0, C1 from 20 m",
+        f"> {NMP_MIN_RISE_M} m",
+        "auv",
+        (case("C1", 20),),
+        _non_minimum_phase,
+    ),
+    Claim(
+        "auv-input-saturates",
+        "fig3_03",
+        "the input constraint is hit in the first steps",
+        "|beta_0|, C1 from 20 m",
+        "= beta_max",
+        "auv",
+        (case("C1", 20),),
+        _saturates,
+    ),
+    Claim(
+        "auv-lti-20-succeeds",
+        "fig3_02-05",
+        "C1 and C2 reach 10 m altitude from 20 m and follow the floor",
+        "converged runs (|kappa| < 1.5 m over the last 20 s, no loop)",
+        "2 of 2",
+        "auv",
+        (case("C1", 20), case("C2", 20)),
+        _converged(("C1", "C2"), (20,), True),
+    ),
+    Claim(
+        "auv-lti-50-fails",
+        "fig3_06-09",
+        "C1 and C2 fail from 50 m (the LTI model is too poor)",
+        "runs that do not converge (loop or no convergence)",
+        "2 of 2",
+        "auv",
+        (case("C1", 50), case("C2", 50)),
+        _converged(("C1", "C2"), (50,), False),
+    ),
+    Claim(
+        "auv-ltv-succeed",
+        "fig3_10-33",
+        "C3-C6 follow the floor from 20, 50 and 100 m",
+        "converged runs",
+        "12 of 12",
+        "auv",
+        tuple(case(c, o) for c in ("C3", "C4", "C5", "C6") for o in OFFSETS),
+        _converged(("C3", "C4", "C5", "C6"), OFFSETS, True),
+    ),
+    Claim(
+        "auv-c3-oscillates",
+        "fig3_15,19",
+        "C3 from 50 and 100 m: large input oscillations in the transient",
+        "min over 50/100 m of TV(C3)/TV(C4); C3 reversals > 5x C4's",
+        f"> {OSCILLATION_RATIO}",
+        "auv",
+        tuple(case(c, o) for c in ("C3", "C4") for o in (50, 100)),
+        _c3_oscillates,
+    ),
+    Claim(
+        "auv-c4-smooth",
+        "fig3_13,17,21",
+        "C4 input smooth from every offset",
+        "max over offsets of beta reversals > 0.05 rad",
+        f"<= {SMOOTH_MAX_REVERSALS}",
+        "auv",
+        tuple(case("C4", o) for o in OFFSETS),
+        _smooth("C4"),
+    ),
+    Claim(
+        "auv-c5-oscillation-grows",
+        "fig3_23,27,31",
+        "C5 input oscillations larger from larger offsets",
+        "TV increasing over 20 < 50 < 100 m; reversals at 100 m",
+        f"increasing and > {SMOOTH_MAX_REVERSALS}",
+        "auv",
+        tuple(case("C5", o) for o in OFFSETS),
+        _grows("C5"),
+    ),
+    Claim(
+        "auv-c6-oscillation-grows",
+        "fig3_25,29,33",
+        "C6 input oscillations larger from larger offsets",
+        "TV increasing over 20 < 50 < 100 m; reversals at 100 m",
+        f"increasing and > {SMOOTH_MAX_REVERSALS}",
+        "auv",
+        tuple(case("C6", o) for o in OFFSETS),
+        _grows("C6"),
+    ),
+    Claim(
+        "auv-cond-100",
+        "fig3_34",
+        "state-dependent weight: much lower Hessian condition number, 100 m",
+        "median cond(H) over the transient, C4 / C3",
+        f"< {COND_RATIO}",
+        "auv",
+        (case("C3", 100), case("C4", 100)),
+        _cond_lower(100),
+    ),
+    Claim(
+        "auv-cond-20",
+        "fig3_35",
+        "state-dependent weight: lower Hessian condition number, 20 m",
+        "median cond(H) over the transient, C4 / C3",
+        f"< {COND_RATIO}",
+        "auv",
+        (case("C3", 20), case("C4", 20)),
+        _cond_lower(20),
+    ),
+    Claim(
+        "auv-ekf-accurate",
+        "fig3_02-32",
+        "the EKF estimate is good in every successful run",
+        "max over converged runs of rms(kappa_hat - kappa) after 10 s",
+        f"< {EKF_MAX_RMS_M} m (altimeter sd)",
+        "auv",
+        ALL,
+        _ekf_accurate,
+    ),
+]

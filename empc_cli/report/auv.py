@@ -1,0 +1,157 @@
+"""Chapter 3 figures: Figs 3.2-3.33 (state and estimate; input, output and trajectory) and
+Figs 3.34-3.35 (Hessian condition number, C3 vs C4), drawn from AUV traces only."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from empc_cli.core.trace import Trace
+from empc_cli.report.style import COLORS, new_figure
+
+CONTROLLERS = {
+    "C1": "LTI model, constant input weight",
+    "C2": "LTI model, state-dependent input weight",
+    "C3": "LTV model, constant input weight",
+    "C4": "LTV model, state-dependent input weight",
+    "C5": "LTV-LTI model, constant input weight",
+    "C6": "LTV-LTI model, state-dependent input weight",
+}
+STATE_LABELS = {
+    "u": "surge u [m/s]",
+    "w": "heave w [m/s]",
+    "q": "pitch rate q [rad/s]",
+    "theta": "pitch theta [rad]",
+    "kappa": "altitude error kappa [m]",
+    "x_f": "floor filter x_f [-]",
+}
+
+
+def _case(trace: Trace) -> tuple[str, float]:
+    mpc = trace.config["mpc"]
+    return mpc["controller"], float(trace.config["run"]["offset_m"])
+
+
+def _number(fig_id: str) -> str:
+    chapter, num = fig_id.removeprefix("fig").split("_")
+    return f"{chapter}.{int(num)}"
+
+
+def _caption(fig_id: str, trace: Trace, what: str) -> str:
+    ctl, offset = _case(trace)
+    return (
+        f"Figure {_number(fig_id)}: {what}, {ctl} ({CONTROLLERS[ctl]}),\n"
+        f"initial condition {offset:g} m above the target altitude"
+    )
+
+
+def draw_state(trace: Trace, fig_id: str) -> Figure:
+    """Even figures 3.2-3.32: true state (solid) and EKF estimate (dashed), one panel each."""
+    fig, axes = new_figure(3, 2, height_in=6.5)
+    estimated = trace.x_hat is not None and "estimator" in trace.groups
+    for ax, name in zip(axes, trace.x.names, strict=True):
+        ax.plot(trace.t, trace.x.col(name), color=COLORS["true"], label="true")
+        if estimated:
+            ax.plot(
+                trace.t, trace.x_hat.col(name), "--", color=COLORS["estimate"], label="EKF estimate"
+            )
+        ax.set_ylabel(STATE_LABELS[name])
+        ax.set_xlabel(f"time [{trace.t_units}]")
+    axes[0].legend(loc="best")
+    what = "AUV real state and EKF state estimate" if estimated else "AUV real state"
+    fig.suptitle(_caption(fig_id, trace, what))
+    return fig
+
+
+def draw_io_trajectory(trace: Trace, fig_id: str) -> Figure:
+    """Odd figures 3.3-3.33: (a) rudder beta and measured y; (b) earth-fixed trajectory."""
+    fig, (ax_b, ax_y, ax_p) = new_figure(3, 1, height_in=7.0)
+    ax_b.step(trace.t, trace.u.values[:, 0], where="post", color=COLORS["input"])
+    bound = trace.config["mpc"]["beta_max_rad"]
+    for s in (-1, 1):
+        ax_b.axhline(s * bound, color=COLORS["bound"], ls=":", lw=0.8)
+    ax_b.set_ylabel("rudder beta [rad]")
+    ax_b.set_title("(a) control input and measured output", loc="left")
+    ax_y.plot(
+        trace.t,
+        trace.y.values[:, 0],
+        color=COLORS["measurement"],
+        lw=0.8,
+        label="measured y = kappa + noise",
+    )
+    ax_y.axhline(0.0, color=COLORS["setpoint"], ls="--", lw=0.8, label="target (10 m altitude)")
+    ax_y.set_ylabel("y [m]")
+    ax_y.set_xlabel(f"time [{trace.t_units}]")
+    ax_y.legend(loc="best")
+    pos = trace.extra["position"]
+    x_c, depth = pos.col("x_c"), -pos.col("z_c")
+    ax_p.plot(x_c, depth, color=COLORS["true"], label="AUV trajectory")
+    ax_p.axvline(
+        x_c[0],
+        color=COLORS["setpoint"],
+        ls="--",
+        lw=0.8,
+        label="theta_v = -pi/2 (vertical descent)",
+    )
+    ax_p.plot(x_c[0], depth[0], "o", color=COLORS["true"], ms=4)
+    ax_p.set_xlabel("x_c [m] (earth-fixed)")
+    ax_p.set_ylabel("-z_c [m] (up)")
+    ax_p.set_title("(b) trajectory in the earth-fixed frame", loc="left")
+    ax_p.legend(loc="best")
+    fig.suptitle(_caption(fig_id, trace, "control input, output and trajectory"))
+    return fig
+
+
+def draw_condition(const_weight: Trace, state_weight: Trace, fig_id: str) -> Figure:
+    """Figs 3.34/3.35: condition number of the QP Hessian (3.43), constant vs (3.34) weight."""
+    fig, (ax,) = new_figure(1, 1, height_in=3.2)
+    for trace, color in ((const_weight, COLORS["estimate"]), (state_weight, COLORS["true"])):
+        ctl, _ = _case(trace)
+        ax.semilogy(
+            trace.t,
+            trace.groups["controller"]["cond_hessian"],
+            color=color,
+            label=f"{ctl}: {CONTROLLERS[ctl]}",
+        )
+    _, offset = _case(const_weight)
+    ax.set_xlabel(f"time [{const_weight.t_units}]")
+    ax.set_ylabel("cond(H), 2-norm [-]")
+    ax.legend(loc="best")
+    fig.suptitle(
+        f"Figure {_number(fig_id)}: Hessian condition number, constant vs "
+        f"state-dependent input weight, {offset:g} m offset"
+    )
+    return fig
+
+
+def table_rows(traces: list[Trace]) -> list[dict[str, object]]:
+    """table3_1: one row per run, metrics recomputed from the datasets."""
+    from empc_cli.metrics.auv import auv_metrics
+
+    rows = []
+    for trace in traces:
+        ctl, offset = _case(trace)
+        m = auv_metrics(trace)
+        rows.append(
+            {
+                "controller": ctl,
+                "offset_m": offset,
+                "converged": bool(m["converged"]),
+                "looped": bool(m["looped"]),
+                "settling_time_s": m["settling_time_s"],
+                "input_total_variation_rad": m["input_total_variation"],
+                "max_abs_delta_beta_rad": m["max_abs_delta_beta"],
+                "reversals": int(m["reversals"]),
+                "median_cond_hessian": m["median_cond_hessian_transient"],
+                "max_cond_hessian": m["max_cond_hessian_transient"],
+                "median_step_time_ms": 1e3 * m["median_step_time_s"],
+                "ekf_kappa_rms_error_m": m["ekf_kappa_rms_error_m"],
+            }
+        )
+    return sorted(rows, key=lambda r: (r["controller"], r["offset_m"]))
+
+
+def fmt(value: object) -> str:
+    if isinstance(value, float):
+        return "nan" if np.isnan(value) else f"{value:.3g}"
+    return str(value)
