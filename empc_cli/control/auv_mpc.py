@@ -1,0 +1,326 @@
+"""MPC controllers C1-C6 of thesis chapter 3 (section 3.3) for the AUV of eqs (3.1)-(3.19).
+
+One class, :class:`AuvMpc`, covers the six controllers as (prediction model) x (input weight):
+
+=====  ===========  ====================================
+id     model        input weight R in (3.30)
+=====  ===========  ====================================
+C1     LTI          constant R_c
+C2     LTI          state dependent a kappa_hat_k^2 + b
+C3     LTV          constant R_c
+C4     LTV          state dependent
+C5     LTV-LTI      constant R_c
+C6     LTV-LTI      state dependent
+=====  ===========  ====================================
+
+Prediction state ``z = [w, q, theta, kappa, x_f]``: the surge u is held (section 3.3) at the
+value in the estimate (u0 for the EKF); its column of the Euler Jacobian goes into the affine
+term. Cost (3.30) with ``Q = diag(0, 0, Q_c, 1, 0)`` (weight 1 on y = kappa and Q_c on theta,
+(3.29)), references zero (3.32), R held over the horizon (computed once per step, (3.34)),
+terminal weight ``S`` = DARE solution of the LTI Euler model over (w, q, theta, kappa) with that
+Q and R = R_c, x_f row and column zero, the same S for all six controllers (the thesis prints
+no Q (3.31) and no S; AUV-PARAMETERS.md). Euler discretisation (3.27)-(3.28), |beta| <= beta_max.
+
+Prediction models:
+
+- LTI: Euler model at the trim point (u0, 0, 0, 0, 0, 0; beta = 0) (3.21)-(3.23); its
+  prediction matrices (3.42), Hessian part and eigenvalues are computed once, so per step only
+  R(k) and the initial state change.
+- LTV (algorithm of section 3.2.3): the previous optimal plan shifted by one with 0 appended
+  (3.35; the thesis's choice, rather than repeating the last move), the nonlinear Euler model
+  rolled out along it from the current estimate (3.36), Euler Jacobians along that trajectory
+  with the affine Taylor term (3.28). At k = 0 the "previous plan" is all zeros.
+- LTV-LTI: Euler Jacobians with affine term at (x_hat_k, beta_{k-1}) (beta_{-1} = 0), held
+  over the horizon.
+
+The condensed QP (3.42)-(3.48) comes from :func:`empc_cli.control.condensed.condense` (or the
+precomputed LTI data, identical numbers) and is solved by
+:func:`empc_cli.control.qp.solve_box_qp` (``qp_solver``, DAQP by default).
+
+Per-step ``info`` (recorded by the closed loop under ``controller/``):
+
+- ``status``: 0 = the optimal QP solution was applied; 5 = fallback: the QP solve was not
+  optimal and the shifted previous plan (3.35) was applied instead (its first move; that plan
+  is then the "previous plan" of the next step). ``qp_status``: the solver's
+  :class:`~empc_cli.control.qp.QPStatus` (0 optimal, 1 inaccurate, 2 infeasible, 3 solver
+  error, 4 non-finite data or solution). The applied input is always finite and in bounds.
+- ``cond_hessian``: 2-norm condition number of H (3.43) (NaN if H is not finite);
+  ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
+  cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
+- Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout and Jacobians),
+  ``assemble_time_s`` (condensed QP), ``cond_time_s`` (condition number, a diagnostic the
+  control does not need), ``solve_time_s`` (the solver call), ``step_time_s`` (the whole
+  ``control`` call).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solve_discrete_are
+
+from empc_cli.control.condensed import (
+    CondensedQP,
+    Prediction,
+    cond_hessian,
+    condense,
+    lti_sequence,
+    prediction_matrices,
+)
+from empc_cli.control.qp import solve_box_qp
+from empc_cli.models import auv
+
+Array = NDArray[np.float64]
+
+CONTROLLERS: dict[str, tuple[str, str]] = {
+    "C1": ("lti", "constant"),
+    "C2": ("lti", "state"),
+    "C3": ("ltv", "constant"),
+    "C4": ("ltv", "state"),
+    "C5": ("ltv-lti", "constant"),
+    "C6": ("ltv-lti", "state"),
+}
+QP_SOLVERS = ("daqp", "clarabel")
+STATUS_OPTIMAL = 0
+STATUS_FALLBACK = 5  # shifted previous plan applied (see module docstring)
+N_PRED = auv.N_STATES - 1  # prediction state [w, q, theta, kappa, x_f]
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """The [mpc] table of experiments/auv.toml."""
+
+    controller: str  # C1..C6
+    horizon: int  # Np
+    sample_time_s: float  # delta
+    beta_max_rad: float  # |beta| <= beta_max
+    kappa_weight: float  # weight on y^2 = kappa^2 in (3.29)
+    theta_weight: float  # Q_c in (3.29)
+    input_weight: float  # R_c: constant R (C1, C3, C5) and the R of the DARE for S
+    weight_a: float  # a of (3.34)
+    weight_b: float  # b of (3.34)
+    qp_solver: str  # "daqp" or "clarabel"
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            choices = ", ".join(CONTROLLERS)
+            raise ValueError(f"[mpc].controller must be one of {choices}, got {self.controller!r}")
+        if self.qp_solver not in QP_SOLVERS:
+            raise ValueError(f"[mpc].qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}")
+        if self.horizon < 1:
+            raise ValueError(f"[mpc].horizon must be at least 1, got {self.horizon}")
+        for name in ("sample_time_s", "beta_max_rad", "input_weight", "weight_b"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"[mpc].{name} must be positive, got {getattr(self, name)}")
+        for name in ("kappa_weight", "theta_weight", "weight_a"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"[mpc].{name} must be non-negative, got {getattr(self, name)}")
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any]) -> MpcSettings:
+        """Read the [mpc] table; ValueError naming the key when one is missing or bad."""
+        table = spec.get("mpc")
+        if not isinstance(table, Mapping):
+            raise ValueError("missing table [mpc]")
+        names = cls.__dataclass_fields__
+        unknown = sorted(set(table) - set(names))
+        if unknown:
+            raise ValueError(f"unknown key [mpc].{unknown[0]}")
+        values: dict[str, Any] = {}
+        for name, fld in names.items():
+            if name not in table:
+                raise ValueError(f"missing key [mpc].{name}")
+            value = table[name]
+            kind = {"int": int, "float": float, "str": str}[str(fld.type)]
+            ok = isinstance(value, str) if kind is str else _is_number(value, kind is int)
+            if not ok:
+                raise ValueError(f"[mpc].{name} must be a {fld.type}, got {value!r}")
+            values[name] = kind(value)
+        return cls(**values)
+
+    @property
+    def model(self) -> str:
+        """Prediction model: "lti", "ltv" or "ltv-lti"."""
+        return CONTROLLERS[self.controller][0]
+
+    @property
+    def state_dependent(self) -> bool:
+        """True for the state-dependent input weight (3.34) (C2, C4, C6)."""
+        return CONTROLLERS[self.controller][1] == "state"
+
+
+def _is_number(value: object, integer: bool) -> bool:
+    if isinstance(value, bool):
+        return False
+    if integer:
+        return isinstance(value, int)
+    return isinstance(value, int | float) and bool(np.isfinite(value))
+
+
+def stage_weight(s: MpcSettings) -> Array:
+    """Q of (3.30) on [w, q, theta, kappa, x_f]: (3.29) as diag(0, 0, Q_c, 1, 0)."""
+    return np.diag([0.0, 0.0, s.theta_weight, s.kappa_weight, 0.0])
+
+
+@dataclass(frozen=True)
+class AffineModel:
+    """Euler prediction model z+ = A_i z + B_i beta + c_i, i = 0..Np-1 (3.28), on 5 states."""
+
+    A: Array  # (Np, 5, 5)
+    B: Array  # (Np, 5, 1)
+    c: Array  # (Np, 5)
+
+
+def _reduce(a_d: Array, b_d: Array, c_d: Array, surge: Array) -> AffineModel:
+    """Drop the held surge from the 6-state affine Euler model: its column joins c."""
+    c = c_d[..., 1:] + a_d[..., 1:, auv.U] * surge[..., None]
+    return AffineModel(a_d[..., 1:, 1:], b_d[..., 1:, None], c)
+
+
+def ltv_along_plan(
+    x_hat: ArrayLike, plan: ArrayLike, p: auv.AuvParams, dt: float
+) -> tuple[AffineModel, Array]:
+    """LTV model of section 3.2.3: Euler rollout (3.36) of ``plan`` from ``x_hat``, Jacobians
+    (3.28) with the affine term along it. Returns the model and the rollout (Np + 1, 6)."""
+    plan = np.asarray(plan, dtype=float)
+    rollout = np.empty((plan.size + 1, auv.N_STATES))
+    rollout[0] = x_hat
+    for i, beta in enumerate(plan):
+        rollout[i + 1] = auv.euler_step(rollout[i], beta, dt, p)
+    a_d, b_d, c_d = auv.euler_jacobians(rollout[:-1], plan, dt, p)
+    return _reduce(a_d, b_d, c_d, rollout[:-1, auv.U]), rollout
+
+
+def affine_at(x: ArrayLike, beta: float, p: auv.AuvParams, dt: float, horizon: int) -> AffineModel:
+    """Euler model (3.28) with affine term at one point (x, beta), held over the horizon."""
+    x = np.asarray(x, dtype=float)
+    one = _reduce(*auv.euler_jacobians(x, np.asarray(beta), dt, p), x[auv.U])
+    A, B = lti_sequence(one.A, one.B, horizon)
+    return AffineModel(A, B, np.broadcast_to(one.c, (horizon, N_PRED)))
+
+
+def terminal_weight(p: auv.AuvParams, s: MpcSettings) -> Array:
+    """S: DARE of the trim Euler model over (w, q, theta, kappa), Q and R = R_c; x_f block 0."""
+    x_trim, beta_trim = auv.trim(p)
+    lti = affine_at(x_trim, beta_trim, p, s.sample_time_s, 1)
+    sub = slice(0, N_PRED - 1)  # w, q, theta, kappa
+    A4, B4 = lti.A[0, sub, sub], lti.B[0, sub]
+    S = np.zeros((N_PRED, N_PRED))
+    S[sub, sub] = solve_discrete_are(A4, B4, stage_weight(s)[sub, sub], [[s.input_weight]])
+    return S
+
+
+class _LtiData:
+    """Everything of the LTI condensed QP that does not change between steps."""
+
+    def __init__(self, model: AffineModel, Q: Array, S: Array, s: MpcSettings) -> None:
+        Np = s.horizon
+        self.prediction: Prediction = prediction_matrices(model.A, model.B, model.c)
+        weights = np.empty((Np, N_PRED, N_PRED))
+        weights[:] = Q
+        weights[-1] = S
+        Gamma = self.prediction.Gamma
+        self.W_Gamma = (weights @ Gamma.reshape(Np, N_PRED, Np)).reshape(Np * N_PRED, Np)
+        self.weights = weights
+        H0 = Gamma.T @ self.W_Gamma
+        self.H0 = H0 + H0.T  # 2 Gamma' Qhat Gamma of (3.43)
+        eig = np.linalg.eigvalsh(self.H0)
+        self.eig_min, self.eig_max = float(eig[0]), float(eig[-1])
+        self.Q = Q
+        self.lb = np.full(Np, -s.beta_max_rad)
+        self.ub = np.full(Np, s.beta_max_rad)
+
+    def qp(self, z0: Array, R: float) -> CondensedQP:
+        """The condensed QP of ``condense`` for initial state ``z0`` and weight R."""
+        Np = self.lb.size
+        e = self.prediction.Phi @ z0 + self.prediction.w
+        We = (self.weights @ e.reshape(Np, N_PRED, 1)).ravel()
+        H = self.H0 + 2.0 * R * np.eye(Np)
+        const = float(e @ We + z0 @ self.Q @ z0)
+        g = 2.0 * (self.W_Gamma.T @ e)
+        return CondensedQP(H, g, const, self.lb, self.ub, z0, self.prediction)
+
+    def cond(self, R: float) -> float:
+        """cond(H0 + 2 R I) from the eigenvalues of H0 (3.43)."""
+        return (self.eig_max + 2.0 * R) / (self.eig_min + 2.0 * R)
+
+
+class AuvMpc:
+    """MPC C1-C6 (section 3.3); ``control(x_hat, k)`` gives the rudder angle and step info.
+
+    ``x_hat`` is the 6-state estimate [u, w, q, theta, kappa, x_f]; see the module docstring
+    for the models, the fallback and the recorded ``info``.
+    """
+
+    def __init__(self, p: auv.AuvParams, s: MpcSettings) -> None:
+        self.p, self.s = p, s
+        self.Q = stage_weight(s)
+        self.S = terminal_weight(p, s)
+        x_trim, beta_trim = auv.trim(p)
+        self._lti = (
+            _LtiData(affine_at(x_trim, beta_trim, p, s.sample_time_s, s.horizon), self.Q, self.S, s)
+            if s.model == "lti"
+            else None
+        )
+        self.plan = np.zeros(s.horizon)  # previous optimal (or fallback) plan
+
+    def input_weight(self, kappa_hat: float) -> float:
+        """R(k): R_c, or a kappa_hat_k^2 + b (3.34)."""
+        if self.s.state_dependent:
+            return self.s.weight_a * kappa_hat * kappa_hat + self.s.weight_b
+        return self.s.input_weight
+
+    def prediction_model(self, x_hat: Array, shifted: Array) -> AffineModel:
+        """LTV or LTV-LTI prediction model for this step."""
+        if self.s.model == "ltv":
+            return ltv_along_plan(x_hat, shifted, self.p, self.s.sample_time_s)[0]
+        return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
+
+    def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
+        """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
+        t0 = time.perf_counter()
+        x_hat = np.asarray(x_hat, dtype=float)
+        z0 = x_hat[1:]
+        R = self.input_weight(float(x_hat[auv.KAPPA]))
+        shifted = np.append(self.plan[1:], 0.0)  # (3.35)
+        t1 = time.perf_counter()
+        if self._lti is not None:
+            t2 = t1
+            qp = self._lti.qp(z0, R)
+            t3 = time.perf_counter()
+            cond = self._lti.cond(R)
+        else:
+            model = self.prediction_model(x_hat, shifted)
+            t2 = time.perf_counter()
+            bound = self.s.beta_max_rad
+            qp = condense(
+                model.A, model.B, z0, self.Q, R, self.S, c=model.c, u_min=-bound, u_max=bound
+            )
+            t3 = time.perf_counter()
+            cond = cond_hessian(qp.H) if np.isfinite(qp.H).all() else float("nan")
+        t4 = time.perf_counter()
+        result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
+        if result.ok:
+            self.plan, status = result.u, STATUS_OPTIMAL
+        else:
+            self.plan, status = shifted, STATUS_FALLBACK
+        cost = qp.cost(self.plan)
+        info: dict[str, float | int] = {
+            "status": status,
+            "qp_status": int(result.status),
+            "cond_hessian": cond,
+            "cost": cost,
+            "weight_R": R,
+            "iterations": result.iterations,
+            "linearise_time_s": t2 - t1,
+            "assemble_time_s": t3 - t2,
+            "cond_time_s": t4 - t3,
+            "solve_time_s": result.solve_time_s,
+        }
+        info["step_time_s"] = time.perf_counter() - t0
+        return self.plan[:1].copy(), info
