@@ -1,0 +1,147 @@
+"""PE constraint of chapter 4: Schur coefficients vs eigenvalues, sign cases, QP split, RLS."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from empc_cli.control.pe import (
+    PECoefficients,
+    Side,
+    SignCase,
+    feasible_set,
+    lag_regressors,
+    omega_minus_rho,
+    schur_coefficients,
+    solve_pe_qp,
+)
+from empc_cli.control.qp import solve_box_qp
+from empc_cli.estimation.rls import RLS
+
+
+def _full_matrix(u_past: np.ndarray, u: float, n: int, P: int, rho0: float) -> np.ndarray:
+    """Omega_k - rho0 I (4.23) built directly from the input sequence."""
+    seq = np.append(u_past, u)[::-1]  # seq[i] = u_{k-i}
+    phis = np.array([seq[j : j + n] for j in range(P)])
+    return omega_minus_rho(phis, rho0)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_scalar_test_agrees_with_eigenvalues(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 5))
+    P = int(rng.integers(n, n + 6))
+    rho0 = float(rng.uniform(0.2, 3.0))
+    u_past = rng.normal(scale=rng.uniform(0.5, 2.5), size=P + n + 3)
+    z, past = lag_regressors(u_past, n, P)
+    c = schur_coefficients(z, past, rho0)
+    grid = np.linspace(-6, 6, 801)
+    lam = np.array([np.linalg.eigvalsh(_full_matrix(u_past, u, n, P, rho0))[0] for u in grid])
+    decided = np.abs(lam) > 1e-9
+    if not c.d_positive:  # (4.25) fails: no u makes Omega_k - rho0 I positive definite
+        assert (lam[decided] < 0).all()
+        return
+    q = c.alpha * grid**2 + 2 * c.beta * grid + c.gamma
+    np.testing.assert_array_equal((q > 0)[decided], (lam > 0)[decided])
+
+
+def test_printed_beta_differs_from_the_schur_complement():
+    """(4.28b) as printed, -sum u_{k-j} z'D^-1 z, is not the coefficient that agrees."""
+    rng = np.random.default_rng(3)
+    u_past = rng.normal(size=12)
+    n, P, rho0 = 3, 5, 0.5
+    z, past = lag_regressors(u_past, n, P)
+    c = schur_coefficients(z, past, rho0)
+    assert c.d_positive
+    D = np.outer(z, z) + past[:, 1:].T @ past[:, 1:] - rho0 * np.eye(n - 1)
+    printed = -past[:, 0].sum() * (z @ np.linalg.solve(D, z))
+    assert abs(printed - c.beta) > 1e-3
+
+
+def test_negative_alpha_case_occurs_and_is_the_interval():
+    found = 0
+    for seed in range(400):
+        rng = np.random.default_rng(seed)
+        u_past = rng.normal(size=10)
+        z, past = lag_regressors(u_past, 3, 4)
+        c = schur_coefficients(z, past, 0.3)
+        if not c.d_positive or c.alpha >= 0:
+            continue
+        fs = feasible_set(c, -50.0, 50.0)
+        if fs.case != SignCase.INTERVAL:
+            continue
+        found += 1
+        lo, hi = fs.roots
+        for u, inside in ((0.5 * (lo + hi), True), (hi + 0.1, False), (lo - 0.1, False)):
+            lam = np.linalg.eigvalsh(_full_matrix(u_past, u, 3, 4, 0.3))[0]
+            assert (lam > 0) == inside
+    assert found > 0
+
+
+def _random_qp(rng: np.random.Generator, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    M = rng.normal(size=(nv + 2, nv))
+    return M.T @ M + 0.1 * np.eye(nv), rng.normal(size=nv) * 3
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_split_matches_brute_force_over_the_first_move(seed):
+    """Best of the PE QPs = minimum over u_0 in the PE set of the QP with u_0 fixed."""
+    rng = np.random.default_rng(100 + seed)
+    H, g = _random_qp(rng, 6)
+    lb, ub = -np.full(6, 2.0), np.full(6, 2.0)
+    u_past = rng.normal(size=10)
+    z, past = lag_regressors(u_past, 3, 5)
+    c = schur_coefficients(z, past, float(rng.uniform(0.5, 2.5)))
+    if not c.d_positive:
+        pytest.skip("D not positive definite for this history")
+    fs = feasible_set(c, -2.0, 2.0)
+    sol = solve_pe_qp(H, g, lb, ub, fs, fallback_u0=0.0)
+
+    def fixed(u0: float) -> float:
+        lo, hi = lb.copy(), ub.copy()
+        lo[0] = hi[0] = u0
+        return solve_box_qp(H, g, lo, hi).obj
+
+    if fs.empty:
+        assert sol.fallback
+        return
+    best = min(
+        minimize_scalar(fixed, bounds=(a, b), method="bounded", options={"xatol": 1e-9}).fun
+        if b > a
+        else fixed(a)
+        for a, b, _ in fs.intervals
+    )
+    grid_best = min(fixed(u) for u in np.linspace(-2, 2, 401) if fs_contains(fs, u))
+    assert sol.result.obj <= best + 1e-7
+    assert sol.result.obj <= grid_best + 1e-7
+    assert fs_contains(fs, float(sol.result.u[0]), tol=1e-9)
+
+
+def fs_contains(fs, u: float, tol: float = 0.0) -> bool:
+    return any(a - tol <= u <= b + tol for a, b, _ in fs.intervals)
+
+
+def test_feasible_set_sign_cases():
+    ext = feasible_set(PECoefficients(1.0, 0.0, -1.0, True), -5, 5)  # u^2 - 1
+    assert ext.case == SignCase.EXTERIOR and ext.roots == (-1.0, 1.0)
+    assert [s for *_, s in ext.intervals] == [Side.UPPER, Side.LOWER]
+    inter = feasible_set(PECoefficients(-1.0, 0.0, 1.0, True), -5, 5)  # 1 - u^2
+    assert inter.case == SignCase.INTERVAL and inter.intervals[0][:2] == (-1.0, 1.0)
+    assert feasible_set(PECoefficients(1.0, 0.0, 1.0, True), -5, 5).full_box
+    assert feasible_set(PECoefficients(-1.0, 0.0, -1.0, True), -5, 5).empty
+    narrow = feasible_set(PECoefficients(1.0, 0.0, -100.0, True), -5, 5)  # roots at +-10
+    assert narrow.empty
+
+
+def test_rls_recovers_theta_exactly_from_noiseless_data():
+    rng = np.random.default_rng(7)
+    theta = np.array([0.03, 0.28, 0.63])
+    rls = RLS(np.zeros(3), 1e6 * np.eye(3))
+    for _ in range(40):
+        phi = rng.normal(size=3)
+        rls.update(phi, phi @ theta)
+    np.testing.assert_allclose(rls.theta, theta, atol=1e-6)
+    P_before = rls.P.copy()
+    rls.reset_covariance()
+    assert np.allclose(rls.P, 1e6 * np.eye(3)) and not np.allclose(P_before, rls.P)
