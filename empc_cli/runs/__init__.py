@@ -38,7 +38,7 @@ class Experiment:
 
 
 def _registry() -> dict[str, Experiment]:
-    from empc_cli.runs import unobservable
+    from empc_cli.runs import auv, unobservable
 
     return {
         "unobservable": Experiment(
@@ -49,6 +49,15 @@ def _registry() -> dict[str, Experiment]:
             cases={f: {"estimator.filter": f} for f in unobservable.FILTERS},
             figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
             steps_of=lambda c: int(c["run"]["steps"]),
+        ),
+        "auv": Experiment(
+            name="auv",
+            title="AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)",
+            run=auv.run,
+            case_of=auv.case_of,
+            cases=auv.thesis_cases(),
+            figures=auv.FIGURES,
+            steps_of=auv.steps_of,
         ),
     }
 

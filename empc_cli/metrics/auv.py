@@ -1,0 +1,85 @@
+"""Metrics of the chapter 3 AUV runs (table3_1, the chapter 3 claims), from datasets only.
+
+Definitions (AUV-PARAMETERS.md, "MPC settings that worked"):
+
+- ``looped``: |theta| > pi at some sample (theta is not wrapped: the LTI failure is a loop).
+- ``converged``: |kappa| < 1.5 m over the last 20 s and not looped.
+- ``settling_time_s``: time of the last sample with |kappa| >= 1 m (0 if there is none; NaN
+  if it is the final sample, i.e. the run never settles).
+- ``input_total_variation`` (rad): sum |beta_k - beta_{k-1}|; ``max_abs_delta_beta`` (rad).
+- ``reversals``: sign changes between consecutive moves |beta_k - beta_{k-1}| > 0.05 rad.
+- ``median_cond_hessian_transient``, ``max_cond_hessian_transient``: cond(H) (3.43) over the
+  transient, the samples up to the settling time (the whole run if it never settles).
+- ``median_step_time_s`` (whole controller step), ``median_solve_time_s``,
+  ``mean_solve_time_s`` (solver call).
+- ``ekf_kappa_rms_error_m``: rms of kappa_hat - kappa after the first 10 s (NaN without an
+  estimator, i.e. full state feedback).
+- ``fallback_steps``: steps whose controller status is 5 (shifted previous plan applied).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from empc_cli.control.auv_mpc import STATUS_FALLBACK
+from empc_cli.core.trace import Trace
+
+CONVERGED_BAND_M = 1.5
+CONVERGED_WINDOW_S = 20.0
+SETTLED_BAND_M = 1.0
+REVERSAL_MIN_MOVE_RAD = 0.05
+EKF_SKIP_S = 10.0
+
+
+def settling_time(t: np.ndarray, kappa: np.ndarray) -> float:
+    """Time of the last sample with |kappa| >= 1 m; 0 if none, NaN if it is the last sample."""
+    outside = np.flatnonzero(np.abs(kappa) >= SETTLED_BAND_M)
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == kappa.size - 1:
+        return float("nan")
+    return float(t[outside[-1]])
+
+
+def reversals(beta: np.ndarray) -> int:
+    """Sign changes between consecutive input moves larger than 0.05 rad."""
+    moves = np.diff(beta)
+    signs = np.sign(moves[np.abs(moves) > REVERSAL_MIN_MOVE_RAD])
+    return int(np.count_nonzero(signs[1:] != signs[:-1]))
+
+
+def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
+    """The metrics above for one AUV trace."""
+    t = trace.t
+    kappa = trace.x.col("kappa")
+    beta = trace.u.values[:, 0]
+    ctl = trace.groups["controller"]
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    looped = bool(np.max(np.abs(trace.x.col("theta"))) > np.pi)
+    window = t >= t[-1] + dt - CONVERGED_WINDOW_S
+    converged = bool(np.all(np.abs(kappa[window]) < CONVERGED_BAND_M)) and not looped
+    settling = settling_time(t, kappa)
+    transient = np.ones(t.size, dtype=bool) if np.isnan(settling) else t <= settling
+    moves = np.abs(np.diff(beta))
+    cond = ctl["cond_hessian"][transient]
+    if "estimator" in trace.groups:
+        late = t >= EKF_SKIP_S
+        error = trace.x_hat.col("kappa")[late] - kappa[late]
+        ekf_rms = float(np.sqrt(np.mean(error**2))) if error.size else float("nan")
+    else:
+        ekf_rms = float("nan")
+    return {
+        "converged": converged,
+        "looped": looped,
+        "settling_time_s": settling,
+        "input_total_variation": float(np.sum(moves)),
+        "max_abs_delta_beta": float(np.max(moves)) if moves.size else 0.0,
+        "reversals": reversals(beta),
+        "median_cond_hessian_transient": float(np.nanmedian(cond)),
+        "max_cond_hessian_transient": float(np.nanmax(cond)),
+        "median_step_time_s": float(np.median(ctl["step_time_s"])),
+        "median_solve_time_s": float(np.median(ctl["solve_time_s"])),
+        "mean_solve_time_s": float(np.mean(ctl["solve_time_s"])),
+        "ekf_kappa_rms_error_m": ekf_rms,
+        "fallback_steps": int(np.count_nonzero(ctl["status"] == STATUS_FALLBACK)),
+    }

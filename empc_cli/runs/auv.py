@@ -1,0 +1,307 @@
+"""Run wiring of chapter 3: AUV plant (3.1)-(3.19), EKF, MPC C1-C6, one closed loop.
+
+Per step (empc_cli.core.loop.simulate): altimeter y_k = kappa_k + eta_k (3.17) with eta from
+the run's Generator (``run.seed``); EKF update; MPC (section 3.3); the plant integrates
+(3.1)-(3.19) with RK4 (``run.substeps``) holding beta_k and the floor noise xi_k over the
+0.2 s step, the earth-fixed pose (3.2) alongside; EKF prediction. xi is one fixed sequence
+drawn from ``[floor].floor_seed``, the same for every run (section 3.3). Initial state: trim
+with kappa_0 = ``run.offset_m``; the earth frame has its origin at the release point with
+theta*(0) = 0, so theta_c(0) = theta(0) = 0.
+
+Trace (TRACE_SCHEMA.md): ``x`` [u, w, q, theta, kappa, x_f], ``u`` = beta (rad), ``y`` =
+kappa_measured (m), ``x_hat`` (6 columns, u = u0), ``position`` (x_c, z_c, theta_c; z down),
+``controller/`` (the MPC's per-step info, see empc_cli.control.auv_mpc), ``estimator/``
+(``P`` (T, 6, 6) and ``gain`` (T, 6, 1) with zero u row and column, ``step_time_s`` = time of
+the EKF work that produced x_hat_k: predict(beta_{k-1}) + update(y_k)). With ``run.estimator
+= "true"`` the controller gets the true state, x_hat = x and there is no ``estimator/``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from empc_cli.control.auv_mpc import CONTROLLERS, AuvMpc, MpcSettings
+from empc_cli.core.loop import Recorder, StepHook, simulate
+from empc_cli.core.trace import Signal, Trace
+from empc_cli.errors import EmpcError
+from empc_cli.estimation import ExtendedKalmanFilter
+from empc_cli.metrics.auv import auv_metrics
+from empc_cli.models import auv
+
+Array = NDArray[np.float64]
+
+ESTIMATORS = ("ekf", "true")
+THESIS_OFFSETS_M = (20, 50, 100)
+STATE_UNITS = ["m/s", "m/s", "rad/s", "rad", "m", "rad/s"]
+POSITION_UNITS = ["m", "m", "rad"]
+# Figure ids of each thesis case (FIGURES.md): even = state and estimate, odd = input, output
+# and trajectory, then the condition-number figures 3.34 (100 m) and 3.35 (20 m).
+FIGURES: dict[str, tuple[str, ...]] = {
+    "C1-offset20": ("fig3_02", "fig3_03"),
+    "C2-offset20": ("fig3_04", "fig3_05"),
+    "C1-offset50": ("fig3_06", "fig3_07"),
+    "C2-offset50": ("fig3_08", "fig3_09"),
+    "C3-offset20": ("fig3_10", "fig3_11", "fig3_35"),
+    "C4-offset20": ("fig3_12", "fig3_13", "fig3_35"),
+    "C3-offset50": ("fig3_14", "fig3_15"),
+    "C4-offset50": ("fig3_16", "fig3_17"),
+    "C3-offset100": ("fig3_18", "fig3_19", "fig3_34"),
+    "C4-offset100": ("fig3_20", "fig3_21", "fig3_34"),
+    "C5-offset20": ("fig3_22", "fig3_23"),
+    "C6-offset20": ("fig3_24", "fig3_25"),
+    "C5-offset50": ("fig3_26", "fig3_27"),
+    "C6-offset50": ("fig3_28", "fig3_29"),
+    "C5-offset100": ("fig3_30", "fig3_31"),
+    "C6-offset100": ("fig3_32", "fig3_33"),
+}
+
+
+def case_name(controller: str, offset_m: float) -> str:
+    """Trace case, e.g. ``C4-offset100``."""
+    return f"{controller}-offset{offset_m:g}"
+
+
+def case_of(config: Mapping[str, Any]) -> str:
+    """Case name of a resolved config."""
+    return case_name(config["mpc"]["controller"], float(config["run"]["offset_m"]))
+
+
+def thesis_cases() -> dict[str, dict[str, Any]]:
+    """The 18 runs of section 3.3 (C1-C6 x 20, 50, 100 m) as spec overrides."""
+    return {
+        case_name(c, o): {"mpc.controller": c, "run.offset_m": float(o)}
+        for c in CONTROLLERS
+        for o in THESIS_OFFSETS_M
+    }
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """The [run] table."""
+
+    offset_m: float
+    duration_s: float
+    substeps: int
+    estimator: str
+    seed: int
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any]) -> RunSettings:
+        """Read and check [run]; EmpcError naming the key when it is missing or bad."""
+        table = _table(spec, "run", cls.__dataclass_fields__)
+        offset, duration = table["offset_m"], table["duration_s"]
+        for name, value in (("offset_m", offset), ("duration_s", duration)):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+                raise EmpcError(f"run.{name} must be a positive number, got {value!r}")
+        for name in ("substeps", "seed"):
+            value = table[name]
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise EmpcError(f"run.{name} must be an integer, got {value!r}")
+        if table["substeps"] < 1:
+            raise EmpcError(f"run.substeps must be at least 1, got {table['substeps']}")
+        if table["estimator"] not in ESTIMATORS:
+            raise EmpcError(
+                f"run.estimator must be one of {', '.join(ESTIMATORS)}, got {table['estimator']!r}"
+            )
+        return cls(
+            float(offset), float(duration), table["substeps"], table["estimator"], table["seed"]
+        )
+
+
+@dataclass(frozen=True)
+class EkfSettings:
+    """The [ekf] table: diagonals over [w, q, theta, kappa, x_f]."""
+
+    process_noise_var: tuple[float, ...]
+    measurement_noise_var: float
+    initial_estimate: tuple[float, ...]
+    initial_covariance: tuple[float, ...]
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any]) -> EkfSettings:
+        """Read and check [ekf]; EmpcError naming the key when it is missing or bad."""
+        table = _table(spec, "ekf", cls.__dataclass_fields__)
+        values: dict[str, Any] = {}
+        for name in cls.__dataclass_fields__:
+            shape = () if name == "measurement_noise_var" else (auv.N_STATES - 1,)
+            try:
+                array = np.asarray(table[name], dtype=float)
+            except (TypeError, ValueError):
+                array = np.array(np.nan)
+            if array.shape != shape or not np.isfinite(array).all():
+                what = "a finite number" if shape == () else "a list of 5 finite numbers"
+                raise EmpcError(f"ekf.{name} must be {what}, got {table[name]!r}")
+            if name != "initial_estimate" and not (array >= 0).all():
+                raise EmpcError(f"ekf.{name} must be non-negative")
+            values[name] = float(array) if shape == () else tuple(array.tolist())
+        if not values["measurement_noise_var"] > 0:
+            raise EmpcError("ekf.measurement_noise_var must be positive")
+        return cls(**values)
+
+
+def _table(spec: Mapping[str, Any], name: str, keys: Mapping[str, Any]) -> Mapping[str, Any]:
+    table = spec.get(name)
+    if not isinstance(table, Mapping):
+        raise EmpcError(f"spec is missing table [{name}]")
+    for key in keys:
+        if key not in table:
+            raise EmpcError(f"spec is missing {name}.{key}")
+    unknown = sorted(set(table) - set(keys))
+    if unknown:
+        raise EmpcError(f"spec has unknown key {name}.{unknown[0]}")
+    return table
+
+
+class AuvPlant:
+    """RK4 plant (3.1)-(3.19) with the earth-fixed pose (3.2), logged per step in ``position``."""
+
+    def __init__(self, p: auv.AuvParams, dt: float, substeps: int, xi: Array) -> None:
+        self.p, self.dt, self.substeps, self.xi = p, dt, substeps, xi
+        self.pose = np.zeros(3)  # x_c, z_c, theta_c
+        self.position = np.full((xi.size, 3), np.nan)
+
+    def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
+        """y_k = kappa_k + eta_k (3.17)."""
+        return np.atleast_1d(auv.measure(x, auv.altimeter_noise(rng, 1, self.p)[0]))
+
+    def step(self, x: Array, u: Array, k: int, rng: np.random.Generator) -> Array:
+        """x_{k+1}: beta_k and xi_k held over the step; logs the pose at step k first."""
+        self.position[k] = self.pose
+        x_next, self.pose = auv.rk4_step_with_position(
+            x, self.pose, float(u[0]), float(self.xi[k]), self.dt, self.substeps, self.p
+        )
+        return x_next
+
+
+class AuvEkf:
+    """EKF (5.19)-(5.26) on z = [w, q, theta, kappa, x_f], u held at u0, shown as 6 states.
+
+    Model: Euler step (3.27) of (3.19a) with zero disturbance plus additive process noise,
+    z+ = f_d([u0, z], beta)[1:] + w_k, w_k ~ N(0, Q_w); y = kappa + v, v ~ N(0, R_v).
+    Jacobian: I + delta A[1:, 1:] with the analytic A of ``models.auv.jac_x``.
+    """
+
+    def __init__(self, p: auv.AuvParams, dt: float, s: EkfSettings) -> None:
+        self.u0 = p.surge_speed_m_s
+        n = auv.N_STATES - 1
+        c = auv.MEASUREMENT_MATRIX[None, 1:]
+
+        def full(z: Array) -> Array:
+            return np.concatenate(([self.u0], z))
+
+        def f(z: Array, u: Array, w: Array) -> Array:
+            return auv.euler_step(full(z), u[0], dt, p)[1:] + w
+
+        def jac_f_x(z: Array, u: Array, w: Array) -> Array:
+            return np.eye(n) + dt * auv.jac_x(full(z), u[0], p)[1:, 1:]
+
+        def jac_f_w(z: Array, u: Array, w: Array) -> Array:
+            return np.eye(n)
+
+        def h(z: Array, v: Array) -> Array:
+            return c @ z + v
+
+        def jac_h_x(z: Array, v: Array) -> Array:
+            return c
+
+        def jac_h_v(z: Array, v: Array) -> Array:
+            return np.eye(1)
+
+        self._ekf = ExtendedKalmanFilter(
+            f,
+            h,
+            jac_f_x,
+            jac_f_w,
+            jac_h_x,
+            jac_h_v,
+            np.diag(s.process_noise_var),
+            [[s.measurement_noise_var]],
+            s.initial_estimate,
+            np.diag(s.initial_covariance),
+        )
+        self.step_time_s = 0.0  # predict(beta_{k-1}) + update(y_k)
+
+    @property
+    def x_hat(self) -> Array:
+        return np.concatenate(([self.u0], self._ekf.x_hat))
+
+    @property
+    def P(self) -> Array:
+        P = np.zeros((auv.N_STATES, auv.N_STATES))
+        P[1:, 1:] = self._ekf.P
+        return P
+
+    @property
+    def gain(self) -> Array:
+        return np.vstack((np.zeros((1, 1)), self._ekf.gain))
+
+    def update(self, y: ArrayLike) -> None:
+        t0 = time.perf_counter()
+        self._ekf.update(y)
+        self.step_time_s += time.perf_counter() - t0
+
+    def predict(self, u: ArrayLike) -> None:
+        t0 = time.perf_counter()
+        self._ekf.predict(u)
+        self.step_time_s = time.perf_counter() - t0
+
+
+def steps_of(config: Mapping[str, Any]) -> int:
+    """Closed-loop steps: duration / delta."""
+    return int(round(config["run"]["duration_s"] / config["mpc"]["sample_time_s"]))
+
+
+def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
+    """One closed-loop run of the configured controller and offset; the trace, not yet written."""
+    try:
+        p = auv.AuvParams.from_spec(config)
+        mpc_settings = MpcSettings.from_spec(config)
+    except ValueError as error:
+        raise EmpcError(f"bad AUV spec: {error}") from None
+    rs = RunSettings.from_spec(config)
+    dt = mpc_settings.sample_time_s
+    steps = steps_of(config)
+    if steps < 1:
+        raise EmpcError(f"run.duration_s must cover at least one {dt} s step")
+    xi = auv.floor_noise(np.random.default_rng(p.floor_seed), steps, dt)
+    plant = AuvPlant(p, dt, rs.substeps, xi)
+    x0, _ = auv.trim(p)
+    x0[auv.KAPPA] = rs.offset_m
+    all_hooks = list(hooks or ())
+    estimator = None
+    if rs.estimator == "ekf":
+        ekf = estimator = AuvEkf(p, dt, EkfSettings.from_spec(config))
+
+        def record_ekf_time(k: int, rec: Recorder) -> None:
+            rec.put("estimator/step_time_s", k, ekf.step_time_s)
+
+        all_hooks.insert(0, record_ekf_time)
+    controller = AuvMpc(p, mpc_settings)
+    rng = np.random.default_rng(rs.seed)
+    res = simulate(plant, controller, x0, steps, rng, estimator, all_hooks)
+    names = list(auv.STATE_NAMES)
+    groups = {"controller": res.rec.group("controller")}
+    if estimator is not None:
+        groups["estimator"] = res.rec.group("estimator")
+    trace = Trace(
+        experiment="auv",
+        case=case_name(mpc_settings.controller, rs.offset_m),
+        config=config,
+        seed=rs.seed,
+        t=dt * np.arange(steps),
+        t_units="s",
+        x=Signal(res.x, names, STATE_UNITS),
+        u=Signal(res.u, ["beta"], ["rad"]),
+        y=Signal(res.y, ["kappa_measured"], ["m"]),
+        x_hat=Signal(res.x_hat, names, STATE_UNITS),
+        extra={"position": Signal(plant.position, list(auv.POSITION_NAMES), POSITION_UNITS)},
+        groups=groups,
+    )
+    trace.metrics = auv_metrics(trace)
+    return trace
