@@ -32,6 +32,8 @@ app = typer.Typer(
 )
 run_app = typer.Typer(no_args_is_help=True, help="Run one experiment case and write its trace.")
 app.add_typer(run_app, name="run")
+bench_app = typer.Typer(no_args_is_help=True, help="Step-time benchmarks.")
+app.add_typer(bench_app, name="bench")
 
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
 Results = Annotated[Path, typer.Option(help="Results folder (traces/, figures/, tables/).")]
@@ -42,6 +44,20 @@ Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical
 class FilterName(StrEnum):
     ekf = "ekf"
     ukf = "ukf"
+
+
+AuvController = StrEnum("AuvController", {c: c for c in ("C1", "C2", "C3", "C4", "C5", "C6")})
+
+
+class AuvEstimator(StrEnum):
+    ekf = "ekf"
+    true = "true"
+
+
+def _positive_offset(offset: float) -> float:
+    if not offset > 0:
+        raise EmpcError(f"--offset must be positive, got {offset:g}")
+    return offset
 
 
 def _positive(name: str, value: int | None) -> int | None:
@@ -89,6 +105,52 @@ def run_unobservable(
             exp, config, out or trace_path(results, exp.name, exp.case_of(config)), bar, force
         )
     _report_outcome(outcome, quiet)
+
+
+@run_app.command("auv")
+def run_auv(
+    controller: Annotated[
+        AuvController | None, typer.Option(help="MPC C1-C6 (section 3.3).")
+    ] = None,
+    offset: Annotated[
+        float | None, typer.Option(help="Initial height above the 10 m target altitude (m).")
+    ] = None,
+    all_cases: Annotated[
+        bool, typer.Option("--all", help="The 18 thesis runs: C1-C6 x 20, 50, 100 m.")
+    ] = False,
+    seed: Annotated[int | None, typer.Option(help="Seed of the run's Generator.")] = None,
+    estimator: Annotated[
+        AuvEstimator | None, typer.Option(help="EKF, or the true state (full state feedback).")
+    ] = None,
+    duration: Annotated[float | None, typer.Option(help="Run length (s).")] = None,
+    out: Annotated[Path | None, typer.Option(help="Trace file to write.")] = None,
+    results: Results = RESULTS_DIR,
+    spec: SpecFile = None,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Chapter 3: AUV bottom following with MPC C1-C6 and an EKF (one case, or --all)."""
+    exp = experiment("auv")
+    if duration is not None and not duration > 0:
+        raise EmpcError(f"--duration must be positive, got {duration:g}")
+    common = {
+        "run.seed": seed,
+        "run.estimator": estimator and estimator.value,
+        "run.duration_s": duration,
+    }
+    if all_cases:
+        if controller is not None or offset is not None or out is not None:
+            raise EmpcError("--all runs the 18 thesis cases: drop --controller, --offset, --out")
+        cases = list(exp.cases.values())
+    elif controller is None or offset is None:
+        raise EmpcError("give --controller and --offset, or --all")
+    else:
+        cases = [{"mpc.controller": controller.value, "run.offset_m": _positive_offset(offset)}]
+    with progress_bar(quiet) as bar:
+        for overrides in cases:
+            config = resolve_config(exp.name, {**overrides, **common}, spec)
+            path = out or trace_path(results, exp.name, exp.case_of(config))
+            _report_outcome(execute(exp, config, path, bar, force), quiet)
 
 
 @run_app.command("all")
@@ -157,6 +219,21 @@ def check(
     typer.echo(f"claims: {passed} pass, {len(failed)} fail, {len(findings)} findings")
     if failed:
         raise typer.Exit(1)
+
+
+@bench_app.command("auv")
+def bench_auv(
+    steps: Annotated[int, typer.Option(help="Closed-loop steps per controller.")] = 500,
+    offset: Annotated[float, typer.Option(help="Initial offset (m).")] = 100.0,
+    spec: SpecFile = None,
+) -> None:
+    """Per-step median times of C1, C3, C5 (linearise, assemble, solve, EKF, whole step)."""
+    from empc_cli.runs.auv import benchmark
+
+    _positive("--steps", steps)
+    delta = resolve_config("auv", {}, spec)["mpc"]["sample_time_s"]
+    overrides = {"run.offset_m": _positive_offset(offset), "run.duration_s": steps * delta}
+    typer.echo(benchmark(resolve_config("auv", overrides, spec)))
 
 
 @app.command()

@@ -305,3 +305,38 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     )
     trace.metrics = auv_metrics(trace)
     return trace
+
+
+BENCH_CONTROLLERS = ("C1", "C3", "C5")
+BENCH_FIELDS = ("linearise_time_s", "assemble_time_s", "cond_time_s", "solve_time_s")
+
+
+def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTROLLERS) -> str:
+    """Per-step median times of closed loops of ``config`` (its offset, duration, estimator)
+    for each controller, as a printable table; also the ratio (whole controller step) /
+    (solver call), with and without the condition-number diagnostic."""
+    header = (
+        f"{'':<4}{'linearise':>10}{'assemble':>10}{'cond(H)':>10}{'solve':>10}{'EKF':>10}"
+        f"{'step':>10}{'step/solve':>12}{'w/o cond':>10}"
+    )
+    lines = [
+        f"median per step in microseconds over {steps_of(config)} steps from "
+        f"{config['run']['offset_m']:g} m, estimator {config['run']['estimator']}, "
+        f"QP solver {config['mpc']['qp_solver']}",
+        header,
+    ]
+    for controller in controllers:
+        trace = run({**config, "mpc": {**config["mpc"], "controller": controller}})
+        ctl = trace.groups["controller"]
+        med = {name: float(np.median(ctl[name])) * 1e6 for name in BENCH_FIELDS}
+        step = float(np.median(ctl["step_time_s"])) * 1e6
+        no_cond = float(np.median(ctl["step_time_s"] - ctl["cond_time_s"])) * 1e6
+        ekf = trace.groups.get("estimator", {}).get("step_time_s")
+        ekf_us = float(np.median(ekf)) * 1e6 if ekf is not None else float("nan")
+        solve = med["solve_time_s"]
+        lines.append(
+            f"{controller:<4}{med['linearise_time_s']:>10.1f}{med['assemble_time_s']:>10.1f}"
+            f"{med['cond_time_s']:>10.1f}{solve:>10.1f}{ekf_us:>10.1f}{step:>10.1f}"
+            f"{step / solve:>12.2f}{no_cond / solve:>10.2f}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,27 @@
+"""Step-time benchmark of the chapter 3 MPC loops: python benchmarks/bench_auv.py [STEPS]
+
+The same as ``empc bench auv --steps STEPS``: closed loops of C1 (LTI), C3 (LTV) and C5
+(LTV-LTI) with the EKF from 100 m (the default spec otherwise), per-step medians of the
+linearisation (rollout and Jacobians), QP assembly (condensing), condition number, solver
+call, EKF and the whole controller step, and the ratio (whole step) / (solver call).
+"""
+
+import os
+import sys
+
+import numpy as np
+
+from empc_cli.runs import resolve_config
+from empc_cli.runs.auv import benchmark
+
+
+def main() -> None:
+    steps = int(sys.argv[1]) if len(sys.argv) > 1 else 500
+    delta = resolve_config("auv", {})["mpc"]["sample_time_s"]
+    config = resolve_config("auv", {"run.offset_m": 100.0, "run.duration_s": steps * delta})
+    print(f"cores={os.cpu_count()}, numpy {np.__version__}")
+    print(benchmark(config))
+
+
+if __name__ == "__main__":
+    main()
