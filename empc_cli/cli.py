@@ -198,11 +198,18 @@ def check(
 
     _positive("--seeds", seeds)
     rows = []
+    cache: dict[Path, object] = {}  # each trace is read once, however many claims use it
+
+    def load(path: Path):
+        if path not in cache:
+            cache[path] = read_trace(path)
+        return cache[path]
+
     with progress_bar(quiet) as bar:
         for claim in CLAIMS:
             exp = experiment(claim.experiment)
             per_seed = run_cases(exp, claim.cases, results, bar, seeds if claim.seeded else None)
-            traces = [{c: read_trace(p) for c, p in paths.items()} for paths in per_seed]
+            traces = [{c: load(p) for c, p in paths.items()} for paths in per_seed]
             rows.append(evaluate(claim, traces))
     header = f"{'id':<28} {'figure':<8} {'verdict':<8} {'measured':<36} threshold  statement"
     typer.echo(header)

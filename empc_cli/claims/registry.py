@@ -1,5 +1,5 @@
 """Every claim ``empc check`` evaluates, in thesis order."""
 
-from empc_cli.claims import unobservable
+from empc_cli.claims import auv, unobservable
 
-CLAIMS = [*unobservable.CLAIMS]
+CLAIMS = [*auv.CLAIMS, *unobservable.CLAIMS]

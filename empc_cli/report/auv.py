@@ -23,7 +23,7 @@ STATE_LABELS = {
     "q": "pitch rate q [rad/s]",
     "theta": "pitch theta [rad]",
     "kappa": "altitude error kappa [m]",
-    "x_f": "floor filter x_f [-]",
+    "x_f": "floor filter x_f [rad/s]",
 }
 
 
@@ -40,8 +40,8 @@ def _number(fig_id: str) -> str:
 def _caption(fig_id: str, trace: Trace, what: str) -> str:
     ctl, offset = _case(trace)
     return (
-        f"Figure {_number(fig_id)}: {what}, {ctl} ({CONTROLLERS[ctl]}),\n"
-        f"initial condition {offset:g} m above the target altitude"
+        f"Figure {_number(fig_id)}: {what}\n"
+        f"{ctl}: {CONTROLLERS[ctl]}; released {offset:g} m above the target altitude"
     )
 
 
@@ -118,8 +118,8 @@ def draw_condition(const_weight: Trace, state_weight: Trace, fig_id: str) -> Fig
     ax.set_ylabel("cond(H), 2-norm [-]")
     ax.legend(loc="best")
     fig.suptitle(
-        f"Figure {_number(fig_id)}: Hessian condition number, constant vs "
-        f"state-dependent input weight, {offset:g} m offset"
+        f"Figure {_number(fig_id)}: Hessian condition number (3.43), constant vs\n"
+        f"state-dependent input weight (3.34), {offset:g} m initial offset"
     )
     return fig
 
