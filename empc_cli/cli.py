@@ -153,6 +153,51 @@ def run_auv(
             _report_outcome(execute(exp, config, path, bar, force), quiet)
 
 
+class PEModel(StrEnum):
+    fir = "fir"
+    ss = "ss"
+
+
+@run_app.command("pe-mpc")
+def run_pe_mpc(
+    model: Annotated[PEModel, typer.Option("--model", help="FIR (4.3) or state space (4.4).")],
+    scenario: Annotated[
+        str,
+        typer.Option(
+            "--scenario",
+            help="fir: regulation, setpoint, base, long-horizon, small-rho; "
+            "ss: full-state, kalman.",
+        ),
+    ],
+    seed: Annotated[int | None, typer.Option(help="Seed of the run's Generator.")] = None,
+    steps: Annotated[int | None, typer.Option(help="Closed-loop steps.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Trace file to write.")] = None,
+    results: Results = RESULTS_DIR,
+    spec: SpecFile = None,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Chapter 4: persistently exciting MPC with RLS adaptation (Figures 4.1-4.18)."""
+    from empc_cli.runs.pe_mpc import SCENARIOS
+
+    exp = experiment("pe-mpc")
+    if scenario not in SCENARIOS[model.value]:
+        choices = ", ".join(SCENARIOS[model.value])
+        raise EmpcError(f"unknown scenario {scenario!r} for --model {model.value} ({choices})")
+    overrides = {
+        "run.model": model.value,
+        "run.scenario": scenario,
+        "run.seed": seed,
+        f"{model.value}.{scenario}.steps": _positive("--steps", steps),
+    }
+    config = resolve_config(exp.name, overrides, spec)
+    with progress_bar(quiet) as bar:
+        outcome = execute(
+            exp, config, out or trace_path(results, exp.name, exp.case_of(config)), bar, force
+        )
+    _report_outcome(outcome, quiet)
+
+
 @run_app.command("all")
 def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet = False) -> None:
     """Every run the figures need; runs whose trace exists with the same config are kept."""
@@ -211,13 +256,13 @@ def check(
             per_seed = run_cases(exp, claim.cases, results, bar, seeds if claim.seeded else None)
             traces = [{c: load(p) for c, p in paths.items()} for paths in per_seed]
             rows.append(evaluate(claim, traces))
-    header = f"{'id':<28} {'figure':<8} {'verdict':<8} {'measured':<36} threshold  statement"
+    header = f"{'id':<28} {'figure':<14} {'verdict':<8} {'measured':<36} threshold  statement"
     typer.echo(header)
     for r in rows:
         c = r.claim
         rule = c.threshold + (f" in >= {c.min_fraction:.0%} of seeds" if c.seeded else "")
         typer.echo(
-            f"{c.id:<28} {c.figure:<8} {r.verdict:<8} {r.measured:<36} "
+            f"{c.id:<28} {c.figure:<14} {r.verdict:<8} {r.measured:<36} "
             f"{rule}  {c.statement} [{c.statistic}]"
         )
     failed = [r for r in rows if r.verdict == "FAIL"]

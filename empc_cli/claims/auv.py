@@ -62,12 +62,12 @@ def _grows(ctl: str):
     return predicate
 
 
-def _cond_lower(offset: int):
+def _cond_lower(offset: int, bound: float = COND_RATIO):
     def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
         ratio = _metric(traces, "C4", offset, "median_cond_hessian_transient") / _metric(
             traces, "C3", offset, "median_cond_hessian_transient"
         )
-        return ratio < COND_RATIO, ratio
+        return ratio < bound, ratio
 
     return predicate
 
@@ -131,14 +131,28 @@ CLAIMS = [
         _converged(("C1", "C2"), (20,), True),
     ),
     Claim(
-        "auv-lti-50-fails",
-        "fig3_06-09",
-        "C1 and C2 fail from 50 m (the LTI model is too poor)",
+        "auv-c1-50-fails",
+        "fig3_06-07",
+        "C1 fails from 50 m (the LTI model is too poor)",
         "runs that do not converge (loop or no convergence)",
-        "2 of 2",
+        "1 of 1",
         "auv",
-        (case("C1", 50), case("C2", 50)),
-        _converged(("C1", "C2"), (50,), False),
+        (case("C1", 50),),
+        _converged(("C1",), (50,), False),
+    ),
+    Claim(
+        "auv-c2-50-fails",
+        "fig3_08-09",
+        "C2 fails from 50 m as well (the variable weight is not enough)",
+        "runs that do not converge (loop or no convergence)",
+        "1 of 1",
+        "auv",
+        (case("C2", 50),),
+        _converged(("C2",), (50,), False),
+        # Finding: with our (chosen) vehicle parameters C2 converges from 50 m, slowly
+        # (settling ~87 s against ~48 s for C4) and without a loop; it loops from 100 m. The
+        # offset where C2 starts to fail is shown by the sweep (figS3_1).
+        expected=False,
     ),
     Claim(
         "auv-ltv-succeed",
@@ -189,6 +203,11 @@ CLAIMS = [
         "auv",
         tuple(case("C6", o) for o in OFFSETS),
         _grows("C6"),
+        # Finding (as the prototype of shared/AUV-PARAMETERS.md): C6 stays smooth from every
+        # offset. With the state-dependent weight R = kappa^2 + 150 the large-offset moves
+        # are damped hard, so the poor within-horizon accuracy of the LTV-LTI model never
+        # shows as oscillation; C5 (constant weight) does oscillate, as the thesis says.
+        expected=False,
     ),
     Claim(
         "auv-cond-100",
@@ -201,14 +220,27 @@ CLAIMS = [
         _cond_lower(100),
     ),
     Claim(
-        "auv-cond-20",
+        "auv-cond-20-lower",
         "fig3_35",
         "state-dependent weight: lower Hessian condition number, 20 m",
+        "median cond(H) over the transient, C4 / C3",
+        "< 1",
+        "auv",
+        (case("C3", 20), case("C4", 20)),
+        _cond_lower(20, 1.0),
+    ),
+    Claim(
+        "auv-cond-20-much-lower",
+        "fig3_35",
+        "state-dependent weight: much lower Hessian condition number, 20 m",
         "median cond(H) over the transient, C4 / C3",
         f"< {COND_RATIO}",
         "auv",
         (case("C3", 20), case("C4", 20)),
         _cond_lower(20),
+        # Finding: from 20 m the transient is short and kappa small, so R(k) = kappa^2 + 150
+        # rises to at most 550: cond(H) is lower with the weight, but not halved (ratio ~0.6).
+        expected=False,
     ),
     Claim(
         "auv-ekf-accurate",
