@@ -38,7 +38,7 @@ class Experiment:
 
 
 def _registry() -> dict[str, Experiment]:
-    from empc_cli.runs import auv, unobservable
+    from empc_cli.runs import auv, pe_mpc, unobservable
 
     return {
         "unobservable": Experiment(
@@ -58,6 +58,15 @@ def _registry() -> dict[str, Experiment]:
             cases=auv.thesis_cases(),
             figures=auv.FIGURES,
             steps_of=auv.steps_of,
+        ),
+        "pe-mpc": Experiment(
+            name="pe-mpc",
+            title="Persistently exciting MPC with RLS adaptation, FIR and state space (chapter 4)",
+            run=pe_mpc.run,
+            case_of=pe_mpc.case_name,
+            cases=pe_mpc.CASES,
+            figures=pe_mpc.FIGURES,
+            steps_of=pe_mpc.steps_of,
         ),
     }
 

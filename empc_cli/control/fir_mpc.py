@@ -1,0 +1,246 @@
+"""Adaptive PE-MPC of chapter 4: output MPC (4.31)/(4.32)/(4.33), RLS, PE split (4.27).
+
+Models are ``x+ = A x + B u, y = C x`` with scalar ``u`` and ``y``:
+
+- FIR (2.12)/(4.31b), strictly causal: ``y_k = theta' [u_{k-1}, ..., u_{k-N}]``, state the
+  past N inputs (``A`` the shift, ``B = e_1``, ``C = theta'``): :func:`fir_model`.
+- ARMA (4.34): ``y_k = a y_{k-1} + b u_{k-1}`` read as ``A_hat = a``, ``B_hat = b`` (the
+  printed ``-A_hat`` contradicts estimates converging to (1, 0.5)): :func:`arma_model`.
+
+Cost over ``y_{k+1} ... y_{k+Np}`` and ``u_k ... u_{k+Np-1}``::
+
+    J = 1/2 sum_j Q (y_{k+j+1} - y_s)^2 + R v_j^2,   v_j = u_{k+j} (4.31a) or
+                                                      v_j = u_{k+j} - u_{k+j-1} (4.32, 4.33a)
+
+condensed into ``1/2 U' H U + g' U + const``. ``H`` is built when the model changes (every
+model update), ``g`` each step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from empc_cli.control.pe import (
+    Side,
+    SignCase,
+    feasible_set,
+    schur_coefficients,
+    solve_pe_qp,
+)
+from empc_cli.control.qp import solve_box_qp
+from empc_cli.estimation.rls import RLS
+
+FloatArray = NDArray[np.float64]
+Model = tuple[FloatArray, FloatArray, FloatArray]
+
+
+def fir_model(theta: ArrayLike) -> Model:
+    """State-space form of the strictly causal FIR model with coefficients ``theta``."""
+    theta = np.asarray(theta, dtype=float).ravel()
+    n = theta.size
+    A = np.eye(n, k=-1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    return A, B, theta[None, :]
+
+
+def arma_model(theta: ArrayLike) -> Model:
+    """``x+ = a x + b u, y = x`` from ``theta = [a, b]`` (4.34)."""
+    a, b = np.asarray(theta, dtype=float).ravel()
+    return np.array([[a]]), np.array([[b]]), np.array([[1.0]])
+
+
+class OutputMPC:
+    """Condensed output-tracking MPC with a penalty on ``u`` or on ``delta u``."""
+
+    def __init__(self, horizon: int, Q: float, R: float, delta_u: bool) -> None:
+        self.Np, self.Q, self.R, self.delta_u = int(horizon), float(Q), float(R), delta_u
+        M = np.eye(self.Np)
+        if delta_u:
+            M -= np.eye(self.Np, k=-1)  # v = M U - e_1 u_prev
+        self.M = M
+        self.H = np.zeros((self.Np, self.Np))
+        self.Phi = np.zeros((self.Np, 1))
+
+    def set_model(self, A: ArrayLike, B: ArrayLike, C: ArrayLike) -> None:
+        """Prediction ``Y = Phi x0 + Gamma U`` and the Hessian for a new model."""
+        A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C))
+        Np = self.Np
+        self.Phi = np.zeros((Np, A.shape[0]))
+        markov = np.zeros(Np)  # C A^i B
+        Ai = np.eye(A.shape[0])
+        for i in range(Np):
+            markov[i] = (C @ Ai @ B)[0, 0]
+            Ai = A @ Ai
+            self.Phi[i] = (C @ Ai)[0]  # C A^{i+1}
+        self.Gamma = np.array(
+            [[markov[i - j] if j <= i else 0.0 for j in range(Np)] for i in range(Np)]
+        )
+        self.H = self.Q * self.Gamma.T @ self.Gamma + self.R * self.M.T @ self.M
+
+    def linear_term(self, x0: ArrayLike, y_s: float, u_prev: float) -> tuple[FloatArray, float]:
+        """``g`` and the constant of the cost for state ``x0``, set-point and last input."""
+        e = self.Phi @ np.asarray(x0, dtype=float) - y_s
+        d = np.zeros(self.Np)
+        if self.delta_u:
+            d[0] = u_prev
+        g = self.Q * self.Gamma.T @ e - self.R * self.M.T @ d
+        return g, 0.5 * (self.Q * e @ e + self.R * d @ d)
+
+
+@dataclass(frozen=True)
+class PESettings:
+    P: int  # backwards-looking excitation horizon
+    n_lags: int  # N, dimension of the excited regressor
+    rho0: float  # SRC level (4.22)
+    regressor: str  # "inputs": N input lags (4.24); "arma": the RLS regressor [u_k, y_k]
+
+
+class AdaptivePEMPC:
+    """Dynamic state feedback of section 4.2: RLS + occasionally updated model + PE split.
+
+    Call :meth:`observe` with ``y_k`` before :meth:`control` (the run wires it through the
+    plant's measurement). Per step: RLS update, model update every ``update_every`` steps
+    (covariance reset if asked), PE coefficients from the past inputs, one QP or the split.
+
+    While the trailing block D (4.25) is not positive definite no first move can make
+    ``Omega_k > rho0 I``. Rule (PE-NOTES.md): the exact test is applied to the largest
+    ``n <= N`` leading regressor entries whose D is positive definite, with ``n`` growing by
+    at most one per step (``pe/lags``).
+    """
+
+    def __init__(
+        self,
+        mpc: OutputMPC,
+        model_of: Callable[[FloatArray], Model],
+        rls: RLS,
+        rls_regressor: Callable[[list[float], list[float]], FloatArray | None],
+        theta_model0: ArrayLike,
+        update_every: int,
+        reset_on_update: bool,
+        setpoint: Callable[[int], float],
+        u_min: float,
+        u_max: float,
+        pe: PESettings | None,
+        on_model_update: Callable[[FloatArray], None] | None = None,
+        qp_method: str = "daqp",
+    ) -> None:
+        self.mpc, self.model_of, self.rls = mpc, model_of, rls
+        self.rls_regressor = rls_regressor
+        self.theta_model = np.array(theta_model0, dtype=float)
+        self.update_every, self.reset_on_update = int(update_every), reset_on_update
+        self.setpoint, self.u_min, self.u_max = setpoint, float(u_min), float(u_max)
+        self.pe, self.on_model_update, self.qp_method = pe, on_model_update, qp_method
+        self.u_hist: list[float] = []
+        self.y_hist: list[float] = []
+        self._y = float("nan")
+        self._lags = 0
+        mpc.set_model(*model_of(self.theta_model))
+
+    def observe(self, y: ArrayLike) -> None:
+        self._y = float(np.asarray(y).ravel()[0])
+
+    def _adapt(self, k: int) -> bool:
+        self.y_hist.append(self._y)
+        phi = self.rls_regressor(self.u_hist, self.y_hist)
+        if phi is not None:
+            self.rls.update(phi, self._y)
+        if k == 0 or k % self.update_every:
+            return False
+        self.theta_model = self.rls.theta.copy()
+        self.mpc.set_model(*self.model_of(self.theta_model))
+        if self.reset_on_update:
+            self.rls.reset_covariance()
+        if self.on_model_update is not None:
+            self.on_model_update(self.theta_model)
+        return True
+
+    def _rows(self, n: int) -> FloatArray:
+        """Regressors ``phi_{k-j}``, j = 0..P-1, decision slot first, first ``n`` entries."""
+        P, u, y = self.pe.P, self.u_hist, self.y_hist
+        k = len(u)  # u_hist holds u_0 .. u_{k-1}
+        rows = np.zeros((P, n))
+        for j in range(P):
+            i = k - j  # phi_i, with u_k the decision (0 placeholder)
+            if self.pe.regressor == "inputs":
+                entries = [0.0 if j == lag == 0 else u[i - lag] for lag in range(n)]
+            else:  # [u_i, y_i]
+                entries = [0.0 if j == 0 else u[i], y[i]][:n]
+            rows[j] = entries
+        return rows
+
+    def _pe_set(self, k: int):
+        pe = self.pe
+        if pe is None or k < pe.P + 1 or len(self.u_hist) < pe.P + pe.n_lags - 2:
+            return None, None, 0  # warm-up: plain MPC for the first P + 1 steps (4.3.1)
+        n = min(self._lags + 1, pe.n_lags)
+        while True:
+            rows = self._rows(n)
+            c = schur_coefficients(rows[0, 1:], rows[1:], pe.rho0)
+            if c.d_positive or n == 1:
+                break
+            n -= 1
+        self._lags = n
+        return c, feasible_set(c, self.u_min, self.u_max), n
+
+    def control(self, x_hat: ArrayLike, k: int) -> tuple[FloatArray, dict[str, object]]:
+        t0 = time.perf_counter()
+        updated = self._adapt(k)
+        u_prev = self.u_hist[-1] if self.u_hist else 0.0
+        g, const = self.mpc.linear_term(x_hat, self.setpoint(k), u_prev)
+        Np = self.mpc.Np
+        lb, ub = np.full(Np, self.u_min), np.full(Np, self.u_max)
+        c, fs, lags = self._pe_set(k)
+        nan = float("nan")
+        info: dict[str, object] = {
+            "pe.alpha": nan,
+            "pe.beta": nan,
+            "pe.gamma": nan,
+            "pe.roots": np.array([nan, nan]),
+            "pe.case_code": int(SignCase.WARMUP),
+            "pe.lags": lags,
+        }
+        if fs is None or fs.full_box:
+            res = solve_box_qp(self.mpc.H, g, lb, ub, method=self.qp_method)
+            active, binding, n_qp, st_up, st_lo, fallback = Side.NONE, False, 1, -1, -1, False
+        else:
+            sol = solve_pe_qp(
+                self.mpc.H, g, lb, ub, fs, self.u_hist[-self.pe.P], method=self.qp_method
+            )
+            res, active, binding, n_qp = sol.result, sol.active, sol.binding, sol.n_qp
+            st_up, st_lo, fallback = sol.status_upper, sol.status_lower, sol.fallback
+        if c is not None:
+            info.update(
+                {
+                    "pe.alpha": c.alpha,
+                    "pe.beta": c.beta,
+                    "pe.gamma": c.gamma,
+                    "pe.roots": np.array(fs.roots),
+                    "pe.case_code": int(fs.case),
+                }
+            )
+        u0 = float(res.u[0]) if res.ok else float(np.clip(u_prev, self.u_min, self.u_max))
+        self.u_hist.append(u0)
+        info.update(
+            {
+                "pe.active": int(active),
+                "pe.binding": int(binding),
+                "pe.n_qp": n_qp,
+                "pe.status_upper": st_up,
+                "pe.status_lower": st_lo,
+                "pe.fallback": int(fallback),
+                "status": int(res.status),
+                "cost": res.obj + const,
+                "solve_time_s": time.perf_counter() - t0,
+                "ad.theta_hat": self.rls.theta.copy(),
+                "ad.theta_model": self.theta_model.copy(),
+                "ad.model_update": int(updated),
+                "setpoint": self.setpoint(k),
+            }
+        )
+        return np.array([u0]), info

@@ -1,0 +1,222 @@
+"""Run wiring of chapter 4: PE-MPC with RLS on the FIR plant (4.3) and the scalar plant (4.4).
+
+The controller needs ``y_k`` for its RLS; the loop stays generic: :class:`MeasurementTap`
+wraps the plant and hands each measurement to the controller before ``control`` is called.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from empc_cli.control.fir_mpc import (
+    AdaptivePEMPC,
+    OutputMPC,
+    PESettings,
+    arma_model,
+    fir_model,
+)
+from empc_cli.core.loop import StepHook, simulate
+from empc_cli.core.trace import Signal, Trace
+from empc_cli.errors import EmpcError
+from empc_cli.estimation.kalman import KalmanFilter
+from empc_cli.estimation.rls import RLS
+from empc_cli.models.pe_plants import FIRPlant, ScalarPlant
+
+FloatArray = NDArray[np.float64]
+SCENARIOS = {
+    "fir": ("regulation", "setpoint", "base", "long-horizon", "small-rho"),
+    "ss": ("full-state", "kalman"),
+}
+REGRESSORS = ("inputs", "arma")
+FIGURES = {
+    "fir-regulation": ("fig4_01", "fig4_02", "fig4_03"),
+    "fir-setpoint": ("fig4_04", "fig4_05", "fig4_06", "fig4_07"),
+    "fir-base": ("fig4_08", "fig4_09"),
+    "fir-long-horizon": ("fig4_10", "fig4_11"),
+    "fir-small-rho": ("fig4_12", "fig4_13"),
+    "ss-full-state": ("fig4_14", "fig4_15"),
+    "ss-kalman": ("fig4_16", "fig4_17", "fig4_18"),
+}
+CASES = {f"{m}-{s}": {"run.model": m, "run.scenario": s} for m, ss in SCENARIOS.items() for s in ss}
+
+
+def case_name(config: dict[str, Any]) -> str:
+    return f"{config['run']['model']}-{config['run']['scenario']}"
+
+
+def steps_of(config: dict[str, Any]) -> int:
+    return int(scenario_params(config)["steps"])
+
+
+def scenario_params(config: dict[str, Any]) -> dict[str, Any]:
+    """The model table merged with its scenario sub-table (scenario keys win)."""
+    model, scenario = config["run"]["model"], config["run"]["scenario"]
+    if model not in SCENARIOS:
+        raise EmpcError(f"unknown model {model!r} (choose from {', '.join(SCENARIOS)})")
+    if scenario not in SCENARIOS[model]:
+        choices = ", ".join(SCENARIOS[model])
+        raise EmpcError(f"unknown scenario {scenario!r} for model {model} (choose from {choices})")
+    table = config[model]
+    base = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    params = {**base, **table[scenario]}
+    if params["pe_regressor"] not in REGRESSORS:
+        raise EmpcError(f"pe_regressor must be one of {', '.join(REGRESSORS)}")
+    if int(params["steps"]) <= 0:
+        raise EmpcError(f"steps must be positive, got {params['steps']}")
+    return params
+
+
+def setpoint_schedule(p: dict[str, Any]):
+    """Piecewise-constant set-point plus an optional sinusoid from ``sine_start``."""
+    times = np.asarray(p["setpoint_times"], dtype=int)
+    values = np.asarray(p["setpoint_values"], dtype=float)
+    start = int(p.get("sine_start", -1))
+    amp, period = float(p.get("sine_amplitude", 0.0)), float(p.get("sine_period", 1.0))
+
+    def y_s(k: int) -> float:
+        base = values[int(np.searchsorted(times, k, side="right")) - 1]
+        if 0 <= start <= k:
+            return float(base + amp * np.sin(2 * np.pi * (k - start) / period))
+        return float(base)
+
+    return y_s
+
+
+class MeasurementTap:
+    """Plant wrapper that passes each measurement to the controller's RLS."""
+
+    def __init__(self, plant: Any, controller: AdaptivePEMPC) -> None:
+        self.plant, self.controller = plant, controller
+
+    def measure(self, x: FloatArray, k: int, rng: np.random.Generator) -> FloatArray:
+        y = self.plant.measure(x, k, rng)
+        self.controller.observe(y)
+        return y
+
+    def step(self, x: FloatArray, u: FloatArray, k: int, rng: np.random.Generator) -> FloatArray:
+        return self.plant.step(x, u, k, rng)
+
+
+class SteadyStateKF:
+    """Linear Kalman filter (5.13)-(5.16) on the steady-state gain of the current model."""
+
+    def __init__(self, kf: KalmanFilter) -> None:
+        self.kf = kf
+        self.gain = kf.steady_state_gain()
+
+    @property
+    def x_hat(self) -> FloatArray:
+        return self.kf.x_hat
+
+    @property
+    def P(self) -> FloatArray:
+        return self.kf.P
+
+    def set_model(self, A: FloatArray, B: FloatArray) -> None:
+        """New model: recompute the DARE gain (section 4.4.1)."""
+        self.kf.A, self.kf.B = A, B
+        self.gain = self.kf.steady_state_gain()
+
+    def update(self, y: FloatArray) -> None:
+        kf = self.kf
+        kf.x_hat = kf.x_hat + self.gain @ (np.atleast_1d(y) - kf.C @ kf.x_hat)
+
+    def predict(self, u: FloatArray) -> None:
+        kf = self.kf
+        kf.x_hat = kf.A @ kf.x_hat + kf.B @ np.atleast_1d(u)
+
+
+def _fir_regressor(n: int):
+    def phi(u: list[float], y: list[float]) -> FloatArray:  # [u_{k-1}, ..., u_{k-N}]
+        past = u[::-1][:n]
+        return np.array(past + [0.0] * (n - len(past)))
+
+    return phi
+
+
+def _arma_regressor(u: list[float], y: list[float]) -> FloatArray | None:
+    """(4.35): [y_{k-1}, u_{k-1}]; none at k = 0."""
+    return np.array([y[-2], u[-1]]) if u else None
+
+
+def build(config: dict[str, Any]):
+    """Plant, controller, estimator, initial state and parameters of one case."""
+    model = config["run"]["model"]
+    p = scenario_params(config)
+    mpc = OutputMPC(p["horizon"], p["Q"], p["R"], bool(p["delta_u"]))
+    n_theta = len(p["rls_theta0"])
+    rls = RLS(p["rls_theta0"], float(p["rls_P0"]) * np.eye(n_theta))
+    pe = PESettings(int(p["P"]), int(p["n_lags"]), float(p["rho0"]), p["pe_regressor"])
+    estimator = None
+    if model == "fir":
+        plant = FIRPlant(p["change_steps"], p["thetas"], p["var_v"])
+        model_of, regressor, x0 = fir_model, _fir_regressor(n_theta), np.array(p["x0"])
+        on_update = None
+    else:
+        plant = ScalarPlant(p["A"], p["B"], p["var_w"], p["var_v"])
+        model_of, regressor, x0 = arma_model, _arma_regressor, np.array([p["x0"]])
+        on_update = None
+        if p["estimator"] == "kalman":
+            A, B, C = arma_model(p["theta_model0"])
+            estimator = SteadyStateKF(
+                KalmanFilter(A, B, C, p["kf_Q_w"], p["kf_R_v"], [p["x_hat0"]], [[p["kf_P0"]]])
+            )
+            on_update = lambda theta: estimator.set_model(*arma_model(theta)[:2])  # noqa: E731
+        elif p["estimator"] != "none":
+            raise EmpcError(f"estimator must be 'none' or 'kalman', got {p['estimator']!r}")
+    controller = AdaptivePEMPC(
+        mpc,
+        model_of,
+        rls,
+        regressor,
+        p["theta_model0"],
+        p["update_every"],
+        bool(p["reset_on_update"]),
+        setpoint_schedule(p),
+        p["u_min"],
+        p["u_max"],
+        pe,
+        on_model_update=on_update,
+        qp_method=config["run"]["qp_method"],
+    )
+    return plant, controller, estimator, x0, p
+
+
+def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
+    """One closed-loop PE-MPC run; returns the trace (not yet written)."""
+    from empc_cli.metrics.pe_mpc import pe_metrics
+
+    plant, controller, estimator, x0, p = build(config)
+    steps, seed = int(p["steps"]), int(config["run"]["seed"])
+    rng = np.random.default_rng(seed)
+    res = simulate(MeasurementTap(plant, controller), controller, x0, steps, rng, estimator, hooks)
+    ctl = res.rec.group("controller")
+    pe = {k[3:]: v for k, v in ctl.items() if k.startswith("pe.")}
+    ad = {k[3:]: v for k, v in ctl.items() if k.startswith("ad.")}
+    ad["theta_true"] = np.array([plant.theta(k) for k in range(steps)])
+    fir = config["run"]["model"] == "fir"
+    n = res.x.shape[1]
+    x_names = [f"u_lag{i + 1}" for i in range(n)] if fir else ["x"]
+    trace = Trace(
+        experiment="pe-mpc",
+        case=case_name(config),
+        config=config,
+        seed=seed,
+        t=np.arange(steps, dtype=float),
+        t_units="step",
+        u=Signal(res.u, ["u"], ["1"]),
+        y=Signal(res.y, ["y"], ["1"]),
+        x=Signal(res.x, x_names, ["1"] * n),
+        x_hat=Signal(res.x_hat, x_names, ["1"] * n),
+        extra={"setpoint": Signal(ctl["setpoint"], ["y_s"], ["1"])},
+        groups={
+            "controller": {k: ctl[k] for k in ("status", "cost", "solve_time_s")},
+            "pe": pe,
+            "adaptation": ad,
+        },
+    )
+    trace.metrics = pe_metrics(trace)
+    return trace

@@ -1,0 +1,93 @@
+"""PE-MPC runs of chapter 4: trace contract, determinism, MPC algebra, LQR equivalence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from empc_cli.control.fir_mpc import OutputMPC, fir_model
+from empc_cli.core.trace import read_trace, write_trace
+from empc_cli.runs import EXPERIMENTS, resolve_config
+from empc_cli.runs.pe_mpc import run
+
+
+def _config(case: str, **overrides):
+    return resolve_config("pe-mpc", {**EXPERIMENTS["pe-mpc"].cases[case], **overrides})
+
+
+@pytest.fixture(scope="module")
+def regulation():
+    return run(_config("fir-regulation"))
+
+
+def test_trace_groups_and_shapes(regulation, tmp_path):
+    path = write_trace(tmp_path / "t.h5", regulation)
+    tr = read_trace(path)
+    T = tr.steps
+    pe, ad = tr.groups["pe"], tr.groups["adaptation"]
+    for name in ("alpha", "beta", "gamma", "active", "case_code", "fallback", "n_qp"):
+        assert pe[name].shape == (T,)
+    assert pe["roots"].shape == (T, 2)
+    for name in ("theta_hat", "theta_true", "theta_model"):
+        assert ad[name].shape == (T, 3)
+    assert set(np.unique(pe["active"])) <= {0, 1, 2}
+    assert tr.t_units == "step" and tr.experiment == "pe-mpc" and tr.case == "fir-regulation"
+
+
+def test_same_seed_same_numbers_other_seed_differs(regulation):
+    again = run(_config("fir-regulation"))
+    np.testing.assert_array_equal(again.u.values, regulation.u.values)
+    other = run(_config("fir-regulation", **{"run.seed": 2}))
+    assert not np.array_equal(other.y.values, regulation.y.values)
+
+
+def test_applied_input_satisfies_the_excitation_condition(regulation):
+    """After warm-up and lag growth, lambda_min(Omega_k) >= rho0 wherever PE was applied
+    on all N lags without fallback (4.22)."""
+    u = regulation.u.values[:, 0]
+    pe = regulation.groups["pe"]
+    P, N, rho0 = 7, 3, 2.5
+    checked = 0
+    for k in range(P + N, regulation.steps):
+        if pe["lags"][k] != N or pe["fallback"][k]:
+            continue
+        phis = np.array([u[k - j - N + 1 : k - j + 1][::-1] for j in range(P)])
+        assert np.linalg.eigvalsh(phis.T @ phis)[0] >= rho0 * (1 - 1e-6)
+        checked += 1
+    assert checked > 100
+
+
+def test_model_updates_every_50_steps(regulation):
+    ad = regulation.groups["adaptation"]
+    assert list(np.flatnonzero(ad["model_update"])) == [50, 100, 150]
+    np.testing.assert_array_equal(ad["theta_model"][50], ad["theta_hat"][50])
+    np.testing.assert_array_equal(ad["theta_model"][0], [0.13, 0.0, 1.26])
+
+
+def test_fir_prediction_matches_simulation():
+    theta = np.array([0.03, 0.28, 0.63])
+    mpc = OutputMPC(10, 5.0, 0.3, delta_u=True)
+    mpc.set_model(*fir_model(theta))
+    rng = np.random.default_rng(0)
+    x0, U = rng.normal(size=3), rng.normal(size=10)
+    seq = list(x0[::-1]) + list(U)  # u_{k-3}, u_{k-2}, u_{k-1}, u_k, ...
+    y = [theta @ np.array(seq[j + 3 : j : -1]) for j in range(10)]  # y_{k+j+1}
+    np.testing.assert_allclose(mpc.Phi @ x0 + mpc.Gamma @ U, y)
+    g, const = mpc.linear_term(x0, 0.4, 0.2)
+    e, du = np.array(y) - 0.4, np.diff(np.concatenate([[0.2], U]))
+    J = 0.5 * (5.0 * e @ e + 0.3 * du @ du)
+    assert 0.5 * U @ mpc.H @ U + g @ U + const == pytest.approx(J)
+
+
+def test_long_horizon_output_mpc_approaches_lqr():
+    """Unconstrained MPC (4.33) without delta u on x+ = a x + b u: as Np grows, the first
+    move tends to the LQR gain (DARE, scipy) for stage cost Q y^2 + R u^2."""
+    a, b, Q, R = 1.0, 0.5, 0.1, 1.0
+    mpc = OutputMPC(80, Q, R, delta_u=False)
+    mpc.set_model(np.array([[a]]), np.array([[b]]), np.array([[1.0]]))
+    g, _ = mpc.linear_term(np.array([1.0]), 0.0, 0.0)
+    u0 = np.linalg.solve(mpc.H, -g)[0]
+    X = solve_discrete_are(np.array([[a]]), np.array([[b]]), np.array([[Q]]), np.array([[R]]))
+    K = (b * X[0, 0] * a) / (R + b * X[0, 0] * b)
+    assert u0 == pytest.approx(-K * 1.0, rel=1e-6)
