@@ -166,7 +166,7 @@ def run_pe_mpc(
         typer.Option(
             "--scenario",
             help="fir: regulation, setpoint, base, long-horizon, small-rho; "
-            "ss: full-state, kalman.",
+            "ss: full-state, kalman (-arma: PE on the RLS regressor).",
         ),
     ],
     seed: Annotated[int | None, typer.Option(help="Seed of the run's Generator.")] = None,

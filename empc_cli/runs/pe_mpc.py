@@ -28,7 +28,7 @@ from empc_cli.models.pe_plants import FIRPlant, ScalarPlant
 FloatArray = NDArray[np.float64]
 SCENARIOS = {
     "fir": ("regulation", "setpoint", "base", "long-horizon", "small-rho"),
-    "ss": ("full-state", "kalman"),
+    "ss": ("full-state", "kalman", "full-state-arma", "kalman-arma"),
 }
 REGRESSORS = ("inputs", "arma")
 FIGURES = {
