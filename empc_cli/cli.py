@@ -210,7 +210,46 @@ def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet =
                 outcome = execute(exp, config, trace_path(results, exp.name, case), bar, force)
                 kept += outcome.skipped
                 done += not outcome.skipped
+        from empc_cli.runs.sweep import auv_grid, run_sweep
+
+        for outcome in run_sweep("auv", auv_grid(), results, None, bar):  # for figS3_1
+            kept += outcome.skipped
+            done += not outcome.skipped
     typer.echo(f"runs: {done} done, {kept} kept, {time.perf_counter() - start:.1f} s")
+
+
+@app.command()
+def sweep(
+    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="Only 'auv' so far.")],
+    controllers: Annotated[
+        str | None, typer.Option(help="Comma list, e.g. C1,C3,C4 (default: spec [sweep]).")
+    ] = None,
+    offsets: Annotated[
+        str | None, typer.Option(help="START:STOP:STEP or a,b,c in m (default: spec [sweep]).")
+    ] = None,
+    workers: Annotated[int | None, typer.Option(help="Processes (default: all cores).")] = None,
+    results: Results = RESULTS_DIR,
+    quiet: Quiet = False,
+) -> None:
+    """Offset sweep, one trace per run in results/traces/<experiment>/sweep/, in parallel."""
+    from empc_cli.runs.sweep import auv_grid, parse_values, run_sweep
+
+    if name != "auv":
+        raise EmpcError(f"no sweep defined for experiment {name!r} (only 'auv')")
+    ctl = [c.strip() for c in controllers.split(",")] if controllers else None
+    for c in ctl or ():
+        if c not in AuvController.__members__:
+            raise EmpcError(f"unknown controller {c!r} (choose from C1..C6)")
+    points = auv_grid(ctl, parse_values(offsets) if offsets else None)
+    _positive("--workers", workers)
+    start = time.perf_counter()
+    with progress_bar(quiet) as bar:
+        outcomes = run_sweep(name, points, results, workers, bar)
+    kept = sum(o.skipped for o in outcomes)
+    typer.echo(
+        f"sweep {name}: {len(outcomes) - kept} done, {kept} kept, "
+        f"{time.perf_counter() - start:.1f} s"
+    )
 
 
 @app.command()

@@ -17,6 +17,7 @@ from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
 from empc_cli.report import auv, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
+from empc_cli.runs.sweep import auv_grid, sweep_path
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
 
@@ -27,6 +28,7 @@ class FigureSpec:
     experiment: str
     cases: tuple[str, ...]
     draw: Callable[..., Figure]  # called with one Trace per case, in order
+    sweep: bool = False  # the cases are sweep runs (results/traces/<experiment>/sweep/)
 
 
 def figure_specs() -> dict[str, FigureSpec]:
@@ -48,6 +50,10 @@ def figure_specs() -> dict[str, FigureSpec]:
             specs[fig_id] = FigureSpec(
                 fig_id, "auv", cases, partial(auv.draw_condition, fig_id=fig_id)
             )
+        sweep_cases = tuple(
+            f"{p['mpc.controller']}-offset{p['run.offset_m']:g}" for p in auv_grid()
+        )
+        specs["figS3_1"] = FigureSpec("figS3_1", "auv", sweep_cases, auv.draw_sweep, sweep=True)
     return dict(sorted(specs.items()))
 
 
@@ -61,9 +67,8 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> lis
     for fig_id, spec in specs.items():
         if only and fig_id not in only:
             continue
-        traces: list[Trace] = [
-            read_trace(trace_path(results, spec.experiment, c)) for c in spec.cases
-        ]
+        where = sweep_path if spec.sweep else trace_path
+        traces: list[Trace] = [read_trace(where(results, spec.experiment, c)) for c in spec.cases]
         written += style.save(spec.draw(*traces), out / "figures", fig_id)
     return written
 

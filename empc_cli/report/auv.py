@@ -124,6 +124,40 @@ def draw_condition(const_weight: Trace, state_weight: Trace, fig_id: str) -> Fig
     return fig
 
 
+def draw_sweep(*traces: Trace) -> Figure:
+    """figS3_1 (beyond the thesis): success and settling time vs offset, per controller."""
+    from empc_cli.metrics.auv import auv_metrics
+
+    fig, (ax_ok, ax_ts) = new_figure(2, 1, height_in=5.5)
+    by_ctl: dict[str, list[tuple[float, bool, float]]] = {}
+    for trace in traces:
+        ctl, offset = _case(trace)
+        m = auv_metrics(trace)
+        by_ctl.setdefault(ctl, []).append((offset, bool(m["converged"]), m["settling_time_s"]))
+    for i, (ctl, points) in enumerate(sorted(by_ctl.items())):
+        offsets, ok, settle = (np.array(v, dtype=float) for v in zip(*sorted(points), strict=True))
+        line = ax_ok.plot(offsets, ok + 0.03 * (i - 2.5), "o-", ms=3, label=ctl)[0]
+        ax_ts.plot(offsets[ok > 0], settle[ok > 0], "o-", ms=3, color=line.get_color())
+        failing = offsets[ok == 0]
+        if failing.size:
+            ax_ok.axvline(failing.min(), color=line.get_color(), ls=":", lw=1)
+            ax_ok.annotate(
+                f"{ctl} fails from {failing.min():g} m",
+                (failing.min(), 0.5 - 0.08 * i),
+                fontsize=7,
+                color=line.get_color(),
+            )
+    ax_ok.set_yticks([0, 1], ["fails", "succeeds"])
+    ax_ok.set_xlabel("initial offset [m]")
+    ax_ok.legend(loc="center right", ncols=2)
+    ax_ok.set_title("(a) success: |kappa| < 1.5 m over the last 20 s and no loop", loc="left")
+    ax_ts.set_xlabel("initial offset [m]")
+    ax_ts.set_ylabel("settling time [s]")
+    ax_ts.set_title("(b) settling time of the successful runs", loc="left")
+    fig.suptitle("Figure S3.1 (beyond the thesis): AUV offset sweep, controllers C1-C6")
+    return fig
+
+
 def table_rows(traces: list[Trace]) -> list[dict[str, object]]:
     """table3_1: one row per run, metrics recomputed from the datasets."""
     from empc_cli.metrics.auv import auv_metrics

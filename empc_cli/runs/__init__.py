@@ -83,8 +83,13 @@ def experiment(name: str) -> Experiment:
 def resolve_config(
     name: str, overrides: dict[str, Any], spec_file: Path | None = None
 ) -> dict[str, Any]:
-    """Spec of experiment ``name`` with CLI ``overrides`` applied."""
-    return resolve(load_spec(spec_file or spec_path(name)), overrides)
+    """Spec of experiment ``name`` with CLI ``overrides`` applied.
+
+    A ``[sweep]`` table describes a sweep over runs, not a run: it is left out of the config.
+    """
+    spec = load_spec(spec_file or spec_path(name))
+    spec.pop("sweep", None)
+    return resolve(spec, overrides)
 
 
 def trace_path(results: Path, name: str, case: str, seed: int | None = None) -> Path:

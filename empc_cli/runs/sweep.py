@@ -16,6 +16,7 @@ from typing import Any
 
 from rich.progress import Progress
 
+from empc_cli.config import load_spec, spec_path
 from empc_cli.errors import EmpcError
 from empc_cli.runs import Outcome, execute, experiment, resolve_config
 
@@ -70,3 +71,17 @@ def run_sweep(
             if progress is not None and task is not None:
                 progress.advance(task)
     return sorted(outcomes, key=lambda o: o.path)
+
+
+def auv_grid(
+    controllers: list[str] | None = None, offsets: list[float] | None = None
+) -> list[dict[str, Any]]:
+    """The AUV offset sweep: the spec's [sweep] table unless controllers/offsets are given."""
+    table = load_spec(spec_path("auv")).get("sweep", {})
+    controllers = controllers or list(table.get("controllers", ()))
+    offsets = offsets or parse_values(str(table.get("offsets_m", "")))
+    if not controllers or not offsets:
+        raise EmpcError("the AUV sweep needs controllers and offsets ([sweep] table or options)")
+    if min(offsets) <= 0:
+        raise EmpcError(f"offsets must be positive, got {min(offsets):g}")
+    return grid({"mpc.controller": controllers, "run.offset_m": offsets})
