@@ -314,7 +314,7 @@ def test_floor_noise_is_reproducible_unit_intensity(params: auv.AuvParams) -> No
 
 
 def test_measurement_is_kappa_plus_altimeter_noise(params: auv.AuvParams) -> None:
-    eta = auv.altimeter_noise(np.random.default_rng(params.altimeter_seed), 20000, params)
+    eta = auv.altimeter_noise(np.random.default_rng(3170), 20000, params)
     assert eta.std() == pytest.approx(params.altimeter_sd_m, rel=0.05)
     states, _ = random_states(np.random.default_rng(1), 4)
     np.testing.assert_allclose(auv.measure(states, eta[:4]), states[:, auv.KAPPA] + eta[:4])

@@ -88,7 +88,6 @@ class AuvParams:
     floor_seed: int  # seed of the one sea-floor noise sequence xi used by every run
     # [noise]
     altimeter_sd_m: float  # standard deviation of eta (3.17)
-    altimeter_seed: int  # seed of the altimeter noise sequence eta
 
     def __post_init__(self) -> None:
         if self.surge not in SURGE_MODES:
@@ -130,7 +129,7 @@ class AuvParams:
 
 
 _FLOOR_KEYS = ("filter_a_per_s", "filter_b", "filter_c", "floor_seed")
-_NOISE_KEYS = ("altimeter_sd_m", "altimeter_seed")
+_NOISE_KEYS = ("altimeter_sd_m",)
 _TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "plant": tuple(f.name for f in fields(AuvParams) if f.name not in _FLOOR_KEYS + _NOISE_KEYS),
     "floor": _FLOOR_KEYS,
@@ -142,7 +141,7 @@ def _convert(table: str, name: str, value: Any) -> Any:
     where = f"[{table}].{name}"
     if name in ("surge", "crossflow"):
         return value  # checked in AuvParams.__post_init__
-    if name in ("floor_seed", "altimeter_seed"):
+    if name == "floor_seed":
         if not isinstance(value, int) or isinstance(value, bool):
             raise ValueError(f"{where} must be an integer, got {value!r}")
         return value

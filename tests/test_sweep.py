@@ -1,0 +1,54 @@
+"""Sweep grid parsing, errors and a tiny parallel sweep that resumes."""
+
+from __future__ import annotations
+
+import pytest
+
+from empc_cli.core.trace import read_trace
+from empc_cli.errors import EmpcError
+from empc_cli.runs.sweep import auv_grid, parse_values, run_sweep, sweep_path
+from tests.test_cli import empc
+
+
+def test_parse_values():
+    assert parse_values("10:30:10") == [10.0, 20.0, 30.0]
+    assert parse_values("20,50,100") == [20.0, 50.0, 100.0]
+    assert parse_values("5:5:1") == [5.0]
+
+
+@pytest.mark.parametrize("text", ["10:5:1", "1:2:0", "a:b:c", "1:2", "x,y"])
+def test_malformed_ranges(text):
+    with pytest.raises(EmpcError, match="malformed range"):
+        parse_values(text)
+
+
+def test_grid_is_the_product():
+    points = auv_grid(["C1", "C4"], [20.0, 50.0, 100.0])
+    assert len(points) == 6
+    assert {"mpc.controller": "C4", "run.offset_m": 50.0} in points
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["sweep", "auv", "--controllers", "C9"], "unknown controller 'C9'"),
+        (["sweep", "auv", "--offsets", "10:5:1"], "malformed range"),
+        (["sweep", "auv", "--offsets", "-10,20"], "offsets must be positive"),
+        (["sweep", "pbr"], "no sweep defined"),
+    ],
+)
+def test_sweep_bad_input(args, fragment):
+    res = empc(*args)
+    assert res.returncode == 2 and fragment in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_small_parallel_sweep_resumes(tmp_path):
+    points = [{**p, "run.duration_s": 4.0} for p in auv_grid(["C1", "C5"], [20.0])]
+    first = run_sweep("auv", points, tmp_path, 2, None)
+    assert [o.skipped for o in first] == [False, False]
+    trace = read_trace(sweep_path(tmp_path, "auv", "C5-offset20"))
+    assert trace.config["mpc"]["controller"] == "C5" and trace.steps == 20
+    sweep_path(tmp_path, "auv", "C1-offset20").unlink()
+    again = run_sweep("auv", points, tmp_path, 2, None)
+    assert sorted(o.skipped for o in again) == [False, True]
