@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.report import auv, style, tables, unobservable
+from empc_cli.report import auv, pe_mpc, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
 from empc_cli.runs.sweep import auv_grid, sweep_path
 
@@ -54,6 +54,11 @@ def figure_specs() -> dict[str, FigureSpec]:
             f"{p['mpc.controller']}-offset{p['run.offset_m']:g}" for p in auv_grid()
         )
         specs["figS3_1"] = FigureSpec("figS3_1", "auv", sweep_cases, auv.draw_sweep, sweep=True)
+    if "pe-mpc" in EXPERIMENTS:
+        for case, ids in EXPERIMENTS["pe-mpc"].figures.items():
+            for fig_id in ids:
+                draw = partial(pe_mpc.DRAW[fig_id], fig_id=fig_id)
+                specs[fig_id] = FigureSpec(fig_id, "pe-mpc", (case,), draw)
     return dict(sorted(specs.items()))
 
 
