@@ -1,5 +1,5 @@
 """Every claim ``empc check`` evaluates, in thesis order."""
 
-from empc_cli.claims import auv, unobservable
+from empc_cli.claims import auv, pe_mpc, unobservable
 
-CLAIMS = [*auv.CLAIMS, *unobservable.CLAIMS]
+CLAIMS = [*auv.CLAIMS, *pe_mpc.CLAIMS, *unobservable.CLAIMS]

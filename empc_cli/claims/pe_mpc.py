@@ -1,0 +1,481 @@
+"""Claims of chapter 4 (Figures 4.1-4.18): PE-MPC with RLS adaptation.
+
+Thresholds were fixed from the thesis wording before the statistics were looked at; where
+a claim did not reproduce it is ``expected=False`` with the measured reason.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from empc_cli.claims import Claim
+from empc_cli.core.trace import Trace
+from empc_cli.metrics.pe_mpc import (
+    THETA_TOL,
+    convergence_step,
+    pe_metrics,
+    spectral_peaks,
+    theta_error,
+)
+
+E = "pe-mpc"
+PERIODIC_TOL = 0.05  # max |u_k - u_{k-P}| / max |u| over the last periods
+BINDING_SHARE = 0.9  # "driven entirely by the PE constraint": u_k on a PE root this often
+TRACK_BAND = 0.25  # |mean(y - y_s)| per settled set-point segment (a quarter of a unit step)
+SS_TRACK_BAND = 0.1  # the same for the state-space runs (set-points 1 and 0.5)
+ONE_QP_SHARE = 0.95  # "only one QP per step": share of steps solved with one plain QP
+SLOWER_SHARE = 0.8  # "converges more slowly": in this share of seeds
+PLANT_CHANGE_FIR_BASE = 55  # k of the plant change in 4.8-4.13 (spec [fir.base])
+SETPOINT_CHANGE_SS = 200  # k of the set-point change / start of the sinusoid (4.4.1)
+
+
+def _m(traces: dict[str, Trace], case: str) -> dict[str, float | int]:
+    return pe_metrics(traces[case])
+
+
+def _reg_bounds(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(_m(traces, "fir-regulation")["bound_active_steps"])
+    return value == 0, value
+
+
+def _reg_binding(traces: dict[str, Trace]) -> tuple[bool, float]:
+    tr = traces["fir-regulation"]
+    pe = tr.groups["pe"]
+    after = pe["case_code"] != 0
+    value = float(np.mean(pe["binding"][after] | pe["fallback"][after]))
+    return value >= BINDING_SHARE, value
+
+
+def _reg_rls(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(_m(traces, "fir-regulation")["theta_error_final"])
+    return value < THETA_TOL, value
+
+
+def _reg_periodic(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(_m(traces, "fir-regulation")["periodicity_error_last"])
+    return value < PERIODIC_TOL, value
+
+
+def _reg_peaks(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(_m(traces, "fir-regulation")["input_spectral_peaks_last"])
+    return value >= 3, value
+
+
+def segment_offsets(tr: Trace, settle: int = 25) -> list[float]:
+    """|mean(y - y_s)| over each constant set-point segment, from ``settle`` steps in."""
+    ys = tr.extra["setpoint"].values[:, 0]
+    y = tr.y.values[:, 0]
+    edges = [0, *(np.flatnonzero(np.diff(ys) != 0) + 1), tr.steps]
+    return [
+        float(abs(np.mean(y[a + settle : b] - ys[a + settle : b])))
+        for a, b in zip(edges[:-1], edges[1:], strict=True)
+        if b - a > settle
+    ]
+
+
+def _sp_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = max(segment_offsets(traces["fir-setpoint"]))
+    return value < TRACK_BAND, value
+
+
+def _sp_converges(traces: dict[str, Trace]) -> tuple[bool, float]:
+    err = theta_error(traces["fir-setpoint"])
+    value = float(max(err[124], err[-1]))  # just before the plant change at 125, and at the end
+    return value < THETA_TOL, value
+
+
+def _sp_reset_speedup(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """Decades of estimate error lost in the 8 steps after the reset at k = 150 minus those
+    lost in the 8 steps before it."""
+    err = theta_error(traces["fir-setpoint"])
+    after = np.log10(err[150] / err[158])
+    before = np.log10(err[142] / err[150])
+    value = float(after - before)
+    return value > 0, value
+
+
+def _sp_no_double_infeasible(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(_m(traces, "fir-setpoint")["fallback_steps"])
+    return value == 0, value
+
+
+def _conv_after_change(tr: Trace) -> int:
+    k = convergence_step(theta_error(tr), PLANT_CHANGE_FIR_BASE)
+    return tr.steps if k < 0 else k
+
+
+def _slower(case: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        base = _conv_after_change(traces["fir-base"])
+        other = _conv_after_change(traces[case])
+        return other > base, float(other - base)
+
+    return predicate
+
+
+def _base_converges(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(theta_error(traces["fir-base"])[-1])
+    return value < THETA_TOL, value
+
+
+def _ss_estimates(case: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        value = float(_m(traces, case)["theta_error_final"])
+        return value < THETA_TOL, value
+
+    return predicate
+
+
+def _ss_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
+    tr = traces["ss-full-state"]
+    y, ys = tr.y.values[:, 0], tr.extra["setpoint"].values[:, 0]
+    k = SETPOINT_CHANGE_SS
+    value = max(abs(np.mean(y[k - 50 : k] - ys[k - 50 : k])), abs(np.mean(y[-50:] - ys[-50:])))
+    return value < SS_TRACK_BAND, float(value)
+
+
+def approach_end(tr: Trace) -> int:
+    """First step where y reaches 90 % of the first set-point."""
+    y, ys = tr.y.values[:, 0], tr.extra["setpoint"].values[:, 0]
+    hit = np.flatnonzero(y >= 0.9 * ys[0])
+    return int(hit[0]) if hit.size else tr.steps
+
+
+def _one_qp_share(tr: Trace, window: slice) -> float:
+    n_qp = tr.groups["pe"]["n_qp"][window]
+    return float(np.mean(n_qp == 1)) if n_qp.size else float("nan")
+
+
+def _approach_one_qp(case: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        tr = traces[case]
+        value = _one_qp_share(tr, slice(0, approach_end(tr)))
+        return value >= ONE_QP_SHARE, value
+
+    return predicate
+
+
+def _near_setpoint_two_qps(case: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        tr = traces[case]
+        value = 1.0 - _one_qp_share(tr, slice(approach_end(tr), SETPOINT_CHANGE_SS))
+        return value >= 0.5, value
+
+    return predicate
+
+
+def _sine_pe_inactive(case: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        value = _one_qp_share(traces[case], slice(SETPOINT_CHANGE_SS, None))
+        return value >= ONE_QP_SHARE, value
+
+    return predicate
+
+
+def _ssk_peaks(traces: dict[str, Trace]) -> tuple[bool, float]:
+    tr = traces["ss-kalman"]
+    k = SETPOINT_CHANGE_SS
+    value = min(spectral_peaks(tr.u.values[k:, 0]), spectral_peaks(tr.y.values[k:, 0]))
+    return value >= 2, float(value)
+
+
+def _ssk_kf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    tr = traces["ss-kalman"]
+    err = tr.x.values[50:, 0] - tr.x_hat.values[50:, 0]
+    sd_v = float(np.sqrt(tr.config["ss"]["var_v"]))
+    value = float(np.sqrt(np.mean(err**2)))
+    return value < sd_v, value
+
+
+CLAIMS = [
+    Claim(
+        "pe-reg-bounds-inactive",
+        "fig4_01",
+        "Regulation: the input bounds are never active",
+        "steps with |u| at the bound 5",
+        "== 0",
+        E,
+        ("fir-regulation",),
+        _reg_bounds,
+        seeded=True,
+    ),
+    Claim(
+        "pe-reg-input-from-pe",
+        "fig4_01",
+        "Regulation: the input is driven entirely by the PE constraint",
+        "share of PE steps with u_k on a PE root (or fallback)",
+        f">= {BINDING_SHARE}",
+        E,
+        ("fir-regulation",),
+        _reg_binding,
+        seeded=True,
+        # Does not reproduce as stated: in the P-periodic limit cycle one or two moves per
+        # period lie strictly inside the PE feasible set (6/7 = 0.86 binding in the cycle);
+        # median share 0.87 over 50 seeds, >= 0.9 in 40 % of them.
+        expected=False,
+    ),
+    Claim(
+        "pe-reg-rls-converges",
+        "fig4_02",
+        "Regulation: the RLS estimates converge to the true FIR coefficients",
+        "max_i |theta_hat_i - theta_i| at the last step",
+        f"< {THETA_TOL}",
+        E,
+        ("fir-regulation",),
+        _reg_rls,
+        seeded=True,
+    ),
+    Claim(
+        "pe-reg-periodic",
+        "fig4_03",
+        "Regulation: the input tends to a periodic signal (period P, Theorem 4.2.2)",
+        "max |u_k - u_{k-P}| / max |u| over the last whole periods (>= 50 steps)",
+        f"< {PERIODIC_TOL}",
+        E,
+        ("fir-regulation",),
+        _reg_periodic,
+        seeded=True,
+        # Partly reproduces: P-periodic (error < 0.05) by step 400 in 68 % of seeds 0-49;
+        # the others are still in the transient (seeds 0 and 7, aperiodic at 200 steps, were
+        # periodic to 1e-4 by 400). The time to reach the cycle depends on the noise.
+        expected=False,
+    ),
+    Claim(
+        "pe-reg-three-peaks",
+        "fig4_03",
+        "Regulation: the input spectrum has three peaks (excitation of order 3)",
+        "non-DC local maxima of the one-sided |FFT| over the last periods (> 10 % of max)",
+        ">= 3",
+        E,
+        ("fir-regulation",),
+        _reg_peaks,
+        seeded=True,
+    ),
+    Claim(
+        "pe-sp-tracks",
+        "fig4_04",
+        "Set-point: the output follows the set-point with a small oscillation",
+        "max over set-point segments (from 25 steps in) of |mean(y - y_s)|",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-setpoint",),
+        _sp_tracks,
+        seeded=True,
+        # Does not reproduce: the energy-minimising loop settles on the PE boundary
+        # Omega ~ rho0 I, where alpha << 0 and the feasible first move shrinks to a point, so
+        # the input is pinned to a periodic pattern whose mean the MPC cannot move; measured
+        # offsets 0.2-2.4 (seeds 0-3). The thesis-literal split (u <= low root or u >= high
+        # root also when alpha < 0) tracked no better (PE-NOTES.md saw 0.5-0.8).
+        expected=False,
+    ),
+    Claim(
+        "pe-sp-converges",
+        "fig4_05",
+        "Set-point: estimates converge before and after the plant change at k = 125",
+        "max(error at k = 124, error at the last step), max-abs over theta",
+        f"< {THETA_TOL}",
+        E,
+        ("fir-setpoint",),
+        _sp_converges,
+        seeded=True,
+    ),
+    Claim(
+        "pe-sp-reset-speedup",
+        "fig4_05",
+        "Set-point: convergence speeds up at k = 150 (covariance reset)",
+        "log10 error drop over k = 150..158 minus the drop over k = 142..150",
+        "> 0",
+        E,
+        ("fir-setpoint",),
+        _sp_reset_speedup,
+        seeded=True,
+    ),
+    Claim(
+        "pe-sp-never-both-infeasible",
+        "fig4_07",
+        "At no step are both QPs infeasible",
+        "steps whose PE set within the bounds was empty (fallback u_k = u_{k-P} applied)",
+        "== 0",
+        E,
+        ("fir-setpoint",),
+        _sp_no_double_infeasible,
+        seeded=True,
+        # Does not reproduce: on the boundary Omega ~ rho0 I, D is nearly singular, alpha
+        # reaches -1e9..-1e14 and the PE set becomes empty within rounding; the fallback of
+        # Theorem 4.2.2 (u_k = u_{k-P}) is applied and logged (pe/fallback).
+        expected=False,
+    ),
+    Claim(
+        "pe-base-converges",
+        "fig4_09",
+        "Base example (P = 3, rho0 = 2.5): estimates converge after the plant change at k = 55",
+        "max-abs estimate error at the last step",
+        f"< {THETA_TOL}",
+        E,
+        ("fir-base",),
+        _base_converges,
+        seeded=True,
+    ),
+    Claim(
+        "pe-long-horizon-slower",
+        "fig4_11",
+        "P = 5 converges more slowly than the base example",
+        "convergence step after k = 55 (error stays < 0.05) minus the base's, same seed",
+        "> 0",
+        E,
+        ("fir-base", "fir-long-horizon"),
+        _slower("fir-long-horizon"),
+        seeded=True,
+        min_fraction=SLOWER_SHARE,
+    ),
+    Claim(
+        "pe-small-rho-slower",
+        "fig4_13",
+        "rho0 = 1.8 converges more slowly than the base example",
+        "convergence step after k = 55 (error stays < 0.05) minus the base's, same seed",
+        "> 0",
+        E,
+        ("fir-base", "fir-small-rho"),
+        _slower("fir-small-rho"),
+        seeded=True,
+        min_fraction=SLOWER_SHARE,
+        # Does not reproduce consistently: slower than the base in 70 % of seeds 0-49 (median
+        # +5.5 steps); PE-NOTES.md's prototype found about a third.
+        expected=False,
+    ),
+    Claim(
+        "pe-ss-estimates",
+        "fig4_14",
+        "State space: the estimates converge to a = 1, b = 0.5",
+        "max-abs ARMA estimate error at the last step",
+        f"< {THETA_TOL}",
+        E,
+        ("ss-full-state",),
+        _ss_estimates("ss-full-state"),
+        seeded=True,
+    ),
+    Claim(
+        "pe-ss-tracks",
+        "fig4_14",
+        "State space: the output tracks the set-points",
+        "max over the last 50 steps of each set-point of |mean(y - y_s)|",
+        f"< {SS_TRACK_BAND}",
+        E,
+        ("ss-full-state",),
+        _ss_tracks,
+        seeded=True,
+        # Does not reproduce: with Q = 0.1 on y_s - y and R = 1000 on delta u the delta-u term
+        # dominates the QP objective, so the PE branch nearest u_{k-1} wins whatever the
+        # tracking error; y wanders (offset < 0.1 in 36 % of seeds). Even without PE
+        # (rho0 = 0) the loop overshoots to ~1.7 (PE-NOTES.md: ~1.65).
+        expected=False,
+    ),
+    Claim(
+        "pe-ss-approach-one-qp",
+        "fig4_15",
+        "State space: only one QP per step during the approach to y_s = 1 (PE inactive)",
+        "share of steps before y first reaches 0.9 solved by one plain QP (PE on input lags)",
+        f">= {ONE_QP_SHARE}",
+        E,
+        ("ss-full-state",),
+        _approach_one_qp("ss-full-state"),
+        seeded=True,
+        # Does not reproduce (as PE-NOTES.md found): with PE on two input lags the slowly
+        # ramping input (R = 1000 on delta u) is not rich, so PE is active from the end of
+        # the warm-up; median share 0.49.
+        expected=False,
+    ),
+    Claim(
+        "pe-ss-approach-one-qp-arma",
+        "fig4_15",
+        "As above, with PE on the RLS regressor [y_{k-1}, u_{k-1}] (4.35)",
+        "share of steps before y first reaches 0.9 solved by one plain QP (PE on [y, u])",
+        f">= {ONE_QP_SHARE}",
+        E,
+        ("ss-full-state-arma",),
+        _approach_one_qp("ss-full-state-arma"),
+        seeded=True,
+        # Not reproduced either: median share 0.83. The warm-up ramp (u ~ 0.01-0.02 after
+        # P + 1 = 19 steps) leaves sum u^2 < rho0, so the first PE steps force a split; the
+        # forced sign flip then slows the approach. PE-NOTES.md's prototype reproduced it.
+        expected=False,
+    ),
+    Claim(
+        "pe-ss-near-setpoint-active",
+        "fig4_15",
+        "State space: near the set-point the PE constraint becomes active (two QPs)",
+        "share of steps from reaching 0.9 to k = 200 solved with the PE split",
+        ">= 0.5",
+        E,
+        ("ss-full-state",),
+        _near_setpoint_two_qps("ss-full-state"),
+        seeded=True,
+        # Holds where the output reaches 0.9 before k = 200 (share ~0.83 there); in 46 % of
+        # seeds it never does (see pe-ss-tracks), the window is empty and the claim fails.
+        expected=False,
+    ),
+    Claim(
+        "pe-ssk-estimates",
+        "fig4_16",
+        "Kalman filter case: the estimates converge",
+        "max-abs ARMA estimate error at the last step",
+        f"< {THETA_TOL}",
+        E,
+        ("ss-kalman",),
+        _ss_estimates("ss-kalman"),
+        seeded=True,
+    ),
+    Claim(
+        "pe-ssk-sine-pe-inactive",
+        "fig4_17",
+        "Kalman filter case: after k = 200 (sinusoidal set-point) both PE constraints inactive",
+        "share of steps k >= 200 solved by one plain QP (PE on input lags)",
+        f">= {ONE_QP_SHARE}",
+        E,
+        ("ss-kalman",),
+        _sine_pe_inactive("ss-kalman"),
+        seeded=True,
+        # Does not reproduce: the sluggish loop (R = 1000 on delta u) follows the sinusoid
+        # with a small amplitude, which does not excite enough; one-QP share median 0.35.
+        expected=False,
+    ),
+    Claim(
+        "pe-ssk-sine-pe-inactive-arma",
+        "fig4_17",
+        "As above, with PE on the RLS regressor [y_{k-1}, u_{k-1}] (4.35)",
+        "share of steps k >= 200 solved by one plain QP (PE on [y, u])",
+        f">= {ONE_QP_SHARE}",
+        E,
+        ("ss-kalman-arma",),
+        _sine_pe_inactive("ss-kalman-arma"),
+        seeded=True,
+        # Does not reproduce with PE on [y, u] either: median one-QP share 0.58.
+        expected=False,
+    ),
+    Claim(
+        "pe-ssk-two-peaks",
+        "fig4_18",
+        "Kalman filter case: input and output spectra have two peaks each",
+        "min over u, y of the non-DC spectral peaks for k >= 200 (> 10 % of max)",
+        ">= 2",
+        E,
+        ("ss-kalman",),
+        _ssk_peaks,
+        seeded=True,
+    ),
+    Claim(
+        "pe-ssk-kf-follows",
+        "fig4_18",
+        "Kalman filter case: the state estimate follows the state",
+        "rms(x - x_hat) for k >= 50",
+        "< sd of v (0.025)",
+        E,
+        ("ss-kalman",),
+        _ssk_kf,
+        seeded=True,
+        # Borderline: rms(x - x_hat) median 0.024, below sd(v) in 58 % of seeds. The filter
+        # runs on the RLS model (wrong before the first update at k = 50), so its error is
+        # above the ~0.014 of a filter with the true model.
+        expected=False,
+    ),
+]
