@@ -60,7 +60,7 @@ def test_applied_input_satisfies_the_excitation_condition(regulation):
 
 def test_model_updates_every_50_steps(regulation):
     ad = regulation.groups["adaptation"]
-    assert list(np.flatnonzero(ad["model_update"])) == [50, 100, 150]
+    assert list(np.flatnonzero(ad["model_update"])) == list(range(50, regulation.steps, 50))
     np.testing.assert_array_equal(ad["theta_model"][50], ad["theta_hat"][50])
     np.testing.assert_array_equal(ad["theta_model"][0], [0.13, 0.0, 1.26])
 
