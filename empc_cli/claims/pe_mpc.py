@@ -175,8 +175,9 @@ def _sine_pe_inactive(case: str):
 def _ssk_peaks(traces: dict[str, Trace]) -> tuple[bool, float]:
     tr = traces["ss-kalman"]
     k = SETPOINT_CHANGE_SS
-    value = min(spectral_peaks(tr.u.values[k:, 0]), spectral_peaks(tr.y.values[k:, 0]))
-    return value >= 2, float(value)
+    peaks = (spectral_peaks(tr.u.values[k:, 0]), spectral_peaks(tr.y.values[k:, 0]))
+    value = max(abs(n - 2) for n in peaks)
+    return value == 0, float(value)
 
 
 def _ssk_kf(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -456,12 +457,16 @@ CLAIMS = [
         "pe-ssk-two-peaks",
         "fig4_18",
         "Kalman filter case: input and output spectra have two peaks each",
-        "min over u, y of the non-DC spectral peaks for k >= 200 (> 10 % of max)",
-        ">= 2",
+        "max over u, y of |non-DC spectral peaks (> 10 % of max) - 2|, k >= 200",
+        "== 0",
         E,
         ("ss-kalman",),
         _ssk_peaks,
         seeded=True,
+        # Does not reproduce: the input spectrum over k >= 200 is broadband (the PE-forced
+        # moves are aperiodic), with many local maxima above 10 % of the largest (median
+        # 40 more than two over seeds 0-49); at least two are present in 90 % of seeds.
+        expected=False,
     ),
     Claim(
         "pe-ssk-kf-follows",
