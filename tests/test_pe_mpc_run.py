@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
@@ -10,6 +14,8 @@ from empc_cli.control.fir_mpc import OutputMPC, fir_model
 from empc_cli.core.trace import read_trace, write_trace
 from empc_cli.runs import EXPERIMENTS, resolve_config
 from empc_cli.runs.pe_mpc import run
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _config(case: str, **overrides):
@@ -91,3 +97,50 @@ def test_long_horizon_output_mpc_approaches_lqr():
     X = solve_discrete_are(np.array([[a]]), np.array([[b]]), np.array([[Q]]), np.array([[R]]))
     K = (b * X[0, 0] * a) / (R + b * X[0, 0] * b)
     assert u0 == pytest.approx(-K * 1.0, rel=1e-6)
+
+
+def _empc(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "empc_cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--model", "fir", "--scenario", "kalman"], "unknown scenario 'kalman'"),
+        (["--model", "arx", "--scenario", "base"], "'arx' is not one of"),
+        (["--model", "fir", "--scenario", "base", "--steps", "0"], "--steps must be positive"),
+    ],
+)
+def test_cli_bad_input_is_one_line_exit_2(args, fragment):
+    res = _empc("run", "pe-mpc", *args)
+    assert res.returncode == 2 and fragment in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_cli_writes_a_short_state_space_trace(tmp_path):
+    out = tmp_path / "ss.h5"
+    res = _empc(
+        "run",
+        "pe-mpc",
+        "--model",
+        "ss",
+        "--scenario",
+        "kalman",
+        "--steps",
+        "60",
+        "--out",
+        str(out),
+        "--seed",
+        "3",
+        "--quiet",
+    )
+    assert res.returncode == 0, res.stderr
+    tr = read_trace(out)
+    assert tr.case == "ss-kalman" and tr.steps == 60 and tr.seed == 3
+    assert tr.x_hat is not None and tr.groups["adaptation"]["theta_hat"].shape == (60, 2)

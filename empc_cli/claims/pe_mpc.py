@@ -158,7 +158,10 @@ def _approach_one_qp(case: str):
 def _near_setpoint_two_qps(case: str):
     def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
         tr = traces[case]
-        value = 1.0 - _one_qp_share(tr, slice(approach_end(tr), SETPOINT_CHANGE_SS))
+        start = approach_end(tr)
+        if start >= SETPOINT_CHANGE_SS:  # never near the set-point: nothing to observe
+            return False, 0.0
+        value = 1.0 - _one_qp_share(tr, slice(start, SETPOINT_CHANGE_SS))
         return value >= 0.5, value
 
     return predicate
@@ -405,7 +408,7 @@ CLAIMS = [
         "pe-ss-near-setpoint-active",
         "fig4_15",
         "State space: near the set-point the PE constraint becomes active (two QPs)",
-        "share of steps from reaching 0.9 to k = 200 solved with the PE split",
+        "share of steps from reaching 0.9 to k = 200 solved with the PE split (0 if never)",
         ">= 0.5",
         E,
         ("ss-full-state",),
