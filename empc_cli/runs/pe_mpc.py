@@ -2,6 +2,24 @@
 
 The controller needs ``y_k`` for its RLS; the loop stays generic: :class:`MeasurementTap`
 wraps the plant and hands each measurement to the controller before ``control`` is called.
+
+Trace (case ``<model>-<scenario>``, t in steps): ``u``, ``y``, ``x`` / ``x_hat`` (FIR: the
+past inputs; state space: ``x``), ``setpoint``; ``controller/`` status (QP status of the
+applied solution, 0 optimal), cost (J of (4.31a)/(4.32)/(4.33a) incl. constant),
+solve_time_s (wall time of the whole PE-MPC step: RLS, coefficients, all QPs);
+``adaptation/`` theta_hat, theta_true, theta_model, model_update (1 at update steps);
+``pe/`` per step:
+
+- alpha, beta, gamma (NaN during warm-up), roots (low, high; NaN where none)
+- case_code: :class:`~empc_cli.control.pe.SignCase` (0 warm-up, 1 everything feasible,
+  2 outside the roots, 3 between the roots, 4 empty, 5 half line)
+- active: 0 one QP over the whole box, 1 upper-root QP chosen, 2 lower-root QP chosen (in
+  case 3, the half of the interval u_k lies in)
+- binding: 1 if u_k lies on a PE root; n_qp: QPs solved; lags: regressor entries the exact
+  test used (lag-growth rule while D is not PD)
+- status_upper / status_lower: QP status of each branch, -1 when not solved
+- fallback: 1 when the PE set within the bounds was empty and u_k = u_{k-P} was applied
+  (Theorem 4.2.2)
 """
 
 from __future__ import annotations
