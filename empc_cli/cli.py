@@ -262,8 +262,13 @@ def report(
     from empc_cli.report import draw_figures, write_tables
 
     target = out or results
-    written = draw_figures(results, target, only)
+    written, skipped = draw_figures(results, target, only)
     typer.echo(f"figures: {len(written) // 2} written to {target / 'figures'}")
+    if skipped:
+        typer.echo(
+            f"figures: {len(skipped)} skipped, traces not run yet ({', '.join(skipped)}); "
+            "'empc run all' runs them"
+        )
     if not only:
         tables = write_tables(results, target)
         typer.echo(f"tables: {len(tables) // 2} written to {target / 'tables'}")

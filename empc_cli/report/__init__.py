@@ -62,27 +62,42 @@ def figure_specs() -> dict[str, FigureSpec]:
     return dict(sorted(specs.items()))
 
 
-def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> list[Path]:
-    """Draw every (or ``only`` the named) figure from the traces under ``results``."""
+def draw_figures(
+    results: Path, out: Path, only: list[str] | None = None
+) -> tuple[list[Path], list[str]]:
+    """Draw every (or ``only`` the named) figure from the traces under ``results``.
+
+    Without ``only``, a figure whose traces have not been run yet is skipped and its id
+    returned; a figure named in ``only`` with a missing trace is an error, and so is a
+    corrupt trace in any case.
+    """
     specs = figure_specs()
     unknown = sorted(set(only or ()) - set(specs))
     if unknown:
         raise EmpcError(f"unknown figure {unknown[0]!r} (see 'empc list')")
     written: list[Path] = []
+    skipped: list[str] = []
     for fig_id, spec in specs.items():
         if only and fig_id not in only:
             continue
         where = sweep_path if spec.sweep else trace_path
-        traces: list[Trace] = [read_trace(where(results, spec.experiment, c)) for c in spec.cases]
+        paths = [where(results, spec.experiment, c) for c in spec.cases]
+        if not only and not all(p.exists() for p in paths):
+            skipped.append(fig_id)
+            continue
+        traces: list[Trace] = [read_trace(p) for p in paths]
         written += style.save(spec.draw(*traces), out / "figures", fig_id)
-    return written
+    return written, skipped
 
 
 def write_tables(results: Path, out: Path) -> list[Path]:
     """table3_1 (all 18 AUV runs) when the AUV experiment is registered."""
     if "auv" not in EXPERIMENTS:
         return []
-    traces = [read_trace(trace_path(results, "auv", case)) for case in EXPERIMENTS["auv"].cases]
+    paths = [trace_path(results, "auv", case) for case in EXPERIMENTS["auv"].cases]
+    if not all(p.exists() for p in paths):
+        return []
+    traces = [read_trace(p) for p in paths]
     note = (
         "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
         "traces; cond(H) over the transient (until settling)."
