@@ -3,10 +3,6 @@ registry, and the ``empc run auv`` command line."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -16,8 +12,8 @@ from empc_cli.metrics.auv import auv_metrics, reversals, settling_time
 from empc_cli.models import auv
 from empc_cli.runs import EXPERIMENTS, resolve_config
 from empc_cli.runs import auv as auv_run
+from tests.test_cli import empc
 
-ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"run.duration_s": 20.0, "run.offset_m": 20.0}
 
 
@@ -162,16 +158,6 @@ def test_registry_has_the_18_thesis_runs_and_their_figures() -> None:
     assert sorted(figure_ids) == [f"fig3_{n:02d}" for n in range(2, 34)]
     config = resolve_config("auv", exp.cases["C3-offset50"])
     assert exp.case_of(config) == "C3-offset50" and exp.steps_of(config) == 1000
-
-
-def empc(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "empc_cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
-    )
 
 
 @pytest.mark.parametrize(
