@@ -144,3 +144,5 @@ def test_cli_writes_a_short_state_space_trace(tmp_path):
     tr = read_trace(out)
     assert tr.case == "ss-kalman" and tr.steps == 60 and tr.seed == 3
     assert tr.x_hat is not None and tr.groups["adaptation"]["theta_hat"].shape == (60, 2)
+    gain = tr.groups["estimator"]["gain"][:, 0, 0]  # DARE gain, new model at k = 50
+    assert list(np.flatnonzero(np.diff(gain)) + 1) == [51]

@@ -8,6 +8,7 @@ past inputs; state space: ``x``), ``setpoint``; ``controller/`` status (QP statu
 applied solution, 0 optimal), cost (J of (4.31a)/(4.32)/(4.33a) incl. constant),
 solve_time_s (wall time of the whole PE-MPC step: RLS, coefficients, all QPs);
 ``adaptation/`` theta_hat, theta_true, theta_model, model_update (1 at update steps);
+``estimator/`` gain and P of the steady-state Kalman filter (Kalman cases only);
 ``pe/`` per step:
 
 - alpha, beta, gamma (NaN during warm-up), roots (low, high; NaN where none)
@@ -28,6 +29,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import solve_discrete_are
 
 from empc_cli.control.fir_mpc import (
     AdaptivePEMPC,
@@ -119,24 +121,29 @@ class MeasurementTap:
 
 
 class SteadyStateKF:
-    """Linear Kalman filter (5.13)-(5.16) on the steady-state gain of the current model."""
+    """Linear Kalman filter (5.13)-(5.16) on the steady-state gain of the current model.
+
+    ``P`` is the stationary a-posteriori covariance ``(I - K C) P_DARE`` of that model.
+    """
 
     def __init__(self, kf: KalmanFilter) -> None:
         self.kf = kf
+        self._refresh()
+
+    def _refresh(self) -> None:
+        kf = self.kf
         self.gain = kf.steady_state_gain()
+        prior = solve_discrete_are(kf.A.T, kf.C.T, kf.G @ kf.Q_w @ kf.G.T, kf.R_v)
+        self.P = (np.eye(prior.shape[0]) - self.gain @ kf.C) @ prior
 
     @property
     def x_hat(self) -> FloatArray:
         return self.kf.x_hat
 
-    @property
-    def P(self) -> FloatArray:
-        return self.kf.P
-
     def set_model(self, A: FloatArray, B: FloatArray) -> None:
         """New model: recompute the DARE gain (section 4.4.1)."""
         self.kf.A, self.kf.B = A, B
-        self.gain = self.kf.steady_state_gain()
+        self._refresh()
 
     def update(self, y: FloatArray) -> None:
         kf = self.kf
@@ -215,6 +222,13 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     pe = {k[3:]: v for k, v in ctl.items() if k.startswith("pe.")}
     ad = {k[3:]: v for k, v in ctl.items() if k.startswith("ad.")}
     ad["theta_true"] = np.array([plant.theta(k) for k in range(steps)])
+    groups = {
+        "controller": {k: ctl[k] for k in ("status", "cost", "solve_time_s")},
+        "pe": pe,
+        "adaptation": ad,
+    }
+    if estimator is not None:
+        groups["estimator"] = res.rec.group("estimator")
     fir = config["run"]["model"] == "fir"
     n = res.x.shape[1]
     x_names = [f"u_lag{i + 1}" for i in range(n)] if fir else ["x"]
@@ -230,11 +244,7 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
         x=Signal(res.x, x_names, ["1"] * n),
         x_hat=Signal(res.x_hat, x_names, ["1"] * n),
         extra={"setpoint": Signal(ctl["setpoint"], ["y_s"], ["1"])},
-        groups={
-            "controller": {k: ctl[k] for k in ("status", "cost", "solve_time_s")},
-            "pe": pe,
-            "adaptation": ad,
-        },
+        groups=groups,
     )
     trace.metrics = pe_metrics(trace)
     return trace
