@@ -269,7 +269,9 @@ CLAIMS = [
         # Omega ~ rho0 I, where alpha << 0 and the feasible first move shrinks to a point, so
         # the input is pinned to a periodic pattern whose mean the MPC cannot move; measured
         # offsets 0.2-2.4 (seeds 0-3). The thesis-literal split (u <= low root or u >= high
-        # root also when alpha < 0) tracked no better (PE-NOTES.md saw 0.5-0.8).
+        # root also when alpha < 0) tracked no better (PE-NOTES.md saw 0.5-0.8). Branch
+        # ties are not the cause: seed 1 had one tie in 48 two-QP steps, and 72 % of its PE
+        # steps were the one-QP alpha < 0 interval case.
         expected=False,
     ),
     Claim(
