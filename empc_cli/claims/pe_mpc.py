@@ -94,6 +94,23 @@ def _sp_reset_speedup(traces: dict[str, Trace]) -> tuple[bool, float]:
     return value > 0, value
 
 
+def pe_violations(tr: Trace) -> int:
+    """Steps whose applied u_k lies in the PE-excluded set (fallback steps excepted)."""
+    pe, u = tr.groups["pe"], tr.u.values[:, 0]
+    lo, hi = pe["roots"][:, 0], pe["roots"][:, 1]
+    tol = 1e-6 * (1.0 + np.abs(u))
+    ok_fb = pe["fallback"] == 1
+    inside = (u > lo + tol) & (u < hi - tol)
+    outside = (u < lo - tol) | (u > hi + tol)
+    bad = ((pe["case_code"] == 2) & inside) | ((pe["case_code"] == 3) & outside)
+    return int(np.sum(bad & ~ok_fb))
+
+
+def _sp_never_excluded(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(pe_violations(traces["fir-setpoint"]))
+    return value == 0, value
+
+
 def _sp_no_double_infeasible(traces: dict[str, Trace]) -> tuple[bool, float]:
     value = float(_m(traces, "fir-setpoint")["fallback_steps"])
     return value == 0, value
@@ -294,6 +311,17 @@ CLAIMS = [
         E,
         ("fir-setpoint",),
         _sp_reset_speedup,
+        seeded=True,
+    ),
+    Claim(
+        "pe-sp-never-excluded",
+        "fig4_07",
+        "The solution never lies inside the interval the PE constraint excludes",
+        "steps with u_k inside the roots (alpha > 0) or outside them (alpha < 0), no fallback",
+        "== 0",
+        E,
+        ("fir-setpoint",),
+        _sp_never_excluded,
         seeded=True,
     ),
     Claim(

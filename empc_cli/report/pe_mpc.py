@@ -147,6 +147,8 @@ def _constraints_axis(ax, trace: Trace, window: slice) -> None:
     case = pe["case_code"][window]
     interval = case == 3
     ax.vlines(t[interval], roots[interval, 0], roots[interval, 1], color="k", lw=2.5, alpha=0.3)
+    exterior = case == 2
+    ax.vlines(t[exterior], roots[exterior, 0], roots[exterior, 1], color="red", lw=2.5, alpha=0.2)
     ax.set_ylabel("u and constraints")
     ax.set_xlabel("time step k")
     ax.legend(loc="lower right", ncol=3, fontsize=7, markerscale=0.8)
@@ -163,7 +165,7 @@ def draw_constraints_window(trace: Trace, fig_id: str) -> Figure:
         fig,
         fig_id,
         trace,
-        f"k = {lo}..{hi - 1}; grey bar: alpha < 0, feasible only between the roots",
+        f"k = {lo}..{hi - 1}; red bar: excluded (alpha > 0); grey bar: feasible (alpha < 0)",
     )
     return fig
 
