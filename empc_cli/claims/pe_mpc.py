@@ -130,6 +130,16 @@ def _slower(case: str):
     return predicate
 
 
+def _smaller_input(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """rms(u) of the rho0 = 1.8 run over that of the base run (same seed)."""
+    rms = [
+        float(np.sqrt(np.mean(traces[c].u.values[:, 0] ** 2)))
+        for c in ("fir-base", "fir-small-rho")
+    ]
+    value = rms[1] / rms[0]
+    return value < 1.0, value
+
+
 def _base_converges(traces: dict[str, Trace]) -> tuple[bool, float]:
     value = float(theta_error(traces["fir-base"])[-1])
     return value < THETA_TOL, value
@@ -375,6 +385,21 @@ CLAIMS = [
         min_fraction=SLOWER_SHARE,
         # Does not reproduce consistently: slower than the base in 70 % of seeds 0-49 (median
         # +5.5 steps); PE-NOTES.md's prototype found about a third.
+        expected=False,
+    ),
+    Claim(
+        "pe-small-rho-smaller-input",
+        "fig4_12",
+        "rho0 = 1.8: the input keeps almost the same shape but is smaller",
+        "rms(u) with rho0 = 1.8 / rms(u) of the base example, same seed",
+        "< 1",
+        E,
+        ("fir-base", "fir-small-rho"),
+        _smaller_input,
+        seeded=True,
+        # Only in the median: ratio 0.87, below 1 in 68 % of seeds 0-49. Both runs spend
+        # many steps on the degenerate boundary (fallback u_k = u_{k-P}: base 9-24, rho0 = 1.8
+        # 6-30 of 200 steps, seeds 0-9), so the amplitude is not set by rho0 alone.
         expected=False,
     ),
     Claim(
