@@ -38,6 +38,9 @@ app.add_typer(bench_app, name="bench")
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
 Results = Annotated[Path, typer.Option(help="Results folder (traces/, figures/, tables/).")]
 SpecFile = Annotated[Path | None, typer.Option("--spec", help="Spec file instead of the default.")]
+Seed = Annotated[int | None, typer.Option(help="Seed of the run's Generator.")]
+Steps = Annotated[int | None, typer.Option(help="Closed-loop steps.")]
+Out = Annotated[Path | None, typer.Option(help="Trace file to write.")]
 Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical trace exists.")]
 
 
@@ -84,9 +87,9 @@ def list_experiments() -> None:
 @run_app.command("unobservable")
 def run_unobservable(
     filter: Annotated[FilterName, typer.Option("--filter", help="State estimator.")],
-    seed: Annotated[int | None, typer.Option(help="Seed of the run's Generator.")] = None,
-    steps: Annotated[int | None, typer.Option(help="Closed-loop steps.")] = None,
-    out: Annotated[Path | None, typer.Option(help="Trace file to write.")] = None,
+    seed: Seed = None,
+    steps: Steps = None,
+    out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
     force: Force = False,
@@ -118,12 +121,12 @@ def run_auv(
     all_cases: Annotated[
         bool, typer.Option("--all", help="The 18 thesis runs: C1-C6 x 20, 50, 100 m.")
     ] = False,
-    seed: Annotated[int | None, typer.Option(help="Seed of the run's Generator.")] = None,
+    seed: Seed = None,
     estimator: Annotated[
         AuvEstimator | None, typer.Option(help="EKF, or the true state (full state feedback).")
     ] = None,
     duration: Annotated[float | None, typer.Option(help="Run length (s).")] = None,
-    out: Annotated[Path | None, typer.Option(help="Trace file to write.")] = None,
+    out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
     force: Force = False,
@@ -169,9 +172,9 @@ def run_pe_mpc(
             "ss: full-state, kalman (-arma: PE on the RLS regressor).",
         ),
     ],
-    seed: Annotated[int | None, typer.Option(help="Seed of the run's Generator.")] = None,
-    steps: Annotated[int | None, typer.Option(help="Closed-loop steps.")] = None,
-    out: Annotated[Path | None, typer.Option(help="Trace file to write.")] = None,
+    seed: Seed = None,
+    steps: Steps = None,
+    out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
     force: Force = False,

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
@@ -14,8 +10,7 @@ from empc_cli.control.fir_mpc import OutputMPC, fir_model
 from empc_cli.core.trace import read_trace, write_trace
 from empc_cli.runs import EXPERIMENTS, resolve_config
 from empc_cli.runs.pe_mpc import run
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.test_cli import empc
 
 
 def _config(case: str, **overrides):
@@ -99,16 +94,6 @@ def test_long_horizon_output_mpc_approaches_lqr():
     assert u0 == pytest.approx(-K * 1.0, rel=1e-6)
 
 
-def _empc(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "empc_cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
-    )
-
-
 @pytest.mark.parametrize(
     "args, fragment",
     [
@@ -118,14 +103,14 @@ def _empc(*args: str) -> subprocess.CompletedProcess:
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(args, fragment):
-    res = _empc("run", "pe-mpc", *args)
+    res = empc("run", "pe-mpc", *args)
     assert res.returncode == 2 and fragment in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 
 
 def test_cli_writes_a_short_state_space_trace(tmp_path):
     out = tmp_path / "ss.h5"
-    res = _empc(
+    res = empc(
         "run",
         "pe-mpc",
         "--model",
