@@ -40,8 +40,7 @@ def _number(fig_id: str) -> str:
 def _caption(fig_id: str, trace: Trace, what: str) -> str:
     ctl, offset = _case(trace)
     return (
-        f"Figure {_number(fig_id)}: {what}\n"
-        f"{ctl}: {CONTROLLERS[ctl]}; released {offset:g} m above the target altitude"
+        f"Figure {_number(fig_id)}: {what}\n{ctl}: {CONTROLLERS[ctl]}, {offset:g} m initial offset"
     )
 
 
