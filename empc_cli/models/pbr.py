@@ -1,0 +1,122 @@
+"""Photobioreactor of section 5.3: biomass X and inorganic carbon TIC, eqs (5.44)-(5.52).
+
+Units (one consistent reading, see experiments/pbr.toml): time in h, X in 1e9 cell/l, TIC in
+mol/l, F in l/h, V in l, light in uE m^-2 s^-1, PCO2 in atm. The printed (5.44b) is garbled;
+the reading whose units close is
+
+    dTIC/dt = D TIC_in - D TIC - mu X / Y_XS - m X + kLa (CO2* - CO2),   D = F / V.
+
+The exogenous input of one step is u = [F_in, I_in, pH, PCO2] (held over the step): the
+thesis updates the model with measured pH, PCO2 and I_in when they are available (5.3.2).
+
+Positivity: the light model (5.48)-(5.49) is invalid for small X (I_out > I_in, E < 0), so
+the growth rate is evaluated at max(X, X_floor) with E clipped at 0, and growth and uptake
+act on max(X, 0). The TIC mode is stiff (eigenvalue -4 to -10 1/h): one 0.5 h step is
+integrated with classical RK4 over ``substeps`` sub-intervals (explicit Euler at 0.5 h is
+unstable). Scalar float arithmetic: filters call the step map once per sigma point.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class PbrParams:
+    """Model constants in the units of the module docstring."""
+
+    E_opt: float  # uE s^-1 (1e9 cell)^-1 (Table 5.1)
+    TIC_opt: float  # mol/l (Table 5.1, 12.93 mmol/l)
+    C1: float  # - (Table 5.1)
+    C2: float  # - (Table 5.1)
+    K1: float  # mol/l (Table 5.2)
+    K2: float  # mol/l (Table 5.2)
+    kLa: float  # 1/h (Table 5.2)
+    m: float  # mol (1e9 cell)^-1 h^-1 (Table 5.2, 0.004 mmol)
+    Y_XS: float  # 1e9 cell per mol TIC (Table 5.2)
+    H: float  # atm l/mol (Table 5.2)
+    V: float  # l (section 5.3.1)
+    A_r: float  # m^2 (section 5.3.1)
+    X_in: float  # 1e9 cell/l in the feed (5.51)
+    TIC_in: float  # mol/l in the feed
+    X_floor: float  # 1e9 cell/l, lower guard of the light model
+
+    @classmethod
+    def from_config(cls, model: Mapping[str, Any]) -> PbrParams:
+        """From the ``[model]`` table (TIC_opt and m are given in mmol there)."""
+        return cls(
+            E_opt=float(model["E_opt"]),
+            TIC_opt=float(model["TIC_opt_mmol_per_l"]) * 1e-3,
+            C1=float(model["C1"]),
+            C2=float(model["C2"]),
+            K1=float(model["K1"]),
+            K2=float(model["K2"]),
+            kLa=float(model["kLa"]),
+            m=float(model["m_mmol"]) * 1e-3,
+            Y_XS=float(model["Y_XS"]),
+            H=float(model["H"]),
+            V=float(model["V"]),
+            A_r=float(model["A_r"]),
+            X_in=float(model["X_in"]),
+            TIC_in=float(model["TIC_in"]),
+            X_floor=float(model["X_floor"]),
+        )
+
+
+def carbonate_factor(pH: float, p: PbrParams) -> float:
+    """TIC / CO2 = 1 + K1/[H+] + K1 K2/[H+]^2, eqs (5.46)-(5.47)."""
+    h_ion = 10.0**-pH  # (5.47)
+    return 1.0 + p.K1 / h_ion + p.K1 * p.K2 / h_ion**2
+
+
+def growth_rate(X: float, TIC: float, mu_max: float, I_in: float, p: PbrParams) -> float:
+    """Specific growth rate mu (1/h), eqs (5.48)-(5.50), light model guarded at X_floor."""
+    Xl = max(X, p.X_floor)
+    I_out = p.C1 * I_in * Xl**p.C2  # (5.49)
+    e = max((I_in - I_out) * p.A_r / (p.V * Xl), 0.0) / p.E_opt  # (5.48), E / E_opt
+    s = max(TIC, 0.0) / p.TIC_opt
+    return mu_max * e * math.exp(1.0 - e) * s * math.exp(1.0 - s)  # (5.50)
+
+
+def rhs(
+    X: float, TIC: float, mu_max: float, u: tuple[float, float, float, float], p: PbrParams
+) -> tuple[float, float]:
+    """(dX/dt, dTIC/dt) of (5.44) with F_in = F_out (5.52; F = 0 is batch, 5.51)."""
+    F, I_in, pH, PCO2 = u
+    D = F / p.V
+    mu = growth_rate(X, TIC, mu_max, I_in, p)
+    Xp = max(X, 0.0)
+    co2_star = PCO2 / p.H  # (5.45)
+    co2 = TIC / carbonate_factor(pH, p)  # (5.46)
+    dX = D * p.X_in + mu * Xp - D * X  # (5.44a)
+    dTIC = D * p.TIC_in - D * TIC - mu * Xp / p.Y_XS - p.m * Xp + p.kLa * (co2_star - co2)
+    return dX, dTIC
+
+
+def step(
+    X: float,
+    TIC: float,
+    mu_max: float,
+    u: tuple[float, float, float, float],
+    dt: float,
+    substeps: int,
+    p: PbrParams,
+) -> tuple[float, float]:
+    """State after ``dt`` hours with u held: RK4 over ``substeps`` sub-intervals (5.53a)."""
+    h = dt / substeps
+    for _ in range(substeps):
+        k1x, k1c = rhs(X, TIC, mu_max, u, p)
+        k2x, k2c = rhs(X + 0.5 * h * k1x, TIC + 0.5 * h * k1c, mu_max, u, p)
+        k3x, k3c = rhs(X + 0.5 * h * k2x, TIC + 0.5 * h * k2c, mu_max, u, p)
+        k4x, k4c = rhs(X + h * k3x, TIC + h * k3c, mu_max, u, p)
+        X += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        TIC += h / 6.0 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
+    return X, TIC
+
+
+def equilibrium_tic(pH: float, PCO2: float, p: PbrParams) -> float:
+    """TIC (mol/l) in equilibrium with the gas when X = 0 and F = 0: CO2 = CO2*."""
+    return PCO2 / p.H * carbonate_factor(pH, p)

@@ -1,0 +1,95 @@
+"""Photobioreactor model (5.44)-(5.52): units by hand, RK4 against a stiff reference solver."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from empc_cli.config import load_spec, spec_path
+from empc_cli.models import pbr as m
+
+SPEC = load_spec(spec_path("pbr"))
+P = m.PbrParams.from_config(SPEC["model"])
+
+
+def test_gas_equilibrium_by_hand():
+    # pH 6.5: [H+] = 3.1623e-7; 1 + K1/H + K1 K2/H^2 = 1 + 3.2256 + 0.0085 = 4.2341 (5.46);
+    # CO2* = 0.02 / 34.03 = 5.877e-4 mol/l (5.45); TIC = 4.2341 * 5.877e-4 = 2.488e-3 mol/l.
+    tic = m.equilibrium_tic(6.5, 0.02, P)
+    assert tic == pytest.approx(2.488e-3, rel=1e-3)
+    dX, dTIC = m.rhs(0.0, tic, 0.0337, (0.0, 120.0, 6.5, 0.02), P)
+    assert dX == 0.0 and abs(dTIC) < 1e-12
+
+
+def test_growth_rate_by_hand():
+    # X = 2.44, TIC = 2.55e-3, I_in = 120: I_out = 0.28 * 120 * 2.44^-0.55 = 20.57 (5.49);
+    # E = 99.43 * 0.1096 / (2.5 * 2.44) = 1.7865 (5.48); E/E_opt = 1.4887 -> 0.9132;
+    # TIC/TIC_opt = 0.19722 -> 0.44013; mu = 0.0337 * 0.9132 * 0.44013 = 0.013545 1/h (5.50).
+    assert m.growth_rate(2.44, 2.55e-3, 0.0337, 120.0, P) == pytest.approx(0.013545, rel=1e-3)
+
+
+def test_chemostat_steady_state_by_hand():
+    # Continuous mode (5.52), X_in = 0: dX/dt = 0 <=> mu(X, TIC) = D = F / V.
+    F, tic = 0.025, 4.4e-3
+    X_ss = 6.0
+    mu = m.growth_rate(X_ss, tic, 0.0337, 120.0, P)
+    dX, _ = m.rhs(X_ss, tic, 0.0337, (mu * P.V, 120.0, 6.8, 0.02), P)
+    assert abs(dX) < 1e-12
+    # and a larger dilution washes biomass out at that state
+    assert m.rhs(X_ss, tic, 0.0337, (F + mu * P.V, 120.0, 6.8, 0.02), P)[0] < 0
+
+
+def test_maintenance_is_small_against_growth_uptake():
+    # m read in mmol (1e9 cell)^-1 h^-1: maintenance m X against growth uptake mu X / Y_XS.
+    mu = m.growth_rate(2.44, 2.55e-3, 0.0337, 120.0, P)
+    assert P.m / (mu / P.Y_XS) < 0.1
+
+
+def test_light_guard_keeps_growth_finite_and_nonnegative():
+    for X in (-1.0, 0.0, 0.05, 0.2):
+        mu = m.growth_rate(X, 4e-3, 0.0337, 120.0, P)
+        assert np.isfinite(mu) and mu >= 0.0
+
+
+def _reference(x0, u, hours):
+    sol = solve_ivp(
+        lambda _, z: m.rhs(z[0], z[1], 0.0337, u, P),
+        (0.0, hours),
+        x0,
+        method="Radau",
+        rtol=1e-11,
+        atol=[1e-10, 1e-13],
+        t_eval=np.arange(0.0, hours + 1e-9, 0.5),
+    )
+    return sol.y.T
+
+
+@pytest.mark.parametrize(
+    "x0, u",
+    [
+        ((2.44, 2.55e-3), (0.0, 120.0, 6.5, 0.02)),  # batch (5.51), Fig 5.2 start
+        ((1.8, 4.51e-3), (0.0375, 120.0, 6.8, 0.02)),  # continuous (5.52)
+        ((1.8, 1.0e-3), (0.025, 120.0, 7.0, 0.02)),  # TIC far from equilibrium: stiff mode
+    ],
+)
+def test_rk4_substeps_match_stiff_reference(x0, u):
+    hours = 50.0
+    ref = _reference(x0, u, hours)
+    x = np.array(x0)
+    traj = [x]
+    for _ in range(ref.shape[0] - 1):
+        x = np.array(m.step(*x, 0.0337, u, 0.5, 5, P))
+        traj.append(x)
+    traj = np.array(traj)
+    np.testing.assert_allclose(traj[:, 0], ref[:, 0], rtol=1e-5)
+    np.testing.assert_allclose(traj[:, 1], ref[:, 1], rtol=1e-4, atol=1e-8)
+
+
+def test_one_rk4_step_per_half_hour_is_unstable():
+    # The TIC eigenvalue (~ -kLa / carbonate factor = -9.8 1/h at pH 6.5) times 0.5 h lies
+    # outside RK4's stability interval (-2.79, 0): substeps are needed.
+    x = (1.8, 1.0e-3)
+    for _ in range(40):
+        x = m.step(*x, 0.0337, (0.0, 120.0, 6.5, 0.02), 0.5, 1, P)
+    assert not np.isfinite(x[1]) or abs(x[1]) > 1.0
