@@ -201,6 +201,70 @@ def run_pe_mpc(
     _report_outcome(outcome, quiet)
 
 
+class PbrMode(StrEnum):
+    batch = "batch"
+    continuous = "continuous"
+
+
+PbrFilter = StrEnum("PbrFilter", {f: f for f in ("ekf", "ukf", "ukf-param")})
+
+
+@run_app.command("pbr")
+def run_pbr(
+    mode: Annotated[PbrMode, typer.Option("--mode", help="Batch (Fig 5.2) or continuous.")],
+    filter: Annotated[
+        PbrFilter, typer.Option("--filter", help="EKF, UKF, or UKF estimating mu_max.")
+    ],
+    seed: Seed = None,
+    data: Annotated[
+        Path | None, typer.Option(help="CSV of measured data (continuous; default: surrogate).")
+    ] = None,
+    out: Out = None,
+    results: Results = RESULTS_DIR,
+    spec: SpecFile = None,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Section 5.3: photobioreactor biomass from TIC (Figs 5.2-5.5, Table 5.3)."""
+    from empc_cli.runs.pbr import with_data_hash
+
+    exp = experiment("pbr")
+    overrides = {
+        "run.mode": mode.value,
+        "estimator.filter": filter.value,
+        "run.seed": seed,
+        "run.data": data and str(data),
+    }
+    config = with_data_hash(resolve_config(exp.name, overrides, spec))
+    with progress_bar(quiet) as bar:
+        outcome = execute(
+            exp, config, out or trace_path(results, exp.name, exp.case_of(config)), bar, force
+        )
+    _report_outcome(outcome, quiet)
+
+
+data_app = typer.Typer(no_args_is_help=True, help="Data sets of the experiments.")
+app.add_typer(data_app, name="data")
+
+
+@data_app.command("export")
+def data_export(
+    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="Only 'pbr'.")],
+    out: Annotated[Path, typer.Option(help="CSV file to write.")],
+    seed: Seed = None,
+    mode: Annotated[PbrMode, typer.Option(help="Data set of this mode.")] = PbrMode.continuous,
+    spec: SpecFile = None,
+) -> None:
+    """Write the synthetic surrogate data set of a seed as CSV (the --data format)."""
+    from empc_cli.runs.pbr_data import surrogate, write_csv
+
+    if name != "pbr":
+        raise EmpcError(f"no data set to export for experiment {name!r} (only 'pbr')")
+    config = resolve_config("pbr", {"run.seed": seed, "run.mode": mode.value}, spec)
+    path = write_csv(surrogate(config, int(config["run"]["seed"])), out)
+    typer.echo(f"{path}: synthetic surrogate, seed {config['run']['seed']}, {mode.value} mode")
+
+
 @run_app.command("all")
 def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet = False) -> None:
     """Every run the figures need; runs whose trace exists with the same config are kept."""
@@ -213,9 +277,13 @@ def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet =
                 outcome = execute(exp, config, trace_path(results, exp.name, case), bar, force)
                 kept += outcome.skipped
                 done += not outcome.skipped
+        from empc_cli.runs.pbr import pbr_grid
         from empc_cli.runs.sweep import auv_grid, run_sweep
 
         for outcome in run_sweep("auv", auv_grid(), results, None, bar):  # for figS3_1
+            kept += outcome.skipped
+            done += not outcome.skipped
+        for outcome in run_sweep("pbr", pbr_grid(), results, None, bar):  # for figS5_1
             kept += outcome.skipped
             done += not outcome.skipped
     typer.echo(f"runs: {done} done, {kept} kept, {time.perf_counter() - start:.1f} s")
@@ -223,7 +291,7 @@ def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet =
 
 @app.command()
 def sweep(
-    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="Only 'auv' so far.")],
+    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="'auv' or 'pbr'.")],
     controllers: Annotated[
         str | None, typer.Option(help="Comma list, e.g. C1,C3,C4 (default: spec [sweep]).")
     ] = None,
@@ -235,15 +303,20 @@ def sweep(
     quiet: Quiet = False,
 ) -> None:
     """Offset sweep, one trace per run in results/traces/<experiment>/sweep/, in parallel."""
+    from empc_cli.runs.pbr import pbr_grid
     from empc_cli.runs.sweep import auv_grid, parse_values, run_sweep
 
-    if name != "auv":
-        raise EmpcError(f"no sweep defined for experiment {name!r} (only 'auv')")
+    if name not in ("auv", "pbr"):
+        raise EmpcError(f"no sweep defined for experiment {name!r} (only 'auv', 'pbr')")
+    if name == "pbr" and (controllers or offsets):
+        raise EmpcError("the pbr sweep takes its grid from the spec's [sweep] table")
     ctl = [c.strip() for c in controllers.split(",")] if controllers else None
     for c in ctl or ():
         if c not in AuvController.__members__:
             raise EmpcError(f"unknown controller {c!r} (choose from C1..C6)")
-    points = auv_grid(ctl, parse_values(offsets) if offsets else None)
+    points = (
+        pbr_grid() if name == "pbr" else auv_grid(ctl, parse_values(offsets) if offsets else None)
+    )
     _positive("--workers", workers)
     start = time.perf_counter()
     with progress_bar(quiet) as bar:
@@ -274,7 +347,7 @@ def report(
         )
     if not only:
         tables = write_tables(results, target)
-        typer.echo(f"tables: {len(tables) // 2} written to {target / 'tables'}")
+        typer.echo(f"tables: {len({p.stem for p in tables})} written to {target / 'tables'}")
 
 
 @app.command()

@@ -15,8 +15,9 @@ from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.report import auv, pe_mpc, style, tables, unobservable
+from empc_cli.report import auv, pbr, pe_mpc, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
+from empc_cli.runs.pbr import pbr_grid
 from empc_cli.runs.sweep import auv_grid, sweep_path
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
@@ -59,6 +60,14 @@ def figure_specs() -> dict[str, FigureSpec]:
             for fig_id in ids:
                 draw = partial(pe_mpc.DRAW[fig_id], fig_id=fig_id)
                 specs[fig_id] = FigureSpec(fig_id, "pe-mpc", (case,), draw)
+    if "pbr" in EXPERIMENTS:
+        continuous = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
+        specs["fig5_02"] = FigureSpec("fig5_02", "pbr", ("batch-ukf",), pbr.draw_batch)
+        specs["fig5_03"] = FigureSpec("fig5_03", "pbr", ("continuous-ekf",), pbr.draw_data)
+        specs["fig5_04"] = FigureSpec("fig5_04", "pbr", continuous, pbr.draw_estimates)
+        specs["fig5_05"] = FigureSpec("fig5_05", "pbr", ("continuous-ukf-param",), pbr.draw_mu)
+        sweep_cases = tuple(pbr_case_of(p) for p in pbr_grid())
+        specs["figS5_1"] = FigureSpec("figS5_1", "pbr", sweep_cases, pbr.draw_sensitivity, True)
     return dict(sorted(specs.items()))
 
 
@@ -90,8 +99,46 @@ def draw_figures(
     return written, skipped
 
 
+def pbr_case_of(point: dict[str, object]) -> str:
+    """Case name of a pbr sweep point (runs/pbr.py case_of on its overrides)."""
+    return f"continuous-{point['estimator.filter']}-{point['run.label']}"
+
+
 def write_tables(results: Path, out: Path) -> list[Path]:
-    """table3_1 (all 18 AUV runs) when the AUV experiment is registered."""
+    """table3_1 (all 18 AUV runs), table5_3 and tableS5_1 (photobioreactor) when run."""
+    return _auv_tables(results, out) + _pbr_tables(results, out)
+
+
+def _pbr_tables(results: Path, out: Path) -> list[Path]:
+    if "pbr" not in EXPERIMENTS:
+        return []
+    written: list[Path] = []
+    cases = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
+    paths = [trace_path(results, "pbr", c) for c in cases]
+    if all(p.exists() for p in paths):
+        note = (
+            "table5_3: MSE of biomass [(1e9 cell/l)^2] of the three filters on the synthetic "
+            "surrogate (seed of the figures), against the offline counts (the thesis's "
+            "reference) and against the surrogate's true X; thesis values for comparison."
+        )
+        rows = pbr.table5_3_rows([read_trace(p) for p in paths])
+        written += tables.write_table(rows, out / "tables", "table5_3", _fmt, note, latex=True)
+    sweep = [sweep_path(results, "pbr", pbr_case_of(p)) for p in pbr_grid()]
+    if all(p.exists() for p in sweep):
+        note = (
+            "tableS5_1: sensitivity of the EKF/UKF ordering to the initial biomass guess "
+            "X_hat0 (true 1.8) and the sd of X in P0; MSE vs the true X over the whole run."
+        )
+        rows = pbr.sensitivity_rows([read_trace(p) for p in sweep])
+        written += tables.write_table(rows, out / "tables", "tableS5_1", _fmt, note, latex=True)
+    return written
+
+
+def _fmt(value: object) -> str:
+    return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+
+def _auv_tables(results: Path, out: Path) -> list[Path]:
     if "auv" not in EXPERIMENTS:
         return []
     paths = [trace_path(results, "auv", case) for case in EXPERIMENTS["auv"].cases]

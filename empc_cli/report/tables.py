@@ -14,8 +14,9 @@ def write_table(
     table_id: str,
     fmt: Callable[[object], str] = str,
     note: str = "",
+    latex: bool = False,
 ) -> list[Path]:
-    """``<table_id>.csv`` (full precision) and ``<table_id>.md`` (formatted by ``fmt``)."""
+    """``<table_id>.csv`` (full precision), ``.md`` (formatted by ``fmt``), optionally ``.tex``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = out_dir / f"{table_id}.csv", out_dir / f"{table_id}.md"
     pd.DataFrame(rows).to_csv(csv_path, index=False)
@@ -23,4 +24,10 @@ def write_table(
     lines = [f"| {' | '.join(header)} |", f"|{'---|' * len(header)}"]
     lines += [f"| {' | '.join(fmt(r[h]) for h in header)} |" for r in rows]
     md_path.write_text((note + "\n\n" if note else "") + "\n".join(lines) + "\n")
-    return [csv_path, md_path]
+    if not latex:
+        return [csv_path, md_path]
+    tex_path = out_dir / f"{table_id}.tex"
+    frame = pd.DataFrame([{h: fmt(r[h]) for h in header} for r in rows])
+    tex = frame.to_latex(index=False, escape=True, label=f"tab:{table_id}")
+    tex_path.write_text((f"% {note}\n" if note else "") + tex)
+    return [csv_path, md_path, tex_path]

@@ -38,7 +38,7 @@ class Experiment:
 
 
 def _registry() -> dict[str, Experiment]:
-    from empc_cli.runs import auv, pe_mpc, unobservable
+    from empc_cli.runs import auv, pbr, pe_mpc, unobservable
 
     return {
         "unobservable": Experiment(
@@ -67,6 +67,15 @@ def _registry() -> dict[str, Experiment]:
             cases=pe_mpc.CASES,
             figures=pe_mpc.FIGURES,
             steps_of=pe_mpc.steps_of,
+        ),
+        "pbr": Experiment(
+            name="pbr",
+            title="Photobioreactor biomass estimation, EKF vs UKF vs UKF + mu_max (section 5.3)",
+            run=pbr.run,
+            case_of=pbr.case_of,
+            cases=pbr.CASES,
+            figures=pbr.FIGURES,
+            steps_of=pbr.steps_of,
         ),
     }
 

@@ -1,0 +1,246 @@
+"""Figures 5.2-5.5, Table 5.3 and the sensitivity map figS5_1 / tableS5_1 (section 5.3)."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from empc_cli.core.trace import Trace
+from empc_cli.metrics.pbr import BAND, pbr_metrics
+from empc_cli.report.style import COLORS, new_figure
+
+FILTER_LABELS = {"ekf": "EKF", "ukf": "UKF", "ukf-param": "UKF with mu_max estimation"}
+FILTER_COLORS = {"ekf": COLORS["model"], "ukf": COLORS["estimate"], "ukf-param": COLORS["input"]}
+THESIS_MSE = {"ekf": 13.60, "ukf": 6.12, "ukf-param": 6.12}  # Table 5.3
+
+
+def _filter(trace: Trace) -> str:
+    return str(trace.config["estimator"]["filter"])
+
+
+def _source(trace: Trace) -> str:
+    return str(trace.metrics.get("data_source", ""))
+
+
+def _counts(ax, trace: Trace) -> None:
+    data = trace.groups["data"]
+    ax.plot(data["t_offline"], data["X_offline"], "*", ms=5, color="k", label="offline counts")
+
+
+def draw_batch(trace: Trace) -> Figure:
+    """Fig 5.2: UKF in simulated batch mode, biomass and TIC (estimate vs truth)."""
+    fig, (ax_x, ax_c) = new_figure(2, height_in=5.0)
+    t = trace.t
+    ax_x.plot(t, trace.x.col("X"), color=COLORS["true"], label="true X")
+    ax_x.plot(t, trace.x_hat.col("X"), "--", color=COLORS["estimate"], label="UKF estimate")
+    ax_x.fill_between(
+        t,
+        (1 - BAND) * trace.x.col("X"),
+        (1 + BAND) * trace.x.col("X"),
+        alpha=0.15,
+        color=COLORS["true"],
+        label=f"+-{BAND:.0%} of true X",
+    )
+    ax_x.set_ylabel("X [1e9 cell/l]")
+    ax_x.legend(loc="upper left")
+    ax_c.plot(
+        t, 1e3 * trace.y.values[:, 0], ".", ms=2, color=COLORS["measurement"], label="TIC measured"
+    )
+    ax_c.plot(t, 1e3 * trace.x.col("TIC"), color=COLORS["true"], label="true TIC")
+    ax_c.plot(t, 1e3 * trace.x_hat.col("TIC"), "--", color=COLORS["estimate"], label="UKF estimate")
+    ax_c.set_ylabel("TIC [mmol/l]")
+    ax_c.set_xlabel("time [h]")
+    ax_c.legend(loc="upper right")
+    for ax, letter in zip((ax_x, ax_c), "ab", strict=True):
+        ax.set_title(f"({letter})", loc="left")
+    fig.suptitle(f"Figure 5.2: UKF estimation, simulated batch mode (seed {trace.seed})")
+    return fig
+
+
+def draw_data(trace: Trace) -> Figure:
+    """Fig 5.3: the continuous-mode inputs and measurements the filters receive."""
+    fig, (ax_f, ax_c, ax_x) = new_figure(3, height_in=6.0)
+    t = trace.t
+    ax_f.step(t, trace.u.col("F_in"), where="post", color=COLORS["input"])
+    ax_f.set_ylabel("F_in [l/h]")
+    tic = trace.y.values[:, 0]
+    k = np.isfinite(tic)
+    ax_c.plot(t[k], 1e3 * tic[k], ".", ms=3, color=COLORS["measurement"], label="TIC samples")
+    ax_c.step(
+        t[k],
+        1e3 * tic[k],
+        where="post",
+        lw=0.6,
+        color=COLORS["measurement"],
+        label="zero-order hold",
+    )
+    ax_c.set_ylabel("TIC [mmol/l]")
+    ax_c.legend(loc="upper right")
+    _counts(ax_x, trace)
+    if trace.x is not None:
+        ax_x.plot(t, trace.x.col("X"), color=COLORS["true"], label="true X (surrogate)")
+    ax_x.set_ylabel("X [1e9 cell/l]")
+    ax_x.set_xlabel("time [h]")
+    ax_x.legend(loc="upper left")
+    for ax, letter in zip((ax_f, ax_c, ax_x), "abc", strict=True):
+        ax.set_title(f"({letter})", loc="left")
+    what = _source(trace).upper() if _source(trace) == "synthetic surrogate" else _source(trace)
+    fig.suptitle(
+        f"Figure 5.3: continuous-mode input and output data - {what} (seed {trace.seed})\n"
+        "(the laboratory data of Becerra-Celis et al. 2008 are not public)"
+    )
+    return fig
+
+
+def draw_estimates(*traces: Trace) -> Figure:
+    """Fig 5.4: (a) biomass estimates of the three filters and the counts, (b) errors."""
+    fig, (ax_x, ax_e) = new_figure(2, height_in=5.5)
+    first = traces[0]
+    if first.x is not None:
+        ax_x.plot(first.t, first.x.col("X"), color=COLORS["true"], lw=1.6, label="true X")
+    _counts(ax_x, first)
+    for tr in traces:
+        f = _filter(tr)
+        ax_x.plot(tr.t, tr.x_hat.col("X"), color=FILTER_COLORS[f], label=FILTER_LABELS[f])
+        ref = (
+            tr.x.col("X")
+            if tr.x is not None
+            else np.interp(tr.t, tr.groups["data"]["t_offline"], tr.groups["data"]["X_offline"])
+        )
+        ax_e.plot(tr.t, tr.x_hat.col("X") - ref, color=FILTER_COLORS[f], label=FILTER_LABELS[f])
+    ax_x.set_ylabel("X [1e9 cell/l]")
+    ax_x.legend(loc="lower right")
+    ax_e.axhline(0.0, color=COLORS["bound"], lw=0.8)
+    ax_e.set_ylabel("X_hat - X [1e9 cell/l]")
+    ax_e.set_xlabel("time [h]")
+    ax_e.legend(loc="best")
+    ax_x.set_title("(a) biomass estimates", loc="left")
+    ref_name = "true X" if first.x is not None else "interpolated counts"
+    ax_e.set_title(f"(b) estimation error against the {ref_name}", loc="left")
+    fig.suptitle(
+        f"Figure 5.4: biomass estimation, continuous culture\n({_source(first)}, seed {first.seed})"
+    )
+    return fig
+
+
+def draw_mu(trace: Trace) -> Figure:
+    """Fig 5.5: mu_max estimate with +-2 sd, identified (model) and true (surrogate) value."""
+    fig, (ax_m, ax_s) = new_figure(2, height_in=5.0)
+    t = trace.t
+    mu = trace.x_hat.col("mu_max")
+    sd = np.sqrt(trace.groups["estimator"]["P"][:, 2, 2])
+    ax_m.fill_between(
+        t, mu - 2 * sd, mu + 2 * sd, color=COLORS["estimate"], alpha=0.2, label="+-2 sd"
+    )
+    ax_m.plot(t, mu, color=COLORS["estimate"], label="UKF estimate")
+    ax_m.axhline(
+        trace.config["model"]["mu_max"],
+        color=COLORS["model"],
+        ls="--",
+        label="identified (model) value",
+    )
+    if trace.x is not None:
+        ax_m.axhline(
+            trace.config["continuous"]["mu_max_true"],
+            color=COLORS["true"],
+            label="true value (surrogate)",
+        )
+    ax_m.set_ylabel("mu_max [1/h]")
+    ax_m.legend(loc="upper right")
+    ax_s.plot(t, sd**2, color=COLORS["estimate"])
+    ax_s.set_ylabel("var(mu_max) [1/h^2]")
+    ax_s.set_xlabel("time [h]")
+    ax_m.set_title("(a) estimate", loc="left")
+    ax_s.set_title("(b) UKF error covariance", loc="left")
+    fig.suptitle(
+        f"Figure 5.5: mu_max estimate, continuous culture\n({_source(trace)}, seed {trace.seed})"
+    )
+    return fig
+
+
+def table5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
+    """Table 5.3 next to the thesis values; metrics recomputed from the traces."""
+    rows = []
+    for tr in traces:
+        m = pbr_metrics(tr)
+        f = _filter(tr)
+        rows.append(
+            {
+                "filter": FILTER_LABELS[f],
+                "MSE vs counts": m["mse_counts"],
+                "MSE vs true X": m.get("mse_true", float("nan")),
+                "MSE vs true X after 300 h": m.get("mse_true_after_300h", float("nan")),
+                "t to enter +-15 % [h]": m.get("t_enter15_h", float("nan")),
+                "thesis MSE (Table 5.3)": THESIS_MSE[f],
+            }
+        )
+    return rows
+
+
+def sensitivity_rows(traces: list[Trace]) -> list[dict[str, object]]:
+    """Per (X_hat0, sd X0): median MSE vs true X per filter and the share of UKF wins."""
+    by_point: dict[tuple[float, float], dict[str, dict[int, float]]] = {}
+    for tr in traces:
+        cont = tr.config["continuous"]
+        key = (float(cont["X_hat0"]), float(cont["sd_X0"]))
+        mse = by_point.setdefault(key, {}).setdefault(_filter(tr), {})
+        mse[tr.seed] = float(pbr_metrics(tr)["mse_true"])
+    rows = []
+    for (x0, sd), mse in sorted(by_point.items()):
+        seeds = sorted(set(mse["ekf"]) & set(mse["ukf"]))
+        ekf = np.array([mse["ekf"][s] for s in seeds])
+        ukf = np.array([mse["ukf"][s] for s in seeds])
+        row: dict[str, object] = {"X_hat0": x0, "sd X in P0": sd}
+        for f, values in mse.items():
+            row[f"median MSE {FILTER_LABELS[f]}"] = float(np.median(list(values.values())))
+        row["median EKF/UKF MSE ratio"] = float(np.median(ekf / ukf))
+        row["UKF < EKF (share of seeds)"] = float(np.mean(ukf < ekf))
+        if "ukf-param" in mse:
+            par = np.array([mse["ukf-param"][s] for s in seeds])
+            row["UKF+mu < EKF (share of seeds)"] = float(np.mean(par < ekf))
+        row["seeds"] = len(seeds)
+        rows.append(row)
+    return rows
+
+
+def draw_sensitivity(*traces: Trace) -> Figure:
+    """figS5_1: EKF/UKF MSE ratio and share of UKF wins over X_hat0 x sd(X) in P0."""
+    rows = sensitivity_rows(list(traces))
+    xs = sorted({float(r["X_hat0"]) for r in rows})
+    sds = sorted({float(r["sd X in P0"]) for r in rows})
+    ratio = np.full((len(sds), len(xs)), np.nan)
+    wins = np.full_like(ratio, np.nan)
+    for r in rows:
+        i, j = sds.index(float(r["sd X in P0"])), xs.index(float(r["X_hat0"]))
+        ratio[i, j] = float(r["median EKF/UKF MSE ratio"])
+        wins[i, j] = float(r["UKF < EKF (share of seeds)"])
+    fig, axes = new_figure(1, 2, height_in=3.2)
+    for ax, values, title, fmt in (
+        (axes[0], np.log2(ratio), "(a) log2 median EKF/UKF MSE ratio", "{:.2f}"),
+        (axes[1], wins, "(b) share of seeds with UKF MSE < EKF MSE", "{:.0%}"),
+    ):
+        im = ax.imshow(
+            values,
+            origin="lower",
+            cmap="RdBu",
+            aspect="auto",
+            vmin=-np.nanmax(np.abs(values)) if fmt == "{:.2f}" else 0.0,
+            vmax=np.nanmax(np.abs(values)) if fmt == "{:.2f}" else 1.0,
+        )
+        for i in range(len(sds)):
+            for j in range(len(xs)):
+                shown = ratio[i, j] if fmt == "{:.2f}" else wins[i, j]
+                ax.text(j, i, fmt.format(shown), ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+        ax.set_yticks(range(len(sds)), [f"{s:g}" for s in sds])
+        ax.set_xlabel("initial guess X_hat0 [1e9 cell/l] (true 1.8)")
+        ax.set_ylabel("sd of X in P0 [1e9 cell/l]")
+        ax.set_title(title, loc="left")
+        ax.grid(False)
+        fig.colorbar(im, ax=ax)
+    n = max(int(r["seeds"]) for r in rows)
+    fig.suptitle(
+        f"figS5_1: EKF vs UKF ordering depends on the initial guess and P0 "
+        f"(synthetic surrogate, {n} seeds per cell; cell text in (a): the ratio)"
+    )
+    return fig

@@ -1,0 +1,243 @@
+"""Run wiring of section 5.3: photobioreactor biomass estimation, EKF vs UKF vs UKF + mu_max.
+
+The "plant" replays a data set (runs/pbr_data.py: the seeded synthetic surrogate, or a
+user's CSV): ``measure`` gives the TIC sample of step k (NaN between samples, so the filter
+makes its measurement update only at real sample instants), ``step`` the true state. The
+"controller" is the open-loop input profile u_k = [F_in, I_in, pH, PCO2].
+
+Filters work in scaled coordinates z = x / scale (X in 1e9 cell/l, TIC in mmol/l, mu_max in
+0.01 1/h); :class:`ScaledFilter` converts x_hat, P and the gain back to model units for the
+trace. Transition (5.53a-b): one 0.5 h RK4 step of (5.44) plus additive process noise w,
+mu_max a random walk (5.53b) in ``ukf-param``; measurement (5.53c): y = TIC + v.
+Positivity of X: after each measurement update the estimate of X is projected onto
+X >= X_floor (the model's light-model guard), so a filter never carries a negative biomass.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from empc_cli.core.loop import StepHook, simulate
+from empc_cli.core.trace import Signal, Trace
+from empc_cli.errors import EmpcError
+from empc_cli.estimation import AugmentedUKF, ExtendedKalmanFilter, finite_difference_jacobian
+from empc_cli.metrics.pbr import pbr_metrics
+from empc_cli.models import pbr as model
+from empc_cli.runs import pbr_data
+from empc_cli.runs.pbr_data import PbrData
+
+MODES = ("batch", "continuous")
+FILTERS = ("ekf", "ukf", "ukf-param")
+CASES: dict[str, dict[str, Any]] = {
+    "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
+    **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
+}
+FIGURES: dict[str, tuple[str, ...]] = {
+    "batch-ukf": ("fig5_02",),
+    "continuous-ekf": ("fig5_03", "fig5_04"),
+    "continuous-ukf": ("fig5_04",),
+    "continuous-ukf-param": ("fig5_04", "fig5_05"),
+}
+X_UNITS = ["1e9 cell/l", "mol/l"]
+
+
+def case_of(config: dict[str, Any]) -> str:
+    """``<mode>-<filter>``, then ``-data`` for a user's CSV and ``-<label>`` for sweep points."""
+    run = config["run"]
+    name = f"{run['mode']}-{config['estimator']['filter']}"
+    return name + ("-data" if run["data"] else "") + (f"-{run['label']}" if run["label"] else "")
+
+
+def steps_of(config: dict[str, Any]) -> int:
+    mode_cfg = config[config["run"]["mode"]]
+    return int(round(float(mode_cfg["duration_h"]) / float(config["run"]["dt_h"])))
+
+
+class Replay:
+    """The plant of a data set: TIC samples as measurements, the true state if known."""
+
+    def __init__(self, data: PbrData) -> None:
+        self.data = data
+
+    def measure(self, x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+        return np.array([self.data.tic[k]])
+
+    def step(self, x: np.ndarray, u: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+        truth = self.data.x_true
+        if truth is None or k + 1 >= truth.shape[0]:
+            return np.full(2, np.nan)
+        return truth[k + 1]
+
+
+class InputProfile:
+    """Open-loop input u_k of the data set (the 'controller' of the loop)."""
+
+    def __init__(self, u: np.ndarray) -> None:
+        self.u = u
+
+    def control(self, x_hat: np.ndarray, k: int) -> tuple[np.ndarray, dict[str, object]]:
+        return self.u[k], {}
+
+
+class ScaledFilter:
+    """A filter in coordinates z = x / scale, seen from outside in model units."""
+
+    def __init__(
+        self, inner: ExtendedKalmanFilter | AugmentedUKF, scale: np.ndarray, z_floor: float
+    ) -> None:
+        self.inner, self.scale, self.z_floor = inner, scale, z_floor
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        return self.inner.x_hat * self.scale
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.inner.P * np.outer(self.scale, self.scale)
+
+    @property
+    def gain(self) -> np.ndarray:
+        return self.inner.gain * self.scale[:, None] / self.scale[1]
+
+    def update(self, y: np.ndarray) -> None:
+        self.inner.update(np.asarray(y, dtype=float) / self.scale[1])
+        self.inner.x_hat[0] = max(self.inner.x_hat[0], self.z_floor)  # positivity of X
+
+    def predict(self, u: np.ndarray) -> None:
+        self.inner.predict(u)
+
+
+def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
+    """EKF (5.19-5.26), augmented UKF (5.27-5.43) or UKF with mu_max (5.53b, 5.55-5.58)."""
+    est, run = config["estimator"], config["run"]
+    mode_cfg = config[run["mode"]]
+    p = model.PbrParams.from_config(config["model"])
+    dt, substeps = float(run["dt_h"]), int(run["substeps"])
+    kind = est["filter"]
+    if kind not in FILTERS:
+        raise EmpcError(f"unknown filter {kind!r} (choose from {', '.join(FILTERS)})")
+    with_mu = kind == "ukf-param"
+    n = 3 if with_mu else 2
+    scale = np.asarray(est["scale"], dtype=float)[:n]
+    mu_model = float(config["model"]["mu_max"])
+    s_x, s_tic, s_mu = (float(s) for s in est["scale"])
+
+    def f(z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:  # (5.53a-b)
+        zl = z.tolist()
+        mu = zl[2] * s_mu if with_mu else mu_model
+        X, TIC = model.step(zl[0] * s_x, zl[1] * s_tic, mu, tuple(u.tolist()), dt, substeps, p)
+        nxt = [X / s_x, TIC / s_tic, *zl[2:]]
+        return np.array(nxt) + w
+
+    def h(z: np.ndarray, v: np.ndarray) -> np.ndarray:  # (5.53c)
+        return z[1:2] + v
+
+    x0 = np.array([mode_cfg["X_hat0"], data.TIC_hat0, mu_model][:n]) / scale
+    sd0 = np.array([mode_cfg["sd_X0"], est["sd_TIC0"] * 1e-3, est["sd_mu0"]][:n]) / scale
+    qd = np.array([est["q_X"], est["q_TIC"] * 1e-3, est["q_mu"]][:n]) / scale
+    P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
+    R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
+    if kind == "ekf":
+        w0 = np.zeros(n)
+        inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
+            f,
+            h,
+            lambda z, u, w: finite_difference_jacobian(lambda q: f(q, u, w0), z),
+            lambda z, u, w: np.eye(n),
+            lambda z, v: np.eye(1, n, 1),
+            lambda z, v: np.eye(1),
+            Q_w,
+            R_v,
+            x0,
+            P0,
+        )
+    else:  # L = n + dim w + dim v (5.31), w = [w_xi; w_eta] (5.56)
+        inner = AugmentedUKF(
+            f, h, Q_w, R_v, x0, P0, est["ukf_alpha"], est["ukf_beta"], est["ukf_kappa"]
+        )
+    return ScaledFilter(inner, scale, float(config["model"]["X_floor"]) / s_x)
+
+
+def load_data(config: dict[str, Any]) -> PbrData:
+    """The run's data set: the CSV of ``run.data``, or the surrogate of ``run.seed``."""
+    run = config["run"]
+    if run["mode"] not in MODES:
+        raise EmpcError(f"unknown mode {run['mode']!r} (choose from {', '.join(MODES)})")
+    if not run["data"]:
+        return pbr_data.surrogate(config, int(run["seed"]))
+    if run["mode"] != "continuous":
+        raise EmpcError("--data is for the continuous mode")
+    return pbr_data.load_csv(Path(run["data"]), config)
+
+
+def with_data_hash(config: dict[str, Any]) -> dict[str, Any]:
+    """The config with ``run.data_sha256`` set from the data file (so the trace names it)."""
+    path = config["run"]["data"]
+    if not path:
+        return config
+    try:
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise EmpcError(f"cannot read data file {path}: {exc.strerror or exc}") from None
+    return {**config, "run": {**config["run"], "data_sha256": digest}}
+
+
+def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
+    """One filter run over the data set; returns the trace (not yet written)."""
+    data = load_data(config)
+    estimator = make_filter(config, data)
+    seed = int(config["run"]["seed"])
+    T = data.t.size
+    x0 = data.x_true[0] if data.x_true is not None else np.full(2, np.nan)
+    res = simulate(
+        Replay(data), InputProfile(data.u), x0, T, np.random.default_rng(seed), estimator, hooks
+    )
+    names = ["X", "TIC", "mu_max"][: res.x_hat.shape[1]]
+    groups: dict[str, dict[str, np.ndarray]] = {
+        "estimator": res.rec.group("estimator"),
+        "data": {"t_offline": data.t_offline, "X_offline": data.X_offline},
+    }
+    trace = Trace(
+        experiment="pbr",
+        case=case_of(config),
+        config=config,
+        seed=seed,
+        t=data.t,
+        t_units="h",
+        x=Signal(res.x, ["X", "TIC"], X_UNITS) if data.x_true is not None else None,
+        u=Signal(res.u, pbr_data.U_NAMES, pbr_data.U_UNITS),
+        y=Signal(res.y, ["TIC"], ["mol/l"]),
+        x_hat=Signal(res.x_hat, names, [*X_UNITS, "1/h"][: len(names)]),
+        groups=groups,
+    )
+    trace.metrics = {**pbr_metrics(trace), "data_source": data.source}
+    return trace
+
+
+def sweep_label(X_hat0: float, sd_X0: float, seed: int) -> str:
+    return f"x{X_hat0:g}-sd{sd_X0:g}-seed{seed}"
+
+
+def pbr_grid() -> list[dict[str, Any]]:
+    """Sensitivity grid of the spec's [sweep] table: X_hat0 x sd(X) in P0 x filter x seed."""
+    from empc_cli.config import load_spec, spec_path
+
+    table = load_spec(spec_path("pbr"))["sweep"]
+    return [
+        {
+            "run.mode": "continuous",
+            "estimator.filter": f,
+            "continuous.X_hat0": float(x),
+            "continuous.sd_X0": float(sd),
+            "run.seed": s,
+            "run.label": sweep_label(float(x), float(sd), s),
+        }
+        for x in table["X_hat0"]
+        for sd in table["sd_X0"]
+        for f in table["filters"]
+        for s in range(int(table["seeds"]))
+    ]

@@ -1,0 +1,184 @@
+"""Photobioreactor data sets: the seeded synthetic surrogate and the CSV format (section 5.3).
+
+The laboratory data behind Figs 5.3-5.5 (Becerra-Celis et al. 2008) are not public. A
+:class:`PbrData` is either the synthetic surrogate of a seed (truth integrated with the
+surrogate plant's mu_max, irregular noisy TIC samples, sparse noisy biomass counts) or a
+user's CSV on the same filter grid. CSV columns (header names exact, one row per event;
+an empty cell = no sample, inputs hold their last value):
+
+    time_h            time in h, strictly increasing                       (required)
+    F_in_l_per_h      medium flow F_in = F_out in l/h                      (required)
+    TIC_mol_per_l     measured total inorganic carbon in mol/l             (required)
+    X_1e9cell_per_l   offline biomass count in 1e9 cell/l                  (optional)
+    pH, PCO2_atm, I_in_uE_m2_s   measured pH, CO2 partial pressure (atm),
+                      incident light (uE m^-2 s^-1); default: the spec's   (optional)
+
+Rows are mapped to the filter grid t0 + k dt: a TIC sample to the nearest grid step, the
+inputs held from their row's time on (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from empc_cli.errors import EmpcError
+from empc_cli.models import pbr as model
+
+REQUIRED = ("time_h", "F_in_l_per_h", "TIC_mol_per_l")
+INPUT_COLUMNS = ("F_in_l_per_h", "I_in_uE_m2_s", "pH", "PCO2_atm")  # order of u
+OPTIONAL = ("X_1e9cell_per_l", "pH", "PCO2_atm", "I_in_uE_m2_s")
+U_NAMES = ["F_in", "I_in", "pH", "PCO2"]
+U_UNITS = ["l/h", "uE m^-2 s^-1", "-", "atm"]
+SURROGATE = "synthetic surrogate"
+
+
+@dataclass
+class PbrData:
+    """Inputs and measurements on the filter grid; ``x_true`` only for the surrogate."""
+
+    t: np.ndarray  # (T,) h
+    u: np.ndarray  # (T, 4): F_in, I_in, pH, PCO2
+    tic: np.ndarray  # (T,) mol/l, NaN where no sample
+    t_offline: np.ndarray  # (N,) h, biomass count times
+    X_offline: np.ndarray  # (N,) 1e9 cell/l
+    TIC_hat0: float  # mol/l, the filters' initial TIC
+    source: str  # SURROGATE or the CSV file name
+    x_true: np.ndarray | None = None  # (T, 2): X (1e9 cell/l), TIC (mol/l)
+
+
+def _event_times(rng: np.random.Generator, gaps: list[float], end: float, draw: str) -> np.ndarray:
+    """Times 0, g1, g1 + g2, ... < end; gaps ~ U(gaps[0], gaps[1]) or drawn from the list."""
+    times, t = [], 0.0
+    while t < end:
+        times.append(t)
+        t += rng.uniform(gaps[0], gaps[1]) if draw == "uniform" else float(rng.choice(gaps))
+    return np.array(times)
+
+
+def input_profile(mode_cfg: dict[str, Any], t: np.ndarray) -> np.ndarray:
+    """u = [F_in, I_in, pH, PCO2] per grid step: F in steps at F_switch_h, the rest held."""
+    F = np.asarray(mode_cfg["F_levels"], dtype=float)
+    switch = np.asarray(mode_cfg["F_switch_h"], dtype=float)
+    if F.size != switch.size + 1:
+        raise EmpcError(f"F_levels needs one value more than F_switch_h ({F.size}, {switch.size})")
+    u = np.empty((t.size, 4))
+    u[:, 0] = F[np.searchsorted(switch, t, side="right")]
+    u[:, 1:] = (mode_cfg["I_in"], mode_cfg["pH"], mode_cfg["PCO2"])
+    return u
+
+
+def surrogate(config: dict[str, Any], seed: int) -> PbrData:
+    """The synthetic data set of ``seed`` for ``run.mode`` (same seed = same data)."""
+    mode_cfg = config[config["run"]["mode"]]
+    p = model.PbrParams.from_config(config["model"])
+    dt, substeps = float(config["run"]["dt_h"]), int(config["run"]["substeps"])
+    T = int(round(float(mode_cfg["duration_h"]) / dt))
+    t = np.arange(T) * dt
+    u = input_profile(mode_cfg, t)
+    x = np.empty((T, 2))
+    x[0] = mode_cfg["X0"], mode_cfg["TIC0"]
+    mu_true = float(mode_cfg["mu_max_true"])
+    for k in range(T - 1):
+        x[k + 1] = model.step(*x[k].tolist(), mu_true, tuple(u[k].tolist()), dt, substeps, p)
+    rng = np.random.default_rng(seed)
+    gaps = [float(g) for g in mode_cfg["tic_gap_h"]]
+    k_tic = np.unique(np.round(_event_times(rng, gaps, t[-1] + dt, "uniform") / dt).astype(int))
+    k_tic = k_tic[k_tic < T]
+    tic = np.full(T, np.nan)
+    tic[k_tic] = x[k_tic, 1] + rng.normal(0.0, float(mode_cfg["tic_sd"]), k_tic.size)
+    count_gaps = [float(g) for g in mode_cfg["count_gaps_h"]]
+    k_cnt = np.round(_event_times(rng, count_gaps, t[-1] + dt, "choice") / dt).astype(int)
+    k_cnt = k_cnt[k_cnt < T]
+    counts = x[k_cnt, 0] * (1.0 + float(mode_cfg["count_cv"]) * rng.normal(size=k_cnt.size))
+    return PbrData(t, u, tic, t[k_cnt], counts, float(mode_cfg["TIC0"]), SURROGATE, x)
+
+
+def write_csv(data: PbrData, path: Path) -> Path:
+    """The data set in the CSV format of this module (one row per grid step)."""
+    frame = pd.DataFrame({"time_h": data.t, **dict(zip(INPUT_COLUMNS, data.u.T, strict=True))})
+    frame["TIC_mol_per_l"] = data.tic
+    X = np.full(data.t.size, np.nan)
+    X[np.searchsorted(data.t, data.t_offline)] = data.X_offline
+    frame["X_1e9cell_per_l"] = X
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frame[[*REQUIRED, *OPTIONAL]].to_csv(path, index=False, float_format="%.10g")
+    return path
+
+
+def _check_units(name: str, values: np.ndarray, low: float, high: float, hint: str) -> None:
+    finite = values[np.isfinite(values)]
+    if finite.size and not low <= float(np.median(finite)) <= high:
+        raise EmpcError(
+            f"column {name}: median {np.median(finite):.4g} outside [{low:g}, {high:g}]; {hint}"
+        )
+
+
+def load_csv(path: Path, config: dict[str, Any]) -> PbrData:
+    """A user's data set on the filter grid; a bad file is a one-line :class:`EmpcError`."""
+    try:
+        frame = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
+        raise EmpcError(f"cannot read data file {path}: {e}") from None
+    missing = [c for c in REQUIRED if c not in frame.columns]
+    if missing:
+        raise EmpcError(
+            f"data file {path}: missing column(s) {', '.join(missing)} "
+            f"(needs {', '.join(REQUIRED)}; optional {', '.join(OPTIONAL)})"
+        )
+    cols = [c for c in (*REQUIRED, *OPTIONAL) if c in frame.columns]
+    try:
+        frame = frame[cols].apply(pd.to_numeric, errors="raise")
+    except (ValueError, TypeError) as e:
+        raise EmpcError(f"data file {path}: non-numeric entry ({e})") from None
+    time = frame["time_h"].to_numpy(float)
+    if time.size < 2 or not np.all(np.isfinite(time)) or np.any(np.diff(time) <= 0):
+        raise EmpcError(f"data file {path}: time_h must be finite and strictly increasing")
+    mode_cfg = config["continuous"]
+    defaults = {
+        "I_in_uE_m2_s": mode_cfg["I_in"],
+        "pH": mode_cfg["pH"],
+        "PCO2_atm": mode_cfg["PCO2"],
+    }
+    for name in INPUT_COLUMNS:  # zero-order hold of each input from its row's time on
+        if name not in frame:
+            frame[name] = defaults[name]
+        frame[name] = frame[name].ffill()
+        if frame[name].isna().iloc[0]:
+            raise EmpcError(f"data file {path}: column {name} has no value in the first row")
+    tic_raw = frame["TIC_mol_per_l"].to_numpy(float)
+    _check_units("TIC_mol_per_l", tic_raw, 1e-5, 0.1, "TIC must be in mol/l (mmol/l / 1000)")
+    _check_units("F_in_l_per_h", frame["F_in_l_per_h"].to_numpy(float), 0.0, 1.0, "F in l/h")
+    _check_units("pH", frame["pH"].to_numpy(float), 0.0, 14.0, "pH is dimensionless")
+    _check_units("PCO2_atm", frame["PCO2_atm"].to_numpy(float), 0.0, 1.0, "PCO2 in atm")
+    if "X_1e9cell_per_l" in frame:
+        _check_units(
+            "X_1e9cell_per_l",
+            frame["X_1e9cell_per_l"].to_numpy(float),
+            1e-3,
+            1e3,
+            "biomass in 1e9 cell/l (cell/l / 1e9)",
+        )
+    if not np.any(np.isfinite(tic_raw)):
+        raise EmpcError(f"data file {path}: no TIC sample")
+    dt = float(config["run"]["dt_h"])
+    T = int(math.floor((time[-1] - time[0]) / dt + 1e-9)) + 1
+    t = time[0] + np.arange(T) * dt
+    rows = np.searchsorted(time, t + 1e-9, side="right") - 1  # last row at or before t
+    u = frame[list(INPUT_COLUMNS)].to_numpy(float)[rows]
+    tic = np.full(T, np.nan)
+    sampled = np.isfinite(tic_raw)
+    k = np.clip(np.round((time[sampled] - time[0]) / dt).astype(int), 0, T - 1)
+    tic[k] = tic_raw[sampled]
+    if "X_1e9cell_per_l" in frame:
+        X = frame["X_1e9cell_per_l"].to_numpy(float)
+        counted = np.isfinite(X)
+        t_off, X_off = time[counted], X[counted]
+    else:
+        t_off, X_off = np.empty(0), np.empty(0)
+    return PbrData(t, u, tic, t_off, X_off, float(tic_raw[sampled][0]), Path(path).name)
