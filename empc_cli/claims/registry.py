@@ -1,5 +1,5 @@
 """Every claim ``empc check`` evaluates, in thesis order."""
 
-from empc_cli.claims import auv, pe_mpc, unobservable
+from empc_cli.claims import auv, pbr, pe_mpc, unobservable
 
-CLAIMS = [*auv.CLAIMS, *pe_mpc.CLAIMS, *unobservable.CLAIMS]
+CLAIMS = [*auv.CLAIMS, *pe_mpc.CLAIMS, *pbr.CLAIMS, *unobservable.CLAIMS]

@@ -1,0 +1,150 @@
+"""Claims of section 5.3 (Figs 5.2, 5.4, 5.5, Table 5.3) over seeds of the surrogate.
+
+Each seed is one synthetic data set (runs/pbr_data.py) that all three filters see, so the
+comparisons are paired. MSE is against the surrogate's true X over the whole run (Table 5.3
+also lists the MSE against the offline counts).
+"""
+
+from __future__ import annotations
+
+from empc_cli.claims import Claim
+from empc_cli.core.trace import Trace
+from empc_cli.metrics.pbr import BAND, LATE_H, pbr_metrics
+
+CONTINUOUS = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
+MARGIN = 1.10  # "UKF+par <= UKF + small margin" (Table 5.3: 6.12 both): within 10 %
+
+
+def _m(traces: dict[str, Trace], case: str) -> dict[str, float]:
+    return pbr_metrics(traces[case])
+
+
+def _ukf_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    ratio = _m(traces, "continuous-ukf")["mse_true"] / _m(traces, "continuous-ekf")["mse_true"]
+    return ratio < 1.0, ratio
+
+
+def _ukf_param_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    par, ekf = _m(traces, "continuous-ukf-param"), _m(traces, "continuous-ekf")
+    ratio = par["mse_true"] / ekf["mse_true"]
+    return ratio < 1.0, ratio
+
+
+def _ukf_param_close_to_ukf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    par, ukf = _m(traces, "continuous-ukf-param"), _m(traces, "continuous-ukf")
+    ratio = par["mse_true"] / ukf["mse_true"]
+    return ratio <= MARGIN, ratio
+
+
+def _ukfs_converge_faster(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """Time to enter the band: EKF minus the slower UKF (h); > 0 means both are faster."""
+    ekf = _m(traces, "continuous-ekf")["t_enter15_h"]
+    slower = max(_m(traces, c)["t_enter15_h"] for c in CONTINUOUS[1:])
+    lead = ekf - slower if ekf != slower else 0.0
+    return slower < ekf, lead
+
+
+def _ukf_param_best_late(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """MSE after 300 h of the UKF with mu_max over the better of the other two."""
+    late = {c: _m(traces, c)["mse_true_after_300h"] for c in CONTINUOUS}
+    ratio = late["continuous-ukf-param"] / min(late["continuous-ekf"], late["continuous-ukf"])
+    return ratio < 1.0, ratio
+
+
+def _mu_toward_true(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """|mu_end - mu_true| / |mu_model - mu_true|: < 1 ends closer to the true value."""
+    tr = traces["continuous-ukf-param"]
+    true, model = tr.config["continuous"]["mu_max_true"], tr.config["model"]["mu_max"]
+    ratio = abs(pbr_metrics(tr)["mu_max_end"] - true) / abs(model - true)
+    return ratio < 1.0, ratio
+
+
+def _mu_variance_shrinks(traces: dict[str, Trace]) -> tuple[bool, float]:
+    m = _m(traces, "continuous-ukf-param")
+    ratio = m["mu_sd_end"] / m["mu_sd_start"]
+    return ratio < 1.0, ratio
+
+
+def _batch_in_band(traces: dict[str, Trace]) -> tuple[bool, float]:
+    t = _m(traces, "batch-ukf")["t_band15_h"]
+    return t < float(traces["batch-ukf"].t[-1]), t
+
+
+def _claim(cid: str, fig: str, statement: str, statistic: str, threshold: str, cases, pred):
+    return Claim(cid, fig, statement, statistic, threshold, "pbr", cases, pred, seeded=True)
+
+
+CLAIMS = [
+    _claim(
+        "pbr-batch-ukf-band",
+        "fig5_02",
+        "Batch: the UKF estimate converges to the true biomass",
+        f"time from which |X_hat/X - 1| <= {BAND:.0%} to the end (h)",
+        "< run end",
+        ("batch-ukf",),
+        _batch_in_band,
+    ),
+    _claim(
+        "pbr-ukf-mse-below-ekf",
+        "table5_3",
+        "UKF biomass MSE < EKF biomass MSE (13.60 vs 6.12)",
+        "MSE(UKF) / MSE(EKF) vs true X, same data set",
+        "< 1",
+        CONTINUOUS,
+        _ukf_mse_below_ekf,
+    ),
+    _claim(
+        "pbr-ukfpar-mse-below-ekf",
+        "table5_3",
+        "UKF with mu_max estimation: MSE < EKF MSE (6.12 vs 13.60)",
+        "MSE(UKF+mu) / MSE(EKF) vs true X, same data set",
+        "< 1",
+        CONTINUOUS,
+        _ukf_param_mse_below_ekf,
+    ),
+    _claim(
+        "pbr-ukfpar-mse-near-ukf",
+        "table5_3",
+        "UKF with and without mu_max estimation: equal MSE (6.12 both)",
+        "MSE(UKF+mu) / MSE(UKF) vs true X",
+        f"<= {MARGIN}",
+        CONTINUOUS,
+        _ukf_param_close_to_ukf,
+    ),
+    _claim(
+        "pbr-ukfs-converge-faster",
+        "fig5_04",
+        "Both UKFs converge faster than the EKF",
+        f"t_enter(+-{BAND:.0%}) of EKF minus that of the slower UKF (h)",
+        "> 0",
+        CONTINUOUS,
+        _ukfs_converge_faster,
+    ),
+    _claim(
+        "pbr-ukfpar-best-late",
+        "fig5_04",
+        f"Parameter estimation improves the accuracy in the final part (after {LATE_H:g} h)",
+        f"MSE after {LATE_H:g} h: UKF+mu / min(EKF, UKF)",
+        "< 1",
+        CONTINUOUS,
+        _ukf_param_best_late,
+    ),
+    _claim(
+        "pbr-mu-toward-true",
+        "fig5_05",
+        "The mu_max estimate moves toward the true value",
+        "|mu_end - mu_true| / |mu_model - mu_true|",
+        "< 1",
+        ("continuous-ukf-param",),
+        _mu_toward_true,
+    ),
+    _claim(
+        "pbr-mu-variance-shrinks",
+        "fig5_05",
+        "The mu_max error covariance shrinks",
+        "sd(mu_max) at the end / at the start",
+        "< 1",
+        ("continuous-ukf-param",),
+        _mu_variance_shrinks,
+    ),
+]

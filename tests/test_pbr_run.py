@@ -1,0 +1,166 @@
+"""Photobioreactor runs: surrogate determinism, CSV path, filter moments vs Monte Carlo, CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from empc_cli.core.trace import read_trace
+from empc_cli.errors import EmpcError
+from empc_cli.runs import EXPERIMENTS, pbr, pbr_data, resolve_config
+from tests.test_cli import empc
+
+
+def _config(**overrides):
+    return resolve_config("pbr", {"run.mode": "continuous", **overrides})
+
+
+@pytest.fixture(scope="module")
+def surrogate_csv(tmp_path_factory):
+    path = tmp_path_factory.mktemp("pbr") / "surrogate.csv"
+    return pbr_data.write_csv(pbr_data.surrogate(_config(), 4), path)
+
+
+def test_same_seed_same_data_for_every_filter_other_seed_other_data():
+    a, b = pbr_data.surrogate(_config(), 3), pbr_data.surrogate(_config(), 3)
+    np.testing.assert_array_equal(a.tic, b.tic)
+    np.testing.assert_array_equal(a.X_offline, b.X_offline)
+    c = pbr_data.surrogate(_config(), 4)
+    assert not np.array_equal(np.isnan(a.tic), np.isnan(c.tic))
+    exp = EXPERIMENTS["pbr"]
+    runs = {
+        f: exp.run(_config(**{"estimator.filter": f, "run.seed": 3}), None) for f in ("ekf", "ukf")
+    }
+    np.testing.assert_array_equal(runs["ekf"].y.values, runs["ukf"].y.values)
+    np.testing.assert_array_equal(runs["ekf"].x.values, runs["ukf"].x.values)
+    again = exp.run(_config(**{"estimator.filter": "ukf", "run.seed": 3}), None)
+    np.testing.assert_array_equal(again.x_hat.values, runs["ukf"].x_hat.values)
+
+
+def test_surrogate_follows_the_spec():
+    cfg = _config()
+    data = pbr_data.surrogate(cfg, 0)
+    cont = cfg["continuous"]
+    gaps = np.diff(data.t[np.isfinite(data.tic)])
+    assert gaps.min() >= 1.0 and gaps.max() <= 6.0  # U(1, 6) h rounded to the 0.5 h grid
+    assert set(np.diff(data.t_offline)) <= set(cont["count_gaps_h"])
+    assert data.u[0, 0] == cont["F_levels"][0] and data.u[-1, 0] == cont["F_levels"][-1]
+    rel = data.X_offline / data.x_true[np.searchsorted(data.t, data.t_offline), 0] - 1.0
+    assert 0.02 < rel.std() < 0.15  # 7 % counting noise
+
+
+def test_csv_round_trip(surrogate_csv):
+    original = pbr_data.surrogate(_config(), 4)
+    loaded = pbr_data.load_csv(surrogate_csv, _config())
+    np.testing.assert_allclose(loaded.t, original.t)
+    np.testing.assert_allclose(loaded.u, original.u, rtol=1e-9)
+    np.testing.assert_allclose(loaded.tic, original.tic, rtol=1e-9)
+    np.testing.assert_allclose(loaded.X_offline, original.X_offline, rtol=1e-9)
+    assert loaded.x_true is None
+
+
+def _broken(path, frame):
+    frame.to_csv(path, index=False)
+    return path
+
+
+@pytest.mark.parametrize(
+    "change, fragment",
+    [
+        (lambda f: f.drop(columns="TIC_mol_per_l"), "missing column(s) TIC_mol_per_l"),
+        (lambda f: f.assign(time_h=f["time_h"][::-1].to_numpy()), "strictly increasing"),
+        (lambda f: f.assign(TIC_mol_per_l=f["TIC_mol_per_l"] * 1000), "TIC must be in mol/l"),
+        (lambda f: f.assign(X_1e9cell_per_l=f["X_1e9cell_per_l"] * 1e9), "1e9 cell/l"),
+        (lambda f: f.assign(F_in_l_per_h=f["F_in_l_per_h"] * 1000), "F in l/h"),
+        (lambda f: f.assign(pH="seven"), "non-numeric"),
+    ],
+)
+def test_bad_csv_is_a_clear_error(surrogate_csv, tmp_path, change, fragment):
+    bad = _broken(tmp_path / "bad.csv", change(pd.read_csv(surrogate_csv)))
+    with pytest.raises(EmpcError) as err:
+        pbr_data.load_csv(bad, _config())
+    assert fragment in str(err.value)
+
+
+def test_csv_without_optional_columns_uses_the_spec(surrogate_csv, tmp_path):
+    frame = pd.read_csv(surrogate_csv)[["time_h", "F_in_l_per_h", "TIC_mol_per_l"]]
+    data = pbr_data.load_csv(_broken(tmp_path / "min.csv", frame), _config())
+    assert np.all(data.u[:, 2] == _config()["continuous"]["pH"])
+    assert data.t_offline.size == 0
+
+
+def _prediction(kind, x0, P0, u):
+    """One filter prediction from (x0, P0), in filter coordinates; and the filter."""
+    cfg = _config(**{"estimator.filter": kind})
+    inner = pbr.make_filter(cfg, pbr_data.surrogate(cfg, 0)).inner
+    inner.x_hat, inner.P = x0.copy(), P0.copy()
+    inner.predict(u)
+    return inner
+
+
+def test_one_step_prediction_moments_match_monte_carlo():
+    # Filter coordinates: X (1e9 cell/l), TIC (mmol/l); a smooth region of the model.
+    x0, P0 = np.array([6.0, 4.4]), np.diag([0.8**2, 0.3**2])
+    u = np.array([0.025, 120.0, 6.8, 0.02])
+    ukf, ekf = _prediction("ukf", x0, P0, u), _prediction("ekf", x0, P0, u)
+    rng = np.random.default_rng(7)
+    n = 8000
+    Z = rng.multivariate_normal(x0, P0, n)
+    W = rng.multivariate_normal(np.zeros(2), ukf.Q_w, n)
+    F = np.array([ukf.f(z, u, w) for z, w in zip(Z, W, strict=True)])
+    mc_m, mc_P = F.mean(axis=0), np.cov(F.T)
+    se = np.sqrt(np.diag(mc_P) / n)
+    assert np.all(np.abs(ukf.x_hat - mc_m) < 4 * se)
+    np.testing.assert_allclose(np.diag(ukf.P), np.diag(mc_P), rtol=0.06)
+    np.testing.assert_allclose(np.diag(ekf.P), np.diag(mc_P), rtol=0.06)
+    # the EKF mean is f(x0): its second-order bias in TIC exceeds the UKF's
+    assert abs(ekf.x_hat[1] - mc_m[1]) > abs(ukf.x_hat[1] - mc_m[1])
+
+
+def test_parameter_filter_appends_mu_max_and_keeps_x_positive():
+    trace = EXPERIMENTS["pbr"].run(
+        _config(**{"estimator.filter": "ukf-param", "continuous.X_hat0": 0.3}), None
+    )
+    assert trace.x_hat.names == ["X", "TIC", "mu_max"]
+    assert trace.x.names == ["X", "TIC"]
+    assert np.all(trace.x_hat.col("X") >= trace.config["model"]["X_floor"])
+    assert trace.groups["estimator"]["P"].shape == (trace.steps, 3, 3)
+
+
+def test_cli_runs_data_file_and_exports(tmp_path, surrogate_csv):
+    out = tmp_path / "s.csv"
+    res = empc("data", "export", "pbr", "--out", str(out), "--seed", "4")
+    assert res.returncode == 0, res.stderr
+    assert pd.read_csv(out).equals(pd.read_csv(surrogate_csv))
+    trace_file = tmp_path / "t.h5"
+    res = empc(
+        "run",
+        "pbr",
+        "--mode",
+        "continuous",
+        "--filter",
+        "ekf",
+        "--data",
+        str(out),
+        "--out",
+        str(trace_file),
+        "-q",
+    )
+    assert res.returncode == 0, res.stderr
+    trace = read_trace(trace_file)
+    assert trace.x is None and trace.metrics["data_source"] == "s.csv"
+    assert len(trace.config["run"]["data_sha256"]) == 64
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["run", "pbr", "--mode", "continuous", "--filter", "pf"], "'pf' is not one of"),
+        (["run", "pbr", "--mode", "batch", "--filter", "ekf", "--data", "x.csv"], "x.csv"),
+    ],
+)
+def test_cli_bad_input_is_one_line(args, fragment, tmp_path):
+    res = empc(*args, "--results", str(tmp_path))
+    assert res.returncode == 2
+    assert fragment in res.stderr and res.stderr.count("\n") == 1
