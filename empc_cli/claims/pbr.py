@@ -70,8 +70,14 @@ def _batch_in_band(traces: dict[str, Trace]) -> tuple[bool, float]:
     return t < float(traces["batch-ukf"].t[-1]), t
 
 
-def _claim(cid: str, fig: str, statement: str, statistic: str, threshold: str, cases, pred):
-    return Claim(cid, fig, statement, statistic, threshold, "pbr", cases, pred, seeded=True)
+def _claim(
+    cid: str, fig: str, statement: str, statistic: str, threshold: str, cases, pred, **kw
+) -> Claim:
+    return Claim(cid, fig, statement, statistic, threshold, "pbr", cases, pred, seeded=True, **kw)
+
+
+# Findings below: measured over seeds 0-49 with the spec's a-priori initial guess
+# (X_hat0 = 0.9 against the true 1.8, sd(X) in P0 = 1); tableS5_1 shows other guesses.
 
 
 CLAIMS = [
@@ -83,6 +89,11 @@ CLAIMS = [
         "< run end",
         ("batch-ukf",),
         _batch_in_band,
+        # FINDING: holds in 66 % of seeds (median settling 196 h). X is only weakly observable
+        # from TIC (a unit of X moves TIC by ~0.01 mmol/l against a noise sd of 0.2), and in
+        # batch the model's error dynamics grow with the culture: the filter's own sd of X
+        # grows from 1.5 to ~3 while the +64 % initial error decays only slowly.
+        expected=False,
     ),
     _claim(
         "pbr-ukf-mse-below-ekf",
@@ -101,6 +112,10 @@ CLAIMS = [
         "< 1",
         CONTINUOUS,
         _ukf_param_mse_below_ekf,
+        # FINDING: holds in 88 % of seeds (median ratio 0.57), short of 90 %. In the 6 other
+        # seeds the UKF+mu error is larger before 300 h (4 seeds) or after it (4 seeds;
+        # the mu_max estimate wanders off in a data set with few informative samples).
+        expected=False,
     ),
     _claim(
         "pbr-ukfpar-mse-near-ukf",
@@ -110,6 +125,11 @@ CLAIMS = [
         f"<= {MARGIN}",
         CONTINUOUS,
         _ukf_param_close_to_ukf,
+        # FINDING: the median ratio is 1.01 (equal, as in the thesis) but it exceeds 1.1 in
+        # 22 % of seeds: estimating mu_max costs accuracy before 300 h (MSE ratio to the UKF
+        # median 1.15, > 1 in 90 % of seeds; "slightly reduces the speed of convergence")
+        # and gains after it (median 0.66); the two do not always cancel.
+        expected=False,
     ),
     _claim(
         "pbr-ukfs-converge-faster",
@@ -119,6 +139,11 @@ CLAIMS = [
         "> 0",
         CONTINUOUS,
         _ukfs_converge_faster,
+        # FINDING: holds in 34 % of seeds. Median first entry into the band: EKF 110 h, UKF
+        # 137 h, UKF+mu 145 h. The EKF's estimate undershoots first and then crosses the band
+        # on its way up; it rarely stays there (enter-and-stay by the end: EKF 20 %, UKF
+        # 18 %, UKF+mu 70 % of seeds; both UKFs have the smaller MSE).
+        expected=False,
     ),
     _claim(
         "pbr-ukfpar-best-late",
@@ -128,6 +153,9 @@ CLAIMS = [
         "< 1",
         CONTINUOUS,
         _ukf_param_best_late,
+        # FINDING: holds in 64 % of seeds; the median MSE after 300 h is UKF+mu 1.48, UKF
+        # 2.19, EKF 3.25 (the ordering of the medians is the thesis's; not seed by seed).
+        expected=False,
     ),
     _claim(
         "pbr-mu-toward-true",
@@ -137,6 +165,10 @@ CLAIMS = [
         "< 1",
         ("continuous-ukf-param",),
         _mu_toward_true,
+        # FINDING: holds in 72 % of seeds; median end value 0.0327 1/h (model 0.0337, true
+        # 0.030): the estimate moves toward the true value but slowly, TIC carries little
+        # information on X and hence on the growth rate.
+        expected=False,
     ),
     _claim(
         "pbr-mu-variance-shrinks",
