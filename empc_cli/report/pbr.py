@@ -59,7 +59,7 @@ def draw_batch(trace: Trace) -> Figure:
 
 def draw_data(trace: Trace) -> Figure:
     """Fig 5.3: the continuous-mode inputs and measurements the filters receive."""
-    fig, (ax_f, ax_c, ax_x) = new_figure(3, height_in=6.0)
+    fig, (ax_f, ax_c, ax_x) = new_figure(3, height_in=6.4)
     t = trace.t
     ax_f.step(t, trace.u.col("F_in"), where="post", color=COLORS["input"])
     ax_f.set_ylabel("F_in [l/h]")
@@ -86,7 +86,7 @@ def draw_data(trace: Trace) -> Figure:
         ax.set_title(f"({letter})", loc="left")
     what = _source(trace).upper() if _source(trace) == "synthetic surrogate" else _source(trace)
     fig.suptitle(
-        f"Figure 5.3: continuous-mode input and output data - {what} (seed {trace.seed})\n"
+        f"Figure 5.3: continuous-mode input and output data\n{what}, seed {trace.seed}\n"
         "(the laboratory data of Becerra-Celis et al. 2008 are not public)"
     )
     return fig
@@ -146,7 +146,7 @@ def draw_mu(trace: Trace) -> Figure:
             label="true value (surrogate)",
         )
     ax_m.set_ylabel("mu_max [1/h]")
-    ax_m.legend(loc="upper right")
+    ax_m.legend(loc="lower right", ncol=2)
     ax_s.plot(t, sd**2, color=COLORS["estimate"])
     ax_s.set_ylabel("var(mu_max) [1/h^2]")
     ax_s.set_xlabel("time [h]")
@@ -214,10 +214,10 @@ def draw_sensitivity(*traces: Trace) -> Figure:
         i, j = sds.index(float(r["sd X in P0"])), xs.index(float(r["X_hat0"]))
         ratio[i, j] = float(r["median EKF/UKF MSE ratio"])
         wins[i, j] = float(r["UKF < EKF (share of seeds)"])
-    fig, axes = new_figure(1, 2, height_in=3.2)
+    fig, axes = new_figure(1, 2, height_in=3.6)
     for ax, values, title, fmt in (
-        (axes[0], np.log2(ratio), "(a) log2 median EKF/UKF MSE ratio", "{:.2f}"),
-        (axes[1], wins, "(b) share of seeds with UKF MSE < EKF MSE", "{:.0%}"),
+        (axes[0], np.log2(ratio), "(a) MSE ratio EKF/UKF (median)", "{:.2f}"),
+        (axes[1], wins, "(b) share with UKF < EKF", "{:.0%}"),
     ):
         im = ax.imshow(
             values,
@@ -233,14 +233,14 @@ def draw_sensitivity(*traces: Trace) -> Figure:
                 ax.text(j, i, fmt.format(shown), ha="center", va="center", fontsize=8)
         ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
         ax.set_yticks(range(len(sds)), [f"{s:g}" for s in sds])
-        ax.set_xlabel("initial guess X_hat0 [1e9 cell/l] (true 1.8)")
+        ax.set_xlabel("X_hat0 [1e9 cell/l] (true X0 = 1.8)")
         ax.set_ylabel("sd of X in P0 [1e9 cell/l]")
         ax.set_title(title, loc="left")
         ax.grid(False)
         fig.colorbar(im, ax=ax)
     n = max(int(r["seeds"]) for r in rows)
     fig.suptitle(
-        f"figS5_1: EKF vs UKF ordering depends on the initial guess and P0 "
-        f"(synthetic surrogate, {n} seeds per cell; cell text in (a): the ratio)"
+        "figS5_1: the EKF/UKF ordering depends on the initial guess and P0\n"
+        f"(surrogate, {n} seeds per cell, MSE vs true X; colour of (a): log2)"
     )
     return fig
