@@ -12,6 +12,7 @@ import typer
 from typer._click.exceptions import NoArgsIsHelpError
 
 from empc_cli import __version__
+from empc_cli.claims.ledger import BASELINE_FILE, CLAIMS_FILE
 from empc_cli.errors import EmpcError
 from empc_cli.runs import (
     EXPERIMENTS,
@@ -20,7 +21,6 @@ from empc_cli.runs import (
     experiment,
     progress_bar,
     resolve_config,
-    run_cases,
     trace_path,
 )
 
@@ -269,24 +269,25 @@ def data_export(
 def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet = False) -> None:
     """Every run the figures need; runs whose trace exists with the same config are kept."""
     start = time.perf_counter()
-    done = kept = 0
     with progress_bar(quiet) as bar:
-        for exp in EXPERIMENTS.values():
-            for case, overrides in exp.cases.items():
-                config = resolve_config(exp.name, overrides)
-                outcome = execute(exp, config, trace_path(results, exp.name, case), bar, force)
-                kept += outcome.skipped
-                done += not outcome.skipped
-        from empc_cli.runs.pbr import pbr_grid
-        from empc_cli.runs.sweep import auv_grid, run_sweep
-
-        for outcome in run_sweep("auv", auv_grid(), results, None, bar):  # for figS3_1
-            kept += outcome.skipped
-            done += not outcome.skipped
-        for outcome in run_sweep("pbr", pbr_grid(), results, None, bar):  # for figS5_1
-            kept += outcome.skipped
-            done += not outcome.skipped
+        done, kept = _run_everything(results, force, bar)
     typer.echo(f"runs: {done} done, {kept} kept, {time.perf_counter() - start:.1f} s")
+
+
+def _run_everything(results: Path, force: bool, bar) -> tuple[int, int]:
+    """Every registered case and both sweeps; returns (runs done, runs kept)."""
+    from empc_cli.runs.pbr import pbr_grid
+    from empc_cli.runs.sweep import auv_grid, run_sweep
+
+    outcomes = []
+    for exp in EXPERIMENTS.values():
+        for case, overrides in exp.cases.items():
+            config = resolve_config(exp.name, overrides)
+            outcomes.append(execute(exp, config, trace_path(results, exp.name, case), bar, force))
+    outcomes += run_sweep("auv", auv_grid(), results, None, bar)  # for figS3_1
+    outcomes += run_sweep("pbr", pbr_grid(), results, None, bar)  # for figS5_1
+    kept = sum(o.skipped for o in outcomes)
+    return len(outcomes) - kept, kept
 
 
 @app.command()
@@ -336,6 +337,7 @@ def report(
 ) -> None:
     """Draw figures (results/figures/) and tables (results/tables/) from the traces."""
     from empc_cli.report import draw_figures, write_tables
+    from empc_cli.report.gallery import write_gallery
 
     target = out or results
     written, skipped = draw_figures(results, target, only)
@@ -348,36 +350,66 @@ def report(
     if not only:
         tables = write_tables(results, target)
         typer.echo(f"tables: {len({p.stem for p in tables})} written to {target / 'tables'}")
+        typer.echo(f"gallery: {write_gallery(results, target)}")
+
+
+BaselineFile = Annotated[
+    Path, typer.Option("--baseline-file", help="Baseline of run metrics (empc baseline).")
+]
 
 
 @app.command()
 def check(
     seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
     results: Results = RESULTS_DIR,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Also write the ledger to <results>/claims.json.")
+    ] = False,
+    baseline: Annotated[
+        bool, typer.Option("--baseline", help="Also compare run metrics with the baseline.")
+    ] = False,
+    baseline_file: BaselineFile = BASELINE_FILE,
     quiet: Quiet = False,
 ) -> None:
-    """Evaluate the thesis claims on traces (running missing seed runs); exit 1 on a FAIL."""
-    from empc_cli.claims import evaluate
-    from empc_cli.claims.registry import CLAIMS
-    from empc_cli.core.trace import read_trace
+    """Evaluate the thesis claims on traces (running missing runs); exit 1 on a FAIL.
+
+    With --baseline, exit 1 also when a run's config hash or a metric drifted.
+    """
+    from empc_cli.claims.ledger import (
+        TOLERANCE_TEXT,
+        compare,
+        current_metrics,
+        evaluate_claims,
+        read_baseline,
+        write_claims,
+    )
 
     _positive("--seeds", seeds)
-    rows = []
-    cache: dict[Path, object] = {}  # each trace is read once, however many claims use it
-
-    def load(path: Path):
-        if path not in cache:
-            cache[path] = read_trace(path)
-        return cache[path]
-
+    reference = read_baseline(baseline_file) if baseline else None
     with progress_bar(quiet) as bar:
-        for claim in CLAIMS:
-            exp = experiment(claim.experiment)
-            per_seed = run_cases(exp, claim.cases, results, bar, seeds if claim.seeded else None)
-            traces = [{c: load(p) for c, p in paths.items()} for paths in per_seed]
-            rows.append(evaluate(claim, traces))
-    header = f"{'id':<28} {'figure':<14} {'verdict':<8} {'measured':<36} threshold  statement"
-    typer.echo(header)
+        rows = evaluate_claims(results, seeds, bar)
+        current = current_metrics(results, bar) if reference is not None else None
+    counts = _print_claims(rows)
+    if json_out:
+        typer.echo(f"ledger: {write_claims(rows, results / CLAIMS_FILE)}")
+    failing = counts["fail"] > 0
+    if reference is not None and current is not None:
+        drifts = compare(reference, current)
+        for d in drifts:
+            typer.echo(str(d))
+        bad = sum(d.failing for d in drifts)
+        typer.echo(
+            f"baseline: {len(current)} runs compared with {baseline_file}, {bad} drifts "
+            f"({TOLERANCE_TEXT})"
+        )
+        failing = failing or bad > 0
+    if failing:
+        raise typer.Exit(1)
+
+
+def _print_claims(rows) -> dict[str, int]:
+    """One line per claim and the totals line; returns the counts by verdict."""
+    typer.echo(f"{'id':<28} {'figure':<14} {'verdict':<8} {'measured':<36} threshold  statement")
     for r in rows:
         c = r.claim
         rule = c.threshold + (f" in >= {c.min_fraction:.0%} of seeds" if c.seeded else "")
@@ -385,11 +417,62 @@ def check(
             f"{c.id:<28} {c.figure:<14} {r.verdict:<8} {r.measured:<36} "
             f"{rule}  {c.statement} [{c.statistic}]"
         )
-    failed = [r for r in rows if r.verdict == "FAIL"]
-    findings = [r for r in rows if r.verdict == "FINDING"]
-    passed = len(rows) - len(failed) - len(findings)
-    typer.echo(f"claims: {passed} pass, {len(failed)} fail, {len(findings)} findings")
-    if failed:
+    counts = {v: sum(r.verdict == v.upper() for r in rows) for v in ("pass", "fail", "finding")}
+    typer.echo(
+        f"claims: {counts['pass']} pass, {counts['fail']} fail, {counts['finding']} findings"
+    )
+    return counts
+
+
+@app.command("baseline")
+def write_baseline_cmd(
+    results: Results = RESULTS_DIR,
+    out: BaselineFile = BASELINE_FILE,
+    quiet: Quiet = False,
+) -> None:
+    """Write the metric baseline of every registered run (missing runs are run first).
+
+    Generate it from fresh traces (make baseline: an empty build/baseline-runs) and commit it.
+    """
+    from empc_cli.claims.ledger import write_baseline
+
+    with progress_bar(quiet) as bar:
+        path = write_baseline(results, out, bar)
+    typer.echo(f"baseline: {path}")
+
+
+@app.command("all")
+def all_cmd(
+    seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
+    results: Results = RESULTS_DIR,
+    force: Force = False,
+    quiet: Quiet = False,
+) -> None:
+    """Every run, every figure and table, the claim ledger and the gallery; one summary line.
+
+    Exit 1 when an expected claim fails (after everything is written).
+    """
+    from empc_cli.claims.ledger import evaluate_claims, write_claims
+    from empc_cli.report import draw_figures, write_tables
+    from empc_cli.report.gallery import write_gallery
+
+    _positive("--seeds", seeds)
+    start = time.perf_counter()
+    with progress_bar(quiet) as bar:
+        done, kept = _run_everything(results, force, bar)
+        rows = evaluate_claims(results, seeds, bar)
+    written, skipped = draw_figures(results, results)
+    tables = write_tables(results, results)
+    counts = _print_claims(rows)
+    write_claims(rows, results / CLAIMS_FILE)
+    gallery = write_gallery(results, results)
+    typer.echo(
+        f"all: runs {done} done, {kept} skipped (same config); figures {len(written) // 2} "
+        f"written, {len(skipped)} not drawn; tables {len({p.stem for p in tables})}; claims "
+        f"{counts['pass']} passed, {counts['fail']} failed, {counts['finding']} findings; "
+        f"{gallery}; wall time {time.perf_counter() - start:.1f} s"
+    )
+    if counts["fail"]:
         raise typer.Exit(1)
 
 

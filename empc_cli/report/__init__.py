@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.report import auv, pbr, pe_mpc, style, tables, unobservable
+from empc_cli.report import auv, diagrams, pbr, pe_mpc, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
 from empc_cli.runs.pbr import pbr_grid
 from empc_cli.runs.sweep import auv_grid, sweep_path
@@ -26,7 +26,7 @@ CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (
 @dataclass(frozen=True)
 class FigureSpec:
     fig_id: str
-    experiment: str
+    experiment: str  # "" for a drawing (no trace)
     cases: tuple[str, ...]
     draw: Callable[..., Figure]  # called with one Trace per case, in order
     sweep: bool = False  # the cases are sweep runs (results/traces/<experiment>/sweep/)
@@ -34,9 +34,14 @@ class FigureSpec:
 
 def figure_specs() -> dict[str, FigureSpec]:
     specs = {
+        "fig1_01": FigureSpec("fig1_01", "", (), diagrams.draw_mpc_structure),
+        "fig3_01": FigureSpec("fig3_01", "", (), diagrams.draw_auv_frames),
+        "fig5_01": FigureSpec("fig5_01", "", (), diagrams.draw_photobioreactor),
         "fig5_06": FigureSpec("fig5_06", "unobservable", ("ekf",), unobservable.draw),
         "fig5_07": FigureSpec("fig5_07", "unobservable", ("ukf",), unobservable.draw),
     }
+    if "receding" in EXPERIMENTS:
+        specs["fig2_01"] = FigureSpec("fig2_01", "receding", ("horizon",), diagrams.draw_receding)
     if "auv" in EXPERIMENTS:
         for case, ids in EXPERIMENTS["auv"].figures.items():
             state_id, io_id = ids[0], ids[1]

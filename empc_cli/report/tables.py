@@ -1,4 +1,4 @@
-"""Tables written as CSV and Markdown next to the figures (``results/tables/``)."""
+"""Tables written as CSV, Markdown and LaTeX next to the figures (``results/tables/``)."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ def write_table(
     table_id: str,
     fmt: Callable[[object], str] = str,
     note: str = "",
-    latex: bool = False,
+    latex: bool = True,
 ) -> list[Path]:
-    """``<table_id>.csv`` (full precision), ``.md`` (formatted by ``fmt``), optionally ``.tex``."""
+    """``<table_id>.csv`` (full precision), ``.md`` and ``.tex`` (formatted by ``fmt``)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = out_dir / f"{table_id}.csv", out_dir / f"{table_id}.md"
     pd.DataFrame(rows).to_csv(csv_path, index=False)

@@ -38,9 +38,18 @@ class Experiment:
 
 
 def _registry() -> dict[str, Experiment]:
-    from empc_cli.runs import auv, pbr, pe_mpc, unobservable
+    from empc_cli.runs import auv, pbr, pe_mpc, receding, unobservable
 
     return {
+        "receding": Experiment(
+            name="receding",
+            title="Receding-horizon principle on a two-lag plant, condensed-QP MPC (Figure 2.1)",
+            run=receding.run,
+            case_of=lambda c: "horizon",
+            cases={"horizon": {}},
+            figures={"horizon": ("fig2_01",)},
+            steps_of=lambda c: int(c["run"]["steps"]),
+        ),
         "unobservable": Experiment(
             name="unobservable",
             title="Weakly unobservable system, EKF vs UKF in an NMPC loop (section 5.4)",

@@ -1,0 +1,229 @@
+"""The claim ledger (``<results>/claims.json``) and the metric baseline (regression check).
+
+The ledger is one record per claim as ``empc check`` evaluated it. The baseline
+(``results/baseline/metrics.json``, committed, written by ``empc baseline``) holds, for every
+registered run (each experiment's figure and claim cases), its config hash and every scalar
+metric of its trace. ``empc check --baseline`` reruns the current code's traces where needed
+and reports every difference:
+
+- a config hash that changed (a spec value or a default was edited);
+- a numeric metric differing by more than ``RELATIVE_TOL`` of the baseline value plus
+  ``ABSOLUTE_TOL`` (the runs are deterministic: same spec + seed + code = same numbers, so
+  the tolerance only absorbs floating-point noise); booleans, integers and strings must be
+  equal; NaN equals NaN;
+- a metric or run that disappeared.
+
+Wall-clock metrics (names ending in ``solve_time_s`` or ``step_time_s``) are recorded but
+not compared: they depend on the machine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.progress import Progress
+
+from empc_cli import __version__
+from empc_cli.claims import ClaimResult, evaluate
+from empc_cli.core.trace import Trace, read_trace
+from empc_cli.errors import EmpcError
+from empc_cli.runs import EXPERIMENTS, execute, experiment, resolve_config, run_cases, trace_path
+
+CLAIMS_FILE = "claims.json"
+BASELINE_FILE = Path("results/baseline/metrics.json")
+BASELINE_SCHEMA = "empc-baseline/1"
+RELATIVE_TOL = 1e-6
+ABSOLUTE_TOL = 1e-9
+WALLCLOCK_SUFFIXES = ("solve_time_s", "step_time_s")
+TOLERANCE_TEXT = (
+    f"|current - baseline| <= {RELATIVE_TOL:g} |baseline| + {ABSOLUTE_TOL:g} for numbers; "
+    "equal for booleans, integers and strings; wall-clock metrics (*solve_time_s, "
+    "*step_time_s) not compared"
+)
+_FIGURES = re.compile(r"^fig(S?\d+)_(\d+)((?:[-,]\d+)*)$")
+
+
+def figure_ids(text: str) -> list[str]:
+    """Figure ids of a claim's figure field: ``fig3_03``, ``fig3_02-05``, ``fig3_15,19``."""
+    match = _FIGURES.match(text.strip())
+    if not match:
+        raise EmpcError(f"malformed claim figure {text!r} (want e.g. fig3_02, fig3_02-05)")
+    chapter, first, rest = match.groups()
+    numbers = [int(first)]
+    for sep, num in re.findall(r"([-,])(\d+)", rest):
+        numbers += range(numbers[-1] + 1, int(num) + 1) if sep == "-" else [int(num)]
+    return [f"fig{chapter}_{n:02d}" for n in numbers]
+
+
+def evaluate_claims(results: Path, seeds: int, progress: Progress | None) -> list[ClaimResult]:
+    """Every registered claim on the traces under ``results`` (missing runs are run)."""
+    from empc_cli.claims.registry import CLAIMS
+
+    cache: dict[Path, Trace] = {}  # each trace is read once, however many claims use it
+
+    def load(path: Path) -> Trace:
+        if path not in cache:
+            cache[path] = read_trace(path)
+        return cache[path]
+
+    rows = []
+    for claim in CLAIMS:
+        exp = experiment(claim.experiment)
+        per_seed = run_cases(exp, claim.cases, results, progress, seeds if claim.seeded else None)
+        rows.append(evaluate(claim, [{c: load(p) for c, p in paths.items()} for paths in per_seed]))
+    return rows
+
+
+def _number(value: float) -> float | None:
+    return value if math.isfinite(value) else None  # JSON has no NaN / inf
+
+
+def claim_record(result: ClaimResult) -> dict[str, Any]:
+    """One ledger entry (JSON-ready)."""
+    c = result.claim
+    return {
+        "id": c.id,
+        "figure": c.figure,
+        "figures": figure_ids(c.figure),
+        "statement": c.statement,
+        "statistic": c.statistic,
+        "threshold": c.threshold,
+        "min_fraction": c.min_fraction if c.seeded else None,
+        "value": _number(result.value),
+        "fraction": result.fraction,
+        "seeds": result.seeds if c.seeded else None,
+        "pass": result.passed,
+        "expected": c.expected,
+        "verdict": result.verdict,
+        "measured": result.measured,
+        "experiment": c.experiment,
+        "cases": list(c.cases),
+    }
+
+
+def write_claims(rows: list[ClaimResult], path: Path) -> Path:
+    """Write the ledger as JSON (a list of :func:`claim_record` entries)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([claim_record(r) for r in rows], indent=1) + "\n")
+    return path
+
+
+def read_claims(path: Path) -> list[dict[str, Any]]:
+    """The ledger at ``path``; an empty list when there is none, an error when malformed."""
+    if not path.is_file():
+        return []
+    try:
+        records = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise EmpcError(f"claim ledger {path} is not JSON: {exc}") from None
+    if not isinstance(records, list) or not all(
+        isinstance(r, dict) and {"id", "figures", "verdict"} <= set(r) for r in records
+    ):
+        raise EmpcError(f"claim ledger {path} is not a list of claim records")
+    return records
+
+
+def registered_runs() -> list[tuple[str, str]]:
+    """(experiment, case) of every registered run, in registry order."""
+    return [(exp.name, case) for exp in EXPERIMENTS.values() for case in exp.cases]
+
+
+def current_metrics(results: Path, progress: Progress | None) -> dict[str, dict[str, Any]]:
+    """Config hash and scalar metrics of every registered run, running the missing ones."""
+    runs: dict[str, dict[str, Any]] = {}
+    pairs = registered_runs()
+    task = None if progress is None else progress.add_task("baseline runs", total=len(pairs))
+    for name, case in pairs:
+        exp = EXPERIMENTS[name]
+        config = resolve_config(name, exp.cases[case])
+        trace = read_trace(execute(exp, config, trace_path(results, name, case)).path)
+        runs[f"{name}/{case}"] = {
+            "config_sha256": trace.config_sha256,
+            "seed": trace.seed,
+            "metrics": {k: _json_scalar(v) for k, v in sorted(trace.metrics.items())},
+        }
+        if progress is not None and task is not None:
+            progress.advance(task)
+    return runs
+
+
+def _json_scalar(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)  # "nan", "inf": JSON has no such numbers
+    return value
+
+
+def write_baseline(results: Path, path: Path, progress: Progress | None) -> Path:
+    """Write the baseline of the current code's runs under ``results`` to ``path``."""
+    doc = {
+        "schema": BASELINE_SCHEMA,
+        "written_by": "empc baseline",
+        "empc_version": __version__,
+        "tolerance": TOLERANCE_TEXT,
+        "runs": current_metrics(results, progress),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def read_baseline(path: Path) -> dict[str, dict[str, Any]]:
+    """The runs of a baseline file; a one-line error when missing or malformed."""
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as exc:
+        raise EmpcError(f"cannot read baseline {path}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise EmpcError(f"baseline {path} is not JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("schema") != BASELINE_SCHEMA:
+        raise EmpcError(f"baseline {path}: not an {BASELINE_SCHEMA} file")
+    return doc["runs"]
+
+
+@dataclass(frozen=True)
+class Drift:
+    """One difference between the baseline and the current runs."""
+
+    run: str
+    item: str  # "config_sha256", a metric name, or "run"
+    baseline: Any
+    current: Any
+    failing: bool  # False: reported only (a new run or metric, not in the baseline)
+
+    def __str__(self) -> str:
+        kind = "DRIFT" if self.failing else "note"
+        return f"{kind:<5} {self.run}: {self.item} baseline {self.baseline!r} -> {self.current!r}"
+
+
+def _equal(old: Any, new: Any) -> bool:
+    if type(old) is float and type(new) in (float, int):
+        return abs(new - old) <= RELATIVE_TOL * abs(old) + ABSOLUTE_TOL
+    return type(old) is type(new) and old == new
+
+
+def compare(baseline: dict[str, dict[str, Any]], current: dict[str, dict[str, Any]]) -> list[Drift]:
+    """Every difference between two run tables (see the module docstring for the rules)."""
+    drifts: list[Drift] = []
+    for run in sorted(set(baseline) | set(current)):
+        old, new = baseline.get(run), current.get(run)
+        if old is None or new is None:
+            state = ("present" if old else "absent", "present" if new else "absent")
+            drifts.append(Drift(run, "run", *state, failing=new is None))
+            continue
+        if old["config_sha256"] != new["config_sha256"]:
+            hashes = old["config_sha256"][:12], new["config_sha256"][:12]
+            drifts.append(Drift(run, "config_sha256", *hashes, failing=True))
+        for name in sorted(set(old["metrics"]) | set(new["metrics"])):
+            if name.endswith(WALLCLOCK_SUFFIXES):
+                continue
+            a, b = old["metrics"].get(name), new["metrics"].get(name)
+            if name not in new["metrics"] or name not in old["metrics"]:
+                drifts.append(Drift(run, name, a, b, name not in new["metrics"]))
+            elif not _equal(a, b):
+                drifts.append(Drift(run, name, a, b, True))
+    return drifts
