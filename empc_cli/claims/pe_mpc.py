@@ -23,7 +23,7 @@ PERIODIC_TOL = 0.05  # max |u_k - u_{k-P}| / max |u| over the last periods
 BINDING_SHARE = 0.9  # "driven entirely by the PE constraint": u_k on a PE root this often
 TRACK_BAND = 0.25  # |mean(y - y_s)| per settled set-point segment (a quarter of a unit step)
 SS_TRACK_BAND = 0.1  # the same for the state-space runs (set-points 1 and 0.5)
-ONE_QP_SHARE = 0.95  # "only one QP per step": share of steps solved with one plain QP
+ONE_QP_SHARE = 0.95  # "only one QP per step": share of steps solved by the plain QP
 SLOWER_SHARE = 0.8  # "converges more slowly": in this share of seeds
 PLANT_CHANGE_FIR_BASE = 55  # k of the plant change in 4.8-4.13 (spec [fir.base])
 SETPOINT_CHANGE_SS = 200  # k of the set-point change / start of the sinusoid (4.4.1)
@@ -169,8 +169,13 @@ def approach_end(tr: Trace) -> int:
 
 
 def _one_qp_share(tr: Trace, window: slice) -> float:
-    n_qp = tr.groups["pe"]["n_qp"][window]
-    return float(np.mean(n_qp == 1)) if n_qp.size else float("nan")
+    """Share of steps solved by the one plain QP without PE restriction (green in Figs
+    4.15b/4.17b: ``pe/active`` 0, no fallback). ``n_qp == 1`` is not that statistic: a PE
+    interval (alpha < 0), a half line, or a split with one branch outside the input bounds
+    is also solved as one QP, but with the PE constraint active (blue/red in the thesis)."""
+    pe = tr.groups["pe"]
+    plain = (pe["active"][window] == 0) & (pe["fallback"][window] == 0)
+    return float(np.mean(plain)) if plain.size else float("nan")
 
 
 def _approach_one_qp(case: str):
@@ -433,7 +438,7 @@ CLAIMS = [
         "pe-ss-approach-one-qp",
         "fig4_15",
         "State space: only one QP per step during the approach to y_s = 1 (PE inactive)",
-        "share of steps before y first reaches 0.9 solved by one plain QP (PE on input lags)",
+        "share of steps before y first reaches 0.9 solved by the plain QP (PE on input lags)",
         f">= {ONE_QP_SHARE}",
         E,
         ("ss-full-state",),
@@ -441,36 +446,38 @@ CLAIMS = [
         seeded=True,
         # Does not reproduce (as PE-NOTES.md found): with PE on two input lags the slowly
         # ramping input (R = 1000 on delta u) is not rich, so PE is active from the end of
-        # the warm-up; median share 0.49.
+        # the warm-up; median plain-QP share 0.37 (seeds 0-19).
         expected=False,
     ),
     Claim(
         "pe-ss-approach-one-qp-arma",
         "fig4_15",
         "As above, with PE on the RLS regressor [y_{k-1}, u_{k-1}] (4.35)",
-        "share of steps before y first reaches 0.9 solved by one plain QP (PE on [y, u])",
+        "share of steps before y first reaches 0.9 solved by the plain QP (PE on [y, u])",
         f">= {ONE_QP_SHARE}",
         E,
         ("ss-full-state-arma",),
         _approach_one_qp("ss-full-state-arma"),
         seeded=True,
-        # Not reproduced either: median share 0.83. The warm-up ramp (u ~ 0.01-0.02 after
-        # P + 1 = 19 steps) leaves sum u^2 < rho0, so the first PE steps force a split; the
-        # forced sign flip then slows the approach. PE-NOTES.md's prototype reproduced it.
+        # Not reproduced either: median plain-QP share 0.75 (seeds 0-19). The warm-up ramp
+        # (u ~ 0.01-0.02 after P + 1 = 19 steps) leaves sum u^2 < rho0, so the first PE steps
+        # force a split; the forced sign flip then slows the approach. PE-NOTES.md's
+        # prototype reproduced it.
         expected=False,
     ),
     Claim(
         "pe-ss-near-setpoint-active",
         "fig4_15",
         "State space: near the set-point the PE constraint becomes active (two QPs)",
-        "share of steps from reaching 0.9 to k = 200 solved with the PE split (0 if never)",
+        "share of steps from reaching 0.9 to k = 200 with the PE constraint active (0 if never)",
         ">= 0.5",
         E,
         ("ss-full-state",),
         _near_setpoint_two_qps("ss-full-state"),
         seeded=True,
-        # Holds where the output reaches 0.9 before k = 200 (share ~0.83 there); in 46 % of
-        # seeds it never does (see pe-ss-tracks), the window is empty and the claim fails.
+        # Holds where the output reaches 0.9 before k = 200 (PE-active share 1.0 in 10 of the
+        # 12 such seeds of 0-19, 0.91 and 0.42 in the others); in the other 8 it never does
+        # (see pe-ss-tracks), the window is empty and the claim fails.
         expected=False,
     ),
     Claim(
@@ -488,27 +495,27 @@ CLAIMS = [
         "pe-ssk-sine-pe-inactive",
         "fig4_17",
         "Kalman filter case: after k = 200 (sinusoidal set-point) both PE constraints inactive",
-        "share of steps k >= 200 solved by one plain QP (PE on input lags)",
+        "share of steps k >= 200 solved by the plain QP (PE on input lags)",
         f">= {ONE_QP_SHARE}",
         E,
         ("ss-kalman",),
         _sine_pe_inactive("ss-kalman"),
         seeded=True,
         # Does not reproduce: the sluggish loop (R = 1000 on delta u) follows the sinusoid
-        # with a small amplitude, which does not excite enough; one-QP share median 0.35.
+        # with a small amplitude, which does not excite enough; plain-QP share median 0.20.
         expected=False,
     ),
     Claim(
         "pe-ssk-sine-pe-inactive-arma",
         "fig4_17",
         "As above, with PE on the RLS regressor [y_{k-1}, u_{k-1}] (4.35)",
-        "share of steps k >= 200 solved by one plain QP (PE on [y, u])",
+        "share of steps k >= 200 solved by the plain QP (PE on [y, u])",
         f">= {ONE_QP_SHARE}",
         E,
         ("ss-kalman-arma",),
         _sine_pe_inactive("ss-kalman-arma"),
         seeded=True,
-        # Does not reproduce with PE on [y, u] either: median one-QP share 0.58.
+        # Does not reproduce with PE on [y, u] either: median plain-QP share 0.56.
         expected=False,
     ),
     Claim(
