@@ -1,0 +1,90 @@
+"""Metric baseline: rerunning reproduces it; an edited spec is reported as drift."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from empc_cli import config
+from empc_cli.claims import ledger
+from empc_cli.errors import EmpcError
+from tests.test_cli import empc
+
+
+@pytest.fixture
+def receding_only(monkeypatch):
+    """Restrict the baseline to the fast Figure 2.1 run."""
+    monkeypatch.setattr(ledger, "registered_runs", lambda: [("receding", "horizon")])
+
+
+def test_rerun_matches_the_baseline(tmp_path, receding_only):
+    path = ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", None)
+    baseline = ledger.read_baseline(path)
+    assert baseline["receding/horizon"]["metrics"]["settling_step_2pct"] > 0
+    shutil.rmtree(tmp_path / "r")  # a fresh run of the same code and spec
+    assert ledger.compare(baseline, ledger.current_metrics(tmp_path / "r", None)) == []
+
+
+def test_changed_spec_number_changes_hash_and_is_reported(tmp_path, monkeypatch, receding_only):
+    baseline = ledger.read_baseline(
+        ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", None)
+    )
+    specs = tmp_path / "experiments"
+    shutil.copytree(config.EXPERIMENTS_DIR, specs)
+    spec = specs / "receding.toml"
+    text = spec.read_text()
+    assert "\ngain = 1.2\n" in text
+    spec.write_text(text.replace("\ngain = 1.2\n", "\ngain = 1.3\n"))
+    monkeypatch.setattr(config, "EXPERIMENTS_DIR", specs)
+    drifts = ledger.compare(baseline, ledger.current_metrics(tmp_path / "r", None))
+    items = {d.item for d in drifts}
+    assert "config_sha256" in items
+    assert "rms_one_step_prediction_error" in items  # the rerun's numbers moved too
+    assert all(d.failing for d in drifts)
+
+
+def _runs(**metrics):
+    return {"e/c": {"config_sha256": "a" * 64, "seed": 0, "metrics": metrics}}
+
+
+@pytest.mark.parametrize(
+    "old, new, drift",
+    [
+        (1.0, 1.0 + 1e-7, False),  # within the relative tolerance 1e-6
+        (1.0, 1.0 + 1e-5, True),
+        (0.0, 1e-10, False),  # absolute floor 1e-9
+        (3, 4, True),
+        (True, False, True),
+        ("nan", "nan", False),
+        (2.0, "nan", True),
+    ],
+)
+def test_tolerance_rules(old, new, drift):
+    drifts = ledger.compare(_runs(m=old), _runs(m=new))
+    assert bool(drifts) is drift
+
+
+def test_wallclock_ignored_missing_metric_fails_new_run_is_a_note():
+    assert ledger.compare(_runs(median_step_time_s=1.0), _runs(median_step_time_s=9.0)) == []
+    (gone,) = ledger.compare(_runs(m=1.0, k=2), _runs(m=1.0))
+    assert gone.item == "k" and gone.failing
+    (new,) = ledger.compare({}, _runs(m=1.0))
+    assert new.item == "run" and not new.failing
+
+
+def test_malformed_baseline_is_one_line_error(tmp_path):
+    bad = tmp_path / "metrics.json"
+    bad.write_text('{"schema": "other"}')
+    with pytest.raises(EmpcError, match="not an empc-baseline/1 file"):
+        ledger.read_baseline(bad)
+    res = empc("check", "--baseline", "--baseline-file", str(tmp_path / "none.json"))
+    assert res.returncode == 2 and "cannot read baseline" in res.stderr
+
+
+def test_figure_ids_of_claims():
+    assert ledger.figure_ids("fig3_02-05") == ["fig3_02", "fig3_03", "fig3_04", "fig3_05"]
+    assert ledger.figure_ids("fig3_13,17,21") == ["fig3_13", "fig3_17", "fig3_21"]
+    assert ledger.figure_ids("fig5_06") == ["fig5_06"]
+    with pytest.raises(EmpcError, match="malformed claim figure"):
+        ledger.figure_ids("Figure 3")

@@ -1,0 +1,112 @@
+"""Figure 2.1's run, the gallery page, and (when Chromium is installed) its images loading."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+
+import numpy as np
+import pytest
+
+from empc_cli.claims import Claim, ClaimResult
+from empc_cli.claims.ledger import CLAIMS_FILE, write_claims
+from empc_cli.report import draw_figures
+from empc_cli.report.gallery import THESIS_FIGURES, order_key, write_gallery
+from empc_cli.runs import EXPERIMENTS, execute, resolve_config, trace_path
+
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--virtual-time-budget=10000",
+]
+
+
+@pytest.fixture(scope="module")
+def receding(tmp_path_factory):
+    """Results folder with the Figure 2.1 trace, two figures and a one-claim ledger."""
+    results = tmp_path_factory.mktemp("results")
+    exp = EXPERIMENTS["receding"]
+    execute(exp, resolve_config("receding", {}), trace_path(results, "receding", "horizon"))
+    draw_figures(results, results, ["fig1_01", "fig2_01"])
+    claim = Claim(
+        "demo",
+        "fig2_01",
+        "a statement",
+        "a statistic",
+        "< 1",
+        "receding",
+        ("horizon",),
+        lambda traces: (True, 0.5),
+    )
+    write_claims([ClaimResult(claim, True, 1.0, 0.5, 1)], results / CLAIMS_FILE)
+    return results
+
+
+def test_receding_run_applies_the_first_move_and_reaches_the_setpoint(receding):
+    from empc_cli.core.trace import read_trace
+
+    trace = read_trace(trace_path(receding, "receding", "horizon"))
+    ctl = trace.groups["controller"]
+    Np = trace.config["controller"]["horizon"]
+    assert ctl["y_pred"].shape == (trace.steps, Np) and ctl["r_traj"].shape[1] == Np + 1
+    np.testing.assert_allclose(trace.u.values[:, 0], ctl["u_plan"][:, 0])
+    np.testing.assert_allclose(ctl["r_traj"][:, 0], trace.y.values[:, 0])  # starts at y_k
+    assert abs(trace.metrics["final_error"]) < 0.01  # offset free despite the gain mismatch
+    assert trace.metrics["rms_one_step_prediction_error"] > 1e-3  # the model is wrong
+
+
+def test_cards_in_thesis_order_with_missing_figures_claims_and_sources(receding):
+    page = write_gallery(receding, receding).read_text()
+    ids = re.findall(r"<h3 id='(fig\w+)'>", page)
+    assert ids == sorted(ids, key=order_key) and set(THESIS_FIGURES) <= set(ids)
+    assert ids[:3] == ["fig1_01", "fig2_01", "fig3_01"] and ids[-1].startswith("figS")
+    assert page.count("<b>not produced</b>") == len(ids) - 2 + 2  # 2 figures drawn, 2 tables
+    assert "Thesis figures produced: <b>2 of 62</b>" in page
+    card = page.split("<h3 id='fig2_01'>")[1].split("<div class=")[0]
+    assert "src='figures/fig2_01.png'" in card and "href='figures/fig2_01.pdf'" in card
+    assert "traces/receding/horizon.h5" in card and "config " in card
+    assert "verdict PASS" in card and "a statement" in card
+    assert "drawing (no trace)" in page.split("<h3 id='fig1_01'>")[1].split("<div class=")[0]
+
+
+def test_order_key():
+    ids = ["figS3_1", "fig4_01", "fig3_10", "fig1_01", "fig3_02", "fig5_07", "fig2_01"]
+    expected = ["fig1_01", "fig2_01", "fig3_02", "fig3_10", "fig4_01", "fig5_07", "figS3_1"]
+    assert sorted(ids, key=order_key) == expected
+
+
+def _loaded_images(index) -> tuple[int, int]:
+    """(loaded, total) images of ``index`` as headless Chromium reports them."""
+    with tempfile.TemporaryDirectory() as profile:
+        args = [*CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--dump-dom"]
+        dom = subprocess.run(
+            ["chromium", *args, index.resolve().as_uri()],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=True,
+        ).stdout
+    match = re.search(r'id="img-status" data-loaded="(\d+)" data-total="(\d+)"', dom)
+    assert match, "the page's image check did not run"
+    return int(match[1]), int(match[2])
+
+
+@pytest.mark.skipif(
+    shutil.which("chromium") is None,
+    reason="chromium not installed (apt-get install -y chromium); open results/index.html "
+    "and check that every figure shows",
+)
+def test_every_image_loads_in_headless_chromium(receding, tmp_path):
+    index = write_gallery(receding, receding)
+    assert _loaded_images(index) == (2, 2)
+    broken = tmp_path / "broken"
+    shutil.copytree(receding, broken)
+    (broken / "figures" / "fig1_01.png").write_bytes(b"not a png")
+    assert _loaded_images(write_gallery(broken, broken)) == (1, 2)
