@@ -303,7 +303,13 @@ CLAIMS = [
         # offsets 0.2-2.4 (seeds 0-3). The thesis-literal split (u <= low root or u >= high
         # root also when alpha < 0) tracked no better (PE-NOTES.md saw 0.5-0.8). Branch
         # ties are not the cause: seed 1 had one tie in 48 two-QP steps, and 72 % of its PE
-        # steps were the one-QP alpha < 0 interval case.
+        # steps were the one-QP alpha < 0 interval case. Not a bug of the loop (review,
+        # seeds 0-3): the same loop without PE, fed the PE run's model updates, tracks
+        # (offsets <= 0.036; without PE and with its own RLS, u stays 0 and theta_hat = 0);
+        # the chosen u_k equalled the brute-force optimum (grid over u_k, rest of the horizon
+        # optimised, lambda_min(Omega_k) >= rho0) at all 252 PE steps of seed 1. In seed 1,
+        # k = 200-292 (y_s = -1) are 93 interval steps (median width 0.06), all 3 lags, no
+        # fallback, while the mean of u over 8 steps rises from 0.56 to 3.2.
         expected=False,
     ),
     Claim(
@@ -349,9 +355,14 @@ CLAIMS = [
         ("fir-setpoint",),
         _sp_no_double_infeasible,
         seeded=True,
-        # Does not reproduce: on the boundary Omega ~ rho0 I, D is nearly singular, alpha
-        # reaches -1e9..-1e14 and the PE set becomes empty within rounding; the fallback of
-        # Theorem 4.2.2 (u_k = u_{k-P}) is applied and logged (pe/fallback).
+        # Does not reproduce, and not by rounding: at none of the 111 fallback steps of seeds
+        # 0-19 did a 5e-4 grid over [u_min, u_max] find a u_k with lambda_min(Omega_k) >=
+        # rho0. 46 of them, the first of each of the 18 seeds among them, had Omega_{k-1}
+        # on or above rho0 I but the PE set outside the bounds (e.g. seed 1, k = 157: u_k in
+        # [5.73, 6.76]), the input pattern having drifted (see pe-sp-tracks); 64 followed a
+        # fallback (Omega_{k-1} not > rho0 I, so Theorem 4.2.2's u_k = u_{k-P} is not
+        # guaranteed feasible); 1 was degenerate (max -2.4e-4). The fallback is logged
+        # (pe/fallback).
         expected=False,
     ),
     Claim(
@@ -431,7 +442,10 @@ CLAIMS = [
         # Does not reproduce: with Q = 0.1 on y_s - y and R = 1000 on delta u the delta-u term
         # dominates the QP objective, so the PE branch nearest u_{k-1} wins whatever the
         # tracking error; y wanders (offset < 0.1 in 36 % of seeds). Even without PE
-        # (rho0 = 0) the loop overshoots to ~1.7 (PE-NOTES.md: ~1.65).
+        # (rho0 = 0) the loop overshoots to ~1.7 (PE-NOTES.md: ~1.65). The weights alone do
+        # it: the unconstrained MPC law on the true model gives closed-loop poles
+        # 0.9947 +- 0.036j (|z| = 0.9953); noise-free with the bounds, y peaks at 1.67
+        # (k = 85) and is 0.75 at k = 199.
         expected=False,
     ),
     Claim(
