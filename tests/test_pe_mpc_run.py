@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
+from empc_cli.control.condensed import condense, lti_sequence
 from empc_cli.control.fir_mpc import OutputMPC, fir_model
 from empc_cli.core.trace import read_trace, write_trace
 from empc_cli.runs import EXPERIMENTS, resolve_config
@@ -92,6 +93,36 @@ def test_long_horizon_output_mpc_approaches_lqr():
     X = solve_discrete_are(np.array([[a]]), np.array([[b]]), np.array([[Q]]), np.array([[R]]))
     K = (b * X[0, 0] * a) / (R + b * X[0, 0] * b)
     assert u0 == pytest.approx(-K * 1.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("delta_u", [False, True])
+def test_state_space_mpc_cost_equals_chapter3_condensed_qp(delta_u):
+    """(4.33) on the plant of section 4.4 (a = 1, b = 0.5, Q = 0.1, R = 1000, Np = 10) is the
+    chapter-3 condensed QP (3.30) of the same problem: with delta u, on the state
+    [x; u_{k-1}] with input delta u and terminal weight S = Q (no terminal weight). The
+    chapter-4 MPC has no terminal-weight option, so the DARE-terminal-weight = LQR identity
+    is tested on condense() itself (test_condensed_qp.py); here its cost is the oracle."""
+    a, b, Q, R, Np = 1.0, 0.5, 0.1, 1000.0, 10
+    mpc = OutputMPC(Np, Q, R, delta_u=delta_u)
+    mpc.set_model(np.array([[a]]), np.array([[b]]), np.array([[1.0]]))
+    x0, y_s, u_prev = 0.3, 1.0, -0.04
+    g, const = mpc.linear_term(np.array([x0]), y_s, u_prev)
+    if delta_u:
+        A, B = np.array([[a, b], [0.0, 1.0]]), np.array([[b], [1.0]])
+        z0, W, ref = np.array([x0, u_prev]), np.diag([Q, 0.0]), np.array([y_s, 0.0])
+    else:
+        A, B, z0, W, ref = np.array([[a]]), np.array([[b]]), np.array([x0]), np.array([[Q]]), [y_s]
+    qp = condense(*lti_sequence(A, B, Np), z0, W, R, W, x_ref=ref)
+    stage0 = Q * (x0 - y_s) ** 2  # (3.30) also counts x_0, (4.33a) does not
+    rng = np.random.default_rng(4)
+    for U in rng.uniform(-0.1, 0.1, size=(5, Np)):
+        V = np.diff(np.concatenate([[u_prev], U])) if delta_u else U
+        J4 = 0.5 * U @ mpc.H @ U + g @ U + const
+        assert J4 == pytest.approx(0.5 * (qp.cost(V) - stage0), rel=1e-10)
+    U4 = np.linalg.solve(mpc.H, -g)
+    V3 = np.linalg.solve(qp.H, -qp.g)
+    u0_3 = u_prev + V3[0] if delta_u else V3[0]
+    assert U4[0] == pytest.approx(u0_3, rel=1e-8)
 
 
 @pytest.mark.parametrize(
