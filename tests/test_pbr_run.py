@@ -164,3 +164,13 @@ def test_cli_bad_input_is_one_line(args, fragment, tmp_path):
     res = empc(*args, "--results", str(tmp_path))
     assert res.returncode == 2
     assert fragment in res.stderr and res.stderr.count("\n") == 1
+
+
+def test_zero_order_hold_reuses_the_last_sample():
+    data = pbr_data.surrogate(_config(), 2)
+    held = pbr.Replay(data, hold=True)
+    sampled = np.flatnonzero(np.isfinite(data.tic))
+    for k in (sampled[1] - 1, sampled[1], sampled[-1], data.t.size - 1):
+        last = sampled[sampled <= k][-1]
+        assert held.measure(np.zeros(2), k, None)[0] == data.tic[last]
+    assert np.isnan(pbr.Replay(data).measure(np.zeros(2), sampled[1] - 1, None)[0])

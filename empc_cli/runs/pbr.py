@@ -58,13 +58,22 @@ def steps_of(config: dict[str, Any]) -> int:
 
 
 class Replay:
-    """The plant of a data set: TIC samples as measurements, the true state if known."""
+    """The plant of a data set: TIC samples as measurements, the true state if known.
 
-    def __init__(self, data: PbrData) -> None:
+    ``hold = False``: NaN between samples (update only at sample instants); ``True``: the
+    thesis's zero-order hold, the last sample re-used at every step.
+    """
+
+    def __init__(self, data: PbrData, hold: bool = False) -> None:
         self.data = data
+        tic = data.tic
+        if hold:
+            last = np.maximum.accumulate(np.where(np.isfinite(tic), np.arange(tic.size), -1))
+            tic = np.where(last >= 0, tic[np.maximum(last, 0)], np.nan)
+        self.tic = tic
 
     def measure(self, x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
-        return np.array([self.data.tic[k]])
+        return np.array([self.tic[k]])
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
         truth = self.data.x_true
@@ -193,8 +202,12 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     seed = int(config["run"]["seed"])
     T = data.t.size
     x0 = data.x_true[0] if data.x_true is not None else np.full(2, np.nan)
+    measurement = config["run"]["measurement"]
+    if measurement not in ("samples", "zoh"):
+        raise EmpcError(f"unknown run.measurement {measurement!r} (samples or zoh)")
+    plant = Replay(data, hold=measurement == "zoh")
     res = simulate(
-        Replay(data), InputProfile(data.u), x0, T, np.random.default_rng(seed), estimator, hooks
+        plant, InputProfile(data.u), x0, T, np.random.default_rng(seed), estimator, hooks
     )
     names = ["X", "TIC", "mu_max"][: res.x_hat.shape[1]]
     groups: dict[str, dict[str, np.ndarray]] = {
