@@ -17,7 +17,7 @@ from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
 from empc_cli.report import auv, diagrams, pbr, pe_mpc, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
-from empc_cli.runs.pbr import pbr_grid
+from empc_cli.runs.pbr import pbr_grid, sweep_case
 from empc_cli.runs.sweep import auv_grid, sweep_path
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
@@ -71,7 +71,7 @@ def figure_specs() -> dict[str, FigureSpec]:
         specs["fig5_03"] = FigureSpec("fig5_03", "pbr", ("continuous-ekf",), pbr.draw_data)
         specs["fig5_04"] = FigureSpec("fig5_04", "pbr", continuous, pbr.draw_estimates)
         specs["fig5_05"] = FigureSpec("fig5_05", "pbr", ("continuous-ukf-param",), pbr.draw_mu)
-        sweep_cases = tuple(pbr_case_of(p) for p in pbr_grid())
+        sweep_cases = tuple(sweep_case(p) for p in pbr_grid())
         specs["figS5_1"] = FigureSpec("figS5_1", "pbr", sweep_cases, pbr.draw_sensitivity, True)
     return dict(sorted(specs.items()))
 
@@ -104,11 +104,6 @@ def draw_figures(
     return written, skipped
 
 
-def pbr_case_of(point: dict[str, object]) -> str:
-    """Case name of a pbr sweep point (runs/pbr.py case_of on its overrides)."""
-    return f"continuous-{point['estimator.filter']}-{point['run.label']}"
-
-
 def write_tables(results: Path, out: Path) -> list[Path]:
     """table3_1 (all 18 AUV runs), table5_3 and tableS5_1 (photobioreactor) when run."""
     return _auv_tables(results, out) + _pbr_tables(results, out)
@@ -128,7 +123,7 @@ def _pbr_tables(results: Path, out: Path) -> list[Path]:
         )
         rows = pbr.table5_3_rows([read_trace(p) for p in paths])
         written += tables.write_table(rows, out / "tables", "table5_3", _fmt, note, latex=True)
-    sweep = [sweep_path(results, "pbr", pbr_case_of(p)) for p in pbr_grid()]
+    sweep = [sweep_path(results, "pbr", sweep_case(p)) for p in pbr_grid()]
     if all(p.exists() for p in sweep):
         note = (
             "tableS5_1: sensitivity of the EKF/UKF ordering to the initial biomass guess "

@@ -235,6 +235,11 @@ def sweep_label(X_hat0: float, sd_X0: float, seed: int) -> str:
     return f"x{X_hat0:g}-sd{sd_X0:g}-seed{seed}"
 
 
+def sweep_case(point: dict[str, Any]) -> str:
+    """Case name of a sweep point, as :func:`case_of` names its resolved config."""
+    return f"continuous-{point['estimator.filter']}-{point['run.label']}"
+
+
 def pbr_grid() -> list[dict[str, Any]]:
     """Sensitivity grid of the spec's [sweep] table: X_hat0 x sd(X) in P0 x filter x seed."""
     from empc_cli.config import load_spec, spec_path
