@@ -355,14 +355,16 @@ CLAIMS = [
         ("fir-setpoint",),
         _sp_no_double_infeasible,
         seeded=True,
-        # Does not reproduce, and not by rounding: at none of the 111 fallback steps of seeds
-        # 0-19 did a 5e-4 grid over [u_min, u_max] find a u_k with lambda_min(Omega_k) >=
-        # rho0. 46 of them, the first of each of the 18 seeds among them, had Omega_{k-1}
-        # on or above rho0 I but the PE set outside the bounds (e.g. seed 1, k = 157: u_k in
-        # [5.73, 6.76]), the input pattern having drifted (see pe-sp-tracks); 64 followed a
-        # fallback (Omega_{k-1} not > rho0 I, so Theorem 4.2.2's u_k = u_{k-P} is not
-        # guaranteed feasible); 1 was degenerate (max -2.4e-4). The fallback is logged
-        # (pe/fallback).
+        # Does not reproduce, and not by rounding: in 18 of seeds 0-19 the first fallback
+        # step is genuinely infeasible, max over u_k in [u_min, u_max] of lambda_min(Omega_k)
+        # - rho0 between -2.6e-5 and -0.43 (5e-4 grid refined by a bounded 1-D search), with
+        # Omega_{k-1} >= rho0 I (within 3e-4 in 16) and the PE set outside the bounds (seed
+        # 1, k = 157: u_k in [5.73, 6.76]), the input pattern having drifted (see
+        # pe-sp-tracks). Of all
+        # 111 fallback steps, 64 followed a fallback (Omega_{k-1} not > rho0 I, so Theorem
+        # 4.2.2's u_k = u_{k-P} is not guaranteed feasible) and 9 were degenerate: a single
+        # feasible point (max 0 +- 1e-14) that the closed test lost to rounding. The
+        # fallback is logged (pe/fallback).
         expected=False,
     ),
     Claim(
