@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 SEEDS ?= 50
 CI_SEEDS ?= 8
 
-.PHONY: all-figures test lint check-ci venv clean
+.PHONY: all-figures test lint check-ci baseline venv clean
 
 venv: $(STAMP)
 
@@ -18,11 +18,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-## Every run, every figure and table, then the claim check.
+## Every run (finished ones kept), every figure and table, the claim ledger, the gallery
+## results/index.html, and one summary line; exit 1 if an expected claim fails.
 all-figures: $(STAMP)
-	$(BIN)/empc run all
-	$(BIN)/empc report
-	$(BIN)/empc check --seeds $(SEEDS)
+	$(BIN)/empc all --seeds $(SEEDS)
 
 ## Lint, unit tests, then a reduced claim check on short runs in a scratch folder.
 test: $(STAMP) lint
@@ -35,7 +34,13 @@ lint: $(STAMP)
 
 check-ci: $(STAMP)
 	rm -rf build/ci-results
-	$(BIN)/empc check --seeds $(CI_SEEDS) --results build/ci-results --quiet
+	$(BIN)/empc check --seeds $(CI_SEEDS) --results build/ci-results --quiet --json --baseline
+
+## Regenerate the committed metric baseline from fresh runs (never edit it by hand).
+baseline: $(STAMP)
+	rm -rf build/baseline-runs
+	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
 clean:
-	rm -rf build results/traces results/figures results/tables
+	rm -rf build results/traces results/figures results/tables results/index.html \
+		results/claims.json

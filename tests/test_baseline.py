@@ -8,7 +8,9 @@ import pytest
 
 from empc_cli import config
 from empc_cli.claims import ledger
+from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
+from empc_cli.runs import trace_path
 from tests.test_cli import empc
 
 
@@ -65,8 +67,11 @@ def test_tolerance_rules(old, new, drift):
     assert bool(drifts) is drift
 
 
-def test_wallclock_ignored_missing_metric_fails_new_run_is_a_note():
-    assert ledger.compare(_runs(median_step_time_s=1.0), _runs(median_step_time_s=9.0)) == []
+def test_missing_metric_fails_new_run_is_a_note(tmp_path, receding_only):
+    path = ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", None)
+    kept = ledger.read_baseline(path)["receding/horizon"]["metrics"]
+    trace = read_trace(trace_path(tmp_path / "r", "receding", "horizon"))
+    assert "median_solve_time_s" in trace.metrics and "median_solve_time_s" not in kept
     (gone,) = ledger.compare(_runs(m=1.0, k=2), _runs(m=1.0))
     assert gone.item == "k" and gone.failing
     (new,) = ledger.compare({}, _runs(m=1.0))
@@ -86,5 +91,6 @@ def test_figure_ids_of_claims():
     assert ledger.figure_ids("fig3_02-05") == ["fig3_02", "fig3_03", "fig3_04", "fig3_05"]
     assert ledger.figure_ids("fig3_13,17,21") == ["fig3_13", "fig3_17", "fig3_21"]
     assert ledger.figure_ids("fig5_06") == ["fig5_06"]
+    assert ledger.figure_ids("table5_3") == ["table5_3"]
     with pytest.raises(EmpcError, match="malformed claim figure"):
         ledger.figure_ids("Figure 3")

@@ -13,8 +13,8 @@ and reports every difference:
   equal; NaN equals NaN;
 - a metric or run that disappeared.
 
-Wall-clock metrics (names ending in ``solve_time_s`` or ``step_time_s``) are recorded but
-not compared: they depend on the machine.
+Wall-clock metrics (names ending in ``solve_time_s`` or ``step_time_s``) are neither stored
+nor compared: they depend on the machine.
 """
 
 from __future__ import annotations
@@ -43,21 +43,22 @@ WALLCLOCK_SUFFIXES = ("solve_time_s", "step_time_s")
 TOLERANCE_TEXT = (
     f"|current - baseline| <= {RELATIVE_TOL:g} |baseline| + {ABSOLUTE_TOL:g} for numbers; "
     "equal for booleans, integers and strings; wall-clock metrics (*solve_time_s, "
-    "*step_time_s) not compared"
+    "*step_time_s) not stored, not compared"
 )
-_FIGURES = re.compile(r"^fig(S?\d+)_(\d+)((?:[-,]\d+)*)$")
+_FIGURES = re.compile(r"^(fig|table)(S?\d+)_(\d+)((?:[-,]\d+)*)$")
 
 
 def figure_ids(text: str) -> list[str]:
-    """Figure ids of a claim's figure field: ``fig3_03``, ``fig3_02-05``, ``fig3_15,19``."""
+    """Ids in a claim's figure field: ``fig3_03``, ``fig3_02-05``, ``fig3_15,19``, ``table5_3``."""
     match = _FIGURES.match(text.strip())
     if not match:
         raise EmpcError(f"malformed claim figure {text!r} (want e.g. fig3_02, fig3_02-05)")
-    chapter, first, rest = match.groups()
+    kind, chapter, first, rest = match.groups()
     numbers = [int(first)]
     for sep, num in re.findall(r"([-,])(\d+)", rest):
         numbers += range(numbers[-1] + 1, int(num) + 1) if sep == "-" else [int(num)]
-    return [f"fig{chapter}_{n:02d}" for n in numbers]
+    width = 2 if kind == "fig" else 1  # fig3_02, table5_3
+    return [f"{kind}{chapter}_{n:0{width}d}" for n in numbers]
 
 
 def evaluate_claims(results: Path, seeds: int, progress: Progress | None) -> list[ClaimResult]:
@@ -134,7 +135,7 @@ def registered_runs() -> list[tuple[str, str]]:
 
 
 def current_metrics(results: Path, progress: Progress | None) -> dict[str, dict[str, Any]]:
-    """Config hash and scalar metrics of every registered run, running the missing ones."""
+    """Config hash and metrics (not wall-clock) of every registered run; missing ones run."""
     runs: dict[str, dict[str, Any]] = {}
     pairs = registered_runs()
     task = None if progress is None else progress.add_task("baseline runs", total=len(pairs))
@@ -145,7 +146,11 @@ def current_metrics(results: Path, progress: Progress | None) -> dict[str, dict[
         runs[f"{name}/{case}"] = {
             "config_sha256": trace.config_sha256,
             "seed": trace.seed,
-            "metrics": {k: _json_scalar(v) for k, v in sorted(trace.metrics.items())},
+            "metrics": {
+                k: _json_scalar(v)
+                for k, v in sorted(trace.metrics.items())
+                if not k.endswith(WALLCLOCK_SUFFIXES)
+            },
         }
         if progress is not None and task is not None:
             progress.advance(task)
@@ -219,8 +224,6 @@ def compare(baseline: dict[str, dict[str, Any]], current: dict[str, dict[str, An
             hashes = old["config_sha256"][:12], new["config_sha256"][:12]
             drifts.append(Drift(run, "config_sha256", *hashes, failing=True))
         for name in sorted(set(old["metrics"]) | set(new["metrics"])):
-            if name.endswith(WALLCLOCK_SUFFIXES):
-                continue
             a, b = old["metrics"].get(name), new["metrics"].get(name)
             if name not in new["metrics"] or name not in old["metrics"]:
                 drifts.append(Drift(run, name, a, b, name not in new["metrics"]))

@@ -214,7 +214,7 @@ def _card(fig_id: str, spec: FigureSpec | None, claims, results: Path, out: Path
     return f"<div class='{css}'>{head}{caption}{status}{body}{_claims_html(claims)}{sources}</div>"
 
 
-def _table_html(table_id: str, out: Path) -> str:
+def _table_html(table_id: str, claims: list[dict[str, Any]], out: Path) -> str:
     folder = out / "tables"
     csv, md = folder / f"{table_id}.csv", folder / f"{table_id}.md"
     head = f"<h3 id='{table_id}'>{table_id}</h3>"
@@ -231,7 +231,7 @@ def _table_html(table_id: str, out: Path) -> str:
     )
     return (
         f"<div class='card'>{head}<p>{html.escape(note)}</p>{table}"
-        f"<p class='small'>{links}</p></div>"
+        f"<p class='small'>{links}</p>{_claims_html(claims)}</div>"
     )
 
 
@@ -279,7 +279,7 @@ expected). Click a figure for its PDF.</p>
 </div>
 <h2>Tables</h2>
 <div class="grid">
-{chr(10).join(_table_html(t, out) for t in tables)}
+{chr(10).join(_table_html(t, by_figure.get(t, []), out) for t in tables)}
 </div>
 <script>{SCRIPT}</script>
 </body></html>

@@ -162,4 +162,5 @@ def receding_metrics(trace: Trace) -> dict[str, float | int]:
         "final_error": float(y[-1] - w[-1]),
         "max_abs_u": float(np.max(np.abs(trace.u.values))),
         "rms_one_step_prediction_error": float(np.sqrt(np.mean(one_step**2))),
+        "median_solve_time_s": float(np.median(ctl["solve_time_s"])),
     }
