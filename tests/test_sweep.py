@@ -34,7 +34,7 @@ def test_grid_is_the_product():
         (["sweep", "auv", "--controllers", "C9"], "unknown controller 'C9'"),
         (["sweep", "auv", "--offsets", "10:5:1"], "malformed range"),
         (["sweep", "auv", "--offsets", "-10,20"], "offsets must be positive"),
-        (["sweep", "pbr"], "no sweep defined"),
+        (["sweep", "unobservable"], "no sweep defined"),
     ],
 )
 def test_sweep_bad_input(args, fragment):
