@@ -229,6 +229,8 @@ def run_pbr(
     from empc_cli.runs.pbr import with_data_hash
 
     exp = experiment("pbr")
+    if data is not None and mode is PbrMode.batch:
+        raise EmpcError("--data is for the continuous mode")
     overrides = {
         "run.mode": mode.value,
         "estimator.filter": filter.value,

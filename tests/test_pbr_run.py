@@ -157,7 +157,8 @@ def test_cli_runs_data_file_and_exports(tmp_path, surrogate_csv):
     "args, fragment",
     [
         (["run", "pbr", "--mode", "continuous", "--filter", "pf"], "'pf' is not one of"),
-        (["run", "pbr", "--mode", "batch", "--filter", "ekf", "--data", "x.csv"], "x.csv"),
+        (["run", "pbr", "--mode", "batch", "--filter", "ekf", "--data", "x.csv"], "continuous"),
+        (["run", "pbr", "--mode", "continuous", "--filter", "ekf", "--data", "x.csv"], "x.csv"),
     ],
 )
 def test_cli_bad_input_is_one_line(args, fragment, tmp_path):
