@@ -90,9 +90,10 @@ CLAIMS = [
         ("batch-ukf",),
         _batch_in_band,
         # FINDING: holds in 66 % of seeds (median settling 196 h). X is only weakly observable
-        # from TIC (a unit of X moves TIC by ~0.01 mmol/l against a noise sd of 0.2), and in
-        # batch the model's error dynamics grow with the culture: the filter's own sd of X
-        # grows from 1.5 to ~3 while the +64 % initial error decays only slowly.
+        # from TIC (at pH 6.5 a unit of X moves the quasi-steady TIC by 0.011 mmol/l at X = 2,
+        # 0.003 at X = 10, against a noise sd of 0.2), and in batch the model's error
+        # dynamics grow with the culture: the filter's own sd of X grows from 1.5 to ~3
+        # while the +64 % initial error decays only slowly.
         expected=False,
     ),
     _claim(
