@@ -15,6 +15,7 @@ from empc_cli.claims.ledger import CLAIMS_FILE, write_claims
 from empc_cli.report import draw_figures
 from empc_cli.report.gallery import THESIS_FIGURES, order_key, write_gallery
 from empc_cli.runs import EXPERIMENTS, execute, resolve_config, trace_path
+from tests.test_cli import empc
 
 CHROMIUM_FLAGS = [
     "--headless",
@@ -110,3 +111,11 @@ def test_every_image_loads_in_headless_chromium(receding, tmp_path):
     shutil.copytree(receding, broken)
     (broken / "figures" / "fig1_01.png").write_bytes(b"not a png")
     assert _loaded_images(write_gallery(broken, broken)) == (1, 2)
+
+
+def test_report_writes_the_gallery_with_the_drawings_before_any_run(tmp_path):
+    res = empc("report", "--results", str(tmp_path))
+    assert res.returncode == 0, res.stderr
+    page = (tmp_path / "index.html").read_text()
+    assert "Thesis figures produced: <b>3 of 62</b>" in page  # Figs 1.1, 3.1, 5.1
+    assert "no ledger yet" in page

@@ -36,13 +36,13 @@ def _box(ax: Axes, x: float, y: float, w: float, h: float, text: str, color: str
     ax.text(x + w / 2, y + h / 2, text, ha="center", va="center", fontsize=9)
 
 
-def _arrow(ax: Axes, points: list[tuple[float, float]], label: str = "", at: int = 0) -> None:
-    """A polyline ending in an arrow head; ``label`` beside segment ``at``."""
+def _arrow(ax: Axes, points: list[tuple[float, float]], label: str = "") -> None:
+    """A polyline ending in an arrow head; ``label`` above its first segment."""
     xs, ys = zip(*points, strict=True)
     ax.plot(xs[:-1], ys[:-1], color="black", lw=1.1)
     ax.annotate("", xy=points[-1], xytext=points[-2], arrowprops=ARROW)
     if label:
-        (x0, y0), (x1, y1) = points[at], points[at + 1]
+        (x0, y0), (x1, y1) = points[0], points[1]
         ax.text((x0 + x1) / 2, (y0 + y1) / 2 + 0.12, label, ha="center", va="bottom", fontsize=9)
 
 
@@ -58,14 +58,12 @@ def draw_mpc_structure() -> Figure:
     _box(ax, 7.3, 2.45, 1.7, 0.9, "plant", "#dde3ee")
     _box(ax, 7.3, 4.6, 1.7, 0.8, "disturbance", "#f6e0e3")
     _box(ax, 4.0, 0.3, 2.4, 0.9, "state estimator", "#e4eaf4")
-    _arrow(ax, [(1.5, 3.45), (3.1, 3.45)], "", 0)
-    ax.text(2.55, 3.55, "$r$", ha="center", fontsize=9)
+    _arrow(ax, [(1.5, 3.45), (3.1, 3.45)], "$r$")
     _arrow(ax, [(3.25, 4.1), (3.6, 3.4)])  # model predictions into the optimiser
     _arrow(ax, [(5.3, 4.1), (4.9, 3.4)])  # cost and constraints define the problem
-    _arrow(ax, [(5.4, 2.9), (7.3, 2.9)], "$u_k$", 0)
-    _arrow(ax, [(8.15, 4.6), (8.15, 3.35)], "$d$", 0)
-    _arrow(ax, [(9.0, 2.9), (10.2, 2.9)])
-    ax.text(10.0, 3.0, "$y_k$", ha="center", va="bottom", fontsize=9)
+    _arrow(ax, [(5.4, 2.9), (7.3, 2.9)], "$u_k$")
+    _arrow(ax, [(8.15, 4.6), (8.15, 3.35)], "$d$")
+    _arrow(ax, [(9.0, 2.9), (10.2, 2.9)], "$y_k$")
     _arrow(ax, [(9.6, 2.9), (9.6, 0.75), (6.4, 0.75)])
     _arrow(ax, [(6.9, 2.9), (6.9, 1.05), (6.4, 1.05)])  # the applied input, also measured
     _arrow(ax, [(4.0, 0.75), (2.6, 0.75), (2.6, 2.7), (3.1, 2.7)])
