@@ -6,7 +6,7 @@ import sys
 import time
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from typer._click.exceptions import NoArgsIsHelpError
@@ -23,6 +23,11 @@ from empc_cli.runs import (
     resolve_config,
     trace_path,
 )
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+    from empc_cli.claims import ClaimResult
 
 app = typer.Typer(
     add_completion=False,
@@ -276,7 +281,7 @@ def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet =
     typer.echo(f"runs: {done} done, {kept} kept, {time.perf_counter() - start:.1f} s")
 
 
-def _run_everything(results: Path, force: bool, bar) -> tuple[int, int]:
+def _run_everything(results: Path, force: bool, bar: Progress | None) -> tuple[int, int]:
     """Every registered case and both sweeps; returns (runs done, runs kept)."""
     from empc_cli.runs.pbr import pbr_grid
     from empc_cli.runs.sweep import auv_grid, run_sweep
@@ -337,7 +342,7 @@ def report(
     out: Annotated[Path | None, typer.Option(help="Output folder (default: --results).")] = None,
     only: Annotated[list[str] | None, typer.Option(help="Draw only this figure id.")] = None,
 ) -> None:
-    """Draw figures (results/figures/) and tables (results/tables/) from the traces."""
+    """Draw figures (results/figures/), tables (results/tables/) and the gallery index.html."""
     from empc_cli.report import draw_figures, write_tables
     from empc_cli.report.gallery import write_gallery
 
@@ -409,7 +414,7 @@ def check(
         raise typer.Exit(1)
 
 
-def _print_claims(rows) -> dict[str, int]:
+def _print_claims(rows: list[ClaimResult]) -> dict[str, int]:
     """One line per claim and the totals line; returns the counts by verdict."""
     typer.echo(f"{'id':<28} {'figure':<14} {'verdict':<8} {'measured':<36} threshold  statement")
     for r in rows:

@@ -195,7 +195,9 @@ def _claims_html(claims: list[dict[str, Any]]) -> str:
     return f"<table>{head}{''.join(rows)}</table>"
 
 
-def _card(fig_id: str, spec: FigureSpec | None, claims, results: Path, out: Path) -> str:
+def _card(
+    fig_id: str, spec: FigureSpec | None, claims: list[dict[str, Any]], results: Path, out: Path
+) -> str:
     png, pdf = out / "figures" / f"{fig_id}.png", out / "figures" / f"{fig_id}.pdf"
     title = (
         f"Figure {_number(fig_id)}"
