@@ -13,6 +13,7 @@ from empc_cli.control.pe import (
     feasible_set,
     lag_regressors,
     omega_minus_rho,
+    rescue_vertex,
     schur_coefficients,
     solve_pe_qp,
 )
@@ -132,6 +133,30 @@ def test_feasible_set_sign_cases():
     assert feasible_set(PECoefficients(-1.0, 0.0, -1.0, True), -5, 5).empty
     narrow = feasible_set(PECoefficients(1.0, 0.0, -100.0, True), -5, 5)  # roots at +-10
     assert narrow.empty
+
+
+def test_set_empty_only_by_rounding_is_rescued_at_the_vertex():
+    """Inputs u_0..u_8 of the base example (P = 3, N = 3, rho0 = 2.5; every seed, the loop
+    is noise-free before the first model update). Omega_8 sits on rho0 I, D is nearly
+    singular, |alpha| ~ 6e8 and beta^2 - alpha gamma cancels to 0, so the sign cases say
+    'empty'; but u* = -beta / alpha gives Omega_9 - rho0 I > 0. It was a fallback step."""
+    u_past = [0.0, 0.0, 0.0, 0.0, 1.5811388300841895, 0.7420776796375377]
+    u_past += [-0.6164293357086092, 1.2541334068866818, 1.0139584658526983]
+    P, N, rho0 = 3, 3, 2.5
+    z, past = lag_regressors(u_past, N, P)
+    c = schur_coefficients(z, past, rho0)
+    fs = feasible_set(c, -5.0, 5.0)
+    assert fs.case == SignCase.EMPTY and c.alpha < -1e8
+    u_star = -c.beta / c.alpha
+    assert np.linalg.eigvalsh(_full_matrix(np.array(u_past), u_star, N, P, rho0))[0] > 0.0
+    rescued = rescue_vertex(fs, c, z, past, rho0)
+    assert rescued.case == SignCase.INTERVAL and rescued.intervals == ((u_star, u_star, Side.NONE),)
+    # no rescue when the vertex is infeasible (rho0 raised) or outside the bounds
+    c_hi = schur_coefficients(z, past, rho0 + 1e-3)
+    fs_hi = feasible_set(c_hi, -5.0, 5.0)
+    assert fs_hi.empty and rescue_vertex(fs_hi, c_hi, z, past, rho0 + 1e-3) is fs_hi
+    fs_out = feasible_set(c, 0.0, 5.0)
+    assert rescue_vertex(fs_out, c, z, past, rho0) is fs_out
 
 
 def test_rls_recovers_theta_exactly_from_noiseless_data():

@@ -29,6 +29,7 @@ from empc_cli.control.pe import (
     Side,
     SignCase,
     feasible_set,
+    rescue_vertex,
     schur_coefficients,
     solve_pe_qp,
 )
@@ -111,7 +112,9 @@ class AdaptivePEMPC:
     While the trailing block D (4.25) is not positive definite no first move can make
     ``Omega_k > rho0 I``. Rule (PE-NOTES.md): the exact test is applied to the largest
     ``n <= N`` leading regressor entries whose D is positive definite, with ``n`` growing by
-    at most one per step (``pe/lags``).
+    at most one per step (``pe/lags``). A PE set that only rounding made empty (D nearly
+    singular on the boundary) is replaced by its vertex if that passes the full-matrix test
+    (:func:`~empc_cli.control.pe.rescue_vertex`); otherwise the fallback u_k = u_{k-P}.
     """
 
     def __init__(
@@ -186,7 +189,8 @@ class AdaptivePEMPC:
                 break
             n -= 1
         self._lags = n
-        return c, feasible_set(c, self.u_min, self.u_max), n
+        fs = feasible_set(c, self.u_min, self.u_max)
+        return c, rescue_vertex(fs, c, rows[0, 1:], rows[1:], pe.rho0), n
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[FloatArray, dict[str, object]]:
         t0 = time.perf_counter()

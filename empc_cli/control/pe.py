@@ -119,6 +119,7 @@ class FeasibleSet:
     roots: tuple[float, float]  # (low, high); NaN where there is none
     intervals: tuple[tuple[float, float, Side], ...]  # closed intervals with their branch
     full_box: bool  # the PE constraint excludes nothing within the bounds: one plain QP
+    bounds: tuple[float, float] = (-np.inf, np.inf)  # (u_min, u_max) the set was cut to
 
     @property
     def empty(self) -> bool:
@@ -165,7 +166,34 @@ def feasible_set(c: PECoefficients, u_min: float, u_max: float) -> FeasibleSet:
     full = len(kept) == 1 and kept[0][0] == u_min and kept[0][1] == u_max
     if full:
         kept = ((u_min, u_max, Side.NONE),)  # the roots lie outside the bounds
-    return FeasibleSet(case, roots, kept, full)
+    return FeasibleSet(case, roots, kept, full, (u_min, u_max))
+
+
+def rescue_vertex(
+    fs: FeasibleSet, c: PECoefficients, z: ArrayLike, past: ArrayLike, rho0: float
+) -> FeasibleSet:
+    """An EMPTY set that is only empty by rounding, replaced by the feasible vertex.
+
+    On the boundary ``Omega_{k-1} ~ rho0 I`` the block D is nearly singular: alpha, beta and
+    gamma grow like ``1 / lambda_min(D)`` (1e8-1e15) while ``beta^2 - alpha gamma`` stays of
+    order one, so the discriminant cancels to <= 0 and the sign cases call the set empty
+    although a tiny interval around the vertex ``u* = -beta / alpha`` is feasible (seen:
+    lambda_min(Omega_k(u*)) - rho0 = +2e-9 with the computed discriminant exactly 0). The
+    vertex itself is accurate, so it is checked on the full matrix (4.23): if
+    ``Omega_k(u*) - rho0 I > 0`` the set is the point ``[u*, u*]``; otherwise ``fs``.
+    """
+    if not fs.empty or not c.d_positive or not c.alpha < 0:
+        return fs
+    u_star = -c.beta / c.alpha
+    if not (fs.bounds[0] <= u_star <= fs.bounds[1]):
+        return fs
+    z = np.asarray(z, dtype=float).ravel()
+    phis = np.vstack([np.concatenate([[u_star], z]), np.asarray(past, dtype=float)])
+    if np.linalg.eigvalsh(omega_minus_rho(phis, rho0))[0] <= 0.0:
+        return fs
+    return FeasibleSet(
+        SignCase.INTERVAL, (u_star, u_star), ((u_star, u_star, Side.NONE),), False, fs.bounds
+    )
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,9 @@ solve_time_s (wall time of the whole PE-MPC step: RLS, coefficients, all QPs);
 
 - alpha, beta, gamma (NaN during warm-up), roots (low, high; NaN where none)
 - case_code: :class:`~empc_cli.control.pe.SignCase` (0 warm-up, 1 everything feasible,
-  2 outside the roots, 3 between the roots, 4 empty, 5 half line)
+  2 outside the roots, 3 between the roots, 4 empty, 5 half line); 3 with equal roots is
+  a set that rounding made empty, kept as its vertex after the full-matrix check
+  (:func:`~empc_cli.control.pe.rescue_vertex`)
 - active: 0 one QP over the whole box, 1 upper-root QP chosen, 2 lower-root QP chosen (in
   case 3, the half of the interval u_k lies in)
 - binding: 1 if u_k lies on a PE root; n_qp: QPs solved; lags: regressor entries the exact
