@@ -135,16 +135,35 @@ def test_feasible_set_sign_cases():
     assert narrow.empty
 
 
+# Inputs u_0..u_8 of the base example (P = 3, N = 3, rho0 = 2.5; every seed, the loop is
+# noise-free before the first model update). Omega_8 sits on rho0 I, D is nearly singular,
+# |alpha| ~ 6e8 and beta^2 - alpha gamma cancels to 0.0; the feasible u_9 form an interval
+# of width ~5e-9 around u* = -beta / alpha. It was a fallback step.
+BOUNDARY_HISTORY = [0.0, 0.0, 0.0, 0.0, 1.5811388300841895, 0.7420776796375377]
+BOUNDARY_HISTORY += [-0.6164293357086092, 1.2541334068866818, 1.0139584658526983]
+
+
+def test_boundary_interval_from_the_vertex_form_is_exact():
+    P, N, rho0 = 3, 3, 2.5
+    z, past = lag_regressors(BOUNDARY_HISTORY, N, P)
+    c = schur_coefficients(z, past, rho0)
+    assert c.alpha < -1e8 and c.beta**2 - c.alpha * c.gamma <= 0.0  # the naive test: empty
+    fs = feasible_set(c, -5.0, 5.0)
+    assert fs.case == SignCase.INTERVAL and 0 < fs.roots[1] - fs.roots[0] < 1e-8
+    u = np.array(BOUNDARY_HISTORY)
+    lam = [np.linalg.eigvalsh(_full_matrix(u, r, N, P, rho0))[0] for r in fs.roots]
+    assert max(abs(x) for x in lam) < 1e-12  # both roots on Omega_9 = rho0 I
+    assert np.linalg.eigvalsh(_full_matrix(u, c.vertex, N, P, rho0))[0] > 1e-10
+
+
 def test_set_empty_only_by_rounding_is_rescued_at_the_vertex():
-    """Inputs u_0..u_8 of the base example (P = 3, N = 3, rho0 = 2.5; every seed, the loop
-    is noise-free before the first model update). Omega_8 sits on rho0 I, D is nearly
-    singular, |alpha| ~ 6e8 and beta^2 - alpha gamma cancels to 0, so the sign cases say
-    'empty'; but u* = -beta / alpha gives Omega_9 - rho0 I > 0. It was a fallback step."""
-    u_past = [0.0, 0.0, 0.0, 0.0, 1.5811388300841895, 0.7420776796375377]
-    u_past += [-0.6164293357086092, 1.2541334068866818, 1.0139584658526983]
+    """Without the vertex form (coefficients alone) the set of BOUNDARY_HISTORY is empty;
+    rescue_vertex finds u* = -beta / alpha with Omega_9 - rho0 I > 0."""
+    u_past = BOUNDARY_HISTORY
     P, N, rho0 = 3, 3, 2.5
     z, past = lag_regressors(u_past, N, P)
-    c = schur_coefficients(z, past, rho0)
+    c_full = schur_coefficients(z, past, rho0)
+    c = PECoefficients(c_full.alpha, c_full.beta, c_full.gamma, True)
     fs = feasible_set(c, -5.0, 5.0)
     assert fs.case == SignCase.EMPTY and c.alpha < -1e8
     u_star = -c.beta / c.alpha
@@ -153,6 +172,7 @@ def test_set_empty_only_by_rounding_is_rescued_at_the_vertex():
     assert rescued.case == SignCase.INTERVAL and rescued.intervals == ((u_star, u_star, Side.NONE),)
     # no rescue when the vertex is infeasible (rho0 raised) or outside the bounds
     c_hi = schur_coefficients(z, past, rho0 + 1e-3)
+    c_hi = PECoefficients(c_hi.alpha, c_hi.beta, c_hi.gamma, True)
     fs_hi = feasible_set(c_hi, -5.0, 5.0)
     assert fs_hi.empty and rescue_vertex(fs_hi, c_hi, z, past, rho0 + 1e-3) is fs_hi
     fs_out = feasible_set(c, 0.0, 5.0)

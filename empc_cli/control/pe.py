@@ -67,6 +67,10 @@ class PECoefficients:
     beta: float
     gamma: float
     d_positive: bool  # trailing block D > 0 (4.25); without it no u makes Omega PD
+    # Vertex u* = -beta / alpha and q(u*) = gamma - beta^2 / alpha, evaluated in the
+    # eigenbasis of D (no cancellation; see feasible_set). NaN when not computed.
+    vertex: float = float("nan")
+    q_vertex: float = float("nan")
 
 
 def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoefficients:
@@ -86,7 +90,22 @@ def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoeffici
         return PECoefficients(float("nan"), float("nan"), float("nan"), False)
     wz = np.linalg.solve(L, z)
     wc = np.linalg.solve(L, c)
-    return PECoefficients(1.0 - wz @ wz, -(wz @ wc), s - rho0 - wc @ wc, True)
+    alpha, beta, gamma = 1.0 - wz @ wz, -(wz @ wc), s - rho0 - wc @ wc
+    # The same quadratic in the eigenbasis of D = V diag(lam) V': q(u) = u^2 + s - rho0
+    # - sum_i (zeta_i u + kappa_i)^2 / lam_i. Near the boundary lam_1 ~ 1e-9 and the
+    # 1/lam_1 parts of beta^2 and alpha gamma cancel, but at the vertex the lam_1 term
+    # zeta_1 u* + kappa_1 is itself O(lam_1) and is formed before dividing: accurate.
+    lam, V = np.linalg.eigh(D)
+    if lam[0] <= 0.0:  # Cholesky passed, eigh rounds to singular: no vertex form
+        return PECoefficients(alpha, beta, gamma, True)
+    zeta, kappa = V.T @ z, V.T @ c
+    alpha_e = 1.0 - zeta @ (zeta / lam)
+    if alpha_e == 0.0:
+        return PECoefficients(alpha, beta, gamma, True)
+    u_star = (zeta @ (kappa / lam)) / alpha_e
+    w = zeta * u_star + kappa
+    q_star = u_star * u_star + s - rho0 - w @ (w / lam)
+    return PECoefficients(alpha, beta, gamma, True, float(u_star), float(q_star))
 
 
 def lag_regressors(u_past: ArrayLike, n: int, P: int) -> tuple[FloatArray, FloatArray]:
@@ -139,7 +158,20 @@ def feasible_set(c: PECoefficients, u_min: float, u_max: float) -> FeasibleSet:
     nan = float("nan")
     disc = beta * beta - alpha * gamma
     pieces: list[tuple[float, float, Side]]
-    if alpha == 0.0:
+    if alpha < -1.0 and np.isfinite(c.q_vertex):
+        # z' D^-1 z > 2: D is ill conditioned along z (the boundary Omega_{k-1} ~ rho0 I),
+        # alpha, beta, gamma ~ 1/lambda_min(D) and beta^2 - alpha gamma cancels (seen: 0.0
+        # computed, O(1) exact; the roots of a 1e-9-wide interval off by ~1e-9, so the
+        # applied u_k violated Omega_k >= rho0 I). The vertex form has no cancellation:
+        # q(u) = alpha (u - u*)^2 + q(u*), feasible |u - u*| <= sqrt(q(u*) / -alpha).
+        if c.q_vertex < 0.0:
+            case, roots, pieces = SignCase.EMPTY, (nan, nan), []
+        else:
+            half = float(np.sqrt(c.q_vertex / -alpha))
+            lo, hi = roots = (c.vertex - half, c.vertex + half)
+            case = SignCase.INTERVAL
+            pieces = [(max(lo, u_min), min(hi, u_max), Side.NONE)]
+    elif alpha == 0.0:
         if beta == 0.0:
             case, roots = (SignCase.EVERYTHING if gamma > 0 else SignCase.EMPTY), (nan, nan)
             pieces = [(u_min, u_max, Side.NONE)] if gamma > 0 else []
