@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml
 
 ## Every run (finished ones kept), every figure and table, the claim ledger, the gallery
 ## results/index.html, and one summary line; exit 1 if an expected claim fails.
+## make all-figures FORCE=1 reruns every run.
 all-figures: $(STAMP)
-	$(BIN)/empc all --seeds $(SEEDS)
+	$(BIN)/empc all --seeds $(SEEDS) $(if $(FORCE),--force)
 
 ## Lint, unit tests, then a reduced claim check on short runs in a scratch folder.
 test: $(STAMP) lint
