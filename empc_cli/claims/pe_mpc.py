@@ -247,7 +247,7 @@ CLAIMS = [
         seeded=True,
         # Does not reproduce as stated: in the P-periodic limit cycle one or two moves per
         # period lie strictly inside the PE feasible set (6/7 = 0.86 binding in the cycle);
-        # median share 0.87 over 50 seeds, >= 0.9 in 40 % of them.
+        # median share 0.87 over 50 seeds, >= 0.9 in 42 % of them.
         expected=False,
     ),
     Claim(
@@ -300,16 +300,17 @@ CLAIMS = [
         # Does not reproduce: the energy-minimising loop settles on the PE boundary
         # Omega ~ rho0 I, where alpha << 0 and the feasible first move shrinks to a point, so
         # the input is pinned to a periodic pattern whose mean the MPC cannot move; measured
-        # offsets 0.2-2.4 (seeds 0-3). The thesis-literal split (u <= low root or u >= high
+        # offsets 0.19-1.56 (seeds 0-3). The thesis-literal split (u <= low root or u >= high
         # root also when alpha < 0) tracked no better (PE-NOTES.md saw 0.5-0.8). Branch
-        # ties are not the cause: seed 1 had one tie in 48 two-QP steps, and 72 % of its PE
-        # steps were the one-QP alpha < 0 interval case. Not a bug of the loop (review,
-        # seeds 0-3): the same loop without PE, fed the PE run's model updates, tracks
-        # (offsets <= 0.036; without PE and with its own RLS, u stays 0 and theta_hat = 0);
-        # the chosen u_k equalled the brute-force optimum (grid over u_k, rest of the horizon
-        # optimised, lambda_min(Omega_k) >= rho0) at all 252 PE steps of seed 1. In seed 1,
-        # k = 200-292 (y_s = -1) are 93 interval steps (median width 0.06), all 3 lags, no
-        # fallback, while the mean of u over 8 steps rises from 0.56 to 3.2.
+        # ties are not the cause (seed 1: one tie in 48 two-QP steps). Not a bug of the loop
+        # (review, seeds 0-3): the same loop without PE, fed the PE run's model updates,
+        # tracks (offsets <= 0.036; without PE and with its own RLS, u stays 0 and
+        # theta_hat = 0); the chosen u_k equalled the brute-force optimum (grid over u_k,
+        # rest of the horizon optimised, lambda_min(Omega_k) >= rho0) at all 263 PE steps
+        # of seed 1. Seed 1 after y_s -> -1 at k = 200: 89 of 93 steps are alpha < 0
+        # intervals, all 3 lags, no fallback; by k = 224 u locks into a 4-periodic pattern
+        # (max |u_k - u_{k-4}| = 0.006 over k = 240-299) of mean -0.58, and y stays at -0.58.
+        # (Before the PE-set fixes of the review the same seed drifted to y = +3.)
         expected=False,
     ),
     Claim(
@@ -357,14 +358,14 @@ CLAIMS = [
         seeded=True,
         # Does not reproduce, and not by rounding: in 18 of seeds 0-19 the first fallback
         # step is genuinely infeasible, max over u_k in [u_min, u_max] of lambda_min(Omega_k)
-        # - rho0 between -2.6e-5 and -0.43 (5e-4 grid refined by a bounded 1-D search), with
-        # Omega_{k-1} >= rho0 I (within 3e-4 in 16) and the PE set outside the bounds (seed
-        # 1, k = 157: u_k in [5.73, 6.76]), the input pattern having drifted (see
-        # pe-sp-tracks). Of all
-        # 111 fallback steps, 64 followed a fallback (Omega_{k-1} not > rho0 I, so Theorem
-        # 4.2.2's u_k = u_{k-P} is not guaranteed feasible) and 9 were degenerate: a single
-        # feasible point (max 0 +- 1e-14) that the closed test lost to rounding. The
-        # fallback is logged (pe/fallback).
+        # - rho0 between -2.6e-5 and -0.35 (5e-4 grid refined by a bounded 1-D search), with
+        # Omega_{k-1} >= rho0 I and the PE set outside the bounds (seed 1, k = 157: u_k in
+        # [5.73, 6.76]), after the input pattern moved towards a bound. All 61 fallback steps
+        # of seeds 0-19 are infeasible (largest max -1.1e-8): 42 with Omega_{k-1} >= rho0 I
+        # (to 1e-6), 19 right after a fallback (Omega_{k-1} not > rho0 I, so Theorem
+        # 4.2.2's u_k = u_{k-P} is not guaranteed feasible). Before the review's fixes there
+        # were 111, 9 of them with a feasible point lost to rounding. The fallback is logged
+        # (pe/fallback).
         expected=False,
     ),
     Claim(
@@ -389,6 +390,11 @@ CLAIMS = [
         _slower("fir-long-horizon"),
         seeded=True,
         min_fraction=SLOWER_SHARE,
+        # Does not reproduce consistently: slower than the base in 60 % of seeds 0-49
+        # (median +3 steps). It passed (100 %, +23) only while the base run's PE set was
+        # computed inexactly on the boundary (spurious empty sets and roots off by ~1e-9,
+        # 755 fallback steps over seeds 0-49, now 152; P = 5 has none either way).
+        expected=False,
     ),
     Claim(
         "pe-small-rho-slower",
@@ -401,8 +407,10 @@ CLAIMS = [
         _slower("fir-small-rho"),
         seeded=True,
         min_fraction=SLOWER_SHARE,
-        # Does not reproduce consistently: slower than the base in 70 % of seeds 0-49 (median
-        # +5.5 steps); PE-NOTES.md's prototype found about a third.
+        # Does not reproduce: slower than the base in 28 % of seeds 0-49 (median -8.5 steps,
+        # i.e. usually faster); PE-NOTES.md's prototype found about a third. (70 %, +5.5,
+        # before the review's PE-set fixes: the base run then had 755 spurious-or-real
+        # fallback steps over these seeds, now 152.)
         expected=False,
     ),
     Claim(
@@ -415,9 +423,10 @@ CLAIMS = [
         ("fir-base", "fir-small-rho"),
         _smaller_input,
         seeded=True,
-        # Only in the median: ratio 0.87, below 1 in 68 % of seeds 0-49. Both runs spend
-        # many steps on the degenerate boundary (fallback u_k = u_{k-P}: base 9-24, rho0 = 1.8
-        # 6-30 of 200 steps, seeds 0-9), so the amplitude is not set by rho0 alone.
+        # Only in the median: ratio 0.87, below 1 in 74 % of seeds 0-49. Both runs meet
+        # genuinely infeasible steps on the boundary (fallback u_k = u_{k-P}: median 3 of
+        # 200 steps in the base run, 6 with rho0 = 1.8), so the amplitude is not set by rho0
+        # alone.
         expected=False,
     ),
     Claim(
