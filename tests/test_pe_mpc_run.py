@@ -8,6 +8,7 @@ from scipy.linalg import solve_discrete_are
 
 from empc_cli.control.condensed import condense, lti_sequence
 from empc_cli.control.fir_mpc import OutputMPC, fir_model
+from empc_cli.control.pe import omega_minus_rho
 from empc_cli.core.trace import read_trace, write_trace
 from empc_cli.runs import EXPERIMENTS, resolve_config
 from empc_cli.runs.pe_mpc import run
@@ -58,6 +59,24 @@ def test_applied_input_satisfies_the_excitation_condition(regulation):
         assert np.linalg.eigvalsh(phis.T @ phis)[0] >= rho0 * (1 - 1e-6)
         checked += 1
     assert checked > 100
+
+
+def test_base_case_inputs_satisfy_the_excitation_condition_to_rounding():
+    """Base example (P = 3, rho0 = 2.5), where the loop lives on Omega ~ rho0 I: every
+    applied u_k with the full N lags and no fallback has lambda_min(Omega_k) >= rho0 to
+    1e-10 (with the cancelling discriminant, 20 of 113 such steps of seed 1 were off by up
+    to 4e-8, and the run had 24 fallback steps instead of 11)."""
+    tr = run(_config("fir-base"))
+    u, pe = tr.u.values[:, 0], tr.groups["pe"]
+    P, N, rho0 = 3, 3, 2.5
+    slack = [
+        np.linalg.eigvalsh(
+            omega_minus_rho([u[k - j - N + 1 : k - j + 1][::-1] for j in range(P)], rho0)
+        )[0]
+        for k in range(P + N, tr.steps)
+        if pe["lags"][k] == N and not pe["fallback"][k]
+    ]
+    assert len(slack) > 150 and min(slack) >= -1e-10
 
 
 def test_model_updates_every_50_steps(regulation):
