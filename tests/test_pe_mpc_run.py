@@ -65,7 +65,7 @@ def test_base_case_inputs_satisfy_the_excitation_condition_to_rounding():
     """Base example (P = 3, rho0 = 2.5), where the loop lives on Omega ~ rho0 I: every
     applied u_k with the full N lags and no fallback has lambda_min(Omega_k) >= rho0 to
     1e-10 (with the cancelling discriminant, 20 of 113 such steps of seed 1 were off by up
-    to 4e-8, and the run had 24 fallback steps instead of 11)."""
+    to 4e-8, and the run had 24 fallback steps instead of 2)."""
     tr = run(_config("fir-base"))
     u, pe = tr.u.values[:, 0], tr.groups["pe"]
     P, N, rho0 = 3, 3, 2.5
