@@ -171,15 +171,19 @@ def draw_constraints_window(trace: Trace, fig_id: str) -> Figure:
 
 
 def _qp_axis(ax, trace: Trace) -> None:
-    active = trace.groups["pe"]["active"]
+    pe = trace.groups["pe"]
+    active, fallback = pe["active"], pe["fallback"] == 1
     for code, color in QP_COLORS.items():
-        sel = active == code
+        sel = (active == code) & ~fallback  # a fallback step has active 0 but PE was active
         ax.bar(trace.t[sel], np.ones(sel.sum()), width=1.0, color=color, label=QP_LABELS[code])
+    if fallback.any():
+        label = "PE set empty: u_k = u_{k-P}"
+        ax.bar(trace.t[fallback], np.ones(fallback.sum()), width=1.0, color="0.5", label=label)
     ax.set_yticks([])
     ax.set_ylim(0, 1.4)
     ax.set_xlabel("time step k")
     ax.set_ylabel("solved QP")
-    ax.legend(loc="upper right", ncol=3, fontsize=7)
+    ax.legend(loc="upper right", ncol=4 if fallback.any() else 3, fontsize=7)
 
 
 def draw_constraints_and_qps(trace: Trace, fig_id: str) -> Figure:
