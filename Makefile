@@ -6,7 +6,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SEEDS ?= 50
-CI_SEEDS ?= 8
+# 20, not fewer: with 8 seeds a claim that needs 90 % of seeds fails on a single miss (7/8),
+# so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
+CI_SEEDS ?= 20
 
 .PHONY: all-figures test lint check-ci baseline venv clean
 
