@@ -347,8 +347,10 @@ def report(
     from empc_cli.report.gallery import write_gallery
 
     target = out or results
-    written, skipped = draw_figures(results, target, only)
-    typer.echo(f"figures: {len(written) // 2} written to {target / 'figures'}")
+    written, skipped, kept = draw_figures(results, target, only)
+    typer.echo(
+        f"figures: {len(written) // 2} written, {len(kept)} up to date in {target / 'figures'}"
+    )
     if skipped:
         typer.echo(
             f"figures: {len(skipped)} skipped, traces not run yet ({', '.join(skipped)}); "
@@ -468,14 +470,15 @@ def all_cmd(
     with progress_bar(quiet) as bar:
         done, kept = _run_everything(results, force, bar)
         rows = evaluate_claims(results, seeds, bar)
-    written, skipped = draw_figures(results, results)
+    written, skipped, up_to_date = draw_figures(results, results)
     tables = write_tables(results, results)
     counts = _print_claims(rows)
     write_claims(rows, results / CLAIMS_FILE)
     gallery = write_gallery(results, results)
     typer.echo(
         f"all: runs {done} done, {kept} skipped (same config); figures {len(written) // 2} "
-        f"written, {len(skipped)} not drawn; tables {len({p.stem for p in tables})}; claims "
+        f"written, {len(up_to_date)} up to date, {len(skipped)} not drawn; "
+        f"tables {len({p.stem for p in tables})}; claims "
         f"{counts['pass']} passed, {counts['fail']} failed, {counts['finding']} findings; "
         f"{gallery}; wall time {time.perf_counter() - start:.1f} s"
     )

@@ -109,7 +109,7 @@ def write_trace(path: Path, trace: Trace) -> Path:
             h5.attrs["config_sha256"] = trace.config_sha256
             h5.attrs["seed"] = int(trace.seed)
             h5.attrs["empc_version"] = trace.empc_version
-            h5.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
+            h5.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="microseconds")
             h5.create_dataset("t", data=np.asarray(trace.t, dtype=float)).attrs["units"] = (
                 trace.t_units
             )
@@ -226,6 +226,15 @@ def read_trace(path: Path) -> Trace:
             )
     except (KeyError, OSError, ValueError) as exc:
         raise EmpcError(f"trace {path} is corrupt: {exc}") from None
+
+
+def trace_stamp(path: Path) -> str | None:
+    """``config_sha256:created_utc`` of an existing trace (cheap: attributes only), or None."""
+    try:
+        with h5py.File(path, "r") as h5:
+            return f"{_attr(h5.attrs['config_sha256'])}:{_attr(h5.attrs['created_utc'])}"
+    except (OSError, KeyError):
+        return None
 
 
 def stored_config_sha256(path: Path) -> str | None:

@@ -6,14 +6,17 @@ function; which case feeds which figure comes from the run registry.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import NamedTuple
 
 from matplotlib.figure import Figure
 
-from empc_cli.core.trace import Trace, read_trace
+from empc_cli.core.trace import Trace, read_trace, trace_stamp
 from empc_cli.errors import EmpcError
 from empc_cli.report import auv, diagrams, pbr, pe_mpc, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
@@ -76,32 +79,54 @@ def figure_specs() -> dict[str, FigureSpec]:
     return dict(sorted(specs.items()))
 
 
-def draw_figures(
-    results: Path, out: Path, only: list[str] | None = None
-) -> tuple[list[Path], list[str]]:
+class Drawn(NamedTuple):
+    written: list[Path]  # PNG and PDF files drawn now
+    skipped: list[str]  # figure ids whose traces have not been run yet
+    kept: list[str]  # figure ids already drawn from the same traces by the same code
+
+
+def _report_code_sha256() -> str:
+    """Hash of the drawing code: a changed figure function redraws every figure."""
+    digest = hashlib.sha256()
+    for source in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(source.read_bytes())
+    return digest.hexdigest()
+
+
+def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Drawn:
     """Draw every (or ``only`` the named) figure from the traces under ``results``.
 
     Without ``only``, a figure whose traces have not been run yet is skipped and its id
     returned; a figure named in ``only`` with a missing trace is an error, and so is a
-    corrupt trace in any case.
+    corrupt trace in any case. A figure whose PNG and PDF were drawn from the same traces
+    (config hash and creation time) by the same drawing code is kept, not redrawn: the key
+    is stored next to it as ``.<fig_id>.key``.
     """
     specs = figure_specs()
     unknown = sorted(set(only or ()) - set(specs))
     if unknown:
         raise EmpcError(f"unknown figure {unknown[0]!r} (see 'empc list')")
-    written: list[Path] = []
-    skipped: list[str] = []
+    drawn = Drawn([], [], [])
+    code = _report_code_sha256()
+    fig_dir = out / "figures"
     for fig_id, spec in specs.items():
         if only and fig_id not in only:
             continue
         where = sweep_path if spec.sweep else trace_path
         paths = [where(results, spec.experiment, c) for c in spec.cases]
         if not only and not all(p.exists() for p in paths):
-            skipped.append(fig_id)
+            drawn.skipped.append(fig_id)
+            continue
+        key_file = fig_dir / f".{fig_id}.key"
+        key = json.dumps({"code": code, "traces": [trace_stamp(p) for p in paths]})
+        outputs = [fig_dir / f"{fig_id}.{ext}" for ext in ("png", "pdf")]
+        if key_file.exists() and key_file.read_text() == key and all(o.exists() for o in outputs):
+            drawn.kept.append(fig_id)
             continue
         traces: list[Trace] = [read_trace(p) for p in paths]
-        written += style.save(spec.draw(*traces), out / "figures", fig_id)
-    return written, skipped
+        drawn.written.extend(style.save(spec.draw(*traces), fig_dir, fig_id))
+        key_file.write_text(key)
+    return drawn
 
 
 def write_tables(results: Path, out: Path) -> list[Path]:
