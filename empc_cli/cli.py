@@ -17,6 +17,7 @@ from empc_cli.errors import EmpcError
 from empc_cli.runs import (
     EXPERIMENTS,
     RESULTS_DIR,
+    Experiment,
     execute,
     experiment,
     progress_bar,
@@ -80,6 +81,15 @@ def _report_outcome(outcome, quiet: bool) -> None:
         typer.echo(f"{outcome.path}: {what}")
 
 
+def _run_one(
+    exp: Experiment, config: dict, out: Path | None, results: Path, force: bool, quiet: bool
+) -> None:
+    """Run one resolved case (unless kept) with its progress bar, and say where it went."""
+    with progress_bar(quiet) as bar:
+        path = out or trace_path(results, exp.name, exp.case_of(config))
+        _report_outcome(execute(exp, config, path, bar, force), quiet)
+
+
 @app.command("list")
 def list_experiments() -> None:
     """Experiments, their figure cases and the figures each case feeds."""
@@ -108,11 +118,7 @@ def run_unobservable(
         "run.steps": _positive("--steps", steps),
     }
     config = resolve_config(exp.name, overrides, spec)
-    with progress_bar(quiet) as bar:
-        outcome = execute(
-            exp, config, out or trace_path(results, exp.name, exp.case_of(config)), bar, force
-        )
-    _report_outcome(outcome, quiet)
+    _run_one(exp, config, out, results, force, quiet)
 
 
 @run_app.command("auv")
@@ -199,11 +205,7 @@ def run_pe_mpc(
         f"{model.value}.{scenario}.steps": _positive("--steps", steps),
     }
     config = resolve_config(exp.name, overrides, spec)
-    with progress_bar(quiet) as bar:
-        outcome = execute(
-            exp, config, out or trace_path(results, exp.name, exp.case_of(config)), bar, force
-        )
-    _report_outcome(outcome, quiet)
+    _run_one(exp, config, out, results, force, quiet)
 
 
 class PbrMode(StrEnum):
@@ -243,11 +245,7 @@ def run_pbr(
         "run.data": data and str(data),
     }
     config = with_data_hash(resolve_config(exp.name, overrides, spec))
-    with progress_bar(quiet) as bar:
-        outcome = execute(
-            exp, config, out or trace_path(results, exp.name, exp.case_of(config)), bar, force
-        )
-    _report_outcome(outcome, quiet)
+    _run_one(exp, config, out, results, force, quiet)
 
 
 data_app = typer.Typer(no_args_is_help=True, help="Data sets of the experiments.")
