@@ -1,4 +1,4 @@
-"""State estimators of thesis section 5.2: KF, EKF and UKFs with a common interface.
+"""State estimators of thesis section 5.2 (KF, EKF, UKFs) and a particle filter, one interface.
 
 Per step k the closed loop calls ``est.update(y_k)`` (skipped if y_k has a NaN), reads
 ``est.x_hat``, ``est.P``, ``est.gain``, then calls ``est.predict(u_k)``.
@@ -6,6 +6,7 @@ Per step k the closed loop calls ``est.update(y_k)`` (skipped if y_k has a NaN),
 
 from .ekf import ExtendedKalmanFilter, finite_difference_jacobian
 from .kalman import KalmanFilter
+from .particle import ParticleFilter
 from .ukf import AdditiveUKF, AugmentedUKF, SigmaPointError, sigma_points, unscented_weights
 
 __all__ = [
@@ -13,6 +14,7 @@ __all__ = [
     "AugmentedUKF",
     "ExtendedKalmanFilter",
     "KalmanFilter",
+    "ParticleFilter",
     "SigmaPointError",
     "finite_difference_jacobian",
     "sigma_points",

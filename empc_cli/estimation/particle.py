@@ -1,0 +1,146 @@
+"""Bootstrap particle filter (sequential importance resampling), beyond the thesis.
+
+Thesis section 5.5 leaves Monte-Carlo filters aside for their cost; this filter lets the
+section 5.4 loop measure that cost. Prior (5.28) sampled once, proposal = the transition
+f(x, u, w) with w ~ N(0, Q_w) (5.18a), weights multiplied by the likelihood of y under
+y = h(x, 0) + v, v ~ N(0, R_v) (additive measurement noise, as in 5.61b), systematic
+resampling when the effective sample size falls below ``resample_threshold * N``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
+
+# f(X, u, W) -> X_next and h(X, V) -> Y on particles stacked as rows, shape (N, n).
+BatchTransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
+BatchMeasurementFn = Callable[[FloatArray, FloatArray], ArrayLike]
+
+
+def systematic_resample(weights: FloatArray, rng: np.random.Generator) -> np.ndarray:
+    """Indices of a systematic resample: one uniform offset, N evenly spaced points.
+
+    Parameters
+    ----------
+    weights : ndarray
+        Normalised weights, length N.
+    rng : numpy.random.Generator
+        Source of the single uniform offset.
+
+    Returns
+    -------
+    ndarray
+        N particle indices; index i appears floor or ceil of N w_i times.
+    """
+    n = weights.size
+    positions = (rng.random() + np.arange(n)) / n
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0  # guard against round-off leaving the last position uncovered
+    return np.searchsorted(cumulative, positions, side="right")
+
+
+class ParticleFilter:
+    """Bootstrap particle filter with the KF/EKF/UKF interface.
+
+    Per step: ``update(y_k)`` (reweight by the Gaussian likelihood, resample if
+    ESS < threshold N; skipped if `y` has a NaN), read ``x_hat`` (weighted mean),
+    ``P`` (weighted covariance), ``gain``, then ``predict(u_k)`` (propagate every
+    particle with its own process-noise draw). ``gain`` has no role in a particle
+    filter; it is reported as the linear-regression gain cov(x, y) cov(y)^-1 of the
+    prior particles (the gain a Kalman update (5.24) would use for this cloud), so the
+    traces stay comparable with the EKF/UKF.
+
+    Parameters
+    ----------
+    f, h : callable
+        ``f(X, u, W)`` and ``h(X, V)`` vectorised over particle rows (N, n).
+    Q_w, R_v : array_like
+        Process and measurement noise covariances.
+    x0, P0 : array_like
+        Gaussian prior mean and covariance, sampled once.
+    n_particles : int
+        Particle count N.
+    resample_threshold : float
+        Resample when the effective sample size 1 / sum w_i^2 drops below this
+        fraction of N (1.0: resample at every update).
+    rng : numpy.random.Generator
+        The filter's own seeded generator (prior, process noise, resampling).
+    """
+
+    name = "ParticleFilter"
+
+    def __init__(
+        self,
+        f: BatchTransitionFn,
+        h: BatchMeasurementFn,
+        Q_w: ArrayLike,
+        R_v: ArrayLike,
+        x0: ArrayLike,
+        P0: ArrayLike,
+        n_particles: int,
+        resample_threshold: float,
+        rng: np.random.Generator,
+    ) -> None:
+        if n_particles < 2:
+            raise ValueError(f"n_particles must be >= 2, got {n_particles}")
+        if not 0.0 < resample_threshold <= 1.0:
+            raise ValueError(f"resample_threshold must be in (0, 1], got {resample_threshold}")
+        self.f, self.h = f, h
+        self.Q_w, self.R_v = as_matrix(Q_w), as_matrix(R_v)
+        self.n_particles, self.resample_threshold, self.rng = n_particles, resample_threshold, rng
+        self._R_inv = np.linalg.inv(self.R_v)
+        self._Q_chol = np.linalg.cholesky(self.Q_w)
+        x0 = as_vector(x0)
+        self.particles = rng.multivariate_normal(x0, as_matrix(P0), size=n_particles)
+        self.weights = np.full(n_particles, 1.0 / n_particles)
+        self.resample_count = 0
+        self.gain = np.zeros((x0.size, self.R_v.shape[0]))
+        self._moments()
+
+    def _moments(self) -> None:
+        self.x_hat = self.weights @ self.particles
+        dev = self.particles - self.x_hat
+        self.P = symmetrise((dev.T * self.weights) @ dev)
+
+    @property
+    def ess(self) -> float:
+        """Effective sample size 1 / sum w_i^2 of the current weights."""
+        return float(1.0 / np.sum(self.weights**2))
+
+    def update(self, y: ArrayLike) -> None:
+        """Reweight by p(y | x_i), resample if the ESS is low; skipped if `y` has a NaN."""
+        y = as_vector(y)
+        if measurement_missing(y):
+            self.gain = np.zeros_like(self.gain)
+            return
+        Y = np.atleast_2d(np.asarray(self.h(self.particles, np.zeros((1, y.size))), dtype=float))
+        Y = Y.reshape(self.n_particles, y.size)
+        y_mean = self.weights @ Y
+        dx, dy = self.particles - self.x_hat, Y - y_mean
+        P_xy = (dx.T * self.weights) @ dy
+        P_yy = (dy.T * self.weights) @ dy + self.R_v
+        self.gain = np.linalg.solve(P_yy.T, P_xy.T).T
+        innov = y - Y
+        log_lik = -0.5 * np.einsum("ij,jk,ik->i", innov, self._R_inv, innov)
+        with np.errstate(divide="ignore"):  # a weight that underflowed to 0 stays 0
+            log_w = np.log(self.weights) + log_lik
+        log_w -= np.max(log_w)  # shift before exp: the largest weight is exp(0) = 1
+        w = np.exp(log_w)
+        self.weights = w / np.sum(w)
+        if self.ess < self.resample_threshold * self.n_particles:
+            idx = systematic_resample(self.weights, self.rng)
+            self.particles = self.particles[idx]
+            self.weights = np.full(self.n_particles, 1.0 / self.n_particles)
+            self.resample_count += 1
+        self._moments()
+
+    def predict(self, u: ArrayLike) -> None:
+        """Propagate each particle through f with its own draw w_i ~ N(0, Q_w)."""
+        W = self.rng.standard_normal((self.n_particles, self.Q_w.shape[0])) @ self._Q_chol.T
+        X = np.asarray(self.f(self.particles, as_vector(u), W), dtype=float)
+        self.particles = X.reshape(self.n_particles, -1)
+        self._moments()

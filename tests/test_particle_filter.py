@@ -1,0 +1,111 @@
+"""Bootstrap particle filter: convergence to the Kalman filter, resampling, determinism."""
+
+import numpy as np
+import pytest
+
+from empc_cli.estimation import KalmanFilter, ParticleFilter
+from empc_cli.estimation.particle import systematic_resample
+
+# Linear Gaussian problem: 2 states, 1 measurement, 10 steps of a fixed input/measurement record.
+A = np.array([[1.0, 0.1], [-0.2, 0.9]])
+B = np.array([[0.0], [0.1]])
+C = np.array([[1.0, 0.5]])
+Q_W, R_V = np.diag([0.02, 0.01]), np.array([[0.1]])
+X0, P0 = np.array([0.5, -0.2]), np.diag([0.2, 0.1])
+STEPS = 10
+
+
+def _record() -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(3)
+    u = np.sin(0.5 * np.arange(STEPS))[:, None]
+    x, ys = X0 + rng.multivariate_normal(np.zeros(2), P0), []
+    for k in range(STEPS):
+        ys.append(C @ x + rng.normal(0.0, np.sqrt(R_V[0, 0]), 1))
+        x = A @ x + B @ u[k] + rng.multivariate_normal(np.zeros(2), Q_W)
+    return u, np.array(ys)
+
+
+def _pf(n: int, seed: int, threshold: float = 0.5) -> ParticleFilter:
+    return ParticleFilter(
+        lambda X, u, W: X @ A.T + u @ B.T + W,
+        lambda X, V: X @ C.T + V,
+        Q_W,
+        R_V,
+        X0,
+        P0,
+        n_particles=n,
+        resample_threshold=threshold,
+        rng=np.random.default_rng(seed),
+    )
+
+
+def _final_errors(n: int, seed: int) -> tuple[float, float]:
+    """Max |mean error| and max |covariance error| vs the KF after the last update."""
+    u, ys = _record()
+    kf, pf = KalmanFilter(A, B, C, Q_W, R_V, X0, P0), _pf(n, seed)
+    for k in range(STEPS):
+        kf.update(ys[k])
+        pf.update(ys[k])
+        if k < STEPS - 1:
+            kf.predict(u[k])
+            pf.predict(u[k])
+    return float(np.max(np.abs(pf.x_hat - kf.x_hat))), float(np.max(np.abs(pf.P - kf.P)))
+
+
+def test_pf_converges_to_kf_as_particles_grow():
+    """Mean over 3 seeds of the error shrinks ~ 1/sqrt(N); at N = 1e4 mean within 0.02,
+    covariance within 0.01 (KF posterior sd ~ 0.2-0.3, so a Monte-Carlo error of
+    sd/sqrt(N_eff) with N_eff >= N/2 is ~ 0.004; the tolerances are ~5 of those)."""
+    errs = {
+        n: np.mean([_final_errors(n, seed) for seed in range(3)], axis=0) for n in (100, 10_000)
+    }
+    assert errs[10_000][0] < 0.02
+    assert errs[10_000][1] < 0.01
+    assert errs[10_000][0] < errs[100][0] / 3  # sqrt(100) = 10x in theory
+    assert errs[10_000][1] < errs[100][1] / 3
+
+
+def test_pf_deterministic_for_fixed_seed_and_differs_across_seeds():
+    assert _final_errors(500, 7) == _final_errors(500, 7)
+    assert _final_errors(500, 7) != _final_errors(500, 8)
+
+
+def test_nan_measurement_skips_update():
+    pf = _pf(200, 0)
+    x_before, w_before = pf.x_hat.copy(), pf.weights.copy()
+    pf.update(np.array([np.nan]))
+    np.testing.assert_array_equal(pf.x_hat, x_before)
+    np.testing.assert_array_equal(pf.weights, w_before)
+    assert not np.any(pf.gain)
+
+
+def test_interface_shapes():
+    pf = _pf(200, 0)
+    pf.update(np.array([0.3]))
+    assert pf.x_hat.shape == (2,) and pf.P.shape == (2, 2) and pf.gain.shape == (2, 1)
+    pf.predict(np.array([1.0]))
+    assert pf.x_hat.shape == (2,)
+
+
+def test_ess_trigger():
+    """Threshold 1.0 resamples at every informative update; a tiny threshold never does
+    on a weakly informative one (ESS stays near N)."""
+    always, never = _pf(300, 0, threshold=1.0), _pf(300, 0, threshold=1e-3)
+    for pf in (always, never):
+        pf.update(np.array([0.4]))
+    assert always.resample_count == 1 and np.allclose(always.weights, 1 / 300)
+    assert never.resample_count == 0 and never.ess > 1e-3 * 300
+
+
+def test_systematic_resample_counts():
+    """Each index appears floor or ceil of N w_i times."""
+    w = np.array([0.5, 0.3, 0.15, 0.05])
+    counts = np.bincount(systematic_resample(w, np.random.default_rng(1)), minlength=4)
+    assert counts.sum() == 4
+    assert np.all(np.abs(counts - 4 * w) < 1.0)
+
+
+@pytest.mark.parametrize("kwargs", [{"n": 1}, {"threshold": 0.0}, {"threshold": 1.5}])
+def test_rejects_bad_parameters(kwargs):
+    with pytest.raises(ValueError):
+        _pf(kwargs.get("n", 100), 0, kwargs.get("threshold", 0.5))
