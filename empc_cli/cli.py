@@ -304,11 +304,17 @@ def sweep(
     offsets: Annotated[
         str | None, typer.Option(help="START:STOP:STEP or a,b,c in m (default: spec [sweep]).")
     ] = None,
-    workers: Annotated[int | None, typer.Option(help="Processes (default: all cores).")] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Local Dask worker processes (default: one per core).")
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://HOST:8786."),
+    ] = None,
     results: Results = RESULTS_DIR,
     quiet: Quiet = False,
 ) -> None:
-    """Offset sweep, one trace per run in results/traces/<experiment>/sweep/, in parallel."""
+    """Offset sweep on Dask, one trace per run in results/traces/<experiment>/sweep/."""
     from empc_cli.runs.pbr import pbr_grid
     from empc_cli.runs.sweep import auv_grid, parse_values, run_sweep
 
@@ -326,7 +332,7 @@ def sweep(
     _positive("--workers", workers)
     start = time.perf_counter()
     with progress_bar(quiet) as bar:
-        outcomes = run_sweep(name, points, results, workers, bar)
+        outcomes = run_sweep(name, points, results, workers, bar, scheduler)
     kept = sum(o.skipped for o in outcomes)
     typer.echo(
         f"sweep {name}: {len(outcomes) - kept} done, {kept} kept, "

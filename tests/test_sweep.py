@@ -6,6 +6,7 @@ import pytest
 
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
+from empc_cli.runs import experiment, resolve_config
 from empc_cli.runs.sweep import auv_grid, parse_values, run_sweep, sweep_path
 from tests.test_cli import empc
 
@@ -52,3 +53,25 @@ def test_small_parallel_sweep_resumes(tmp_path):
     sweep_path(tmp_path, "auv", "C1-offset20").unlink()
     again = run_sweep("auv", points, tmp_path, 2, None)
     assert sorted(o.skipped for o in again) == [False, True]
+
+
+def test_two_worker_cluster_matches_a_sequential_loop(tmp_path):
+    """24 short runs on a real 2-worker LocalCluster give a plain loop's metrics, bit for bit."""
+    points = [
+        {**p, "run.duration_s": 3.0, "run.seed": seed}
+        for p in auv_grid(["C1", "C4"], [20.0, 60.0, 100.0])
+        for seed in range(4)
+    ]
+    outcomes = run_sweep("auv", points, tmp_path, 2, None)
+    assert len(outcomes) == 24 and not any(o.skipped for o in outcomes)
+    exp = experiment("auv")
+    for point in points:
+        config = resolve_config("auv", point)
+        loop = exp.run(config, None).metrics
+        seed = point["run.seed"]
+        swept = read_trace(sweep_path(tmp_path, "auv", exp.case_of(config), seed)).metrics
+        wall = {k for k in loop if k.endswith(("solve_time_s", "step_time_s"))}
+        # repr: exact for floats (bit for bit) and equal for NaN
+        assert {k: repr(v) for k, v in swept.items() if k not in wall} == {
+            k: repr(v) for k, v in loop.items() if k not in wall
+        }

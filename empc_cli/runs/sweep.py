@@ -2,23 +2,29 @@
 
 Each grid point is a dict of dotted-key overrides; its trace goes to
 ``results/traces/<experiment>/sweep/<case>.h5`` and is skipped when it already exists with
-the same config hash (an interrupted sweep resumes). Runs are independent processes from
-the standard library's ``ProcessPoolExecutor``.
+the same config hash (an interrupted sweep resumes). Runs are independent tasks on Dask
+(``dask.distributed``): a ``LocalCluster`` of worker processes (one per core) by default, or
+an existing cluster given by its scheduler address; tasks are submitted in bounded batches.
 """
 
 from __future__ import annotations
 
 import itertools
+import logging
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.progress import Progress
 
 from empc_cli.config import load_spec, spec_path
 from empc_cli.errors import EmpcError
 from empc_cli.runs import Outcome, execute, experiment, resolve_config
+
+if TYPE_CHECKING:
+    from distributed import Client, Future
 
 
 def parse_values(text: str) -> list[float]:
@@ -35,8 +41,10 @@ def parse_values(text: str) -> list[float]:
         raise EmpcError(f"malformed range {text!r} (use START:STOP:STEP or a,b,c)") from None
 
 
-def sweep_path(results: Path, name: str, case: str) -> Path:
-    return results / "traces" / name / "sweep" / f"{case}.h5"
+def sweep_path(results: Path, name: str, case: str, seed: int | None = None) -> Path:
+    """Trace of a sweep run; a point that sets ``run.seed`` has it in the file name."""
+    stem = case if seed is None else f"{case}-seed{seed}"
+    return results / "traces" / name / "sweep" / f"{stem}.h5"
 
 
 def grid(axes: dict[str, list[Any]]) -> list[dict[str, Any]]:
@@ -48,7 +56,72 @@ def grid(axes: dict[str, list[Any]]) -> list[dict[str, Any]]:
 def _run_point(name: str, overrides: dict[str, Any], results: Path) -> Outcome:
     exp = experiment(name)
     config = resolve_config(name, overrides)
-    return execute(exp, config, sweep_path(results, name, exp.case_of(config)))
+    seed = overrides.get("run.seed")
+    return execute(exp, config, sweep_path(results, name, exp.case_of(config), seed))
+
+
+@contextmanager
+def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
+    """A client of the cluster at ``scheduler``, else of a new local cluster of processes.
+
+    The local cluster has ``workers`` single-threaded worker processes (default: one per
+    core) and gives up on a task whose worker died instead of retrying it elsewhere.
+    """
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise EmpcError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+        with client:
+            yield client
+        return
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        with cluster, Client(cluster) as client:
+            yield client
+
+
+def run_tasks(
+    client: Client,
+    fn: Callable[..., Any],
+    args: Sequence[tuple[Any, ...]],
+    done: Callable[[int, Future], None],
+    batch: int | None = None,
+) -> None:
+    """Submit ``fn(*a)`` for each ``a`` with at most ``batch`` in flight; ``done(i, future)``.
+
+    ``batch`` defaults to twice the cluster's worker threads, so a sweep of 10^5 runs never
+    holds more than a few futures; ``done`` is called as each task completes (any order).
+    """
+    from distributed import as_completed
+
+    limit = batch or 2 * max(1, sum(client.nthreads().values()))
+    todo = iter(enumerate(args))
+    index: dict[str, int] = {}
+    pending = as_completed()
+
+    def submit_next() -> None:
+        item = next(todo, None)
+        if item is not None:
+            future = client.submit(fn, *item[1], pure=False)
+            index[future.key] = item[0]
+            pending.add(future)
+
+    for _ in range(limit):
+        submit_next()
+    for future in pending:
+        done(index.pop(future.key), future)
+        future.release()
+        submit_next()
 
 
 def run_sweep(
@@ -57,19 +130,22 @@ def run_sweep(
     results: Path,
     workers: int | None,
     progress: Progress | None,
+    scheduler: str | None = None,
 ) -> list[Outcome]:
-    """Run every grid point (``workers`` processes, default: all cores); one progress bar."""
+    """Run every grid point on Dask, one trace each; one progress bar fed by completions."""
     experiment(name)  # unknown names fail before any process starts
     for point in points:  # and so do malformed overrides
         resolve_config(name, point)
     task = None if progress is None else progress.add_task(f"sweep {name}", total=len(points))
     outcomes: list[Outcome] = []
-    with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as pool:
-        futures = [pool.submit(_run_point, name, p, results) for p in points]
-        for future in as_completed(futures):
-            outcomes.append(future.result())
-            if progress is not None and task is not None:
-                progress.advance(task)
+
+    def done(_: int, future: Future) -> None:
+        outcomes.append(future.result())
+        if progress is not None and task is not None:
+            progress.advance(task)
+
+    with dask_client(workers, scheduler) as client:
+        run_tasks(client, _run_point, [(name, p, results) for p in points], done)
     return sorted(outcomes, key=lambda o: o.path)
 
 
