@@ -297,12 +297,34 @@ def _run_everything(results: Path, force: bool, bar: Progress | None) -> tuple[i
 
 @app.command()
 def sweep(
-    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="'auv' or 'pbr'.")],
+    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="Any experiment of 'list'.")],
+    grid: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--grid",
+            help="KEY=VALUES, repeatable: a dotted spec key or its unique leaf (offset, "
+            "controller), values a,b,c or START:STOP:STEP (default: spec [sweep]).",
+        ),
+    ] = None,
+    seeds: Annotated[
+        int | None, typer.Option(help="Each grid point on seeds 0..N-1 (run.seed).")
+    ] = None,
     controllers: Annotated[
-        str | None, typer.Option(help="Comma list, e.g. C1,C3,C4 (default: spec [sweep]).")
+        str | None, typer.Option(help="AUV: same as --grid controller=C1,C3,C4.")
     ] = None,
     offsets: Annotated[
-        str | None, typer.Option(help="START:STOP:STEP or a,b,c in m (default: spec [sweep]).")
+        str | None, typer.Option(help="AUV: same as --grid offset=START:STOP:STEP.")
+    ] = None,
+    metrics_only: Annotated[
+        bool,
+        typer.Option(
+            "--metrics-only",
+            help="No traces: one row per run in one HDF5 table (resumes, failed rows kept).",
+        ),
+    ] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Table of --metrics-only (default: <results>/sweeps/<name>.h5)."),
     ] = None,
     workers: Annotated[
         int | None, typer.Option(help="Local Dask worker processes (default: one per core).")
@@ -314,30 +336,49 @@ def sweep(
     results: Results = RESULTS_DIR,
     quiet: Quiet = False,
 ) -> None:
-    """Offset sweep on Dask, one trace per run in results/traces/<experiment>/sweep/."""
+    """Sweep on Dask: traces in results/traces/<experiment>/sweep/, or one metrics table."""
     from empc_cli.runs.pbr import pbr_grid
-    from empc_cli.runs.sweep import auv_grid, parse_values, run_sweep
+    from empc_cli.runs.sweep import (
+        auv_grid,
+        parse_grid,
+        parse_values,
+        run_metrics_sweep,
+        run_sweep,
+        with_seeds,
+    )
+    from empc_cli.runs.sweep import grid as product
 
-    if name not in ("auv", "pbr"):
-        raise EmpcError(f"no sweep defined for experiment {name!r} (only 'auv', 'pbr')")
-    if name == "pbr" and (controllers or offsets):
-        raise EmpcError("the pbr sweep takes its grid from the spec's [sweep] table")
-    ctl = [c.strip() for c in controllers.split(",")] if controllers else None
-    for c in ctl or ():
+    experiment(name)
+    _positive("--workers", workers)
+    axes = parse_grid(name, list(grid or []))
+    if controllers or offsets:
+        if name != "auv" or axes:
+            raise EmpcError("--controllers/--offsets are AUV options, not used with --grid")
+        ctl = [c.strip() for c in controllers.split(",")] if controllers else None
+        points = auv_grid(ctl, parse_values(offsets) if offsets else None)
+    elif axes:
+        points = product(axes)
+    elif name in ("auv", "pbr"):
+        points = auv_grid() if name == "auv" else pbr_grid()
+    else:
+        raise EmpcError(f"no sweep defined for experiment {name!r}: give --grid KEY=VALUES")
+    for c in {p["mpc.controller"] for p in points if "mpc.controller" in p}:
         if c not in AuvController.__members__:
             raise EmpcError(f"unknown controller {c!r} (choose from C1..C6)")
-    points = (
-        pbr_grid() if name == "pbr" else auv_grid(ctl, parse_values(offsets) if offsets else None)
-    )
-    _positive("--workers", workers)
+    if min((p["run.offset_m"] for p in points if "run.offset_m" in p), default=1.0) <= 0:
+        raise EmpcError("offsets must be positive")
+    points = with_seeds(points, seeds)
     start = time.perf_counter()
     with progress_bar(quiet) as bar:
-        outcomes = run_sweep(name, points, results, workers, bar, scheduler)
-    kept = sum(o.skipped for o in outcomes)
-    typer.echo(
-        f"sweep {name}: {len(outcomes) - kept} done, {kept} kept, "
-        f"{time.perf_counter() - start:.1f} s"
-    )
+        if metrics_only:
+            table = out or results / "sweeps" / f"{name}.h5"
+            ran, kept, failed = run_metrics_sweep(name, points, table, workers, bar, scheduler)
+            summary = f"{ran} rows written ({failed} failed), {kept} kept; {table}"
+        else:
+            outcomes = run_sweep(name, points, results, workers, bar, scheduler)
+            kept = sum(o.skipped for o in outcomes)
+            summary = f"{len(outcomes) - kept} done, {kept} kept"
+    typer.echo(f"sweep {name}: {summary}, {time.perf_counter() - start:.1f} s")
 
 
 @app.command()

@@ -12,14 +12,18 @@ from __future__ import annotations
 import itertools
 import logging
 import os
+import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import pandas as pd
 from rich.progress import Progress
+from tables import NaturalNameWarning
 
-from empc_cli.config import load_spec, spec_path
+from empc_cli.config import config_sha256, load_spec, spec_path
 from empc_cli.errors import EmpcError
 from empc_cli.runs import Outcome, execute, experiment, resolve_config
 
@@ -83,7 +87,7 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
             n_workers=workers or os.cpu_count() or 1,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # any free port: never collides with another cluster
             silence_logs=logging.ERROR,
         )
         with cluster, Client(cluster) as client:
@@ -161,3 +165,186 @@ def auv_grid(
     if min(offsets) <= 0:
         raise EmpcError(f"offsets must be positive, got {min(offsets):g}")
     return grid({"mpc.controller": controllers, "run.offset_m": offsets})
+
+
+def _flat_keys(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat_keys(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def grid_key(name: str, key: str) -> str:
+    """Dotted config key of a ``--grid`` key: ``mpc.controller``, or a unique leaf
+    (``controller``) or leaf stem (``offset`` for ``run.offset_m``)."""
+    keys = _flat_keys(resolve_config(name, {}))
+    if key in keys:
+        return key
+    leaf = [k for k in keys if k.rsplit(".", 1)[-1] == key]
+    stem = [k for k in keys if k.rsplit(".", 1)[-1].startswith(f"{key}_")]
+    found = leaf or stem
+    if len(found) != 1:
+        why = "ambiguous" if found else "unknown"
+        raise EmpcError(f"{why} grid key {key!r} for {name} (use a dotted key, e.g. run.seed)")
+    return found[0]
+
+
+def parse_grid(name: str, items: list[str]) -> dict[str, list[Any]]:
+    """``["controller=C1,C3", "offset=10:150:5"]`` -> dotted key -> values (typed like the spec)."""
+    defaults = _flat_keys(resolve_config(name, {}))
+    axes: dict[str, list[Any]] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip() or not text.strip():
+            raise EmpcError(f"malformed grid {item!r} (use KEY=VALUES, e.g. offset=10:150:5)")
+        dotted = grid_key(name, key.strip())
+        kind = type(defaults[dotted])
+        if kind in (int, float) and kind is not bool:
+            values: list[Any] = [kind(v) for v in parse_values(text)]
+        elif kind is bool:
+            values = [v.strip().lower() in ("1", "true", "yes") for v in text.split(",")]
+        else:
+            values = [v.strip() for v in text.split(",") if v.strip()]
+        if not values:
+            raise EmpcError(f"malformed grid {item!r}: no values")
+        axes[dotted] = values
+    return axes
+
+
+def with_seeds(points: list[dict[str, Any]], seeds: int | None) -> list[dict[str, Any]]:
+    """Each point once per seed 0..seeds-1 (``run.seed``); unchanged when ``seeds`` is None."""
+    if seeds is None:
+        return points
+    if seeds < 1:
+        raise EmpcError(f"--seeds must be at least 1, got {seeds}")
+    return [{**p, "run.seed": s} for p in points for s in range(seeds)]
+
+
+TABLE_KEY = "runs"
+FIXED_COLUMNS = ("config_sha256", "status", "error", "wall_s")
+ERROR_CHARS = 240
+
+
+def metric_row(name: str, point: dict[str, Any]) -> dict[str, Any]:
+    """Run one point without a trace: its grid values, hash, metrics, status and wall time.
+
+    A run that raises gives a row with status ``failed`` and the error, never an exception.
+    """
+    config = resolve_config(name, point)
+    row: dict[str, Any] = {**point, "config_sha256": config_sha256(config)}
+    start = time.perf_counter()
+    try:
+        metrics = experiment(name).run(config, None).metrics
+        row.update(status="ok", error="")
+    except Exception as exc:  # a failed run is a row, the sweep goes on
+        metrics = {}
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:ERROR_CHARS])
+    row["wall_s"] = time.perf_counter() - start
+    for key, value in metrics.items():
+        row[key] = value if isinstance(value, str) else float(value)
+    return row
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """The sweep table, the last row of each config hash (a rerun failed row replaced)."""
+    if not path.exists():
+        raise EmpcError(f"no sweep table {path}")
+    try:
+        frame = pd.read_hdf(path, TABLE_KEY)
+    except (OSError, KeyError, ValueError) as exc:
+        raise EmpcError(f"sweep table {path} is not readable: {exc}") from None
+    return frame.drop_duplicates("config_sha256", keep="last").reset_index(drop=True)
+
+
+class _TableWriter:
+    """Appends rows to one HDF5 table (pandas ``HDFStore``, format ``table``)."""
+
+    def __init__(self, path: Path, grid_keys: list[str]) -> None:
+        self.path = path
+        self.grid_keys = grid_keys
+        self.columns: list[str] | None = None
+        self.rows: list[dict[str, Any]] = []
+        if path.exists():
+            with pd.HDFStore(path, mode="r") as store:
+                if TABLE_KEY in store:
+                    self.columns = list(store.select(TABLE_KEY, stop=0).columns)
+
+    def finished(self) -> set[str]:
+        """Config hashes with an ``ok`` row (resume skips them)."""
+        if self.columns is None:
+            return set()
+        done = pd.read_hdf(self.path, TABLE_KEY, columns=["config_sha256", "status"])
+        return set(done.loc[done["status"] == "ok", "config_sha256"])
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.rows.append(row)
+
+    def flush(self) -> None:
+        """Append the buffered rows; the columns are fixed by the first row that ran."""
+        if not self.rows:
+            return
+        if self.columns is None:
+            ran = [r for r in self.rows if r["status"] == "ok"] or self.rows
+            fixed = [*self.grid_keys, *FIXED_COLUMNS]
+            self.columns = fixed + sorted(k for k in ran[0] if k not in fixed)
+        frame = pd.DataFrame(self.rows).reindex(columns=self.columns)
+        for col in frame.columns:
+            if frame[col].dtype == object:
+                frame[col] = frame[col].fillna("").astype(str)
+        sizes = {c: ERROR_CHARS if c == "error" else 64 for c in frame if frame[c].dtype == object}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NaturalNameWarning)  # dotted column names
+            with pd.HDFStore(self.path, mode="a") as store:
+                store.append(TABLE_KEY, frame, format="table", min_itemsize=sizes, index=False)
+        self.rows = []
+
+
+def run_metrics_sweep(
+    name: str,
+    points: list[dict[str, Any]],
+    table: Path,
+    workers: int | None,
+    progress: Progress | None,
+    scheduler: str | None = None,
+    task: Callable[[str, dict[str, Any]], dict[str, Any]] = metric_row,
+    flush_every: int = 50,
+) -> tuple[int, int, int]:
+    """One row per point appended to ``table``; points with an ``ok`` row are not rerun.
+
+    A run that raises, or whose worker died, is a ``failed`` row (rerun by the next call).
+    Returns (rows written, rows kept, failed rows written).
+    """
+    experiment(name)
+    hashes = [config_sha256(resolve_config(name, p)) for p in points]
+    writer = _TableWriter(table, sorted({k for p in points for k in p}))
+    done = writer.finished()
+    todo = [(p, h) for p, h in zip(points, hashes, strict=True) if h not in done]
+    bar = None if progress is None else progress.add_task(f"sweep {name}", total=len(todo))
+    failed = 0
+
+    def collect(i: int, future: Future) -> None:
+        nonlocal failed
+        try:
+            row = future.result()
+        except Exception as exc:  # the worker died (KilledWorker) or the task was lost
+            point, sha = todo[i]
+            msg = f"{type(exc).__name__}: {exc}"[:ERROR_CHARS]
+            row = {**point, "config_sha256": sha, "status": "failed", "error": msg, "wall_s": 0.0}
+        failed += row["status"] != "ok"
+        writer.add(row)
+        if len(writer.rows) >= flush_every:
+            writer.flush()
+        if progress is not None and bar is not None:
+            progress.advance(bar)
+
+    try:
+        if todo:
+            with dask_client(workers, scheduler) as client:
+                run_tasks(client, task, [(name, p) for p, _ in todo], collect)
+    finally:
+        writer.flush()
+    return len(todo), len(points) - len(todo), failed
