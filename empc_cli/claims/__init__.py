@@ -8,6 +8,7 @@ does not show it, and its FAIL does not fail ``empc check``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -43,9 +44,20 @@ class ClaimResult:
     seeds: int
 
     @property
+    def interval(self) -> tuple[float, float] | None:
+        """Wilson 95 % interval of the share of seeds where the claim holds (seeded only)."""
+        if not self.claim.seeded:
+            return None
+        return wilson(round(self.fraction * self.seeds), self.seeds)
+
+    @property
     def measured(self) -> str:
-        if self.claim.seeded:
-            return f"{self.fraction:.0%} of {self.seeds} seeds (median {self.value:.4g})"
+        if self.interval is not None:
+            lo, hi = self.interval
+            return (
+                f"{self.fraction:.0%} of {self.seeds} seeds (95 % CI {lo:.0%}-{hi:.0%}, "
+                f"median {self.value:.4g})"
+            )
         return f"{self.value:.4g}"
 
     @property
@@ -53,6 +65,18 @@ class ClaimResult:
         if self.passed:
             return "PASS"
         return "FAIL" if self.claim.expected else "FINDING"
+
+
+def wilson(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % for the default ``z``)."""
+    if trials < 1:
+        raise ValueError("the Wilson interval needs at least one trial")
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials**2))
+    lo = 0.0 if successes == 0 else centre - half  # exact ends: no rounding below 0 / above 1
+    hi = 1.0 if successes == trials else centre + half
+    return lo, hi
 
 
 def evaluate(claim: Claim, per_seed: list[dict[str, Trace]]) -> ClaimResult:

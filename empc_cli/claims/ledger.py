@@ -97,6 +97,7 @@ def claim_record(result: ClaimResult) -> dict[str, Any]:
         "min_fraction": c.min_fraction if c.seeded else None,
         "value": _number(result.value),
         "fraction": result.fraction,
+        "fraction_ci95": None if result.interval is None else list(result.interval),
         "seeds": result.seeds if c.seeded else None,
         "pass": result.passed,
         "expected": c.expected,
