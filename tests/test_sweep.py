@@ -133,11 +133,11 @@ def test_killed_worker_is_a_failed_row(tmp_path):
         (["--grid", "offset"], "malformed grid"),
         (["--grid", "speed_of_light=3"], "unknown grid key 'speed_of_light'"),
         (["--seeds", "0"], "--seeds must be at least 1"),
-        (["--grid", "controller=C1,C7"], "unknown controller 'C7'"),
+        (["--grid", "controller=C1,C99"], "unknown controller 'C99'"),
     ],
 )
-def test_grid_and_seed_errors(args, fragment):
-    res = empc("sweep", "auv", *args, "--metrics-only")
+def test_grid_and_seed_errors(args, fragment, tmp_path):
+    res = empc("sweep", "auv", *args, "--metrics-only", "--results", str(tmp_path))
     assert res.returncode == 2 and fragment in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 
