@@ -53,9 +53,10 @@ Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical
 class FilterName(StrEnum):
     ekf = "ekf"
     ukf = "ukf"
+    pf = "pf"
 
 
-AuvController = StrEnum("AuvController", {c: c for c in ("C1", "C2", "C3", "C4", "C5", "C6")})
+AuvController = StrEnum("AuvController", {c: c for c in ("C1", "C2", "C3", "C4", "C5", "C6", "C7")})
 
 
 class AuvEstimator(StrEnum):
@@ -110,7 +111,7 @@ def run_unobservable(
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
-    """Section 5.4: NMPC with an EKF or UKF on x+ = x + (0.1x+1)u + w, y = x^3 + v."""
+    """Section 5.4: NMPC with an EKF, UKF or PF on x+ = x + (0.1x+1)u + w, y = x^3 + v."""
     exp = experiment("unobservable")
     overrides = {
         "estimator.filter": filter.value,
@@ -124,13 +125,15 @@ def run_unobservable(
 @run_app.command("auv")
 def run_auv(
     controller: Annotated[
-        AuvController | None, typer.Option(help="MPC C1-C6 (section 3.3).")
+        AuvController | None,
+        typer.Option(help="MPC C1-C6 (section 3.3); C7: SQP nonlinear MPC (beyond the thesis)."),
     ] = None,
     offset: Annotated[
         float | None, typer.Option(help="Initial height above the 10 m target altitude (m).")
     ] = None,
     all_cases: Annotated[
-        bool, typer.Option("--all", help="The 18 thesis runs: C1-C6 x 20, 50, 100 m.")
+        bool,
+        typer.Option("--all", help="The 18 thesis runs C1-C6 and C7 x 20, 50, 100 m."),
     ] = False,
     seed: Seed = None,
     estimator: Annotated[
@@ -154,7 +157,9 @@ def run_auv(
     }
     if all_cases:
         if controller is not None or offset is not None or out is not None:
-            raise EmpcError("--all runs the 18 thesis cases: drop --controller, --offset, --out")
+            raise EmpcError(
+                "--all runs the 21 registered cases: drop --controller, --offset, --out"
+            )
         cases = list(exp.cases.values())
     elif controller is None or offset is None:
         raise EmpcError("give --controller and --offset, or --all")

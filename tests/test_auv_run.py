@@ -147,9 +147,10 @@ def test_loop_detection_on_the_unwrapped_angle(traces) -> None:
     assert not trace.metrics["looped"]
 
 
-def test_registry_has_the_18_thesis_runs_and_their_figures() -> None:
+def test_registry_has_the_18_thesis_runs_c7_and_their_figures() -> None:
     exp = EXPERIMENTS["auv"]
-    assert len(exp.cases) == 18
+    assert len(exp.cases) == 21  # 18 thesis runs + C7 x 20, 50, 100 m (table3_2)
+    assert exp.cases["C7-offset50"] == {"mpc.controller": "C7", "run.offset_m": 50.0}
     assert exp.cases["C4-offset100"] == {"mpc.controller": "C4", "run.offset_m": 100.0}
     assert exp.figures["C1-offset20"] == ("fig3_02", "fig3_03")
     assert exp.figures["C6-offset100"] == ("fig3_32", "fig3_33")
@@ -166,7 +167,7 @@ def test_registry_has_the_18_thesis_runs_and_their_figures() -> None:
         (["--controller", "C1", "--offset", "-5"], "--offset must be positive"),
         (["--controller", "C9", "--offset", "20"], "'C9' is not one of"),
         (["--controller", "C1"], "give --controller and --offset, or --all"),
-        (["--all", "--offset", "20"], "--all runs the 18 thesis cases"),
+        (["--all", "--offset", "20"], "--all runs the 21 registered cases"),
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(args, fragment) -> None:

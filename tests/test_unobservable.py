@@ -69,16 +69,28 @@ def test_same_seed_same_trace_other_seed_other_trace():
     assert not np.array_equal(exp.run(cfg2, None).y.values, a.y.values)
 
 
-def test_ekf_and_ukf_see_the_same_noise():
+def test_ekf_ukf_and_pf_see_the_same_noise():
+    """The PF draws from its own stream, so the plant noise is the same in all three loops."""
     exp = EXPERIMENTS["unobservable"]
     runs = {
         f: exp.run(resolve_config("unobservable", {"estimator.filter": f, "run.steps": 5}), None)
-        for f in ("ekf", "ukf")
+        for f in ("ekf", "ukf", "pf")
     }
     noise = {f: r.y.values[:, 0] - r.x.values[:, 0] ** 3 for f, r in runs.items()}
-    np.testing.assert_allclose(noise["ekf"], noise["ukf"], atol=1e-12)
     steps = {
         f: np.diff(r.x.values[:, 0]) - (0.1 * r.x.values[:-1, 0] + 1) * r.u.values[:-1, 0]
         for f, r in runs.items()
     }  # w_k recovered from (5.61a)
-    np.testing.assert_allclose(steps["ekf"], steps["ukf"], atol=1e-12)
+    for f in ("ukf", "pf"):
+        np.testing.assert_allclose(noise["ekf"], noise[f], atol=1e-12)
+        np.testing.assert_allclose(steps["ekf"], steps[f], atol=1e-12)
+    assert runs["pf"].groups["estimator"]["step_time_s"].shape == (5,)
+
+
+def test_pf_loop_deterministic_for_a_seed():
+    exp = EXPERIMENTS["unobservable"]
+    cfg = resolve_config("unobservable", {"estimator.filter": "pf", "run.steps": 8})
+    a, b = exp.run(cfg, None), exp.run(cfg, None)
+    np.testing.assert_array_equal(a.x_hat.values, b.x_hat.values)
+    cfg2 = resolve_config("unobservable", {"estimator.filter": "pf", "run.steps": 8, "run.seed": 2})
+    assert not np.array_equal(exp.run(cfg2, None).x_hat.values, a.x_hat.values)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from empc_cli.claims import Claim
 from empc_cli.core.trace import Trace
-from empc_cli.metrics.auv import auv_metrics
+from empc_cli.metrics.auv import auv_metrics, closed_loop_cost
 
 OFFSETS = (20, 50, 100)
 OSCILLATION_RATIO = 5.0  # "far above": total variation at least 5x the C4 run's
@@ -16,6 +16,11 @@ SMOOTH_MAX_REVERSALS = 2  # "smooth": at most 2 large (> 0.05 rad) reversals of 
 COND_RATIO = 0.5  # "well below": median cond(H) of C4 at most half of C3's
 NMP_MIN_RISE_M = 0.005  # a first rise of kappa by at least 5 mm counts as moving the wrong way
 EKF_MAX_RMS_M = 0.2  # EKF kappa error below the altimeter noise sd (the raw measurement)
+# Section 3.5 read as a measurable statement (fixed before the C7 runs): the state-dependent
+# weight "gets most of the benefit" of solving the NLP if C4 recovers at least half of the
+# closed-loop cost reduction from C3 (one QP, R_c) to C7 (SQP to convergence, R_c), at 50 and
+# 100 m, where C3 oscillates.
+BENEFIT_SHARE = 0.5
 
 
 def case(controller: str, offset: int) -> str:
@@ -43,6 +48,24 @@ def _c3_oscillates(traces: dict[str, Trace]) -> tuple[bool, float]:
     rev_c3 = min(_metric(traces, "C3", o, "reversals") for o in (50, 100))
     rev_c4 = max(_metric(traces, "C4", o, "reversals") for o in (50, 100))
     return min(ratios) > OSCILLATION_RATIO and rev_c3 > 5 * max(rev_c4, 1.0), min(ratios)
+
+
+def _c4_benefit_share(traces: dict[str, Trace]) -> tuple[bool, float]:
+    shares = []
+    for o in (50, 100):
+        j3, j4, j7 = (closed_loop_cost(traces[case(c, o)]) for c in ("C3", "C4", "C7"))
+        shares.append((j3 - j4) / (j3 - j7) if j3 > j7 else float("nan"))
+    worst = min(shares)  # NaN (C7 no better than C3) compares False
+    return bool(worst >= BENEFIT_SHARE), worst
+
+
+def _c4_cheaper_than_c7(traces: dict[str, Trace]) -> tuple[bool, float]:
+    ratio = min(
+        _metric(traces, "C7", o, "median_step_time_s")
+        / _metric(traces, "C4", o, "median_step_time_s")
+        for o in OFFSETS
+    )
+    return ratio > 1.0, ratio
 
 
 def _smooth(ctl: str):
@@ -251,5 +274,41 @@ CLAIMS = [
         "auv",
         ALL,
         _ekf_accurate,
+    ),
+    Claim(
+        "auv-c7-succeeds",
+        "figS3_2",
+        "C7 (SQP nonlinear MPC, beyond the thesis) succeeds from 20, 50 and 100 m",
+        "converged runs (|kappa| < 1.5 m over the last 20 s, no loop)",
+        "3 of 3",
+        "auv",
+        tuple(case("C7", o) for o in OFFSETS),
+        _converged(("C7",), OFFSETS, True),
+    ),
+    Claim(
+        "auv-c4-most-of-nlp-benefit",
+        "figS3_2",
+        "section 3.5: the state-dependent weight (C4) gets most of the benefit of solving the "
+        "nonlinear problem (C7)",
+        "min over 50, 100 m of (J_C3 - J_C4) / (J_C3 - J_C7), J = closed-loop cost",
+        f">= {BENEFIT_SHARE}",
+        "auv",
+        tuple(case(c, o) for c in ("C3", "C4", "C7") for o in (50, 100)),
+        _c4_benefit_share,
+        # Finding: C3's single QP is already within 2 % of C7's closed-loop cost (J_C7 / J_C3
+        # = 0.980 at 50 m, 0.993 at 100 m); C4 pays for its smooth input with a higher cost
+        # (share 0.16 at 50 m, -10 at 100 m: J_C4 8 % above J_C7). What C4 does get for one QP
+        # is C7's smoothness (TV 4.0 vs C7 7.2, C3 304 rad at 100 m), not its cost.
+        expected=False,
+    ),
+    Claim(
+        "auv-c4-cheaper-than-c7",
+        "figS3_2",
+        "section 3.5: C4 costs one QP per step, less time than the SQP of C7",
+        "min over 20, 50, 100 m of median step time C7 / C4",
+        "> 1",
+        "auv",
+        tuple(case(c, o) for c in ("C4", "C7") for o in OFFSETS),
+        _c4_cheaper_than_c7,
     ),
 ]

@@ -1,4 +1,4 @@
-"""Claims of Figures 5.6 (EKF fails) and 5.7 (UKF works), section 5.4."""
+"""Claims of Figures 5.6 (EKF fails), 5.7 (UKF works), section 5.4, and figS5_2 (PF)."""
 
 from __future__ import annotations
 
@@ -54,6 +54,25 @@ def _ukf_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
 def _ukf_beats_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
     """Same seed = same noise sequences in both loops (common random numbers)."""
     ratio = float(_m(traces, "ukf")["rms_x_last_half"] / _m(traces, "ekf")["rms_x_last_half"])
+    return ratio < 1.0, ratio
+
+
+def _pf_regulates(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(_m(traces, "pf")["rms_x_last_half"])
+    return value < DRIFT_RMS, value
+
+
+def _pf_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
+    value = float(_m(traces, "pf")["rms_estimate_error_last_half"])
+    return value < DRIFT_RMS, value
+
+
+def _pf_error_below_ukf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """Same plant noise in both loops; the PF's own draws come from a separate stream."""
+    ratio = float(
+        _m(traces, "pf")["rms_estimate_error_last_half"]
+        / _m(traces, "ukf")["rms_estimate_error_last_half"]
+    )
     return ratio < 1.0, ratio
 
 
@@ -122,6 +141,39 @@ CLAIMS = [
         "unobservable",
         ("ekf", "ukf"),
         _ukf_beats_ekf,
+        seeded=True,
+    ),
+    Claim(
+        "unobs-pf-regulates",
+        "figS5_2",
+        "PF (beyond the thesis): NMPC regulates the true state near 0",
+        "rms of the true x over the last half",
+        f"< {DRIFT_RMS}",
+        "unobservable",
+        ("pf",),
+        _pf_regulates,
+        seeded=True,
+    ),
+    Claim(
+        "unobs-pf-tracks",
+        "figS5_2",
+        "PF (beyond the thesis): the estimate tracks the state",
+        "rms of x - x_hat over the last half",
+        f"< {DRIFT_RMS}",
+        "unobservable",
+        ("pf",),
+        _pf_tracks,
+        seeded=True,
+    ),
+    Claim(
+        "unobs-pf-error-below-ukf",
+        "figS5_2",
+        "PF (beyond the thesis): smaller estimation error than the UKF in the same loop",
+        "rms(x - x_hat) PF loop / UKF loop, last half, same plant noise",
+        "< 1",
+        "unobservable",
+        ("ukf", "pf"),
+        _pf_error_below_ukf,
         seeded=True,
     ),
 ]

@@ -88,6 +88,7 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
 QP_SOLVERS = ("daqp", "clarabel")
 STATUS_OPTIMAL = 0
 STATUS_FALLBACK = 5  # shifted previous plan applied (see module docstring)
+NONLINEAR_CONTROLLER = "C7"  # SQP nonlinear MPC, beyond the thesis (control/auv_nmpc.py)
 N_PRED = auv.N_STATES - 1  # prediction state [w, q, theta, kappa, x_f]
 
 
@@ -107,8 +108,8 @@ class MpcSettings:
     qp_solver: str  # "daqp" or "clarabel"
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            choices = ", ".join(CONTROLLERS)
+        if self.controller not in (*CONTROLLERS, NONLINEAR_CONTROLLER):
+            choices = ", ".join((*CONTROLLERS, NONLINEAR_CONTROLLER))
             raise ValueError(f"[mpc].controller must be one of {choices}, got {self.controller!r}")
         if self.qp_solver not in QP_SOLVERS:
             raise ValueError(f"[mpc].qp_solver must be one of {QP_SOLVERS}, got {self.qp_solver!r}")
@@ -145,12 +146,16 @@ class MpcSettings:
 
     @property
     def model(self) -> str:
-        """Prediction model: "lti", "ltv" or "ltv-lti"."""
+        """Prediction model: "lti", "ltv", "ltv-lti" or "nonlinear" (C7)."""
+        if self.controller == NONLINEAR_CONTROLLER:
+            return "nonlinear"
         return CONTROLLERS[self.controller][0]
 
     @property
     def state_dependent(self) -> bool:
-        """True for the state-dependent input weight (3.34) (C2, C4, C6)."""
+        """True for the state-dependent input weight (3.34) (C2, C4, C6); C7 uses R_c."""
+        if self.controller == NONLINEAR_CONTROLLER:
+            return False
         return CONTROLLERS[self.controller][1] == "state"
 
 

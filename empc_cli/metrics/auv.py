@@ -83,3 +83,13 @@ def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
         "ekf_kappa_rms_error_m": ekf_rms,
         "fallback_steps": int(np.count_nonzero(ctl["status"] == STATUS_FALLBACK)),
     }
+
+
+def closed_loop_cost(trace: Trace) -> float:
+    """Sum over the run of the stage cost of (3.30) on the true state, R = R_c:
+    Q_c theta^2 + kappa^2 + R_c beta^2 (3.29), the same yardstick for C3, C4 and C7."""
+    mpc = trace.config["mpc"]
+    theta, kappa = trace.x.col("theta"), trace.x.col("kappa")
+    beta = trace.u.values[:, 0]
+    stage = mpc["theta_weight"] * theta**2 + mpc["kappa_weight"] * kappa**2
+    return float(np.sum(stage + mpc["input_weight"] * beta**2))

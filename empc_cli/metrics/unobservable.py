@@ -25,6 +25,8 @@ def unobservable_metrics(trace: Trace) -> dict[str, float | int]:
         "mean_abs_u_last_half": float(np.mean(np.abs(u[half]))),
         "max_abs_x": float(np.max(np.abs(x))),
         "restoring_z_last_half": restoring_force_z(x[half]),
+        # wall clock of one update + predict (not in the baseline: *step_time_s)
+        "median_filter_step_time_s": float(np.median(trace.groups["estimator"]["step_time_s"])),
     }
 
 

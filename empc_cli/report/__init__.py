@@ -20,10 +20,12 @@ from empc_cli.core.trace import Trace, read_trace, trace_stamp
 from empc_cli.errors import EmpcError
 from empc_cli.report import auv, diagrams, pbr, pe_mpc, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
+from empc_cli.runs.auv import THESIS_OFFSETS_M, thesis_cases
 from empc_cli.runs.pbr import pbr_grid, sweep_case
 from empc_cli.runs.sweep import auv_grid, sweep_path
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
+NMPC_COMPARISON = tuple(f"{c}-offset{o}" for c in ("C3", "C4", "C7") for o in THESIS_OFFSETS_M)
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,9 @@ def figure_specs() -> dict[str, FigureSpec]:
         "fig5_01": FigureSpec("fig5_01", "", (), diagrams.draw_photobioreactor),
         "fig5_06": FigureSpec("fig5_06", "unobservable", ("ekf",), unobservable.draw),
         "fig5_07": FigureSpec("fig5_07", "unobservable", ("ukf",), unobservable.draw),
+        "figS5_2": FigureSpec(
+            "figS5_2", "unobservable", ("ekf", "ukf", "pf"), unobservable.draw_filters
+        ),
     }
     if "receding" in EXPERIMENTS:
         specs["fig2_01"] = FigureSpec("fig2_01", "receding", ("horizon",), diagrams.draw_receding)
@@ -63,6 +68,7 @@ def figure_specs() -> dict[str, FigureSpec]:
             f"{p['mpc.controller']}-offset{p['run.offset_m']:g}" for p in auv_grid()
         )
         specs["figS3_1"] = FigureSpec("figS3_1", "auv", sweep_cases, auv.draw_sweep, sweep=True)
+        specs["figS3_2"] = FigureSpec("figS3_2", "auv", NMPC_COMPARISON, auv.draw_nmpc)
     if "pe-mpc" in EXPERIMENTS:
         for case, ids in EXPERIMENTS["pe-mpc"].figures.items():
             for fig_id in ids:
@@ -130,8 +136,21 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
 
 
 def write_tables(results: Path, out: Path) -> list[Path]:
-    """table3_1 (all 18 AUV runs), table5_3 and tableS5_1 (photobioreactor) when run."""
-    return _auv_tables(results, out) + _pbr_tables(results, out)
+    """table3_1 (AUV), table5_3 and tableS5_1 (photobioreactor), tableS5_2 when run."""
+    return _auv_tables(results, out) + _pbr_tables(results, out) + _unobs_tables(results, out)
+
+
+def _unobs_tables(results: Path, out: Path) -> list[Path]:
+    paths = [trace_path(results, "unobservable", c) for c in ("ekf", "ukf", "pf")]
+    if not all(p.exists() for p in paths):
+        return []
+    note = (
+        "tableS5_2 (beyond the thesis): EKF vs UKF vs particle filter in the section 5.4 NMPC "
+        "loop, same plant noise (seed of the figures); last half of the run; wall time of one "
+        "filter update + predict."
+    )
+    rows = unobservable.table_rows([read_trace(p) for p in paths])
+    return tables.write_table(rows, out / "tables", "tableS5_2", _fmt, note, latex=True)
 
 
 def _pbr_tables(results: Path, out: Path) -> list[Path]:
@@ -166,12 +185,23 @@ def _fmt(value: object) -> str:
 def _auv_tables(results: Path, out: Path) -> list[Path]:
     if "auv" not in EXPERIMENTS:
         return []
-    paths = [trace_path(results, "auv", case) for case in EXPERIMENTS["auv"].cases]
-    if not all(p.exists() for p in paths):
-        return []
-    traces = [read_trace(p) for p in paths]
-    note = (
-        "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
-        "traces; cond(H) over the transient (until settling)."
-    )
-    return tables.write_table(auv.table_rows(traces), out / "tables", "table3_1", auv.fmt, note)
+    paths = [trace_path(results, "auv", case) for case in thesis_cases()]
+    written: list[Path] = []
+    if all(p.exists() for p in paths):
+        traces = [read_trace(p) for p in paths]
+        note = (
+            "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
+            "traces; cond(H) over the transient (until settling)."
+        )
+        rows = auv.table_rows(traces)
+        written += tables.write_table(rows, out / "tables", "table3_1", auv.fmt, note)
+    paths = [trace_path(results, "auv", case) for case in NMPC_COMPARISON]
+    if all(p.exists() for p in paths):
+        note = (
+            "table3_2 (beyond the thesis): C3 (LTV, R_c) vs C4 (LTV, state-dependent R) vs C7 "
+            "(SQP nonlinear MPC, R_c); closed-loop cost = sum over the run of (3.30)'s stage "
+            "cost on the true state with R = R_c; step time = the whole controller call."
+        )
+        rows = auv.nmpc_rows([read_trace(p) for p in paths])
+        written += tables.write_table(rows, out / "tables", "table3_2", auv.fmt, note)
+    return written

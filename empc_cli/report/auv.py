@@ -188,3 +188,60 @@ def fmt(value: object) -> str:
     if isinstance(value, float):
         return "nan" if np.isnan(value) else f"{value:.3g}"
     return str(value)
+
+
+def nmpc_rows(traces: list[Trace]) -> list[dict[str, object]]:
+    """table3_2: C3 vs C4 vs C7 per offset (beyond the thesis)."""
+    from empc_cli.metrics.auv import auv_metrics, closed_loop_cost
+
+    rows = []
+    for trace in traces:
+        ctl, offset = _case(trace)
+        m = auv_metrics(trace)
+        step = trace.groups["controller"]["step_time_s"]
+        status = trace.groups["controller"]["status"]
+        rows.append(
+            {
+                "controller": ctl,
+                "offset_m": offset,
+                "converged": bool(m["converged"]),
+                "closed_loop_cost": closed_loop_cost(trace),
+                "settling_time_s": m["settling_time_s"],
+                "input_total_variation_rad": m["input_total_variation"],
+                "non_optimal_steps": int(np.sum(status != 0)),
+                "median_step_time_ms": 1e3 * float(np.median(step)),
+                "max_step_time_ms": 1e3 * float(np.max(step)),
+            }
+        )
+    return sorted(rows, key=lambda r: (r["offset_m"], r["controller"]))
+
+
+def draw_nmpc(*traces: Trace) -> Figure:
+    """figS3_2 (beyond the thesis): altitude error of C3, C4, C7 per offset; step times."""
+    from empc_cli.metrics.auv import closed_loop_cost
+
+    offsets = sorted({_case(tr)[1] for tr in traces})
+    fig, axes = new_figure(len(offsets) + 1, 1, height_in=2.0 * (len(offsets) + 1))
+    styles = {"C3": ":", "C4": "--", "C7": "-"}
+    for trace in traces:
+        ctl, offset = _case(trace)
+        ax = axes[offsets.index(offset)]
+        cost = closed_loop_cost(trace)
+        ax.plot(trace.t, trace.x.col("kappa"), styles[ctl], label=f"{ctl}: cost {cost:.3g}")
+        ax.set_title(f"({chr(ord('a') + offsets.index(offset))}) from {offset:g} m", loc="left")
+        ax.set_ylabel("kappa [m]")
+        ax.legend(loc="upper right", fontsize="small")
+        if offset == offsets[-1]:
+            step_ms = 1e3 * trace.groups["controller"]["step_time_s"]
+            axes[-1].plot(trace.t, step_ms, styles[ctl], lw=0.8, label=ctl)
+    axes[-1].set_yscale("log")
+    axes[-1].set_ylabel("step time [ms]")
+    axes[-1].set_xlabel(f"time [{traces[0].t_units}]")
+    letter = chr(ord("a") + len(offsets))
+    axes[-1].set_title(f"({letter}) controller step time from {offsets[-1]:g} m", loc="left")
+    axes[-1].legend(loc="upper right", fontsize="small")
+    fig.suptitle(
+        "Figure S3.2 (beyond the thesis): C3 (LTV, R_c) vs C4 (LTV, R(k))\n"
+        "vs C7 (SQP nonlinear MPC, R_c)"
+    )
+    return fig

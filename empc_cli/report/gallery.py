@@ -90,6 +90,8 @@ CAPTIONS = {
     "the gain vanishes, the control stops and the state drifts.",
     "fig5_07": "The same system with a UKF: the estimate tracks the state and NMPC regulates "
     "it near 0.",
+    "figS5_2": "Supplementary (beyond the thesis): the section 5.4 loop with an EKF, a UKF and "
+    "a bootstrap particle filter on the same plant noise; state, error, gain, filter step time.",
     "figS3_1": "Supplementary: AUV offset sweep, which controllers reach the floor from which "
     "initial offsets.",
 }

@@ -1,7 +1,8 @@
-"""Figures 5.6 and 5.7: the weakly unobservable system under NMPC with EKF / UKF."""
+"""Figures 5.6 and 5.7: the weakly unobservable system under NMPC with EKF / UKF; figS5_2."""
 
 from __future__ import annotations
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace
@@ -47,3 +48,62 @@ def draw(trace: Trace) -> Figure:
         ax.set_title(f"({letter})", loc="left")
     fig.suptitle(f"{TITLES[trace.case]}\n(seed {trace.seed}, {trace.steps} steps)")
     return fig
+
+
+FILTER_LABELS = {"ekf": "EKF", "ukf": "UKF (augmented)", "pf": "particle filter"}
+FILTER_STYLES = {"ekf": ":", "ukf": "--", "pf": "-"}
+
+
+def draw_filters(*traces: Trace) -> Figure:
+    """figS5_2: the same plant noise under NMPC with each filter (beyond the thesis).
+
+    (a) true state, (b) estimation error x - x_hat, (c) filter gain, (d) wall time of one
+    filter update + predict.
+    """
+    fig, (ax_x, ax_e, ax_k, ax_t) = new_figure(4, height_in=7.5)
+    for trace in traces:
+        t, style = trace.t, FILTER_STYLES[trace.case]
+        m = trace.metrics
+        label = (
+            f"{FILTER_LABELS[trace.case]}: rms x {m['rms_x_last_half']:.2f}, "
+            f"rms error {m['rms_estimate_error_last_half']:.2f} (last half)"
+        )
+        ax_x.plot(t, trace.x.col("x"), style, lw=1.0, label=label)
+        ax_e.plot(t, trace.x.col("x") - trace.x_hat.col("x"), style, lw=1.0)
+        ax_k.plot(t, trace.groups["estimator"]["gain"][:, 0, 0], style, lw=1.0)
+        step_ms = 1e3 * trace.groups["estimator"]["step_time_s"]
+        ax_t.plot(t, step_ms, style, lw=0.8, label=f"median {np.median(step_ms):.3f} ms")
+    ax_x.set_ylabel("true x [-]")
+    ax_x.legend(loc="best", fontsize="small")
+    ax_e.set_ylabel("x - x_hat [-]")
+    ax_k.set_ylabel("gain K [-]")
+    ax_t.set_ylabel("filter step [ms]")
+    ax_t.set_yscale("log")
+    ax_t.legend(loc="best", fontsize="small")
+    ax_t.set_xlabel(f"time [{traces[0].t_units}]")
+    for ax, letter in zip((ax_x, ax_e, ax_k, ax_t), "abcd", strict=True):
+        ax.set_title(f"({letter})", loc="left")
+    pf = next(tr for tr in traces if tr.case == "pf")
+    n = pf.config["estimator"]["pf_particles"]
+    fig.suptitle(
+        f"Figure S5.2 (beyond the thesis): EKF vs UKF vs particle filter, N = {n}\n"
+        f"section 5.4 NMPC loop, same plant noise (seed {pf.seed})"
+    )
+    return fig
+
+
+def table_rows(traces: list[Trace]) -> list[dict[str, object]]:
+    """tableS5_2: per filter, MSE of x and of x - x_hat (last half) and the filter step time."""
+    rows: list[dict[str, object]] = []
+    for trace in traces:
+        m = trace.metrics
+        rows.append(
+            {
+                "filter": FILTER_LABELS[trace.case],
+                "mse_x_last_half": float(m["rms_x_last_half"]) ** 2,
+                "mse_estimate_last_half": float(m["rms_estimate_error_last_half"]) ** 2,
+                "median_step_ms": 1e3 * float(np.median(trace.groups["estimator"]["step_time_s"])),
+                "max_step_ms": 1e3 * float(np.max(trace.groups["estimator"]["step_time_s"])),
+            }
+        )
+    return rows

@@ -52,7 +52,7 @@ def _registry() -> dict[str, Experiment]:
         ),
         "unobservable": Experiment(
             name="unobservable",
-            title="Weakly unobservable system, EKF vs UKF in an NMPC loop (section 5.4)",
+            title="Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)",
             run=unobservable.run,
             case_of=lambda c: c["estimator"]["filter"],
             cases={f: {"estimator.filter": f} for f in unobservable.FILTERS},
@@ -64,7 +64,7 @@ def _registry() -> dict[str, Experiment]:
             title="AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)",
             run=auv.run,
             case_of=auv.case_of,
-            cases=auv.thesis_cases(),
+            cases={**auv.thesis_cases(), **auv.nmpc_cases()},
             figures=auv.FIGURES,
             steps_of=auv.steps_of,
         ),

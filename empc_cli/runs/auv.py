@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from empc_cli.control.auv_mpc import CONTROLLERS, AuvMpc, MpcSettings
+from empc_cli.control.auv_mpc import CONTROLLERS, NONLINEAR_CONTROLLER, AuvMpc, MpcSettings
+from empc_cli.control.auv_nmpc import AuvNmpc, SqpSettings
 from empc_cli.core.loop import Recorder, StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
@@ -77,6 +78,17 @@ def thesis_cases() -> dict[str, dict[str, Any]]:
     return {
         case_name(c, o): {"mpc.controller": c, "run.offset_m": float(o)}
         for c in CONTROLLERS
+        for o in THESIS_OFFSETS_M
+    }
+
+
+def nmpc_cases() -> dict[str, dict[str, Any]]:
+    """C7 (SQP nonlinear MPC, beyond the thesis) from the thesis offsets, for table3_2."""
+    return {
+        case_name(NONLINEAR_CONTROLLER, o): {
+            "mpc.controller": NONLINEAR_CONTROLLER,
+            "run.offset_m": float(o),
+        }
         for o in THESIS_OFFSETS_M
     }
 
@@ -282,7 +294,16 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
             rec.put("estimator/step_time_s", k, ekf.step_time_s)
 
         all_hooks.insert(0, record_ekf_time)
-    controller = AuvMpc(p, mpc_settings)
+    controller: AuvMpc | AuvNmpc
+    if mpc_settings.controller == NONLINEAR_CONTROLLER:
+        nmpc = _table(config, "nmpc", SqpSettings.__dataclass_fields__)
+        try:
+            sqp = SqpSettings(int(nmpc["max_iterations"]), float(nmpc["step_tol_rad"]))
+        except ValueError as error:
+            raise EmpcError(f"bad AUV spec: {error}") from None
+        controller = AuvNmpc(p, mpc_settings, sqp)
+    else:
+        controller = AuvMpc(p, mpc_settings)
     rng = np.random.default_rng(rs.seed)
     res = simulate(plant, controller, x0, steps, rng, estimator, all_hooks)
     names = list(auv.STATE_NAMES)

@@ -1,7 +1,8 @@
-"""Run wiring of section 5.4: plant (5.61), EKF or UKF, NMPC (2.16), one closed loop."""
+"""Run wiring of section 5.4: plant (5.61), EKF, UKF or particle filter, NMPC (2.16)."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -10,14 +11,38 @@ from empc_cli.control.nmpc import ShootingNMPC
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
-from empc_cli.estimation import AugmentedUKF, ExtendedKalmanFilter
+from empc_cli.estimation import AugmentedUKF, ExtendedKalmanFilter, ParticleFilter
 from empc_cli.metrics.unobservable import unobservable_metrics
 from empc_cli.models import unobservable as model
 
-FILTERS = ("ekf", "ukf")
+FILTERS = ("ekf", "ukf", "pf")
+Filter = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 
 
-def make_filter(est: dict[str, Any]) -> ExtendedKalmanFilter | AugmentedUKF:
+class _TimedFilter:
+    """Delegates to a filter and records the wall time of each update + predict pair."""
+
+    def __init__(self, inner: Filter) -> None:
+        self.inner = inner
+        self.step_time_s: list[float] = []
+        self._t_update = 0.0
+
+    def __getattr__(self, name: str) -> Any:  # x_hat, P, gain
+        return getattr(self.inner, name)
+
+    def update(self, y: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        self.inner.update(y)
+        self._t_update = time.perf_counter() - t0
+
+    def predict(self, u: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        self.inner.predict(u)
+        self.step_time_s.append(self._t_update + time.perf_counter() - t0)
+
+
+def make_filter(est: dict[str, Any], seed: int = 0) -> Filter:
+    """The configured filter; `seed` (run.seed) seeds the particle filter's own stream."""
     x0 = np.array([est["x_hat0"]])
     P0 = np.array([[est["P0"]]])
     Q_w, R_v = np.array([[est["Q_w"]]]), np.array([[est["R_v"]]])
@@ -46,6 +71,20 @@ def make_filter(est: dict[str, Any]) -> ExtendedKalmanFilter | AugmentedUKF:
             beta=est["ukf_beta"],
             kappa=est["ukf_kappa"],
         )
+    if est["filter"] == "pf":  # bootstrap PF, beyond the thesis (section 5.5 left it aside)
+        return ParticleFilter(
+            model.f,  # (5.61) is vectorised over particle rows as written
+            model.h,
+            Q_w,
+            R_v,
+            x0,
+            P0,
+            n_particles=int(est["pf_particles"]),
+            resample_threshold=float(est["pf_resample_threshold"]),
+            # its own stream: the plant's Generator (run.seed) draws the same noise in
+            # the EKF, UKF and PF loops (common random numbers)
+            rng=np.random.default_rng([seed, int(est["pf_stream"])]),
+        )
     raise EmpcError(f"unknown filter {est['filter']!r} (choose from {', '.join(FILTERS)})")
 
 
@@ -68,9 +107,11 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
         u_min=ctl["u_min"],
         u_max=ctl["u_max"],
     )
-    estimator = make_filter(config["estimator"])
+    estimator = _TimedFilter(make_filter(config["estimator"], seed))
     rng = np.random.default_rng(seed)
     res = simulate(plant, nmpc, np.array([plant_cfg["x0"]]), steps, rng, estimator, hooks)
+    est_rec = res.rec.group("estimator")
+    est_rec["step_time_s"] = np.array(estimator.step_time_s)
     ctl_rec = res.rec.group("controller")
     trace = Trace(
         experiment="unobservable",
@@ -90,7 +131,7 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
                 "status": ctl_rec["status"],
                 "iterations": ctl_rec["iterations"],
             },
-            "estimator": res.rec.group("estimator"),
+            "estimator": est_rec,
         },
     )
     trace.metrics = unobservable_metrics(trace)

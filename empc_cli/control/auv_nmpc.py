@@ -1,0 +1,167 @@
+"""C7 (beyond the thesis): nonlinear MPC of the AUV by sequential quadratic programming.
+
+Same problem as C3 of section 3.3, solved to (near) optimality instead of by one QP: cost
+(3.30) with Q = diag(0, 0, Q_c, 1, 0) (3.29), constant R = R_c, terminal weight S, horizon
+Np, |beta| <= beta_max, but the predicted states come from the nonlinear Euler model (3.27)
+rolled out from the estimate, not from a linearisation. The NLP in U = (beta_0..beta_Np-1)
+
+    J(U) = z_0' Q z_0 + sum_{i=1}^{Np-1} z_i' Q z_i + z_Np' S z_Np + R_c sum_i beta_i^2,
+    x_{i+1} = x_i + delta f(x_i, beta_i, 0)  (3.27),  z_i = x_i[1:]
+
+is solved by a Gauss-Newton SQP of our own on the analytic Jacobians of ``models.auv`` (no
+CasADi/IPOPT: not a dependency of empc, and the NLP has box constraints only, so each SQP
+subproblem is exactly the C3 condensed box QP):
+
+1. iterate U^0 = the previous plan shifted by one with 0 appended (3.35), as C3;
+2. linearise the Euler model along the rollout of U^j (section 3.2.3, (3.36), (3.28)),
+   condense (3.42)-(3.48), solve the box QP with ``solve_box_qp`` -> U_qp;
+3. direction d = U_qp - U^j (feasible: the box is convex); backtracking line search
+   t = 1, 1/2, ... on the true J with the Armijo condition
+   J(U^j + t d) <= J(U^j) + c_1 t grad q(U^j)' d, where grad q = H U^j + g of the QP, which
+   equals grad J at U^j (the QP matches J to first order there);
+4. stop when max |t d| <= ``step_tol_rad`` (converged) or after ``max_iterations``.
+
+With ``max_iterations = 1`` and no line search the first iterate is the C3 plan exactly
+(tests/test_auv_nmpc.py). Status codes (recorded per step under ``controller/``):
+0 = converged; 1 = iteration limit, line-search failure or a later QP failure: the last
+accepted iterate (cost never above the warm start's) is applied; 5 = fallback as C1-C6: the
+first QP failed, the shifted previous plan is applied. Times as in ``auv_mpc``; ``iterations``
+counts SQP iterations, ``qp_iterations`` the solver's.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from empc_cli.control.auv_mpc import (
+    STATUS_FALLBACK,
+    Array,
+    MpcSettings,
+    ltv_along_plan,
+    stage_weight,
+    terminal_weight,
+)
+from empc_cli.control.condensed import cond_hessian, condense
+from empc_cli.control.qp import solve_box_qp
+from empc_cli.models import auv
+
+STATUS_CONVERGED = 0
+STATUS_NOT_CONVERGED = 1
+ARMIJO_C1 = 1e-4
+MIN_STEP = 1.0 / 64  # smallest line-search step tried before giving up
+
+
+@dataclass(frozen=True)
+class SqpSettings:
+    """SQP limits of C7 (the [nmpc] table of experiments/auv.toml)."""
+
+    max_iterations: int
+    step_tol_rad: float
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 1:
+            raise ValueError(f"[nmpc].max_iterations must be >= 1, got {self.max_iterations}")
+        if not self.step_tol_rad > 0.0:
+            raise ValueError(f"[nmpc].step_tol_rad must be positive, got {self.step_tol_rad}")
+
+
+def nonlinear_cost(
+    x_hat: ArrayLike, plan: ArrayLike, Q: Array, S: Array, R: float, p: auv.AuvParams, dt: float
+) -> float:
+    """J(U) above: the cost (3.30) of ``plan`` along the nonlinear Euler rollout (3.27)."""
+    plan = np.asarray(plan, dtype=float)
+    x = np.asarray(x_hat, dtype=float)
+    z0 = x[1:]
+    total = float(z0 @ Q @ z0 + R * plan @ plan)
+    for i, beta in enumerate(plan):
+        x = auv.euler_step(x, beta, dt, p)
+        z = x[1:]
+        total += float(z @ (S if i == plan.size - 1 else Q) @ z)
+    return total
+
+
+class AuvNmpc:
+    """C7: ``control(x_hat, k)`` like :class:`~empc_cli.control.auv_mpc.AuvMpc`."""
+
+    def __init__(
+        self, p: auv.AuvParams, s: MpcSettings, sqp: SqpSettings, line_search: bool = True
+    ) -> None:
+        self.p, self.s, self.sqp, self.line_search = p, s, sqp, line_search
+        self.Q = stage_weight(s)
+        self.S = terminal_weight(p, s)
+        self.R = s.input_weight  # constant R_c, as C3
+        self.plan = np.zeros(s.horizon)
+
+    def cost(self, x_hat: Array, plan: Array) -> float:
+        return nonlinear_cost(x_hat, plan, self.Q, self.S, self.R, self.p, self.s.sample_time_s)
+
+    def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
+        """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
+        t0 = time.perf_counter()
+        x_hat = np.asarray(x_hat, dtype=float)
+        z0, dt, bound = x_hat[1:], self.s.sample_time_s, self.s.beta_max_rad
+        U = np.append(self.plan[1:], 0.0)  # (3.35)
+        J = self.cost(x_hat, U)
+        status, cond, qp_status, qp_iters, sqp_iters = STATUS_NOT_CONVERGED, np.nan, 0, 0, 0
+        lin_t = asm_t = solve_t = search_t = cond_t = 0.0
+        for j in range(self.sqp.max_iterations):
+            t1 = time.perf_counter()
+            model = ltv_along_plan(x_hat, U, self.p, dt)[0]  # (3.36), (3.28)
+            t2 = time.perf_counter()
+            qp = condense(
+                model.A, model.B, z0, self.Q, self.R, self.S, c=model.c, u_min=-bound, u_max=bound
+            )  # (3.42)-(3.48)
+            t3 = time.perf_counter()
+            result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
+            lin_t, asm_t = lin_t + t2 - t1, asm_t + t3 - t2
+            solve_t += result.solve_time_s
+            qp_status, qp_iters = int(result.status), qp_iters + result.iterations
+            if j == 0:  # diagnostic of the first QP, as C3's cond(H)
+                t_c = time.perf_counter()
+                cond = cond_hessian(qp.H) if np.isfinite(qp.H).all() else float("nan")
+                cond_t = time.perf_counter() - t_c
+            if not result.ok:
+                if j == 0:
+                    status = STATUS_FALLBACK
+                break
+            sqp_iters += 1
+            d = result.u - U
+            t4 = time.perf_counter()
+            step, accepted = 1.0, not self.line_search
+            if self.line_search:
+                slope = float((qp.H @ U + qp.g) @ d)  # = grad J(U)' d
+                while step >= MIN_STEP:
+                    J_new = self.cost(x_hat, U + step * d)
+                    if J_new <= J + ARMIJO_C1 * step * slope:
+                        accepted = True
+                        break
+                    step *= 0.5
+            search_t += time.perf_counter() - t4
+            if not accepted:
+                break  # no decrease along the QP direction: keep U
+            U = U + step * d
+            J = J_new if self.line_search else self.cost(x_hat, U)
+            if step * float(np.max(np.abs(d))) <= self.sqp.step_tol_rad:
+                status = STATUS_CONVERGED
+                break
+        self.plan = np.clip(U, -bound, bound)  # guards round-off only: U is in the box
+        info: dict[str, float | int] = {
+            "status": status,
+            "qp_status": qp_status,
+            "cond_hessian": cond,
+            "cost": self.cost(x_hat, self.plan),
+            "weight_R": self.R,
+            "iterations": sqp_iters,
+            "qp_iterations": qp_iters,
+            "linearise_time_s": lin_t,
+            "assemble_time_s": asm_t,
+            "line_search_time_s": search_t,
+            "cond_time_s": cond_t,
+            "solve_time_s": solve_t,
+        }
+        info["step_time_s"] = time.perf_counter() - t0
+        return self.plan[:1].copy(), info
