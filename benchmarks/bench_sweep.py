@@ -4,7 +4,9 @@ A fixed metrics-only AUV sweep (C1/C4 from 20-100 m, seeds, ``DURATION_S`` simul
 seconds each) run three ways: a plain loop in this process, a LocalCluster with 1 worker
 and one with 2 workers. Prints runs per second, the scaling ratio 2 / 1 workers, and the
 engine overhead per task, (1-worker time - loop time) / runs. Cluster start-up is timed
-separately and left out of the throughput.
+separately and left out of the throughput. Dask workers run with one BLAS thread
+(``OMP_NUM_THREADS=1``); run with the same for a fair loop: ``OMP_NUM_THREADS=1
+OPENBLAS_NUM_THREADS=1 python benchmarks/bench_sweep.py``.
 """
 
 import os
@@ -40,6 +42,7 @@ def main() -> None:
     duration = float(sys.argv[2]) if len(sys.argv) > 2 else 20.0
     todo = points(runs, duration)
     print(f"cores={os.cpu_count()}, {len(todo)} AUV runs of {duration:g} s (metrics only)")
+    metric_row("auv", todo[0])  # warm-up: imports and first-call set-up, as a worker has
     start = time.perf_counter()
     for p in todo:
         metric_row("auv", p)
