@@ -27,7 +27,7 @@ def empc(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     "args, fragment",
     [
         (["run", "nosuch"], "No such command"),
-        (["run", "unobservable", "--filter", "pf"], "'pf' is not one of"),
+        (["run", "unobservable", "--filter", "xyz"], "'xyz' is not one of"),
         (["run", "unobservable", "--filter", "ekf", "--steps", "-5"], "--steps must be positive"),
         (
             ["run", "unobservable", "--filter", "ekf", "--spec", "/nonexistent.toml"],
