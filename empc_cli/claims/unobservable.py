@@ -175,5 +175,10 @@ CLAIMS = [
         ("ukf", "pf"),
         _pf_error_below_ukf,
         seeded=True,
+        # Finding: a tie, not a win. Over seeds 0-19 the PF's error is below the UKF's in 11
+        # (55 %), median ratio 0.99; mean squared error 0.093 (PF) vs 0.094 (UKF). Near x = 0
+        # the measurement x^3 carries almost no information, so both filters sit at the
+        # same limit (see DRIFT_RMS).
+        expected=False,
     ),
 ]
