@@ -80,7 +80,7 @@ def figure_specs() -> dict[str, FigureSpec]:
         specs["fig5_03"] = FigureSpec("fig5_03", "pbr", ("continuous-ekf",), pbr.draw_data)
         specs["fig5_04"] = FigureSpec("fig5_04", "pbr", continuous, pbr.draw_estimates)
         specs["fig5_05"] = FigureSpec("fig5_05", "pbr", ("continuous-ukf-param",), pbr.draw_mu)
-        sweep_cases = tuple(sweep_case(p) for p in pbr_grid())
+        sweep_cases = tuple(_pbr_sweep_path(Path(), p).stem for p in pbr_grid())
         specs["figS5_1"] = FigureSpec("figS5_1", "pbr", sweep_cases, pbr.draw_sensitivity, True)
     return dict(sorted(specs.items()))
 
@@ -153,6 +153,11 @@ def _unobs_tables(results: Path, out: Path) -> list[Path]:
     return tables.write_table(rows, out / "tables", "tableS5_2", _fmt, note, latex=True)
 
 
+def _pbr_sweep_path(results: Path, point: dict) -> Path:
+    """Trace of a PBR sensitivity point: the sweep engine names seeded points by their seed."""
+    return sweep_path(results, "pbr", sweep_case(point), point["run.seed"])
+
+
 def _pbr_tables(results: Path, out: Path) -> list[Path]:
     if "pbr" not in EXPERIMENTS:
         return []
@@ -167,7 +172,7 @@ def _pbr_tables(results: Path, out: Path) -> list[Path]:
         )
         rows = pbr.table5_3_rows([read_trace(p) for p in paths])
         written += tables.write_table(rows, out / "tables", "table5_3", _fmt, note, latex=True)
-    sweep = [sweep_path(results, "pbr", sweep_case(p)) for p in pbr_grid()]
+    sweep = [_pbr_sweep_path(results, p) for p in pbr_grid()]
     if all(p.exists() for p in sweep):
         note = (
             "tableS5_1: sensitivity of the EKF/UKF ordering to the initial biomass guess "
