@@ -21,9 +21,10 @@ def test_jacobians_match_finite_differences(seed):
     np.testing.assert_allclose(m.jac_h_x(x, v), fd(lambda z: m.h(z, v), x), atol=1e-6)
 
 
-def test_nmpc_gradient_is_the_adjoint_of_the_cost():
+def _nmpc() -> ShootingNMPC:
+    """The section 5.4 NMPC (q = 2, r = 1, F = 2 x^2, Np = 10) on the noise-free model."""
     zero = np.zeros(1)
-    nmpc = ShootingNMPC(
+    return ShootingNMPC(
         lambda x, u: m.f(x, u, zero),
         lambda x, u: m.jac_f_x(x, u, zero),
         m.jac_f_u,
@@ -32,6 +33,10 @@ def test_nmpc_gradient_is_the_adjoint_of_the_cost():
         S=2.0,
         horizon=10,
     )
+
+
+def test_nmpc_gradient_is_the_adjoint_of_the_cost():
+    nmpc = _nmpc()
     x0 = np.array([0.7])
     U = np.random.default_rng(1).normal(size=10)
     err = check_grad(
@@ -41,16 +46,7 @@ def test_nmpc_gradient_is_the_adjoint_of_the_cost():
 
 
 def test_nmpc_first_move_drives_state_to_zero():
-    zero = np.zeros(1)
-    nmpc = ShootingNMPC(
-        lambda x, u: m.f(x, u, zero),
-        lambda x, u: m.jac_f_x(x, u, zero),
-        m.jac_f_u,
-        Q=2.0,
-        R=1.0,
-        S=2.0,
-        horizon=10,
-    )
+    nmpc = _nmpc()
     u, info = nmpc.control(np.array([0.5]), 0)
     assert info["status"] == 0
     assert -0.5 < u[0] < 0  # pushes down, but weighs the input cost

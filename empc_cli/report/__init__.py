@@ -161,26 +161,49 @@ def _pbr_sweep_path(results: Path, point: dict) -> Path:
 def _pbr_tables(results: Path, out: Path) -> list[Path]:
     if "pbr" not in EXPERIMENTS:
         return []
-    written: list[Path] = []
     cases = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
-    paths = [trace_path(results, "pbr", c) for c in cases]
-    if all(p.exists() for p in paths):
-        note = (
-            "table5_3: MSE of biomass [(1e9 cell/l)^2] of the three filters on the synthetic "
-            "surrogate (seed of the figures), against the offline counts (the thesis's "
-            "reference) and against the surrogate's true X; thesis values for comparison."
-        )
-        rows = pbr.table5_3_rows([read_trace(p) for p in paths])
-        written += tables.write_table(rows, out / "tables", "table5_3", _fmt, note, latex=True)
-    sweep = [_pbr_sweep_path(results, p) for p in pbr_grid()]
-    if all(p.exists() for p in sweep):
-        note = (
-            "tableS5_1: sensitivity of the EKF/UKF ordering to the initial biomass guess "
-            "X_hat0 (true 1.8) and the sd of X in P0; MSE vs the true X over the whole run."
-        )
-        rows = pbr.sensitivity_rows([read_trace(p) for p in sweep])
-        written += tables.write_table(rows, out / "tables", "tableS5_1", _fmt, note, latex=True)
-    return written
+    note_5_3 = (
+        "table5_3: MSE of biomass [(1e9 cell/l)^2] of the three filters on the synthetic "
+        "surrogate (seed of the figures), against the offline counts (the thesis's "
+        "reference) and against the surrogate's true X; thesis values for comparison."
+    )
+    note_s5_1 = (
+        "tableS5_1: sensitivity of the EKF/UKF ordering to the initial biomass guess "
+        "X_hat0 (true 1.8) and the sd of X in P0; MSE vs the true X over the whole run."
+    )
+    return _table(
+        [trace_path(results, "pbr", c) for c in cases],
+        pbr.table5_3_rows,
+        out,
+        "table5_3",
+        _fmt,
+        note_5_3,
+        latex=True,
+    ) + _table(
+        [_pbr_sweep_path(results, p) for p in pbr_grid()],
+        pbr.sensitivity_rows,
+        out,
+        "tableS5_1",
+        _fmt,
+        note_s5_1,
+        latex=True,
+    )
+
+
+def _table(
+    paths: list[Path],
+    rows_of: Callable[[list[Trace]], list[dict[str, object]]],
+    out: Path,
+    table_id: str,
+    fmt: Callable[[object], str],
+    note: str,
+    latex: bool = False,
+) -> list[Path]:
+    """Write one table from its traces, or nothing while any of them is not run yet."""
+    if not all(p.exists() for p in paths):
+        return []
+    rows = rows_of([read_trace(p) for p in paths])
+    return tables.write_table(rows, out / "tables", table_id, fmt, note, latex=latex)
 
 
 def _fmt(value: object) -> str:
@@ -190,23 +213,27 @@ def _fmt(value: object) -> str:
 def _auv_tables(results: Path, out: Path) -> list[Path]:
     if "auv" not in EXPERIMENTS:
         return []
-    paths = [trace_path(results, "auv", case) for case in thesis_cases()]
-    written: list[Path] = []
-    if all(p.exists() for p in paths):
-        traces = [read_trace(p) for p in paths]
-        note = (
-            "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
-            "traces; cond(H) over the transient (until settling)."
-        )
-        rows = auv.table_rows(traces)
-        written += tables.write_table(rows, out / "tables", "table3_1", auv.fmt, note)
-    paths = [trace_path(results, "auv", case) for case in NMPC_COMPARISON]
-    if all(p.exists() for p in paths):
-        note = (
-            "table3_2 (beyond the thesis): C3 (LTV, R_c) vs C4 (LTV, state-dependent R) vs C7 "
-            "(SQP nonlinear MPC, R_c); closed-loop cost = sum over the run of (3.30)'s stage "
-            "cost on the true state with R = R_c; step time = the whole controller call."
-        )
-        rows = auv.nmpc_rows([read_trace(p) for p in paths])
-        written += tables.write_table(rows, out / "tables", "table3_2", auv.fmt, note)
-    return written
+    note_3_1 = (
+        "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
+        "traces; cond(H) over the transient (until settling)."
+    )
+    note_3_2 = (
+        "table3_2 (beyond the thesis): C3 (LTV, R_c) vs C4 (LTV, state-dependent R) vs C7 "
+        "(SQP nonlinear MPC, R_c); closed-loop cost = sum over the run of (3.30)'s stage "
+        "cost on the true state with R = R_c; step time = the whole controller call."
+    )
+    return _table(
+        [trace_path(results, "auv", case) for case in thesis_cases()],
+        auv.table_rows,
+        out,
+        "table3_1",
+        auv.fmt,
+        note_3_1,
+    ) + _table(
+        [trace_path(results, "auv", case) for case in NMPC_COMPARISON],
+        auv.nmpc_rows,
+        out,
+        "table3_2",
+        auv.fmt,
+        note_3_2,
+    )
