@@ -13,7 +13,9 @@ import os
 import sys
 import time
 
-from empc_cli.runs.sweep import dask_client, grid, metric_row, run_tasks, with_seeds
+from empc_cli.runs import resolve_config
+from empc_cli.runs.engine import dask_client, run_tasks
+from empc_cli.runs.sweep import grid, metric_row, with_seeds
 
 
 def points(runs: int, duration: float) -> list[dict]:
@@ -32,7 +34,8 @@ def on_cluster(workers: int, todo: list[dict]) -> tuple[float, float]:
         client.wait_for_workers(workers)
         ready = time.perf_counter()
         rows: list[dict] = []
-        run_tasks(client, metric_row, [("auv", p) for p in todo], lambda i, f: rows.append(f))
+        args = [("auv", p, resolve_config("auv", p)) for p in todo]
+        run_tasks(client, metric_row, args, lambda i, f: rows.append(f))
         assert len(rows) == len(todo)
         return ready - start, time.perf_counter() - ready
 
@@ -42,10 +45,11 @@ def main() -> None:
     duration = float(sys.argv[2]) if len(sys.argv) > 2 else 20.0
     todo = points(runs, duration)
     print(f"cores={os.cpu_count()}, {len(todo)} AUV runs of {duration:g} s (metrics only)")
-    metric_row("auv", todo[0])  # warm-up: imports and first-call set-up, as a worker has
+    # warm-up: imports and first-call set-up, as a worker has
+    metric_row("auv", todo[0], resolve_config("auv", todo[0]))
     start = time.perf_counter()
     for p in todo:
-        metric_row("auv", p)
+        metric_row("auv", p, resolve_config("auv", p))
     loop = time.perf_counter() - start
     print(f"plain loop: {loop:.2f} s, {len(todo) / loop:.2f} runs/s")
     timings = {}

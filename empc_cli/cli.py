@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from rich.progress import Progress
 
     from empc_cli.claims import ClaimResult
+    from empc_cli.runs.engine import Engine
 
 app = typer.Typer(
     add_completion=False,
@@ -48,6 +49,16 @@ Seed = Annotated[int | None, typer.Option(help="Seed of the run's Generator.")]
 Steps = Annotated[int | None, typer.Option(help="Closed-loop steps.")]
 Out = Annotated[Path | None, typer.Option(help="Trace file to write.")]
 Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical trace exists.")]
+Workers = Annotated[
+    int | None,
+    typer.Option(
+        help="Local Dask worker processes (default: one per core; 0: in this process, no Dask)."
+    ),
+]
+Scheduler = Annotated[
+    str | None,
+    typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://HOST:8786."),
+]
 
 
 class FilterName(StrEnum):
@@ -276,28 +287,49 @@ def data_export(
 
 
 @run_app.command("all")
-def run_all(results: Results = RESULTS_DIR, force: Force = False, quiet: Quiet = False) -> None:
-    """Every run the figures need; runs whose trace exists with the same config are kept."""
+def run_all(
+    results: Results = RESULTS_DIR,
+    force: Force = False,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
+    quiet: Quiet = False,
+) -> None:
+    """Every run the figures need, on the run engine; runs with the same config are kept."""
     start = time.perf_counter()
-    with progress_bar(quiet) as bar:
-        done, kept = _run_everything(results, force, bar)
+    with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+        done, kept = _run_everything(results, force, engine, bar)
     typer.echo(f"runs: {done} done, {kept} kept, {time.perf_counter() - start:.1f} s")
 
 
-def _run_everything(results: Path, force: bool, bar: Progress | None) -> tuple[int, int]:
-    """Every registered case and both sweeps; returns (runs done, runs kept)."""
-    from empc_cli.runs.pbr import pbr_grid
-    from empc_cli.runs.sweep import auv_grid, run_sweep
+def _engine(workers: int | None, scheduler: str | None) -> Engine:
+    from empc_cli.runs.engine import Engine
 
-    outcomes = []
-    for exp in EXPERIMENTS.values():
-        for case, overrides in exp.cases.items():
-            config = resolve_config(exp.name, overrides)
-            outcomes.append(execute(exp, config, trace_path(results, exp.name, case), bar, force))
-    outcomes += run_sweep("auv", auv_grid(), results, None, bar)  # for figS3_1
-    outcomes += run_sweep("pbr", pbr_grid(), results, None, bar)  # for figS5_1
-    kept = sum(o.skipped for o in outcomes)
-    return len(outcomes) - kept, kept
+    if workers is not None and workers < 0:
+        raise EmpcError(f"--workers must be 0 or more, got {workers}")
+    return Engine(workers, scheduler)
+
+
+def _run_everything(
+    results: Path, force: bool, engine: Engine, bar: Progress | None
+) -> tuple[int, int]:
+    """Every registered case, then each sweep figure's metrics table; (done, kept)."""
+    from empc_cli.runs import case_jobs
+    from empc_cli.runs.engine import run_jobs
+    from empc_cli.runs.sweep import FIGURE_SWEEPS, default_points, figure_table, run_metrics_sweep
+
+    jobs = [
+        job
+        for exp in EXPERIMENTS.values()
+        for job in case_jobs(exp, tuple(exp.cases), results)[0].values()
+    ]
+    outcomes = run_jobs(jobs, engine, bar, "figure runs", force).values()
+    done = sum(not o.skipped for o in outcomes)
+    kept = len(outcomes) - done
+    for fig_id, name in FIGURE_SWEEPS.items():
+        table = figure_table(results, fig_id)
+        ran, old, _ = run_metrics_sweep(name, default_points(name), table, engine, bar)
+        done, kept = done + ran, kept + old
+    return done, kept
 
 
 @app.command()
@@ -331,20 +363,15 @@ def sweep(
         Path | None,
         typer.Option(help="Table of --metrics-only (default: <results>/sweeps/<name>.h5)."),
     ] = None,
-    workers: Annotated[
-        int | None, typer.Option(help="Local Dask worker processes (default: one per core).")
-    ] = None,
-    scheduler: Annotated[
-        str | None,
-        typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://HOST:8786."),
-    ] = None,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
     results: Results = RESULTS_DIR,
     quiet: Quiet = False,
 ) -> None:
     """Sweep on Dask: traces in results/traces/<experiment>/sweep/, or one metrics table."""
-    from empc_cli.runs.pbr import pbr_grid
     from empc_cli.runs.sweep import (
         auv_grid,
+        default_points,
         parse_grid,
         parse_values,
         run_metrics_sweep,
@@ -354,33 +381,29 @@ def sweep(
     from empc_cli.runs.sweep import grid as product
 
     experiment(name)
-    _positive("--workers", workers)
     axes = parse_grid(name, list(grid or []))
     if controllers or offsets:
         if name != "auv" or axes:
             raise EmpcError("--controllers/--offsets are AUV options, not used with --grid")
         ctl = [c.strip() for c in controllers.split(",")] if controllers else None
-        points = auv_grid(ctl, parse_values(offsets) if offsets else None)
+        points = with_seeds(auv_grid(ctl, parse_values(offsets) if offsets else None), seeds)
     elif axes:
-        points = product(axes)
-    elif name in ("auv", "pbr"):
-        points = auv_grid() if name == "auv" else pbr_grid()
+        points = with_seeds(product(axes), seeds)
     else:
-        raise EmpcError(f"no sweep defined for experiment {name!r}: give --grid KEY=VALUES")
+        points = default_points(name, seeds)  # the spec's sweep, its seeds unless --seeds
     for c in {p["mpc.controller"] for p in points if "mpc.controller" in p}:
         if c not in AuvController.__members__:
-            raise EmpcError(f"unknown controller {c!r} (choose from C1..C6)")
+            raise EmpcError(f"unknown controller {c!r} (choose from C1..C7)")
     if min((p["run.offset_m"] for p in points if "run.offset_m" in p), default=1.0) <= 0:
         raise EmpcError("offsets must be positive")
-    points = with_seeds(points, seeds)
     start = time.perf_counter()
-    with progress_bar(quiet) as bar:
+    with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         if metrics_only:
             table = out or results / "sweeps" / f"{name}.h5"
-            ran, kept, failed = run_metrics_sweep(name, points, table, workers, bar, scheduler)
+            ran, kept, failed = run_metrics_sweep(name, points, table, engine, bar)
             summary = f"{ran} rows written ({failed} failed), {kept} kept; {table}"
         else:
-            outcomes = run_sweep(name, points, results, workers, bar, scheduler)
+            outcomes = run_sweep(name, points, results, engine, bar)
             kept = sum(o.skipped for o in outcomes)
             summary = f"{len(outcomes) - kept} done, {kept} kept"
     typer.echo(f"sweep {name}: {summary}, {time.perf_counter() - start:.1f} s")
@@ -428,9 +451,11 @@ def check(
         bool, typer.Option("--baseline", help="Also compare run metrics with the baseline.")
     ] = False,
     baseline_file: BaselineFile = BASELINE_FILE,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
     quiet: Quiet = False,
 ) -> None:
-    """Evaluate the thesis claims on traces (running missing runs); exit 1 on a FAIL.
+    """Evaluate the thesis claims on traces (missing runs run on the engine); exit 1 on a FAIL.
 
     With --baseline, exit 1 also when a run's config hash or a metric drifted.
     """
@@ -445,9 +470,9 @@ def check(
 
     _positive("--seeds", seeds)
     reference = read_baseline(baseline_file) if baseline else None
-    with progress_bar(quiet) as bar:
-        rows = evaluate_claims(results, seeds, bar)
-        current = current_metrics(results, bar) if reference is not None else None
+    with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+        rows = evaluate_claims(results, seeds, engine, bar)
+        current = current_metrics(results, engine, bar) if reference is not None else None
     counts = _print_claims(rows)
     if json_out:
         typer.echo(f"ledger: {write_claims(rows, results / CLAIMS_FILE)}")
@@ -487,6 +512,8 @@ def _print_claims(rows: list[ClaimResult]) -> dict[str, int]:
 def write_baseline_cmd(
     results: Results = RESULTS_DIR,
     out: BaselineFile = BASELINE_FILE,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
     quiet: Quiet = False,
 ) -> None:
     """Write the metric baseline of every registered run (missing runs are run first).
@@ -495,8 +522,8 @@ def write_baseline_cmd(
     """
     from empc_cli.claims.ledger import write_baseline
 
-    with progress_bar(quiet) as bar:
-        path = write_baseline(results, out, bar)
+    with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+        path = write_baseline(results, out, engine, bar)
     typer.echo(f"baseline: {path}")
 
 
@@ -505,6 +532,8 @@ def all_cmd(
     seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
     results: Results = RESULTS_DIR,
     force: Force = False,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
     quiet: Quiet = False,
 ) -> None:
     """Every run, every figure and table, the claim ledger and the gallery; one summary line.
@@ -517,9 +546,9 @@ def all_cmd(
 
     _positive("--seeds", seeds)
     start = time.perf_counter()
-    with progress_bar(quiet) as bar:
-        done, kept = _run_everything(results, force, bar)
-        rows = evaluate_claims(results, seeds, bar)
+    with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+        done, kept = _run_everything(results, force, engine, bar)
+        rows = evaluate_claims(results, seeds, engine, bar)
     written, skipped, up_to_date = draw_figures(results, results)
     tables = write_tables(results, results)
     counts = _print_claims(rows)

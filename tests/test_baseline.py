@@ -11,6 +11,7 @@ from empc_cli.claims import ledger
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
 from empc_cli.runs import trace_path
+from empc_cli.runs.engine import Engine
 from tests.test_cli import empc
 
 
@@ -21,16 +22,16 @@ def receding_only(monkeypatch):
 
 
 def test_rerun_matches_the_baseline(tmp_path, receding_only):
-    path = ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", None)
+    path = ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", Engine(0), None)
     baseline = ledger.read_baseline(path)
     assert baseline["receding/horizon"]["metrics"]["settling_step_2pct"] > 0
     shutil.rmtree(tmp_path / "r")  # a fresh run of the same code and spec
-    assert ledger.compare(baseline, ledger.current_metrics(tmp_path / "r", None)) == []
+    assert ledger.compare(baseline, ledger.current_metrics(tmp_path / "r", Engine(0), None)) == []
 
 
 def test_changed_spec_number_changes_hash_and_is_reported(tmp_path, monkeypatch, receding_only):
     baseline = ledger.read_baseline(
-        ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", None)
+        ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", Engine(0), None)
     )
     specs = tmp_path / "experiments"
     shutil.copytree(config.EXPERIMENTS_DIR, specs)
@@ -39,7 +40,7 @@ def test_changed_spec_number_changes_hash_and_is_reported(tmp_path, monkeypatch,
     assert "\ngain = 1.2\n" in text
     spec.write_text(text.replace("\ngain = 1.2\n", "\ngain = 1.3\n"))
     monkeypatch.setattr(config, "EXPERIMENTS_DIR", specs)
-    drifts = ledger.compare(baseline, ledger.current_metrics(tmp_path / "r", None))
+    drifts = ledger.compare(baseline, ledger.current_metrics(tmp_path / "r", Engine(0), None))
     items = {d.item for d in drifts}
     assert "config_sha256" in items
     assert "rms_one_step_prediction_error" in items  # the rerun's numbers moved too
@@ -68,7 +69,7 @@ def test_tolerance_rules(old, new, drift):
 
 
 def test_missing_metric_fails_new_run_is_a_note(tmp_path, receding_only):
-    path = ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", None)
+    path = ledger.write_baseline(tmp_path / "r", tmp_path / "metrics.json", Engine(0), None)
     kept = ledger.read_baseline(path)["receding/horizon"]["metrics"]
     trace = read_trace(trace_path(tmp_path / "r", "receding", "horizon"))
     assert "median_solve_time_s" in trace.metrics and "median_solve_time_s" not in kept

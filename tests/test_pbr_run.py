@@ -175,8 +175,3 @@ def test_zero_order_hold_reuses_the_last_sample():
         last = sampled[sampled <= k][-1]
         assert held.measure(np.zeros(2), k, None)[0] == data.tic[last]
     assert np.isnan(pbr.Replay(data).measure(np.zeros(2), sampled[1] - 1, None)[0])
-
-
-def test_sweep_case_names_match_the_runs():
-    point = pbr.pbr_grid()[5]
-    assert pbr.sweep_case(point) == pbr.case_of(resolve_config("pbr", point))

@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
+import time
 
+import pandas as pd
 import pytest
+from distributed import Client
 
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
 from empc_cli.runs import experiment, resolve_config
+from empc_cli.runs.engine import Engine
 from empc_cli.runs.sweep import (
+    _TableWriter,
     auv_grid,
     grid,
     metric_row,
@@ -57,25 +65,40 @@ def test_sweep_bad_input(args, fragment):
     assert len(res.stderr.strip().splitlines()) == 1
 
 
-def test_small_parallel_sweep_resumes(tmp_path):
+@pytest.fixture(scope="module")
+def cluster():
+    """One real 2-worker LocalCluster shared by the tests of this module."""
+    with Engine(2) as engine:
+        yield engine
+
+
+def test_small_parallel_sweep_resumes(tmp_path, cluster):
     points = [{**p, "run.duration_s": 4.0} for p in auv_grid(["C1", "C5"], [20.0])]
-    first = run_sweep("auv", points, tmp_path, 2, None)
+    first = run_sweep("auv", points, tmp_path, cluster, None)
     assert [o.skipped for o in first] == [False, False]
     trace = read_trace(sweep_path(tmp_path, "auv", "C5-offset20"))
     assert trace.config["mpc"]["controller"] == "C5" and trace.steps == 20
     sweep_path(tmp_path, "auv", "C1-offset20").unlink()
-    again = run_sweep("auv", points, tmp_path, 2, None)
+    again = run_sweep("auv", points, tmp_path, cluster, None)
     assert sorted(o.skipped for o in again) == [False, True]
 
 
-def test_two_worker_cluster_matches_a_sequential_loop(tmp_path):
+def _same_metrics(a: dict, b: dict) -> bool:
+    """Equal bit for bit (repr: exact for floats, NaN equals NaN), wall-clock metrics aside."""
+    wall = ("solve_time_s", "step_time_s")
+    return {k: repr(v) for k, v in a.items() if not k.endswith(wall)} == {
+        k: repr(v) for k, v in b.items() if not k.endswith(wall)
+    }
+
+
+def test_two_worker_cluster_matches_a_sequential_loop(tmp_path, cluster):
     """24 short runs on a real 2-worker LocalCluster give a plain loop's metrics, bit for bit."""
     points = [
         {**p, "run.duration_s": 3.0, "run.seed": seed}
         for p in auv_grid(["C1", "C4"], [20.0, 60.0, 100.0])
         for seed in range(4)
     ]
-    outcomes = run_sweep("auv", points, tmp_path, 2, None)
+    outcomes = run_sweep("auv", points, tmp_path, cluster, None)
     assert len(outcomes) == 24 and not any(o.skipped for o in outcomes)
     exp = experiment("auv")
     for point in points:
@@ -83,18 +106,14 @@ def test_two_worker_cluster_matches_a_sequential_loop(tmp_path):
         loop = exp.run(config, None).metrics
         seed = point["run.seed"]
         swept = read_trace(sweep_path(tmp_path, "auv", exp.case_of(config), seed)).metrics
-        wall = {k for k in loop if k.endswith(("solve_time_s", "step_time_s"))}
-        # repr: exact for floats (bit for bit) and equal for NaN
-        assert {k: repr(v) for k, v in swept.items() if k not in wall} == {
-            k: repr(v) for k, v in loop.items() if k not in wall
-        }
+        assert _same_metrics(swept, loop)
 
 
-def _dies_on_c5(name, point):
+def _dies_on_c5(name, point, config):
     """A task whose worker process dies on C5 points (a crashed worker, not an exception)."""
     if point["mpc.controller"] == "C5":
         os._exit(1)
-    return metric_row(name, point)
+    return metric_row(name, point, config)
 
 
 def _short(controllers, seeds=2):
@@ -102,10 +121,10 @@ def _short(controllers, seeds=2):
     return with_seeds(grid(axes), seeds)
 
 
-def test_metrics_table_failed_rows_and_resume(tmp_path):
+def test_metrics_table_failed_rows_and_resume(tmp_path, cluster):
     table = tmp_path / "auv.h5"
     points = _short(["C1", "C9", "C4"])
-    assert run_metrics_sweep("auv", points, table, 2, None, flush_every=2) == (6, 0, 2)
+    assert run_metrics_sweep("auv", points, table, cluster, None, flush_every=2) == (6, 0, 2)
     rows = read_table(table)
     assert len(rows) == 6 and set(rows.columns) >= {"run.seed", "config_sha256", "wall_s"}
     bad = rows[rows["mpc.controller"] == "C9"]
@@ -113,14 +132,15 @@ def test_metrics_table_failed_rows_and_resume(tmp_path):
     good = rows[rows["status"] == "ok"]
     assert len(good) == 4 and good["input_total_variation"].notna().all()
     # resume: only the failed rows run again, the finished ones are kept
-    assert run_metrics_sweep("auv", points, table, 2, None) == (2, 4, 2)
+    assert run_metrics_sweep("auv", points, table, cluster, None) == (2, 4, 2)
     assert len(read_table(table)) == 6
 
 
 def test_killed_worker_is_a_failed_row(tmp_path):
     table = tmp_path / "auv.h5"
     points = _short(["C1", "C5"], seeds=1)
-    ran, kept, failed = run_metrics_sweep("auv", points, table, 2, None, task=_dies_on_c5)
+    with Engine(2) as engine:  # its own cluster: a worker of it dies
+        ran, kept, failed = run_metrics_sweep("auv", points, table, engine, None, task=_dies_on_c5)
     rows = read_table(table).set_index("mpc.controller")
     assert (ran, kept) == (2, 0) and failed >= 1
     assert rows.loc["C5", "status"] == "failed" and "Killed" in rows.loc["C5", "error"]
@@ -150,3 +170,78 @@ def test_grid_keys_resolve_to_the_spec():
         "run.seed": [1, 2],
     }
     assert len(with_seeds(grid(axes), 3)) == 36
+
+
+@pytest.fixture
+def scheduler(tmp_path):
+    """A Dask scheduler and one worker process started apart from empc (as on a cluster)."""
+    info = tmp_path / "scheduler.json"
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    procs = [subprocess.Popen([*dask, "--port", "0", "--scheduler-file", str(info)], **QUIET)]
+    try:
+        deadline = time.monotonic() + 60
+        while not info.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        worker = [sys.executable, "-m", "distributed.cli.dask_worker", "--nthreads", "1"]
+        procs.append(subprocess.Popen([*worker, "--scheduler-file", str(info)], **QUIET))
+        address = json.loads(info.read_text())["address"]
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(1, timeout=60)
+        yield address
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+            proc.wait(timeout=30)
+
+
+QUIET = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+
+
+def test_sweep_on_a_separately_started_scheduler(tmp_path, scheduler):
+    """--scheduler: the same rows as a sequential loop, from a cluster empc did not start."""
+    table = tmp_path / "auv.h5"
+    points = _short(["C1", "C4"])
+    res = empc(
+        "sweep", "auv", "--grid", "controller=C1,C4", "--grid", "offset=20",
+        "--grid", "duration=2", "--seeds", "2", "--metrics-only", "--out", str(table),
+        "--scheduler", scheduler, "--quiet",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    rows = read_table(table)
+    assert len(rows) == 4 and (rows["status"] == "ok").all()
+    for point in points:
+        loop = metric_row("auv", point, resolve_config("auv", point))
+        sel = (rows["mpc.controller"] == point["mpc.controller"]) & (
+            rows["run.seed"] == point["run.seed"]
+        )
+        (row,) = rows[sel].to_dict("records")
+        metrics = {k: v for k, v in loop.items() if k not in ("wall_s",) and k not in point}
+        assert _same_metrics({k: row[k] for k in metrics}, metrics)
+
+
+def test_unreachable_scheduler_is_one_line(tmp_path):
+    res = empc(
+        "sweep", "auv", "--grid", "offset=20", "--metrics-only", "--out", str(tmp_path / "t.h5"),
+        "--scheduler", "tcp://127.0.0.1:9", "--quiet",
+    )  # fmt: skip
+    assert res.returncode == 2 and "cannot reach the Dask scheduler" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_metric_columns_survive_failed_rows_written_first(tmp_path):
+    """Rows that failed (no metrics) flushed before any run succeeded keep no column from
+    the later rows out of the table: the table is rewritten with the union of columns."""
+    points = _short(["C9", "C1"], seeds=2)  # C9 is not a controller: its runs raise
+    rows = [metric_row("auv", p, resolve_config("auv", p)) for p in points]
+    writer = _TableWriter(tmp_path / "t.h5", ["mpc.controller", "run.seed"])
+    for batch in (rows[:2], rows[2:]):  # the failed rows first, as a fast failure comes back
+        writer.rows = list(batch)
+        writer.flush()
+    table = read_table(tmp_path / "t.h5")
+    assert list(table["status"]) == ["failed", "failed", "ok", "ok"]
+    assert table.loc[2:, "input_total_variation"].notna().all()
+    # resume from the file: a new writer appends rows with the same columns
+    again = _TableWriter(tmp_path / "t.h5", ["mpc.controller", "run.seed"])
+    again.rows = [rows[2]]
+    again.flush()
+    assert len(pd.read_hdf(tmp_path / "t.h5", "runs")) == 5

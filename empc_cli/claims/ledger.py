@@ -32,7 +32,8 @@ from empc_cli import __version__
 from empc_cli.claims import ClaimResult, evaluate
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.runs import EXPERIMENTS, execute, experiment, resolve_config, run_cases, trace_path
+from empc_cli.runs import EXPERIMENTS, case_jobs, experiment
+from empc_cli.runs.engine import Engine, run_jobs
 
 CLAIMS_FILE = "claims.json"
 BASELINE_FILE = Path("results/baseline/metrics.json")
@@ -61,10 +62,18 @@ def figure_ids(text: str) -> list[str]:
     return [f"{kind}{chapter}_{n:0{width}d}" for n in numbers]
 
 
-def evaluate_claims(results: Path, seeds: int, progress: Progress | None) -> list[ClaimResult]:
-    """Every registered claim on the traces under ``results`` (missing runs are run)."""
+def evaluate_claims(
+    results: Path, seeds: int, engine: Engine, progress: Progress | None
+) -> list[ClaimResult]:
+    """Every registered claim on the traces under ``results``; missing runs run on ``engine``."""
     from empc_cli.claims.registry import CLAIMS
 
+    per_claim = [
+        case_jobs(experiment(c.experiment), c.cases, results, seeds if c.seeded else None)
+        for c in CLAIMS
+    ]
+    jobs = [job for batches in per_claim for batch in batches for job in batch.values()]
+    run_jobs(jobs, engine, progress, "claim runs")
     cache: dict[Path, Trace] = {}  # each trace is read once, however many claims use it
 
     def load(path: Path) -> Trace:
@@ -72,12 +81,10 @@ def evaluate_claims(results: Path, seeds: int, progress: Progress | None) -> lis
             cache[path] = read_trace(path)
         return cache[path]
 
-    rows = []
-    for claim in CLAIMS:
-        exp = experiment(claim.experiment)
-        per_seed = run_cases(exp, claim.cases, results, progress, seeds if claim.seeded else None)
-        rows.append(evaluate(claim, [{c: load(p) for c, p in paths.items()} for paths in per_seed]))
-    return rows
+    return [
+        evaluate(claim, [{case: load(j.path) for case, j in b.items()} for b in batches])
+        for claim, batches in zip(CLAIMS, per_claim, strict=True)
+    ]
 
 
 def _number(value: float) -> float | None:
@@ -135,16 +142,19 @@ def registered_runs() -> list[tuple[str, str]]:
     return [(exp.name, case) for exp in EXPERIMENTS.values() for case in exp.cases]
 
 
-def current_metrics(results: Path, progress: Progress | None) -> dict[str, dict[str, Any]]:
+def current_metrics(
+    results: Path, engine: Engine, progress: Progress | None
+) -> dict[str, dict[str, Any]]:
     """Config hash and metrics (not wall-clock) of every registered run; missing ones run."""
+    jobs = {
+        f"{name}/{case}": case_jobs(EXPERIMENTS[name], (case,), results)[0][case]
+        for name, case in registered_runs()
+    }
+    run_jobs(list(jobs.values()), engine, progress, "baseline runs")
     runs: dict[str, dict[str, Any]] = {}
-    pairs = registered_runs()
-    task = None if progress is None else progress.add_task("baseline runs", total=len(pairs))
-    for name, case in pairs:
-        exp = EXPERIMENTS[name]
-        config = resolve_config(name, exp.cases[case])
-        trace = read_trace(execute(exp, config, trace_path(results, name, case)).path)
-        runs[f"{name}/{case}"] = {
+    for run, job in jobs.items():
+        trace = read_trace(job.path)
+        runs[run] = {
             "config_sha256": trace.config_sha256,
             "seed": trace.seed,
             "metrics": {
@@ -153,8 +163,6 @@ def current_metrics(results: Path, progress: Progress | None) -> dict[str, dict[
                 if not k.endswith(WALLCLOCK_SUFFIXES)
             },
         }
-        if progress is not None and task is not None:
-            progress.advance(task)
     return runs
 
 
@@ -164,14 +172,14 @@ def _json_scalar(value: Any) -> Any:
     return value
 
 
-def write_baseline(results: Path, path: Path, progress: Progress | None) -> Path:
+def write_baseline(results: Path, path: Path, engine: Engine, progress: Progress | None) -> Path:
     """Write the baseline of the current code's runs under ``results`` to ``path``."""
     doc = {
         "schema": BASELINE_SCHEMA,
         "written_by": "empc baseline",
         "empc_version": __version__,
         "tolerance": TOLERANCE_TEXT,
-        "runs": current_metrics(results, progress),
+        "runs": current_metrics(results, engine, progress),
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")

@@ -1,7 +1,9 @@
-"""Figures and tables drawn from traces only (never from typed-in numbers).
+"""Figures and tables drawn from run outputs only (never from typed-in numbers).
 
 ``figure_specs()`` maps a figure id (``figC_NN``) to the traces it reads and its drawing
-function; which case feeds which figure comes from the run registry.
+function; which case feeds which figure comes from the run registry. The sweep figures
+(figS3_1, figS5_1) read the rows of their metrics-only sweep table instead
+(``runs.sweep.figure_rows``): every row is one run's metrics, computed by the run.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from functools import partial
 from pathlib import Path
 from typing import NamedTuple
 
+import pandas as pd
 from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace, read_trace, trace_stamp
@@ -21,8 +24,7 @@ from empc_cli.errors import EmpcError
 from empc_cli.report import auv, diagrams, pbr, pe_mpc, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
 from empc_cli.runs.auv import THESIS_OFFSETS_M, thesis_cases
-from empc_cli.runs.pbr import pbr_grid, sweep_case
-from empc_cli.runs.sweep import auv_grid, sweep_path
+from empc_cli.runs.sweep import figure_rows, figure_table
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
 NMPC_COMPARISON = tuple(f"{c}-offset{o}" for c in ("C3", "C4", "C7") for o in THESIS_OFFSETS_M)
@@ -34,7 +36,7 @@ class FigureSpec:
     experiment: str  # "" for a drawing (no trace)
     cases: tuple[str, ...]
     draw: Callable[..., Figure]  # called with one Trace per case, in order
-    sweep: bool = False  # the cases are sweep runs (results/traces/<experiment>/sweep/)
+    table: bool = False  # draw(rows): reads the rows of its sweep table, not traces
 
 
 def figure_specs() -> dict[str, FigureSpec]:
@@ -64,10 +66,7 @@ def figure_specs() -> dict[str, FigureSpec]:
             specs[fig_id] = FigureSpec(
                 fig_id, "auv", cases, partial(auv.draw_condition, fig_id=fig_id)
             )
-        sweep_cases = tuple(
-            f"{p['mpc.controller']}-offset{p['run.offset_m']:g}" for p in auv_grid()
-        )
-        specs["figS3_1"] = FigureSpec("figS3_1", "auv", sweep_cases, auv.draw_sweep, sweep=True)
+        specs["figS3_1"] = FigureSpec("figS3_1", "auv", (), auv.draw_sweep, table=True)
         specs["figS3_2"] = FigureSpec("figS3_2", "auv", NMPC_COMPARISON, auv.draw_nmpc)
     if "pe-mpc" in EXPERIMENTS:
         for case, ids in EXPERIMENTS["pe-mpc"].figures.items():
@@ -80,8 +79,7 @@ def figure_specs() -> dict[str, FigureSpec]:
         specs["fig5_03"] = FigureSpec("fig5_03", "pbr", ("continuous-ekf",), pbr.draw_data)
         specs["fig5_04"] = FigureSpec("fig5_04", "pbr", continuous, pbr.draw_estimates)
         specs["fig5_05"] = FigureSpec("fig5_05", "pbr", ("continuous-ukf-param",), pbr.draw_mu)
-        sweep_cases = tuple(_pbr_sweep_path(Path(), p).stem for p in pbr_grid())
-        specs["figS5_1"] = FigureSpec("figS5_1", "pbr", sweep_cases, pbr.draw_sensitivity, True)
+        specs["figS5_1"] = FigureSpec("figS5_1", "pbr", (), pbr.draw_sensitivity, table=True)
     return dict(sorted(specs.items()))
 
 
@@ -118,19 +116,32 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
     for fig_id, spec in specs.items():
         if only and fig_id not in only:
             continue
-        where = sweep_path if spec.sweep else trace_path
-        paths = [where(results, spec.experiment, c) for c in spec.cases]
-        if not only and not all(p.exists() for p in paths):
-            drawn.skipped.append(fig_id)
-            continue
+        if spec.table:
+            rows = figure_rows(results, fig_id)
+            if rows is None:
+                if only:
+                    raise EmpcError(f"{fig_id}: its sweep has not run yet ('empc run all')")
+                drawn.skipped.append(fig_id)
+                continue
+            stat = figure_table(results, fig_id).stat()
+            stamps: list[object] = [[len(rows), stat.st_size, stat.st_mtime_ns]]
+        else:
+            paths = [trace_path(results, spec.experiment, c) for c in spec.cases]
+            if not only and not all(p.exists() for p in paths):
+                drawn.skipped.append(fig_id)
+                continue
+            stamps = [trace_stamp(p) for p in paths]
         key_file = fig_dir / f".{fig_id}.key"
-        key = json.dumps({"code": code, "traces": [trace_stamp(p) for p in paths]})
+        key = json.dumps({"code": code, "traces": stamps})
         outputs = [fig_dir / f"{fig_id}.{ext}" for ext in ("png", "pdf")]
         if key_file.exists() and key_file.read_text() == key and all(o.exists() for o in outputs):
             drawn.kept.append(fig_id)
             continue
-        traces: list[Trace] = [read_trace(p) for p in paths]
-        drawn.written.extend(style.save(spec.draw(*traces), fig_dir, fig_id))
+        if spec.table:
+            figure = spec.draw(rows)
+        else:
+            figure = spec.draw(*[read_trace(p) for p in paths])
+        drawn.written.extend(style.save(figure, fig_dir, fig_id))
         key_file.write_text(key)
     return drawn
 
@@ -151,11 +162,6 @@ def _unobs_tables(results: Path, out: Path) -> list[Path]:
     )
     rows = unobservable.table_rows([read_trace(p) for p in paths])
     return tables.write_table(rows, out / "tables", "tableS5_2", _fmt, note, latex=True)
-
-
-def _pbr_sweep_path(results: Path, point: dict) -> Path:
-    """Trace of a PBR sensitivity point: the sweep engine names seeded points by their seed."""
-    return sweep_path(results, "pbr", sweep_case(point), point["run.seed"])
 
 
 def _pbr_tables(results: Path, out: Path) -> list[Path]:
@@ -179,15 +185,22 @@ def _pbr_tables(results: Path, out: Path) -> list[Path]:
         _fmt,
         note_5_3,
         latex=True,
-    ) + _table(
-        [_pbr_sweep_path(results, p) for p in pbr_grid()],
-        pbr.sensitivity_rows,
-        out,
-        "tableS5_1",
-        _fmt,
-        note_s5_1,
-        latex=True,
-    )
+    ) + _sweep_table(results, out, "figS5_1", pbr.sensitivity_rows, "tableS5_1", note_s5_1)
+
+
+def _sweep_table(
+    results: Path,
+    out: Path,
+    fig_id: str,
+    rows_of: Callable[[pd.DataFrame], list[dict[str, object]]],
+    table_id: str,
+    note: str,
+) -> list[Path]:
+    """Write a table from a sweep figure's rows, or nothing while the sweep has not run."""
+    frame = figure_rows(results, fig_id)
+    if frame is None:
+        return []
+    return tables.write_table(rows_of(frame), out / "tables", table_id, _fmt, note, latex=True)
 
 
 def _table(

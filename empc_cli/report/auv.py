@@ -4,8 +4,10 @@ Figs 3.34-3.35 (Hessian condition number, C3 vs C4), drawn from AUV traces only.
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
+from empc_cli.claims import wilson
 from empc_cli.core.trace import Trace
 from empc_cli.report.style import COLORS, new_figure
 
@@ -123,37 +125,72 @@ def draw_condition(const_weight: Trace, state_weight: Trace, fig_id: str) -> Fig
     return fig
 
 
-def draw_sweep(*traces: Trace) -> Figure:
-    """figS3_1 (beyond the thesis): success and settling time vs offset, per controller."""
-    from empc_cli.metrics.auv import auv_metrics
+def sweep_success(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per (controller, offset) of the offset sweep's rows: runs, successes (``converged``:
+    |kappa| < 1.5 m over the last 20 s and no loop), share with its Wilson 95 % interval,
+    median settling time of the successes, failed (raised or lost) runs."""
+    cells = []
+    for (ctl, offset), cell in frame.groupby(["mpc.controller", "run.offset_m"]):
+        ok = cell[cell["status"] == "ok"]
+        success = ok["converged"] > 0.5
+        n = len(ok)
+        lo, hi = wilson(int(success.sum()), n) if n else (np.nan, np.nan)
+        cells.append(
+            {
+                "controller": ctl,
+                "offset_m": float(offset),
+                "runs": n,
+                "successes": int(success.sum()),
+                "p_success": float(success.mean()) if n else np.nan,
+                "ci_low": lo,
+                "ci_high": hi,
+                "median_settling_s": float(ok.loc[success, "settling_time_s"].median()),
+                "failed_runs": int(len(cell) - n),
+            }
+        )
+    return pd.DataFrame(cells)
 
-    fig, (ax_ok, ax_ts) = new_figure(2, 1, height_in=5.5)
-    by_ctl: dict[str, list[tuple[float, bool, float]]] = {}
-    for trace in traces:
-        ctl, offset = _case(trace)
-        m = auv_metrics(trace)
-        by_ctl.setdefault(ctl, []).append((offset, bool(m["converged"]), m["settling_time_s"]))
-    for i, (ctl, points) in enumerate(sorted(by_ctl.items())):
-        offsets, ok, settle = (np.array(v, dtype=float) for v in zip(*sorted(points), strict=True))
-        line = ax_ok.plot(offsets, ok + 0.03 * (i - 2.5), "o-", ms=3, label=ctl)[0]
-        ax_ts.plot(offsets[ok > 0], settle[ok > 0], "o-", ms=3, color=line.get_color())
-        failing = offsets[ok == 0]
-        if failing.size:
-            ax_ok.axvline(failing.min(), color=line.get_color(), ls=":", lw=1)
+
+def draw_sweep(frame: pd.DataFrame) -> Figure:
+    """figS3_1 (beyond the thesis): success probability (Wilson 95 % band) and settling time
+    vs initial offset, per controller, from the offset sweep's rows (one per run and seed)."""
+    cells = sweep_success(frame)
+    fig, (ax_ok, ax_ts) = new_figure(2, 1, height_in=6.0)
+    controllers = sorted(cells["controller"].unique())
+    for i, ctl in enumerate(controllers):
+        c = cells[cells["controller"] == ctl].sort_values("offset_m")
+        shift = 0.6 * (i - (len(controllers) - 1) / 2)  # m, keeps overlapping curves apart
+        line = ax_ok.plot(c["offset_m"] + shift, c["p_success"], "o-", ms=3, label=ctl)[0]
+        colour = line.get_color()
+        ax_ok.fill_between(
+            c["offset_m"] + shift, c["ci_low"], c["ci_high"], color=colour, alpha=0.12
+        )
+        ax_ts.plot(c["offset_m"], c["median_settling_s"], "o-", ms=3, color=colour)
+        below = c[c["p_success"] < 0.5]
+        if len(below):
+            first = float(below["offset_m"].min())
             ax_ok.annotate(
-                f"{ctl} fails from {failing.min():g} m",
-                (failing.min(), 0.5 - 0.08 * i),
+                f"{ctl}: p < 0.5 from {first:g} m",
+                (first, 0.55 - 0.07 * i),
                 fontsize=7,
-                color=line.get_color(),
+                color=colour,
             )
-    ax_ok.set_yticks([0, 1], ["fails", "succeeds"])
+    seeds = int(cells["runs"].max() + cells["failed_runs"].max())
+    failed = int(cells["failed_runs"].sum())
+    ax_ok.set_ylim(-0.05, 1.05)
     ax_ok.set_xlabel("initial offset [m]")
-    ax_ok.legend(loc="center right", ncols=2)
-    ax_ok.set_title("(a) success: |kappa| < 1.5 m over the last 20 s and no loop", loc="left")
+    ax_ok.set_ylabel("P(success)")
+    ax_ok.legend(loc="lower left", ncols=4)
+    ax_ok.set_title(
+        f"(a) share of {seeds} altimeter-noise seeds with |kappa| < 1.5 m over the last 20 s "
+        f"and no loop; band: Wilson 95 %{f'; {failed} failed runs' if failed else ''}",
+        loc="left",
+        fontsize=8,
+    )
     ax_ts.set_xlabel("initial offset [m]")
     ax_ts.set_ylabel("settling time [s]")
-    ax_ts.set_title("(b) settling time of the successful runs", loc="left")
-    fig.suptitle("Figure S3.1 (beyond the thesis): AUV offset sweep, controllers C1-C6")
+    ax_ts.set_title("(b) median settling time of the successful runs", loc="left")
+    fig.suptitle(f"Figure S3.1 (beyond the thesis): AUV offset sweep, {', '.join(controllers)}")
     return fig
 
 

@@ -27,7 +27,7 @@ from empc_cli.report import FigureSpec, figure_specs
 from empc_cli.report.auv import CONTROLLERS
 from empc_cli.runs import trace_path
 from empc_cli.runs.auv import FIGURES as AUV_FIGURES
-from empc_cli.runs.sweep import sweep_path
+from empc_cli.runs.sweep import figure_rows, figure_table
 
 # Figures per thesis chapter (FIGURES.md; tests/test_report_catalogue.py checks the count).
 CHAPTER_FIGURES = {1: 1, 2: 1, 3: 35, 4: 18, 5: 7}
@@ -92,8 +92,9 @@ CAPTIONS = {
     "it near 0.",
     "figS5_2": "Supplementary (beyond the thesis): the section 5.4 loop with an EKF, a UKF and "
     "a bootstrap particle filter on the same plant noise; state, error, gain, filter step time.",
-    "figS3_1": "Supplementary: AUV offset sweep, which controllers reach the floor from which "
-    "initial offsets.",
+    "figS3_1": "Supplementary: AUV offset sweep (C1-C7 x 10-150 m x altimeter-noise seeds, "
+    "metrics only): probability of reaching the floor from each initial offset, with its "
+    "Wilson 95 % interval.",
 }
 for _case, _ids in AUV_FIGURES.items():  # Figs 3.2-3.33: one pair per thesis case
     _ctl, _offset = _case.split("-offset")
@@ -163,13 +164,17 @@ def _sources(spec: FigureSpec | None, results: Path, out: Path) -> str:
     """Trace files (with the config hash stored in each) a figure is drawn from."""
     if spec is None:
         return "not registered in figure_specs()"
+    if spec.table:
+        path = figure_table(results, spec.fig_id)
+        rows = figure_rows(results, spec.fig_id)
+        if rows is None:
+            return f"sweep table {html.escape(str(path))} (not complete yet: 'empc run all')"
+        failed = int((rows["status"] != "ok").sum())
+        return f"{len(rows)} runs ({failed} failed), one row each, in " + _link(
+            path, out, path.name
+        )
     if not spec.cases:
         return "drawing (no trace)"
-    if spec.sweep:
-        paths = [sweep_path(results, spec.experiment, c) for c in spec.cases]
-        present = sum(p.exists() for p in paths)
-        folder = paths[0].parent
-        return f"{present} of {len(paths)} sweep traces in " + _link(folder, out, f"{folder}/")
     items = []
     for case in spec.cases:
         path = trace_path(results, spec.experiment, case)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace
@@ -177,35 +178,38 @@ def table5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
     return rows
 
 
-def sensitivity_rows(traces: list[Trace]) -> list[dict[str, object]]:
-    """Per (X_hat0, sd X0): median MSE vs true X per filter and the share of UKF wins."""
-    by_point: dict[tuple[float, float], dict[str, dict[int, float]]] = {}
-    for tr in traces:
-        cont = tr.config["continuous"]
-        key = (float(cont["X_hat0"]), float(cont["sd_X0"]))
-        mse = by_point.setdefault(key, {}).setdefault(_filter(tr), {})
-        mse[tr.seed] = float(pbr_metrics(tr)["mse_true"])
+def sensitivity_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
+    """Per (X_hat0, sd X0) of the sensitivity sweep's rows (one per run, metrics only):
+    median MSE vs true X per filter and the share of seeds where the UKF beats the EKF."""
+    ok = frame[frame["status"] == "ok"]
     rows = []
-    for (x0, sd), mse in sorted(by_point.items()):
-        seeds = sorted(set(mse["ekf"]) & set(mse["ukf"]))
-        ekf = np.array([mse["ekf"][s] for s in seeds])
-        ukf = np.array([mse["ukf"][s] for s in seeds])
-        row: dict[str, object] = {"X_hat0": x0, "sd X in P0": sd}
-        for f, values in mse.items():
-            row[f"median MSE {FILTER_LABELS[f]}"] = float(np.median(list(values.values())))
-        row["median EKF/UKF MSE ratio"] = float(np.median(ekf / ukf))
-        row["UKF < EKF (share of seeds)"] = float(np.mean(ukf < ekf))
+    for (x0, sd), cell in ok.groupby(["continuous.X_hat0", "continuous.sd_X0"]):
+        mse = cell.pivot(index="run.seed", columns="estimator.filter", values="mse_true")
+        paired = mse.dropna(subset=["ekf", "ukf"])
+        row: dict[str, object] = {"X_hat0": float(x0), "sd X in P0": float(sd)}
+        for f in mse.columns:
+            row[f"median MSE {FILTER_LABELS[f]}"] = float(mse[f].median())
+        row["median EKF/UKF MSE ratio"] = float((paired["ekf"] / paired["ukf"]).median())
+        row["UKF < EKF (share of seeds)"] = float((paired["ukf"] < paired["ekf"]).mean())
         if "ukf-param" in mse:
-            par = np.array([mse["ukf-param"][s] for s in seeds])
-            row["UKF+mu < EKF (share of seeds)"] = float(np.mean(par < ekf))
-        row["seeds"] = len(seeds)
+            row["UKF+mu < EKF (share of seeds)"] = float(
+                (paired["ukf-param"] < paired["ekf"]).mean()
+            )
+        row["seeds"] = len(paired)
+        failed = frame[
+            (frame["continuous.X_hat0"] == x0)
+            & (frame["continuous.sd_X0"] == sd)
+            & (frame["status"] != "ok")
+        ]
+        row["failed runs"] = len(failed)
         rows.append(row)
     return rows
 
 
-def draw_sensitivity(*traces: Trace) -> Figure:
-    """figS5_1: EKF/UKF MSE ratio and share of UKF wins over X_hat0 x sd(X) in P0."""
-    rows = sensitivity_rows(list(traces))
+def draw_sensitivity(frame: pd.DataFrame) -> Figure:
+    """figS5_1: EKF/UKF MSE ratio and share of UKF wins over X_hat0 x sd(X) in P0, from the
+    rows of the sensitivity sweep (metrics-only table)."""
+    rows = sensitivity_rows(frame)
     xs = sorted({float(r["X_hat0"]) for r in rows})
     sds = sorted({float(r["sd X in P0"]) for r in rows})
     ratio = np.full((len(sds), len(xs)), np.nan)

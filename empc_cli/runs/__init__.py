@@ -12,11 +12,11 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from empc_cli.config import config_sha256, get, load_spec, resolve, spec_path
+from empc_cli.config import config_sha256, load_spec, resolve, spec_path
 from empc_cli.core.loop import StepHook
 from empc_cli.core.trace import Trace, stored_config_sha256, write_trace
 from empc_cli.errors import EmpcError
@@ -125,6 +125,19 @@ class Outcome:
     seconds: float
 
 
+class Job(NamedTuple):
+    """One run to make: experiment name, resolved config, trace path."""
+
+    experiment: str
+    config: dict[str, Any]
+    path: Path
+
+
+def trace_is_current(out: Path, config: dict[str, Any]) -> bool:
+    """A trace exists at ``out`` with the config hash of ``config`` (the run can be skipped)."""
+    return out.exists() and stored_config_sha256(out) == config_sha256(config)
+
+
 @contextmanager
 def progress_bar(quiet: bool) -> Iterator[Progress | None]:
     """One rich progress display for a command; ``None`` when quiet."""
@@ -149,7 +162,7 @@ def execute(
     force: bool = False,
 ) -> Outcome:
     """Run one case and write its trace, unless a trace with the same config hash exists."""
-    if not force and out.exists() and stored_config_sha256(out) == config_sha256(config):
+    if not force and trace_is_current(out, config):
         return Outcome(out, True, 0.0)
     hooks: list[StepHook] = []
     task = None
@@ -162,37 +175,19 @@ def execute(
     return Outcome(out, False, time.perf_counter() - start)
 
 
-def seed_key(config: dict[str, Any]) -> int:
-    return int(get(config, "run.seed"))
-
-
-def run_cases(
-    exp: Experiment,
-    cases: tuple[str, ...],
-    results: Path,
-    progress: Progress | None,
-    seeds: int | None = None,
-) -> list[dict[str, Path]]:
-    """Traces of ``cases`` (figure runs, or seeds 0..seeds-1), running the missing ones.
-
-    One progress bar for the whole batch. Returns one {case: path} dict per seed (a single
-    dict for the figure runs).
-    """
+def case_jobs(
+    exp: Experiment, cases: tuple[str, ...], results: Path, seeds: int | None = None
+) -> list[dict[str, Job]]:
+    """Runs of ``cases``: the figure runs (one dict), or one dict per seed 0..seeds-1."""
     seed_list: list[int | None] = [None] if seeds is None else list(range(seeds))
-    task = None
-    if progress is not None:
-        label = f"{exp.name} {','.join(cases)}" + ("" if seeds is None else f" x {seeds} seeds")
-        task = progress.add_task(label[:60], total=len(seed_list) * len(cases))
-    batches: list[dict[str, Path]] = []
+    batches = []
     for seed in seed_list:
-        paths = {}
+        jobs = {}
         for case in cases:
-            overrides = (
-                dict(exp.cases[case]) if seed is None else {**exp.cases[case], "run.seed": seed}
-            )
+            overrides = dict(exp.cases[case])
+            if seed is not None:
+                overrides["run.seed"] = seed
             config = resolve_config(exp.name, overrides)
-            paths[case] = execute(exp, config, trace_path(results, exp.name, case, seed)).path
-            if progress is not None and task is not None:
-                progress.advance(task)
-        batches.append(paths)
+            jobs[case] = Job(exp.name, config, trace_path(results, exp.name, case, seed))
+        batches.append(jobs)
     return batches

@@ -235,13 +235,9 @@ def sweep_label(X_hat0: float, sd_X0: float, seed: int) -> str:
     return f"x{X_hat0:g}-sd{sd_X0:g}-seed{seed}"
 
 
-def sweep_case(point: dict[str, Any]) -> str:
-    """Case name of a sweep point, as :func:`case_of` names its resolved config."""
-    return f"continuous-{point['estimator.filter']}-{point['run.label']}"
-
-
-def pbr_grid() -> list[dict[str, Any]]:
-    """Sensitivity grid of the spec's [sweep] table: X_hat0 x sd(X) in P0 x filter x seed."""
+def pbr_grid(seeds: int | None = None) -> list[dict[str, Any]]:
+    """Sensitivity grid of the spec's [sweep] table: X_hat0 x sd(X) in P0 x filter x seed
+    (seeds 0..N-1, N = the table's ``seeds`` unless given)."""
     from empc_cli.config import load_spec, spec_path
 
     table = load_spec(spec_path("pbr"))["sweep"]
@@ -257,5 +253,5 @@ def pbr_grid() -> list[dict[str, Any]]:
         for x in table["X_hat0"]
         for sd in table["sd_X0"]
         for f in table["filters"]
-        for s in range(int(table["seeds"]))
+        for s in range(seeds or int(table["seeds"]))
     ]

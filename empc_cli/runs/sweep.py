@@ -1,21 +1,18 @@
-"""Parameter sweeps: many independent runs over a grid, in parallel on local cores.
+"""Parameter sweeps: many independent runs over a grid, on the run engine (Dask).
 
-Each grid point is a dict of dotted-key overrides; its trace goes to
+Each grid point is a dict of dotted-key overrides. With traces, a point's trace goes to
 ``results/traces/<experiment>/sweep/<case>.h5`` and is skipped when it already exists with
-the same config hash (an interrupted sweep resumes). Runs are independent tasks on Dask
-(``dask.distributed``): a ``LocalCluster`` of worker processes (one per core) by default, or
-an existing cluster given by its scheduler address; tasks are submitted in bounded batches.
+the same config hash; metrics only, a point is one row of one HDF5 table, skipped when an
+``ok`` row of its config hash exists. Either way an interrupted sweep resumes.
 """
 
 from __future__ import annotations
 
 import itertools
-import logging
 import os
 import time
 import warnings
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,10 +22,12 @@ from tables import NaturalNameWarning
 
 from empc_cli.config import config_sha256, load_spec, spec_path
 from empc_cli.errors import EmpcError
-from empc_cli.runs import Outcome, execute, experiment, resolve_config
+from empc_cli.runs import Job, Outcome, experiment, resolve_config
+from empc_cli.runs.engine import Engine, run_jobs
+from empc_cli.runs.pbr import pbr_grid
 
 if TYPE_CHECKING:
-    from distributed import Client, Future
+    from distributed import Future
 
 
 def parse_values(text: str) -> list[float]:
@@ -57,107 +56,30 @@ def grid(axes: dict[str, list[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*axes.values())]
 
 
-def _run_point(name: str, overrides: dict[str, Any], results: Path) -> Outcome:
-    exp = experiment(name)
-    config = resolve_config(name, overrides)
-    seed = overrides.get("run.seed")
-    return execute(exp, config, sweep_path(results, name, exp.case_of(config), seed))
-
-
-@contextmanager
-def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
-    """A client of the cluster at ``scheduler``, else of a new local cluster of processes.
-
-    The local cluster has ``workers`` single-threaded worker processes (default: one per
-    core) and gives up on a task whose worker died instead of retrying it elsewhere.
-    """
-    import dask
-    from distributed import Client, LocalCluster
-
-    if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise EmpcError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
-        with client:
-            yield client
-        return
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        cluster = LocalCluster(
-            n_workers=workers or os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",  # any free port: never collides with another cluster
-            silence_logs=logging.ERROR,
-        )
-        with cluster, Client(cluster) as client:
-            yield client
-
-
-def run_tasks(
-    client: Client,
-    fn: Callable[..., Any],
-    args: Sequence[tuple[Any, ...]],
-    done: Callable[[int, Future], None],
-    batch: int | None = None,
-) -> None:
-    """Submit ``fn(*a)`` for each ``a`` with at most ``batch`` in flight; ``done(i, future)``.
-
-    ``batch`` defaults to twice the cluster's worker threads, so a sweep of 10^5 runs never
-    holds more than a few futures; ``done`` is called as each task completes (any order).
-    """
-    from distributed import as_completed
-
-    limit = batch or 2 * max(1, sum(client.nthreads().values()))
-    todo = iter(enumerate(args))
-    index: dict[str, int] = {}
-    pending = as_completed()
-
-    def submit_next() -> None:
-        item = next(todo, None)
-        if item is not None:
-            future = client.submit(fn, *item[1], pure=False)
-            index[future.key] = item[0]
-            pending.add(future)
-
-    for _ in range(limit):
-        submit_next()
-    for future in pending:
-        done(index.pop(future.key), future)
-        future.release()
-        submit_next()
-
-
 def run_sweep(
     name: str,
     points: list[dict[str, Any]],
     results: Path,
-    workers: int | None,
+    engine: Engine,
     progress: Progress | None,
-    scheduler: str | None = None,
 ) -> list[Outcome]:
-    """Run every grid point on Dask, one trace each; one progress bar fed by completions."""
-    experiment(name)  # unknown names fail before any process starts
+    """Run every grid point on the engine, one trace each; one progress bar."""
+    exp = experiment(name)  # unknown names fail before any process starts
+    jobs = []
     for point in points:  # and so do malformed overrides
-        resolve_config(name, point)
-    task = None if progress is None else progress.add_task(f"sweep {name}", total=len(points))
-    outcomes: list[Outcome] = []
-
-    def done(_: int, future: Future) -> None:
-        outcomes.append(future.result())
-        if progress is not None and task is not None:
-            progress.advance(task)
-
-    with dask_client(workers, scheduler) as client:
-        run_tasks(client, _run_point, [(name, p, results) for p in points], done)
-    return sorted(outcomes, key=lambda o: o.path)
+        config = resolve_config(name, point)
+        path = sweep_path(results, name, exp.case_of(config), point.get("run.seed"))
+        jobs.append(Job(name, config, path))
+    outcomes = run_jobs(jobs, engine, progress, f"sweep {name}")
+    return sorted(outcomes.values(), key=lambda o: o.path)
 
 
 def auv_grid(
     controllers: list[str] | None = None, offsets: list[float] | None = None
 ) -> list[dict[str, Any]]:
-    """The AUV offset sweep: the spec's [sweep] table unless controllers/offsets are given."""
-    table = load_spec(spec_path("auv")).get("sweep", {})
+    """The AUV offset grid (no seeds): the spec's [sweep] table unless controllers/offsets
+    are given."""
+    table = _sweep_table("auv")
     controllers = controllers or list(table.get("controllers", ()))
     offsets = offsets or parse_values(str(table.get("offsets_m", "")))
     if not controllers or not offsets:
@@ -165,6 +87,43 @@ def auv_grid(
     if min(offsets) <= 0:
         raise EmpcError(f"offsets must be positive, got {min(offsets):g}")
     return grid({"mpc.controller": controllers, "run.offset_m": offsets})
+
+
+def _sweep_table(name: str) -> dict[str, Any]:
+    return load_spec(spec_path(name)).get("sweep", {})
+
+
+def default_points(name: str, seeds: int | None = None) -> list[dict[str, Any]]:
+    """The spec's own sweep (AUV controllers x offsets, the PBR sensitivity grid) on seeds
+    0..N-1, N from the spec's [sweep] table unless ``seeds`` is given."""
+    if seeds is not None and seeds < 1:
+        raise EmpcError(f"--seeds must be at least 1, got {seeds}")
+    if name == "auv":
+        return with_seeds(auv_grid(), seeds or int(_sweep_table("auv").get("seeds", 1)))
+    if name == "pbr":
+        return pbr_grid(seeds)
+    raise EmpcError(f"no sweep defined for experiment {name!r}: give --grid KEY=VALUES")
+
+
+FIGURE_SWEEPS = {"figS3_1": "auv", "figS5_1": "pbr"}  # figure id -> experiment of its sweep
+
+
+def figure_table(results: Path, fig_id: str) -> Path:
+    """The metrics-only table a sweep figure reads: ``<results>/sweeps/<fig_id>.h5``."""
+    return results / "sweeps" / f"{fig_id}.h5"
+
+
+def figure_rows(results: Path, fig_id: str) -> pd.DataFrame | None:
+    """The rows of a figure's sweep (its spec grid, by config hash), or None until every
+    point has a row; failed rows are included (column ``status``)."""
+    name = FIGURE_SWEEPS[fig_id]
+    path = figure_table(results, fig_id)
+    if not path.exists():
+        return None
+    wanted = {config_sha256(resolve_config(name, p)) for p in default_points(name)}
+    frame = read_table(path)
+    frame = frame[frame["config_sha256"].isin(wanted)].reset_index(drop=True)
+    return frame if len(frame) == len(wanted) else None
 
 
 def _flat_keys(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -228,12 +187,12 @@ FIXED_COLUMNS = ("config_sha256", "status", "error", "wall_s")
 ERROR_CHARS = 240
 
 
-def metric_row(name: str, point: dict[str, Any]) -> dict[str, Any]:
-    """Run one point without a trace: its grid values, hash, metrics, status and wall time.
+def metric_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[str, Any]:
+    """Run ``config`` (the point's resolved config) without a trace: one table row of the
+    point's grid values, config hash, metrics, status and wall time.
 
     A run that raises gives a row with status ``failed`` and the error, never an exception.
     """
-    config = resolve_config(name, point)
     row: dict[str, Any] = {**point, "config_sha256": config_sha256(config)}
     start = time.perf_counter()
     try:
@@ -283,34 +242,45 @@ class _TableWriter:
         self.rows.append(row)
 
     def flush(self) -> None:
-        """Append the buffered rows; the columns are fixed by the first row that ran."""
+        """Append the buffered rows. Rows with a column the table lacks (the first rows, or
+        the first run that succeeded after failed rows without metrics) rewrite the table
+        with the union of the columns, to a temporary file renamed over the old one."""
         if not self.rows:
             return
-        if self.columns is None:
-            ran = [r for r in self.rows if r["status"] == "ok"] or self.rows
-            fixed = [*self.grid_keys, *FIXED_COLUMNS]
-            self.columns = fixed + sorted(k for k in ran[0] if k not in fixed)
-        frame = pd.DataFrame(self.rows).reindex(columns=self.columns)
+        frame = pd.DataFrame(self.rows)
+        self.rows = []
+        if self.columns is not None and set(frame.columns) <= set(self.columns):
+            self._write(frame.reindex(columns=self.columns), self.path, "a")
+            return
+        old = [] if self.columns is None else [pd.read_hdf(self.path, TABLE_KEY)]
+        seen = set(frame.columns).union(*(set(o.columns) for o in old))
+        fixed = [c for c in (*self.grid_keys, *FIXED_COLUMNS) if c in seen]
+        self.columns = fixed + sorted(seen - set(fixed))
+        whole = pd.concat([*old, frame], ignore_index=True).reindex(columns=self.columns)
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        self._write(whole, tmp, "w")
+        os.replace(tmp, self.path)
+
+    @staticmethod
+    def _write(frame: pd.DataFrame, path: Path, mode: str) -> None:
         for col in frame.columns:
             if frame[col].dtype == object:
                 frame[col] = frame[col].fillna("").astype(str)
         sizes = {c: ERROR_CHARS if c == "error" else 64 for c in frame if frame[c].dtype == object}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NaturalNameWarning)  # dotted column names
-            with pd.HDFStore(self.path, mode="a") as store:
+            with pd.HDFStore(path, mode=mode) as store:
                 store.append(TABLE_KEY, frame, format="table", min_itemsize=sizes, index=False)
-        self.rows = []
 
 
 def run_metrics_sweep(
     name: str,
     points: list[dict[str, Any]],
     table: Path,
-    workers: int | None,
+    engine: Engine,
     progress: Progress | None,
-    scheduler: str | None = None,
-    task: Callable[[str, dict[str, Any]], dict[str, Any]] = metric_row,
+    task: Callable[[str, dict[str, Any], dict[str, Any]], dict[str, Any]] = metric_row,
     flush_every: int = 50,
 ) -> tuple[int, int, int]:
     """One row per point appended to ``table``; points with an ``ok`` row are not rerun.
@@ -319,10 +289,14 @@ def run_metrics_sweep(
     Returns (rows written, rows kept, failed rows written).
     """
     experiment(name)
-    hashes = [config_sha256(resolve_config(name, p)) for p in points]
+    configs = [resolve_config(name, p) for p in points]
     writer = _TableWriter(table, sorted({k for p in points for k in p}))
     done = writer.finished()
-    todo = [(p, h) for p, h in zip(points, hashes, strict=True) if h not in done]
+    todo = [
+        (p, c, sha)
+        for p, c in zip(points, configs, strict=True)
+        if (sha := config_sha256(c)) not in done
+    ]
     bar = None if progress is None else progress.add_task(f"sweep {name}", total=len(todo))
     failed = 0
 
@@ -331,7 +305,7 @@ def run_metrics_sweep(
         try:
             row = future.result()
         except Exception as exc:  # the worker died (KilledWorker) or the task was lost
-            point, sha = todo[i]
+            point, _, sha = todo[i]
             msg = f"{type(exc).__name__}: {exc}"[:ERROR_CHARS]
             row = {**point, "config_sha256": sha, "status": "failed", "error": msg, "wall_s": 0.0}
         failed += row["status"] != "ok"
@@ -342,9 +316,7 @@ def run_metrics_sweep(
             progress.advance(bar)
 
     try:
-        if todo:
-            with dask_client(workers, scheduler) as client:
-                run_tasks(client, task, [(name, p) for p, _ in todo], collect)
+        engine.map(task, [(name, p, c) for p, c, _ in todo], collect)
     finally:
         writer.flush()
     return len(todo), len(points) - len(todo), failed

@@ -1,0 +1,179 @@
+"""The run engine: independent runs as tasks on Dask (``dask.distributed``).
+
+Every command that runs more than one case (``empc run all``, ``empc sweep``, ``empc check``,
+``empc all``, ``empc baseline``) sends its runs here. An :class:`Engine` is a local cluster of
+worker processes (one single-threaded worker per core) or an existing cluster given by its
+scheduler address; the cluster starts on first use, so a command with nothing to run starts
+none. Tasks are submitted in bounded batches and reported as they complete.
+
+Workers receive resolved configs, never spec file names, so a remote worker needs the
+``empc`` package but not the spec files; trace paths are sent as absolute paths (a remote
+cluster writing traces needs a file system shared with the client; ``--metrics-only``
+sweeps return their rows to the client and need none).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rich.progress import Progress
+
+from empc_cli.errors import EmpcError
+from empc_cli.runs import Job, Outcome, execute, experiment, trace_is_current
+
+if TYPE_CHECKING:
+    from distributed import Client, Future
+
+
+@contextmanager
+def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
+    """A client of the cluster at ``scheduler``, else of a new local cluster of processes.
+
+    The local cluster has ``workers`` single-threaded worker processes (default: one per
+    core) and gives up on a task whose worker died instead of retrying it elsewhere.
+    """
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise EmpcError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+        with client:
+            yield client
+        return
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # any free port: never collides with another cluster
+            silence_logs=logging.ERROR,
+        )
+        with cluster, Client(cluster) as client:
+            yield client
+
+
+def run_tasks(
+    client: Client,
+    fn: Callable[..., Any],
+    args: Sequence[tuple[Any, ...]],
+    done: Callable[[int, Future], None],
+    batch: int | None = None,
+) -> None:
+    """Submit ``fn(*a)`` for each ``a`` with at most ``batch`` in flight; ``done(i, future)``.
+
+    ``batch`` defaults to twice the cluster's worker threads, so a sweep of 10^5 runs never
+    holds more than a few futures; ``done`` is called as each task completes (any order).
+    """
+    from distributed import as_completed
+
+    limit = batch or 2 * max(1, sum(client.nthreads().values()))
+    todo = iter(enumerate(args))
+    index: dict[str, int] = {}
+    pending = as_completed()
+
+    def submit_next() -> None:
+        item = next(todo, None)
+        if item is not None:
+            future = client.submit(fn, *item[1], pure=False)
+            index[future.key] = item[0]
+            pending.add(future)
+
+    for _ in range(limit):
+        submit_next()
+    for future in pending:
+        done(index.pop(future.key), future)
+        future.release()
+        submit_next()
+
+
+class Engine:
+    """Where a command's runs execute; use as a context manager (closes the cluster).
+
+    ``workers``: local worker processes (default one per core; 0 runs every task in this
+    process, one after another, without Dask: for debugging and small jobs); ``scheduler``:
+    address of an existing cluster (``tcp://HOST:PORT``), used instead of a local one.
+    """
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+        self.workers, self.scheduler = workers, scheduler
+        self._stack = ExitStack()
+        self._client: Client | None = None
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stack.close()
+        self._client = None
+
+    @property
+    def client(self) -> Client:
+        """The cluster's client, started on first use."""
+        if self._client is None:
+            self._client = self._stack.enter_context(dask_client(self.workers, self.scheduler))
+        return self._client
+
+    def map(
+        self,
+        fn: Callable[..., Any],
+        args: Sequence[tuple[Any, ...]],
+        done: Callable[[int, Future], None],
+    ) -> None:
+        """``fn(*a)`` for every ``a`` on the cluster, ``done(i, future)`` as each completes."""
+        if not args:
+            return
+        if self.workers == 0 and self.scheduler is None:
+            for i, a in enumerate(args):
+                future: concurrent.futures.Future = concurrent.futures.Future()
+                try:
+                    future.set_result(fn(*a))
+                except Exception as exc:  # delivered through the future, as Dask does
+                    future.set_exception(exc)
+                done(i, future)
+            return
+        run_tasks(self.client, fn, args, done)
+
+
+def _execute(job: Job, force: bool) -> Outcome:
+    return execute(experiment(job.experiment), job.config, job.path, force=force)
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    engine: Engine,
+    progress: Progress | None,
+    label: str,
+    force: bool = False,
+) -> dict[Path, Outcome]:
+    """Each job's trace: kept when it exists with the same config hash, else run on ``engine``.
+
+    Jobs with the same path run once. One progress bar (``label``) counts completed runs.
+    Returns the outcome per trace path (as given).
+    """
+    unique = {job.path: job for job in jobs}
+    outcomes = {
+        p: Outcome(p, True, 0.0)
+        for p, job in unique.items()
+        if not force and trace_is_current(p, job.config)
+    }
+    todo = [job for p, job in unique.items() if p not in outcomes]
+    bar = None if progress is None or not todo else progress.add_task(label, total=len(todo))
+
+    def done(i: int, future: Future) -> None:
+        ran = future.result()
+        outcomes[todo[i].path] = Outcome(todo[i].path, ran.skipped, ran.seconds)
+        if progress is not None and bar is not None:
+            progress.advance(bar)
+
+    absolute = [(job._replace(path=job.path.absolute()), force) for job in todo]
+    engine.map(_execute, absolute, done)
+    return outcomes
