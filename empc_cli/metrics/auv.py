@@ -10,8 +10,11 @@ Definitions (AUV-PARAMETERS.md, "MPC settings that worked"):
 - ``reversals``: sign changes between consecutive moves |beta_k - beta_{k-1}| > 0.05 rad.
 - ``median_cond_hessian_transient``, ``max_cond_hessian_transient``: cond(H) (3.43) over the
   transient, the samples up to the settling time (the whole run if it never settles).
-- ``median_step_time_s`` (whole controller step), ``median_solve_time_s``,
-  ``mean_solve_time_s`` (solver call).
+- ``median_step_time_s``, ``max_step_time_s`` (whole controller step),
+  ``median_solve_time_s``, ``mean_solve_time_s`` (solver call).
+- ``closed_loop_cost``: :func:`closed_loop_cost`, the yardstick of C3 vs C4 vs C7.
+- ``non_optimal_steps``: steps whose controller status is not 0 (fallback, or an SQP that
+  stopped at its iteration limit).
 - ``ekf_kappa_rms_error_m``: rms of kappa_hat - kappa after the first 10 s (NaN without an
   estimator, i.e. full state feedback).
 - ``fallback_steps``: steps whose controller status is 5 (shifted previous plan applied).
@@ -78,10 +81,13 @@ def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
         "median_cond_hessian_transient": float(np.nanmedian(cond)),
         "max_cond_hessian_transient": float(np.nanmax(cond)),
         "median_step_time_s": float(np.median(ctl["step_time_s"])),
+        "max_step_time_s": float(np.max(ctl["step_time_s"])),
         "median_solve_time_s": float(np.median(ctl["solve_time_s"])),
         "mean_solve_time_s": float(np.mean(ctl["solve_time_s"])),
         "ekf_kappa_rms_error_m": ekf_rms,
         "fallback_steps": int(np.count_nonzero(ctl["status"] == STATUS_FALLBACK)),
+        "non_optimal_steps": int(np.count_nonzero(ctl["status"] != 0)),
+        "closed_loop_cost": closed_loop_cost(trace),
     }
 
 

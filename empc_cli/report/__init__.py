@@ -235,18 +235,29 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
         "(SQP nonlinear MPC, R_c); closed-loop cost = sum over the run of (3.30)'s stage "
         "cost on the true state with R = R_c; step time = the whole controller call."
     )
-    return _table(
-        [trace_path(results, "auv", case) for case in thesis_cases()],
-        auv.table_rows,
-        out,
-        "table3_1",
-        auv.fmt,
-        note_3_1,
-    ) + _table(
-        [trace_path(results, "auv", case) for case in NMPC_COMPARISON],
-        auv.nmpc_rows,
-        out,
-        "table3_2",
-        auv.fmt,
-        note_3_2,
+    note_s3_2 = (
+        "tableS3_2 (beyond the thesis): table3_2 over the offset sweep of figS3_1 (10-150 m, "
+        "altimeter-noise seeds): share of successful seeds, median closed-loop cost over C7's "
+        "on the same seed, median settling time (successful runs), input total variation and "
+        "step times."
+    )
+    sweep = _sweep_table(results, out, "figS3_1", auv.nmpc_sweep_rows, "tableS3_2", note_s3_2)
+    return (
+        sweep
+        + _table(
+            [trace_path(results, "auv", case) for case in thesis_cases()],
+            auv.table_rows,
+            out,
+            "table3_1",
+            auv.fmt,
+            note_3_1,
+        )
+        + _table(
+            [trace_path(results, "auv", case) for case in NMPC_COMPARISON],
+            auv.nmpc_rows,
+            out,
+            "table3_2",
+            auv.fmt,
+            note_3_2,
+        )
     )

@@ -151,11 +151,58 @@ def sweep_success(frame: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(cells)
 
 
+REFERENCE_CONTROLLER = "C7"  # the nonlinear MPC: the yardstick of the closed-loop cost
+
+
+def cost_ratio(frame: pd.DataFrame) -> pd.DataFrame:
+    """Closed-loop cost of each run over C7's on the same offset and seed (paired), for the
+    rows of the offset sweep that ran; columns controller, offset_m, seed, ratio."""
+    ok = frame[frame["status"] == "ok"]
+    keys = ["run.offset_m", "run.seed"]
+    ref = ok[ok["mpc.controller"] == REFERENCE_CONTROLLER].set_index(keys)["closed_loop_cost"]
+    paired = ok.join(ref.rename("reference_cost"), on=keys, how="inner")
+    return pd.DataFrame(
+        {
+            "controller": paired["mpc.controller"],
+            "offset_m": paired["run.offset_m"].astype(float),
+            "seed": paired["run.seed"],
+            "ratio": paired["closed_loop_cost"] / paired["reference_cost"],
+        }
+    )
+
+
+def nmpc_sweep_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
+    """tableS3_2: C3 vs C4 vs C7 over the offset sweep (medians over the seeds)."""
+    success = sweep_success(frame).set_index(["controller", "offset_m"])
+    ratio = cost_ratio(frame).groupby(["controller", "offset_m"])["ratio"].median()
+    ok = frame[frame["status"] == "ok"]
+    rows = []
+    for (ctl, offset), cell in ok.groupby(["mpc.controller", "run.offset_m"]):
+        if ctl not in ("C3", "C4", "C7"):
+            continue
+        key = (ctl, float(offset))
+        rows.append(
+            {
+                "controller": ctl,
+                "offset_m": float(offset),
+                "seeds": int(success.loc[key, "runs"]),
+                "P(success)": float(success.loc[key, "p_success"]),
+                "cost / C7 cost (median)": float(ratio.get(key, np.nan)),
+                "settling_time_s (median)": float(success.loc[key, "median_settling_s"]),
+                "input_total_variation_rad (median)": float(cell["input_total_variation"].median()),
+                "median_step_time_ms": 1e3 * float(cell["median_step_time_s"].median()),
+                "max_step_time_ms": 1e3 * float(cell["max_step_time_s"].max()),
+            }
+        )
+    return sorted(rows, key=lambda r: (r["offset_m"], r["controller"]))
+
+
 def draw_sweep(frame: pd.DataFrame) -> Figure:
     """figS3_1 (beyond the thesis): success probability (Wilson 95 % band) and settling time
     vs initial offset, per controller, from the offset sweep's rows (one per run and seed)."""
     cells = sweep_success(frame)
-    fig, (ax_ok, ax_ts) = new_figure(2, 1, height_in=6.0)
+    ratios = cost_ratio(frame).groupby(["controller", "offset_m"])["ratio"].median()
+    fig, (ax_ok, ax_ts, ax_cost) = new_figure(3, 1, height_in=8.5)
     controllers = sorted(cells["controller"].unique())
     for i, ctl in enumerate(controllers):
         c = cells[cells["controller"] == ctl].sort_values("offset_m")
@@ -166,6 +213,9 @@ def draw_sweep(frame: pd.DataFrame) -> Figure:
             c["offset_m"] + shift, c["ci_low"], c["ci_high"], color=colour, alpha=0.12
         )
         ax_ts.plot(c["offset_m"], c["median_settling_s"], "o-", ms=3, color=colour)
+        if ctl in ratios.index.get_level_values(0):
+            r = ratios.loc[ctl]
+            ax_cost.plot(r.index, r.values, "o-", ms=3, color=colour, label=ctl)
         below = c[c["p_success"] < 0.5]
         if len(below):
             first = float(below["offset_m"].min())
@@ -190,6 +240,16 @@ def draw_sweep(frame: pd.DataFrame) -> Figure:
     ax_ts.set_xlabel("initial offset [m]")
     ax_ts.set_ylabel("settling time [s]")
     ax_ts.set_title("(b) median settling time of the successful runs", loc="left")
+    ax_cost.set_yscale("log")
+    ax_cost.axhline(1.0, color="0.5", lw=0.8)
+    ax_cost.set_xlabel("initial offset [m]")
+    ax_cost.set_ylabel(f"cost / {REFERENCE_CONTROLLER} cost")
+    ax_cost.set_title(
+        f"(c) closed-loop cost (3.30 with R = R_c, true state) over {REFERENCE_CONTROLLER}'s "
+        "on the same seed, median",
+        loc="left",
+        fontsize=8,
+    )
     fig.suptitle(f"Figure S3.1 (beyond the thesis): AUV offset sweep, {', '.join(controllers)}")
     return fig
 
@@ -229,25 +289,23 @@ def fmt(value: object) -> str:
 
 def nmpc_rows(traces: list[Trace]) -> list[dict[str, object]]:
     """table3_2: C3 vs C4 vs C7 per offset (beyond the thesis)."""
-    from empc_cli.metrics.auv import auv_metrics, closed_loop_cost
+    from empc_cli.metrics.auv import auv_metrics
 
     rows = []
     for trace in traces:
         ctl, offset = _case(trace)
         m = auv_metrics(trace)
-        step = trace.groups["controller"]["step_time_s"]
-        status = trace.groups["controller"]["status"]
         rows.append(
             {
                 "controller": ctl,
                 "offset_m": offset,
                 "converged": bool(m["converged"]),
-                "closed_loop_cost": closed_loop_cost(trace),
+                "closed_loop_cost": m["closed_loop_cost"],
                 "settling_time_s": m["settling_time_s"],
                 "input_total_variation_rad": m["input_total_variation"],
-                "non_optimal_steps": int(np.sum(status != 0)),
-                "median_step_time_ms": 1e3 * float(np.median(step)),
-                "max_step_time_ms": 1e3 * float(np.max(step)),
+                "non_optimal_steps": m["non_optimal_steps"],
+                "median_step_time_ms": 1e3 * m["median_step_time_s"],
+                "max_step_time_ms": 1e3 * m["max_step_time_s"],
             }
         )
     return sorted(rows, key=lambda r: (r["offset_m"], r["controller"]))
