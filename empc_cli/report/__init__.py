@@ -241,7 +241,14 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
         "on the same seed, median settling time (successful runs), input total variation and "
         "step times."
     )
-    sweep = _sweep_table(results, out, "figS3_1", auv.nmpc_sweep_rows, "tableS3_2", note_s3_2)
+    note_s3_1 = (
+        "tableS3_1 (beyond the thesis): the offset sweep of figS3_1, success (|kappa| < 1.5 m "
+        "over the last 20 s and no loop) per controller and initial offset over the "
+        "altimeter-noise seeds, with the Wilson 95 % interval of the share."
+    )
+    rows = auv.sweep_success_rows
+    sweep = _sweep_table(results, out, "figS3_1", rows, "tableS3_1", note_s3_1)
+    sweep += _sweep_table(results, out, "figS3_1", auv.nmpc_sweep_rows, "tableS3_2", note_s3_2)
     return (
         sweep
         + _table(

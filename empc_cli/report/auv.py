@@ -198,48 +198,42 @@ def nmpc_sweep_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
 
 
 def draw_sweep(frame: pd.DataFrame) -> Figure:
-    """figS3_1 (beyond the thesis): success probability (Wilson 95 % band) and settling time
-    vs initial offset, per controller, from the offset sweep's rows (one per run and seed)."""
+    """figS3_1 (beyond the thesis): success probability per controller and initial offset
+    (successes / seeds in each cell; Wilson intervals in tableS3_1), settling time and
+    closed-loop cost over C7's, from the offset sweep's rows (one per run and seed)."""
     cells = sweep_success(frame)
     ratios = cost_ratio(frame).groupby(["controller", "offset_m"])["ratio"].median()
-    fig, (ax_ok, ax_ts, ax_cost) = new_figure(3, 1, height_in=8.5)
+    fig, (ax_ok, ax_ts, ax_cost) = new_figure(3, 1, height_in=9.0)
     controllers = sorted(cells["controller"].unique())
-    for i, ctl in enumerate(controllers):
-        c = cells[cells["controller"] == ctl].sort_values("offset_m")
-        shift = 0.6 * (i - (len(controllers) - 1) / 2)  # m, keeps overlapping curves apart
-        line = ax_ok.plot(c["offset_m"] + shift, c["p_success"], "o-", ms=3, label=ctl)[0]
-        colour = line.get_color()
-        ax_ok.fill_between(
-            c["offset_m"] + shift, c["ci_low"], c["ci_high"], color=colour, alpha=0.12
-        )
-        ax_ts.plot(c["offset_m"], c["median_settling_s"], "o-", ms=3, color=colour)
-        if ctl in ratios.index.get_level_values(0):
-            r = ratios.loc[ctl]
-            ax_cost.plot(r.index, r.values, "o-", ms=3, color=colour, label=ctl)
-        below = c[c["p_success"] < 0.5]
-        if len(below):
-            first = float(below["offset_m"].min())
-            ax_ok.annotate(
-                f"{ctl}: p < 0.5 from {first:g} m",
-                (first, 0.55 - 0.07 * i),
-                fontsize=7,
-                color=colour,
-            )
-    seeds = int(cells["runs"].max() + cells["failed_runs"].max())
-    failed = int(cells["failed_runs"].sum())
-    ax_ok.set_ylim(-0.05, 1.05)
+    offsets = sorted(cells["offset_m"].unique())
+    grid_p = cells.pivot(index="controller", columns="offset_m", values="p_success")
+    grid_p = grid_p.reindex(index=controllers, columns=offsets)
+    ax_ok.imshow(grid_p.to_numpy(), cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+    for c in cells.itertuples():
+        i, j = controllers.index(c.controller), offsets.index(c.offset_m)
+        text = f"{c.successes}/{c.runs}" + (f"\n{c.failed_runs} err" if c.failed_runs else "")
+        ax_ok.text(j, i, text, ha="center", va="center", fontsize=6.5)
+    ax_ok.set_xticks(range(len(offsets)), [f"{o:g}" for o in offsets])
+    ax_ok.set_yticks(range(len(controllers)), controllers)
+    ax_ok.grid(False)
     ax_ok.set_xlabel("initial offset [m]")
-    ax_ok.set_ylabel("P(success)")
-    ax_ok.legend(loc="lower left", ncols=4)
+    seeds = int(cells["runs"].max() + cells["failed_runs"].max())
     ax_ok.set_title(
-        f"(a) share of {seeds} altimeter-noise seeds with |kappa| < 1.5 m over the last 20 s "
-        f"and no loop; band: Wilson 95 %{f'; {failed} failed runs' if failed else ''}",
+        f"(a) successes of {seeds} altimeter-noise seeds: |kappa| < 1.5 m over the last 20 s, "
+        "no loop (colour: share)",
         loc="left",
         fontsize=8,
     )
+    for ctl in controllers:
+        c = cells[cells["controller"] == ctl].sort_values("offset_m")
+        line = ax_ts.plot(c["offset_m"], c["median_settling_s"], "o-", ms=3, label=ctl)[0]
+        if ctl in ratios.index.get_level_values(0):
+            r = ratios.loc[ctl]
+            ax_cost.plot(r.index, r.values, "o-", ms=3, color=line.get_color(), label=ctl)
     ax_ts.set_xlabel("initial offset [m]")
     ax_ts.set_ylabel("settling time [s]")
     ax_ts.set_title("(b) median settling time of the successful runs", loc="left")
+    ax_ts.legend(loc="upper left", ncols=4, fontsize="small")
     ax_cost.set_yscale("log")
     ax_cost.axhline(1.0, color="0.5", lw=0.8)
     ax_cost.set_xlabel("initial offset [m]")
@@ -250,8 +244,29 @@ def draw_sweep(frame: pd.DataFrame) -> Figure:
         loc="left",
         fontsize=8,
     )
-    fig.suptitle(f"Figure S3.1 (beyond the thesis): AUV offset sweep, {', '.join(controllers)}")
+    fig.suptitle(
+        f"Figure S3.1 (beyond the thesis): AUV offset sweep, {controllers[0]}-{controllers[-1]}"
+    )
     return fig
+
+
+def sweep_success_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
+    """tableS3_1: per controller and offset, successes of the seeds with the Wilson 95 %
+    interval (the numbers of figS3_1 (a))."""
+    return [
+        {
+            "controller": c.controller,
+            "offset_m": c.offset_m,
+            "seeds": c.runs,
+            "successes": c.successes,
+            "P(success)": c.p_success,
+            "Wilson 95 % low": c.ci_low,
+            "Wilson 95 % high": c.ci_high,
+            "settling_time_s (median)": c.median_settling_s,
+            "failed runs": c.failed_runs,
+        }
+        for c in sweep_success(frame).itertuples()
+    ]
 
 
 def table_rows(traces: list[Trace]) -> list[dict[str, object]]:
