@@ -93,3 +93,21 @@ def test_one_rk4_step_per_half_hour_is_unstable():
     for _ in range(40):
         x = m.step(*x, 0.0337, (0.0, 120.0, 6.5, 0.02), 0.5, 1, P)
     assert not np.isfinite(x[1]) or abs(x[1]) > 1.0
+
+
+@pytest.mark.parametrize("per_particle_mu", [False, True])
+def test_batched_step_equals_the_scalar_step(per_particle_mu):
+    # the particle filter's step map: same numbers as the scalar one, including states
+    # below the light-model floor and negative TIC (guards of the module docstring)
+    rng = np.random.default_rng(11)
+    n = 64
+    X = np.concatenate([[-0.5, 0.0, 0.1, P.X_floor], rng.uniform(-0.5, 15.0, n - 4)])
+    TIC = np.concatenate([[-1e-3, 0.0, 4e-3, 5e-3], rng.uniform(-1e-3, 9e-3, n - 4)])
+    mu = rng.uniform(0.02, 0.045, n) if per_particle_mu else 0.0337
+    mus = mu if per_particle_mu else np.full(n, mu)
+    for u in ((0.025, 120.0, 6.8, 0.02), (0.0, 80.0, 6.5, 0.03)):
+        Xb, Tb = m.step_batch(X, TIC, mu, u, 0.5, 5, P)
+        ref = np.array([m.step(a, b, c, u, 0.5, 5, P) for a, b, c in zip(X, TIC, mus, strict=True)])
+        np.testing.assert_allclose(Xb, ref[:, 0], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(Tb, ref[:, 1], rtol=1e-12, atol=1e-17)
+    assert X[0] == -0.5  # the inputs are not modified in place

@@ -13,7 +13,8 @@ Positivity: the light model (5.48)-(5.49) is invalid for small X (I_out > I_in, 
 the growth rate is evaluated at max(X, X_floor) with E clipped at 0, and growth and uptake
 act on max(X, 0). The TIC mode is stiff (eigenvalue -4 to -10 1/h): one 0.5 h step is
 integrated with classical RK4 over ``substeps`` sub-intervals (explicit Euler at 0.5 h is
-unstable). Scalar float arithmetic: filters call the step map once per sigma point.
+unstable). Scalar float arithmetic: filters call the step map once per sigma point;
+:func:`step_batch` is the same map on numpy arrays, one entry per particle (particle filter).
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -114,6 +117,51 @@ def step(
         k4x, k4c = rhs(X + h * k3x, TIC + h * k3c, mu_max, u, p)
         X += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
         TIC += h / 6.0 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
+    return X, TIC
+
+
+def _rhs_batch(
+    X: np.ndarray, TIC: np.ndarray, mu_max: np.ndarray | float, u: tuple, cf: float, p: PbrParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rhs` on arrays; ``cf`` = :func:`carbonate_factor` of the step's pH."""
+    F, I_in, _, PCO2 = u
+    D = F / p.V
+    Xl = np.maximum(X, p.X_floor)
+    I_out = p.C1 * I_in * Xl**p.C2  # (5.49)
+    e = np.maximum((I_in - I_out) * p.A_r / (p.V * Xl), 0.0) / p.E_opt  # (5.48)
+    s = np.maximum(TIC, 0.0) / p.TIC_opt
+    mu = mu_max * e * np.exp(1.0 - e) * s * np.exp(1.0 - s)  # (5.50)
+    Xp = np.maximum(X, 0.0)
+    dX = D * p.X_in + mu * Xp - D * X  # (5.44a)
+    dTIC = (
+        D * p.TIC_in - D * TIC - mu * Xp / p.Y_XS - p.m * Xp + p.kLa * (PCO2 / p.H - TIC / cf)
+    )  # (5.44b) with (5.45)-(5.46)
+    return dX, dTIC
+
+
+def step_batch(
+    X: np.ndarray,
+    TIC: np.ndarray,
+    mu_max: np.ndarray | float,
+    u: tuple[float, float, float, float],
+    dt: float,
+    substeps: int,
+    p: PbrParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`step` for arrays of states (one per particle), element by element (5.53a).
+
+    ``mu_max`` is one value or one per particle (the parameter-estimating filter).
+    """
+    X, TIC = np.array(X, dtype=float), np.array(TIC, dtype=float)
+    cf = carbonate_factor(float(u[2]), p)
+    h = dt / substeps
+    for _ in range(substeps):
+        k1x, k1c = _rhs_batch(X, TIC, mu_max, u, cf, p)
+        k2x, k2c = _rhs_batch(X + 0.5 * h * k1x, TIC + 0.5 * h * k1c, mu_max, u, cf, p)
+        k3x, k3c = _rhs_batch(X + 0.5 * h * k2x, TIC + 0.5 * h * k2c, mu_max, u, cf, p)
+        k4x, k4c = _rhs_batch(X + h * k3x, TIC + h * k3c, mu_max, u, cf, p)
+        X = X + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        TIC = TIC + h / 6.0 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
     return X, TIC
 
 
