@@ -109,3 +109,31 @@ def test_systematic_resample_counts():
 def test_rejects_bad_parameters(kwargs):
     with pytest.raises(ValueError):
         _pf(kwargs.get("n", 100), 0, kwargs.get("threshold", 0.5))
+
+
+def test_constraint_applies_to_prior_and_propagation_only():
+    def floor(X):
+        X[:, 0] = np.maximum(X[:, 0], 0.4)
+        return X
+
+    plain = _pf(2000, 5)
+    pf = ParticleFilter(
+        lambda X, u, W: X @ A.T + u @ B.T + W,
+        lambda X, V: X @ C.T + V,
+        Q_W,
+        R_V,
+        X0,
+        P0,
+        n_particles=2000,
+        resample_threshold=0.5,
+        rng=np.random.default_rng(5),
+        constrain=floor,
+    )
+    assert plain.particles[:, 0].min() < 0.4  # the prior does reach below the floor
+    np.testing.assert_array_equal(pf.particles[:, 1], plain.particles[:, 1])  # same draws
+    assert pf.particles[:, 0].min() == 0.4 and pf.x_hat[0] > plain.x_hat[0]
+    u, ys = _record()
+    for k in range(STEPS):
+        pf.update(ys[k])
+        pf.predict(u[k])
+        assert pf.particles[:, 0].min() >= 0.4

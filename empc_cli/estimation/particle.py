@@ -69,6 +69,9 @@ class ParticleFilter:
         fraction of N (1.0: resample at every update).
     rng : numpy.random.Generator
         The filter's own seeded generator (prior, process noise, resampling).
+    constrain : callable, optional
+        ``constrain(X) -> X`` applied to the particle rows after the prior draw and after
+        each propagation (e.g. a projection onto a physical region); None: no constraint.
     """
 
     name = "ParticleFilter"
@@ -84,6 +87,7 @@ class ParticleFilter:
         n_particles: int,
         resample_threshold: float,
         rng: np.random.Generator,
+        constrain: Callable[[FloatArray], FloatArray] | None = None,
     ) -> None:
         if n_particles < 2:
             raise ValueError(f"n_particles must be >= 2, got {n_particles}")
@@ -94,12 +98,18 @@ class ParticleFilter:
         self.n_particles, self.resample_threshold, self.rng = n_particles, resample_threshold, rng
         self._R_inv = np.linalg.inv(self.R_v)
         self._Q_chol = np.linalg.cholesky(self.Q_w)
+        self.constrain = constrain
         x0 = as_vector(x0)
-        self.particles = rng.multivariate_normal(x0, as_matrix(P0), size=n_particles)
+        self.particles = self._constrained(
+            rng.multivariate_normal(x0, as_matrix(P0), size=n_particles)
+        )
         self.weights = np.full(n_particles, 1.0 / n_particles)
         self.resample_count = 0
         self.gain = np.zeros((x0.size, self.R_v.shape[0]))
         self._moments()
+
+    def _constrained(self, X: FloatArray) -> FloatArray:
+        return X if self.constrain is None else np.asarray(self.constrain(X), dtype=float)
 
     def _moments(self) -> None:
         self.x_hat = self.weights @ self.particles
@@ -142,5 +152,5 @@ class ParticleFilter:
         """Propagate each particle through f with its own draw w_i ~ N(0, Q_w)."""
         W = self.rng.standard_normal((self.n_particles, self.Q_w.shape[0])) @ self._Q_chol.T
         X = np.asarray(self.f(self.particles, as_vector(u), W), dtype=float)
-        self.particles = X.reshape(self.n_particles, -1)
+        self.particles = self._constrained(X.reshape(self.n_particles, -1))
         self._moments()
