@@ -218,14 +218,15 @@ class PbrMode(StrEnum):
     continuous = "continuous"
 
 
-PbrFilter = StrEnum("PbrFilter", {f: f for f in ("ekf", "ukf", "ukf-param")})
+PbrFilter = StrEnum("PbrFilter", {f: f for f in ("ekf", "ukf", "ukf-param", "pf", "pf-param")})
 
 
 @run_app.command("pbr")
 def run_pbr(
     mode: Annotated[PbrMode, typer.Option("--mode", help="Batch (Fig 5.2) or continuous.")],
     filter: Annotated[
-        PbrFilter, typer.Option("--filter", help="EKF, UKF, or UKF estimating mu_max.")
+        PbrFilter,
+        typer.Option("--filter", help="EKF, UKF, particle filter; -param: also mu_max."),
     ],
     seed: Seed = None,
     data: Annotated[

@@ -156,7 +156,7 @@ def test_cli_runs_data_file_and_exports(tmp_path, surrogate_csv):
 @pytest.mark.parametrize(
     "args, fragment",
     [
-        (["run", "pbr", "--mode", "continuous", "--filter", "pf"], "'pf' is not one of"),
+        (["run", "pbr", "--mode", "continuous", "--filter", "pf-xyz"], "'pf-xyz' is not one of"),
         (["run", "pbr", "--mode", "batch", "--filter", "ekf", "--data", "x.csv"], "continuous"),
         (["run", "pbr", "--mode", "continuous", "--filter", "ekf", "--data", "x.csv"], "x.csv"),
     ],
@@ -180,3 +180,53 @@ def test_zero_order_hold_reuses_the_last_sample():
 def test_sweep_case_names_match_the_runs():
     point = pbr.pbr_grid()[5]
     assert pbr.sweep_case(point) == pbr.case_of(resolve_config("pbr", point))
+
+
+def _pf_run(filter_, **overrides):
+    return EXPERIMENTS["pbr"].run(_config(**{"estimator.filter": filter_, **overrides}), None)
+
+
+def test_every_filter_records_its_step_time():
+    for f in pbr.FILTERS:
+        trace = _pf_run(f, **{"continuous.duration_h": 20.0, "estimator.pf_particles": 50})
+        step = trace.groups["estimator"]["step_time_s"]
+        assert step.shape == (trace.steps,) and np.all(step > 0)
+        assert trace.metrics["median_filter_step_time_s"] == np.median(step)
+
+
+def test_particle_filter_run_is_deterministic_for_a_seed():
+    short = {"continuous.duration_h": 60.0, "estimator.pf_particles": 200, "run.seed": 2}
+    a, b = _pf_run("pf-param", **short), _pf_run("pf-param", **short)
+    np.testing.assert_array_equal(a.x_hat.values, b.x_hat.values)
+    np.testing.assert_array_equal(a.groups["estimator"]["P"], b.groups["estimator"]["P"])
+    other = _pf_run("pf-param", **short, **{"estimator.pf_stream": 2})
+    assert not np.array_equal(a.x_hat.values, other.x_hat.values)  # the PF's own stream
+    np.testing.assert_array_equal(a.y.values, other.y.values)  # same data set
+
+
+def test_particle_filters_are_finite_positive_and_learn_mu_max():
+    # X_hat0 = 0.3 with sd 1: a third of the prior lies below the floor before projection
+    pf = _pf_run("pf", **{"continuous.X_hat0": 0.3})
+    par = _pf_run("pf-param", **{"continuous.X_hat0": 0.3})
+    assert pf.x_hat.names == ["X", "TIC"] and par.x_hat.names == ["X", "TIC", "mu_max"]
+    floor = par.config["model"]["X_floor"]
+    for trace in (pf, par):
+        assert np.all(np.isfinite(trace.x_hat.values))
+        assert np.all(np.isfinite(trace.groups["estimator"]["P"]))
+        assert np.all(trace.x_hat.col("X") >= floor)
+    var = par.groups["estimator"]["P"][:, 2, 2]
+    assert var[-1] < 0.5 * var[0]  # the data carry information on mu_max
+    # the joint filter's TIC estimate follows the samples (a broken likelihood would not)
+    k = np.isfinite(par.y.values[:, 0])
+    err = par.x_hat.col("TIC")[k] - par.y.values[k, 0]
+    assert np.sqrt(np.mean(err**2)) < 2 * par.config["continuous"]["tic_sd"]
+
+
+def test_cli_runs_the_parameter_particle_filter(tmp_path):
+    out = tmp_path / "pf.h5"
+    res = empc(
+        "run", "pbr", "--mode", "continuous", "--filter", "pf-param", "--out", str(out), "-q"
+    )
+    assert res.returncode == 0, res.stderr
+    trace = read_trace(out)
+    assert trace.case == "continuous-pf-param" and trace.x_hat.names[-1] == "mu_max"

@@ -4,7 +4,8 @@ MSE of biomass (Table 5.3, "averaged along the entire simulation period") is giv
 two references: the true X of the surrogate (every step) and the offline counts (at the
 count instants, the thesis's reference). Convergence: the first time the estimate enters
 the +-15 % band of the true X (``t_enter15_h``), and the first time from which it stays
-inside to the end (``t_band15_h``); inf if never.
+inside to the end (``t_band15_h``); inf if never. ``median_filter_step_time_s``: median wall
+time of one filter update + predict (traces that record it).
 """
 
 from __future__ import annotations
@@ -61,6 +62,10 @@ def pbr_metrics(trace: Trace) -> dict[str, float]:
         )
         out["t_enter15_h"] = time_to_enter(t, X_hat, X)
         out["t_band15_h"] = time_in_band(t, X_hat, X)
+    step_time = trace.groups["estimator"].get("step_time_s")
+    if step_time is not None and step_time.size:
+        # wall clock of one update + predict (not in the baseline: *step_time_s)
+        out["median_filter_step_time_s"] = float(np.median(step_time))
     if "mu_max" in trace.x_hat.names:
         mu = trace.x_hat.col("mu_max")
         sd = np.sqrt(trace.groups["estimator"]["P"][:, 2, 2])

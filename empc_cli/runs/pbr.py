@@ -11,11 +11,21 @@ trace. Transition (5.53a-b): one 0.5 h RK4 step of (5.44) plus additive process 
 mu_max a random walk (5.53b) in ``ukf-param``; measurement (5.53c): y = TIC + v.
 Positivity of X: after each measurement update the estimate of X is projected onto
 X >= X_floor (the model's light-model guard), so a filter never carries a negative biomass.
+
+``pf`` and ``pf-param`` (beyond the thesis; section 5.5 leaves Monte-Carlo filters aside for
+their cost): a bootstrap particle filter with the UKFs' x0, P0, Q_w and R_v in the same
+scaled coordinates, the transition (5.53a-b) evaluated on all particles at once
+(:func:`empc_cli.models.pbr.step_batch`). Its floor acts on the particles, not on the mean:
+every particle's X is projected onto X >= X_floor in the prior and after each propagation
+(each particle is one hypothesis of the state, and the UKF's projection of x_hat is the same
+operation on its one point); the weighted mean is then >= X_floor as well. The wall time of
+each filter's update + predict is recorded as ``estimator/step_time_s``.
 """
 
 from __future__ import annotations
 
 import hashlib
+import time
 from pathlib import Path
 from typing import Any
 
@@ -24,14 +34,21 @@ import numpy as np
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
-from empc_cli.estimation import AugmentedUKF, ExtendedKalmanFilter, finite_difference_jacobian
+from empc_cli.estimation import (
+    AugmentedUKF,
+    ExtendedKalmanFilter,
+    ParticleFilter,
+    finite_difference_jacobian,
+)
 from empc_cli.metrics.pbr import pbr_metrics
 from empc_cli.models import pbr as model
 from empc_cli.runs import pbr_data
 from empc_cli.runs.pbr_data import PbrData
 
 MODES = ("batch", "continuous")
-FILTERS = ("ekf", "ukf", "ukf-param")
+FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
+PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
+Inner = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 CASES: dict[str, dict[str, Any]] = {
     "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
     **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
@@ -39,8 +56,10 @@ CASES: dict[str, dict[str, Any]] = {
 FIGURES: dict[str, tuple[str, ...]] = {
     "batch-ukf": ("fig5_02",),
     "continuous-ekf": ("fig5_03", "fig5_04"),
-    "continuous-ukf": ("fig5_04",),
-    "continuous-ukf-param": ("fig5_04", "fig5_05"),
+    "continuous-ukf": ("fig5_04", "figS5_3"),
+    "continuous-ukf-param": ("fig5_04", "fig5_05", "figS5_3"),
+    "continuous-pf": ("figS5_3",),
+    "continuous-pf-param": ("figS5_3",),
 }
 X_UNITS = ["1e9 cell/l", "mol/l"]
 
@@ -93,12 +112,15 @@ class InputProfile:
 
 
 class ScaledFilter:
-    """A filter in coordinates z = x / scale, seen from outside in model units."""
+    """A filter in coordinates z = x / scale, seen from outside in model units.
 
-    def __init__(
-        self, inner: ExtendedKalmanFilter | AugmentedUKF, scale: np.ndarray, z_floor: float
-    ) -> None:
+    ``step_time_s``: wall time of each update + predict pair (scaling included).
+    """
+
+    def __init__(self, inner: Inner, scale: np.ndarray, z_floor: float) -> None:
         self.inner, self.scale, self.z_floor = inner, scale, z_floor
+        self.step_time_s: list[float] = []
+        self._t_update = 0.0
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -113,15 +135,21 @@ class ScaledFilter:
         return self.inner.gain * self.scale[:, None] / self.scale[1]
 
     def update(self, y: np.ndarray) -> None:
+        t0 = time.perf_counter()
         self.inner.update(np.asarray(y, dtype=float) / self.scale[1])
         self.inner.x_hat[0] = max(self.inner.x_hat[0], self.z_floor)  # positivity of X
+        self._t_update = time.perf_counter() - t0
 
     def predict(self, u: np.ndarray) -> None:
+        t0 = time.perf_counter()
         self.inner.predict(u)
+        self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
 def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
-    """EKF (5.19-5.26), augmented UKF (5.27-5.43) or UKF with mu_max (5.53b, 5.55-5.58)."""
+    """EKF (5.19-5.26), augmented UKF (5.27-5.43), UKF with mu_max (5.53b, 5.55-5.58), or a
+    bootstrap particle filter without / with mu_max (``pf``, ``pf-param``; seeded from
+    ``run.seed`` and ``estimator.pf_stream``)."""
     est, run = config["estimator"], config["run"]
     mode_cfg = config[run["mode"]]
     p = model.PbrParams.from_config(config["model"])
@@ -129,7 +157,7 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     kind = est["filter"]
     if kind not in FILTERS:
         raise EmpcError(f"unknown filter {kind!r} (choose from {', '.join(FILTERS)})")
-    with_mu = kind == "ukf-param"
+    with_mu = kind in PARAM_FILTERS
     n = 3 if with_mu else 2
     scale = np.asarray(est["scale"], dtype=float)[:n]
     mu_model = float(config["model"]["mu_max"])
@@ -150,6 +178,9 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     qd = np.array([est["q_X"], est["q_TIC"] * 1e-3, est["q_mu"]][:n]) / scale
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
+    z_floor = float(config["model"]["X_floor"]) / s_x
+    if kind in ("pf", "pf-param"):
+        return ScaledFilter(_particle_filter(config, p, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf":
         w0 = np.zeros(n)
         inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
@@ -168,7 +199,55 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
         inner = AugmentedUKF(
             f, h, Q_w, R_v, x0, P0, est["ukf_alpha"], est["ukf_beta"], est["ukf_kappa"]
         )
-    return ScaledFilter(inner, scale, float(config["model"]["X_floor"]) / s_x)
+    return ScaledFilter(inner, scale, z_floor)
+
+
+def _particle_filter(
+    config: dict[str, Any],
+    p: model.PbrParams,
+    Q_w: np.ndarray,
+    R_v: np.ndarray,
+    x0: np.ndarray,
+    P0: np.ndarray,
+    z_floor: float,
+) -> ParticleFilter:
+    """Bootstrap PF in the scaled coordinates of :func:`make_filter`, particles as rows."""
+    est, run = config["estimator"], config["run"]
+    dt, substeps = float(run["dt_h"]), int(run["substeps"])
+    s_x, s_tic, s_mu = (float(s) for s in est["scale"])
+    mu_model = float(config["model"]["mu_max"])
+    with_mu = x0.size == 3
+
+    def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b), batched
+        mu = Z[:, 2] * s_mu if with_mu else mu_model
+        X, TIC = model.step_batch(
+            Z[:, 0] * s_x, Z[:, 1] * s_tic, mu, tuple(u.tolist()), dt, substeps, p
+        )
+        nxt = Z + W  # the random walk of mu_max (5.53b): Z[:, 2] + w
+        nxt[:, 0] = X / s_x + W[:, 0]
+        nxt[:, 1] = TIC / s_tic + W[:, 1]
+        return nxt
+
+    def floor(Z: np.ndarray) -> np.ndarray:  # each particle: X >= X_floor (module docstring)
+        Z[:, 0] = np.maximum(Z[:, 0], z_floor)
+        return Z
+
+    def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), V broadcast over rows
+        return Z[:, 1:2] + V
+
+    return ParticleFilter(
+        f,
+        h,
+        Q_w,
+        R_v,
+        x0,
+        P0,
+        n_particles=int(est["pf_particles"]),
+        resample_threshold=float(est["pf_resample_threshold"]),
+        # its own stream, as in runs/unobservable.py: same seed, same particles
+        rng=np.random.default_rng([int(run["seed"]), int(est["pf_stream"])]),
+        constrain=floor,
+    )
 
 
 def load_data(config: dict[str, Any]) -> PbrData:
@@ -211,7 +290,10 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     )
     names = ["X", "TIC", "mu_max"][: res.x_hat.shape[1]]
     groups: dict[str, dict[str, np.ndarray]] = {
-        "estimator": res.rec.group("estimator"),
+        "estimator": {
+            **res.rec.group("estimator"),
+            "step_time_s": np.array(estimator.step_time_s),
+        },
         "data": {"t_offline": data.t_offline, "X_offline": data.X_offline},
     }
     trace = Trace(
