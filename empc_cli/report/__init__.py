@@ -25,6 +25,8 @@ from empc_cli.runs.pbr import pbr_grid, sweep_case
 from empc_cli.runs.sweep import auv_grid, sweep_path
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
+# tableS5_3 (all five filters) and figS5_3 (UKFs and PFs) of the photobioreactor
+PBR_PF_CASES = tuple(f"continuous-{f}" for f in ("ekf", "ukf", "ukf-param", "pf", "pf-param"))
 NMPC_COMPARISON = tuple(f"{c}-offset{o}" for c in ("C3", "C4", "C7") for o in THESIS_OFFSETS_M)
 
 
@@ -80,6 +82,7 @@ def figure_specs() -> dict[str, FigureSpec]:
         specs["fig5_03"] = FigureSpec("fig5_03", "pbr", ("continuous-ekf",), pbr.draw_data)
         specs["fig5_04"] = FigureSpec("fig5_04", "pbr", continuous, pbr.draw_estimates)
         specs["fig5_05"] = FigureSpec("fig5_05", "pbr", ("continuous-ukf-param",), pbr.draw_mu)
+        specs["figS5_3"] = FigureSpec("figS5_3", "pbr", PBR_PF_CASES[1:], pbr.draw_pf)
         sweep_cases = tuple(_pbr_sweep_path(Path(), p).stem for p in pbr_grid())
         specs["figS5_1"] = FigureSpec("figS5_1", "pbr", sweep_cases, pbr.draw_sensitivity, True)
     return dict(sorted(specs.items()))
@@ -136,8 +139,26 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
 
 
 def write_tables(results: Path, out: Path) -> list[Path]:
-    """table3_1 (AUV), table5_3 and tableS5_1 (photobioreactor), tableS5_2 when run."""
-    return _auv_tables(results, out) + _pbr_tables(results, out) + _unobs_tables(results, out)
+    """table3_1 (AUV), table5_3, tableS5_1, tableS5_3 (photobioreactor), tableS5_2 when run."""
+    return (
+        _auv_tables(results, out)
+        + _pbr_tables(results, out)
+        + _pbr_pf_table(results, out)
+        + _unobs_tables(results, out)
+    )
+
+
+def _pbr_pf_table(results: Path, out: Path) -> list[Path]:
+    """tableS5_3: table5_3's filters and the particle filters, with time per filter step."""
+    if "pbr" not in EXPERIMENTS:
+        return []
+    note = (
+        "tableS5_3 (beyond the thesis): table5_3 with the bootstrap particle filter without "
+        "and with mu_max estimation (same x0, P0, Q_w, R_v as the UKFs), synthetic surrogate, "
+        "seed of the figures; median wall time of one filter update + predict."
+    )
+    paths = [trace_path(results, "pbr", c) for c in PBR_PF_CASES]
+    return _table(paths, pbr.tableS5_3_rows, out, "tableS5_3", _fmt, note, latex=True)
 
 
 def _unobs_tables(results: Path, out: Path) -> list[Path]:

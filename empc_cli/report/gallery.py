@@ -92,6 +92,8 @@ CAPTIONS = {
     "it near 0.",
     "figS5_2": "Supplementary (beyond the thesis): the section 5.4 loop with an EKF, a UKF and "
     "a bootstrap particle filter on the same plant noise; state, error, gain, filter step time.",
+    "figS5_3": "Supplementary (beyond the thesis): the photobioreactor with a bootstrap particle "
+    "filter without and with mu_max estimation against the two UKFs; biomass and mu_max.",
     "figS3_1": "Supplementary: AUV offset sweep, which controllers reach the floor from which "
     "initial offsets.",
 }

@@ -1,4 +1,5 @@
-"""Figures 5.2-5.5, Table 5.3 and the sensitivity map figS5_1 / tableS5_1 (section 5.3)."""
+"""Figures 5.2-5.5, Table 5.3, the sensitivity map figS5_1 / tableS5_1 (section 5.3), and
+the particle-filter companions figS5_3 / tableS5_3 (beyond the thesis)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,20 @@ from empc_cli.core.trace import Trace
 from empc_cli.metrics.pbr import BAND, pbr_metrics
 from empc_cli.report.style import COLORS, new_figure
 
-FILTER_LABELS = {"ekf": "EKF", "ukf": "UKF", "ukf-param": "UKF with mu_max estimation"}
-FILTER_COLORS = {"ekf": COLORS["model"], "ukf": COLORS["estimate"], "ukf-param": COLORS["input"]}
+FILTER_LABELS = {
+    "ekf": "EKF",
+    "ukf": "UKF",
+    "ukf-param": "UKF with mu_max estimation",
+    "pf": "PF",
+    "pf-param": "PF with mu_max estimation",
+}
+FILTER_COLORS = {
+    "ekf": COLORS["model"],
+    "ukf": COLORS["estimate"],
+    "ukf-param": COLORS["input"],
+    "pf": COLORS["setpoint"],
+    "pf-param": COLORS["bound"],
+}
 THESIS_MSE = {"ekf": 13.60, "ukf": 6.12, "ukf-param": 6.12}  # Table 5.3
 
 
@@ -175,6 +188,63 @@ def table5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
             }
         )
     return rows
+
+
+def tableS5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
+    """Companion of Table 5.3 with the particle filters and the time per filter step.
+
+    Table 5.3 itself keeps the thesis's three filters and its column of thesis values; the
+    particle filters have no thesis value (section 5.1 sets them aside for their cost).
+    """
+    rows = []
+    for tr in traces:
+        m = pbr_metrics(tr)
+        step = m.get("median_filter_step_time_s", float("nan"))
+        rows.append(
+            {
+                "filter": FILTER_LABELS[_filter(tr)],
+                "MSE vs counts": m["mse_counts"],
+                "MSE vs true X": m.get("mse_true", float("nan")),
+                "MSE vs true X after 300 h": m.get("mse_true_after_300h", float("nan")),
+                "t to enter +-15 % [h]": m.get("t_enter15_h", float("nan")),
+                "mu_max at the end [1/h]": m.get("mu_max_end", float("nan")),
+                "median time per filter step [ms]": 1e3 * step,
+                "thesis MSE (Table 5.3)": THESIS_MSE.get(_filter(tr), float("nan")),
+            }
+        )
+    return rows
+
+
+def draw_pf(ukf: Trace, ukf_param: Trace, pf: Trace, pf_param: Trace) -> Figure:
+    """figS5_3: particle filters vs UKFs, biomass estimates and mu_max with +-2 sd."""
+    fig, (ax_x, ax_m) = new_figure(2, height_in=5.5)
+    if ukf.x is not None:
+        ax_x.plot(ukf.t, ukf.x.col("X"), color=COLORS["true"], lw=1.6, label="true X")
+    _counts(ax_x, ukf)
+    for tr in (ukf, ukf_param, pf, pf_param):
+        f = _filter(tr)
+        ax_x.plot(tr.t, tr.x_hat.col("X"), color=FILTER_COLORS[f], label=FILTER_LABELS[f])
+    ax_x.set_ylabel("X [1e9 cell/l]")
+    ax_x.legend(loc="lower right", ncol=2)
+    for tr in (ukf_param, pf_param):
+        f, mu = _filter(tr), tr.x_hat.col("mu_max")
+        sd = np.sqrt(tr.groups["estimator"]["P"][:, 2, 2])
+        ax_m.fill_between(tr.t, mu - 2 * sd, mu + 2 * sd, color=FILTER_COLORS[f], alpha=0.15)
+        ax_m.plot(tr.t, mu, color=FILTER_COLORS[f], label=f"{FILTER_LABELS[f]} (+-2 sd)")
+    ax_m.axhline(ukf.config["model"]["mu_max"], color=COLORS["model"], ls="--", label="model")
+    if ukf.x is not None:
+        ax_m.axhline(ukf.config["continuous"]["mu_max_true"], color=COLORS["true"], label="true")
+    ax_m.set_ylabel("mu_max [1/h]")
+    ax_m.set_xlabel("time [h]")
+    ax_m.legend(loc="lower right", ncol=2)
+    ax_x.set_title("(a) biomass estimates", loc="left")
+    ax_m.set_title("(b) mu_max estimates (5.53b)", loc="left")
+    n = int(pf.config["estimator"]["pf_particles"])
+    fig.suptitle(
+        f"figS5_3: bootstrap particle filter ({n} particles) vs UKF, continuous culture\n"
+        f"({_source(ukf)}, seed {ukf.seed}; beyond the thesis, section 5.1)"
+    )
+    return fig
 
 
 def sensitivity_rows(traces: list[Trace]) -> list[dict[str, object]]:
