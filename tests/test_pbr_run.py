@@ -8,6 +8,7 @@ import pytest
 
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
+from empc_cli.report import pbr as report_pbr
 from empc_cli.runs import EXPERIMENTS, pbr, pbr_data, resolve_config
 from tests.test_cli import empc
 
@@ -186,12 +187,28 @@ def _pf_run(filter_, **overrides):
     return EXPERIMENTS["pbr"].run(_config(**{"estimator.filter": filter_, **overrides}), None)
 
 
-def test_every_filter_records_its_step_time():
+def test_every_filter_records_its_step_time_for_the_companion_table():
+    traces = []
     for f in pbr.FILTERS:
         trace = _pf_run(f, **{"continuous.duration_h": 20.0, "estimator.pf_particles": 50})
         step = trace.groups["estimator"]["step_time_s"]
         assert step.shape == (trace.steps,) and np.all(step > 0)
         assert trace.metrics["median_filter_step_time_s"] == np.median(step)
+        traces.append(trace)
+    rows = report_pbr.tableS5_3_rows(traces)
+    assert [r["filter"] for r in rows] == [report_pbr.FILTER_LABELS[f] for f in pbr.FILTERS]
+    for row, trace in zip(rows, traces, strict=True):
+        ms = 1e3 * np.median(trace.groups["estimator"]["step_time_s"])
+        assert row["median time per filter step [ms]"] == pytest.approx(ms)
+    assert rows[3]["thesis MSE (Table 5.3)"] == report_pbr.NONE  # no thesis value for a PF
+    assert set(report_pbr.table5_3_rows(traces[:3])[0]) == {  # table5_3 keeps its columns
+        "filter",
+        "MSE vs counts",
+        "MSE vs true X",
+        "MSE vs true X after 300 h",
+        "t to enter +-15 % [h]",
+        "thesis MSE (Table 5.3)",
+    }
 
 
 def test_particle_filter_run_is_deterministic_for_a_seed():

@@ -25,6 +25,7 @@ FILTER_COLORS = {
     "pf-param": COLORS["bound"],
 }
 THESIS_MSE = {"ekf": 13.60, "ukf": 6.12, "ukf-param": 6.12}  # Table 5.3
+NONE = "—"  # a table cell with no value (no thesis number, no mu_max estimate)
 
 
 def _filter(trace: Trace) -> str:
@@ -207,9 +208,9 @@ def tableS5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
                 "MSE vs true X": m.get("mse_true", float("nan")),
                 "MSE vs true X after 300 h": m.get("mse_true_after_300h", float("nan")),
                 "t to enter +-15 % [h]": m.get("t_enter15_h", float("nan")),
-                "mu_max at the end [1/h]": m.get("mu_max_end", float("nan")),
+                "mu_max at the end [1/h]": m.get("mu_max_end", NONE),
                 "median time per filter step [ms]": 1e3 * step,
-                "thesis MSE (Table 5.3)": THESIS_MSE.get(_filter(tr), float("nan")),
+                "thesis MSE (Table 5.3)": THESIS_MSE.get(_filter(tr), NONE),
             }
         )
     return rows
@@ -225,11 +226,11 @@ def draw_pf(ukf: Trace, ukf_param: Trace, pf: Trace, pf_param: Trace) -> Figure:
         f = _filter(tr)
         ax_x.plot(tr.t, tr.x_hat.col("X"), color=FILTER_COLORS[f], label=FILTER_LABELS[f])
     ax_x.set_ylabel("X [1e9 cell/l]")
-    ax_x.legend(loc="lower right", ncol=2)
+    ax_x.legend(loc="upper left", ncol=2)
     for tr in (ukf_param, pf_param):
         f, mu = _filter(tr), tr.x_hat.col("mu_max")
         sd = np.sqrt(tr.groups["estimator"]["P"][:, 2, 2])
-        ax_m.fill_between(tr.t, mu - 2 * sd, mu + 2 * sd, color=FILTER_COLORS[f], alpha=0.15)
+        ax_m.fill_between(tr.t, mu - 2 * sd, mu + 2 * sd, color=FILTER_COLORS[f], alpha=0.1)
         ax_m.plot(tr.t, mu, color=FILTER_COLORS[f], label=f"{FILTER_LABELS[f]} (+-2 sd)")
     ax_m.axhline(ukf.config["model"]["mu_max"], color=COLORS["model"], ls="--", label="model")
     if ukf.x is not None:
