@@ -13,6 +13,11 @@ from empc_cli.metrics.pbr import BAND, LATE_H, pbr_metrics
 
 CONTINUOUS = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
 MARGIN = 1.10  # "UKF+par <= UKF + small margin" (Table 5.3: 6.12 both): within 10 %
+# Particle filter (beyond the thesis: section 5.1 sets Monte-Carlo filters aside for their
+# cost, chapter 6 calls the UKF's sigma points "a relatively small set of 'particles'").
+# Thresholds fixed before the PF was evaluated over seeds.
+PF_CASES = ("continuous-ekf", "continuous-ukf", "continuous-pf", "continuous-pf-param")
+PF_MARGIN = 1.25  # "PF within 25 % of the UKF's MSE"
 
 
 def _m(traces: dict[str, Trace], case: str) -> dict[str, float]:
@@ -63,6 +68,37 @@ def _mu_variance_shrinks(traces: dict[str, Trace]) -> tuple[bool, float]:
     m = _m(traces, "continuous-ukf-param")
     ratio = m["mu_sd_end"] / m["mu_sd_start"]
     return ratio < 1.0, ratio
+
+
+def _pf_param_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    ratio = _m(traces, "continuous-pf-param")["mse_true"] / _m(traces, "continuous-ekf")["mse_true"]
+    return ratio < 1.0, ratio
+
+
+def _pf_close_to_ukf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    ratio = _m(traces, "continuous-pf")["mse_true"] / _m(traces, "continuous-ukf")["mse_true"]
+    return ratio <= PF_MARGIN, ratio
+
+
+def _pf_mu_toward_true(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """As :func:`_mu_toward_true`, for the particle filter estimating mu_max."""
+    tr = traces["continuous-pf-param"]
+    true, model = tr.config["continuous"]["mu_max_true"], tr.config["model"]["mu_max"]
+    ratio = abs(pbr_metrics(tr)["mu_max_end"] - true) / abs(model - true)
+    return ratio < 1.0, ratio
+
+
+def _pf_mu_variance_shrinks(traces: dict[str, Trace]) -> tuple[bool, float]:
+    m = _m(traces, "continuous-pf-param")
+    ratio = m["mu_sd_end"] / m["mu_sd_start"]
+    return ratio < 1.0, ratio
+
+
+def _pf_costlier_than_ukf(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """Median wall time per filter step (update + predict), PF over UKF."""
+    pf = _m(traces, "continuous-pf")["median_filter_step_time_s"]
+    ratio = pf / _m(traces, "continuous-ukf")["median_filter_step_time_s"]
+    return ratio > 1.0, ratio
 
 
 def _batch_in_band(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -179,5 +215,69 @@ CLAIMS = [
         "< 1",
         ("continuous-ukf-param",),
         _mu_variance_shrinks,
+    ),
+    _claim(
+        "pbr-pfpar-mse-below-ekf",
+        "tableS5_3",
+        "Beyond the thesis (sections 5.1, 5.3): a particle filter estimating mu_max has a "
+        "smaller biomass MSE than the EKF, as the UKF with mu_max does in Table 5.3",
+        "MSE(PF+mu) / MSE(EKF) vs true X, same data set",
+        "< 1",
+        PF_CASES,
+        _pf_param_mse_below_ekf,
+        # FINDING: holds in 86 % of seeds 0-49 (median ratio 0.54), short of 90 %, like the
+        # UKF with mu_max (88 %): 5 of the 7 failing seeds are the UKF+mu's failing seeds; in
+        # all 7 the PF+mu error before 300 h is the larger one (in 5 also after 300 h).
+        expected=False,
+    ),
+    _claim(
+        "pbr-pf-mse-near-ukf",
+        "tableS5_3",
+        "Beyond the thesis (sections 5.1, 5.3): the particle filter (states only) is about as "
+        "accurate as the UKF",
+        "MSE(PF) / MSE(UKF) vs true X, same data set",
+        f"<= {PF_MARGIN}",
+        PF_CASES,
+        _pf_close_to_ukf,
+        # FINDING: holds in 38 % of seeds 0-49; median MSE ratio PF/UKF 1.39 (before 300 h
+        # 1.38, after 1.48), PF < UKF in 18 % of seeds. The surrogate's mu_max (0.030) is 11 %
+        # below the filters' model value: the PF follows the wrong model more faithfully
+        # (its biomass runs above the true X, figS5_3) than the UKF. With the model matched
+        # (continuous.mu_max_true = 0.0337, seeds 0-11) the ratio is 0.50, <= 1.25 in 11 of
+        # 12 seeds; with mu_max estimated, PF+mu / UKF+mu = 1.01 (median).
+        expected=False,
+    ),
+    _claim(
+        "pbr-pfpar-mu-toward-true",
+        "tableS5_3",
+        "Beyond the thesis (section 5.3.2, eq. 5.53b): the particle filter's mu_max estimate "
+        "moves toward the true value",
+        "|mu_end - mu_true| / |mu_model - mu_true|",
+        "< 1",
+        PF_CASES,
+        _pf_mu_toward_true,
+        # FINDING: holds in 84 % of seeds 0-49 (median ratio 0.55, median end value 0.0320
+        # 1/h; model 0.0337, true 0.030), short of 90 %: further toward the truth than the
+        # UKF with mu_max (72 %, median end 0.0327), but TIC is little informative on growth.
+        expected=False,
+    ),
+    _claim(
+        "pbr-pfpar-mu-variance-shrinks",
+        "tableS5_3",
+        "Beyond the thesis (section 5.3.2): the particle filter's mu_max variance shrinks",
+        "sd(mu_max) of the particles at the end / at the start",
+        "< 1",
+        PF_CASES,
+        _pf_mu_variance_shrinks,
+    ),
+    _claim(
+        "pbr-pf-costlier-than-ukf",
+        "tableS5_3",
+        "Section 5.1: Kalman filters are chosen over the particle filter for their lower "
+        "computational cost",
+        "median wall time per filter step (update + predict), PF / UKF",
+        "> 1",
+        PF_CASES,
+        _pf_costlier_than_ukf,
     ),
 ]
