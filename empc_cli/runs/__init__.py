@@ -79,7 +79,7 @@ def _registry() -> dict[str, Experiment]:
         ),
         "pbr": Experiment(
             name="pbr",
-            title="Photobioreactor biomass estimation, EKF vs UKF vs UKF + mu_max (section 5.3)",
+            title="Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)",
             run=pbr.run,
             case_of=pbr.case_of,
             cases=pbr.CASES,
