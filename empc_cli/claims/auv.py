@@ -188,6 +188,22 @@ CLAIMS = [
         _converged(("C3", "C4", "C5", "C6"), OFFSETS, True),
     ),
     Claim(
+        "auv-ltv-100-over-seeds",
+        "fig3_18-21,30-33",
+        "C3-C6 follow the floor from 100 m (the thesis shows one noise realisation)",
+        "converged runs of C3, C4, C5, C6 from 100 m on one altimeter-noise seed",
+        "4 of 4",
+        "auv",
+        tuple(case(c, 100) for c in ("C3", "C4", "C5", "C6")),
+        _converged(("C3", "C4", "C5", "C6"), (100,), True),
+        seeded=True,
+        # Finding: C4-C6 converge on every seed, C3 does not: it loops on some noise seeds
+        # from 70 to 120 m (figS3_1, tableS3_1; a 25-seed sweep of C3 over 60-120 m gave
+        # 13/25 successes from 100 m, Wilson 95 % 33-70 %, and 2/25 from 80 m). Seed 0, the
+        # seed of the figure runs, is one that succeeds. Rule: the 90 % of every seeded claim.
+        expected=False,
+    ),
+    Claim(
         "auv-c3-oscillates",
         "fig3_15,19",
         "C3 from 50 and 100 m: large input oscillations in the transient",
