@@ -172,10 +172,10 @@ def test_grid_keys_resolve_to_the_spec():
     assert len(with_seeds(grid(axes), 3)) == 36
 
 
-@pytest.fixture
-def scheduler(tmp_path):
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
     """A Dask scheduler and one worker process started apart from empc (as on a cluster)."""
-    info = tmp_path / "scheduler.json"
+    info = tmp_path_factory.mktemp("dask") / "scheduler.json"
     dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
     procs = [subprocess.Popen([*dask, "--port", "0", "--scheduler-file", str(info)], **QUIET)]
     try:
@@ -217,6 +217,22 @@ def test_sweep_on_a_separately_started_scheduler(tmp_path, scheduler):
         (row,) = rows[sel].to_dict("records")
         metrics = {k: v for k, v in loop.items() if k not in ("wall_s",) and k not in point}
         assert _same_metrics({k: row[k] for k in metrics}, metrics)
+
+
+def test_claims_on_a_separately_started_scheduler(tmp_path, scheduler, monkeypatch):
+    """empc check --scheduler: seeded claims from runs on that cluster equal in-process ones."""
+    from empc_cli.claims import registry
+    from empc_cli.claims.ledger import evaluate_claims
+    from empc_cli.claims.unobservable import CLAIMS
+
+    chosen = [c for c in CLAIMS if c.id == "unobs-ukf-beats-ekf"]  # EKF and UKF loops
+    monkeypatch.setattr(registry, "CLAIMS", chosen)
+    with Engine(scheduler=scheduler) as remote, Engine(0) as local:
+        (far,) = evaluate_claims(tmp_path / "remote", 3, remote, None)
+        (near,) = evaluate_claims(tmp_path / "local", 3, local, None)
+    assert far.seeds == near.seeds == 3
+    assert (far.fraction, repr(far.value)) == (near.fraction, repr(near.value))
+    assert len(list((tmp_path / "remote").rglob("*.h5"))) == 6  # written by the worker
 
 
 def test_unreachable_scheduler_is_one_line(tmp_path):
