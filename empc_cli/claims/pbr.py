@@ -7,7 +7,7 @@ also lists the MSE against the offline counts).
 
 from __future__ import annotations
 
-from empc_cli.claims import Claim
+from empc_cli.claims import Claim, Predicate
 from empc_cli.core.trace import Trace
 from empc_cli.metrics.pbr import BAND, LATE_H, pbr_metrics
 
@@ -56,18 +56,28 @@ def _ukf_param_best_late(traces: dict[str, Trace]) -> tuple[bool, float]:
     return ratio < 1.0, ratio
 
 
-def _mu_toward_true(traces: dict[str, Trace]) -> tuple[bool, float]:
-    """|mu_end - mu_true| / |mu_model - mu_true|: < 1 ends closer to the true value."""
-    tr = traces["continuous-ukf-param"]
-    true, model = tr.config["continuous"]["mu_max_true"], tr.config["model"]["mu_max"]
-    ratio = abs(pbr_metrics(tr)["mu_max_end"] - true) / abs(model - true)
-    return ratio < 1.0, ratio
+def _mu_toward_true(case: str) -> Predicate:
+    """|mu_end - mu_true| / |mu_model - mu_true| of the filter of ``case`` estimating mu_max:
+    < 1 ends closer to the true value."""
+
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        tr = traces[case]
+        true, model = tr.config["continuous"]["mu_max_true"], tr.config["model"]["mu_max"]
+        ratio = abs(pbr_metrics(tr)["mu_max_end"] - true) / abs(model - true)
+        return ratio < 1.0, ratio
+
+    return predicate
 
 
-def _mu_variance_shrinks(traces: dict[str, Trace]) -> tuple[bool, float]:
-    m = _m(traces, "continuous-ukf-param")
-    ratio = m["mu_sd_end"] / m["mu_sd_start"]
-    return ratio < 1.0, ratio
+def _mu_variance_shrinks(case: str) -> Predicate:
+    """sd(mu_max) at the end over the start, of the filter of ``case``."""
+
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        m = _m(traces, case)
+        ratio = m["mu_sd_end"] / m["mu_sd_start"]
+        return ratio < 1.0, ratio
+
+    return predicate
 
 
 def _pf_param_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -78,20 +88,6 @@ def _pf_param_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
 def _pf_close_to_ukf(traces: dict[str, Trace]) -> tuple[bool, float]:
     ratio = _m(traces, "continuous-pf")["mse_true"] / _m(traces, "continuous-ukf")["mse_true"]
     return ratio <= PF_MARGIN, ratio
-
-
-def _pf_mu_toward_true(traces: dict[str, Trace]) -> tuple[bool, float]:
-    """As :func:`_mu_toward_true`, for the particle filter estimating mu_max."""
-    tr = traces["continuous-pf-param"]
-    true, model = tr.config["continuous"]["mu_max_true"], tr.config["model"]["mu_max"]
-    ratio = abs(pbr_metrics(tr)["mu_max_end"] - true) / abs(model - true)
-    return ratio < 1.0, ratio
-
-
-def _pf_mu_variance_shrinks(traces: dict[str, Trace]) -> tuple[bool, float]:
-    m = _m(traces, "continuous-pf-param")
-    ratio = m["mu_sd_end"] / m["mu_sd_start"]
-    return ratio < 1.0, ratio
 
 
 def _pf_costlier_than_ukf(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -201,7 +197,7 @@ CLAIMS = [
         "|mu_end - mu_true| / |mu_model - mu_true|",
         "< 1",
         ("continuous-ukf-param",),
-        _mu_toward_true,
+        _mu_toward_true("continuous-ukf-param"),
         # FINDING: holds in 72 % of seeds; median end value 0.0327 1/h (model 0.0337, true
         # 0.030): the estimate moves toward the true value but slowly, TIC carries little
         # information on X and hence on the growth rate.
@@ -214,7 +210,7 @@ CLAIMS = [
         "sd(mu_max) at the end / at the start",
         "< 1",
         ("continuous-ukf-param",),
-        _mu_variance_shrinks,
+        _mu_variance_shrinks("continuous-ukf-param"),
     ),
     _claim(
         "pbr-pfpar-mse-below-ekf",
@@ -255,7 +251,7 @@ CLAIMS = [
         "|mu_end - mu_true| / |mu_model - mu_true|",
         "< 1",
         PF_CASES,
-        _pf_mu_toward_true,
+        _mu_toward_true("continuous-pf-param"),
         # FINDING: holds in 84 % of seeds 0-49 (median ratio 0.55, median end value 0.0320
         # 1/h; model 0.0337, true 0.030), short of 90 %: further toward the truth than the
         # UKF with mu_max (72 %, median end 0.0327), but TIC is little informative on growth.
@@ -268,7 +264,7 @@ CLAIMS = [
         "sd(mu_max) of the particles at the end / at the start",
         "< 1",
         PF_CASES,
-        _pf_mu_variance_shrinks,
+        _mu_variance_shrinks("continuous-pf-param"),
     ),
     _claim(
         "pbr-pf-costlier-than-ukf",
