@@ -26,9 +26,12 @@ from empc_cli.runs import (
 )
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from rich.progress import Progress
 
     from empc_cli.claims import ClaimResult
+    from empc_cli.runs import Job
     from empc_cli.runs.engine import Engine
 
 app = typer.Typer(
@@ -311,9 +314,14 @@ def _engine(workers: int | None, scheduler: str | None) -> Engine:
 
 
 def _run_everything(
-    results: Path, force: bool, engine: Engine, bar: Progress | None
+    results: Path,
+    force: bool,
+    engine: Engine,
+    bar: Progress | None,
+    extra: Sequence[Job] = (),
 ) -> tuple[int, int]:
-    """Every registered case, then each sweep figure's metrics table; (done, kept)."""
+    """Every registered case and the ``extra`` runs (the claims' seeds in ``empc all``), then
+    each sweep figure's metrics table; (runs and rows done, kept). A trace is counted once."""
     from empc_cli.runs import case_jobs
     from empc_cli.runs.engine import run_jobs
     from empc_cli.runs.sweep import FIGURE_SWEEPS, default_points, figure_table, run_metrics_sweep
@@ -323,7 +331,7 @@ def _run_everything(
         for exp in EXPERIMENTS.values()
         for job in case_jobs(exp, tuple(exp.cases), results)[0].values()
     ]
-    outcomes = run_jobs(jobs, engine, bar, "figure runs", force).values()
+    outcomes = run_jobs([*jobs, *extra], engine, bar, "runs", force).values()
     done = sum(not o.skipped for o in outcomes)
     kept = len(outcomes) - done
     for fig_id, name in FIGURE_SWEEPS.items():
@@ -541,14 +549,15 @@ def all_cmd(
 
     Exit 1 when an expected claim fails (after everything is written).
     """
-    from empc_cli.claims.ledger import evaluate_claims, write_claims
+    from empc_cli.claims.ledger import claim_jobs, evaluate_claims, flat_jobs, write_claims
     from empc_cli.report import draw_figures, write_tables
     from empc_cli.report.gallery import write_gallery
 
     _positive("--seeds", seeds)
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
-        done, kept = _run_everything(results, force, engine, bar)
+        claim_runs = flat_jobs(claim_jobs(results, seeds))
+        done, kept = _run_everything(results, force, engine, bar, claim_runs)
         rows = evaluate_claims(results, seeds, engine, bar)
     written, skipped, up_to_date = draw_figures(results, results)
     tables = write_tables(results, results)

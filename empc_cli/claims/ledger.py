@@ -32,7 +32,7 @@ from empc_cli import __version__
 from empc_cli.claims import ClaimResult, evaluate
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.runs import EXPERIMENTS, case_jobs, experiment
+from empc_cli.runs import EXPERIMENTS, Job, case_jobs, experiment
 from empc_cli.runs.engine import Engine, run_jobs
 
 CLAIMS_FILE = "claims.json"
@@ -62,18 +62,29 @@ def figure_ids(text: str) -> list[str]:
     return [f"{kind}{chapter}_{n:0{width}d}" for n in numbers]
 
 
+def claim_jobs(results: Path, seeds: int) -> list[list[dict[str, Job]]]:
+    """The runs of every registered claim: per claim, one {case: job} per seed (one when
+    unseeded), traces under ``results``."""
+    from empc_cli.claims.registry import CLAIMS
+
+    return [
+        case_jobs(experiment(c.experiment), c.cases, results, seeds if c.seeded else None)
+        for c in CLAIMS
+    ]
+
+
+def flat_jobs(per_claim: list[list[dict[str, Job]]]) -> list[Job]:
+    return [job for batches in per_claim for batch in batches for job in batch.values()]
+
+
 def evaluate_claims(
     results: Path, seeds: int, engine: Engine, progress: Progress | None
 ) -> list[ClaimResult]:
     """Every registered claim on the traces under ``results``; missing runs run on ``engine``."""
     from empc_cli.claims.registry import CLAIMS
 
-    per_claim = [
-        case_jobs(experiment(c.experiment), c.cases, results, seeds if c.seeded else None)
-        for c in CLAIMS
-    ]
-    jobs = [job for batches in per_claim for batch in batches for job in batch.values()]
-    run_jobs(jobs, engine, progress, "claim runs")
+    per_claim = claim_jobs(results, seeds)
+    run_jobs(flat_jobs(per_claim), engine, progress, "claim runs")
     cache: dict[Path, Trace] = {}  # each trace is read once, however many claims use it
 
     def load(path: Path) -> Trace:
