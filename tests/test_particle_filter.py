@@ -25,7 +25,7 @@ def _record() -> tuple[np.ndarray, np.ndarray]:
     return u, np.array(ys)
 
 
-def _pf(n: int, seed: int, threshold: float = 0.5) -> ParticleFilter:
+def _pf(n: int, seed: int, threshold: float = 0.5, constrain=None) -> ParticleFilter:
     return ParticleFilter(
         lambda X, u, W: X @ A.T + u @ B.T + W,
         lambda X, V: X @ C.T + V,
@@ -36,6 +36,7 @@ def _pf(n: int, seed: int, threshold: float = 0.5) -> ParticleFilter:
         n_particles=n,
         resample_threshold=threshold,
         rng=np.random.default_rng(seed),
+        constrain=constrain,
     )
 
 
@@ -117,18 +118,7 @@ def test_constraint_applies_to_prior_and_propagation_only():
         return X
 
     plain = _pf(2000, 5)
-    pf = ParticleFilter(
-        lambda X, u, W: X @ A.T + u @ B.T + W,
-        lambda X, V: X @ C.T + V,
-        Q_W,
-        R_V,
-        X0,
-        P0,
-        n_particles=2000,
-        resample_threshold=0.5,
-        rng=np.random.default_rng(5),
-        constrain=floor,
-    )
+    pf = _pf(2000, 5, constrain=floor)
     assert plain.particles[:, 0].min() < 0.4  # the prior does reach below the floor
     np.testing.assert_array_equal(pf.particles[:, 1], plain.particles[:, 1])  # same draws
     assert pf.particles[:, 0].min() == 0.4 and pf.x_hat[0] > plain.x_hat[0]
