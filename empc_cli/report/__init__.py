@@ -203,19 +203,20 @@ def _pbr_tables(results: Path, out: Path) -> list[Path]:
         _fmt,
         note_5_3,
         latex=True,
-    ) + _sweep_table(results, out, "figS5_1", pbr.sensitivity_rows, "tableS5_1", note_s5_1)
+    ) + _sweep_table(
+        figure_rows(results, "figS5_1"), out, pbr.sensitivity_rows, "tableS5_1", note_s5_1
+    )
 
 
 def _sweep_table(
-    results: Path,
+    frame: pd.DataFrame | None,
     out: Path,
-    fig_id: str,
     rows_of: Callable[[pd.DataFrame], list[dict[str, object]]],
     table_id: str,
     note: str,
 ) -> list[Path]:
-    """Write a table from a sweep figure's rows, or nothing while the sweep has not run."""
-    frame = figure_rows(results, fig_id)
+    """Write a table from a sweep figure's rows (``figure_rows``), or nothing while the sweep
+    has not run (``frame`` None)."""
     if frame is None:
         return []
     return tables.write_table(rows_of(frame), out / "tables", table_id, _fmt, note, latex=True)
@@ -264,9 +265,9 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
         "over the last 20 s and no loop) per controller and initial offset over the "
         "altimeter-noise seeds, with the Wilson 95 % interval of the share."
     )
-    rows = auv.sweep_success_rows
-    sweep = _sweep_table(results, out, "figS3_1", rows, "tableS3_1", note_s3_1)
-    sweep += _sweep_table(results, out, "figS3_1", auv.nmpc_sweep_rows, "tableS3_2", note_s3_2)
+    frame = figure_rows(results, "figS3_1")  # read once for both tables
+    sweep = _sweep_table(frame, out, auv.sweep_success_rows, "tableS3_1", note_s3_1)
+    sweep += _sweep_table(frame, out, auv.nmpc_sweep_rows, "tableS3_2", note_s3_2)
     return (
         sweep
         + _table(
