@@ -261,3 +261,26 @@ def test_metric_columns_survive_failed_rows_written_first(tmp_path):
     again.rows = [rows[2]]
     again.flush()
     assert len(pd.read_hdf(tmp_path / "t.h5", "runs")) == 5
+
+
+def test_failed_rows_fit_after_ok_rows_written_first(tmp_path):
+    """Text columns have fixed widths: a "failed" status and its error fit a table whose
+    first rows were "ok" with empty errors (pandas would size them by those first rows),
+    and a table written with first-row widths is rewritten, not crashed, on resume."""
+    points = _short(["C1", "C9"], seeds=2)
+    rows = [metric_row("auv", p, resolve_config("auv", p)) for p in points]
+    ok = [r for r in rows if r["status"] == "ok"]
+    bad = [r for r in rows if r["status"] != "ok"]
+    writer = _TableWriter(tmp_path / "t.h5", ["mpc.controller", "run.seed"])
+    for batch in (ok, bad):  # the ok rows first, as when a sweep's first runs succeed
+        writer.rows = list(batch)
+        writer.flush()
+    table = read_table(tmp_path / "t.h5")
+    assert list(table["status"]) == ["ok", "ok", "failed", "failed"]
+    assert table.loc[2:, "error"].str.contains("C9").all()
+    legacy = tmp_path / "legacy.h5"  # widths from its first rows, as before the fix
+    pd.DataFrame(ok).to_hdf(legacy, key="runs", format="table", index=False)
+    again = _TableWriter(legacy, ["mpc.controller", "run.seed"])
+    again.rows = list(bad)
+    again.flush()
+    assert list(read_table(legacy)["status"]) == ["ok", "ok", "failed", "failed"]

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pandas as pd
+from pandas.api.types import is_string_dtype
 from rich.progress import Progress
 from tables import NaturalNameWarning
 
@@ -226,10 +227,13 @@ class _TableWriter:
         self.grid_keys = grid_keys
         self.columns: list[str] | None = None
         self.rows: list[dict[str, Any]] = []
+        self.widths_fixed = True  # text columns of the file have the widths of _write
         if path.exists():
             with pd.HDFStore(path, mode="r") as store:
                 if TABLE_KEY in store:
                     self.columns = list(store.select(TABLE_KEY, stop=0).columns)
+                    data_columns = store.get_storer(TABLE_KEY).data_columns
+                    self.widths_fixed = {"status", "error"} <= set(data_columns)
 
     def finished(self) -> set[str]:
         """Config hashes with an ``ok`` row (resume skips them)."""
@@ -243,13 +247,16 @@ class _TableWriter:
 
     def flush(self) -> None:
         """Append the buffered rows. Rows with a column the table lacks (the first rows, or
-        the first run that succeeded after failed rows without metrics) rewrite the table
-        with the union of the columns, to a temporary file renamed over the old one."""
+        the first run that succeeded after failed rows without metrics), or a table whose
+        text widths were set by its first rows (written before the widths were fixed),
+        rewrite the table with the union of the columns, to a temporary file renamed over
+        the old one."""
         if not self.rows:
             return
         frame = pd.DataFrame(self.rows)
         self.rows = []
-        if self.columns is not None and set(frame.columns) <= set(self.columns):
+        known = self.columns is not None and set(frame.columns) <= set(self.columns)
+        if known and self.widths_fixed:
             self._write(frame.reindex(columns=self.columns), self.path, "a")
             return
         old = [] if self.columns is None else [pd.read_hdf(self.path, TABLE_KEY)]
@@ -260,13 +267,17 @@ class _TableWriter:
         tmp = self.path.with_name(f".{self.path.name}.tmp")
         self._write(whole, tmp, "w")
         os.replace(tmp, self.path)
+        self.widths_fixed = True
 
     @staticmethod
     def _write(frame: pd.DataFrame, path: Path, mode: str) -> None:
-        for col in frame.columns:
-            if frame[col].dtype == object:
-                frame[col] = frame[col].fillna("").astype(str)
-        sizes = {c: ERROR_CHARS if c == "error" else 64 for c in frame if frame[c].dtype == object}
+        """Text columns (object or pandas string dtype) get a fixed width: 64 characters, the
+        error ``ERROR_CHARS``; without it the first rows written would fix each width (a
+        later "failed" would not fit a status column created by "ok" rows)."""
+        text = [c for c in frame if frame[c].dtype == object or is_string_dtype(frame[c])]
+        for col in text:
+            frame[col] = frame[col].fillna("").astype(str)
+        sizes = {c: ERROR_CHARS if c == "error" else 64 for c in text}
         path.parent.mkdir(parents=True, exist_ok=True)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NaturalNameWarning)  # dotted column names
