@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,6 +18,8 @@ from empc_cli.core.trace import Trace
 
 # per-trace (or per-seed) predicate: traces by case -> (holds, measured value)
 Predicate = Callable[[dict[str, Trace]], tuple[bool, float]]
+# the same traces with each estimate replaced by a trivial estimator (see trivial_estimate)
+Trivialiser = Callable[[dict[str, Trace]], dict[str, Trace]]
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,9 @@ class Claim:
     seeded: bool = False  # evaluated over --seeds runs
     min_fraction: float = 0.9  # seeded claims: share of seeds that must hold
     expected: bool = True  # False: a known finding (the thesis claim does not reproduce)
+    # Estimation claims: the traces with x_hat replaced by a trivial estimator. The test
+    # suite checks that the predicate FAILS on them, so the claim cannot pass by accident.
+    trivial: Trivialiser | None = None
 
 
 @dataclass(frozen=True)
@@ -87,3 +92,31 @@ def evaluate(claim: Claim, per_seed: list[dict[str, Trace]]) -> ClaimResult:
     fraction = float(holds.mean())
     need = claim.min_fraction if claim.seeded else 1.0
     return ClaimResult(claim, fraction >= need, fraction, float(np.median(values)), len(outcomes))
+
+
+def trivial_estimate(cases: tuple[str, ...], kind: str = "zero") -> Trivialiser:
+    """A :data:`Trivialiser` replacing ``x_hat`` of ``cases`` by a trivial estimator.
+
+    ``kind = "zero"``: x_hat = 0; ``kind = "prior"``: x_hat held at its first row (the
+    prior mean) for the whole run.
+    """
+    if kind not in ("zero", "prior"):
+        raise ValueError(f"unknown trivial estimator {kind!r} (zero, prior)")
+
+    def trivialise(traces: dict[str, Trace]) -> dict[str, Trace]:
+        out = dict(traces)
+        for case in cases:
+            trace = traces[case]
+            if trace.x_hat is None:
+                raise ValueError(f"trace {case} has no x_hat to replace")
+            values = trace.x_hat.values
+            flat = (
+                np.zeros_like(values)
+                if kind == "zero"
+                else np.broadcast_to(values[:1], values.shape).copy()
+            )
+            x_hat = replace(trace.x_hat, values=flat)
+            out[case] = replace(trace, x_hat=x_hat, metrics={})
+        return out
+
+    return trivialise
