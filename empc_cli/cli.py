@@ -419,6 +419,36 @@ def sweep(
 
 
 @app.command()
+def robustness(
+    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="auv, pbr or pe-mpc.")],
+    samples: Annotated[int, typer.Option(help="Accepted parameter sets drawn from the priors.")],
+    seeds: Annotated[int, typer.Option(help="Seeds 0..K-1 per parameter set (run.seed).")] = 1,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
+    results: Results = RESULTS_DIR,
+    quiet: Quiet = False,
+) -> None:
+    """Every claim of EXPERIMENT over parameter sets drawn from its spec's [priors] (Sobol).
+
+    One metrics-only row per (set, seed) in <results>/robustness/<experiment>.h5 (resumes);
+    the shares, labels and deciding parameters go to the tables by 'empc report'.
+    """
+    from empc_cli.runs.robustness import TABLE_IDS, describe, run_robustness
+
+    experiment(name)
+    _positive("--samples", samples)
+    _positive("--seeds", seeds)
+    start = time.perf_counter()
+    with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+        des, (ran, kept, failed) = run_robustness(name, samples, seeds, results, engine, bar)
+    typer.echo(
+        f"robustness {name}: {describe(des, seeds)}; {ran} rows written ({failed} failed), "
+        f"{kept} kept, {time.perf_counter() - start:.1f} s; 'empc report' writes "
+        f"{TABLE_IDS[name]}"
+    )
+
+
+@app.command()
 def report(
     results: Results = RESULTS_DIR,
     out: Annotated[Path | None, typer.Option(help="Output folder (default: --results).")] = None,
@@ -482,7 +512,7 @@ def check(
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         rows = evaluate_claims(results, seeds, engine, bar)
         current = current_metrics(results, engine, bar) if reference is not None else None
-    counts = _print_claims(rows)
+    counts = _print_claims(rows, _robustness(results))
     if json_out:
         typer.echo(f"ledger: {write_claims(rows, results / CLAIMS_FILE)}")
     failing = counts["fail"] > 0
@@ -500,21 +530,38 @@ def check(
         raise typer.Exit(1)
 
 
-def _print_claims(rows: list[ClaimResult]) -> dict[str, int]:
-    """One line per claim and the totals line; returns the counts by verdict."""
+def _robustness(results: Path) -> dict[str, dict[str, object]]:
+    from empc_cli.runs.robustness import robustness_labels
+
+    return robustness_labels(results)
+
+
+def _print_claims(
+    rows: list[ClaimResult], robust: dict[str, dict[str, object]] | None = None
+) -> dict[str, int]:
+    """One line per claim and the totals line; returns the counts by verdict. A FINDING with
+    a robustness result (``empc robustness``) carries its label and share of sets."""
     typer.echo(f"{'id':<28} {'figure':<14} {'verdict':<8} {'measured':<36} threshold  statement")
     for r in rows:
         c = r.claim
         rule = c.threshold + (f" in >= {c.min_fraction:.0%} of seeds" if c.seeded else "")
         typer.echo(
             f"{c.id:<28} {c.figure:<14} {r.verdict:<8} {r.measured:<36} "
-            f"{rule}  {c.statement} [{c.statistic}]"
+            f"{rule}  {c.statement} [{c.statistic}]" + _robust_note(r, robust or {})
         )
     counts = {v: sum(r.verdict == v.upper() for r in rows) for v in ("pass", "fail", "finding")}
     typer.echo(
         f"claims: {counts['pass']} pass, {counts['fail']} fail, {counts['finding']} findings"
     )
     return counts
+
+
+def _robust_note(result: ClaimResult, robust: dict[str, dict[str, object]]) -> str:
+    found = robust.get(result.claim.id)
+    if found is None or result.verdict != "FINDING":
+        return ""
+    share, sets = found["share"], found["sets"]
+    return f" [robustness: {found['label']}, thesis holds on {share:.0%} of {sets} sets]"
 
 
 @app.command("baseline")
@@ -561,7 +608,7 @@ def all_cmd(
         rows = evaluate_claims(results, seeds, engine, bar)
     written, skipped, up_to_date = draw_figures(results, results)
     tables = write_tables(results, results)
-    counts = _print_claims(rows)
+    counts = _print_claims(rows, _robustness(results))
     write_claims(rows, results / CLAIMS_FILE)
     gallery = write_gallery(results, results)
     typer.echo(

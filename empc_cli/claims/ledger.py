@@ -127,9 +127,15 @@ def claim_record(result: ClaimResult) -> dict[str, Any]:
 
 
 def write_claims(rows: list[ClaimResult], path: Path) -> Path:
-    """Write the ledger as JSON (a list of :func:`claim_record` entries)."""
+    """Write the ledger as JSON (a list of :func:`claim_record` entries, each with the
+    claim's ``robustness`` (label, share, ci95, sets) when ``empc robustness`` has rows
+    under the ledger's folder, else null)."""
+    from empc_cli.runs.robustness import robustness_labels
+
+    robust = robustness_labels(path.parent)  # label and share over parameter sets, if run
+    records = [claim_record(r) | {"robustness": robust.get(r.claim.id)} for r in rows]
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps([claim_record(r) for r in rows], indent=1) + "\n")
+    path.write_text(json.dumps(records, indent=1) + "\n")
     return path
 
 

@@ -293,14 +293,18 @@ def run_metrics_sweep(
     progress: Progress | None,
     task: Callable[[str, dict[str, Any], dict[str, Any]], dict[str, Any]] = metric_row,
     flush_every: int = 50,
+    resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
 ) -> tuple[int, int, int]:
     """One row per point appended to ``table``; points with an ``ok`` row are not rerun.
+
+    ``resolve_point(name, point)`` makes a point's config (default: the spec with the
+    point's dotted-key overrides).
 
     A run that raises, or whose worker died, is a ``failed`` row (rerun by the next call).
     Returns (rows written, rows kept, failed rows written).
     """
     experiment(name)
-    configs = [resolve_config(name, p) for p in points]
+    configs = [resolve_point(name, p) for p in points]
     writer = _TableWriter(table, sorted({k for p in points for k in p}))
     done = writer.finished()
     todo = [

@@ -1,0 +1,580 @@
+"""Robustness of the claims over the values the thesis does not give (``empc robustness``).
+
+Every chosen value of a spec (``# provenance: ... chosen``) that could plausibly be
+otherwise has a prior in the spec's ``[priors]`` table: a ``[low, high]`` range (uniform;
+an integer default gives integer draws) or a list of options (one drawn uniformly). Keys are
+dotted spec keys, with ``[i]`` indices into list values (``plant.damping_matrix[2][1]``).
+Values the thesis gives stay fixed.
+
+The command draws parameter sets from the priors with a scrambled Sobol sequence
+(``scipy.stats.qmc``, seeded by ``DESIGN_SEED``), recomputes the values derived from the drawn
+ones (:func:`derive`), rejects the sets that break a validity rule of the experiment
+(:func:`invalid`), and takes the first ``N`` accepted sets in sequence order, so a larger
+``N`` keeps the sets of a smaller one. Each accepted set runs on seeds 0..K-1: one task
+per (set, seed) runs every case the experiment's claims read and evaluates each claim's
+predicate on those traces, giving one row of a metrics-only table
+(``<results>/robustness/<experiment>.h5``, resumable like ``empc sweep --metrics-only``).
+
+Per claim (:func:`summarise`), a set supports the thesis's statement when the claim passes
+on it by the claim's own rule (a seeded claim: its share of seeds reaches ``min_fraction``;
+an unseeded one: its predicate holds on seed 0). For a FINDING (``expected = False``) the
+thesis's statement is the predicate too, so the share is always "sets on which the thesis
+is right". The share gets a Wilson 95 % interval and a label (``LABELS``), and the
+parameters with the largest Spearman rank correlation between their value and the
+claim's per-set outcome (share of seeds holding) are named as the ones that decide it.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import re
+import time
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from empc_cli.claims import Claim, wilson
+from empc_cli.config import config_sha256, load_priors, resolve
+from empc_cli.errors import EmpcError
+from empc_cli.runs import experiment, resolve_config
+from empc_cli.runs.engine import Engine
+from empc_cli.runs.sweep import ERROR_CHARS, read_table, run_metrics_sweep
+
+DESIGN_SEED = 20101  # seed of the scrambled Sobol sequence (fixed: same sets on every machine)
+MAX_DRAWS_PER_SET = 16  # give up when fewer than 1 in 16 draws is valid
+HOLDS_ROBUSTLY, STRUCTURAL = 0.9, 0.1  # label thresholds on the share of sets
+LABELS = ("holds robustly", "calibration-dependent", "structural finding")
+TOP_PARAMETERS = 2  # parameters named per claim
+# Experiments with priors, and the cases their robustness runs make. Cases left out: the
+# particle filters (PBR) and C7 from 20 m (AUV), whose claims are a machine-dependent
+# timing (C7 vs C4, PF vs UKF) or beyond the thesis; C7 from 50 and 100 m decides the
+# section-3.5 finding (auv-c4-most-of-nlp-benefit) and runs.
+ROBUST_CASES: dict[str, tuple[str, ...]] = {
+    "auv": (
+        *(f"{c}-offset{o}" for c in ("C1", "C2", "C3", "C4", "C5", "C6") for o in (20, 50, 100)),
+        "C7-offset50",
+        "C7-offset100",
+    ),
+    "pbr": ("batch-ukf", "continuous-ekf", "continuous-ukf", "continuous-ukf-param"),
+    "pe-mpc": (
+        "fir-regulation",
+        "fir-setpoint",
+        "fir-base",
+        "fir-long-horizon",
+        "fir-small-rho",
+        "ss-full-state",
+        "ss-kalman",
+        "ss-full-state-arma",
+        "ss-kalman-arma",
+    ),
+}
+TABLE_IDS = {"auv": "tableS3_3", "pe-mpc": "tableS4_1", "pbr": "tableS5_4"}
+FIGURE_IDS = {"auv": "figS3_3", "pe-mpc": "figS4_1", "pbr": "figS5_4"}
+_KEY = re.compile(r"^([A-Za-z_][\w.\-]*?)((?:\[\d+\])*)$")
+
+
+@dataclass(frozen=True)
+class Prior:
+    """One prior: a dotted key (with optional list indices) and a range or options."""
+
+    key: str
+    low: float | None = None
+    high: float | None = None
+    options: tuple[Any, ...] = ()
+
+    def draw(self, unit: float, default: Any) -> Any:
+        """The value at ``unit`` in [0, 1) of the prior, typed like the spec's ``default``."""
+        if self.options:
+            return self.options[min(int(unit * len(self.options)), len(self.options) - 1)]
+        assert self.low is not None and self.high is not None
+        value = self.low + unit * (self.high - self.low)
+        if isinstance(default, int) and not isinstance(default, bool):
+            return int(round(value))
+        return float(value)
+
+    def code(self, value: Any) -> float:
+        """A number for rank correlation: the value, or the option's index."""
+        return float(self.options.index(value)) if self.options else float(value)
+
+
+def priors(name: str) -> list[Prior]:
+    """The experiment's priors (``[priors]`` of its spec), checked against the spec."""
+    table = load_priors(name)
+    if not table:
+        raise EmpcError(f"experiment {name!r} has no [priors] table in its spec")
+    base = resolve_config(name, {})
+    out = []
+    for key, value in table.items():
+        if not _KEY.match(key):
+            raise EmpcError(f"malformed prior key {key!r} (want e.g. plant.mass_kg or a.b[1][2])")
+        default = _get(base, key)
+        if not isinstance(value, list) or not value:
+            raise EmpcError(f"prior {key}: want [low, high] or a list of options")
+        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        if len(value) == 2 and numeric:
+            if not value[0] < value[1]:
+                raise EmpcError(f"prior {key}: low must be below high, got {value}")
+            if not value[0] <= default <= value[1]:
+                raise EmpcError(f"prior {key}: range {value} leaves out the spec value {default}")
+            out.append(Prior(key, float(value[0]), float(value[1])))
+        else:
+            if default not in value:
+                raise EmpcError(f"prior {key}: options {value} leave out the spec value")
+            out.append(Prior(key, options=tuple(value)))
+    return out
+
+
+def _path(key: str) -> tuple[str, list[int]]:
+    match = _KEY.match(key)
+    if match is None:
+        raise EmpcError(f"malformed prior key {key!r}")
+    return match.group(1), [int(i) for i in re.findall(r"\[(\d+)\]", match.group(2))]
+
+
+def _get(config: Mapping[str, Any], key: str) -> Any:
+    dotted, indices = _path(key)
+    node: Any = config
+    for part in dotted.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            raise EmpcError(f"prior {key}: the spec has no key {dotted}")
+        node = node[part]
+    for i in indices:
+        if not isinstance(node, list) or i >= len(node):
+            raise EmpcError(f"prior {key}: index {i} out of range")
+        node = node[i]
+    return node
+
+
+def _set(config: dict[str, Any], key: str, value: Any) -> None:
+    dotted, indices = _path(key)
+    *parents, leaf = dotted.split(".")
+    node: Any = config
+    for part in parents:
+        node = node[part]
+    if not indices:
+        node[leaf] = value
+        return
+    node = node[leaf]
+    for i in indices[:-1]:
+        node = node[i]
+    node[indices[-1]] = value
+
+
+def sample_config(name: str, point: Mapping[str, Any]) -> dict[str, Any]:
+    """The resolved config of one robustness point (prior values and ``run.seed``), with the
+    derived values recomputed (:func:`derive`)."""
+    config = copy.deepcopy(resolve_config(name, {}))
+    for key, value in point.items():
+        _set(config, key, value)
+    return derive(name, config)
+
+
+# ---- derived values and validity rules (stated in docs/robustness.md) ----
+
+
+def derive(name: str, config: dict[str, Any]) -> dict[str, Any]:
+    """Values the spec derives from drawn ones, recomputed for the drawn set.
+
+    AUV: the propeller speed solves thrust = hull + fin drag at u0 (3.12) (its provenance),
+    the EKF's measurement variance is the altimeter variance, its x_f process variance is
+    B_f^2 delta. PE-MPC: the P = 5 and rho0 = 1.8 runs are "as the base example" (same new
+    plant and resets), the ARMA variants as their runs (same set-points).
+    """
+    if name == "auv":
+        from scipy.optimize import brentq
+
+        from empc_cli.models import auv
+
+        plant = config["plant"]
+        params = auv.AuvParams.from_spec(config)
+        x_trim, _ = auv.trim(params)
+
+        def surge(nu: float) -> float:
+            return float(auv.surge_force(x_trim, 0.0, replace(params, propeller_speed_rev_s=nu)))
+
+        try:
+            plant["propeller_speed_rev_s"] = float(brentq(surge, 0.1, 100.0, xtol=1e-12))
+        except ValueError:
+            pass  # no thrust balance: the validity rule rejects the set
+        ekf = config["ekf"]
+        ekf["measurement_noise_var"] = _round(float(config["noise"]["altimeter_sd_m"]) ** 2)
+        q = list(ekf["process_noise_var"])
+        q[4] = _round(float(config["floor"]["filter_b"]) ** 2 * config["mpc"]["sample_time_s"])
+        ekf["process_noise_var"] = q
+    elif name == "pe-mpc":
+        fir, ss = config["fir"], config["ss"]
+        for scenario in ("long-horizon", "small-rho"):
+            fir[scenario]["thetas"] = copy.deepcopy(fir["base"]["thetas"])
+            fir[scenario]["reset_on_update"] = fir["base"]["reset_on_update"]
+        ss["full-state-arma"]["setpoint_values"] = list(ss["full-state"]["setpoint_values"])
+        for key in ("sine_amplitude", "sine_period"):
+            ss["kalman-arma"][key] = ss["kalman"][key]
+    return config
+
+
+def _round(value: float) -> float:
+    """12 significant digits: the spec's own values (0.2^2 = 0.04) come out as written."""
+    return float(f"{value:.12g}")
+
+
+AUV_MIN_NMP_ZERO = 1e-6  # a zero of beta -> kappa with real part above this is non-minimum phase
+
+
+def invalid(name: str, config: dict[str, Any]) -> str:
+    """Why the set is not a plausible instance of the thesis's system ("" when it is).
+
+    AUV: the heave-pitch modes at trim are stable (eigenvalues of the (w, q) block of the
+    LTI model (3.21) in the open left half-plane), thrust balances drag at u0, and beta ->
+    kappa has a zero in the right half-plane (the non-minimum-phase behaviour of section
+    3.2). PBR: the surrogate's culture has a steady state at every dilution level (mu(X,
+    TIC) = D with X above X_floor at the TIC balance, no washout). PE-MPC: the sinusoidal
+    set-point's peak slope is within B u_max per step (as the spec's provenance requires),
+    the base example's new FIR plant has a positive DC gain (the loop's sign is unchanged)
+    and the state-space initial model has the plant's input sign.
+    """
+    if name == "auv":
+        return _auv_invalid(config)
+    if name == "pbr":
+        return _pbr_invalid(config)
+    if name == "pe-mpc":
+        return _pe_invalid(config)
+    return ""
+
+
+def auv_poles_and_zeros(config: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Heave-pitch poles (w, q block) and the zeros of beta -> kappa of the LTI model."""
+    from scipy.signal import ss2zpk
+
+    from empc_cli.models import auv
+
+    a, b = auv.linearise_nominal(auv.AuvParams.from_spec(config))
+    idx = [auv.W, auv.Q, auv.THETA, auv.KAPPA]
+    sub_a, sub_b = a[np.ix_(idx, idx)], b[idx].reshape(-1, 1)
+    c = np.zeros((1, 4))
+    c[0, 3] = 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # BadCoefficients for tiny leading terms
+        zeros, _, _ = ss2zpk(sub_a, sub_b, c, np.zeros((1, 1)))
+    return np.linalg.eigvals(a[np.ix_(idx[:2], idx[:2])]), np.asarray(zeros)
+
+
+def _auv_invalid(config: dict[str, Any]) -> str:
+    from empc_cli.models import auv
+
+    params = auv.AuvParams.from_spec(config)
+    x_trim, _ = auv.trim(params)
+    if abs(float(auv.surge_force(x_trim, 0.0, params))) > 1e-6:
+        return "no thrust balance at u0"
+    poles, zeros = auv_poles_and_zeros(config)
+    if np.max(poles.real) >= 0.0:
+        return "unstable trim"
+    if not np.any(zeros.real > AUV_MIN_NMP_ZERO):
+        return "minimum phase"
+    return ""
+
+
+def _pbr_invalid(config: dict[str, Any]) -> str:
+    from scipy.optimize import brentq
+
+    from empc_cli.models import pbr
+
+    p = pbr.PbrParams.from_config(config["model"])
+    cont = config["continuous"]
+    mu_true, pH, pco2, light = (cont[k] for k in ("mu_max_true", "pH", "PCO2", "I_in"))
+    cf = pbr.carbonate_factor(pH, p)
+    for F in cont["F_levels"]:
+        D = F / p.V
+
+        def tic_balance(tic: float, X: float, D: float = D) -> float:
+            mu = pbr.growth_rate(X, tic, mu_true, light, p)
+            return (
+                D * p.TIC_in - D * tic - mu * X / p.Y_XS - p.m * X + p.kLa * (pco2 / p.H - tic / cf)
+            )
+
+        growth = []
+        for X in np.geomspace(p.X_floor, 200.0, 120):
+            tic = brentq(tic_balance, 0.0, 10.0 * pbr.equilibrium_tic(pH, pco2, p), args=(X,))
+            growth.append(pbr.growth_rate(X, tic, mu_true, light, p) - D)
+        if max(growth) <= 0.0:
+            return "washout (no steady state)"
+    return ""
+
+
+def _pe_invalid(config: dict[str, Any]) -> str:
+    ss, fir = config["ss"], config["fir"]
+    kalman = ss["kalman"]
+    slope = 2 * math.pi * kalman["sine_amplitude"] / kalman["sine_period"]
+    if slope > abs(ss["B"]) * ss["u_max"]:
+        return "sinusoid faster than the input bound allows"
+    if sum(fir["base"]["thetas"][-1]) <= 0.0:
+        return "new FIR plant with reversed gain"
+    if ss["theta_model0"][1] * ss["B"] <= 0.0:
+        return "initial model with the wrong input sign"
+    return ""
+
+
+# ---- design ----
+
+
+@dataclass(frozen=True)
+class Design:
+    """The accepted parameter sets of a robustness study and what was rejected."""
+
+    name: str
+    priors: list[Prior]
+    sets: list[dict[str, Any]]  # accepted prior values, in sequence order
+    drawn: int
+    rejected: dict[str, int]  # reason -> count
+
+    def points(self, seeds: int) -> list[dict[str, Any]]:
+        return [{**s, "run.seed": k} for s in self.sets for k in range(seeds)]
+
+
+def design(name: str, samples: int) -> Design:
+    """The first ``samples`` valid sets of the scrambled Sobol sequence over the priors."""
+    from scipy.stats import qmc
+
+    if samples < 1:
+        raise EmpcError(f"--samples must be at least 1, got {samples}")
+    plist = priors(name)
+    base = resolve_config(name, {})
+    sampler = qmc.Sobol(len(plist), scramble=True, seed=DESIGN_SEED)
+    sets: list[dict[str, Any]] = []
+    rejected: dict[str, int] = {}
+    drawn = 0
+    while len(sets) < samples:
+        if drawn >= MAX_DRAWS_PER_SET * samples:
+            raise EmpcError(
+                f"{name}: only {len(sets)} valid sets in {drawn} draws ({rejected}); "
+                "the priors or the validity rules leave too little"
+            )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # balance warning: draws are taken one block at a time
+            block = sampler.random(max(8, samples))
+        for unit in block:
+            drawn += 1
+            values = {
+                p.key: p.draw(float(u), _get(base, p.key)) for p, u in zip(plist, unit, strict=True)
+            }
+            why = invalid(name, sample_config(name, values))
+            if why:
+                rejected[why] = rejected.get(why, 0) + 1
+            else:
+                sets.append(values)
+            if len(sets) == samples:
+                break
+    return Design(name, plist, sets, drawn, rejected)
+
+
+# ---- one task: every claim on one (set, seed) ----
+
+
+def experiment_claims(name: str) -> list[Claim]:
+    """The claims of ``name`` whose cases the robustness runs make."""
+    from empc_cli.claims.registry import CLAIMS
+
+    cases = set(ROBUST_CASES[name])
+    return [c for c in CLAIMS if c.experiment == name and set(c.cases) <= cases]
+
+
+def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[str, Any]:
+    """Run every robustness case of ``config`` (no traces kept) and evaluate the claims: one
+    row of the point's values, ``holds:<claim>`` (1/0, NaN when the predicate raised) and
+    ``value:<claim>``. A run that raises makes the row ``failed``."""
+    exp = experiment(name)
+    row: dict[str, Any] = {**point, "config_sha256": config_sha256(config)}
+    start = time.perf_counter()
+    try:
+        traces = {
+            case: exp.run(resolve(config, exp.cases[case]), None) for case in ROBUST_CASES[name]
+        }
+        row.update(status="ok", error="")
+    except Exception as exc:  # a failed set is a row, the study goes on
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:ERROR_CHARS])
+        row["wall_s"] = time.perf_counter() - start
+        return row
+    for claim in experiment_claims(name):
+        try:
+            holds, value = claim.predicate({c: traces[c] for c in claim.cases})
+            row[f"holds:{claim.id}"], row[f"value:{claim.id}"] = float(holds), float(value)
+        except Exception:  # noqa: BLE001 - a predicate that cannot be evaluated on this set
+            row[f"holds:{claim.id}"], row[f"value:{claim.id}"] = math.nan, math.nan
+    row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+# ---- files ----
+
+
+def table_path(results: Path, name: str) -> Path:
+    return results / "robustness" / f"{name.replace('-', '_')}.h5"
+
+
+def meta_path(results: Path, name: str) -> Path:
+    return results / "robustness" / f"{name.replace('-', '_')}.json"
+
+
+def run_robustness(
+    name: str, samples: int, seeds: int, results: Path, engine: Engine, progress: Any
+) -> tuple[Design, tuple[int, int, int]]:
+    """Draw the design, record it (``<name>.json``) and run its missing rows."""
+    if name not in ROBUST_CASES:
+        raise EmpcError(f"no robustness study for {name!r} (choose from {', '.join(ROBUST_CASES)})")
+    if seeds < 1:
+        raise EmpcError(f"--seeds must be at least 1, got {seeds}")
+    des = design(name, samples)
+    meta = {
+        "experiment": name,
+        "samples": samples,
+        "seeds": seeds,
+        "design": "scrambled Sobol (scipy.stats.qmc)",
+        "design_seed": DESIGN_SEED,
+        "drawn": des.drawn,
+        "rejected": des.rejected,
+        "priors": [p.__dict__ | {"options": list(p.options)} for p in des.priors],
+        "cases": list(ROBUST_CASES[name]),
+    }
+    path = meta_path(results, name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(meta, indent=1) + "\n")
+    counts = run_metrics_sweep(
+        name,
+        des.points(seeds),
+        table_path(results, name),
+        engine,
+        progress,
+        task=claim_row,
+        flush_every=1,
+        resolve_point=sample_config,
+    )
+    return des, counts
+
+
+# ---- analysis ----
+
+
+def read_meta(results: Path, name: str) -> dict[str, Any] | None:
+    path = meta_path(results, name)
+    if not path.is_file() or not table_path(results, name).is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise EmpcError(f"robustness record {path} is not JSON: {exc}") from None
+
+
+def label(share: float) -> str:
+    if share >= HOLDS_ROBUSTLY:
+        return LABELS[0]
+    if share <= STRUCTURAL:
+        return LABELS[2]
+    return LABELS[1]
+
+
+def summarise(results: Path, name: str) -> pd.DataFrame | None:
+    """One row per claim: sets evaluated, share of sets where the thesis's statement holds,
+    Wilson 95 % interval, label, deciding parameters; None until the study has rows.
+
+    Only the sets of the recorded design whose every seed has an ``ok`` row count (a
+    partial table gives the sets finished so far)."""
+    from scipy.stats import spearmanr
+
+    meta = read_meta(results, name)
+    if meta is None:
+        return None
+    seeds = int(meta["seeds"])
+    des = design(name, int(meta["samples"]))
+    frame = read_table(table_path(results, name))
+    frame = frame[frame["status"] == "ok"].set_index("config_sha256")
+    per_set = []
+    for values in des.sets:
+        hashes = [
+            config_sha256(sample_config(name, {**values, "run.seed": k})) for k in range(seeds)
+        ]
+        if all(h in frame.index for h in hashes):
+            per_set.append((values, frame.loc[hashes]))
+    if not per_set:
+        return None
+    rows = []
+    for claim in experiment_claims(name):
+        column = f"holds:{claim.id}"
+        outcome, passed, used = [], [], []
+        for values, rows_k in per_set:
+            holds = rows_k[column].to_numpy(dtype=float) if column in rows_k else np.array([np.nan])
+            if claim.seeded:
+                if np.isnan(holds).any():
+                    continue
+                fraction = float(holds.mean())
+                ok = fraction >= claim.min_fraction
+            else:
+                if np.isnan(holds[0]):
+                    continue
+                fraction = float(holds[0])  # an unseeded claim: seed 0, as in `empc check`
+                ok = bool(holds[0])
+            outcome.append(fraction)
+            passed.append(ok)
+            used.append(values)
+        n = len(passed)
+        if n == 0:
+            continue
+        share = sum(passed) / n
+        lo, hi = wilson(sum(passed), n)
+        deciding = []
+        if 0 < sum(passed) < n:
+            for prior in des.priors:
+                x = [prior.code(v[prior.key]) for v in used]
+                if len(set(x)) < 2:
+                    continue
+                rho = float(spearmanr(x, outcome).statistic)
+                if math.isfinite(rho):
+                    deciding.append((abs(rho), prior.key, rho))
+        deciding.sort(reverse=True)
+        rows.append(
+            {
+                "claim": claim.id,
+                "figure": claim.figure,
+                "default verdict": "reproduces" if claim.expected else "FINDING",
+                "sets": n,
+                "share": share,
+                "ci95_low": lo,
+                "ci95_high": hi,
+                "label": label(share),
+                "deciding parameters": "; ".join(
+                    f"{key} (rho {rho:+.2f})" for _, key, rho in deciding[:TOP_PARAMETERS]
+                ),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def robustness_labels(results: Path) -> dict[str, dict[str, Any]]:
+    """Claim id -> {label, share, ci95, sets} of every robustness study under ``results``."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in ROBUST_CASES:
+        frame = summarise(results, name)
+        if frame is None:
+            continue
+        for r in frame.to_dict("records"):
+            out[r["claim"]] = {
+                "label": r["label"],
+                "share": r["share"],
+                "ci95": [r["ci95_low"], r["ci95_high"]],
+                "sets": int(r["sets"]),
+            }
+    return out
+
+
+def describe(des: Design, seeds: int) -> str:
+    """One line about a design (for the command's summary)."""
+    rejected = ", ".join(f"{n} {why}" for why, n in sorted(des.rejected.items())) or "none"
+    return (
+        f"{len(des.sets)} sets x {seeds} seeds from {des.drawn} Sobol draws over "
+        f"{len(des.priors)} priors (rejected: {rejected})"
+    )
