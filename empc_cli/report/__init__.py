@@ -21,9 +21,12 @@ from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace, read_trace, trace_stamp
 from empc_cli.errors import EmpcError
-from empc_cli.report import auv, diagrams, pbr, pe_mpc, style, tables, unobservable
+from empc_cli.report import auv, diagrams, pbr, pe_mpc, robustness, style, tables, unobservable
 from empc_cli.runs import EXPERIMENTS, trace_path
+from empc_cli.runs import robustness as robust_runs
 from empc_cli.runs.auv import THESIS_OFFSETS_M, thesis_cases
+from empc_cli.runs.robustness import FIGURE_IDS as ROBUST_FIGURES
+from empc_cli.runs.robustness import TABLE_IDS as ROBUST_TABLES
 from empc_cli.runs.sweep import figure_rows, figure_table
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
@@ -39,6 +42,9 @@ class FigureSpec:
     cases: tuple[str, ...]
     draw: Callable[..., Figure]  # called with one Trace per case, in order
     table: bool = False  # draw(rows): reads the rows of its sweep table, not traces
+    # draw(rows_of(results)): rows from another source (robustness summaries), None = not run
+    rows_of: Callable[[Path], pd.DataFrame | None] | None = None
+    source: Callable[[Path], Path] | None = None  # the file rows_of reads (for the stamp)
 
 
 def figure_specs() -> dict[str, FigureSpec]:
@@ -83,6 +89,16 @@ def figure_specs() -> dict[str, FigureSpec]:
         specs["fig5_05"] = FigureSpec("fig5_05", "pbr", ("continuous-ukf-param",), pbr.draw_mu)
         specs["figS5_1"] = FigureSpec("figS5_1", "pbr", (), pbr.draw_sensitivity, table=True)
         specs["figS5_3"] = FigureSpec("figS5_3", "pbr", PBR_PF_CASES[1:], pbr.draw_pf)
+    for name, fig_id in ROBUST_FIGURES.items():
+        if name in EXPERIMENTS:
+            specs[fig_id] = FigureSpec(
+                fig_id,
+                name,
+                (),
+                partial(robustness.draw, title=f"{fig_id} {EXPERIMENTS[name].name}"),
+                rows_of=partial(robust_runs.summarise, name=name),
+                source=partial(robust_runs.table_path, name=name),
+            )
     return dict(sorted(specs.items()))
 
 
@@ -119,14 +135,15 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
     for fig_id, spec in specs.items():
         if only and fig_id not in only:
             continue
-        if spec.table:
-            rows = figure_rows(results, fig_id)
+        if spec.table or spec.rows_of is not None:
+            rows = spec.rows_of(results) if spec.rows_of else figure_rows(results, fig_id)
             if rows is None:
                 if only:
                     raise EmpcError(f"{fig_id}: its sweep has not run yet ('empc run all')")
                 drawn.skipped.append(fig_id)
                 continue
-            stat = figure_table(results, fig_id).stat()
+            source = spec.source(results) if spec.source else figure_table(results, fig_id)
+            stat = source.stat()
             stamps: list[object] = [[len(rows), stat.st_size, stat.st_mtime_ns]]
         else:
             paths = [trace_path(results, spec.experiment, c) for c in spec.cases]
@@ -140,7 +157,7 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
         if key_file.exists() and key_file.read_text() == key and all(o.exists() for o in outputs):
             drawn.kept.append(fig_id)
             continue
-        if spec.table:
+        if spec.table or spec.rows_of is not None:
             figure = spec.draw(rows)
         else:
             figure = spec.draw(*[read_trace(p) for p in paths])
@@ -150,13 +167,41 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
 
 
 def write_tables(results: Path, out: Path) -> list[Path]:
-    """table3_1 (AUV), table5_3, tableS5_1, tableS5_3 (photobioreactor), tableS5_2 when run."""
+    """table3_1 (AUV), table5_3, tableS5_1, tableS5_3 (photobioreactor), tableS5_2, and the
+    robustness tables (tableS3_3, tableS4_1, tableS5_4), each when its runs exist."""
     return (
         _auv_tables(results, out)
         + _pbr_tables(results, out)
         + _pbr_pf_table(results, out)
         + _unobs_tables(results, out)
+        + _robust_tables(results, out)
     )
+
+
+def _robust_tables(results: Path, out: Path) -> list[Path]:
+    """tableS3_3, tableS4_1, tableS5_4: each claim over the parameter sets of ``empc
+    robustness`` (written when its table has rows)."""
+    written: list[Path] = []
+    for name, table_id in ROBUST_TABLES.items():
+        frame = robust_runs.summarise(results, name) if name in EXPERIMENTS else None
+        if frame is None:
+            continue
+        meta = robust_runs.read_meta(results, name) or {}
+        rejected = ", ".join(f"{n} {why}" for why, n in meta.get("rejected", {}).items())
+        note = (
+            f"{table_id} (beyond the thesis): each {name} claim over parameter sets drawn from "
+            f"the spec's [priors] (scrambled Sobol, {meta.get('drawn')} draws, rejected by the "
+            f"validity rules: {rejected or 'none'}; {meta.get('seeds')} seeds per set). share = "
+            "sets on which the thesis's statement holds by the claim's own rule, Wilson 95 % "
+            "interval; label: holds robustly >= 90 %, structural finding <= 10 %, else "
+            "calibration-dependent; deciding parameters = largest Spearman rank correlation "
+            "between a prior's value and the claim's per-set share of seeds holding "
+            "(docs/robustness.md)."
+        )
+        written += tables.write_table(
+            robustness.table_rows(frame), out / "tables", table_id, _fmt, note, latex=True
+        )
+    return written
 
 
 def _pbr_pf_table(results: Path, out: Path) -> list[Path]:

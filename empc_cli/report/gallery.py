@@ -166,6 +166,8 @@ def _sources(spec: FigureSpec | None, results: Path, out: Path) -> str:
     """Trace files (with the config hash stored in each) a figure is drawn from."""
     if spec is None:
         return "not registered in figure_specs()"
+    if spec.source is not None:
+        return "robustness rows in " + _link(spec.source(results), out, spec.source(results).name)
     if spec.table:
         path = figure_table(results, spec.fig_id)
         rows = figure_rows(results, spec.fig_id)
@@ -198,10 +200,21 @@ def _claims_html(claims: list[dict[str, Any]]) -> str:
             f"<tr><td><span class='verdict {c['verdict']}'>{c['verdict']}</span></td>"
             f"<td>{html.escape(c['statement'])}<br><span class='small'>{html.escape(c['id'])}: "
             f"{html.escape(c['statistic'])}</span></td>"
-            f"<td>{html.escape(str(c['measured']))}</td><td>{rule}</td></tr>"
+            f"<td>{html.escape(str(c['measured']))}{_robust_html(c)}</td><td>{rule}</td></tr>"
         )
     head = "<tr><th>verdict</th><th>claim</th><th>measured</th><th>threshold</th></tr>"
     return f"<table>{head}{''.join(rows)}</table>"
+
+
+def _robust_html(claim: dict[str, Any]) -> str:
+    """The claim's robustness label and share (``empc robustness``), when the ledger has it."""
+    robust = claim.get("robustness")
+    if not robust:
+        return ""
+    return (
+        f"<br><span class='small'>over {robust['sets']} parameter sets: {robust['label']} "
+        f"(thesis holds on {robust['share']:.0%})</span>"
+    )
 
 
 def _card(
