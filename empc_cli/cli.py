@@ -428,7 +428,7 @@ def robustness(
     results: Results = RESULTS_DIR,
     quiet: Quiet = False,
 ) -> None:
-    """Every claim of EXPERIMENT over parameter sets drawn from its spec's [priors] (Sobol).
+    """Every claim of EXPERIMENT over parameter sets drawn from its spec's [priors] (Halton).
 
     One metrics-only row per (set, seed) in <results>/robustness/<experiment>.h5 (resumes);
     the shares, labels and deciding parameters go to the tables by 'empc report'.

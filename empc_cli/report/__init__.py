@@ -190,7 +190,7 @@ def _robust_tables(results: Path, out: Path) -> list[Path]:
         rejected = ", ".join(f"{n} {why}" for why, n in meta.get("rejected", {}).items())
         note = (
             f"{table_id} (beyond the thesis): each {name} claim over parameter sets drawn from "
-            f"the spec's [priors] (scrambled Sobol, {meta.get('drawn')} draws, rejected by the "
+            f"the spec's [priors] (scrambled Halton, {meta.get('drawn')} draws, rejected by the "
             f"validity rules: {rejected or 'none'}; {meta.get('seeds')} seeds per set). share = "
             "sets on which the thesis's statement holds by the claim's own rule, Wilson 95 % "
             "interval; label: holds robustly >= 90 %, structural finding <= 10 %, else "

@@ -6,8 +6,12 @@ an integer default gives integer draws) or a list of options (one drawn uniforml
 dotted spec keys, with ``[i]`` indices into list values (``plant.damping_matrix[2][1]``).
 Values the thesis gives stay fixed.
 
-The command draws parameter sets from the priors with a scrambled Sobol sequence
-(``scipy.stats.qmc``, seeded by ``DESIGN_SEED``), recomputes the values derived from the drawn
+The command draws parameter sets from the priors with a scrambled Halton sequence
+(``scipy.stats.qmc``, seeded by ``DESIGN_SEED``; not Sobol: the first binary digit of
+every Sobol coordinate is the same function of the point index, so an outcome that flips
+at the median of one parameter flips at the median of every parameter, and the rank
+correlation cannot tell which decides it; test_robustness plants such a dependence),
+recomputes the values derived from the drawn
 ones (:func:`derive`), rejects the sets that break a validity rule of the experiment
 (:func:`invalid`), and takes the first ``N`` accepted sets in sequence order, so a larger
 ``N`` keeps the sets of a smaller one. Each accepted set runs on seeds 0..K-1: one task
@@ -47,7 +51,7 @@ from empc_cli.runs import experiment, resolve_config
 from empc_cli.runs.engine import Engine
 from empc_cli.runs.sweep import ERROR_CHARS, read_table, run_metrics_sweep
 
-DESIGN_SEED = 20101  # seed of the scrambled Sobol sequence (fixed: same sets on every machine)
+DESIGN_SEED = 20101  # seed of the scrambled Halton sequence (fixed: same sets on every machine)
 MAX_DRAWS_PER_SET = 16  # give up when fewer than 1 in 16 draws is valid
 HOLDS_ROBUSTLY, STRUCTURAL = 0.9, 0.1  # label thresholds on the share of sets
 LABELS = ("holds robustly", "calibration-dependent", "structural finding")
@@ -338,14 +342,14 @@ class Design:
 
 
 def design(name: str, samples: int) -> Design:
-    """The first ``samples`` valid sets of the scrambled Sobol sequence over the priors."""
+    """The first ``samples`` valid sets of the scrambled Halton sequence over the priors."""
     from scipy.stats import qmc
 
     if samples < 1:
         raise EmpcError(f"--samples must be at least 1, got {samples}")
     plist = priors(name)
     base = resolve_config(name, {})
-    sampler = qmc.Sobol(len(plist), scramble=True, seed=DESIGN_SEED)
+    sampler = qmc.Halton(len(plist), scramble=True, seed=DESIGN_SEED)
     sets: list[dict[str, Any]] = []
     rejected: dict[str, int] = {}
     drawn = 0
@@ -355,9 +359,7 @@ def design(name: str, samples: int) -> Design:
                 f"{name}: only {len(sets)} valid sets in {drawn} draws ({rejected}); "
                 "the priors or the validity rules leave too little"
             )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # balance warning: draws are taken one block at a time
-            block = sampler.random(max(8, samples))
+        block = sampler.random(max(8, samples))
         for unit in block:
             drawn += 1
             values = {
@@ -434,7 +436,7 @@ def run_robustness(
         "experiment": name,
         "samples": samples,
         "seeds": seeds,
-        "design": "scrambled Sobol (scipy.stats.qmc)",
+        "design": "scrambled Halton (scipy.stats.qmc)",
         "design_seed": DESIGN_SEED,
         "drawn": des.drawn,
         "rejected": des.rejected,
@@ -575,6 +577,6 @@ def describe(des: Design, seeds: int) -> str:
     """One line about a design (for the command's summary)."""
     rejected = ", ".join(f"{n} {why}" for why, n in sorted(des.rejected.items())) or "none"
     return (
-        f"{len(des.sets)} sets x {seeds} seeds from {des.drawn} Sobol draws over "
+        f"{len(des.sets)} sets x {seeds} seeds from {des.drawn} Halton draws over "
         f"{len(des.priors)} priors (rejected: {rejected})"
     )

@@ -1,0 +1,149 @@
+"""Robustness over the priors: priors never reach a run, designs are reproducible, validity
+rules reject what they state, and the analysis finds a planted dependence."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from empc_cli.config import config_sha256, load_priors, load_spec, spec_path
+from empc_cli.errors import EmpcError
+from empc_cli.models import auv
+from empc_cli.runs import resolve_config
+from empc_cli.runs import robustness as rb
+from empc_cli.runs.sweep import _TableWriter
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = ("auv", "pbr", "pe-mpc")
+
+
+@pytest.mark.parametrize("name", STUDIES)
+def test_priors_are_not_run_config(name, tmp_path):
+    """The loader drops [priors]: the spec's config and hash are those of the spec without it."""
+    assert load_priors(name)
+    assert "priors" not in load_spec(spec_path(name))
+    text = spec_path(name).read_text()
+    stripped = tmp_path / spec_path(name).name
+    stripped.write_text(text[: text.index("\n[priors]")] + "\n")
+    assert load_priors(name, tmp_path) == {}
+    with_priors = config_sha256(resolve_config(name, {}))
+    assert with_priors == config_sha256(resolve_config(name, {}, stripped))
+
+
+@pytest.mark.parametrize("name", STUDIES)
+def test_priors_cover_the_spec_and_derive_keeps_it(name):
+    """Every prior names a spec key and contains its value; the spec's own set, with its
+    derived values recomputed, is the spec (same hash)."""
+    assert rb.priors(name)  # raises on an unknown key or a range leaving out the value
+    same = rb.sample_config(name, {})
+    assert config_sha256(same) == config_sha256(resolve_config(name, {}))
+
+
+def test_auv_derived_propeller_speed_balances_thrust():
+    """Independent of derive(): solve thrust(u0) = drag for a faster vehicle by bisection on
+    the propeller curve, compare."""
+    config = rb.sample_config("auv", {"plant.surge_speed_m_s": 1.6})
+    p = auv.AuvParams.from_spec(config)
+    x = np.zeros(6)
+    x[0] = 1.6
+
+    def net(nu: float) -> float:
+        q = auv.AuvParams.from_spec(
+            {**config, "plant": {**config["plant"], "propeller_speed_rev_s": nu}}
+        )
+        return float(auv.surge_force(x, 0.0, q))
+
+    assert math.isclose(p.propeller_speed_rev_s, brentq(net, 0.1, 100.0), rel_tol=1e-9)
+    assert p.propeller_speed_rev_s > 5.76  # faster vehicle, more thrust needed
+
+
+def test_design_is_seeded_and_prefix_stable():
+    small, large = rb.design("pe-mpc", 3), rb.design("pe-mpc", 6)
+    assert small.sets == large.sets[:3]
+    assert small.sets == rb.design("pe-mpc", 3).sets
+    assert len({json.dumps(s, sort_keys=True) for s in large.sets}) == 6
+
+
+@pytest.mark.parametrize(
+    "name, point, reason",
+    [
+        ("auv", {"plant.damping_matrix[2][2]": 100.0}, "unstable trim"),
+        ("pbr", {"continuous.mu_max_true": 0.01}, "washout (no steady state)"),
+        (
+            "pe-mpc",
+            {"ss.kalman.sine_amplitude": 2.0, "ss.kalman.sine_period": 20.0},
+            "sinusoid faster than the input bound allows",
+        ),
+        ("pe-mpc", {"fir.base.thetas[1]": [-0.5, -0.2, -0.3]}, "new FIR plant with reversed gain"),
+    ],
+)
+def test_validity_rules_reject(name, point, reason):
+    assert rb.invalid(name, rb.sample_config(name, {})) == ""
+    assert rb.invalid(name, rb.sample_config(name, point)) == reason
+
+
+def test_auv_default_is_non_minimum_phase():
+    poles, zeros = rb.auv_poles_and_zeros(resolve_config("auv", {}))
+    assert np.all(poles.real < 0) and np.any(zeros.real > 0)
+
+
+@pytest.mark.parametrize(
+    "share, expected",
+    [(1.0, rb.LABELS[0]), (0.9, rb.LABELS[0]), (0.5, rb.LABELS[1]), (0.1, rb.LABELS[2])],
+)
+def test_labels(share, expected):
+    assert rb.label(share) == expected
+
+
+def test_summary_finds_a_planted_dependence(tmp_path):
+    """Rows written by hand: pe-base-converges holds exactly when the new plant's first
+    coefficient is above its median; the summary must give that share and name it."""
+    samples, seeds = 8, 2
+    des = rb.design("pe-mpc", samples)
+    key = "fir.base.thetas[1][0]"
+    cut = float(np.median([s[key] for s in des.sets]))
+    writer = _TableWriter(rb.table_path(tmp_path, "pe-mpc"), sorted(des.points(seeds)[0]))
+    for point in des.points(seeds):
+        config = rb.sample_config("pe-mpc", point)
+        row = {**point, "config_sha256": config_sha256(config), "status": "ok", "error": ""}
+        row["wall_s"] = 0.0
+        for claim in rb.experiment_claims("pe-mpc"):
+            row[f"holds:{claim.id}"] = 1.0
+            row[f"value:{claim.id}"] = 0.0
+        row["holds:pe-base-converges"] = float(point[key] > cut)
+        writer.add(row)
+    writer.flush()
+    meta = {"samples": samples, "seeds": seeds, "drawn": des.drawn, "rejected": {}}
+    rb.meta_path(tmp_path, "pe-mpc").write_text(json.dumps(meta))
+    frame = rb.summarise(tmp_path, "pe-mpc").set_index("claim")
+    base = frame.loc["pe-base-converges"]
+    assert base["share"] == 0.5 and base["label"] == "calibration-dependent"
+    assert base["deciding parameters"].startswith(f"{key} (rho +")
+    assert frame.loc["pe-sp-converges", "label"] == "holds robustly"
+    assert rb.robustness_labels(tmp_path)["pe-base-converges"]["sets"] == samples
+
+
+def test_unknown_study_and_no_priors():
+    with pytest.raises(EmpcError, match="no robustness study"):
+        rb.run_robustness("unobservable", 2, 1, Path("unused"), None, None)  # type: ignore[arg-type]
+    with pytest.raises(EmpcError, match="no \\[priors\\]"):
+        rb.priors("unobservable")
+
+
+def test_cli_bad_samples_is_one_line_exit_2():
+    res = subprocess.run(
+        [sys.executable, "-m", "empc_cli", "robustness", "auv", "--samples", "0"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert res.returncode == 2 and "--samples must be positive" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
