@@ -128,6 +128,9 @@ def test_summary_finds_a_planted_dependence(tmp_path):
     assert base["deciding parameters"].startswith(f"{key} (rho +")
     assert frame.loc["pe-sp-converges", "label"] == "holds robustly"
     assert rb.robustness_labels(tmp_path)["pe-base-converges"]["sets"] == samples
+    like, text = rb.thesis_like(tmp_path, "pe-mpc")
+    best = like.set_index("parameter").loc[key, "thesis-like set"]
+    assert best > cut and "pe-base-converges" in text
 
 
 def test_unknown_study_and_no_priors():

@@ -201,6 +201,17 @@ def _robust_tables(results: Path, out: Path) -> list[Path]:
         written += tables.write_table(
             robustness.table_rows(frame), out / "tables", table_id, _fmt, note, latex=True
         )
+        like = robust_runs.thesis_like(results, name)
+        if like is not None:
+            like_id = robust_runs.THESIS_LIKE_IDS[name]
+            like_note = (
+                f"{like_id} (beyond the thesis): the most thesis-like parameter set of "
+                f"{table_id}, an alternative calibration (the spec's stays the default): "
+                f"{like[1]}."
+            )
+            written += tables.write_table(
+                like[0].to_dict("records"), out / "tables", like_id, _fmt, like_note, latex=True
+            )
     return written
 
 

@@ -31,6 +31,7 @@ claim's per-set outcome (share of seeds holding) are named as the ones that deci
 from __future__ import annotations
 
 import copy
+import functools
 import json
 import math
 import re
@@ -81,6 +82,7 @@ ROBUST_CASES: dict[str, tuple[str, ...]] = {
 }
 TABLE_IDS = {"auv": "tableS3_3", "pe-mpc": "tableS4_1", "pbr": "tableS5_4"}
 FIGURE_IDS = {"auv": "figS3_3", "pe-mpc": "figS4_1", "pbr": "figS5_4"}
+THESIS_LIKE_IDS = {"auv": "tableS3_4", "pe-mpc": "tableS4_2", "pbr": "tableS5_5"}
 _KEY = re.compile(r"^([A-Za-z_][\w.\-]*?)((?:\[\d+\])*)$")
 
 
@@ -341,6 +343,7 @@ class Design:
         return [{**s, "run.seed": k} for s in self.sets for k in range(seeds)]
 
 
+@functools.lru_cache(maxsize=8)
 def design(name: str, samples: int) -> Design:
     """The first ``samples`` valid sets of the scrambled Halton sequence over the priors."""
     from scipy.stats import qmc
@@ -480,14 +483,14 @@ def label(share: float) -> str:
     return LABELS[1]
 
 
-def summarise(results: Path, name: str) -> pd.DataFrame | None:
-    """One row per claim: sets evaluated, share of sets where the thesis's statement holds,
-    Wilson 95 % interval, label, deciding parameters; None until the study has rows.
+def outcomes(results: Path, name: str) -> tuple[Design, pd.DataFrame] | None:
+    """Per (finished set, claim): ``set`` (index in the design), ``claim``, ``fraction`` (share
+    of seeds where the predicate holds; an unseeded claim: seed 0, as ``empc check``) and
+    ``passed`` (the claim's own rule); None until the study has a finished set.
 
-    Only the sets of the recorded design whose every seed has an ``ok`` row count (a
-    partial table gives the sets finished so far)."""
-    from scipy.stats import spearmanr
-
+    Only the sets of the recorded design whose every seed has an ``ok`` row count (a partial
+    table gives the sets finished so far); a claim whose predicate could not be evaluated on
+    a set leaves that set out for that claim."""
     meta = read_meta(results, name)
     if meta is None:
         return None
@@ -495,46 +498,56 @@ def summarise(results: Path, name: str) -> pd.DataFrame | None:
     des = design(name, int(meta["samples"]))
     frame = read_table(table_path(results, name))
     frame = frame[frame["status"] == "ok"].set_index("config_sha256")
-    per_set = []
-    for values in des.sets:
+    records = []
+    claims = experiment_claims(name)
+    for index, values in enumerate(des.sets):
         hashes = [
             config_sha256(sample_config(name, {**values, "run.seed": k})) for k in range(seeds)
         ]
-        if all(h in frame.index for h in hashes):
-            per_set.append((values, frame.loc[hashes]))
-    if not per_set:
+        if not all(h in frame.index for h in hashes):
+            continue
+        rows_k = frame.loc[hashes]
+        for claim in claims:
+            column = f"holds:{claim.id}"
+            if column not in rows_k:
+                continue
+            holds = rows_k[column].to_numpy(dtype=float)
+            holds = holds if claim.seeded else holds[:1]
+            if np.isnan(holds).any():
+                continue
+            fraction = float(holds.mean())
+            passed = fraction >= claim.min_fraction if claim.seeded else bool(holds[0])
+            records.append(
+                {"set": index, "claim": claim.id, "fraction": fraction, "passed": passed}
+            )
+    if not records:
         return None
+    return des, pd.DataFrame(records)
+
+
+def summarise(results: Path, name: str) -> pd.DataFrame | None:
+    """One row per claim: sets evaluated, share of sets where the thesis's statement holds,
+    Wilson 95 % interval, label, deciding parameters; None until the study has rows."""
+    from scipy.stats import spearmanr
+
+    found = outcomes(results, name)
+    if found is None:
+        return None
+    des, long = found
     rows = []
     for claim in experiment_claims(name):
-        column = f"holds:{claim.id}"
-        outcome, passed, used = [], [], []
-        for values, rows_k in per_set:
-            holds = rows_k[column].to_numpy(dtype=float) if column in rows_k else np.array([np.nan])
-            if claim.seeded:
-                if np.isnan(holds).any():
-                    continue
-                fraction = float(holds.mean())
-                ok = fraction >= claim.min_fraction
-            else:
-                if np.isnan(holds[0]):
-                    continue
-                fraction = float(holds[0])  # an unseeded claim: seed 0, as in `empc check`
-                ok = bool(holds[0])
-            outcome.append(fraction)
-            passed.append(ok)
-            used.append(values)
-        n = len(passed)
+        mine = long[long["claim"] == claim.id]
+        n, hits = len(mine), int(mine["passed"].sum())
         if n == 0:
             continue
-        share = sum(passed) / n
-        lo, hi = wilson(sum(passed), n)
+        lo, hi = wilson(hits, n)
         deciding = []
-        if 0 < sum(passed) < n:
+        if 0 < hits < n:
             for prior in des.priors:
-                x = [prior.code(v[prior.key]) for v in used]
+                x = [prior.code(des.sets[i][prior.key]) for i in mine["set"]]
                 if len(set(x)) < 2:
                     continue
-                rho = float(spearmanr(x, outcome).statistic)
+                rho = float(spearmanr(x, mine["fraction"]).statistic)
                 if math.isfinite(rho):
                     deciding.append((abs(rho), prior.key, rho))
         deciding.sort(reverse=True)
@@ -544,16 +557,45 @@ def summarise(results: Path, name: str) -> pd.DataFrame | None:
                 "figure": claim.figure,
                 "default verdict": "reproduces" if claim.expected else "FINDING",
                 "sets": n,
-                "share": share,
+                "share": hits / n,
                 "ci95_low": lo,
                 "ci95_high": hi,
-                "label": label(share),
+                "label": label(hits / n),
                 "deciding parameters": "; ".join(
                     f"{key} (rho {rho:+.2f})" for _, key, rho in deciding[:TOP_PARAMETERS]
                 ),
             }
         )
     return pd.DataFrame(rows)
+
+
+def thesis_like(results: Path, name: str) -> tuple[pd.DataFrame, str] | None:
+    """The most thesis-like finished set (the most claims on which the thesis's statement
+    holds; the first in sequence order on a tie) against the spec: one row per prior (key,
+    spec value, the set's value), and a one-line description; None until the study has rows.
+    An alternative calibration to report, not a replacement of the spec's."""
+    found = outcomes(results, name)
+    if found is None:
+        return None
+    des, long = found
+    counts = long.groupby("set")["passed"].agg(["sum", "count"])
+    best = int(counts["sum"].idxmax())  # idxmax: the first maximum, i.e. sequence order
+    base = resolve_config(name, {})
+    rows = [
+        {
+            "parameter": p.key,
+            "spec value": _get(base, p.key),
+            "thesis-like set": des.sets[best][p.key],
+        }
+        for p in des.priors
+    ]
+    holds = long[(long["set"] == best) & long["passed"]]["claim"].tolist()
+    text = (
+        f"set {best} of {len(counts)} finished: the thesis's statement holds for "
+        f"{int(counts.loc[best, 'sum'])} of {int(counts.loc[best, 'count'])} claims "
+        f"({', '.join(holds)})"
+    )
+    return pd.DataFrame(rows), text
 
 
 def robustness_labels(results: Path) -> dict[str, dict[str, Any]]:
