@@ -131,6 +131,12 @@ def test_summary_finds_a_planted_dependence(tmp_path):
     like, text = rb.thesis_like(tmp_path, "pe-mpc")
     best = like.set_index("parameter").loc[key, "thesis-like set"]
     assert best > cut and "pe-base-converges" in text
+    from empc_cli.claims import ClaimResult
+    from empc_cli.claims.ledger import read_claims, write_claims
+
+    claim = next(c for c in rb.experiment_claims("pe-mpc") if c.id == "pe-base-converges")
+    ledger = write_claims([ClaimResult(claim, True, 1.0, 0.0, 10)], tmp_path / "claims.json")
+    assert read_claims(ledger)[0]["robustness"]["label"] == "calibration-dependent"
 
 
 def test_unknown_study_and_no_priors():
@@ -150,3 +156,21 @@ def test_cli_bad_samples_is_one_line_exit_2():
     )
     assert res.returncode == 2 and "--samples must be positive" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_ledger_and_check_carry_the_label(tmp_path):
+    """claims.json records the robustness of a claim; the check line of a FINDING shows it."""
+    from empc_cli.claims import ClaimResult
+    from empc_cli.claims.ledger import read_claims, write_claims
+    from empc_cli.claims.registry import CLAIMS
+    from empc_cli.cli import _robust_note
+
+    claim = next(c for c in CLAIMS if c.id == "pe-sp-tracks")  # a FINDING
+    result = ClaimResult(claim, False, 0.2, 0.5, 10)
+    robust = {
+        claim.id: {"label": "structural finding", "share": 0.05, "ci95": [0, 0.2], "sets": 20}
+    }
+    assert _robust_note(result, robust).startswith(" [robustness: structural finding, thesis")
+    assert _robust_note(result, {}) == ""
+    (record,) = read_claims(write_claims([result], tmp_path / "claims.json"))
+    assert record["robustness"] is None  # no study under tmp_path
