@@ -547,9 +547,10 @@ def summarise(results: Path, name: str) -> pd.DataFrame | None:
                 x = [prior.code(des.sets[i][prior.key]) for i in mine["set"]]
                 if len(set(x)) < 2:
                     continue
-                rho = float(spearmanr(x, mine["fraction"]).statistic)
+                test = spearmanr(x, mine["fraction"])
+                rho, p_value = float(test.statistic), float(test.pvalue)
                 if math.isfinite(rho):
-                    deciding.append((abs(rho), prior.key, rho))
+                    deciding.append((abs(rho), prior.key, rho, p_value))
         deciding.sort(reverse=True)
         rows.append(
             {
@@ -562,7 +563,8 @@ def summarise(results: Path, name: str) -> pd.DataFrame | None:
                 "ci95_high": hi,
                 "label": label(hits / n),
                 "deciding parameters": "; ".join(
-                    f"{key} (rho {rho:+.2f})" for _, key, rho in deciding[:TOP_PARAMETERS]
+                    f"{key} (rho {rho:+.2f}, p {p:.2g})"
+                    for _, key, rho, p in deciding[:TOP_PARAMETERS]
                 ),
             }
         )
