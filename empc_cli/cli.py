@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 import time
+from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -13,7 +16,8 @@ from typer._click.exceptions import NoArgsIsHelpError
 
 from empc_cli import __version__
 from empc_cli.claims.ledger import BASELINE_FILE, CLAIMS_FILE
-from empc_cli.errors import EmpcError
+from empc_cli.core.files import check_folder, check_output_file
+from empc_cli.errors import EmpcError, RunFailed
 from empc_cli.runs import (
     EXPERIMENTS,
     RESULTS_DIR,
@@ -24,6 +28,9 @@ from empc_cli.runs import (
     resolve_config,
     trace_path,
 )
+from empc_cli.schema import SEED_MAX, STEPS_MAX
+
+MAX_RUNS = 1_000_000  # runs of one sweep grid unless --max-runs raises it
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -45,17 +52,64 @@ app.add_typer(run_app, name="run")
 bench_app = typer.Typer(no_args_is_help=True, help="Step-time benchmarks.")
 app.add_typer(bench_app, name="bench")
 
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+
+
+def _finite_range(low: float, high: float) -> Callable[[float | None], float | None]:
+    """Typer callback: a float option in (low, high], finite (no inf, no NaN)."""
+
+    def check(value: float | None) -> float | None:
+        if value is not None and not (math.isfinite(value) and low < value <= high):
+            raise typer.BadParameter(f"{value:g} is not in ({low:g}, {high:g}]")
+        return value
+
+    return check
+
+
+def _results_folder(value: Path) -> Path:
+    try:
+        return check_folder(value, "--results")
+    except EmpcError as exc:
+        raise typer.BadParameter(str(exc)) from None
+
+
+def _out_file(value: Path | None) -> Path | None:
+    try:
+        return value and check_output_file(value)
+    except EmpcError as exc:
+        raise typer.BadParameter(str(exc)) from None
+
+
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
-Results = Annotated[Path, typer.Option(help="Results folder (traces/, figures/, tables/).")]
+Results = Annotated[
+    Path,
+    typer.Option(help="Results folder (traces/, figures/, tables/).", callback=_results_folder),
+]
 SpecFile = Annotated[Path | None, typer.Option("--spec", help="Spec file instead of the default.")]
-Seed = Annotated[int | None, typer.Option(help="Seed of the run's Generator.")]
-Steps = Annotated[int | None, typer.Option(help="Closed-loop steps.")]
-Out = Annotated[Path | None, typer.Option(help="Trace file to write.")]
+Seed = Annotated[
+    int | None,
+    typer.Option(min=0, max=SEED_MAX, help="Seed of the run's Generator (0 to 2^63-1)."),
+]
+Steps = Annotated[
+    int | None, typer.Option(min=1, max=STEPS_MAX, help=f"Closed-loop steps (1 to {STEPS_MAX:,}).")
+]
+Out = Annotated[Path | None, typer.Option(help="Trace file to write.", callback=_out_file)]
 Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical trace exists.")]
 Workers = Annotated[
     int | None,
     typer.Option(
-        help="Local Dask worker processes (default: one per core; 0: in this process, no Dask)."
+        min=0,
+        max=MAX_WORKERS,
+        help="Local Dask worker processes (default: one per core; 0: in this process, no Dask; "
+        f"at most 4 per core, {MAX_WORKERS} here).",
+    ),
+]
+OFFSET_RANGE = (0.0, 1000.0)  # m, as run.offset_m in empc_cli.schema
+Offset = Annotated[
+    float | None,
+    typer.Option(
+        help="Initial height above the 10 m target altitude (m, in (0, 1000]).",
+        callback=_finite_range(*OFFSET_RANGE),
     ),
 ]
 Scheduler = Annotated[
@@ -76,18 +130,6 @@ AuvController = StrEnum("AuvController", {c: c for c in ("C1", "C2", "C3", "C4",
 class AuvEstimator(StrEnum):
     ekf = "ekf"
     true = "true"
-
-
-def _positive_offset(offset: float) -> float:
-    if not offset > 0:
-        raise EmpcError(f"--offset must be positive, got {offset:g}")
-    return offset
-
-
-def _positive(name: str, value: int | None) -> int | None:
-    if value is not None and value <= 0:
-        raise EmpcError(f"{name} must be positive, got {value}")
-    return value
 
 
 def _report_outcome(outcome, quiet: bool) -> None:
@@ -130,7 +172,7 @@ def run_unobservable(
     overrides = {
         "estimator.filter": filter.value,
         "run.seed": seed,
-        "run.steps": _positive("--steps", steps),
+        "run.steps": steps,
     }
     config = resolve_config(exp.name, overrides, spec)
     _run_one(exp, config, out, results, force, quiet)
@@ -142,9 +184,7 @@ def run_auv(
         AuvController | None,
         typer.Option(help="MPC C1-C6 (section 3.3); C7: SQP nonlinear MPC (beyond the thesis)."),
     ] = None,
-    offset: Annotated[
-        float | None, typer.Option(help="Initial height above the 10 m target altitude (m).")
-    ] = None,
+    offset: Offset = None,
     all_cases: Annotated[
         bool,
         typer.Option("--all", help="The 18 thesis runs C1-C6 and C7 x 20, 50, 100 m."),
@@ -153,7 +193,10 @@ def run_auv(
     estimator: Annotated[
         AuvEstimator | None, typer.Option(help="EKF, or the true state (full state feedback).")
     ] = None,
-    duration: Annotated[float | None, typer.Option(help="Run length (s).")] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option(help="Run length (s, in (0, 100000]).", callback=_finite_range(0, 1e5)),
+    ] = None,
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
@@ -162,8 +205,6 @@ def run_auv(
 ) -> None:
     """Chapter 3: AUV bottom following with MPC C1-C6 and an EKF (one case, or --all)."""
     exp = experiment("auv")
-    if duration is not None and not duration > 0:
-        raise EmpcError(f"--duration must be positive, got {duration:g}")
     common = {
         "run.seed": seed,
         "run.estimator": estimator and estimator.value,
@@ -178,7 +219,7 @@ def run_auv(
     elif controller is None or offset is None:
         raise EmpcError("give --controller and --offset, or --all")
     else:
-        cases = [{"mpc.controller": controller.value, "run.offset_m": _positive_offset(offset)}]
+        cases = [{"mpc.controller": controller.value, "run.offset_m": offset}]
     with progress_bar(quiet) as bar:
         for overrides in cases:
             config = resolve_config(exp.name, {**overrides, **common}, spec)
@@ -221,7 +262,7 @@ def run_pe_mpc(
         "run.model": model.value,
         "run.scenario": scenario,
         "run.seed": seed,
-        f"{model.value}.{scenario}.steps": _positive("--steps", steps),
+        f"{model.value}.{scenario}.steps": steps,
     }
     config = resolve_config(exp.name, overrides, spec)
     _run_one(exp, config, out, results, force, quiet)
@@ -308,8 +349,6 @@ def run_all(
 def _engine(workers: int | None, scheduler: str | None) -> Engine:
     from empc_cli.runs.engine import Engine
 
-    if workers is not None and workers < 0:
-        raise EmpcError(f"--workers must be 0 or more, got {workers}")
     return Engine(workers, scheduler)
 
 
@@ -372,6 +411,10 @@ def sweep(
         Path | None,
         typer.Option(help="Table of --metrics-only (default: <results>/sweeps/<name>.h5)."),
     ] = None,
+    max_runs: Annotated[
+        int,
+        typer.Option(min=1, help=f"Refuse a grid of more runs than this (default {MAX_RUNS:,})."),
+    ] = MAX_RUNS,
     workers: Workers = None,
     scheduler: Scheduler = None,
     results: Results = RESULTS_DIR,
@@ -380,6 +423,7 @@ def sweep(
     """Sweep on Dask: traces in results/traces/<experiment>/sweep/, or one metrics table."""
     from empc_cli.runs.sweep import (
         auv_grid,
+        check_size,
         default_points,
         parse_grid,
         parse_values,
@@ -390,13 +434,16 @@ def sweep(
     from empc_cli.runs.sweep import grid as product
 
     experiment(name)
-    axes = parse_grid(name, list(grid or []))
+    axes = parse_grid(name, list(grid or []), max_runs)
     if controllers or offsets:
         if name != "auv" or axes:
             raise EmpcError("--controllers/--offsets are AUV options, not used with --grid")
         ctl = [c.strip() for c in controllers.split(",")] if controllers else None
-        points = with_seeds(auv_grid(ctl, parse_values(offsets) if offsets else None), seeds)
+        values = parse_values(offsets, max_runs) if offsets else None
+        check_size([len(ctl or [1]), len(values or [1]), seeds or 1], max_runs)
+        points = with_seeds(auv_grid(ctl, values), seeds)
     elif axes:
+        check_size([*map(len, axes.values()), seeds or 1], max_runs)
         points = with_seeds(product(axes), seeds)
     else:
         points = default_points(name, seeds)  # the spec's sweep, its seeds unless --seeds
@@ -408,7 +455,7 @@ def sweep(
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         if metrics_only:
-            table = out or results / "sweeps" / f"{name}.h5"
+            table = check_output_file(out or results / "sweeps" / f"{name}.h5")
             ran, kept, failed = run_metrics_sweep(name, points, table, engine, bar)
             summary = f"{ran} rows written ({failed} failed), {kept} kept; {table}"
         else:
@@ -428,6 +475,11 @@ def report(
     from empc_cli.report import draw_figures, write_tables
     from empc_cli.report.gallery import write_gallery
 
+    if not any((results / "traces").glob("*/*.h5")) and not any(results.glob("sweeps/*.h5")):
+        raise EmpcError(
+            f"no traces in {results / 'traces'} (the folder "
+            f"{'is empty' if results.is_dir() else 'does not exist'}); 'empc run all' fills it"
+        )
     target = out or results
     written, skipped, kept = draw_figures(results, target, only)
     typer.echo(
@@ -451,7 +503,9 @@ BaselineFile = Annotated[
 
 @app.command()
 def check(
-    seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
+    seeds: Annotated[
+        int, typer.Option(min=1, max=10_000, help="Seeds for claims that rest on noise (1-10000).")
+    ] = 50,
     results: Results = RESULTS_DIR,
     json_out: Annotated[
         bool, typer.Option("--json", help="Also write the ledger to <results>/claims.json.")
@@ -477,7 +531,6 @@ def check(
         write_claims,
     )
 
-    _positive("--seeds", seeds)
     reference = read_baseline(baseline_file) if baseline else None
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         rows = evaluate_claims(results, seeds, engine, bar)
@@ -538,7 +591,9 @@ def write_baseline_cmd(
 
 @app.command("all")
 def all_cmd(
-    seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
+    seeds: Annotated[
+        int, typer.Option(min=1, max=10_000, help="Seeds for claims that rest on noise (1-10000).")
+    ] = 50,
     results: Results = RESULTS_DIR,
     force: Force = False,
     workers: Workers = None,
@@ -553,7 +608,6 @@ def all_cmd(
     from empc_cli.report import draw_figures, write_tables
     from empc_cli.report.gallery import write_gallery
 
-    _positive("--seeds", seeds)
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         claim_runs = flat_jobs(claim_jobs(results, seeds))
@@ -577,16 +631,20 @@ def all_cmd(
 
 @bench_app.command("auv")
 def bench_auv(
-    steps: Annotated[int, typer.Option(help="Closed-loop steps per controller.")] = 500,
-    offset: Annotated[float, typer.Option(help="Initial offset (m).")] = 100.0,
+    steps: Annotated[
+        int, typer.Option(min=1, max=STEPS_MAX, help="Closed-loop steps per controller.")
+    ] = 500,
+    offset: Annotated[
+        float,
+        typer.Option(help="Initial offset (m, in (0, 1000]).", callback=_finite_range(0, 1e3)),
+    ] = 100.0,
     spec: SpecFile = None,
 ) -> None:
     """Per-step median times of C1, C3, C5 (linearise, assemble, solve, EKF, whole step)."""
     from empc_cli.runs.auv import benchmark
 
-    _positive("--steps", steps)
     delta = resolve_config("auv", {}, spec)["mpc"]["sample_time_s"]
-    overrides = {"run.offset_m": _positive_offset(offset), "run.duration_s": steps * delta}
+    overrides = {"run.offset_m": offset, "run.duration_s": steps * delta}
     typer.echo(benchmark(resolve_config("auv", overrides, spec)))
 
 
@@ -613,6 +671,9 @@ def main() -> None:
     except EmpcError as exc:
         typer.echo(f"empc: error: {exc}", err=True)
         code = 2
+    except RunFailed as exc:
+        typer.echo(f"empc: run failed: {exc}", err=True)
+        code = 1
     except typer.Abort:
         typer.echo("empc: interrupted", err=True)
         code = 130

@@ -4,7 +4,8 @@ Per step k (do-mpc's three lines, plus recording):
 
 1. ``y_k = plant.measure(x_k, k, rng)``
 2. ``estimator.update(y_k)`` -> ``x_hat_k|k`` (full state feedback when there is no estimator)
-3. ``u_k, info = controller.control(x_hat_k, k)``; ``info`` is recorded under ``controller/``
+3. ``u_k, info = controller.control(x_hat_k, k)``; ``info`` is recorded under ``controller/``;
+   a non-finite x, x_hat, u, P or cost stops the run (:class:`RunFailed`, no trace)
 4. ``x_{k+1} = plant.step(x_k, u_k, k, rng)``; ``estimator.predict(u_k)``
 
 All randomness comes from the one ``numpy.random.Generator`` passed in. Arrays are
@@ -18,6 +19,8 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+
+from empc_cli.errors import RunFailed
 
 
 class Plant(Protocol):
@@ -88,6 +91,7 @@ def simulate(
     """Run ``steps`` closed-loop steps from ``x0``; ``hooks`` run after each step."""
     rec = Recorder(steps)
     x = np.array(x0, dtype=float)
+    known_x = bool(np.all(np.isfinite(x)))  # a data replay has no true state (x is NaN)
     for k in range(steps):
         y = np.atleast_1d(plant.measure(x, k, rng))
         if estimator is not None:
@@ -105,9 +109,24 @@ def simulate(
         rec.put("x_hat", k, x_hat)
         for name, value in info.items():
             rec.put(f"controller/{name}", k, value)
+        state = {"x": x} if known_x else {}
+        _guard_finite(k, **state, x_hat=x_hat, u=u, P=getattr(estimator, "P", 0.0), **_costs(info))
         for hook in hooks or ():
             hook(k, rec)
         x = np.asarray(plant.step(x, u, k, rng), dtype=float)
         if estimator is not None:
             estimator.predict(u)
     return LoopResult(rec.data["x"], rec.data["u"], rec.data["y"], rec.data["x_hat"], rec)
+
+
+def _costs(info: dict[str, object]) -> dict[str, object]:
+    """The controller's cost values (info keys that name a cost)."""
+    return {name: value for name, value in info.items() if "cost" in name}
+
+
+def _guard_finite(k: int, **values: object) -> None:
+    """Stop the run when a state, estimate, input, covariance or cost is not finite."""
+    for name, value in values.items():
+        arr = np.asarray(value, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise RunFailed(f"non-finite {name} at step {k} (the run diverged); no trace written")

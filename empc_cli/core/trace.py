@@ -1,15 +1,16 @@
 """HDF5 trace I/O, contract ``empc-trace/1`` (shared/TRACE_SCHEMA.md).
 
-One closed-loop run is one HDF5 file of plain datasets and attributes. Writing goes to a
-temporary file in the same folder that is renamed into place only when complete, so a
-killed run never leaves a file that looks finished. The reader is strict: a foreign,
-truncated or inconsistent file raises :class:`EmpcError` naming the file and the item.
+One closed-loop run is one HDF5 file of plain datasets and attributes. The file is built in
+memory and written to a temporary file in the same folder that is renamed into place only
+when complete, so a killed run or a full disk never leaves a file that looks finished. The
+reader is strict: a foreign, truncated or inconsistent file (or one without a dataset its
+experiment always writes) raises :class:`EmpcError` naming the file and the item.
 """
 
 from __future__ import annotations
 
+import io
 import json
-import os
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,6 +21,7 @@ import numpy as np
 
 from empc_cli import __version__
 from empc_cli.config import canonical_json, config_sha256
+from empc_cli.core.files import atomic_write
 from empc_cli.errors import EmpcError
 
 SCHEMA = "empc-trace/1"
@@ -34,6 +36,14 @@ ROOT_ATTRS = (
     "created_utc",
 )
 GROUPS = ("controller", "estimator", "adaptation", "pe", "data")
+# datasets every trace of an experiment has besides t, u, y (a PBR run on data has no true x)
+REQUIRED = {
+    "receding": ("x",),
+    "unobservable": ("x", "x_hat"),
+    "auv": ("x", "x_hat"),
+    "pe-mpc": ("x", "x_hat"),
+    "pbr": ("x_hat",),
+}
 
 
 @dataclass
@@ -95,49 +105,41 @@ def _write_signal(h5: h5py.File, name: str, sig: Signal) -> None:
 
 
 def write_trace(path: Path, trace: Trace) -> Path:
-    """Write ``trace`` to ``path`` atomically (temporary file + rename)."""
+    """Write ``trace`` to ``path`` atomically: the HDF5 file is built in memory and written
+    by :func:`empc_cli.core.files.atomic_write` (temporary file, fsync, rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.h5")
     T = trace.steps
-    try:
-        with h5py.File(tmp, "w") as h5:
-            h5.attrs["schema"] = SCHEMA
-            h5.attrs["experiment"] = trace.experiment
-            h5.attrs["case"] = trace.case
-            h5.attrs["config"] = canonical_json(trace.config)
-            h5.attrs["config_sha256"] = trace.config_sha256
-            h5.attrs["seed"] = int(trace.seed)
-            h5.attrs["empc_version"] = trace.empc_version
-            h5.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="microseconds")
-            h5.create_dataset("t", data=np.asarray(trace.t, dtype=float)).attrs["units"] = (
-                trace.t_units
-            )
-            for name, sig in (
-                ("x", trace.x),
-                ("u", trace.u),
-                ("y", trace.y),
-                ("x_hat", trace.x_hat),
-                *trace.extra.items(),
-            ):
-                if sig is None:
-                    continue
-                if sig.values.shape[0] != T:
-                    raise ValueError(f"dataset {name} has {sig.values.shape[0]} rows, t has {T}")
-                _write_signal(h5, name, sig)
-            for gname, datasets in trace.groups.items():
-                grp = h5.create_group(gname)
-                for dname, data in datasets.items():
-                    grp.create_dataset(dname, data=np.asarray(data))
-            metrics = h5.create_group("metrics")
-            for key, value in trace.metrics.items():
-                metrics.attrs[key] = value
-            h5.flush()
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    image = io.BytesIO()
+    with h5py.File(image, "w") as h5:
+        h5.attrs["schema"] = SCHEMA
+        h5.attrs["experiment"] = trace.experiment
+        h5.attrs["case"] = trace.case
+        h5.attrs["config"] = canonical_json(trace.config)
+        h5.attrs["config_sha256"] = trace.config_sha256
+        h5.attrs["seed"] = int(trace.seed)
+        h5.attrs["empc_version"] = trace.empc_version
+        h5.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="microseconds")
+        h5.create_dataset("t", data=np.asarray(trace.t, dtype=float)).attrs["units"] = trace.t_units
+        for name, sig in (
+            ("x", trace.x),
+            ("u", trace.u),
+            ("y", trace.y),
+            ("x_hat", trace.x_hat),
+            *trace.extra.items(),
+        ):
+            if sig is None:
+                continue
+            if sig.values.shape[0] != T:
+                raise ValueError(f"dataset {name} has {sig.values.shape[0]} rows, t has {T}")
+            _write_signal(h5, name, sig)
+        for gname, datasets in trace.groups.items():
+            grp = h5.create_group(gname)
+            for dname, data in datasets.items():
+                grp.create_dataset(dname, data=np.asarray(data))
+        metrics = h5.create_group("metrics")
+        for key, value in trace.metrics.items():
+            metrics.attrs[key] = value
+    atomic_write(path, image.getvalue())
     trace.path = path
     return path
 
@@ -161,6 +163,8 @@ def _attr(value: Any) -> Any:
 def read_trace(path: Path) -> Trace:
     """Read and validate a trace; every defect is an :class:`EmpcError` naming the item."""
     path = Path(path)
+    if path.is_dir():
+        raise EmpcError(f"trace {path} is a directory, not a trace file")
     if not path.is_file():
         raise EmpcError(f"trace {path} does not exist")
     try:
@@ -185,7 +189,8 @@ def read_trace(path: Path) -> Trace:
             sha = _attr(h5.attrs["config_sha256"])
             if sha != config_sha256(config):
                 raise EmpcError(f"trace {path}: config_sha256 does not match its config")
-            for name in ("t", "u", "y"):
+            experiment = _attr(h5.attrs["experiment"])
+            for name in ("t", "u", "y", *REQUIRED.get(experiment, ())):
                 if name not in h5:
                     raise EmpcError(f"trace {path}: missing dataset {name!r}")
             t = h5["t"][()]
@@ -206,7 +211,7 @@ def read_trace(path: Path) -> Trace:
                 {k: _attr(v) for k, v in h5["metrics"].attrs.items()} if "metrics" in h5 else {}
             )
             return Trace(
-                experiment=_attr(h5.attrs["experiment"]),
+                experiment=experiment,
                 case=_attr(h5.attrs["case"]),
                 config=config,
                 seed=int(_attr(h5.attrs["seed"])),
@@ -224,7 +229,7 @@ def read_trace(path: Path) -> Trace:
                 created_utc=_attr(h5.attrs["created_utc"]),
                 path=path,
             )
-    except (KeyError, OSError, ValueError) as exc:
+    except (KeyError, OSError, ValueError, RuntimeError) as exc:
         raise EmpcError(f"trace {path} is corrupt: {exc}") from None
 
 

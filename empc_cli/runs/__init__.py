@@ -17,9 +17,11 @@ from typing import Any, NamedTuple
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from empc_cli.config import config_sha256, load_spec, resolve, spec_path
+from empc_cli.core.files import probe_writable
 from empc_cli.core.loop import StepHook
 from empc_cli.core.trace import Trace, stored_config_sha256, write_trace
 from empc_cli.errors import EmpcError
+from empc_cli.schema import validate_config, validate_overrides, validate_priors
 
 RESULTS_DIR = Path("results")
 
@@ -101,13 +103,21 @@ def experiment(name: str) -> Experiment:
 def resolve_config(
     name: str, overrides: dict[str, Any], spec_file: Path | None = None
 ) -> dict[str, Any]:
-    """Spec of experiment ``name`` with CLI ``overrides`` applied.
+    """Spec of experiment ``name`` with CLI ``overrides`` applied, validated against the
+    experiment's schema (:mod:`empc_cli.schema`) before any run starts.
 
-    A ``[sweep]`` table describes a sweep over runs, not a run: it is left out of the config.
+    A ``[sweep]`` table describes a sweep over runs and a ``[priors]`` table plausible ranges
+    of chosen values: neither is a run parameter, both are left out of the config (and its
+    hash); the priors' keys and ranges are validated.
     """
-    spec = load_spec(spec_file or spec_path(name))
+    path = spec_file or spec_path(name)
+    spec = load_spec(path)
     spec.pop("sweep", None)
-    return resolve(spec, overrides)
+    validate_priors(name, spec.pop("priors", {}), f"spec {path}")
+    validate_overrides(name, overrides)
+    config = resolve(spec, overrides)
+    validate_config(name, config, f"spec {path}")
+    return config
 
 
 def trace_path(results: Path, name: str, case: str, seed: int | None = None) -> Path:
@@ -164,6 +174,7 @@ def execute(
     """Run one case and write its trace, unless a trace with the same config hash exists."""
     if not force and trace_is_current(out, config):
         return Outcome(out, True, 0.0)
+    probe_writable(out)  # a read-only or blocked location fails now, not after the run
     hooks: list[StepHook] = []
     task = None
     if progress is not None:

@@ -3,8 +3,9 @@
 The laboratory data behind Figs 5.3-5.5 (Becerra-Celis et al. 2008) are not public. A
 :class:`PbrData` is either the synthetic surrogate of a seed (truth integrated with the
 surrogate plant's mu_max, irregular noisy TIC samples, sparse noisy biomass counts) or a
-user's CSV on the same filter grid. CSV columns (header names exact, one row per event;
-an empty cell = no sample, inputs hold their last value):
+user's CSV on the same filter grid. CSV columns (header names exact, each once, one row
+per event; an empty cell = no sample, inputs hold their last value; any other cell a finite
+number, ``nan``/``inf`` text is an error; the last line complete):
 
     time_h            time in h, strictly increasing                       (required)
     F_in_l_per_h      medium flow F_in = F_out in l/h                      (required)
@@ -13,12 +14,16 @@ an empty cell = no sample, inputs hold their last value):
     pH, PCO2_atm, I_in_uE_m2_s   measured pH, CO2 partial pressure (atm),
                       incident light (uE m^-2 s^-1); default: the spec's   (optional)
 
-Rows are mapped to the filter grid t0 + k dt: a TIC sample to the nearest grid step, the
+Values outside the physical range (negative flow, TIC, count or light, pH outside 0-14,
+PCO2 outside 0-1 atm) are errors; far outliers a note with their count. A time axis that
+does not start at 0 is shifted to start at 0 (with a note): "after 300 h" is relative to
+the start. Rows are mapped to the filter grid t0 + k dt: a TIC sample to the nearest grid step, the
 inputs held from their row's time on (zero-order hold).
 """
 
 from __future__ import annotations
 
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +32,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from empc_cli.errors import EmpcError
+from empc_cli.core.files import atomic_write
+from empc_cli.errors import EmpcError, note
 from empc_cli.models import pbr as model
 
 REQUIRED = ("time_h", "F_in_l_per_h", "TIC_mol_per_l")
@@ -106,9 +112,8 @@ def write_csv(data: PbrData, path: Path) -> Path:
     X = np.full(data.t.size, np.nan)
     X[np.searchsorted(data.t, data.t_offline)] = data.X_offline
     frame["X_1e9cell_per_l"] = X
-    path.parent.mkdir(parents=True, exist_ok=True)
-    frame[[*REQUIRED, *OPTIONAL]].to_csv(path, index=False, float_format="%.10g")
-    return path
+    text = frame[[*REQUIRED, *OPTIONAL]].to_csv(index=False, float_format="%.10g")
+    return atomic_write(path, text.encode())
 
 
 def _check_units(name: str, values: np.ndarray, low: float, high: float, hint: str) -> None:
@@ -119,12 +124,77 @@ def _check_units(name: str, values: np.ndarray, low: float, high: float, hint: s
         )
 
 
+# column -> (impossible below, impossible above, outlier above): an impossible value is an
+# error, an outlier (possible, but far from any culture of section 5.3) a note with its count
+LIMITS = {
+    "time_h": (-math.inf, math.inf, math.inf),
+    "F_in_l_per_h": (0.0, math.inf, 1.0),  # l/h; the thesis's 2.5 l reactor runs at < 0.05
+    "TIC_mol_per_l": (0.0, 2.0, 0.1),  # mol/l; bicarbonate saturates near 1.2 mol/l
+    "X_1e9cell_per_l": (0.0, 1e4, 1e3),  # 1e9 cell/l; the thesis's cultures are < 10
+    "pH": (0.0, 14.0, 14.0),
+    "PCO2_atm": (0.0, 1.0, 1.0),  # partial pressure at 1 atm
+    "I_in_uE_m2_s": (0.0, 1e4, 2500.0),  # full sunlight is ~2000 uE m^-2 s^-1
+}
+
+
+def _read_cells(path: Path) -> pd.DataFrame:
+    """The CSV as numbers: an empty cell is NaN (no sample); any other cell must be a finite
+    number (``nan``/``inf`` text is an error); no duplicated column; the last line complete."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        reason = getattr(e, "strerror", None) or e
+        raise EmpcError(f"cannot read data file {path}: {reason}") from None
+    lines = text.splitlines()
+    if not lines:
+        raise EmpcError(f"data file {path} is empty")
+    header = [h.strip() for h in lines[0].split(",")]
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise EmpcError(f"data file {path}: duplicated column(s) {', '.join(dup)}")
+    if not text.endswith("\n") or lines[-1].count(",") != len(header) - 1:
+        raise EmpcError(
+            f"data file {path}: the last line is incomplete (line {len(lines)}: truncated file?)"
+        )
+    try:
+        frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError) as e:
+        raise EmpcError(f"cannot read data file {path}: {e}") from None
+    out = pd.DataFrame(index=frame.index)
+    for col in frame.columns:
+        cells = frame[col].str.strip()
+        numbers = pd.to_numeric(cells.where(cells != ""), errors="coerce")
+        bad = (cells != "") & ~np.isfinite(numbers.to_numpy(float))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise EmpcError(
+                f"data file {path}: column {col} row {i + 2}: {cells.iloc[i]!r} is not a finite "
+                f"number ({int(bad.sum())} such cells; leave a cell empty for no sample)"
+            )
+        out[col] = numbers
+    return out
+
+
+def _check_ranges(path: Path, frame: pd.DataFrame) -> None:
+    for col, (low, high, outlier) in LIMITS.items():
+        if col not in frame:
+            continue
+        values = frame[col].to_numpy(float)
+        finite = values[np.isfinite(values)]
+        wrong = (finite < low) | (finite > high)
+        if wrong.any():
+            raise EmpcError(
+                f"data file {path}: column {col} has {int(wrong.sum())} impossible values "
+                f"(outside [{low:g}, {high:g}], e.g. {finite[wrong][0]:g})"
+            )
+        far = int((finite > outlier).sum())
+        if far:
+            note(f"data file {path}: column {col} has {far} values above {outlier:g} (outliers?)")
+
+
 def load_csv(path: Path, config: dict[str, Any]) -> PbrData:
     """A user's data set on the filter grid; a bad file is a one-line :class:`EmpcError`."""
-    try:
-        frame = pd.read_csv(path)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
-        raise EmpcError(f"cannot read data file {path}: {e}") from None
+    frame = _read_cells(path)
     missing = [c for c in REQUIRED if c not in frame.columns]
     if missing:
         raise EmpcError(
@@ -132,13 +202,14 @@ def load_csv(path: Path, config: dict[str, Any]) -> PbrData:
             f"(needs {', '.join(REQUIRED)}; optional {', '.join(OPTIONAL)})"
         )
     cols = [c for c in (*REQUIRED, *OPTIONAL) if c in frame.columns]
-    try:
-        frame = frame[cols].apply(pd.to_numeric, errors="raise")
-    except (ValueError, TypeError) as e:
-        raise EmpcError(f"data file {path}: non-numeric entry ({e})") from None
+    frame = frame[cols].copy()
+    _check_ranges(path, frame)
     time = frame["time_h"].to_numpy(float)
     if time.size < 2 or not np.all(np.isfinite(time)) or np.any(np.diff(time) <= 0):
         raise EmpcError(f"data file {path}: time_h must be finite and strictly increasing")
+    if time[0] != 0.0:
+        note(f"data file {path}: time axis shifted by {-time[0]:g} h to start at 0")
+        time = time - time[0]
     mode_cfg = config["continuous"]
     defaults = {
         "I_in_uE_m2_s": mode_cfg["I_in"],

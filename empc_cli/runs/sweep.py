@@ -9,7 +9,7 @@ the same config hash; metrics only, a point is one row of one HDF5 table, skippe
 from __future__ import annotations
 
 import itertools
-import os
+import math
 import time
 import warnings
 from collections.abc import Callable
@@ -22,23 +22,36 @@ from rich.progress import Progress
 from tables import NaturalNameWarning
 
 from empc_cli.config import config_sha256, load_spec, spec_path
-from empc_cli.errors import EmpcError
+from empc_cli.core.files import atomic_write, locked
+from empc_cli.errors import EmpcError, note
 from empc_cli.runs import Job, Outcome, experiment, resolve_config
 from empc_cli.runs.engine import Engine, run_jobs
 from empc_cli.runs.pbr import pbr_grid
+from empc_cli.schema import validate_overrides
 
 if TYPE_CHECKING:
     from distributed import Future
 
 
-def parse_values(text: str) -> list[float]:
-    """``"10:150:10"`` (inclusive start:stop:step) or ``"20,50,100"`` -> floats."""
+def check_size(lengths: list[int], max_runs: int) -> int:
+    """Runs of a grid with axes of ``lengths`` (counted before the grid is built)."""
+    runs = math.prod(lengths)
+    if runs > max_runs:
+        raise EmpcError(f"the grid has {runs:,} runs, more than {max_runs:,}: raise --max-runs")
+    return runs
+
+
+def parse_values(text: str, max_runs: int | None = None) -> list[float]:
+    """``"10:150:10"`` (inclusive start:stop:step) or ``"20,50,100"`` -> finite floats; a
+    range of more than ``max_runs`` values is refused before it is built."""
     try:
         if ":" in text:
             start, stop, step = (float(v) for v in text.split(":"))
-            if step <= 0 or stop < start:
+            if not all(map(math.isfinite, (start, stop, step))) or step <= 0 or stop < start:
                 raise ValueError
             n = int(round((stop - start) / step)) + 1
+            if max_runs is not None:
+                check_size([n], max_runs)
             return [start + i * step for i in range(n) if start + i * step <= stop + 1e-9]
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
@@ -152,7 +165,7 @@ def grid_key(name: str, key: str) -> str:
     return found[0]
 
 
-def parse_grid(name: str, items: list[str]) -> dict[str, list[Any]]:
+def parse_grid(name: str, items: list[str], max_runs: int | None = None) -> dict[str, list[Any]]:
     """``["controller=C1,C3", "offset=10:150:5"]`` -> dotted key -> values (typed like the spec)."""
     defaults = _flat_keys(resolve_config(name, {}))
     axes: dict[str, list[Any]] = {}
@@ -163,13 +176,18 @@ def parse_grid(name: str, items: list[str]) -> dict[str, list[Any]]:
         dotted = grid_key(name, key.strip())
         kind = type(defaults[dotted])
         if kind in (int, float) and kind is not bool:
-            values: list[Any] = [kind(v) for v in parse_values(text)]
+            numbers = parse_values(text, max_runs)
+            if kind is int and not all(v.is_integer() for v in numbers):
+                raise EmpcError(f"malformed grid {item!r}: {dotted} takes integers")
+            values: list[Any] = [kind(v) for v in numbers]
         elif kind is bool:
             values = [v.strip().lower() in ("1", "true", "yes") for v in text.split(",")]
         else:
             values = [v.strip() for v in text.split(",") if v.strip()]
         if not values:
             raise EmpcError(f"malformed grid {item!r}: no values")
+        for value in values:
+            validate_overrides(name, {dotted: value}, f"--grid {key.strip()}")
         axes[dotted] = values
     return axes
 
@@ -208,81 +226,88 @@ def metric_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict
     return row
 
 
+def _read_rows(path: Path) -> pd.DataFrame:
+    try:
+        return pd.read_hdf(path, TABLE_KEY)
+    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+        raise EmpcError(f"sweep table {path} is not readable: {exc}") from None
+
+
 def read_table(path: Path) -> pd.DataFrame:
-    """The sweep table, the last row of each config hash (a rerun failed row replaced)."""
+    """The sweep table, the last row of each config hash (a rerun failed row replaced).
+    Rows without a config hash or a status (blank or partial) are dropped, with a note."""
     if not path.exists():
         raise EmpcError(f"no sweep table {path}")
-    try:
-        frame = pd.read_hdf(path, TABLE_KEY)
-    except (OSError, KeyError, ValueError) as exc:
-        raise EmpcError(f"sweep table {path} is not readable: {exc}") from None
+    frame = _read_rows(path)
+    whole = frame["config_sha256"].str.len().eq(64) & frame["status"].isin(["ok", "failed"])
+    if not whole.all():
+        note(f"sweep table {path}: {int((~whole).sum())} blank or partial rows dropped")
+        frame = frame[whole]
     return frame.drop_duplicates("config_sha256", keep="last").reset_index(drop=True)
 
 
 class _TableWriter:
-    """Appends rows to one HDF5 table (pandas ``HDFStore``, format ``table``)."""
+    """Appends rows to one HDF5 table (pandas ``HDFStore``, format ``table``).
+
+    An append locks the table (:func:`empc_cli.core.files.locked`, so concurrent sweeps on
+    one table take turns and lose no row), reads it, builds the whole new table in memory
+    and writes it atomically (temporary file, fsync, rename: a full disk or a kill leaves
+    the old table), then checks the row count on disk. A failed append is an error; its rows
+    are not in the table, so the next run of the sweep reruns them.
+    """
 
     def __init__(self, path: Path, grid_keys: list[str]) -> None:
         self.path = path
         self.grid_keys = grid_keys
-        self.columns: list[str] | None = None
         self.rows: list[dict[str, Any]] = []
-        self.widths_fixed = True  # text columns of the file have the widths of _write
-        if path.exists():
-            with pd.HDFStore(path, mode="r") as store:
-                if TABLE_KEY in store:
-                    self.columns = list(store.select(TABLE_KEY, stop=0).columns)
-                    data_columns = store.get_storer(TABLE_KEY).data_columns
-                    self.widths_fixed = {"status", "error"} <= set(data_columns)
+        self.written = 0  # rows of this writer verified on disk
 
     def finished(self) -> set[str]:
         """Config hashes with an ``ok`` row (resume skips them)."""
-        if self.columns is None:
+        if not self.path.exists():
             return set()
-        done = pd.read_hdf(self.path, TABLE_KEY, columns=["config_sha256", "status"])
+        done = read_table(self.path)
         return set(done.loc[done["status"] == "ok", "config_sha256"])
 
     def add(self, row: dict[str, Any]) -> None:
         self.rows.append(row)
 
     def flush(self) -> None:
-        """Append the buffered rows. Rows with a column the table lacks (the first rows, or
-        the first run that succeeded after failed rows without metrics), or a table whose
-        text widths were set by its first rows (written before the widths were fixed),
-        rewrite the table with the union of the columns, to a temporary file renamed over
-        the old one."""
+        """Append the buffered rows (the table is rewritten whole with the union of the
+        columns: grid keys and fixed columns first, metrics sorted)."""
         if not self.rows:
             return
         frame = pd.DataFrame(self.rows)
+        with locked(self.path):
+            old = [_read_rows(self.path)] if self.path.exists() else []
+            seen = set(frame.columns).union(*(set(o.columns) for o in old))
+            fixed = [c for c in (*self.grid_keys, *FIXED_COLUMNS) if c in seen]
+            fixed += [c for c in old[0].columns if c not in fixed] if old else []
+            columns = fixed + sorted(seen - set(fixed))
+            whole = pd.concat([*old, frame], ignore_index=True).reindex(columns=columns)
+            atomic_write(self.path, self._image(whole))
+            on_disk = len(_read_rows(self.path))
+        if on_disk != len(whole):
+            raise EmpcError(f"sweep table {self.path}: {on_disk} rows on disk, not {len(whole)}")
+        self.written += len(frame)
         self.rows = []
-        known = self.columns is not None and set(frame.columns) <= set(self.columns)
-        if known and self.widths_fixed:
-            self._write(frame.reindex(columns=self.columns), self.path, "a")
-            return
-        old = [] if self.columns is None else [pd.read_hdf(self.path, TABLE_KEY)]
-        seen = set(frame.columns).union(*(set(o.columns) for o in old))
-        fixed = [c for c in (*self.grid_keys, *FIXED_COLUMNS) if c in seen]
-        self.columns = fixed + sorted(seen - set(fixed))
-        whole = pd.concat([*old, frame], ignore_index=True).reindex(columns=self.columns)
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        self._write(whole, tmp, "w")
-        os.replace(tmp, self.path)
-        self.widths_fixed = True
 
     @staticmethod
-    def _write(frame: pd.DataFrame, path: Path, mode: str) -> None:
-        """Text columns (object or pandas string dtype) get a fixed width: 64 characters, the
-        error ``ERROR_CHARS``; without it the first rows written would fix each width (a
-        later "failed" would not fit a status column created by "ok" rows)."""
+    def _image(frame: pd.DataFrame) -> bytes:
+        """The table as the bytes of an HDF5 file built in memory. Text columns (object or
+        pandas string dtype) get a fixed width: 64 characters, the error ``ERROR_CHARS``."""
         text = [c for c in frame if frame[c].dtype == object or is_string_dtype(frame[c])]
         for col in text:
             frame[col] = frame[col].fillna("").astype(str)
         sizes = {c: ERROR_CHARS if c == "error" else 64 for c in text}
-        path.parent.mkdir(parents=True, exist_ok=True)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NaturalNameWarning)  # dotted column names
-            with pd.HDFStore(path, mode=mode) as store:
+            with pd.HDFStore(
+                "table.h5", mode="w", driver="H5FD_CORE", driver_core_backing_store=0
+            ) as store:
                 store.append(TABLE_KEY, frame, format="table", min_itemsize=sizes, index=False)
+                store.flush()
+                return store._handle.get_file_image()
 
 
 def run_metrics_sweep(
@@ -297,7 +322,7 @@ def run_metrics_sweep(
     """One row per point appended to ``table``; points with an ``ok`` row are not rerun.
 
     A run that raises, or whose worker died, is a ``failed`` row (rerun by the next call).
-    Returns (rows written, rows kept, failed rows written).
+    Returns (rows written and verified on disk, rows kept, failed rows written).
     """
     experiment(name)
     configs = [resolve_config(name, p) for p in points]
@@ -330,4 +355,4 @@ def run_metrics_sweep(
         engine.map(task, [(name, p, c) for p, c, _ in todo], collect)
     finally:
         writer.flush()
-    return len(todo), len(points) - len(todo), failed
+    return writer.written, len(points) - len(todo), failed

@@ -1,0 +1,89 @@
+"""Run the hostile-input table of tests/test_bad_inputs.py in subprocesses and count, per
+category: tried / clean (expected exit code, one-line message, no traceback) / traceback
+(or a crash by signal) / silent (exit 0 where an error was expected) / other.
+
+    .venv/bin/python benchmarks/bad_inputs_survey.py [--timeout 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import signal
+import subprocess
+import sys
+import tempfile
+from collections import Counter, defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tests.test_bad_inputs import CASES  # noqa: E402
+
+MEMORY_LIMIT = 3 * 2**30  # bytes of address space per case: a runaway case fails, not the host
+
+
+def _limit_memory() -> None:
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
+
+
+def classify(case, code: int | None, err: str) -> str:
+    if code is None:
+        return "hung"
+    if "Traceback" in err or code < 0 or code >= 128:
+        return "traceback"
+    if code == case.code and case.fragment in err + "":
+        lines = err.strip().splitlines()
+        return "clean" if case.code == 0 or len(lines) == 1 else "other"
+    if code == case.code == 0:
+        return "clean"
+    if code == 0:
+        return "silent"
+    return "other"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--timeout", type=float, default=40.0)
+    opts = parser.parse_args()
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    counts: dict[str, Counter] = defaultdict(Counter)
+    for case in CASES:
+        with tempfile.TemporaryDirectory() as tmp:
+            d = Path(tmp)
+            if case.setup:
+                case.setup(d)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "empc_cli", *case.args(d)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+                cwd=d,
+                env=env,
+                start_new_session=True,
+                preexec_fn=_limit_memory,
+            )
+            try:
+                out, err = proc.communicate(timeout=opts.timeout)
+                code, err = proc.returncode, err + out
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)  # the case's own process group
+                proc.communicate()
+                code, err = None, ""
+        verdict = classify(case, code, err)
+        counts[case.category][verdict] += 1
+        last = err.strip().splitlines()[-1][:110] if err.strip() else ""
+        print(f"{case.id:<24} rc={code} {verdict:<9} {last}", flush=True)
+    kinds = ("clean", "traceback", "silent", "other", "hung")
+    print(f"\n{'category':<10} tried " + " ".join(f"{k:>9}" for k in kinds))
+    total: Counter = Counter()
+    for cat, c in counts.items():
+        total.update(c)
+        print(f"{cat:<10} {sum(c.values()):>5} " + " ".join(f"{c[k]:>9}" for k in kinds))
+    print(f"{'all':<10} {sum(total.values()):>5} " + " ".join(f"{total[k]:>9}" for k in kinds))
+
+
+if __name__ == "__main__":
+    main()
