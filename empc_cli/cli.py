@@ -475,13 +475,13 @@ def report(
     from empc_cli.report import draw_figures, write_tables
     from empc_cli.report.gallery import write_gallery
 
+    target = out or results
+    written, skipped, kept = draw_figures(results, target, only)
     if not any((results / "traces").glob("*/*.h5")) and not any(results.glob("sweeps/*.h5")):
         raise EmpcError(
             f"no traces in {results / 'traces'} (the folder "
             f"{'is empty' if results.is_dir() else 'does not exist'}); 'empc run all' fills it"
         )
-    target = out or results
-    written, skipped, kept = draw_figures(results, target, only)
     typer.echo(
         f"figures: {len(written) // 2} written, {len(kept)} up to date in {target / 'figures'}"
     )

@@ -27,6 +27,10 @@ SEED_MAX = 2**63 - 1  # seeds are stored as int64 HDF5 attributes
 STEPS_MAX = 1_000_000  # closed-loop steps of one run (memory: arrays of steps x states)
 
 
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e16 else f"{x:g}"
+
+
 @dataclass(frozen=True)
 class Rule:
     """Accepted values of a parameter (each element of a list parameter)."""
@@ -41,9 +45,9 @@ class Rule:
             return "one of " + ", ".join(self.choices)
         parts = []
         if self.low is not None:
-            parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+            parts.append(f"{'>' if self.low_open else '>='} {_num(self.low)}")
         if self.high is not None:
-            parts.append(f"<= {self.high:g}")
+            parts.append(f"<= {_num(self.high)}")
         return " and ".join(parts) or "finite"
 
     def problem(self, value: Any) -> str | None:
@@ -112,8 +116,8 @@ RULES: tuple[tuple[str, str, Rule], ...] = (
     # variances, standard deviations, covariances: > 0
     ("*", "*var*", POSITIVE),
     ("*", "*covariance", POSITIVE),
-    ("*", "*.Q_w", POSITIVE),
-    ("*", "*.R_v", POSITIVE),
+    ("*", "*Q_w", POSITIVE),
+    ("*", "*R_v", POSITIVE),
     ("*", "*P0", POSITIVE),
     ("*", "*sd*", POSITIVE),
     ("pbr", "estimator.q_*", POSITIVE),
@@ -270,10 +274,14 @@ def schema(experiment: str) -> dict[str, Param]:
 
 
 def _closest(name: str, known: dict[str, Param]) -> str:
-    leaf = name.rsplit(".", 1)[-1]
+    """The known keys nearest to ``name``: by whole dotted key, then by leaf name."""
+    leaves: dict[str, list[str]] = {}
+    for key in known:
+        leaves.setdefault(key.rsplit(".", 1)[-1], []).append(key)
     near = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
-    near += [k for k in difflib.get_close_matches(leaf, [k.rsplit(".", 1)[-1] for k in known])]
-    near = [k for k in known if k in near or k.rsplit(".", 1)[-1] in near][:3]
+    for leaf in difflib.get_close_matches(name.rsplit(".", 1)[-1], leaves, n=3, cutoff=0.6):
+        near += leaves[leaf]
+    near = list(dict.fromkeys(near))[:3]
     return f" (closest known: {', '.join(near)})" if near else ""
 
 

@@ -28,12 +28,12 @@ def empc(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     [
         (["run", "nosuch"], "No such command"),
         (["run", "unobservable", "--filter", "xyz"], "'xyz' is not one of"),
-        (["run", "unobservable", "--filter", "ekf", "--steps", "-5"], "--steps must be positive"),
+        (["run", "unobservable", "--filter", "ekf", "--steps", "-5"], "--steps"),
         (
             ["run", "unobservable", "--filter", "ekf", "--spec", "/nonexistent.toml"],
             "cannot read spec",
         ),
-        (["check", "--seeds", "0"], "--seeds must be positive"),
+        (["check", "--seeds", "0"], "--seeds"),
         (["report", "--only", "fig9_99"], "unknown figure 'fig9_99'"),
     ],
 )

@@ -233,6 +233,14 @@ def _read_rows(path: Path) -> pd.DataFrame:
         raise EmpcError(f"sweep table {path} is not readable: {exc}") from None
 
 
+def _row_count(path: Path) -> int:
+    try:
+        with pd.HDFStore(path, mode="r") as store:
+            return int(store.get_storer(TABLE_KEY).nrows)
+    except (OSError, KeyError, ValueError, RuntimeError, AttributeError) as exc:
+        raise EmpcError(f"sweep table {path} is not readable: {exc}") from None
+
+
 def read_table(path: Path) -> pd.DataFrame:
     """The sweep table, the last row of each config hash (a rerun failed row replaced).
     Rows without a config hash or a status (blank or partial) are dropped, with a note."""
@@ -286,7 +294,7 @@ class _TableWriter:
             columns = fixed + sorted(seen - set(fixed))
             whole = pd.concat([*old, frame], ignore_index=True).reindex(columns=columns)
             atomic_write(self.path, self._image(whole))
-            on_disk = len(_read_rows(self.path))
+            on_disk = _row_count(self.path)
         if on_disk != len(whole):
             raise EmpcError(f"sweep table {self.path}: {on_disk} rows on disk, not {len(whole)}")
         self.written += len(frame)

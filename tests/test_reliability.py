@@ -1,0 +1,147 @@
+"""Faults (issue 14): a full disk, two sweeps writing one table, a sweep killed mid-append,
+stale temporary files of dead runs."""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from empc_cli.core import files
+from empc_cli.core.files import atomic_write, remove_stale_tmp
+from empc_cli.errors import EmpcError
+from empc_cli.runs.engine import Engine
+from empc_cli.runs.sweep import TABLE_KEY, read_table, run_metrics_sweep
+from tests.test_bad_inputs import run_cli
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def fake_row(name: str, point: dict, config: dict) -> dict:
+    """A sweep row without a run (the table mechanics are under test, not the runs)."""
+    from empc_cli.config import config_sha256
+
+    time.sleep(0.01)
+    return {**point, "config_sha256": config_sha256(config), "status": "ok", "error": ""}
+
+
+def write_rows(table: str, first: int, count: int, delay_s: float = 0.0) -> None:
+    """One sweep writer: receding-horizon points run.seed = first..first+count-1, one
+    locked append per row (used in subprocesses by the tests below)."""
+
+    def task(name: str, point: dict, config: dict) -> dict:
+        time.sleep(delay_s)
+        return fake_row(name, point, config)
+
+    points = [{"run.seed": s} for s in range(first, first + count)]
+    run_metrics_sweep("receding", points, Path(table), Engine(0), None, task, flush_every=1)
+
+
+def _writer(table: Path, first: int, count: int, delay_s: float = 0.0) -> subprocess.Popen:
+    code = f"from tests.test_reliability import write_rows; write_rows({str(table)!r}, {first}, {count}, {delay_s})"
+    return subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stderr=subprocess.PIPE)
+
+
+def test_two_writers_lose_no_row(tmp_path):
+    table = tmp_path / "t.h5"
+    writers = [_writer(table, 0, 20), _writer(table, 1000, 20)]
+    for w in writers:
+        assert w.wait(timeout=120) == 0, w.stderr.read()
+    rows = pd.read_hdf(table, TABLE_KEY)
+    assert sorted(rows["run.seed"]) == [*range(20), *range(1000, 1020)]
+    assert rows["config_sha256"].is_unique
+
+
+def test_sweep_killed_mid_append_resumes_without_loss(tmp_path):
+    table = tmp_path / "t.h5"
+    writer = _writer(table, 0, 60, delay_s=0.05)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if table.exists() and len(read_table(table)) >= 5:
+            break
+        time.sleep(0.05)
+    os.kill(writer.pid, signal.SIGKILL)
+    writer.wait()
+    kept = read_table(table)  # a complete table: the last append or the one before
+    assert 5 <= len(kept) < 60 and set(kept["status"]) == {"ok"}
+    stale = table.with_name(f".t.h5.{writer.pid}.tmp.h5")
+    stale.write_bytes(b"partial")  # as if killed between write and rename
+    write_rows(str(table), 0, 60)  # resume: only the missing rows run
+    rows = pd.read_hdf(table, TABLE_KEY)
+    assert sorted(rows["run.seed"]) == list(range(60))  # no loss, no phantom, no duplicate
+    assert not stale.exists()
+
+
+def test_stale_tmp_of_a_dead_run_is_removed_on_the_next_write(tmp_path):
+    target = tmp_path / "run.h5"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()  # fmt: skip
+    stale = tmp_path / f".run.h5.{dead}.tmp.h5"
+    alive = tmp_path / f".run.h5.{os.getppid()}.tmp.h5"  # a live writer's file is kept
+    stale.write_bytes(b"x")
+    alive.write_bytes(b"x")
+    assert remove_stale_tmp(target) == [stale]
+    atomic_write(target, b"data")
+    assert alive.exists() and target.read_bytes() == b"data"
+
+
+def test_injected_disk_full_leaves_no_partial_file(tmp_path, monkeypatch):
+    target = tmp_path / "x.csv"
+    target.write_text("old\n")
+
+    def full(fd: int) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(files.os, "fsync", full)
+    with pytest.raises(EmpcError, match=r"cannot write .*x.csv: No space left on device \(.* MiB free"):
+        atomic_write(target, b"new\n" * 1000)
+    assert target.read_text() == "old\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["x.csv"]
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 1 MiB tmpfs filled to the last byte (root only; skipped otherwise)."""
+    mount = tmp_path / "mnt"
+    mount.mkdir()
+    res = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)],
+                         capture_output=True, text=True)  # fmt: skip
+    if res.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {res.stderr.strip() or res.returncode}")
+    try:
+        (mount / "sweeps").mkdir()
+        try:
+            with open(mount / "filler", "wb") as fh:
+                while True:
+                    fh.write(b"\0" * 4096)
+                    fh.flush()
+        except OSError:
+            pass
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+def test_full_disk_trace_export_and_table(full_disk):
+    trace = full_disk / "o.h5"
+    res = subprocess.run(
+        [sys.executable, "-m", "empc_cli", "run", "unobservable", "--filter", "ekf",
+         "--steps", "20", "--out", str(trace), "--quiet"],
+        capture_output=True, text=True, cwd=ROOT,
+    )  # fmt: skip
+    assert res.returncode == 2, res.stderr  # not a traceback, not a segfault (rc 139)
+    assert "No space left on device" in res.stderr and "MiB free" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    code, _, err = run_cli(["data", "export", "pbr", "--out", str(full_disk / "d.csv")])
+    assert code == 2 and "cannot write" in err
+    with pytest.raises(EmpcError, match="No space left"):
+        write_rows(str(full_disk / "sweeps" / "t.h5"), 0, 3)
+    assert sorted(p.name for p in full_disk.iterdir()) == ["filler", "sweeps"]
+    assert not any((full_disk / "sweeps").glob("*.h5"))

@@ -1,0 +1,71 @@
+"""The parameter schema: every default spec and case valid, priors stripped from the config,
+overrides validated with the closest names, docs/parameters.md generated from it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from empc_cli.config import config_sha256, spec_path
+from empc_cli.errors import EmpcError
+from empc_cli.runs import EXPERIMENTS, resolve_config
+from empc_cli.schema import markdown, schema, validate_config, validate_overrides
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_committed_parameter_reference_is_generated():
+    committed = (ROOT / "docs" / "parameters.md").read_text()
+    assert committed == markdown() + "\n", "regenerate: python -m empc_cli.schema"
+
+
+@pytest.mark.parametrize("name", list(EXPERIMENTS))
+def test_every_registered_case_is_valid(name):
+    exp = EXPERIMENTS[name]
+    for overrides in exp.cases.values():
+        validate_config(name, resolve_config(name, overrides))
+
+
+def test_overrides_name_the_closest_key():
+    with pytest.raises(EmpcError, match="closest known: mpc.horizon"):
+        validate_overrides("auv", {"mpc.horizn": 12})
+    with pytest.raises(EmpcError, match=r"run.offset_m = inf must be finite"):
+        validate_overrides("auv", {"run.offset_m": float("inf")})
+    with pytest.raises(EmpcError, match="must be an integer"):
+        validate_overrides("auv", {"mpc.horizon": 12.5})
+    with pytest.raises(EmpcError, match="must be one of C1"):
+        validate_overrides("auv", {"mpc.controller": "C8"})
+    validate_overrides("auv", {"mpc.horizon": 12, "run.offset_m": 50, "run.seed": None})
+
+
+def _with_priors(tmp_path: Path, table: str) -> Path:
+    spec = tmp_path / "auv.toml"
+    spec.write_text(f"[priors]\n{table}\n\n" + spec_path("auv").read_text())
+    return spec
+
+
+def test_priors_are_validated_and_not_part_of_the_config(tmp_path):
+    spec = _with_priors(
+        tmp_path, '"plant.mass_kg" = [150.0, 210.0]\n"mpc.qp_solver" = ["daqp", "clarabel"]'
+    )
+    config = resolve_config("auv", {}, spec)
+    assert "priors" not in config
+    assert config_sha256(config) == config_sha256(resolve_config("auv", {}))
+
+
+@pytest.mark.parametrize(
+    "table, fragment",
+    [
+        ('"plant.mass" = [150.0, 210.0]', "closest known: plant.mass_kg"),
+        ('"plant.mass_kg" = [210.0, 150.0]', "low < high"),
+        ('"plant.mass_kg" = [-1.0, 150.0]', "must be > 0"),
+        ('"plant.mass_kg" = [inf, 150.0]', "finite"),
+        ('"plant.mass_kg" = []', "[low, high]"),
+        ('"mpc.qp_solver" = ["daqp", "osqp"]', "must be one of"),
+    ],
+)
+def test_bad_priors(tmp_path, table, fragment):
+    with pytest.raises(EmpcError, match="priors") as info:
+        resolve_config("auv", {}, _with_priors(tmp_path, table))
+    assert fragment in str(info.value)
