@@ -45,7 +45,8 @@ def write_rows(table: str, first: int, count: int, delay_s: float = 0.0) -> None
 
 
 def _writer(table: Path, first: int, count: int, delay_s: float = 0.0) -> subprocess.Popen:
-    code = f"from tests.test_reliability import write_rows; write_rows({str(table)!r}, {first}, {count}, {delay_s})"
+    call = f"write_rows({str(table)!r}, {first}, {count}, {delay_s})"
+    code = f"from tests.test_reliability import write_rows; {call}"
     return subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stderr=subprocess.PIPE)
 
 
@@ -100,7 +101,9 @@ def test_injected_disk_full_leaves_no_partial_file(tmp_path, monkeypatch):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(files.os, "fsync", full)
-    with pytest.raises(EmpcError, match=r"cannot write .*x.csv: No space left on device \(.* MiB free"):
+    with pytest.raises(
+        EmpcError, match=r"cannot write .*x.csv: No space left on device \(.* MiB free"
+    ):
         atomic_write(target, b"new\n" * 1000)
     assert target.read_text() == "old\n"
     assert [p.name for p in tmp_path.iterdir()] == ["x.csv"]

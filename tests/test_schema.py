@@ -10,7 +10,7 @@ import pytest
 from empc_cli.config import config_sha256, spec_path
 from empc_cli.errors import EmpcError
 from empc_cli.runs import EXPERIMENTS, resolve_config
-from empc_cli.schema import markdown, schema, validate_config, validate_overrides
+from empc_cli.schema import markdown, validate_config, validate_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -116,19 +116,34 @@ def _dies_on_c5(name, point, config):
     return metric_row(name, point, config)
 
 
+BROKEN = "broken"  # a valid config whose run raises: heave mass m - Z_wdot = 0 (singular)
+
+
 def _short(controllers, seeds=2):
-    axes = {"mpc.controller": controllers, "run.offset_m": [20.0], "run.duration_s": [2.0]}
-    return with_seeds(grid(axes), seeds)
+    points = [
+        {
+            "mpc.controller": "C1" if c == BROKEN else c,
+            "plant.added_mass_heave_kg": 180.0 if c == BROKEN else -170.0,
+            "run.offset_m": 20.0,
+            "run.duration_s": 2.0,
+        }
+        for c in controllers
+    ]
+    return with_seeds(points, seeds)
+
+
+def _broken(rows):
+    return rows["plant.added_mass_heave_kg"] == 180.0
 
 
 def test_metrics_table_failed_rows_and_resume(tmp_path, cluster):
     table = tmp_path / "auv.h5"
-    points = _short(["C1", "C9", "C4"])
+    points = _short(["C1", BROKEN, "C4"])
     assert run_metrics_sweep("auv", points, table, cluster, None, flush_every=2) == (6, 0, 2)
     rows = read_table(table)
     assert len(rows) == 6 and set(rows.columns) >= {"run.seed", "config_sha256", "wall_s"}
-    bad = rows[rows["mpc.controller"] == "C9"]
-    assert (bad["status"] == "failed").all() and bad["error"].str.contains("C9").all()
+    bad = rows[_broken(rows)]
+    assert (bad["status"] == "failed").all() and bad["error"].str.contains("mass").all()
     good = rows[rows["status"] == "ok"]
     assert len(good) == 4 and good["input_total_variation"].notna().all()
     # resume: only the failed rows run again, the finished ones are kept
@@ -153,7 +168,7 @@ def test_killed_worker_is_a_failed_row(tmp_path):
         (["--grid", "offset"], "malformed grid"),
         (["--grid", "speed_of_light=3"], "unknown grid key 'speed_of_light'"),
         (["--seeds", "0"], "--seeds must be at least 1"),
-        (["--grid", "controller=C1,C99"], "unknown controller 'C99'"),
+        (["--grid", "controller=C1,C99"], "'C99' must be one of"),
     ],
 )
 def test_grid_and_seed_errors(args, fragment, tmp_path):
@@ -247,7 +262,7 @@ def test_unreachable_scheduler_is_one_line(tmp_path):
 def test_metric_columns_survive_failed_rows_written_first(tmp_path):
     """Rows that failed (no metrics) flushed before any run succeeded keep no column from
     the later rows out of the table: the table is rewritten with the union of columns."""
-    points = _short(["C9", "C1"], seeds=2)  # C9 is not a controller: its runs raise
+    points = _short([BROKEN, "C1"], seeds=2)  # its runs raise
     rows = [metric_row("auv", p, resolve_config("auv", p)) for p in points]
     writer = _TableWriter(tmp_path / "t.h5", ["mpc.controller", "run.seed"])
     for batch in (rows[:2], rows[2:]):  # the failed rows first, as a fast failure comes back
@@ -267,7 +282,7 @@ def test_failed_rows_fit_after_ok_rows_written_first(tmp_path):
     """Text columns have fixed widths: a "failed" status and its error fit a table whose
     first rows were "ok" with empty errors (pandas would size them by those first rows),
     and a table written with first-row widths is rewritten, not crashed, on resume."""
-    points = _short(["C1", "C9"], seeds=2)
+    points = _short(["C1", BROKEN], seeds=2)
     rows = [metric_row("auv", p, resolve_config("auv", p)) for p in points]
     ok = [r for r in rows if r["status"] == "ok"]
     bad = [r for r in rows if r["status"] != "ok"]
@@ -277,7 +292,7 @@ def test_failed_rows_fit_after_ok_rows_written_first(tmp_path):
         writer.flush()
     table = read_table(tmp_path / "t.h5")
     assert list(table["status"]) == ["ok", "ok", "failed", "failed"]
-    assert table.loc[2:, "error"].str.contains("C9").all()
+    assert table.loc[2:, "error"].str.contains("mass").all()
     legacy = tmp_path / "legacy.h5"  # widths from its first rows, as before the fix
     pd.DataFrame(ok).to_hdf(legacy, key="runs", format="table", index=False)
     again = _TableWriter(legacy, ["mpc.controller", "run.seed"])

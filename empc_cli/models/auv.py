@@ -39,6 +39,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from empc_cli.errors import EmpcError
+
 STATE_NAMES: tuple[str, ...] = ("u", "w", "q", "theta", "kappa", "x_f")
 POSITION_NAMES: tuple[str, ...] = ("x_c", "z_c", "theta_c")
 U, W, Q, THETA, KAPPA, X_F = range(6)
@@ -116,7 +118,14 @@ class AuvParams:
                 if name not in entries:
                     raise ValueError(f"missing key [{table}].{name}")
                 values[name] = _convert(table, name, entries[name])
-        return cls(**values)
+        params = cls(**values)
+        if min(params.inertia_diagonal) <= 0:  # M_I of (3.1) must be positive definite
+            raise EmpcError(
+                "plant: mass_kg - added_mass_surge_kg, mass_kg - added_mass_heave_kg and "
+                "pitch_inertia_kg_m2 - added_inertia_pitch_kg_m2 must be > 0, got "
+                + ", ".join(f"{v:g}" for v in params.inertia_diagonal)
+            )
+        return params
 
     @property
     def inertia_diagonal(self) -> tuple[float, float, float]:

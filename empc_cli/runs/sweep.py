@@ -269,6 +269,7 @@ class _TableWriter:
         self.grid_keys = grid_keys
         self.rows: list[dict[str, Any]] = []
         self.written = 0  # rows of this writer verified on disk
+        self.on_disk = 0  # rows of the table after this writer's last append
 
     def finished(self) -> set[str]:
         """Config hashes with an ``ok`` row (resume skips them)."""
@@ -298,6 +299,7 @@ class _TableWriter:
         if on_disk != len(whole):
             raise EmpcError(f"sweep table {self.path}: {on_disk} rows on disk, not {len(whole)}")
         self.written += len(frame)
+        self.on_disk = on_disk
         self.rows = []
 
     @staticmethod
@@ -330,6 +332,8 @@ def run_metrics_sweep(
     """One row per point appended to ``table``; points with an ``ok`` row are not rerun.
 
     A run that raises, or whose worker died, is a ``failed`` row (rerun by the next call).
+    Rows are appended every ``flush_every`` rows, or every tenth of the table's rows when
+    that is more (each append rewrites the table, so a long sweep makes O(log n) appends).
     Returns (rows written and verified on disk, rows kept, failed rows written).
     """
     experiment(name)
@@ -354,7 +358,7 @@ def run_metrics_sweep(
             row = {**point, "config_sha256": sha, "status": "failed", "error": msg, "wall_s": 0.0}
         failed += row["status"] != "ok"
         writer.add(row)
-        if len(writer.rows) >= flush_every:
+        if len(writer.rows) >= max(flush_every, writer.on_disk // 10):
             writer.flush()
         if progress is not None and bar is not None:
             progress.advance(bar)
