@@ -265,7 +265,8 @@ def schema(experiment: str) -> dict[str, Param]:
     path = spec_path(experiment)
     text = path.read_text(encoding="utf-8")
     spec = tomllib.loads(text)
-    spec.pop("sweep", None)
+    spec.pop("sweep", None)  # describes a sweep, not a run
+    spec.pop("priors", None)  # plausible ranges of run parameters, not parameters
     notes = _notes(text)
     return {
         key: Param(key, _kind(value), value, rule_of(experiment, key), notes.get(key, ""))

@@ -20,7 +20,7 @@ from empc_cli.config import config_sha256, load_spec, resolve, spec_path
 from empc_cli.core.files import probe_writable
 from empc_cli.core.loop import StepHook
 from empc_cli.core.trace import Trace, stored_config_sha256, write_trace
-from empc_cli.errors import EmpcError
+from empc_cli.errors import EmpcError, note
 from empc_cli.schema import validate_config, validate_overrides, validate_priors
 
 RESULTS_DIR = Path("results")
@@ -175,6 +175,8 @@ def execute(
     if not force and trace_is_current(out, config):
         return Outcome(out, True, 0.0)
     probe_writable(out)  # a read-only or blocked location fails now, not after the run
+    if out.is_file() and stored_config_sha256(out) is None:
+        note(f"{out} is not a readable trace (corrupt or foreign): rerun to replace it")
     hooks: list[StepHook] = []
     task = None
     if progress is not None:
