@@ -34,11 +34,11 @@ def classify(case, code: int | None, err: str) -> str:
         return "hung"
     if "Traceback" in err or code < 0 or code >= 128:
         return "traceback"
-    if code == case.code and case.fragment in err + "":
+    if code == case.code and case.fragment in err:
         lines = err.strip().splitlines()
         return "clean" if case.code == 0 or len(lines) == 1 else "other"
     if code == case.code == 0:
-        return "clean"
+        return "clean"  # a case that must succeed (with a note on stderr)
     if code == 0:
         return "silent"
     return "other"
@@ -57,7 +57,7 @@ def main() -> None:
                 case.setup(d)
             proc = subprocess.Popen(
                 [sys.executable, "-m", "empc_cli", *case.args(d)],
-                stdout=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
                 stderr=subprocess.PIPE,
                 text=True,
                 cwd=d,
@@ -66,8 +66,8 @@ def main() -> None:
                 preexec_fn=_limit_memory,
             )
             try:
-                out, err = proc.communicate(timeout=opts.timeout)
-                code, err = proc.returncode, err + out
+                _, err = proc.communicate(timeout=opts.timeout)
+                code = proc.returncode
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)  # the case's own process group
                 proc.communicate()

@@ -188,7 +188,7 @@ CASES = [
     Case("export-seed-neg", "cli", ("data", "export", "pbr", "--out", "{d}/x.csv", "--seed", "-1"), 2, "--seed"),
     # 3. runtime NaN guard: finite, in-range spec values whose run overflows
     Case("nan-unobservable", "nan", RUN_SPEC, 1, "non-finite", spec_edit("unobservable", "x0 = 0.5", "x0 = 1e200")),
-    Case("spec-mass-singular", "spec", (*RUN_AUV, "--spec", "{d}/spec.toml"), 2, "added_mass_heave_kg must be > 0", spec_edit("auv", "added_mass_heave_kg = -170.0", "added_mass_heave_kg = 180.0")),
+    Case("spec-mass-singular", "spec", (*RUN_AUV, "--spec", "{d}/spec.toml"), 2, "added_inertia_pitch_kg_m2 must be > 0", spec_edit("auv", "added_mass_heave_kg = -170.0", "added_mass_heave_kg = 180.0")),
     Case("spec-X0-huge", "spec", ("run", "pbr", "--mode", "batch", "--filter", "ekf", "--out", "{d}/o.h5", "--spec", "{d}/spec.toml"), 2, "batch.X0", spec_edit("pbr", "X0 = 2.44", "X0 = 1e300")),
     Case("nan-pe-mpc", "nan", ("run", "pe-mpc", "--model", "fir", "--scenario", "regulation", "--steps", "60", "--out", "{d}/o.h5", "--spec", "{d}/spec.toml"), 1, "non-finite", spec_edit("pe_mpc", "var_v = 6.25e-4", "var_v = 1e300")),
     # 4. output paths
