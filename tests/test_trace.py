@@ -68,15 +68,12 @@ def test_missing_file(tmp_path):
 
 
 def _slow_write(path, trace):
-    import empc_cli.core.trace as mod
+    import empc_cli.core.files as mod
 
-    real = mod.h5py.File
+    def stalling_fsync(fd):  # stalls inside the write of the temporary file, before the rename
+        time.sleep(60)
 
-    class Stalling(real):  # stalls inside the write, before the rename
-        def flush(self):
-            time.sleep(60)
-
-    mod.h5py.File = Stalling
+    mod.os.fsync = stalling_fsync
     write_trace(path, trace)
 
 

@@ -168,8 +168,8 @@ def _read_cells(path: Path) -> pd.DataFrame:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise EmpcError(
-                f"data file {path}: column {col} row {i + 2}: {cells.iloc[i]!r} is not a finite "
-                f"number ({int(bad.sum())} such cells; leave a cell empty for no sample)"
+                f"data file {path}: column {col} row {i + 2}: non-numeric or non-finite entry "
+                f"{cells.iloc[i]!r} ({int(bad.sum())} such cells; leave a cell empty for no sample)"
             )
         out[col] = numbers
     return out
@@ -203,7 +203,6 @@ def load_csv(path: Path, config: dict[str, Any]) -> PbrData:
         )
     cols = [c for c in (*REQUIRED, *OPTIONAL) if c in frame.columns]
     frame = frame[cols].copy()
-    _check_ranges(path, frame)
     time = frame["time_h"].to_numpy(float)
     if time.size < 2 or not np.all(np.isfinite(time)) or np.any(np.diff(time) <= 0):
         raise EmpcError(f"data file {path}: time_h must be finite and strictly increasing")
@@ -235,6 +234,7 @@ def load_csv(path: Path, config: dict[str, Any]) -> PbrData:
             1e3,
             "biomass in 1e9 cell/l (cell/l / 1e9)",
         )
+    _check_ranges(path, frame)  # after the unit checks: a unit mistake says so
     if not np.any(np.isfinite(tic_raw)):
         raise EmpcError(f"data file {path}: no TIC sample")
     dt = float(config["run"]["dt_h"])
