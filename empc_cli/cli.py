@@ -475,13 +475,12 @@ def report(
     from empc_cli.report import draw_figures, write_tables
     from empc_cli.report.gallery import write_gallery
 
+    if not results.is_dir():  # a mistyped folder must not look like success
+        raise EmpcError(f"results folder {results} does not exist; 'empc run all' fills it")
     target = out or results
     written, skipped, kept = draw_figures(results, target, only)
     if not any((results / "traces").glob("*/*.h5")) and not any(results.glob("sweeps/*.h5")):
-        raise EmpcError(
-            f"no traces in {results / 'traces'} (the folder "
-            f"{'is empty' if results.is_dir() else 'does not exist'}); 'empc run all' fills it"
-        )
+        typer.echo(f"report: no traces in {results / 'traces'} yet; 'empc run all' fills it")
     typer.echo(
         f"figures: {len(written) // 2} written, {len(kept)} up to date in {target / 'figures'}"
     )

@@ -116,10 +116,10 @@ def test_true_state_feedback_has_no_estimator_group() -> None:
 @pytest.mark.parametrize(
     ("override", "fragment"),
     [
-        ({"run.offset_m": -5.0}, "run.offset_m must be a positive number"),
-        ({"run.estimator": "ukf"}, "run.estimator must be one of"),
-        ({"mpc.controller": "C9"}, "controller must be one of"),
-        ({"run.substeps": 0}, "run.substeps must be at least 1"),
+        ({"run.offset_m": -5.0}, "run.offset_m = -5.0 must be > 0"),
+        ({"run.estimator": "ukf"}, "run.estimator = 'ukf' must be one of"),
+        ({"mpc.controller": "C9"}, "mpc.controller = 'C9' must be one of"),
+        ({"run.substeps": 0}, "run.substeps = 0 must be >= 1"),
     ],
 )
 def test_bad_spec_values_are_empc_errors(override, fragment) -> None:
@@ -164,7 +164,7 @@ def test_registry_has_the_18_thesis_runs_c7_and_their_figures() -> None:
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (["--controller", "C1", "--offset", "-5"], "--offset must be positive"),
+        (["--controller", "C1", "--offset", "-5"], "--offset"),
         (["--controller", "C9", "--offset", "20"], "'C9' is not one of"),
         (["--controller", "C1"], "give --controller and --offset, or --all"),
         (["--all", "--offset", "20"], "--all runs the 21 registered cases"),

@@ -206,7 +206,7 @@ CASES = [
     Case("offsets-too-many", "limits", ("sweep", "auv", "--offsets", "1:1e8:1", "--metrics-only", "--out", "{d}/t.h5"), 2, "--max-runs"),
     # 8. corrupt traces, empty results
     Case("report-missing-dir", "traces", ("report", "--results", "{d}/nowhere"), 2, "empc run all"),
-    Case("report-empty-dir", "traces", ("report", "--results", "{d}"), 2, "no traces"),
+    Case("report-empty-dir", "traces", ("report", "--results", "{d}", "--only", "fig2_01"), 2, "horizon.h5"),
     Case("report-garbage", "traces", ("report", "--results", "{d}/res", "--only", "fig2_01"), 2, "horizon.h5", write("res/traces/receding/horizon.h5", b"\x89HDF\r\n\x1a\n" + bytes(range(256)) * 8)),
     Case("report-dir-trace", "traces", ("report", "--results", "{d}/res", "--only", "fig2_01"), 2, "horizon.h5", lambda d: (d / "res/traces/receding/horizon.h5").mkdir(parents=True)),
     Case("report-no-x", "traces", ("report", "--results", "{d}/res", "--only", "fig2_01"), 2, "missing dataset 'x'", lambda d: receding_trace(d, "x")),
