@@ -33,8 +33,10 @@ Prediction models:
 - LTV-LTI: Euler Jacobians with affine term at (x_hat_k, beta_{k-1}) (beta_{-1} = 0), held
   over the horizon.
 
-The condensed QP (3.42)-(3.48) comes from :func:`empc_cli.control.condensed.condense` (or the
-precomputed LTI data, identical numbers) and is solved by
+The condensed QP (3.42)-(3.48) comes from :func:`empc_cli.control.condensed.condense_prediction`
+on the prediction matrices of the compiled model ``models/auv_casadi.py`` (the numpy
+:func:`ltv_along_plan`, :func:`affine_at` and ``condense`` are its test oracle), or from the
+precomputed LTI data and is solved by
 :func:`empc_cli.control.qp.solve_box_qp` (``qp_solver``, DAQP by default).
 
 Per-step ``info`` (recorded by the closed loop under ``controller/``):
@@ -47,10 +49,11 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
 - ``cond_hessian``: 2-norm condition number of H (3.43) (NaN if H is not finite);
   ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
-- Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout and Jacobians),
-  ``assemble_time_s`` (condensed QP), ``cond_time_s`` (condition number, a diagnostic the
-  control does not need), ``solve_time_s`` (the solver call), ``step_time_s`` (the whole
-  ``control`` call).
+- Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout, Jacobians and, for LTV
+  and LTV-LTI, the prediction matrices (3.42): one call of the CasADi model of
+  ``models/auv_casadi.py``), ``assemble_time_s`` (the rest of the condensed QP),
+  ``cond_time_s`` (condition number, a diagnostic the control does not need),
+  ``solve_time_s`` (the solver call), ``step_time_s`` (the whole ``control`` call).
 """
 
 from __future__ import annotations
@@ -68,12 +71,12 @@ from empc_cli.control.condensed import (
     CondensedQP,
     Prediction,
     cond_hessian,
-    condense,
+    condense_prediction,
     lti_sequence,
     prediction_matrices,
 )
 from empc_cli.control.qp import solve_box_qp
-from empc_cli.models import auv
+from empc_cli.models import auv, auv_casadi
 
 Array = NDArray[np.float64]
 
@@ -273,6 +276,15 @@ class AuvMpc:
             else None
         )
         self.plan = np.zeros(s.horizon)  # previous optimal (or fallback) plan
+        self._compiled = None  # CasADi prediction (models/auv_casadi.py) for LTV, LTV-LTI
+        if s.model == "ltv":
+            self._compiled = auv_casadi.Evaluator(
+                auv_casadi.ltv_prediction(p, s.sample_time_s, s.horizon)
+            )
+        elif s.model == "ltv-lti":
+            self._compiled = auv_casadi.Evaluator(
+                auv_casadi.held_prediction(p, s.sample_time_s, s.horizon)
+            )
 
     def input_weight(self, kappa_hat: float) -> float:
         """R(k): R_c, or a kappa_hat_k^2 + b (3.34)."""
@@ -281,10 +293,19 @@ class AuvMpc:
         return self.s.input_weight
 
     def prediction_model(self, x_hat: Array, shifted: Array) -> AffineModel:
-        """LTV or LTV-LTI prediction model for this step."""
+        """LTV or LTV-LTI prediction model for this step (numpy; the oracle of
+        :meth:`prediction`)."""
         if self.s.model == "ltv":
             return ltv_along_plan(x_hat, shifted, self.p, self.s.sample_time_s)[0]
         return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
+
+    def prediction(self, x_hat: Array, shifted: Array) -> Prediction:
+        """Prediction matrices (3.42) of :meth:`prediction_model`, from the compiled model."""
+        assert self._compiled is not None, "LTI prediction is precomputed"
+        ltv = self.s.model == "ltv"
+        flat = self._compiled(x_hat, shifted if ltv else self.plan[0])
+        M = auv_casadi.unpack_prediction(flat, self.s.horizon, ltv)[1]
+        return Prediction(Phi=M[:, :N_PRED], Gamma=M[:, N_PRED:-1], w=M[:, -1])
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
@@ -300,12 +321,10 @@ class AuvMpc:
             t3 = time.perf_counter()
             cond = self._lti.cond(R)
         else:
-            model = self.prediction_model(x_hat, shifted)
+            prediction = self.prediction(x_hat, shifted)
             t2 = time.perf_counter()
             bound = self.s.beta_max_rad
-            qp = condense(
-                model.A, model.B, z0, self.Q, R, self.S, c=model.c, u_min=-bound, u_max=bound
-            )
+            qp = condense_prediction(prediction, z0, self.Q, R, self.S, u_min=-bound, u_max=bound)
             t3 = time.perf_counter()
             cond = cond_hessian(qp.H) if np.isfinite(qp.H).all() else float("nan")
         t4 = time.perf_counter()

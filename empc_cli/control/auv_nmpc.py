@@ -38,16 +38,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from empc_cli.control.auv_mpc import (
+    N_PRED,
     STATUS_FALLBACK,
     Array,
     MpcSettings,
-    ltv_along_plan,
     stage_weight,
     terminal_weight,
 )
-from empc_cli.control.condensed import cond_hessian, condense
+from empc_cli.control.condensed import Prediction, cond_hessian, condense_prediction
 from empc_cli.control.qp import solve_box_qp
-from empc_cli.models import auv
+from empc_cli.models import auv, auv_casadi
 
 STATUS_CONVERGED = 0
 STATUS_NOT_CONVERGED = 1
@@ -95,26 +95,40 @@ class AuvNmpc:
         self.S = terminal_weight(p, s)
         self.R = s.input_weight  # constant R_c, as C3
         self.plan = np.zeros(s.horizon)
+        # Compiled model (models/auv_casadi.py): the LTV prediction along a plan and J(U);
+        # the numpy ltv_along_plan + condense and nonlinear_cost are their test oracles.
+        dt = s.sample_time_s
+        self._ltv = auv_casadi.Evaluator(auv_casadi.ltv_prediction(p, dt, s.horizon))
+        weights = (tuple(map(tuple, self.Q)), tuple(map(tuple, self.S)))
+        cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
+        self._cost = auv_casadi.Evaluator(cost)
 
     def cost(self, x_hat: Array, plan: Array) -> float:
-        return nonlinear_cost(x_hat, plan, self.Q, self.S, self.R, self.p, self.s.sample_time_s)
+        """J(U) of :func:`nonlinear_cost`, by the compiled rollout."""
+        return float(self._cost(x_hat, plan)[0])
+
+    def prediction(self, x_hat: Array, plan: Array) -> Prediction:
+        """Prediction matrices (3.42) of the LTV model along ``plan`` (3.36), (3.28)."""
+        flat = self._ltv(x_hat, plan)
+        M = auv_casadi.unpack_prediction(flat, self.s.horizon, True)[1]
+        return Prediction(Phi=M[:, :N_PRED], Gamma=M[:, N_PRED:-1], w=M[:, -1])
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
         t0 = time.perf_counter()
         x_hat = np.asarray(x_hat, dtype=float)
-        z0, dt, bound = x_hat[1:], self.s.sample_time_s, self.s.beta_max_rad
+        z0, bound = x_hat[1:], self.s.beta_max_rad
         U = np.append(self.plan[1:], 0.0)  # (3.35)
         J = self.cost(x_hat, U)
         status, cond, qp_status, qp_iters, sqp_iters = STATUS_NOT_CONVERGED, np.nan, 0, 0, 0
         lin_t = asm_t = solve_t = search_t = cond_t = 0.0
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
-            model = ltv_along_plan(x_hat, U, self.p, dt)[0]  # (3.36), (3.28)
+            prediction = self.prediction(x_hat, U)  # (3.36), (3.28), (3.42)
             t2 = time.perf_counter()
-            qp = condense(
-                model.A, model.B, z0, self.Q, self.R, self.S, c=model.c, u_min=-bound, u_max=bound
-            )  # (3.42)-(3.48)
+            qp = condense_prediction(
+                prediction, z0, self.Q, self.R, self.S, u_min=-bound, u_max=bound
+            )  # (3.43)-(3.48)
             t3 = time.perf_counter()
             result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
             lin_t, asm_t = lin_t + t2 - t1, asm_t + t3 - t2

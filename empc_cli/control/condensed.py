@@ -157,9 +157,36 @@ def condense(
     ``x_ref`` (n,) or (Np + 1, n) for ``x_0 ... x_Np`` (default 0); ``u_ref`` (m,) or (Np, m)
     (default 0); ``u_min``, ``u_max`` scalar, (m,) or (Np, m) (default unbounded).
     """
-    pred = prediction_matrices(A, B, c)
-    Np, n, m = np.shape(B)
-    nu = Np * m
+    return condense_prediction(
+        prediction_matrices(A, B, c),
+        x0,
+        Q,
+        R,
+        S,
+        x_ref=x_ref,
+        u_ref=u_ref,
+        u_min=u_min,
+        u_max=u_max,
+    )
+
+
+def condense_prediction(
+    pred: Prediction,
+    x0: ArrayLike,
+    Q: ArrayLike,
+    R: ArrayLike,
+    S: ArrayLike,
+    *,
+    x_ref: ArrayLike | None = None,
+    u_ref: ArrayLike | None = None,
+    u_min: ArrayLike = -np.inf,
+    u_max: ArrayLike = np.inf,
+) -> CondensedQP:
+    """As :func:`condense`, from prediction matrices already built (e.g. by a compiled model)."""
+    n = pred.Phi.shape[1]
+    Np = pred.Phi.shape[0] // n
+    nu = pred.Gamma.shape[1]
+    m = nu // Np
     x0 = np.asarray(x0, dtype=float)
     Q = np.asarray(Q, dtype=float)
     Rseq = _input_weights(R, Np, m)

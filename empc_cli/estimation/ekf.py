@@ -12,6 +12,8 @@ from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symme
 # f(x, u, w) -> x_next and its Jacobians; h(x, v) -> y and its Jacobians (5.18).
 TransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
 MeasurementFn = Callable[[FloatArray, FloatArray], ArrayLike]
+# (x, u) -> (f(x, u, 0), df/dx at (x, u, 0)) in one evaluation, e.g. a compiled model.
+TransitionWithJacobianFn = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
 
 def finite_difference_jacobian(
@@ -61,6 +63,9 @@ class ExtendedKalmanFilter:
         Process and measurement noise covariances (5.11).
     x0, P0 : array_like
         Prior mean and covariance (5.19).
+    transition : callable, optional
+        Fast path: ``(x, u) -> (f(x, u, 0), df/dx(x, u, 0))`` in one call; used by
+        ``predict`` instead of ``f`` and ``jac_f_x`` (which must agree with it).
     """
 
     def __init__(
@@ -75,8 +80,9 @@ class ExtendedKalmanFilter:
         R_v: ArrayLike,
         x0: ArrayLike,
         P0: ArrayLike,
+        transition: TransitionWithJacobianFn | None = None,
     ) -> None:
-        self.f, self.h = f, h
+        self.f, self.h, self.transition = f, h, transition
         self.jac_f_x, self.jac_f_w = jac_f_x, jac_f_w
         self.jac_h_x, self.jac_h_v = jac_h_x, jac_h_v
         self.Q_w = as_matrix(Q_w)
@@ -97,7 +103,9 @@ class ExtendedKalmanFilter:
         C = as_matrix(self.jac_h_x(x, v0))  # (5.23)
         L = as_matrix(self.jac_h_v(x, v0))
         S = C @ P @ C.T + L @ self.R_v @ L.T
-        K = np.linalg.solve(S.T, (P @ C.T).T).T  # (5.24)
+        PC = P @ C.T
+        # (5.24); one measurement: S is 1 x 1 and the solve a division
+        K = PC / S[0, 0] if S.shape == (1, 1) else np.linalg.solve(S.T, PC.T).T
         self.x_hat = x + K @ (y - as_vector(self.h(x, v0)))  # (5.25)
         self.P = symmetrise((np.eye(x.size) - K @ C) @ P)  # (5.26)
         self.gain = K
@@ -105,7 +113,11 @@ class ExtendedKalmanFilter:
     def predict(self, u: ArrayLike) -> None:
         """Prediction step (5.20)-(5.22) with input `u`."""
         x, u, w0 = self.x_hat, as_vector(u), self._w0
-        A = as_matrix(self.jac_f_x(x, u, w0))  # (5.20)
         G = as_matrix(self.jac_f_w(x, u, w0))
-        self.x_hat = as_vector(self.f(x, u, w0))  # (5.21)
+        if self.transition is not None:
+            x_next, A = self.transition(x, u)  # (5.21), (5.20)
+            self.x_hat, A = as_vector(x_next), as_matrix(A)
+        else:
+            A = as_matrix(self.jac_f_x(x, u, w0))  # (5.20)
+            self.x_hat = as_vector(self.f(x, u, w0))  # (5.21)
         self.P = symmetrise(A @ self.P @ A.T + G @ self.Q_w @ G.T)  # (5.22)

@@ -274,22 +274,32 @@ def surge_force(x: ArrayLike, beta: ArrayLike, p: AuvParams) -> Any:
     return _surge_force(u, w, q, _fin(u, w, beta, p), p)
 
 
-def _rates(x: Array, beta: Any, xi: Any, fin: _Fin, p: AuvParams) -> Array:
-    u, w, q, theta, _, x_f = x.T
+def _rate_terms(
+    u: Any, w: Any, q: Any, theta: Any, x_f: Any, xi: Any, fin: _Fin, p: AuvParams
+) -> tuple[Any, ...]:
+    """The six components of f (3.19a); elementwise, so they also build the CasADi model."""
     m11, m22, m33 = p.inertia_diagonal
     normal_gain = _propeller_normal_gain(p)
-    xdot = np.empty(np.broadcast_shapes(x.shape, np.shape(beta) + (N_STATES,)))
     if p.surge == "dynamic":
-        xdot[..., U] = _surge_force(u, w, q, fin, p) / m11
+        u_dot = _surge_force(u, w, q, fin, p) / m11
     else:
-        xdot[..., U] = 0.0  # surge held at u0 (section 3.3)
+        u_dot = 0.0 * u  # surge held at u0 (section 3.3)
     # (3.1) rows 2-3: Coriolis m q [-w, u, 0], hull u D_h [u, w, q], fin (3.10)-(3.11),
     # propeller normal force and its moment (3.12).
-    xdot[..., W] = (p.mass_kg * q * u + _hull(1, u, w, q, p) + fin.force_z - normal_gain * w) / m22
-    xdot[..., Q] = (_hull(2, u, w, q, p) + fin.moment + normal_gain * p.propeller_x_m * w) / m33
-    xdot[..., THETA] = q + p.filter_c * x_f  # (3.15)
-    xdot[..., KAPPA] = u * np.sin(theta) - w * np.cos(theta)  # (3.16)
-    xdot[..., X_F] = p.filter_a_per_s * x_f + p.filter_b * np.asarray(xi)  # (3.13a)
+    w_dot = (p.mass_kg * q * u + _hull(1, u, w, q, p) + fin.force_z - normal_gain * w) / m22
+    q_dot = (_hull(2, u, w, q, p) + fin.moment + normal_gain * p.propeller_x_m * w) / m33
+    theta_dot = q + p.filter_c * x_f  # (3.15)
+    kappa_dot = u * np.sin(theta) - w * np.cos(theta)  # (3.16)
+    x_f_dot = p.filter_a_per_s * x_f + p.filter_b * xi  # (3.13a)
+    return u_dot, w_dot, q_dot, theta_dot, kappa_dot, x_f_dot
+
+
+def _rates(x: Array, beta: Any, xi: Any, fin: _Fin, p: AuvParams) -> Array:
+    u, w, q, theta, _, x_f = x.T
+    xdot = np.empty(np.broadcast_shapes(x.shape, np.shape(beta) + (N_STATES,)))
+    terms = _rate_terms(u, w, q, theta, x_f, np.asarray(xi), fin, p)
+    for i, term in enumerate(terms):
+        xdot[..., i] = term
     return xdot
 
 
@@ -409,6 +419,12 @@ def euler_jacobians(
     return a_d, b * dt, drift * dt
 
 
+def _position_terms(u: Any, w: Any, q: Any, theta_c: Any) -> tuple[Any, Any, Any]:
+    """d/dt [x_c, z_c, theta_c] of (3.2), z down; elementwise (also builds the CasADi model)."""
+    sin_c, cos_c = np.sin(theta_c), np.cos(theta_c)
+    return u * cos_c + w * sin_c, -u * sin_c + w * cos_c, q
+
+
 def position_rates(x: ArrayLike, position: ArrayLike) -> Array:
     """Earth-fixed kinematics (3.2): d/dt [x_c, z_c, theta_c], z down.
 
@@ -417,8 +433,7 @@ def position_rates(x: ArrayLike, position: ArrayLike) -> Array:
     """
     u, w, q = _states(x).T[:3]
     theta_c = np.asarray(position, dtype=float).T[2]
-    sin_c, cos_c = np.sin(theta_c), np.cos(theta_c)
-    return np.stack([u * cos_c + w * sin_c, -u * sin_c + w * cos_c, q], axis=-1)
+    return np.stack(_position_terms(u, w, q, theta_c), axis=-1)
 
 
 def _rk4(rates: Callable[[Array], Array], state: Array, dt: float, substeps: int) -> Array:

@@ -33,7 +33,7 @@ from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation import ExtendedKalmanFilter
 from empc_cli.metrics.auv import auv_metrics
-from empc_cli.models import auv
+from empc_cli.models import auv, auv_casadi
 
 Array = NDArray[np.float64]
 
@@ -177,6 +177,8 @@ class AuvPlant:
         self.p, self.dt, self.substeps, self.xi = p, dt, substeps, xi
         self.pose = np.zeros(3)  # x_c, z_c, theta_c
         self.position = np.full((xi.size, 3), np.nan)
+        # rk4_step_with_position compiled (models/auv_casadi.py; the numpy one is its oracle)
+        self._rk4 = auv_casadi.Evaluator(auv_casadi.plant_step(p, dt, substeps))
 
     def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
         """y_k = kappa_k + eta_k (3.17)."""
@@ -185,10 +187,9 @@ class AuvPlant:
     def step(self, x: Array, u: Array, k: int, rng: np.random.Generator) -> Array:
         """x_{k+1}: beta_k and xi_k held over the step; logs the pose at step k first."""
         self.position[k] = self.pose
-        x_next, self.pose = auv.rk4_step_with_position(
-            x, self.pose, float(u[0]), float(self.xi[k]), self.dt, self.substeps, self.p
-        )
-        return x_next
+        out = self._rk4(x, self.pose, u[0], self.xi[k])
+        self.pose = out[auv.N_STATES :]
+        return out[: auv.N_STATES]
 
 
 class AuvEkf:
@@ -196,7 +197,9 @@ class AuvEkf:
 
     Model: Euler step (3.27) of (3.19a) with zero disturbance plus additive process noise,
     z+ = f_d([u0, z], beta)[1:] + w_k, w_k ~ N(0, Q_w); y = kappa + v, v ~ N(0, R_v).
-    Jacobian: I + delta A[1:, 1:] with the analytic A of ``models.auv.jac_x``.
+    Jacobian: I + delta A[1:, 1:] with the analytic A of ``models.auv.jac_x``; the filter's
+    prediction evaluates both in one call of the compiled model (``auv_casadi.euler_affine``,
+    CasADi's derivative of the same expression, tested against ``jac_x``).
     """
 
     def __init__(self, p: auv.AuvParams, dt: float, s: EkfSettings) -> None:
@@ -212,6 +215,12 @@ class AuvEkf:
 
         def jac_f_x(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n) + dt * auv.jac_x(full(z), u[0], p)[1:, 1:]
+
+        euler_affine = auv_casadi.Evaluator(auv_casadi.euler_affine(p, dt))
+
+        def transition(z: Array, u: Array) -> tuple[Array, Array]:
+            x_next, a, _, _ = auv_casadi.split_affine(euler_affine(full(z), u[0]))
+            return x_next[1:], a
 
         def jac_f_w(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n)
@@ -236,6 +245,7 @@ class AuvEkf:
             [[s.measurement_noise_var]],
             s.initial_estimate,
             np.diag(s.initial_covariance),
+            transition=transition,
         )
         self.step_time_s = 0.0  # predict(beta_{k-1}) + update(y_k)
 

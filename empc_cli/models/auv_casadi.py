@@ -1,0 +1,197 @@
+"""The AUV model (3.1)-(3.19) as CasADi SX functions, built once per process and parameter set.
+
+The expressions come from the numpy model itself: :func:`empc_cli.models.auv._fin`,
+``_rate_terms`` and ``_position_terms`` are elementwise and are called here on CasADi SX
+symbols, so there is one implementation of each equation. The Jacobians are CasADi's
+algorithmic derivatives of that expression; the analytic Jacobians of ``models.auv`` stay as
+the test oracle (tests/test_auv_casadi.py: agreement to 1e-12). SX functions are evaluated by
+CasADi's virtual machine: no C compiler is needed. Why CasADi and not numba or numpy:
+docs/performance.md.
+
+Functions (inputs and outputs are flat float arrays; each call is one C++ evaluation):
+
+- :func:`plant_step`: the RK4 plant step with the earth-fixed pose (``rk4_step_with_position``).
+- :func:`euler_affine`: Euler step (3.27) and its affine model (3.28) at one point, reduced to
+  the prediction state z = x[1:] with the surge held (its column goes into the affine term).
+- :func:`ltv_prediction`: the LTV model of section 3.2.3 along a whole plan in one call: Euler
+  rollout (3.36), the reduced affine models at every point of it, condensed into the
+  prediction matrices [Phi | Gamma | w] of (3.42).
+- :func:`held_prediction`: the same for the LTV-LTI model (one point, held).
+- :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost``.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import casadi as ca
+import numpy as np
+
+from empc_cli.models import auv
+
+Array = np.ndarray
+
+with warnings.catch_warnings():  # numpy ufuncs on SX scalars: CasADi's own sin, sqrt, ...
+    warnings.simplefilter("ignore", FutureWarning)
+    try:
+        ca.GlobalOptions.setNumpyMode(-1)  # legacy dispatch, silently (casadi >= 3.8)
+    except AttributeError:
+        pass
+
+N = auv.N_STATES
+NZ = N - 1  # prediction state [w, q, theta, kappa, x_f]
+
+
+def rates_sx(x: ca.SX, beta: ca.SX, xi: ca.SX | float, p: auv.AuvParams) -> ca.SX:
+    """f(x, beta, xi) of (3.19a) as an SX column, from the numpy model's expressions."""
+    u, w, q, theta, _, x_f = (x[i] for i in range(N))
+    fin = auv._fin(u, w, beta, p)
+    return ca.vertcat(*auv._rate_terms(u, w, q, theta, x_f, xi, fin, p))
+
+
+def _euler_affine_sx(x: ca.SX, beta: ca.SX, dt: float, p: auv.AuvParams) -> tuple[ca.SX, ...]:
+    """Euler step (3.27) and the reduced affine model (3.28): x+, A (5, 5), B (5,), c (5,)."""
+    x_next = x + dt * rates_sx(x, beta, 0.0, p)
+    a_d = ca.jacobian(x_next, x)
+    b_d = ca.jacobian(x_next, beta)
+    c_d = x_next - ca.mtimes(a_d, x) - b_d * beta
+    c = c_d[1:] + a_d[1:, auv.U] * x[auv.U]  # held surge joins the affine term
+    return x_next, a_d[1:, 1:], b_d[1:], c
+
+
+@functools.cache
+def plant_step(p: auv.AuvParams, dt: float, substeps: int) -> ca.Function:
+    """(x (6), pose (3), beta, xi) -> [x+; pose+] (9,): RK4 as ``auv.rk4_step_with_position``."""
+    x, pose = ca.SX.sym("x", N), ca.SX.sym("pose", 3)
+    beta, xi = ca.SX.sym("beta"), ca.SX.sym("xi")
+
+    def rates(augmented: ca.SX) -> ca.SX:
+        state = augmented[:N]
+        position = auv._position_terms(state[0], state[1], state[2], augmented[N + 2])
+        return ca.vertcat(rates_sx(state, beta, xi, p), *position)
+
+    augmented = auv._rk4(rates, ca.vertcat(x, pose), dt, substeps)
+    return ca.Function("auv_plant_step", [x, pose, beta, xi], [augmented])
+
+
+@functools.cache
+def euler_affine(p: auv.AuvParams, dt: float) -> ca.Function:
+    """(x (6), beta) -> [x+ (6); vec A (25, column-major); B (5); c (5)] (41,)."""
+    x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
+    x_next, a, b, c = _euler_affine_sx(x, beta, dt, p)
+    out = ca.densify(ca.vertcat(x_next, ca.vec(a), b, c))
+    return ca.Function("auv_euler_affine", [x, beta], [out])
+
+
+def split_affine(out: Array | ca.SX) -> tuple:
+    """x+ (6), A (5, 5), B (5,), c (5,) from an output of :func:`euler_affine`."""
+    a = out[N : N + NZ * NZ]
+    a = ca.reshape(a, NZ, NZ) if isinstance(out, ca.SX) else a.reshape(NZ, NZ).T
+    return out[:N], a, out[N + NZ * NZ : N + NZ * NZ + NZ], out[N + NZ * NZ + NZ :]
+
+
+def _prediction_sx(models: list[tuple[ca.SX, ca.SX, ca.SX]]) -> ca.SX:
+    """[Phi | Gamma | w] of (3.42) for affine models (A_i, B_i, c_i), i = 0..Np-1, as an
+    (Np n, n + Np + 1) SX: row block i = A_i (row block i - 1) + [0 | B_i in column i | c_i],
+    the recursion of ``control.condensed.prediction_matrices`` (its test oracle); SX keeps
+    the structural zeros of A_i and of the block-triangular Gamma out of the arithmetic."""
+    horizon = len(models)
+    rows: list[ca.SX] = []
+    for i, (a, b, c) in enumerate(models):
+        injection = ca.horzcat(ca.SX(NZ, NZ + i), b, ca.SX(NZ, horizon - i - 1), c)
+        start = ca.horzcat(a, ca.SX(NZ, horizon + 1)) if i == 0 else ca.mtimes(a, rows[-1])
+        rows.append(start + injection)
+    return ca.vertcat(*rows)
+
+
+def _row_major(matrix: ca.SX) -> ca.SX:
+    return ca.densify(ca.vec(matrix.T))
+
+
+@functools.cache
+def ltv_prediction(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
+    """LTV model of section 3.2.3 along a plan, condensed: (x0 (6), plan (Np)) -> one flat
+    vector, the Euler rollout (3.36) (Np + 1, 6), then [Phi | Gamma | w] (3.42) of the
+    reduced affine models (3.28) along it, both row-major. See :func:`unpack_prediction`."""
+    x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
+    step = euler_affine(p, dt)  # called on SX: inlined, its Jacobians taken at the symbols
+    xs, models = [x0], []
+    for i in range(horizon):
+        x_next, a, b, c = split_affine(step(xs[-1], plan[i]))
+        xs.append(x_next)
+        models.append((a, b, c))
+    rollout = ca.horzcat(*xs).T
+    out = ca.vertcat(_row_major(rollout), _row_major(_prediction_sx(models)))
+    return ca.Function("auv_ltv_prediction", [x0, plan], [out])
+
+
+@functools.cache
+def held_prediction(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
+    """LTV-LTI model: (x (6), beta) -> [Phi | Gamma | w] (3.42), row-major, of the reduced
+    affine model (3.28) at (x, beta) held over the horizon."""
+    x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
+    _, a, b, c = _euler_affine_sx(x, beta, dt, p)
+    # Held model: block (i, j) of Gamma is A^(i-j) B, so only the Np blocks A^k B are computed.
+    powers, responses, drift = [a], [b], [c]  # A^(k+1), A^k B, w_k
+    for _ in range(1, horizon):
+        powers.append(ca.mtimes(a, powers[-1]))
+        responses.append(ca.mtimes(a, responses[-1]))
+        drift.append(ca.mtimes(a, drift[-1]) + c)
+    rows = [
+        ca.horzcat(powers[i], *responses[i::-1], ca.SX(NZ, horizon - i - 1), drift[i])
+        for i in range(horizon)
+    ]
+    out = _row_major(ca.vertcat(*rows))
+    return ca.Function("auv_held_prediction", [x, beta], [out])
+
+
+def unpack_prediction(flat: Array, horizon: int, rollout: bool) -> tuple[Array | None, Array]:
+    """Split an output of :func:`ltv_prediction` (``rollout=True``) or
+    :func:`held_prediction`: the rollout (Np + 1, 6) or None, and [Phi | Gamma | w]
+    (Np 5, 5 + Np + 1)."""
+    cut = (horizon + 1) * N if rollout else 0
+    states = flat[:cut].reshape(horizon + 1, N) if rollout else None
+    return states, flat[cut:].reshape(horizon * NZ, NZ + horizon + 1)
+
+
+class Evaluator:
+    """A CasADi Function with one dense output, evaluated into preallocated numpy buffers
+    (CasADi's buffer interface: no DM conversion, ~1 us of call overhead instead of ~10 us
+    per argument). Not thread safe: one per controller or plant."""
+
+    def __init__(self, function: ca.Function) -> None:
+        self._buffer, self._evaluate = function.buffer()
+        self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._out = np.zeros(function.nnz_out(0))
+        if self._out.size != function.numel_out(0):
+            raise ValueError(f"{function.name()}: output must be dense")
+        for i, arg in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(arg))
+        self._buffer.set_res(0, memoryview(self._out))
+
+    def __call__(self, *args: object) -> Array:
+        """The output for these inputs (a fresh array)."""
+        for buffer, value in zip(self._args, args, strict=True):
+            buffer[:] = value
+        self._evaluate()
+        return self._out.copy()
+
+
+@functools.cache
+def rollout_cost(
+    p: auv.AuvParams, dt: float, horizon: int, Q: tuple, S: tuple, R: float
+) -> ca.Function:
+    """(x0 (6), plan (Np)) -> J(U) of ``control.auv_nmpc.nonlinear_cost`` (Q, S as nested
+    tuples, so the function can be cached)."""
+    x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
+    Qm, Sm = ca.DM(np.asarray(Q)), ca.DM(np.asarray(S))
+    step = ca.Function("auv_euler", [x0, plan[0]], [x0 + dt * rates_sx(x0, plan[0], 0.0, p)])
+    z = x0[1:]
+    total = ca.bilin(Qm, z, z) + R * ca.dot(plan, plan)
+    x = x0
+    for i in range(horizon):
+        x = step(x, plan[i])
+        z = x[1:]
+        total += ca.bilin(Sm if i == horizon - 1 else Qm, z, z)
+    return ca.Function("auv_rollout_cost", [x0, plan], [total])
