@@ -1,9 +1,10 @@
 """Step-time benchmark of the chapter 3 MPC loops: python benchmarks/bench_auv.py [STEPS]
 
-The same as ``empc bench auv --steps STEPS``: closed loops of C1 (LTI), C3 (LTV) and C5
-(LTV-LTI) with the EKF from 100 m (the default spec otherwise), per-step medians of the
-linearisation (rollout and Jacobians), QP assembly (condensing), condition number, solver
-call, EKF and the whole controller step, and the ratio (whole step) / (solver call).
+The same as ``empc bench auv --steps STEPS``: closed loops of every AUV controller, C1-C6
+(section 3.3) and C7 (SQP nonlinear MPC), with the EKF from 100 m (the default spec
+otherwise), per-step medians of the linearisation (rollout, Jacobians, prediction matrices),
+QP assembly (condensing), condition number, solver call, C7's line search, EKF step and the
+whole controller step (median and max), and the ratio (whole step) / (solver call).
 """
 
 import os

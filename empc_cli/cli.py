@@ -581,7 +581,7 @@ def bench_auv(
     offset: Annotated[float, typer.Option(help="Initial offset (m).")] = 100.0,
     spec: SpecFile = None,
 ) -> None:
-    """Per-step median times of C1, C3, C5 (linearise, assemble, solve, EKF, whole step)."""
+    """Per-step median times of C1-C7 and the EKF (linearise, assemble, solve, whole step)."""
     from empc_cli.runs.auv import benchmark
 
     _positive("--steps", steps)

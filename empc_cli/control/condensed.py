@@ -193,21 +193,26 @@ def condense_prediction(
     r = np.broadcast_to(np.zeros(n) if x_ref is None else np.asarray(x_ref, float), (Np + 1, n))
     v = np.broadcast_to(np.zeros(m) if u_ref is None else np.asarray(u_ref, float), (Np, m))
 
+    # One Gram matrix gives H, g and const: with M = [Phi | Gamma | w - Xref] and
+    # a = [x0; U; 1], X - Xref = M a, so sum_i (x_i - r_i)' W_i (x_i - r_i) = a' (M' W M) a.
+    M = np.empty((Np * n, n + nu + 1))
+    M[:, :n], M[:, n : n + nu] = pred.Phi, pred.Gamma
+    M[:, -1] = pred.w - r[1:].ravel()
     W = np.empty((Np, n, n))  # diagonal blocks of Qhat on x_1 ... x_Np
     W[:] = Q
     W[-1] = S
-    WGamma = (W @ pred.Gamma.reshape(Np, n, nu)).reshape(Np * n, nu)
-    H = pred.Gamma.T @ WGamma
+    gram = M.T @ (W @ M.reshape(Np, n, n + nu + 1)).reshape(Np * n, n + nu + 1)
+    U = slice(n, n + nu)
+    H = gram[U, U].copy()
     blocks = np.arange(Np)
     H.reshape(Np, m, Np, m)[blocks, :, blocks, :] += Rseq
     H = H + H.T  # = 2 (Gamma' Qhat Gamma + Rhat), exactly symmetric
-
-    e = pred.Phi @ x0 + pred.w - r[1:].ravel()
     Rv = (Rseq @ v[:, :, None]).ravel()
-    g = 2.0 * (WGamma.T @ e - Rv)
+    g = 2.0 * (gram[U, :n] @ x0 + gram[U, -1] - Rv)
     e0 = x0 - r[0]
-    We = (W @ e.reshape(Np, n, 1)).ravel()
-    const = float(e @ We + v.ravel() @ Rv + e0 @ Q @ e0)
+    fixed = np.append(x0, 1.0)  # [x0; 1]: the part of a that does not depend on U
+    rest = np.r_[0:n, n + nu]
+    const = float(fixed @ gram[np.ix_(rest, rest)] @ fixed + v.ravel() @ Rv + e0 @ Q @ e0)
 
     lb = np.broadcast_to(np.asarray(u_min, dtype=float), (Np, m)).ravel()
     ub = np.broadcast_to(np.asarray(u_max, dtype=float), (Np, m)).ravel()

@@ -338,17 +338,19 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     return trace
 
 
-BENCH_CONTROLLERS = ("C1", "C3", "C5")
+BENCH_CONTROLLERS = (*CONTROLLERS, NONLINEAR_CONTROLLER)
 BENCH_FIELDS = ("linearise_time_s", "assemble_time_s", "cond_time_s", "solve_time_s")
 
 
 def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTROLLERS) -> str:
     """Per-step median times of closed loops of ``config`` (its offset, duration, estimator)
-    for each controller, as a printable table; also the ratio (whole controller step) /
-    (solver call), with and without the condition-number diagnostic."""
+    for each controller, as a printable table: the parts of the controller step, the EKF
+    step (predict + update), the whole controller step (median and max), and the ratio
+    (whole step) / (solver call), with and without the condition-number diagnostic. For C7
+    the parts are summed over its SQP iterations (``line search`` = its cost evaluations)."""
     header = (
-        f"{'':<4}{'linearise':>10}{'assemble':>10}{'cond(H)':>10}{'solve':>10}{'EKF':>10}"
-        f"{'step':>10}{'step/solve':>12}{'w/o cond':>10}"
+        f"{'':<4}{'linearise':>10}{'assemble':>10}{'cond(H)':>9}{'solve':>9}{'search':>9}"
+        f"{'EKF':>8}{'step':>9}{'max step':>10}{'step/solve':>11}{'w/o cond':>9}"
     )
     lines = [
         f"median per step in microseconds over {steps_of(config)} steps from "
@@ -360,14 +362,17 @@ def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTR
         trace = run({**config, "mpc": {**config["mpc"], "controller": controller}})
         ctl = trace.groups["controller"]
         med = {name: float(np.median(ctl[name])) * 1e6 for name in BENCH_FIELDS}
+        search = ctl.get("line_search_time_s")
+        search_us = float(np.median(search)) * 1e6 if search is not None else float("nan")
         step = float(np.median(ctl["step_time_s"])) * 1e6
+        step_max = float(np.max(ctl["step_time_s"])) * 1e6
         no_cond = float(np.median(ctl["step_time_s"] - ctl["cond_time_s"])) * 1e6
         ekf = trace.groups.get("estimator", {}).get("step_time_s")
         ekf_us = float(np.median(ekf)) * 1e6 if ekf is not None else float("nan")
         solve = med["solve_time_s"]
         lines.append(
             f"{controller:<4}{med['linearise_time_s']:>10.1f}{med['assemble_time_s']:>10.1f}"
-            f"{med['cond_time_s']:>10.1f}{solve:>10.1f}{ekf_us:>10.1f}{step:>10.1f}"
-            f"{step / solve:>12.2f}{no_cond / solve:>10.2f}"
+            f"{med['cond_time_s']:>9.1f}{solve:>9.1f}{search_us:>9.1f}{ekf_us:>8.1f}"
+            f"{step:>9.1f}{step_max:>10.1f}{step / solve:>11.2f}{no_cond / solve:>9.2f}"
         )
     return "\n".join(lines)

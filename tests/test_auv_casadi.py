@@ -1,0 +1,139 @@
+"""Oracle tests of the compiled AUV model (empc_cli.models.auv_casadi) against the numpy model.
+
+Every compiled function must agree with the numpy code it replaces at run time to 1e-12
+(relative to the size of the numbers), in every plant mode, at states away from trim.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from empc_cli.control.auv_mpc import AuvMpc, MpcSettings, _reduce, affine_at, ltv_along_plan
+from empc_cli.control.auv_nmpc import AuvNmpc, SqpSettings, nonlinear_cost
+from empc_cli.control.condensed import prediction_matrices
+from empc_cli.models import auv, auv_casadi
+from empc_cli.runs.auv import AuvEkf, EkfSettings
+
+SPEC_PATH = Path(__file__).resolve().parents[1] / "experiments" / "auv.toml"
+DT, NP = 0.2, 30
+MODES = [("held", "abs"), ("dynamic", "abs"), ("held", "literal"), ("dynamic", "literal")]
+
+
+@pytest.fixture(scope="module")
+def spec() -> dict:
+    with SPEC_PATH.open("rb") as handle:
+        return tomllib.load(handle)
+
+
+def params_of(spec: dict, surge: str, crossflow: str) -> auv.AuvParams:
+    base = auv.AuvParams.from_spec(spec)
+    return dataclasses.replace(base, surge=surge, crossflow=crossflow)
+
+
+def random_state(rng: np.random.Generator) -> np.ndarray:
+    """A state well away from trim: heave, pitch rate, pitch, offset and floor state."""
+    x = np.array([1.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    x += rng.normal(0.0, [0.2, 0.2, 0.1, 0.3, 40.0, 0.01])
+    return x
+
+
+def close(actual: np.ndarray, expected: np.ndarray, rel: float = 1e-12) -> bool:
+    scale = max(1.0, float(np.max(np.abs(expected))))
+    return bool(np.max(np.abs(np.asarray(actual) - expected)) <= rel * scale)
+
+
+@pytest.mark.parametrize(("surge", "crossflow"), MODES)
+def test_euler_affine_matches_the_analytic_jacobians(spec: dict, surge: str, crossflow: str):
+    p = params_of(spec, surge, crossflow)
+    evaluate = auv_casadi.Evaluator(auv_casadi.euler_affine(p, DT))
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x, beta = random_state(rng), rng.uniform(-0.5, 0.5)
+        x_next, a, b, c = auv_casadi.split_affine(evaluate(x, beta))
+        reference = _reduce(*auv.euler_jacobians(x, np.asarray(beta), DT, p), x[auv.U])
+        assert close(x_next, auv.euler_step(x, beta, DT, p))
+        assert close(a, reference.A) and close(b, reference.B[:, 0]) and close(c, reference.c)
+
+
+@pytest.mark.parametrize(("surge", "crossflow"), MODES)
+def test_ltv_prediction_matches_rollout_and_condensing(spec: dict, surge: str, crossflow: str):
+    p = params_of(spec, surge, crossflow)
+    evaluate = auv_casadi.Evaluator(auv_casadi.ltv_prediction(p, DT, NP))
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        x, plan = random_state(rng), rng.uniform(-0.5, 0.5, NP)
+        rollout, M = auv_casadi.unpack_prediction(evaluate(x, plan), NP, rollout=True)
+        model, rollout_ref = ltv_along_plan(x, plan, p, DT)
+        pred = prediction_matrices(model.A, model.B, model.c)
+        assert close(rollout, rollout_ref)
+        assert close(M[:, :5], pred.Phi) and close(M[:, 5:-1], pred.Gamma)
+        assert close(M[:, -1], pred.w)
+
+
+def test_held_prediction_matches_affine_at(spec: dict):
+    p = params_of(spec, "held", "abs")
+    evaluate = auv_casadi.Evaluator(auv_casadi.held_prediction(p, DT, NP))
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x, beta = random_state(rng), rng.uniform(-0.5, 0.5)
+        _, M = auv_casadi.unpack_prediction(evaluate(x, beta), NP, rollout=False)
+        model = affine_at(x, beta, p, DT, NP)
+        pred = prediction_matrices(model.A, model.B, model.c)
+        assert close(M[:, :5], pred.Phi) and close(M[:, 5:-1], pred.Gamma)
+        assert close(M[:, -1], pred.w)
+
+
+@pytest.mark.parametrize(("surge", "crossflow"), MODES)
+def test_plant_step_matches_numpy_rk4(spec: dict, surge: str, crossflow: str):
+    p = params_of(spec, surge, crossflow)
+    evaluate = auv_casadi.Evaluator(auv_casadi.plant_step(p, DT, 4))
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x, pose = random_state(rng), rng.normal(0.0, [50.0, 20.0, 0.2])
+        beta, xi = rng.uniform(-0.5, 0.5), rng.normal(0.0, 1.0 / np.sqrt(DT))
+        x_ref, pose_ref = auv.rk4_step_with_position(x, pose, beta, xi, DT, 4, p)
+        out = evaluate(x, pose, beta, xi)
+        assert close(out[:6], x_ref) and close(out[6:], pose_ref)
+
+
+def test_c7_cost_matches_numpy_cost(spec: dict):
+    p = auv.AuvParams.from_spec(spec)
+    s = MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": "C7"}})
+    nmpc = AuvNmpc(p, s, SqpSettings(**spec["nmpc"]))
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        x, plan = random_state(rng), rng.uniform(-0.5, 0.5, s.horizon)
+        expected = nonlinear_cost(x, plan, nmpc.Q, nmpc.S, nmpc.R, p, DT)
+        assert nmpc.cost(x, plan) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("controller", ["C3", "C4", "C5", "C6"])
+def test_compiled_prediction_is_the_numpy_prediction_model(spec: dict, controller: str):
+    p = auv.AuvParams.from_spec(spec)
+    mpc = AuvMpc(p, MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": controller}}))
+    rng = np.random.default_rng(6)
+    mpc.plan = rng.uniform(-0.5, 0.5, NP)
+    x, shifted = random_state(rng), np.append(mpc.plan[1:], 0.0)
+    model = mpc.prediction_model(x, shifted)
+    pred, ref = mpc.prediction(x, shifted), prediction_matrices(model.A, model.B, model.c)
+    assert close(pred.Phi, ref.Phi) and close(pred.Gamma, ref.Gamma) and close(pred.w, ref.w)
+
+
+def test_ekf_fast_path_matches_separate_model_and_jacobian(spec: dict):
+    """AuvEkf's one-call compiled transition gives the filter of f and jac_f_x."""
+    p = auv.AuvParams.from_spec(spec)
+    settings = EkfSettings.from_spec(spec)
+    fast, slow = AuvEkf(p, DT, settings), AuvEkf(p, DT, settings)
+    slow._ekf.transition = None  # the numpy f and analytic jac_f_x of (5.20)-(5.21)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        y, beta = rng.normal(20.0, 5.0, 1), rng.uniform(-0.5, 0.5, 1)
+        for ekf in (fast, slow):
+            ekf.update(y)
+            ekf.predict(beta)
+        assert close(fast.x_hat, slow.x_hat) and close(fast.P, slow.P)
