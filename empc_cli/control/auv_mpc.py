@@ -305,7 +305,7 @@ class AuvMpc:
         ltv = self.s.model == "ltv"
         flat = self._compiled(x_hat, shifted if ltv else self.plan[0])
         M = auv_casadi.unpack_prediction(flat, self.s.horizon, ltv)[1]
-        return Prediction(Phi=M[:, :N_PRED], Gamma=M[:, N_PRED:-1], w=M[:, -1])
+        return Prediction.from_matrix(M, N_PRED)
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""

@@ -111,7 +111,7 @@ class AuvNmpc:
         """Prediction matrices (3.42) of the LTV model along ``plan`` (3.36), (3.28)."""
         flat = self._ltv(x_hat, plan)
         M = auv_casadi.unpack_prediction(flat, self.s.horizon, True)[1]
-        return Prediction(Phi=M[:, :N_PRED], Gamma=M[:, N_PRED:-1], w=M[:, -1])
+        return Prediction.from_matrix(M, N_PRED)
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""

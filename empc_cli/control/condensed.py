@@ -38,7 +38,7 @@ number that chapter 3 reports.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,6 +53,19 @@ class Prediction:
     Phi: FloatArray  # (Np n, n), A-hat of (3.48)
     Gamma: FloatArray  # (Np n, Np m), B-hat of (3.42)
     w: FloatArray  # (Np n,), response to the affine terms c_j
+    joined: FloatArray | None = field(default=None, repr=False, compare=False)
+
+    @classmethod
+    def from_matrix(cls, M: FloatArray, n: int) -> Prediction:
+        """Views into one (Np n, n + Np m + 1) array ``[Phi | Gamma | w]``."""
+        return cls(Phi=M[:, :n], Gamma=M[:, n:-1], w=M[:, -1], joined=M)
+
+    @property
+    def matrix(self) -> FloatArray:
+        """``[Phi | Gamma | w]`` as one array (no copy when built by ``from_matrix``)."""
+        if self.joined is not None:
+            return self.joined
+        return np.column_stack([self.Phi, self.Gamma, self.w])
 
     def states(self, x0: ArrayLike, U: ArrayLike) -> FloatArray:
         """Predicted states ``x_1 ... x_Np`` as an (Np, n) array."""
@@ -115,11 +128,7 @@ def prediction_matrices(A: ArrayLike, B: ArrayLike, c: ArrayLike | None = None) 
     rows, A_list = list(M), list(A)  # views; list indexing is cheaper in the loop
     for i in range(1, Np):
         rows[i] += A_list[i] @ rows[i - 1]
-    return Prediction(
-        Phi=M[:, :, :n].reshape(Np * n, n),
-        Gamma=M[:, :, n : n + nu].reshape(Np * n, nu),
-        w=M[:, :, -1].reshape(Np * n),
-    )
+    return Prediction.from_matrix(M.reshape(Np * n, n + nu + 1), n)
 
 
 def _input_weights(R: ArrayLike, Np: int, m: int) -> FloatArray:
@@ -189,30 +198,36 @@ def condense_prediction(
     m = nu // Np
     x0 = np.asarray(x0, dtype=float)
     Q = np.asarray(Q, dtype=float)
-    Rseq = _input_weights(R, Np, m)
-    r = np.broadcast_to(np.zeros(n) if x_ref is None else np.asarray(x_ref, float), (Np + 1, n))
-    v = np.broadcast_to(np.zeros(m) if u_ref is None else np.asarray(u_ref, float), (Np, m))
-
     # One Gram matrix gives H, g and const: with M = [Phi | Gamma | w - Xref] and
     # a = [x0; U; 1], X - Xref = M a, so sum_i (x_i - r_i)' W_i (x_i - r_i) = a' (M' W M) a.
-    M = np.empty((Np * n, n + nu + 1))
-    M[:, :n], M[:, n : n + nu] = pred.Phi, pred.Gamma
-    M[:, -1] = pred.w - r[1:].ravel()
+    M = pred.matrix
+    if x_ref is not None:
+        r = np.broadcast_to(np.asarray(x_ref, dtype=float), (Np + 1, n))
+        M = M.copy()
+        M[:, -1] -= r[1:].ravel()
+        e0 = x0 - r[0]
+    else:
+        e0 = x0
     W = np.empty((Np, n, n))  # diagonal blocks of Qhat on x_1 ... x_Np
     W[:] = Q
     W[-1] = S
     gram = M.T @ (W @ M.reshape(Np, n, n + nu + 1)).reshape(Np * n, n + nu + 1)
     U = slice(n, n + nu)
-    H = gram[U, U].copy()
-    blocks = np.arange(Np)
-    H.reshape(Np, m, Np, m)[blocks, :, blocks, :] += Rseq
-    H = H + H.T  # = 2 (Gamma' Qhat Gamma + Rhat), exactly symmetric
-    Rv = (Rseq @ v[:, :, None]).ravel()
-    g = 2.0 * (gram[U, :n] @ x0 + gram[U, -1] - Rv)
-    e0 = x0 - r[0]
-    fixed = np.append(x0, 1.0)  # [x0; 1]: the part of a that does not depend on U
-    rest = np.r_[0:n, n + nu]
-    const = float(fixed @ gram[np.ix_(rest, rest)] @ fixed + v.ravel() @ Rv + e0 @ Q @ e0)
+    H = gram[U, U] + gram[U, U].T  # = 2 Gamma' Qhat Gamma, exactly symmetric
+    g = 2.0 * (gram[U, :n] @ x0 + gram[U, -1])
+    x0_gram = gram[:n, :n] @ x0 + 2.0 * gram[:n, -1]
+    const = float(x0 @ x0_gram + gram[-1, -1] + e0 @ Q @ e0)
+    if np.ndim(R) == 0 and m == 1 and u_ref is None:
+        H.flat[:: nu + 1] += 2.0 * float(R)  # + 2 Rhat, Rhat = R I
+    else:
+        Rseq = _input_weights(R, Np, m)
+        blocks = np.arange(Np)
+        H.reshape(Np, m, Np, m)[blocks, :, blocks, :] += 2.0 * Rseq
+        if u_ref is not None:
+            v = np.broadcast_to(np.asarray(u_ref, dtype=float), (Np, m))
+            Rv = (Rseq @ v[:, :, None]).ravel()
+            g = g - 2.0 * Rv
+            const += float(v.ravel() @ Rv)
 
     lb = np.broadcast_to(np.asarray(u_min, dtype=float), (Np, m)).ravel()
     ub = np.broadcast_to(np.asarray(u_max, dtype=float), (Np, m)).ravel()
