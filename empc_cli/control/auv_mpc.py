@@ -76,7 +76,7 @@ from empc_cli.control.condensed import (
     prediction_matrices,
 )
 from empc_cli.control.qp import solve_box_qp
-from empc_cli.models import auv, auv_casadi
+from empc_cli.models import auv
 
 Array = NDArray[np.float64]
 
@@ -276,6 +276,9 @@ class AuvMpc:
             else None
         )
         self.plan = np.zeros(s.horizon)  # previous optimal (or fallback) plan
+        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
+        self._unpack = auv_casadi.unpack_prediction
         self._compiled = None  # CasADi prediction (models/auv_casadi.py) for LTV, LTV-LTI
         if s.model == "ltv":
             self._compiled = auv_casadi.Evaluator(
@@ -304,7 +307,7 @@ class AuvMpc:
         assert self._compiled is not None, "LTI prediction is precomputed"
         ltv = self.s.model == "ltv"
         flat = self._compiled(x_hat, shifted if ltv else self.plan[0])
-        M = auv_casadi.unpack_prediction(flat, self.s.horizon, ltv)[1]
+        M = self._unpack(flat, self.s.horizon, ltv)[1]
         return Prediction.from_matrix(M, N_PRED)
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:

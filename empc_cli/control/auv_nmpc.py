@@ -47,7 +47,7 @@ from empc_cli.control.auv_mpc import (
 )
 from empc_cli.control.condensed import Prediction, cond_hessian, condense_prediction
 from empc_cli.control.qp import solve_box_qp
-from empc_cli.models import auv, auv_casadi
+from empc_cli.models import auv
 
 STATUS_CONVERGED = 0
 STATUS_NOT_CONVERGED = 1
@@ -95,6 +95,9 @@ class AuvNmpc:
         self.S = terminal_weight(p, s)
         self.R = s.input_weight  # constant R_c, as C3
         self.plan = np.zeros(s.horizon)
+        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
+        self._unpack = auv_casadi.unpack_prediction
         # Compiled model (models/auv_casadi.py): the LTV prediction along a plan and J(U);
         # the numpy ltv_along_plan + condense and nonlinear_cost are their test oracles.
         dt = s.sample_time_s
@@ -110,7 +113,7 @@ class AuvNmpc:
     def prediction(self, x_hat: Array, plan: Array) -> Prediction:
         """Prediction matrices (3.42) of the LTV model along ``plan`` (3.36), (3.28)."""
         flat = self._ltv(x_hat, plan)
-        M = auv_casadi.unpack_prediction(flat, self.s.horizon, True)[1]
+        M = self._unpack(flat, self.s.horizon, True)[1]
         return Prediction.from_matrix(M, N_PRED)
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:

@@ -92,6 +92,7 @@ class ExtendedKalmanFilter:
         self._w0 = np.zeros(self.Q_w.shape[0])
         self._v0 = np.zeros(self.R_v.shape[0])
         self.gain = np.zeros((self.x_hat.size, self.R_v.shape[0]))
+        self._eye = np.eye(self.x_hat.size)
 
     def update(self, y: ArrayLike) -> None:
         """Filtering step (5.23)-(5.26); skipped (gain zero) if `y` has a NaN."""
@@ -107,7 +108,7 @@ class ExtendedKalmanFilter:
         # (5.24); one measurement: S is 1 x 1 and the solve a division
         K = PC / S[0, 0] if S.shape == (1, 1) else np.linalg.solve(S.T, PC.T).T
         self.x_hat = x + K @ (y - as_vector(self.h(x, v0)))  # (5.25)
-        self.P = symmetrise((np.eye(x.size) - K @ C) @ P)  # (5.26)
+        self.P = symmetrise((self._eye - K @ C) @ P)  # (5.26)
         self.gain = K
 
     def predict(self, u: ArrayLike) -> None:

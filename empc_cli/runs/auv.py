@@ -33,7 +33,7 @@ from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation import ExtendedKalmanFilter
 from empc_cli.metrics.auv import auv_metrics
-from empc_cli.models import auv, auv_casadi
+from empc_cli.models import auv
 
 Array = NDArray[np.float64]
 
@@ -177,6 +177,8 @@ class AuvPlant:
         self.p, self.dt, self.substeps, self.xi = p, dt, substeps, xi
         self.pose = np.zeros(3)  # x_c, z_c, theta_c
         self.position = np.full((xi.size, 3), np.nan)
+        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
         # rk4_step_with_position compiled (models/auv_casadi.py; the numpy one is its oracle)
         self._rk4 = auv_casadi.Evaluator(auv_casadi.plant_step(p, dt, substeps))
 
@@ -216,10 +218,13 @@ class AuvEkf:
         def jac_f_x(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n) + dt * auv.jac_x(full(z), u[0], p)[1:, 1:]
 
+        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
         euler_affine = auv_casadi.Evaluator(auv_casadi.euler_affine(p, dt))
+        split_affine = auv_casadi.split_affine
 
         def transition(z: Array, u: Array) -> tuple[Array, Array]:
-            x_next, a, _, _ = auv_casadi.split_affine(euler_affine(full(z), u[0]))
+            x_next, a, _, _ = split_affine(euler_affine(full(z), u[0]))
             return x_next[1:], a
 
         def jac_f_w(z: Array, u: Array, w: Array) -> Array:
