@@ -1,0 +1,104 @@
+"""Model-evaluation benchmark of the AUV: numpy reference vs the CasADi model, interleaved.
+
+    python benchmarks/bench_auv_model.py [REPEATS]
+
+Per function, the numpy code of ``models.auv`` / ``control`` (the test oracle) and the
+compiled CasADi function of ``models.auv_casadi`` that replaces it at run time are called
+in turn REPEATS times (default 2000) on the same inputs, so machine load hits both alike;
+printed are the medians, their ratio, and the largest difference of the outputs:
+
+- LTV prediction: Euler rollout along a plan, Jacobians, prediction matrices (3.42) (C3, C4,
+  C7 per SQP iteration); numpy ``ltv_along_plan`` + ``prediction_matrices``.
+- held prediction: the same at one point (C5, C6); numpy ``affine_at`` + ``prediction_matrices``.
+- plant RK4 step with the pose, 4 substeps; numpy ``rk4_step_with_position``.
+- EKF transition: Euler step and its Jacobian; numpy ``euler_step`` + ``jac_x``.
+- C7 cost J(U) along the rollout; numpy ``nonlinear_cost``.
+Also the time to build the CasADi functions (once per process).
+"""
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from empc_cli.control.auv_mpc import MpcSettings, affine_at, ltv_along_plan
+from empc_cli.control.auv_nmpc import nonlinear_cost
+from empc_cli.control.condensed import prediction_matrices
+from empc_cli.models import auv
+from empc_cli.runs import resolve_config
+
+
+def joined(model) -> np.ndarray:
+    pred = prediction_matrices(model.A, model.B, model.c)
+    return pred.matrix
+
+
+def main() -> None:
+    repeats = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
+    config = resolve_config("auv", {})
+    p, s = auv.AuvParams.from_spec(config), MpcSettings.from_spec(config)
+    dt, Np = s.sample_time_s, s.horizon
+    t0 = time.perf_counter()
+    from empc_cli.models import auv_casadi as ac  # imports CasADi
+
+    t1 = time.perf_counter()
+    ltv = ac.Evaluator(ac.ltv_prediction(p, dt, Np))
+    held = ac.Evaluator(ac.held_prediction(p, dt, Np))
+    plant = ac.Evaluator(ac.plant_step(p, dt, 4))
+    euler = ac.Evaluator(ac.euler_affine(p, dt))
+    Q = np.diag([0.0, 0.0, s.theta_weight, s.kappa_weight, 0.0])
+    S = 2.0 * Q  # any weights: only the evaluation is timed
+    cost = ac.Evaluator(ac.rollout_cost(p, dt, Np, tuple(map(tuple, Q)), tuple(map(tuple, S)), 1.0))
+    t2 = time.perf_counter()
+
+    rng = np.random.default_rng(0)
+    x = np.array([1.2, 0.1, 0.02, 0.05, 30.0, 0.001])
+    plan, pose = rng.uniform(-0.5, 0.5, Np), np.array([10.0, 2.0, 0.1])
+    cases = {
+        "LTV prediction": (
+            lambda: joined(ltv_along_plan(x, plan, p, dt)[0]),
+            lambda: ac.unpack_prediction(ltv(x, plan), Np, True)[1],
+        ),
+        "held prediction": (
+            lambda: joined(affine_at(x, 0.1, p, dt, Np)),
+            lambda: ac.unpack_prediction(held(x, 0.1), Np, False)[1],
+        ),
+        "plant RK4 step": (
+            lambda: np.concatenate(auv.rk4_step_with_position(x, pose, 0.1, 0.3, dt, 4, p)),
+            lambda: plant(x, pose, 0.1, 0.3),
+        ),
+        "EKF transition": (
+            lambda: np.concatenate(
+                [
+                    auv.euler_step(x, 0.1, dt, p)[1:],
+                    (np.eye(5) + dt * auv.jac_x(x, 0.1, p)[1:, 1:]).ravel(),
+                ]
+            ),
+            lambda: np.concatenate(
+                [ac.split_affine(euler(x, 0.1))[0][1:], ac.split_affine(euler(x, 0.1))[1].ravel()]
+            ),
+        ),
+        "C7 cost J(U)": (
+            lambda: np.array([nonlinear_cost(x, plan, Q, S, 1.0, p, dt)]),
+            lambda: cost(x, plan),
+        ),
+    }
+    print(f"cores={os.cpu_count()}, numpy {np.__version__}, {repeats} interleaved calls each")
+    print(f"import casadi {t1 - t0:.2f} s, build the five functions {t2 - t1:.2f} s")
+    print(f"{'':<17}{'numpy us':>10}{'CasADi us':>11}{'ratio':>8}{'max |diff|':>12}")
+    for name, (reference, compiled) in cases.items():
+        times = np.empty((repeats, 2))
+        for k in range(repeats):
+            a = time.perf_counter()
+            reference()
+            b = time.perf_counter()
+            compiled()
+            times[k] = b - a, time.perf_counter() - b
+        diff = float(np.max(np.abs(np.asarray(reference()) - np.asarray(compiled()))))
+        med = np.median(times, axis=0) * 1e6
+        print(f"{name:<17}{med[0]:>10.1f}{med[1]:>11.1f}{med[0] / med[1]:>8.1f}{diff:>12.1e}")
+
+
+if __name__ == "__main__":
+    main()
