@@ -8,9 +8,11 @@ rolled out from the estimate, not from a linearisation. The NLP in U = (beta_0..
     J(U) = z_0' Q z_0 + sum_{i=1}^{Np-1} z_i' Q z_i + z_Np' S z_Np + R_c sum_i beta_i^2,
     x_{i+1} = x_i + delta f(x_i, beta_i, 0)  (3.27),  z_i = x_i[1:]
 
-is solved by a Gauss-Newton SQP of our own on the analytic Jacobians of ``models.auv`` (no
-CasADi/IPOPT: not a dependency of empc, and the NLP has box constraints only, so each SQP
-subproblem is exactly the C3 condensed box QP):
+is solved by a Gauss-Newton SQP of our own (no IPOPT: the NLP has box constraints only, so
+each SQP subproblem is exactly the C3 condensed box QP). The rollout, its Jacobians, the
+prediction matrices and J(U) are evaluated by the compiled model of ``models/auv_casadi.py``
+(the same expressions as ``models.auv``; ``nonlinear_cost`` and ``ltv_along_plan`` are the
+test oracles):
 
 1. iterate U^0 = the previous plan shifted by one with 0 appended (3.35), as C3;
 2. linearise the Euler model along the rollout of U^j (section 3.2.3, (3.36), (3.28)),
