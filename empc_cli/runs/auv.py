@@ -177,6 +177,10 @@ class AuvPlant:
         self.p, self.dt, self.substeps, self.xi = p, dt, substeps, xi
         self.pose = np.zeros(3)  # x_c, z_c, theta_c
         self.position = np.full((xi.size, 3), np.nan)
+        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
+        # rk4_step_with_position compiled (models/auv_casadi.py; the numpy one is its oracle)
+        self._rk4 = auv_casadi.Evaluator(auv_casadi.plant_step(p, dt, substeps))
 
     def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
         """y_k = kappa_k + eta_k (3.17)."""
@@ -185,10 +189,9 @@ class AuvPlant:
     def step(self, x: Array, u: Array, k: int, rng: np.random.Generator) -> Array:
         """x_{k+1}: beta_k and xi_k held over the step; logs the pose at step k first."""
         self.position[k] = self.pose
-        x_next, self.pose = auv.rk4_step_with_position(
-            x, self.pose, float(u[0]), float(self.xi[k]), self.dt, self.substeps, self.p
-        )
-        return x_next
+        out = self._rk4(x, self.pose, u[0], self.xi[k])
+        self.pose = out[auv.N_STATES :]
+        return out[: auv.N_STATES]
 
 
 class AuvEkf:
@@ -196,7 +199,9 @@ class AuvEkf:
 
     Model: Euler step (3.27) of (3.19a) with zero disturbance plus additive process noise,
     z+ = f_d([u0, z], beta)[1:] + w_k, w_k ~ N(0, Q_w); y = kappa + v, v ~ N(0, R_v).
-    Jacobian: I + delta A[1:, 1:] with the analytic A of ``models.auv.jac_x``.
+    Jacobian: I + delta A[1:, 1:] with the analytic A of ``models.auv.jac_x``; the filter's
+    prediction evaluates both in one call of the compiled model (``auv_casadi.euler_affine``,
+    CasADi's derivative of the same expression, tested against ``jac_x``).
     """
 
     def __init__(self, p: auv.AuvParams, dt: float, s: EkfSettings) -> None:
@@ -212,6 +217,15 @@ class AuvEkf:
 
         def jac_f_x(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n) + dt * auv.jac_x(full(z), u[0], p)[1:, 1:]
+
+        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
+        euler_affine = auv_casadi.Evaluator(auv_casadi.euler_affine(p, dt))
+        split_affine = auv_casadi.split_affine
+
+        def transition(z: Array, u: Array) -> tuple[Array, Array]:
+            x_next, a, _, _ = split_affine(euler_affine(full(z), u[0]))
+            return x_next[1:], a
 
         def jac_f_w(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n)
@@ -236,6 +250,7 @@ class AuvEkf:
             [[s.measurement_noise_var]],
             s.initial_estimate,
             np.diag(s.initial_covariance),
+            transition=transition,
         )
         self.step_time_s = 0.0  # predict(beta_{k-1}) + update(y_k)
 
@@ -328,17 +343,19 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     return trace
 
 
-BENCH_CONTROLLERS = ("C1", "C3", "C5")
+BENCH_CONTROLLERS = (*CONTROLLERS, NONLINEAR_CONTROLLER)
 BENCH_FIELDS = ("linearise_time_s", "assemble_time_s", "cond_time_s", "solve_time_s")
 
 
 def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTROLLERS) -> str:
     """Per-step median times of closed loops of ``config`` (its offset, duration, estimator)
-    for each controller, as a printable table; also the ratio (whole controller step) /
-    (solver call), with and without the condition-number diagnostic."""
+    for each controller, as a printable table: the parts of the controller step, the EKF
+    step (predict + update), the whole controller step (median and max), and the ratio
+    (whole step) / (solver call), with and without the condition-number diagnostic. For C7
+    the parts are summed over its SQP iterations (``line search`` = its cost evaluations)."""
     header = (
-        f"{'':<4}{'linearise':>10}{'assemble':>10}{'cond(H)':>10}{'solve':>10}{'EKF':>10}"
-        f"{'step':>10}{'step/solve':>12}{'w/o cond':>10}"
+        f"{'':<4}{'linearise':>10}{'assemble':>10}{'cond(H)':>9}{'solve':>9}{'search':>9}"
+        f"{'EKF':>8}{'step':>9}{'max step':>10}{'step/solve':>11}{'w/o cond':>9}"
     )
     lines = [
         f"median per step in microseconds over {steps_of(config)} steps from "
@@ -350,14 +367,17 @@ def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTR
         trace = run({**config, "mpc": {**config["mpc"], "controller": controller}})
         ctl = trace.groups["controller"]
         med = {name: float(np.median(ctl[name])) * 1e6 for name in BENCH_FIELDS}
+        search = ctl.get("line_search_time_s")
+        search_us = float(np.median(search)) * 1e6 if search is not None else float("nan")
         step = float(np.median(ctl["step_time_s"])) * 1e6
+        step_max = float(np.max(ctl["step_time_s"])) * 1e6
         no_cond = float(np.median(ctl["step_time_s"] - ctl["cond_time_s"])) * 1e6
         ekf = trace.groups.get("estimator", {}).get("step_time_s")
         ekf_us = float(np.median(ekf)) * 1e6 if ekf is not None else float("nan")
         solve = med["solve_time_s"]
         lines.append(
             f"{controller:<4}{med['linearise_time_s']:>10.1f}{med['assemble_time_s']:>10.1f}"
-            f"{med['cond_time_s']:>10.1f}{solve:>10.1f}{ekf_us:>10.1f}{step:>10.1f}"
-            f"{step / solve:>12.2f}{no_cond / solve:>10.2f}"
+            f"{med['cond_time_s']:>9.1f}{solve:>9.1f}{search_us:>9.1f}{ekf_us:>8.1f}"
+            f"{step:>9.1f}{step_max:>10.1f}{step / solve:>11.2f}{no_cond / solve:>9.2f}"
         )
     return "\n".join(lines)
