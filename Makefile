@@ -10,7 +10,7 @@ SEEDS ?= 50
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
 CI_SEEDS ?= 20
 
-.PHONY: all-figures test lint check-ci baseline venv clean
+.PHONY: all-figures test lint check-ci baseline docs venv clean
 
 venv: $(STAMP)
 
@@ -44,6 +44,10 @@ baseline: $(STAMP)
 	rm -rf build/baseline-runs
 	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
+## Regenerate docs/cli.md and the equation index of docs/architecture.md from the code.
+docs: $(STAMP)
+	$(BIN)/python -m empc_cli.docs
+
 clean:
 	rm -rf build results/traces results/figures results/tables results/index.html \
-		results/claims.json
+		results/REPORT.md results/claims.json

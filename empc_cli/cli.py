@@ -424,9 +424,10 @@ def report(
     out: Annotated[Path | None, typer.Option(help="Output folder (default: --results).")] = None,
     only: Annotated[list[str] | None, typer.Option(help="Draw only this figure id.")] = None,
 ) -> None:
-    """Draw figures (results/figures/), tables (results/tables/) and the gallery index.html."""
+    """Draw figures (results/figures/), tables (results/tables/), the gallery index.html and
+    the reproduction report REPORT.md."""
     from empc_cli.report import draw_figures, write_tables
-    from empc_cli.report.gallery import write_gallery
+    from empc_cli.report.records import write_documents
 
     target = out or results
     written, skipped, kept = draw_figures(results, target, only)
@@ -441,7 +442,8 @@ def report(
     if not only:
         tables = write_tables(results, target)
         typer.echo(f"tables: {len({p.stem for p in tables})} written to {target / 'tables'}")
-        typer.echo(f"gallery: {write_gallery(results, target)}")
+        gallery, report = write_documents(results, target)
+        typer.echo(f"gallery: {gallery}\nreport: {report}")
 
 
 BaselineFile = Annotated[
@@ -545,13 +547,14 @@ def all_cmd(
     scheduler: Scheduler = None,
     quiet: Quiet = False,
 ) -> None:
-    """Every run, every figure and table, the claim ledger and the gallery; one summary line.
+    """Every run, every figure and table, the claim ledger, the gallery and the report; one
+    summary line.
 
     Exit 1 when an expected claim fails (after everything is written).
     """
     from empc_cli.claims.ledger import claim_jobs, evaluate_claims, flat_jobs, write_claims
     from empc_cli.report import draw_figures, write_tables
-    from empc_cli.report.gallery import write_gallery
+    from empc_cli.report.records import write_documents
 
     _positive("--seeds", seeds)
     start = time.perf_counter()
@@ -563,13 +566,13 @@ def all_cmd(
     tables = write_tables(results, results)
     counts = _print_claims(rows)
     write_claims(rows, results / CLAIMS_FILE)
-    gallery = write_gallery(results, results)
+    gallery, report = write_documents(results, results)
     typer.echo(
         f"all: runs {done} done, {kept} skipped (same config); figures {len(written) // 2} "
         f"written, {len(up_to_date)} up to date, {len(skipped)} not drawn; "
         f"tables {len({p.stem for p in tables})}; claims "
         f"{counts['pass']} passed, {counts['fail']} failed, {counts['finding']} findings; "
-        f"{gallery}; wall time {time.perf_counter() - start:.1f} s"
+        f"{gallery}, {report}; wall time {time.perf_counter() - start:.1f} s"
     )
     if counts["fail"]:
         raise typer.Exit(1)

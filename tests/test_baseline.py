@@ -93,5 +93,7 @@ def test_figure_ids_of_claims():
     assert ledger.figure_ids("fig3_13,17,21") == ["fig3_13", "fig3_17", "fig3_21"]
     assert ledger.figure_ids("fig5_06") == ["fig5_06"]
     assert ledger.figure_ids("table5_3") == ["table5_3"]
+    assert ledger.figure_ids("figS5_2") == ["figS5_2"]  # not figS5_02: no card has that id
+    assert ledger.figure_ids("figS3_1-2") == ["figS3_1", "figS3_2"]
     with pytest.raises(EmpcError, match="malformed claim figure"):
         ledger.figure_ids("Figure 3")

@@ -50,7 +50,9 @@ _FIGURES = re.compile(r"^(fig|table)(S?\d+)_(\d+)((?:[-,]\d+)*)$")
 
 
 def figure_ids(text: str) -> list[str]:
-    """Ids in a claim's figure field: ``fig3_03``, ``fig3_02-05``, ``fig3_15,19``, ``table5_3``."""
+    """Ids in a claim's figure field: ``fig3_03``, ``fig3_02-05``, ``fig3_15,19``, ``table5_3``,
+    ``figS5_2``: thesis figures have two-digit numbers (the registered ``fig3_02``), tables and
+    supplementary figures one (``table5_3``, ``figS5_2``)."""
     match = _FIGURES.match(text.strip())
     if not match:
         raise EmpcError(f"malformed claim figure {text!r} (want e.g. fig3_02, fig3_02-05)")
@@ -58,7 +60,7 @@ def figure_ids(text: str) -> list[str]:
     numbers = [int(first)]
     for sep, num in re.findall(r"([-,])(\d+)", rest):
         numbers += range(numbers[-1] + 1, int(num) + 1) if sep == "-" else [int(num)]
-    width = 2 if kind == "fig" else 1  # fig3_02, table5_3
+    width = 2 if kind == "fig" and not chapter.startswith("S") else 1
     return [f"{kind}{chapter}_{n:0{width}d}" for n in numbers]
 
 

@@ -1,0 +1,400 @@
+"""One record per figure and per table, the data both renderings of the results are made of:
+the gallery ``index.html`` (``gallery.py``) and the reproduction report ``REPORT.md``
+(``markdown.py``).
+
+A record holds only what the registries and the results folder say: the figure specs (which
+traces feed a figure), the PNG/PDF files ``empc report`` wrote, the claim ledger
+``claims.json``, the config hash and the timing datasets stored in each trace, the rows of
+the sweep tables, the tables in ``tables/`` and the sections of ``docs/deviations.md`` that
+name the experiment a figure comes from. Nothing in a record is typed in per result: the
+captions below say what a figure shows, and what the thesis claims on it against what we
+measure is generated from the claim records.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from empc_cli.claims.ledger import CLAIMS_FILE, read_claims
+from empc_cli.core.trace import read_trace, stored_config_sha256
+from empc_cli.report import FigureSpec, figure_specs
+from empc_cli.report.auv import CONTROLLERS
+from empc_cli.runs import trace_path
+from empc_cli.runs.auv import FIGURES as AUV_FIGURES
+from empc_cli.runs.sweep import figure_rows, figure_table
+
+# Figures per thesis chapter (tests/test_report_catalogue.py checks the count).
+CHAPTER_FIGURES = {1: 1, 2: 1, 3: 35, 4: 18, 5: 7}
+THESIS_FIGURES = tuple(
+    f"fig{chapter}_{n:02d}"
+    for chapter, count in CHAPTER_FIGURES.items()
+    for n in range(1, count + 1)
+)
+CHAPTERS = {
+    1: "Introduction: the parts of an MPC loop",
+    2: "MPC: the receding horizon",
+    3: "AUV bottom following with a state-dependent input weight",
+    4: "Persistently exciting MPC with RLS adaptation",
+    5: "State estimation for MPC: EKF vs UKF",
+}
+# Every table empc writes: its experiment (for the deviations that touch it) and whether the
+# thesis has it (the others are beyond the thesis).
+TABLES = {
+    "table3_1": ("auv", True),
+    "table3_2": ("auv", False),
+    "tableS3_1": ("auv", False),
+    "tableS3_2": ("auv", False),
+    "table5_3": ("pbr", True),
+    "tableS5_1": ("pbr", False),
+    "tableS5_2": ("unobservable", False),
+    "tableS5_3": ("pbr", False),
+}
+DEVIATIONS_DOC = Path(__file__).resolve().parents[2] / "docs" / "deviations.md"
+
+# What each figure shows, in our words: what is drawn, never what it is supposed to prove.
+# Where a claim on a figure is a FINDING, findings() adds what the thesis says and what we
+# measure, from the ledger.
+CAPTIONS = {
+    "fig1_01": "The parts of an MPC loop: an optimiser that uses a model, a cost function with "
+    "constraints and the reference; a state estimator feeding it the state; a plant hit by "
+    "a disturbance.",
+    "fig2_01": "The receding horizon on a real run: at time k the MPC predicts the output over "
+    "Np steps along a reference trajectory that approaches the set-point, applies only the "
+    "first planned move, and plans again at k + 1 from the new measurement.",
+    "fig3_01": "The AUV in the earth-fixed frame OXZ and its body-fixed frame Cxz, pitched by "
+    "theta_c; surge u along its axis, heave w across it.",
+    "fig3_34": "Condition number of the QP Hessian over time, C3 (constant input weight R_c) "
+    "against C4 (state-dependent weight), 100 m initial offset.",
+    "fig3_35": "The same comparison of Hessian condition numbers at 20 m initial offset.",
+    "fig4_01": "FIR plant regulated to zero by PE-MPC: input (bounds dotted) and output.",
+    "fig4_02": "Regulation: RLS estimates of the three FIR coefficients against the true values.",
+    "fig4_03": "Regulation: the input and the amplitude spectrum of its settled part (the "
+    "thesis reads the order of excitation from the number of peaks).",
+    "fig4_04": "Set-point changes at k = 75 and 200 and a plant change at k = 125: input and "
+    "output of PE-MPC, set-point dashed.",
+    "fig4_05": "Set-point run: RLS estimates against the true values before and after the "
+    "plant change and the covariance reset.",
+    "fig4_06": "Set-point run: amplitude spectrum of the input.",
+    "fig4_07": "A short interval of the set-point run: input bounds, the two PE roots and the "
+    "chosen input per step.",
+    "fig4_08": "Base case (rho_0 = 2.5, P = 3, plant change at k = 55): input and output.",
+    "fig4_09": "Base case: RLS estimates against the true values.",
+    "fig4_10": "Longer PE period P = 5: input and output.",
+    "fig4_11": "P = 5: RLS estimates against the true values (the base case is Fig 4.9).",
+    "fig4_12": "Lower excitation level rho_0 = 1.8: input and output.",
+    "fig4_13": "rho_0 = 1.8: RLS estimates against the true values (the base case is Fig 4.9).",
+    "fig4_14": "State-space plant, full state feedback, set-point change at k = 200: input and "
+    "output with the set-point; ARMA estimates against the true parameters.",
+    "fig4_15": "Same run: input bounds, the two PE roots and the chosen input; which QP gave "
+    "u_k at each step (one QP = PE inactive).",
+    "fig4_16": "Kalman filter in the loop, sinusoidal set-point from k = 200: input and output "
+    "with the set-point; ARMA estimates against the true parameters.",
+    "fig4_17": "Same run: input bounds, the two PE roots and the chosen input; which QP gave "
+    "u_k at each step (one QP = PE inactive).",
+    "fig4_18": "Same run: amplitude spectra of the input and the output; the state and its "
+    "Kalman estimate.",
+    "fig5_01": "The bubble-column photobioreactor: light, air and CO2 supply, feed and outflow, "
+    "the TIC measurement and the offline cell counts.",
+    "fig5_02": "Simulated batch culture: UKF biomass estimate against the true biomass, and "
+    "the filtered TIC against its noisy measurements.",
+    "fig5_03": "Continuous mode: dilution input and TIC measurements (a synthetic surrogate of "
+    "the laboratory data, which is not available).",
+    "fig5_04": "Biomass estimated by the EKF, the UKF and the UKF that also estimates mu_max, "
+    "against the offline counts; and their estimation errors.",
+    "fig5_05": "The mu_max estimate with its covariance, against the identified value.",
+    "fig5_06": "Weakly unobservable system under NMPC with an EKF: true state and estimate, "
+    "input, measurement and filter gain.",
+    "fig5_07": "The same system with a UKF: true state and estimate, input, measurement and "
+    "filter gain.",
+    "figS3_1": "Supplementary: AUV offset sweep (C1-C7 x 10-150 m x altimeter-noise seeds, "
+    "metrics only): share of seeds reaching the floor from each initial offset, with its "
+    "Wilson 95 % interval; closed-loop cost relative to C7.",
+    "figS3_2": "Supplementary (beyond the thesis): altitude error of C3, C4 and the SQP "
+    "nonlinear MPC C7 from 20, 50 and 100 m, and their controller step times.",
+    "figS5_1": "Supplementary: EKF/UKF biomass MSE ratio and share of seeds where the UKF "
+    "wins, over the initial guess X_hat0 and the sd of X in P0 (metrics-only sweep).",
+    "figS5_2": "Supplementary (beyond the thesis): the section 5.4 loop with an EKF, a UKF and "
+    "a bootstrap particle filter on the same plant noise; state, error, gain, filter step time.",
+    "figS5_3": "Supplementary (beyond the thesis): the photobioreactor with a bootstrap particle "
+    "filter without and with mu_max estimation against the two UKFs; biomass and mu_max.",
+}
+for _case, _ids in AUV_FIGURES.items():  # Figs 3.2-3.33: one pair per thesis case
+    _ctl, _offset = _case.split("-offset")
+    _what = f"{_ctl} ({CONTROLLERS[_ctl]}), {_offset} m above the target altitude"
+    CAPTIONS.setdefault(_ids[0], f"{_what}: true state and EKF estimate.")
+    CAPTIONS.setdefault(
+        _ids[1], f"{_what}: rudder input and measured altitude; path in the earth frame."
+    )
+
+
+@dataclass(frozen=True)
+class Source:
+    """One input of a figure: a trace (with its stored config hash) or a sweep table."""
+
+    path: Path
+    label: str  # e.g. "config 1a2b3c4d5e6f", "not run", "315 runs (0 failed)"
+    exists: bool
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """A section of docs/deviations.md that touches a figure or table."""
+
+    title: str
+    path: Path  # the deviations file
+    anchor: str  # GitHub heading anchor
+
+
+@dataclass
+class ItemRecord:
+    """One figure or table of the report and the gallery."""
+
+    item_id: str  # fig3_04, figS5_2, table5_3
+    title: str  # "Figure 3.4", "Figure S5.2", "Table 5.3", "Table S3.1"
+    chapter: int
+    thesis: bool  # False: beyond the thesis (supplementary)
+    caption: str
+    files: dict[str, Path]  # existing outputs by kind: png, pdf / csv, md, tex
+    claims: list[dict[str, Any]]
+    sources: list[Source] = field(default_factory=list)
+    note: str = ""  # "drawing (no trace)", "not registered", a sweep still incomplete
+    deviations: list[Deviation] = field(default_factory=list)
+    timing: list[str] = field(default_factory=list)  # measured in this build
+
+    @property
+    def produced(self) -> bool:
+        return bool(self.files)
+
+    @property
+    def findings(self) -> list[str]:
+        """Thesis vs here, one line per FINDING claim on this item, from the ledger."""
+        return [finding_text(c) for c in self.claims if c["verdict"] == "FINDING"]
+
+
+@dataclass
+class Collected:
+    figures: list[ItemRecord]
+    tables: list[ItemRecord]
+    claims: list[dict[str, Any]]  # the ledger, in registry order
+    ledger: Path
+    results: Path
+
+    def chapter(self, number: int) -> tuple[list[ItemRecord], list[ItemRecord]]:
+        return (
+            [f for f in self.figures if f.chapter == number],
+            [t for t in self.tables if t.chapter == number],
+        )
+
+    def chapter_claims(self, number: int) -> list[dict[str, Any]]:
+        return [c for c in self.claims if claim_chapter(c) == number]
+
+
+def order_key(item_id: str) -> tuple[int, int, int]:
+    """Thesis order: fig1_01, fig2_01, fig3_01 ... fig5_07, then the supplementary figS*."""
+    match = re.fullmatch(r"(?:fig|table)(S?)(\d+)_(\d+)", item_id)
+    if not match:
+        return (2, 0, 0)
+    supplementary, chapter, number = match.groups()
+    return (int(bool(supplementary)), int(chapter), int(number))
+
+
+def item_chapter(item_id: str) -> int:
+    match = re.match(r"(?:fig|table)S?(\d+)_", item_id)
+    return int(match[1]) if match else 0
+
+
+def claim_chapter(claim: dict[str, Any]) -> int:
+    return item_chapter(claim["figures"][0]) if claim["figures"] else 0
+
+
+def item_title(item_id: str) -> str:
+    """fig3_04 -> Figure 3.4, figS5_2 -> Figure S5.2, table5_3 -> Table 5.3."""
+    match = re.fullmatch(r"(fig|table)(S?)(\d+)_(\d+)", item_id)
+    if not match:
+        return item_id
+    kind, supplementary, chapter, number = match.groups()
+    word = "Figure" if kind == "fig" else "Table"
+    return f"{word} {supplementary}{chapter}.{int(number)}"
+
+
+def finding_text(claim: dict[str, Any]) -> str:
+    """``Thesis: <statement>. Here: <statistic> <measured> (needed: <rule>).``"""
+    rule = claim["threshold"]
+    if claim.get("min_fraction") is not None:
+        rule += f" in >= {claim['min_fraction']:.0%} of seeds"
+    statement = claim["statement"].rstrip(".")
+    return (
+        f"Thesis: {statement}. Here: {claim['statistic']} {claim['measured']} "
+        f"(needed: {rule}), so it does not reproduce ({claim['id']})."
+    )
+
+
+def slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces to -."""
+    text = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return text.replace(" ", "-")
+
+
+def deviation_sections(path: Path = DEVIATIONS_DOC) -> list[tuple[str, str, bool]]:
+    """(heading, experiment, beyond the thesis only) of each ``##`` section of the
+    deviations that names its spec (``experiments/<name>.toml``)."""
+    if not path.is_file():
+        return []
+    sections = []
+    for line in path.read_text().splitlines():
+        if not line.startswith("## "):
+            continue
+        spec = re.search(r"experiments/(\w+)\.toml", line)
+        if spec:
+            name = spec[1].replace("_", "-")
+            sections.append((line[3:].strip(), name, "beyond the thesis" in line.lower()))
+    return sections
+
+
+def _deviations(
+    experiment: str, thesis: bool, sections: list[tuple[str, str, bool]]
+) -> list[Deviation]:
+    return [
+        Deviation(title, DEVIATIONS_DOC, slug(title))
+        for title, name, beyond in sections
+        if name == experiment and not (beyond and thesis)
+    ]
+
+
+def _caption(fig_id: str, spec: FigureSpec | None) -> str:
+    """CAPTIONS, else the first paragraph of the drawing function's docstring."""
+    if fig_id in CAPTIONS:
+        return CAPTIONS[fig_id]
+    draw = getattr(spec.draw, "func", spec.draw) if spec else None
+    paragraph = (draw.__doc__ or "").strip().split("\n\n")[0] if draw else ""
+    return " ".join(paragraph.split())
+
+
+def _timing_of_trace(path: Path) -> str | None:
+    """Median and total wall time per step of the controller and the estimator, from the
+    timing datasets the run stored (``step_time_s``, else ``solve_time_s``)."""
+    trace = read_trace(path)
+    parts = []
+    for group in ("controller", "estimator"):
+        data = trace.groups.get(group, {})
+        times = data.get("step_time_s", data.get("solve_time_s"))
+        if times is None or not np.isfinite(times).any():
+            continue
+        parts.append(
+            f"{group} {np.nanmedian(times) * 1e3:.3g} ms median per step, "
+            f"{np.nansum(times):.3g} s over {trace.steps} steps"
+        )
+    return f"{trace.case}: " + "; ".join(parts) if parts else None
+
+
+def _figure_inputs(spec: FigureSpec, results: Path) -> tuple[list[Source], str, list[str]]:
+    """Sources, a note and the timing lines of a registered figure."""
+    if spec.table:
+        path = figure_table(results, spec.fig_id)
+        rows = figure_rows(results, spec.fig_id)
+        if rows is None:
+            return [Source(path, "not complete yet: 'empc run all'", False)], "", []
+        failed = int((rows["status"] != "ok").sum())
+        wall = rows["wall_s"].to_numpy(dtype=float)
+        timing = [
+            f"{len(rows)} runs: {np.median(wall):.3g} s median per run, {wall.sum():.4g} s in all"
+        ]
+        return [Source(path, f"{len(rows)} runs ({failed} failed)", True)], "", timing
+    if not spec.cases:
+        return [], "drawing (no trace)", []
+    sources, timing = [], []
+    for case in spec.cases:
+        path = trace_path(results, spec.experiment, case)
+        sha = stored_config_sha256(path) if path.exists() else None
+        sources.append(Source(path, f"config {sha[:12]}" if sha else "not run", sha is not None))
+        line = _timing_of_trace(path) if sha else None
+        if line:
+            timing.append(line)
+    return sources, "", timing
+
+
+def _by_item(claims: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    by_item: dict[str, list[dict[str, Any]]] = {}
+    for claim in claims:
+        for item_id in claim["figures"]:
+            by_item.setdefault(item_id, []).append(claim)
+    return by_item
+
+
+def collect(results: Path, out: Path) -> Collected:
+    """Every figure (thesis order, then supplementary) and table record of a results folder.
+
+    ``results`` holds the traces, sweep tables and the ledger; ``out`` the figures and tables
+    ``empc report`` drew (the same folder unless ``--out``).
+    """
+    specs = figure_specs()
+    ledger = results / CLAIMS_FILE
+    claims = read_claims(ledger)
+    by_item = _by_item(claims)
+    sections = deviation_sections()
+    figures = []
+    for fig_id in sorted(set(THESIS_FIGURES) | set(specs), key=order_key):
+        spec = specs.get(fig_id)
+        files = {
+            ext: out / "figures" / f"{fig_id}.{ext}"
+            for ext in ("png", "pdf")
+            if (out / "figures" / f"{fig_id}.{ext}").exists()
+        }
+        if "png" not in files:
+            files = {}
+        thesis = not fig_id.startswith("figS")
+        record = ItemRecord(
+            fig_id,
+            item_title(fig_id),
+            item_chapter(fig_id),
+            thesis,
+            _caption(fig_id, spec),
+            files,
+            by_item.get(fig_id, []),
+        )
+        if spec is None:
+            record.note = "not registered in figure_specs()"
+        else:
+            record.sources, record.note, record.timing = _figure_inputs(spec, results)
+            record.deviations = _deviations(spec.experiment, thesis, sections)
+        figures.append(record)
+    written = {p.stem for p in (out / "tables").glob("*.csv")}
+    tables = []
+    for table_id in sorted(set(TABLES) | written, key=order_key):
+        experiment, thesis = TABLES.get(table_id, ("", False))
+        files = {
+            ext: out / "tables" / f"{table_id}.{ext}"
+            for ext in ("csv", "md", "tex")
+            if (out / "tables" / f"{table_id}.{ext}").exists()
+        }
+        md = files.get("md")
+        text = md.read_text() if md and "csv" in files else ""
+        caption = text.split("\n\n", 1)[0] if text and not text.startswith("|") else ""
+        tables.append(
+            ItemRecord(
+                table_id,
+                item_title(table_id),
+                item_chapter(table_id),
+                thesis,
+                caption,
+                files if "csv" in files else {},
+                by_item.get(table_id, []),
+                deviations=_deviations(experiment, thesis, sections),
+            )
+        )
+    return Collected(figures, tables, claims, ledger, results)
+
+
+def write_documents(results: Path, out: Path) -> tuple[Path, Path]:
+    """The gallery ``index.html`` and the report ``REPORT.md``, rendered from one
+    :func:`collect` of ``results`` (figures and tables in ``out``)."""
+    from empc_cli.report.gallery import write_gallery
+    from empc_cli.report.markdown import write_report
+
+    data = collect(results, out)
+    return write_gallery(results, out, data), write_report(results, out, data)
