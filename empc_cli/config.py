@@ -70,5 +70,5 @@ def canonical_json(config: dict[str, Any]) -> str:
 
 
 def config_sha256(config: dict[str, Any]) -> str:
-    """SHA-256 of the canonical config JSON (TRACE_SCHEMA.md)."""
+    """SHA-256 of the canonical config JSON (docs/trace-format.md)."""
     return hashlib.sha256(canonical_json(config).encode()).hexdigest()

@@ -1,4 +1,5 @@
-"""Every figure of the catalogue (../shared/FIGURES.md) is registered in figure_specs()."""
+"""Every figure of the figure catalogue (a team note kept beside the checkout, not part of it;
+skipped when absent) is registered in figure_specs()."""
 
 from __future__ import annotations
 

@@ -242,7 +242,7 @@ CLAIMS = [
         "auv",
         tuple(case("C6", o) for o in OFFSETS),
         _grows("C6"),
-        # Finding (as the prototype of shared/AUV-PARAMETERS.md): C6 stays smooth from every
+        # Finding: C6 stays smooth from every
         # offset. With the state-dependent weight R = kappa^2 + 150 the large-offset moves
         # are damped hard, so the poor within-horizon accuracy of the LTV-LTI model never
         # shows as oscillation; C5 (constant weight) does oscillate, as the thesis says.

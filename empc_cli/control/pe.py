@@ -18,7 +18,7 @@ By Theorem 4.1.2 (Schur complement, 4.25-4.26) the matrix is positive definite i
     alpha = 1 - z' D^-1 z,  beta = -z' D^-1 c,  gamma = s - rho0 - c' D^-1 c.
 
 This is (4.27)-(4.28) with a corrected (4.28b): the printed beta multiplies the sum of
-past inputs by ``z' D^-1 z`` instead of taking ``z' D^-1 c`` (see shared/PE-NOTES.md).
+past inputs by ``z' D^-1 z`` instead of taking ``z' D^-1 c`` (see docs/deviations.md, chapter 4).
 For PE on N input lags, ``z = [u_{k-1}, ..., u_{k-N+1}]`` and ``phi_{k-j}`` are the input
 lag vectors (4.24); the same form covers any regressor whose only unknown entry is ``u``
 (e.g. the ARMA regressor ``[u_k, y_k]`` of (4.35) one step ahead).

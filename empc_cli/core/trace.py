@@ -1,4 +1,4 @@
-"""HDF5 trace I/O, contract ``empc-trace/1`` (shared/TRACE_SCHEMA.md).
+"""HDF5 trace I/O, contract ``empc-trace/1`` (docs/trace-format.md).
 
 One closed-loop run is one HDF5 file of plain datasets and attributes. Writing goes to a
 temporary file in the same folder that is renamed into place only when complete, so a
@@ -59,7 +59,7 @@ class Signal:
 
 @dataclass
 class Trace:
-    """Everything one run recorded; see TRACE_SCHEMA.md for the meaning of each item."""
+    """Everything one run recorded; see docs/trace-format.md for the meaning of each item."""
 
     experiment: str
     case: str

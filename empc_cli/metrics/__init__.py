@@ -1,4 +1,4 @@
 """Scalar statistics of a trace: written into ``metrics/`` by a run, recomputed by ``empc check``.
 
-Each function takes only trace datasets, so a metric is always recomputable (TRACE_SCHEMA.md).
+Each function takes only trace datasets, so a metric is always recomputable (docs/trace-format.md).
 """

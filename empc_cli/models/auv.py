@@ -11,7 +11,7 @@ Input: rudder (stern-plane) angle beta (rad), positive leading edge up (tail up,
 Disturbance: xi, unit-intensity white noise driving the floor filter (3.13a).
 Measurement (3.17), (3.20): y = kappa + eta.
 
-Readings of the printed equations (see /work/shared/AUV-PARAMETERS.md):
+Readings of the printed equations (see docs/deviations.md, chapter 3):
 - (3.11), (3.12) are moments M = z X - x Z with *signed* x-coordinates d_aw, D_ap
   (negative aft of the centre of gravity).
 - (3.7): the printed -2.1 (eps + beta)^2 is not odd in the angle; ``crossflow = "abs"``

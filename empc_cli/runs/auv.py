@@ -8,7 +8,7 @@ drawn from ``[floor].floor_seed``, the same for every run (section 3.3). Initial
 with kappa_0 = ``run.offset_m``; the earth frame has its origin at the release point with
 theta*(0) = 0, so theta_c(0) = theta(0) = 0.
 
-Trace (TRACE_SCHEMA.md): ``x`` [u, w, q, theta, kappa, x_f], ``u`` = beta (rad), ``y`` =
+Trace (docs/trace-format.md): ``x`` [u, w, q, theta, kappa, x_f], ``u`` = beta (rad), ``y`` =
 kappa_measured (m), ``x_hat`` (6 columns, u = u0), ``position`` (x_c, z_c, theta_c; z down),
 ``controller/`` (the MPC's per-step info, see empc_cli.control.auv_mpc), ``estimator/``
 (``P`` (T, 6, 6) and ``gain`` (T, 6, 1) with zero u row and column, ``step_time_s`` = time of
