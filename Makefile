@@ -44,9 +44,12 @@ baseline: $(STAMP)
 	rm -rf build/baseline-runs
 	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
-## Regenerate docs/cli.md and the equation index of docs/architecture.md from the code.
+## Regenerate the generated documents: docs/cli.md and the equation index of
+## docs/architecture.md from the code, docs/parameters.md from the spec schema.
 docs: $(STAMP)
 	$(BIN)/python -m empc_cli.docs
+	if $(BIN)/python -c "import empc_cli.schema" 2>/dev/null; then \
+		$(BIN)/python -m empc_cli.schema > docs/parameters.md; fi
 
 clean:
 	rm -rf build results/traces results/figures results/tables results/index.html \

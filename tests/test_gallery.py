@@ -14,6 +14,7 @@ from empc_cli.claims import Claim, ClaimResult
 from empc_cli.claims.ledger import CLAIMS_FILE, write_claims
 from empc_cli.report import draw_figures
 from empc_cli.report.gallery import THESIS_FIGURES, order_key, write_gallery
+from empc_cli.report.records import TABLES
 from empc_cli.runs import EXPERIMENTS, execute, resolve_config, trace_path
 from tests.test_cli import empc
 
@@ -68,7 +69,8 @@ def test_cards_in_thesis_order_with_missing_figures_claims_and_sources(receding)
     ids = re.findall(r"<h3 id='(fig\w+)'>", page)
     assert ids == sorted(ids, key=order_key) and set(THESIS_FIGURES) <= set(ids)
     assert ids[:3] == ["fig1_01", "fig2_01", "fig3_01"] and ids[-1].startswith("figS")
-    assert page.count("<b>not produced</b>") == len(ids) - 2 + 2  # 2 figures drawn, 2 tables
+    # 2 figures drawn, no table written
+    assert page.count("<b>not produced</b>") == len(ids) - 2 + len(TABLES)
     assert "Thesis figures produced: <b>2 of 62</b>" in page
     card = page.split("<h3 id='fig2_01'>")[1].split("<div class=")[0]
     assert "src='figures/fig2_01.png'" in card and "href='figures/fig2_01.pdf'" in card
