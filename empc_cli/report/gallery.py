@@ -140,7 +140,8 @@ def _table_html(record: ItemRecord, out: Path) -> str:
     table_id = record.item_id
     head = f"<h3 id='{table_id}'>{record.title} <span class='small'>{table_id}</span></h3>"
     if not record.produced:
-        return f"<div class='card missing'>{head}<p><b>not produced</b></p></div>"
+        body = f"{_caption(record)}<p><b>not produced</b></p>{_claims_html(record.claims)}"
+        return f"<div class='card missing'>{head}{body}</div>"
     frame = pd.read_csv(record.files["csv"])
     table = frame.to_html(index=False, float_format=lambda v: f"{v:.4g}", na_rep="-", border=0)
     links = " | ".join(_link(path, out, ext.upper()) for ext, path in record.files.items())

@@ -53,7 +53,7 @@ def _value(value: float | None) -> str:
 def _seeds(claim: dict[str, Any]) -> tuple[str, str]:
     """Share of seeds ("12 of 20 = 60 %") and its Wilson 95 % interval, or dashes."""
     if claim.get("seeds") is None:
-        return "unseeded", "-"
+        return "one run (no noise seeds)", "-"
     held = round(claim["fraction"] * claim["seeds"])
     share = f"{held} of {claim['seeds']} ({_percent(claim['fraction'])})"
     ci = claim.get("fraction_ci95")
@@ -68,28 +68,51 @@ def _rule(claim: dict[str, Any]) -> str:
 
 
 def _item_links(claim: dict[str, Any]) -> str:
-    return ", ".join(f"[{item_title(i)}](#{i})" for i in claim["figures"])
+    """The items a claim is on, runs of consecutive numbers as ranges: Fig 3.2-3.5, 3.34."""
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for item_id in claim["figures"]:
+        word, number = item_title(item_id).split(" ", 1)
+        chapter, n = number.rsplit(".", 1)
+        groups.setdefault(f"{word[:3]}. {chapter}", []).append((int(n), item_id))
+    parts = []
+    for prefix, items in groups.items():
+        runs: list[list[tuple[int, str]]] = []
+        for item in sorted(items):
+            if runs and item[0] == runs[-1][-1][0] + 1:
+                runs[-1].append(item)
+            else:
+                runs.append([item])
+        chapter = prefix.split(" ")[1]
+        links = [
+            f"[{chapter}.{r[0][0]}](#{r[0][1]})"
+            + (f"-[{chapter}.{r[-1][0]}](#{r[-1][1]})" if len(r) > 1 else "")
+            for r in runs
+        ]
+        parts.append(f"{prefix.split(' ')[0]} " + ", ".join(links))
+    return "; ".join(parts)
 
 
-def _claims_table(claims: list[dict[str, Any]], anchors: bool) -> list[str]:
-    """The chapter's claim table (with the ``claim-<id>`` anchors) or a figure's own rows."""
+def _claims_table(claims: list[dict[str, Any]], chapter: bool) -> list[str]:
+    """A chapter's claim table (which items each claim is on, the ``claim-<id>`` anchors) or
+    the rows of the claims on one figure or table."""
     if not claims:
-        return ["No claim on it.", ""]
+        return ["No claims." if chapter else "No claim on it.", ""]
     lines = [
-        "| claim | on | verdict | value (median) | seeds where it holds | Wilson 95 % | needed |",
-        "|---|---|---|---|---|---|---|",
+        f"| claim |{' on |' if chapter else ''} verdict | value (median) | seeds where it "
+        "holds | Wilson 95 % | needed |",
+        f"|---|{'---|' if chapter else ''}---|---|---|---|---|",
     ]
     for c in claims:
         share, ci = _seeds(c)
+        what = f"{_cell(c['statement'])} <br>*{_cell(c['statistic'])}*"
         name = (
-            f'<a id="claim-{c["id"]}"></a>`{c["id"]}`: {_cell(c["statement"])} '
-            f"<br>*{_cell(c['statistic'])}*"
-            if anchors
-            else f"[`{c['id']}`](#claim-{c['id']})"
+            f'<a id="claim-{c["id"]}"></a>`{c["id"]}`: {what} | {_item_links(c)}'
+            if chapter
+            else f"[`{c['id']}`](#claim-{c['id']}): {what}"
         )
         lines.append(
-            f"| {name} | {_item_links(c)} | **{c['verdict']}** | {_value(c['value'])} | "
-            f"{share} | {ci} | {_cell(_rule(c))} |"
+            f"| {name} | **{c['verdict']}** | {_value(c['value'])} | {share} | {ci} | "
+            f"{_cell(_rule(c))} |"
         )
     return [*lines, ""]
 
@@ -122,21 +145,23 @@ def _figure(record: ItemRecord, out: Path) -> list[str]:
         lines += ["**Not produced** in this build.", ""]
     lines += [f"Ours: {record.caption}" if record.caption else "Ours.", ""]
     lines += [f"> {f}" for f in record.findings] + ([""] if record.findings else [])
-    return lines + _claims_table(record.claims, anchors=False) + _details(record, out)
+    return lines + _claims_table(record.claims, chapter=False) + _details(record, out)
 
 
 def _table(record: ItemRecord, out: Path) -> list[str]:
     kind = "thesis table" if record.thesis else "beyond the thesis"
     lines = [f'<a id="{record.item_id}"></a>', "", f"### {record.title} ({kind})", ""]
     if not record.produced:
-        return [*lines, "**Not produced** in this build.", ""]
+        lines += ["**Not produced** in this build.", ""]
+        lines += [f"> {f}" for f in record.findings] + ([""] if record.findings else [])
+        return lines + (_claims_table(record.claims, chapter=False) if record.claims else [])
     files = " | ".join(f"[{ext.upper()}]({_rel(p, out)})" for ext, p in record.files.items())
     text = record.files["md"].read_text().strip() if "md" in record.files else ""
     body = text.split("\n\n", 1)[1] if record.caption and "\n\n" in text else text
     lines += [record.caption, "", body, "", files, ""]
     lines += [f"> {f}" for f in record.findings] + ([""] if record.findings else [])
     if record.claims:
-        lines += _claims_table(record.claims, anchors=False)
+        lines += _claims_table(record.claims, chapter=False)
     return lines + _details(record, out)
 
 
@@ -192,7 +217,7 @@ def render_report(data: Collected, out: Path) -> str:
         figures, tables = data.chapter(n)
         lines += [f'<a id="chapter-{n}"></a>', "", f"## {n}. {title}", ""]
         lines += [f'<a id="claims-{n}"></a>', "", f"Claims of chapter {n}:", ""]
-        lines += _claims_table(data.chapter_claims(n), anchors=True)
+        lines += _claims_table(data.chapter_claims(n), chapter=True)
         for record in figures:
             lines += _figure(record, out)
         lines += [f'<a id="tables-{n}"></a>', "", f"Tables of chapter {n}:", ""]
@@ -201,7 +226,7 @@ def render_report(data: Collected, out: Path) -> str:
     stray = [c for c in data.claims if not set(c["figures"]) <= placed]
     if stray:
         lines += ["## Claims on no registered figure or table", ""]
-        lines += _claims_table(stray, anchors=False)
+        lines += _claims_table(stray, chapter=False)
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -1,0 +1,125 @@
+"""The gallery and REPORT.md are two renderings of the same records: every registered figure,
+table and claim appears in both, each claim on the card of every figure it names, and a
+caption says what the thesis claims and what we measure where a claim is a FINDING."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from empc_cli.claims import ClaimResult
+from empc_cli.claims.ledger import CLAIMS_FILE, figure_ids, write_claims
+from empc_cli.claims.registry import CLAIMS
+from empc_cli.report import figure_specs
+from empc_cli.report.markdown import chapter_anchors
+from empc_cli.report.records import (
+    CAPTIONS,
+    DEVIATIONS_DOC,
+    TABLES,
+    THESIS_FIGURES,
+    collect,
+    finding_text,
+    slug,
+    write_documents,
+)
+
+
+@pytest.fixture(scope="module")
+def every_claim(tmp_path_factory):
+    """An empty results folder with a ledger of every registered claim, findings as such."""
+    results = tmp_path_factory.mktemp("results")
+    rows = [
+        ClaimResult(c, c.expected, 1.0 if c.expected else 0.0, 0.5, 3 if c.seeded else 1)
+        for c in CLAIMS
+    ]
+    write_claims(rows, results / CLAIMS_FILE)
+    gallery, report = write_documents(results, results)
+    return results, gallery.read_text(), report.read_text()
+
+
+def test_every_claim_names_registered_figures_or_tables():
+    known = set(figure_specs()) | set(TABLES)
+    for claim in CLAIMS:
+        ids = figure_ids(claim.figure)
+        assert ids and set(ids) <= known, f"{claim.id}: {ids} not all registered"
+
+
+def _cards(page: str) -> dict[str, str]:
+    """Card HTML by figure or table id."""
+    parts = re.split(r"<div class='card[^']*'><h3 id='(\w+)'>", page)
+    return dict(zip(parts[1::2], parts[2::2], strict=True))
+
+
+def _sections(report: str) -> dict[str, str]:
+    """REPORT.md text by item anchor (up to the next anchor)."""
+    parts = re.split(r'<a id="((?:fig|table)\w+)"></a>', report)
+    return dict(zip(parts[1::2], parts[2::2], strict=True))
+
+
+def test_every_claim_is_on_the_card_and_section_of_each_figure_it_names(every_claim):
+    _, page, report = every_claim
+    cards, sections = _cards(page), _sections(report)
+    for claim in CLAIMS:
+        for item in figure_ids(claim.figure):
+            assert f"{claim.id}:" in cards[item], f"{claim.id} missing on the card of {item}"
+            assert f"(#claim-{claim.id})" in sections[item], f"{claim.id} not in {item}"
+
+
+def test_report_lists_every_figure_table_and_claim_with_its_anchor(every_claim):
+    _, page, report = every_claim
+    anchors = set(re.findall(r'<a id="([^"]+)"></a>', report))
+    assert set(THESIS_FIGURES) | set(figure_specs()) | set(TABLES) <= anchors
+    assert {f"claim-{c.id}" for c in CLAIMS} <= anchors
+    assert set(chapter_anchors()) <= anchors
+    assert len(re.findall(r'<a id="claim-', report)) == len(CLAIMS)  # each anchor once
+    assert set(_cards(page)) == set(THESIS_FIGURES) | set(figure_specs()) | set(TABLES)
+
+
+def test_finding_captions_say_what_the_thesis_claims_and_what_we_measure(every_claim):
+    _, page, report = every_claim
+    cards, sections = _cards(page), _sections(report)
+    findings = [c for c in CLAIMS if not c.expected]
+    assert findings
+    for claim in findings:
+        for item in figure_ids(claim.figure):
+            assert f"Thesis: {claim.statement.rstrip('.')}. Here: " in sections[item]
+            assert "Thesis: " in cards[item].split("</p>")[0]  # in the caption paragraph
+    passed = [c for c in CLAIMS if c.expected][0]
+    assert "Thesis: " not in _sections(report)[figure_ids(passed.figure)[0]].split("|")[0]
+
+
+def test_finding_text_comes_from_the_record():
+    record = {
+        "id": "x",
+        "statement": "the output follows the set-point.",
+        "statistic": "median |mean y - r|",
+        "measured": "10% of 20 seeds",
+        "threshold": "< 0.1",
+        "min_fraction": 0.9,
+    }
+    text = finding_text(record)
+    assert text.startswith("Thesis: the output follows the set-point. Here: median |mean y")
+    assert "10% of 20 seeds" in text and "< 0.1 in >= 90% of seeds" in text
+
+
+def test_captions_are_whole_sentences_for_every_registered_figure(every_claim):
+    results, _, _ = every_claim
+    for record in collect(results, results).figures:
+        assert record.caption.endswith("."), f"{record.item_id}: {record.caption!r}"
+    assert set(figure_specs()) - {"fig3_34", "fig3_35"} <= set(CAPTIONS) | {
+        f for f in figure_specs() if f.startswith("fig3_")
+    }
+
+
+def test_each_figure_from_a_run_links_the_deviations_that_touch_it(every_claim):
+    results, _, _ = every_claim
+    text = DEVIATIONS_DOC.read_text()
+    headings = {slug(h) for h in re.findall(r"^#+ (.+)$", text, flags=re.M)}
+    specs = figure_specs()
+    for record in collect(results, results).figures:
+        spec = specs.get(record.item_id)
+        if spec is None or not spec.experiment:
+            continue  # a drawing
+        assert record.deviations, f"{record.item_id}: no deviation section names its spec"
+        assert {d.anchor for d in record.deviations} <= headings
