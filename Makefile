@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-## Every run (finished ones kept), every figure and table, the claim ledger, the gallery
-## results/index.html, and one summary line; exit 1 if an expected claim fails.
+## Every run (finished ones kept), every figure and table, the claim ledger, the report
+## results/REPORT.md, the gallery results/index.html and one summary line; exit 1 if an
+## expected claim fails.
 ## make all-figures FORCE=1 reruns every run.
 all-figures: $(STAMP)
 	$(BIN)/empc all --seeds $(SEEDS) $(if $(FORCE),--force)

@@ -94,13 +94,19 @@ def test_finding_text_comes_from_the_record():
         "id": "x",
         "statement": "the output follows the set-point.",
         "statistic": "median |mean y - r|",
-        "measured": "10% of 20 seeds",
         "threshold": "< 0.1",
         "min_fraction": 0.9,
+        "value": 0.99,
+        "fraction": 0.1,
+        "seeds": 20,
+        "fraction_ci95": [0.028, 0.30],
     }
     text = finding_text(record)
     assert text.startswith("Thesis: the output follows the set-point. Here: median |mean y")
-    assert "10% of 20 seeds" in text and "< 0.1 in >= 90% of seeds" in text
+    assert "= 0.99 (median over 20 seeds); < 0.1 holds in 2 of 20 seeds (10%" in text
+    assert "90% needed (x)." in text
+    unseeded = {**record, "seeds": None, "min_fraction": None, "fraction": 0.0}
+    assert "median |mean y - r| = 0.99, where < 0.1 is needed" in finding_text(unseeded)
 
 
 def test_captions_are_whole_sentences_for_every_registered_figure(every_claim):

@@ -223,15 +223,21 @@ def item_title(item_id: str) -> str:
 
 
 def finding_text(claim: dict[str, Any]) -> str:
-    """``Thesis: <statement>. Here: <statistic> <measured> (needed: <rule>).``"""
-    rule = claim["threshold"]
-    if claim.get("min_fraction") is not None:
-        rule += f" in >= {claim['min_fraction']:.0%} of seeds"
+    """``Thesis: <statement>. Here: <statistic> <value>; <threshold> holds in k of n seeds ...``"""
     statement = claim["statement"].rstrip(".")
-    return (
-        f"Thesis: {statement}. Here: {claim['statistic']} {claim['measured']} "
-        f"(needed: {rule}), so it does not reproduce ({claim['id']})."
-    )
+    value = claim.get("value")
+    shown = "-" if value is None else f"{value:.4g}"
+    if claim.get("seeds") is None:
+        here = f"{claim['statistic']} = {shown}, where {claim['threshold']} is needed"
+    else:
+        seeds, fraction = claim["seeds"], claim["fraction"]
+        lo, hi = claim.get("fraction_ci95") or (fraction, fraction)
+        here = (
+            f"{claim['statistic']} = {shown} (median over {seeds} seeds); "
+            f"{claim['threshold']} holds in {round(fraction * seeds)} of {seeds} seeds "
+            f"({fraction:.0%}, 95 % CI {lo:.0%}-{hi:.0%}), {claim['min_fraction']:.0%} needed"
+        )
+    return f"Thesis: {statement}. Here: {here} ({claim['id']})."
 
 
 def slug(heading: str) -> str:
