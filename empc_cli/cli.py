@@ -35,7 +35,6 @@ if TYPE_CHECKING:
     from empc_cli.runs.engine import Engine
 
 app = typer.Typer(
-    add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     help="Reproduce Marafioti (NTNU 2010), Enhanced MPC, from closed-loop runs.",
@@ -52,6 +51,19 @@ Seed = Annotated[int | None, typer.Option(help="Seed of the run's Generator.")]
 Steps = Annotated[int | None, typer.Option(help="Closed-loop steps.")]
 Out = Annotated[Path | None, typer.Option(help="Trace file to write.")]
 Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical trace exists.")]
+SetItems = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="KEY=VALUE",
+        help="Any spec value, repeatable: a dotted key (mpc.horizon=40) or its unique leaf, "
+        "typed like the spec ([0.9, 0.3] for a list); recorded in the trace's config.",
+    ),
+]
+PrintConfig = Annotated[
+    bool,
+    typer.Option("--print-config", help="Print the resolved config and its hash; run nothing."),
+]
 Workers = Annotated[
     int | None,
     typer.Option(
@@ -96,10 +108,39 @@ def _report_outcome(outcome, quiet: bool) -> None:
         typer.echo(f"{outcome.path}: {what}")
 
 
+def _resolve(exp: Experiment, overrides: dict, spec: Path | None, sets: list[str] | None) -> dict:
+    """The spec with the command's options and its ``--set KEY=VALUE`` items applied."""
+    from empc_cli.overrides import parse_set
+
+    extra = parse_set(exp.name, list(sets or []), resolve_config(exp.name, {}, spec))
+    for key, value in extra.items():
+        if overrides.get(key) is not None and overrides[key] != value:
+            raise EmpcError(f"--set {key}={value} contradicts another option of the command")
+    return resolve_config(exp.name, {**overrides, **extra}, spec)
+
+
+def _print_config(config: dict) -> None:
+    import json
+
+    from empc_cli.config import config_sha256
+
+    typer.echo(json.dumps(config, indent=2, sort_keys=True))
+    typer.echo(f"config_sha256: {config_sha256(config)}")
+
+
 def _run_one(
-    exp: Experiment, config: dict, out: Path | None, results: Path, force: bool, quiet: bool
+    exp: Experiment,
+    config: dict,
+    out: Path | None,
+    results: Path,
+    force: bool,
+    quiet: bool,
+    print_config: bool = False,
 ) -> None:
     """Run one resolved case (unless kept) with its progress bar, and say where it went."""
+    if print_config:
+        _print_config(config)
+        return
     with progress_bar(quiet) as bar:
         path = out or trace_path(results, exp.name, exp.case_of(config))
         _report_outcome(execute(exp, config, path, bar, force), quiet)
@@ -122,6 +163,8 @@ def run_unobservable(
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
@@ -132,8 +175,8 @@ def run_unobservable(
         "run.seed": seed,
         "run.steps": _positive("--steps", steps),
     }
-    config = resolve_config(exp.name, overrides, spec)
-    _run_one(exp, config, out, results, force, quiet)
+    config = _resolve(exp, overrides, spec, set_)
+    _run_one(exp, config, out, results, force, quiet, print_config)
 
 
 @run_app.command("auv")
@@ -157,6 +200,8 @@ def run_auv(
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
@@ -179,9 +224,13 @@ def run_auv(
         raise EmpcError("give --controller and --offset, or --all")
     else:
         cases = [{"mpc.controller": controller.value, "run.offset_m": _positive_offset(offset)}]
+    configs = [_resolve(exp, {**overrides, **common}, spec, set_) for overrides in cases]
+    if print_config:
+        for config in configs:
+            _print_config(config)
+        return
     with progress_bar(quiet) as bar:
-        for overrides in cases:
-            config = resolve_config(exp.name, {**overrides, **common}, spec)
+        for config in configs:
             path = out or trace_path(results, exp.name, exp.case_of(config))
             _report_outcome(execute(exp, config, path, bar, force), quiet)
 
@@ -207,6 +256,8 @@ def run_pe_mpc(
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
@@ -223,8 +274,8 @@ def run_pe_mpc(
         "run.seed": seed,
         f"{model.value}.{scenario}.steps": _positive("--steps", steps),
     }
-    config = resolve_config(exp.name, overrides, spec)
-    _run_one(exp, config, out, results, force, quiet)
+    config = _resolve(exp, overrides, spec, set_)
+    _run_one(exp, config, out, results, force, quiet, print_config)
 
 
 class PbrMode(StrEnum):
@@ -249,6 +300,8 @@ def run_pbr(
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
@@ -264,8 +317,8 @@ def run_pbr(
         "run.seed": seed,
         "run.data": data and str(data),
     }
-    config = with_data_hash(resolve_config(exp.name, overrides, spec))
-    _run_one(exp, config, out, results, force, quiet)
+    config = with_data_hash(_resolve(exp, overrides, spec, set_))
+    _run_one(exp, config, out, results, force, quiet, print_config)
 
 
 data_app = typer.Typer(no_args_is_help=True, help="Data sets of the experiments.")
@@ -588,6 +641,24 @@ def bench_auv(
     delta = resolve_config("auv", {}, spec)["mpc"]["sample_time_s"]
     overrides = {"run.offset_m": _positive_offset(offset), "run.duration_s": steps * delta}
     typer.echo(benchmark(resolve_config("auv", overrides, spec)))
+
+
+@app.command()
+def diff(
+    a: Annotated[Path, typer.Argument(metavar="A.h5", help="First trace.")],
+    b: Annotated[Path, typer.Argument(metavar="B.h5", help="Second trace.")],
+) -> None:
+    """Two traces side by side: the config keys that differ, every metric and B/A."""
+    from empc_cli.api import diff as diff_traces
+
+    keys, metrics = diff_traces(a, b)
+    typer.echo(f"A: {a}\nB: {b}")
+    typer.echo(f"config: {len(keys)} {'key differs' if len(keys) == 1 else 'keys differ'}")
+    for key, row in keys.iterrows():
+        typer.echo(f"  {key}: {row['a']} -> {row['b']}")
+    typer.echo("metrics:" if len(metrics) else "metrics: none")
+    if len(metrics):
+        typer.echo(metrics.to_string(float_format=lambda v: f"{v:.6g}", na_rep="-"))
 
 
 @app.command()

@@ -151,7 +151,7 @@ def test_killed_worker_is_a_failed_row(tmp_path):
     [
         (["--grid", "offset=10:5:1"], "malformed range"),
         (["--grid", "offset"], "malformed grid"),
-        (["--grid", "speed_of_light=3"], "unknown grid key 'speed_of_light'"),
+        (["--grid", "speed_of_light=3"], "unknown key 'speed_of_light'"),
         (["--seeds", "0"], "--seeds must be at least 1"),
         (["--grid", "controller=C1,C99"], "unknown controller 'C99'"),
     ],

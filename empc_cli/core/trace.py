@@ -13,7 +13,7 @@ import os
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
@@ -21,6 +21,9 @@ import numpy as np
 from empc_cli import __version__
 from empc_cli.config import canonical_json, config_sha256
 from empc_cli.errors import EmpcError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SCHEMA = "empc-trace/1"
 ROOT_ATTRS = (
@@ -86,6 +89,45 @@ class Trace:
     @property
     def steps(self) -> int:
         return int(self.t.shape[0])
+
+    def frame(self) -> pd.DataFrame:
+        """The per-step data as a pandas DataFrame indexed by time.
+
+        Columns are ``<dataset>.<name>``: the true state ``x.*``, the estimate ``x_hat.*``,
+        the input ``u.*``, the measurement ``y.*``, other root datasets (e.g.
+        ``position.x_c``), and the per-step datasets of the groups (``controller.status``,
+        ``pe.roots.0``, ...). A group dataset of more than two dimensions (a covariance
+        ``estimator.P``) is left out: read it from ``groups``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> trace = Trace("demo", "case", {}, 0, np.arange(3.0), "s",
+        ...               Signal(np.zeros(3), ["beta"], ["rad"]),
+        ...               Signal(np.ones(3), ["kappa"], ["m"]))
+        >>> trace.frame().columns.tolist()
+        ['u.beta', 'y.kappa']
+        """
+        import pandas as pd
+
+        columns: dict[str, np.ndarray] = {}
+        signals = {"x": self.x, "x_hat": self.x_hat, "u": self.u, "y": self.y, **self.extra}
+        for prefix, sig in signals.items():
+            if sig is not None:
+                for i, name in enumerate(sig.names):
+                    columns[f"{prefix}.{name}"] = sig.values[:, i]
+        for group, datasets in sorted(self.groups.items()):
+            for name, data in sorted(datasets.items()):
+                data = np.asarray(data)
+                if data.ndim == 0 or data.shape[0] != self.steps or data.ndim > 2:
+                    continue
+                if data.ndim == 1:
+                    columns[f"{group}.{name}"] = data
+                else:
+                    for j in range(data.shape[1]):
+                        columns[f"{group}.{name}.{j}"] = data[:, j]
+        index = pd.Index(np.asarray(self.t, dtype=float), name=f"t [{self.t_units}]")
+        return pd.DataFrame(columns, index=index)
 
 
 def _write_signal(h5: h5py.File, name: str, sig: Signal) -> None:

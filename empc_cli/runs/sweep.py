@@ -23,6 +23,7 @@ from tables import NaturalNameWarning
 
 from empc_cli.config import config_sha256, load_spec, spec_path
 from empc_cli.errors import EmpcError
+from empc_cli.overrides import dotted_key, flat_keys
 from empc_cli.runs import Job, Outcome, experiment, resolve_config
 from empc_cli.runs.engine import Engine, run_jobs
 from empc_cli.runs.pbr import pbr_grid
@@ -127,40 +128,15 @@ def figure_rows(results: Path, fig_id: str) -> pd.DataFrame | None:
     return frame if len(frame) == len(wanted) else None
 
 
-def _flat_keys(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_flat_keys(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
-def grid_key(name: str, key: str) -> str:
-    """Dotted config key of a ``--grid`` key: ``mpc.controller``, or a unique leaf
-    (``controller``) or leaf stem (``offset`` for ``run.offset_m``)."""
-    keys = _flat_keys(resolve_config(name, {}))
-    if key in keys:
-        return key
-    leaf = [k for k in keys if k.rsplit(".", 1)[-1] == key]
-    stem = [k for k in keys if k.rsplit(".", 1)[-1].startswith(f"{key}_")]
-    found = leaf or stem
-    if len(found) != 1:
-        why = "ambiguous" if found else "unknown"
-        raise EmpcError(f"{why} grid key {key!r} for {name} (use a dotted key, e.g. run.seed)")
-    return found[0]
-
-
 def parse_grid(name: str, items: list[str]) -> dict[str, list[Any]]:
     """``["controller=C1,C3", "offset=10:150:5"]`` -> dotted key -> values (typed like the spec)."""
-    defaults = _flat_keys(resolve_config(name, {}))
+    defaults = flat_keys(resolve_config(name, {}))
     axes: dict[str, list[Any]] = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip() or not text.strip():
             raise EmpcError(f"malformed grid {item!r} (use KEY=VALUES, e.g. offset=10:150:5)")
-        dotted = grid_key(name, key.strip())
+        dotted = dotted_key(name, key.strip(), defaults)
         kind = type(defaults[dotted])
         if kind in (int, float) and kind is not bool:
             values: list[Any] = [kind(v) for v in parse_values(text)]

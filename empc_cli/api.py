@@ -1,0 +1,216 @@
+"""The Python interface of empc, for scripts and notebooks.
+
+Everything the command line does, as functions that return Python objects: a
+:class:`~empc_cli.core.trace.Trace` per run (``Trace.frame()`` gives a pandas DataFrame), the
+claim ledger and sweep tables as DataFrames. The functions are re-exported at the package
+root, so ``import empc_cli as empc; empc.run("auv", "C4-offset20")`` works.
+
+Examples
+--------
+>>> import empc_cli as empc
+>>> trace = empc.run("auv", "C4-offset20", overrides={"run.duration_s": 2.0})
+>>> trace.config["mpc"]["controller"], trace.steps
+('C4', 10)
+>>> trace.frame()[["x.kappa", "x_hat.kappa", "u.beta"]].shape
+(10, 3)
+"""
+
+from __future__ import annotations
+
+from numbers import Real
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from empc_cli.config import config_sha256
+from empc_cli.core.trace import Trace, read_trace, write_trace
+from empc_cli.errors import EmpcError
+from empc_cli.overrides import closest, coerce, dotted_key, flat_keys
+from empc_cli.runs import RESULTS_DIR, experiment, resolve_config
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["check", "diff", "load", "resolved_config", "run", "sweep"]
+
+
+def resolved_config(
+    name: str,
+    case: str | None = None,
+    *,
+    seed: int | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The resolved config of a run: the spec, the case's settings, ``seed``, ``overrides``.
+
+    Parameters
+    ----------
+    name : str
+        Experiment, one of ``empc list`` (``auv``, ``pe-mpc``, ``pbr``, ``unobservable``,
+        ``receding``).
+    case : str, optional
+        A registered case of the experiment (e.g. ``"C4-offset100"``); default: the spec as
+        it is.
+    seed : int, optional
+        Seed of the run's random generator (``run.seed``).
+    overrides : dict, optional
+        Spec values by dotted key (``{"mpc.horizon": 40}``) or unique leaf (``{"horizon":
+        40}``), typed like the spec (strings are parsed as on the command line).
+
+    Examples
+    --------
+    >>> resolved_config("auv", "C3-offset50", overrides={"horizon": 40})["mpc"]["horizon"]
+    40
+    """
+    exp = experiment(name)
+    settings: dict[str, Any] = {}
+    if case is not None:
+        if case not in exp.cases:
+            raise EmpcError(f"unknown case {case!r} of {name}{closest(case, list(exp.cases))}")
+        settings.update(exp.cases[case])
+    flat = flat_keys(resolve_config(name, {}))
+    for key, value in (overrides or {}).items():
+        dotted = dotted_key(name, key, flat)
+        settings[dotted] = coerce(dotted, flat[dotted], value)
+    if seed is not None:
+        settings["run.seed"] = seed
+    resolved = resolve_config(name, settings)
+    if name == "pbr":
+        from empc_cli.runs.pbr import with_data_hash
+
+        resolved = with_data_hash(resolved)
+    return resolved
+
+
+def run(
+    name: str,
+    case: str | None = None,
+    *,
+    seed: int | None = None,
+    overrides: dict[str, Any] | None = None,
+    out: str | Path | None = None,
+) -> Trace:
+    """Run one closed loop and return its trace (written to ``out`` when given).
+
+    Parameters are those of :func:`resolved_config`; ``out`` is an HDF5 trace file to write
+    (``empc-trace/1``, see docs/trace-format.md).
+
+    Examples
+    --------
+    >>> trace = run("unobservable", "ukf", seed=3, overrides={"run.steps": 20})
+    >>> frame = trace.frame()
+    >>> list(frame.columns[:3]), len(frame)
+    (['x.x', 'x_hat.x', 'u.u'], 20)
+    """
+    resolved = resolved_config(name, case, seed=seed, overrides=overrides)
+    trace = experiment(name).run(resolved, None)
+    if out is not None:
+        write_trace(Path(out), trace)
+    return trace
+
+
+def load(path: str | Path) -> Trace:
+    """Read a trace file (every defect is a one-line :class:`~empc_cli.errors.EmpcError`)."""
+    return read_trace(Path(path))
+
+
+def check(
+    results: str | Path = RESULTS_DIR, seeds: int = 50, workers: int | None = 0
+) -> pd.DataFrame:
+    """Evaluate every thesis claim on the traces under ``results`` (missing runs are run).
+
+    Returns one row per claim (the columns of ``results/claims.json``: ``id``, ``verdict``,
+    ``value``, ``fraction``, ``statement``, ...), indexed by claim id. ``workers = 0`` runs in
+    this process; ``None`` starts one local Dask worker per core.
+    """
+    import pandas as pd
+
+    from empc_cli.claims.ledger import claim_record, evaluate_claims
+    from empc_cli.runs.engine import Engine
+
+    with Engine(workers) as engine:
+        rows = evaluate_claims(Path(results), seeds, engine, None)
+    return pd.DataFrame([claim_record(r) for r in rows]).set_index("id")
+
+
+def sweep(
+    name: str,
+    grid: dict[str, list[Any]],
+    *,
+    seeds: int | None = None,
+    table: str | Path | None = None,
+    workers: int | None = 0,
+) -> pd.DataFrame:
+    """Run every point of ``grid`` (and seeds 0..seeds-1) and return the metrics table.
+
+    ``grid`` maps spec keys (dotted or unique leaf) to the values to try; the rows go to the
+    resumable HDF5 table ``table`` (default ``results/sweeps/<name>.h5``), one row per run
+    with its grid values, config hash, status and metrics.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> rows = sweep("unobservable", {"estimator.filter": ["ekf", "ukf"], "run.steps": [10]},
+    ...              table=folder / "t.h5")
+    >>> rows[["estimator.filter", "status"]].values.tolist()
+    [['ekf', 'ok'], ['ukf', 'ok']]
+    """
+    from empc_cli.runs.engine import Engine
+    from empc_cli.runs.sweep import grid as product
+    from empc_cli.runs.sweep import read_table, run_metrics_sweep, with_seeds
+
+    flat = flat_keys(resolve_config(name, {}))
+    axes: dict[str, list[Any]] = {}
+    for key, values in grid.items():
+        dotted = dotted_key(name, key, flat)
+        axes[dotted] = [coerce(dotted, flat[dotted], v) for v in values]
+    points = with_seeds(product(axes), seeds)
+    path = Path(table) if table is not None else RESULTS_DIR / "sweeps" / f"{name}.h5"
+    with Engine(workers) as engine:
+        run_metrics_sweep(name, points, path, engine, None)
+    wanted = {config_sha256(resolve_config(name, p)) for p in points}
+    rows = read_table(path)
+    return rows[rows["config_sha256"].isin(wanted)].reset_index(drop=True)
+
+
+def diff(a: Trace | str | Path, b: Trace | str | Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """What differs between two runs: (config keys that differ, metrics side by side).
+
+    The first frame has one row per dotted config key whose value differs (columns ``a``,
+    ``b``); the second one row per metric of either trace (columns ``a``, ``b`` and
+    ``ratio`` = b / a where both are numbers and a is not 0).
+
+    Examples
+    --------
+    >>> base = run("receding")
+    >>> longer = run("receding", overrides={"controller.horizon": 16})
+    >>> keys, metrics = diff(base, longer)
+    >>> keys.index.tolist(), keys.loc["controller.horizon"].tolist()
+    (['controller.horizon'], [12, 16])
+    """
+    import pandas as pd
+
+    ta = a if isinstance(a, Trace) else load(a)
+    tb = b if isinstance(b, Trace) else load(b)
+    fa, fb = flat_keys(ta.config), flat_keys(tb.config)
+    keys = [k for k in sorted(fa.keys() | fb.keys()) if fa.get(k, "-") != fb.get(k, "-")]
+    config_rows = pd.DataFrame(
+        {"a": [fa.get(k, "-") for k in keys], "b": [fb.get(k, "-") for k in keys]},
+        index=pd.Index(keys, name="key"),
+        dtype=object,
+    )
+    names = sorted(ta.metrics.keys() | tb.metrics.keys())
+    ratios = []
+    for name in names:
+        va, vb = ta.metrics.get(name), tb.metrics.get(name)
+        numeric = all(isinstance(v, Real) and not isinstance(v, bool) for v in (va, vb))
+        ratios.append(vb / va if numeric and va != 0 else float("nan"))
+    metric_rows = pd.DataFrame(
+        {
+            "a": [ta.metrics.get(n, "-") for n in names],
+            "b": [tb.metrics.get(n, "-") for n in names],
+            "ratio": ratios,
+        },
+        index=pd.Index(names, name="metric"),
+    )
+    return config_rows, metric_rows
