@@ -32,8 +32,8 @@ test: $(STAMP) lint
 	$(MAKE) --no-print-directory check-ci
 
 lint: $(STAMP)
-	$(BIN)/ruff check empc_cli tests benchmarks
-	$(BIN)/ruff format --check empc_cli tests benchmarks
+	$(BIN)/ruff check empc_cli tests benchmarks examples
+	$(BIN)/ruff format --check empc_cli tests benchmarks examples
 
 check-ci: $(STAMP)
 	rm -rf build/ci-results
