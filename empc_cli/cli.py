@@ -590,6 +590,31 @@ def bench_auv(
     typer.echo(benchmark(resolve_config("auv", overrides, spec)))
 
 
+@bench_app.command("pbr")
+def bench_pbr(seed: Seed = None, spec: SpecFile = None) -> None:
+    """Per-step median times of the PBR filters (EKF, UKF, UKF + mu_max, PF, PF + mu_max)."""
+    from empc_cli.runs.bench_filters import PBR_FILTERS, filter_table
+
+    overrides = {"run.mode": "continuous"} | ({} if seed is None else {"run.seed": seed})
+    typer.echo(filter_table("pbr", PBR_FILTERS, overrides, spec))
+
+
+@bench_app.command("unobservable")
+def bench_unobservable(
+    steps: Annotated[int, typer.Option(help="Closed-loop steps per filter.")] = 50,
+    seed: Seed = None,
+    spec: SpecFile = None,
+) -> None:
+    """Per-step median times of the section 5.4 filters (EKF, UKF, PF) in the NMPC loop."""
+    from empc_cli.runs.bench_filters import UNOBSERVABLE_FILTERS, filter_table
+
+    _positive("--steps", steps)
+    overrides: dict[str, object] = {"run.steps": steps}
+    if seed is not None:
+        overrides["run.seed"] = seed
+    typer.echo(filter_table("unobservable", UNOBSERVABLE_FILTERS, overrides, spec))
+
+
 @app.command()
 def version() -> None:
     """Print the empc version."""

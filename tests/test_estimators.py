@@ -402,3 +402,31 @@ def test_steady_state_gain_scalar_analytic():
     kf = KalmanFilter([[1.0]], [[0.0]], [[1.0]], [[q]], [[r]], [0.0], [[1.0]])
     P = (q + np.sqrt(q**2 + 4 * q * r)) / 2
     np.testing.assert_allclose(kf.steady_state_gain(), [[P / (P + r)]], rtol=1e-12)
+
+
+def test_vectorised_augmented_ukf_equals_the_point_by_point_one():
+    # f and h called once on the sigma points as rows give the same filter as 2L + 1 calls
+    def f_rows(X, u, W):
+        return np.column_stack([X[:, 0] + 0.1 * X[:, 1], X[:, 1] - 0.1 * np.sin(X[:, 0])]) + W
+
+    def h_rows(X, V):
+        return np.sin(X[:, :1]) + X[:, 1:2] ** 2 + V
+
+    def f(x, u, w):
+        return f_rows(x[None], u, w[None])[0]
+
+    def h(x, v):
+        return h_rows(x[None], v[None])[0]
+
+    args = (np.diag([1e-3, 2e-3]), np.array([[0.05]]), [0.3, -0.2], np.eye(2) * 0.1)
+    point = AugmentedUKF(f, h, *args, alpha=0.5, beta=2.0, kappa=0.0)
+    rows = AugmentedUKF(f_rows, h_rows, *args, alpha=0.5, beta=2.0, kappa=0.0, vectorised=True)
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        y = rng.normal(size=1)
+        for est in (point, rows):
+            est.update(y)
+        assert_same(rows, point, 1e-12)
+        for est in (point, rows):
+            est.predict(np.zeros(1))
+        assert_same(rows, point, 1e-12)

@@ -111,3 +111,24 @@ def test_batched_step_equals_the_scalar_step(per_particle_mu):
         np.testing.assert_allclose(Xb, ref[:, 0], rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(Tb, ref[:, 1], rtol=1e-12, atol=1e-17)
     assert X[0] == -0.5  # the inputs are not modified in place
+
+
+def test_compiled_points_step_equals_the_scalar_and_the_numpy_step():
+    # step_points is the numba compilation of the scalar reference step: the same numbers
+    # (to 1e-12) as step and as the numpy step_batch, guards of the light model included
+    rng = np.random.default_rng(12)
+    n = 40
+    Z = np.column_stack(
+        [
+            np.concatenate([[-0.5, 0.0, 0.1, P.X_floor], rng.uniform(-0.5, 15.0, n - 4)]),
+            np.concatenate([[-1e-3, 0.0, 4e-3, 5e-3], rng.uniform(-1e-3, 9e-3, n - 4)]),
+            rng.uniform(0.02, 0.045, n),
+        ]
+    )
+    for u in ((0.025, 120.0, 6.8, 0.02), (0.0, 80.0, 6.5, 0.03)):
+        got = m.step_points(Z, u, 0.5, 5, P)
+        ref = np.array([m.step(*z, u, 0.5, 5, P) for z in Z])
+        batch = np.column_stack(m.step_batch(Z[:, 0], Z[:, 1], Z[:, 2], u, 0.5, 5, P))
+        for other in (ref, batch):
+            np.testing.assert_allclose(got[:, 0], other[:, 0], rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(got[:, 1], other[:, 1], rtol=1e-12, atol=1e-17)

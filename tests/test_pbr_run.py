@@ -109,7 +109,7 @@ def test_one_step_prediction_moments_match_monte_carlo():
     n = 8000
     Z = rng.multivariate_normal(x0, P0, n)
     W = rng.multivariate_normal(np.zeros(2), ukf.Q_w, n)
-    F = np.array([ukf.f(z, u, w) for z, w in zip(Z, W, strict=True)])
+    F = ukf.f(Z, u, W)  # the UKF's f takes points as rows
     mc_m, mc_P = F.mean(axis=0), np.cov(F.T)
     se = np.sqrt(np.diag(mc_P) / n)
     assert np.all(np.abs(ukf.x_hat - mc_m) < 4 * se)

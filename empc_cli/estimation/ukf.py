@@ -132,13 +132,17 @@ class AugmentedUKF:
     Parameters
     ----------
     f, h : callable
-        ``f(x, u, w) -> x_next`` and ``h(x, v) -> y`` on single 1-D points.
+        ``f(x, u, w) -> x_next`` and ``h(x, v) -> y`` on single 1-D points, or, with
+        ``vectorised``, on all sigma points at once stacked as rows (``X`` (2L + 1, n),
+        ``W`` (2L + 1, n_w) -> (2L + 1, n); ``V`` (2L + 1, n_v) -> (2L + 1, p)).
     Q_w, R_v : array_like
         Process and measurement noise covariances (5.31b).
     x0, P0 : array_like
         Prior mean and covariance (5.28).
     alpha, beta, kappa : float
         Weight parameters of (5.27), with L the augmented dimension.
+    vectorised : bool
+        f and h take the sigma points as rows (one call per step instead of 2L + 1).
     """
 
     name = "AugmentedUKF"
@@ -154,14 +158,16 @@ class AugmentedUKF:
         alpha: float,
         beta: float,
         kappa: float,
+        vectorised: bool = False,
     ) -> None:
-        self.f, self.h = f, h
+        self.f, self.h, self.vectorised = f, h, vectorised
         self.Q_w = as_matrix(Q_w)
         self.R_v = as_matrix(R_v)
         self.x_hat = as_vector(x0).copy()
         self.P = as_matrix(P0).copy()
         n, n_w, n_v = self.x_hat.size, self.Q_w.shape[0], self.R_v.shape[0]
         self._slices = (slice(0, n), slice(n, n + n_w), slice(n + n_w, n + n_w + n_v))
+        self._P_a = block_diag(self.P, self.Q_w, self.R_v)  # (5.31b); the P block per draw
         self.Wm, self.Wc, self.gamma = unscented_weights(n + n_w + n_v, alpha, beta, kappa)
         self.gain = np.zeros((n, n_v))
         # Prior points of x0, P0, used unpropagated by the first update(y_0).
@@ -171,8 +177,8 @@ class AugmentedUKF:
         """Augmented sigma points (5.31)-(5.33), split into x, w, v rows."""
         s_x, s_w, s_v = self._slices
         x_a = np.concatenate([self.x_hat, np.zeros(s_v.stop - s_x.stop)])  # (5.31a)
-        P_a = block_diag(self.P, self.Q_w, self.R_v)  # (5.31b)
-        X_a = sigma_points(x_a, P_a, self.gamma, self.name)  # (5.32)
+        self._P_a[s_x, s_x] = self.P  # (5.31b): blkdiag(P, Q_w, R_v)
+        X_a = sigma_points(x_a, self._P_a, self.gamma, self.name)  # (5.32)
         return X_a[:, s_x], X_a[:, s_w], X_a[:, s_v]  # (5.33)
 
     def update(self, y: ArrayLike) -> None:
@@ -183,9 +189,12 @@ class AugmentedUKF:
             return
         # (5.37): h receives the measurement-noise sigma points X^v; the printed
         # observation map (5.30) passes the process-noise points X^w, a typo.
-        Y = np.array(
-            [as_vector(self.h(xi, vi)) for xi, vi in zip(self._X_x, self._X_v, strict=True)]
-        )
+        if self.vectorised:
+            Y = np.asarray(self.h(self._X_x, self._X_v), dtype=float).reshape(len(self.Wm), -1)
+        else:
+            Y = np.array(
+                [as_vector(self.h(xi, vi)) for xi, vi in zip(self._X_x, self._X_v, strict=True)]
+            )
         y_hat, P_yy = _mean_cov(Y, self.Wm, self.Wc)  # (5.38), (5.39)
         self.x_hat, self.P, self.gain = _kalman_update(
             self.x_hat, self.P, self._X_x - self.x_hat, Y - y_hat, self.Wc, P_yy, y - y_hat
@@ -195,9 +204,12 @@ class AugmentedUKF:
         """Draw sigma points and propagate them through f (5.31)-(5.36)."""
         u = as_vector(u)
         X_x, X_w, self._X_v = self._draw()
-        self._X_x = np.array(
-            [as_vector(self.f(xi, u, wi)) for xi, wi in zip(X_x, X_w, strict=True)]
-        )  # (5.34)
+        if self.vectorised:  # (5.34), all points in one call
+            self._X_x = np.asarray(self.f(X_x, u, X_w), dtype=float).reshape(X_x.shape)
+        else:
+            self._X_x = np.array(
+                [as_vector(self.f(xi, u, wi)) for xi, wi in zip(X_x, X_w, strict=True)]
+            )  # (5.34)
         self.x_hat, P = _mean_cov(self._X_x, self.Wm, self.Wc)  # (5.35), (5.36)
         self.P = symmetrise(P)
 

@@ -13,23 +13,31 @@ Positivity: the light model (5.48)-(5.49) is invalid for small X (I_out > I_in, 
 the growth rate is evaluated at max(X, X_floor) with E clipped at 0, and growth and uptake
 act on max(X, 0). The TIC mode is stiff (eigenvalue -4 to -10 1/h): one 0.5 h step is
 integrated with classical RK4 over ``substeps`` sub-intervals (explicit Euler at 0.5 h is
-unstable). Scalar float arithmetic: filters call the step map once per sigma point;
-:func:`step_batch` is the same map on numpy arrays, one entry per particle (particle filter).
+unstable).
+
+Three evaluations of one map, each measured (docs/performance.md): :func:`step` is the scalar
+reference (plain Python floats); :func:`step_points` compiles that same source with numba
+(``register_jitable``: one implementation, compiled once per machine, ``cache=True``) and
+loops it over a few points, as the EKF's difference quotients and the UKF's sigma points need
+(numba beats numpy for up to ~600 points); :func:`step_batch` is the map in numpy array
+arithmetic for the particle filter's 1000 particles (numpy's SIMD exp and power win there).
+Tests hold all three to 1e-12.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+from numba import njit
+from numba.extending import register_jitable
 
 
-@dataclass(frozen=True)
-class PbrParams:
-    """Model constants in the units of the module docstring."""
+class PbrParams(NamedTuple):
+    """Model constants in the units of the module docstring (a named tuple, so compiled
+    code reads the same fields)."""
 
     E_opt: float  # uE s^-1 (1e9 cell)^-1 (Table 5.1)
     TIC_opt: float  # mol/l (Table 5.1, 12.93 mmol/l)
@@ -69,12 +77,14 @@ class PbrParams:
         )
 
 
+@register_jitable
 def carbonate_factor(pH: float, p: PbrParams) -> float:
     """TIC / CO2 = 1 + K1/[H+] + K1 K2/[H+]^2, eqs (5.46)-(5.47)."""
     h_ion = 10.0**-pH  # (5.47)
     return 1.0 + p.K1 / h_ion + p.K1 * p.K2 / h_ion**2
 
 
+@register_jitable
 def growth_rate(X: float, TIC: float, mu_max: float, I_in: float, p: PbrParams) -> float:
     """Specific growth rate mu (1/h), eqs (5.48)-(5.50), light model guarded at X_floor."""
     Xl = max(X, p.X_floor)
@@ -84,6 +94,7 @@ def growth_rate(X: float, TIC: float, mu_max: float, I_in: float, p: PbrParams) 
     return mu_max * e * math.exp(1.0 - e) * s * math.exp(1.0 - s)  # (5.50)
 
 
+@register_jitable
 def rhs(
     X: float, TIC: float, mu_max: float, u: tuple[float, float, float, float], p: PbrParams
 ) -> tuple[float, float]:
@@ -99,6 +110,7 @@ def rhs(
     return dX, dTIC
 
 
+@register_jitable
 def step(
     X: float,
     TIC: float,
@@ -163,6 +175,20 @@ def step_batch(
         X = X + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
         TIC = TIC + h / 6.0 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
     return X, TIC
+
+
+@njit(cache=True)
+def step_points(
+    Z: np.ndarray, u: tuple[float, float, float, float], dt: float, substeps: int, p: PbrParams
+) -> np.ndarray:
+    """:func:`step` of every row [X, TIC, mu_max] of ``Z`` (compiled): rows [X, TIC] after dt.
+
+    For a few points (sigma points, difference quotients); ``u`` a tuple of 4 floats.
+    """
+    out = np.empty((Z.shape[0], 2))
+    for i in range(Z.shape[0]):
+        out[i, 0], out[i, 1] = step(Z[i, 0], Z[i, 1], Z[i, 2], u, dt, substeps, p)
+    return out
 
 
 def equilibrium_tic(pH: float, PCO2: float, p: PbrParams) -> float:

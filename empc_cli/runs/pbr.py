@@ -38,7 +38,6 @@ from empc_cli.estimation import (
     AugmentedUKF,
     ExtendedKalmanFilter,
     ParticleFilter,
-    finite_difference_jacobian,
 )
 from empc_cli.metrics.pbr import pbr_metrics
 from empc_cli.models import pbr as model
@@ -62,6 +61,7 @@ FIGURES: dict[str, tuple[str, ...]] = {
     "continuous-pf-param": ("figS5_3",),
 }
 X_UNITS = ["1e9 cell/l", "mol/l"]
+FD_STEP = 1e-6  # central-difference step of the EKF's df/dz (finite_difference_jacobian's)
 
 
 def case_of(config: dict[str, Any]) -> str:
@@ -163,15 +163,24 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     mu_model = float(config["model"]["mu_max"])
     s_x, s_tic, s_mu = (float(s) for s in est["scale"])
 
-    def f(z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:  # (5.53a-b)
-        zl = z.tolist()
-        mu = zl[2] * s_mu if with_mu else mu_model
-        X, TIC = model.step(zl[0] * s_x, zl[1] * s_tic, mu, tuple(u.tolist()), dt, substeps, p)
-        nxt = [X / s_x, TIC / s_tic, *zl[2:]]
-        return np.array(nxt) + w
+    def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b)
+        """Points z as rows (compiled step, model.step_points), each plus its noise w."""
+        pts = np.empty((Z.shape[0], 3))
+        pts[:, 0], pts[:, 1] = Z[:, 0] * s_x, Z[:, 1] * s_tic
+        pts[:, 2] = Z[:, 2] * s_mu if with_mu else mu_model
+        xn = model.step_points(pts, tuple(u.tolist()), dt, substeps, p)
+        nxt = Z.copy()
+        nxt[:, 0], nxt[:, 1] = xn[:, 0] / s_x, xn[:, 1] / s_tic
+        return nxt + W
 
-    def h(z: np.ndarray, v: np.ndarray) -> np.ndarray:  # (5.53c)
-        return z[1:2] + v
+    def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), points as rows
+        return Z[..., 1:2] + V
+
+    def jac_x(z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Central differences (as finite_difference_jacobian), the 2n points in one call."""
+        steps = np.vstack([np.eye(n), -np.eye(n)]) * FD_STEP
+        rows = f(z + steps, u, np.zeros((2 * n, n)))
+        return ((rows[:n] - rows[n:]) / (2.0 * FD_STEP)).T
 
     x0 = np.array([mode_cfg["X_hat0"], data.TIC_hat0, mu_model][:n]) / scale
     sd0 = np.array([mode_cfg["sd_X0"], est["sd_TIC0"] * 1e-3, est["sd_mu0"]][:n]) / scale
@@ -179,14 +188,14 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
     z_floor = float(config["model"]["X_floor"]) / s_x
+    model.step_points(np.zeros((1, 3)), (0.0,) * 4, dt, substeps, p)  # compile/load outside steps
     if kind in ("pf", "pf-param"):
         return ScaledFilter(_particle_filter(config, p, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf":
-        w0 = np.zeros(n)
         inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
-            f,
+            lambda z, u, w: f(z[None], u, w[None])[0],
             h,
-            lambda z, u, w: finite_difference_jacobian(lambda q: f(q, u, w0), z),
+            jac_x,
             lambda z, u, w: np.eye(n),
             lambda z, v: np.eye(1, n, 1),
             lambda z, v: np.eye(1),
@@ -197,7 +206,16 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
         )
     else:  # L = n + dim w + dim v (5.31), w = [w_xi; w_eta] (5.56)
         inner = AugmentedUKF(
-            f, h, Q_w, R_v, x0, P0, est["ukf_alpha"], est["ukf_beta"], est["ukf_kappa"]
+            f,
+            h,
+            Q_w,
+            R_v,
+            x0,
+            P0,
+            est["ukf_alpha"],
+            est["ukf_beta"],
+            est["ukf_kappa"],
+            vectorised=True,
         )
     return ScaledFilter(inner, scale, z_floor)
 

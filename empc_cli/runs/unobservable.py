@@ -70,6 +70,7 @@ def make_filter(est: dict[str, Any], seed: int = 0) -> Filter:
             alpha=est["ukf_alpha"],
             beta=est["ukf_beta"],
             kappa=est["ukf_kappa"],
+            vectorised=True,  # (5.61) is elementwise: all sigma points in one call
         )
     if est["filter"] == "pf":  # bootstrap PF, beyond the thesis (section 5.5 left it aside)
         return ParticleFilter(
