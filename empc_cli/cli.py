@@ -12,7 +12,7 @@ import typer
 from typer._click.exceptions import NoArgsIsHelpError
 
 from empc_cli import __version__
-from empc_cli.claims.ledger import BASELINE_FILE, CLAIMS_FILE
+from empc_cli.config import BASELINE_FILE, CLAIMS_FILE
 from empc_cli.errors import EmpcError
 from empc_cli.runs import (
     EXPERIMENTS,

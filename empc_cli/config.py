@@ -17,6 +17,8 @@ from typing import Any
 from empc_cli.errors import EmpcError
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+CLAIMS_FILE = "claims.json"  # the claim ledger, in the results folder
+BASELINE_FILE = Path("results/baseline/metrics.json")  # the committed metric baseline
 
 
 def spec_path(experiment: str, directory: Path | None = None) -> Path:

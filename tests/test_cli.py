@@ -84,3 +84,38 @@ def test_run_writes_trace_and_second_run_is_kept(tmp_path):
 def test_list_names_figures():
     res = empc("list")
     assert res.returncode == 0 and "fig5_06" in res.stdout and "fig5_07" in res.stdout
+
+
+HEAVY_MODULES = ("cvxpy", "matplotlib", "dask", "distributed", "pandas", "numba", "h5py")
+
+
+@pytest.mark.parametrize("argv", [["version"], ["--help"], ["run", "--help"]])
+def test_start_up_imports_no_heavy_library(argv):
+    # `empc version` / `empc --help` import the command line only: the solvers, plotting,
+    # Dask, pandas and numba are imported by the commands that use them (docs/performance.md)
+    code = (
+        "import sys\n"
+        f"sys.argv = ['empc', *{argv!r}]\n"
+        "from empc_cli.cli import main\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        f"print(sorted(m for m in {HEAVY_MODULES!r} if m in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_running_a_command_imports_what_it_uses():
+    # the check above can fail: loading the PBR family does import numba and pandas
+    code = (
+        "import sys\n"
+        "from empc_cli.runs import experiment\n"
+        "experiment('pbr')\n"
+        "print('numba' in sys.modules, 'pandas' in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert out.stdout.split() == ["True", "True"], out.stderr

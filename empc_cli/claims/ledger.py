@@ -35,8 +35,6 @@ from empc_cli.errors import EmpcError
 from empc_cli.runs import EXPERIMENTS, Job, case_jobs, experiment
 from empc_cli.runs.engine import Engine, run_jobs
 
-CLAIMS_FILE = "claims.json"
-BASELINE_FILE = Path("results/baseline/metrics.json")
 BASELINE_SCHEMA = "empc-baseline/1"
 RELATIVE_TOL = 1e-6
 ABSOLUTE_TOL = 1e-9

@@ -8,18 +8,20 @@ exists with the same config hash, so an interrupted ``empc run all`` resumes.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
-
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from empc_cli.config import config_sha256, load_spec, resolve, spec_path
-from empc_cli.core.loop import StepHook
-from empc_cli.core.trace import Trace, stored_config_sha256, write_trace
 from empc_cli.errors import EmpcError
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+    from empc_cli.core.loop import StepHook
+    from empc_cli.core.trace import Trace
 
 RESULTS_DIR = Path("results")
 
@@ -37,59 +39,107 @@ class Experiment:
     steps_of: Callable[[dict[str, Any]], int]  # closed-loop steps, for the progress bar
 
 
-def _registry() -> dict[str, Experiment]:
-    from empc_cli.runs import auv, pbr, pe_mpc, receding, unobservable
+def _receding() -> Experiment:
+    from empc_cli.runs import receding
 
-    return {
-        "receding": Experiment(
-            name="receding",
-            title="Receding-horizon principle on a two-lag plant, condensed-QP MPC (Figure 2.1)",
-            run=receding.run,
-            case_of=lambda c: "horizon",
-            cases={"horizon": {}},
-            figures={"horizon": ("fig2_01",)},
-            steps_of=lambda c: int(c["run"]["steps"]),
-        ),
-        "unobservable": Experiment(
-            name="unobservable",
-            title="Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)",
-            run=unobservable.run,
-            case_of=lambda c: c["estimator"]["filter"],
-            cases={f: {"estimator.filter": f} for f in unobservable.FILTERS},
-            figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
-            steps_of=lambda c: int(c["run"]["steps"]),
-        ),
-        "auv": Experiment(
-            name="auv",
-            title="AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)",
-            run=auv.run,
-            case_of=auv.case_of,
-            cases={**auv.thesis_cases(), **auv.nmpc_cases()},
-            figures=auv.FIGURES,
-            steps_of=auv.steps_of,
-        ),
-        "pe-mpc": Experiment(
-            name="pe-mpc",
-            title="Persistently exciting MPC with RLS adaptation, FIR and state space (chapter 4)",
-            run=pe_mpc.run,
-            case_of=pe_mpc.case_name,
-            cases=pe_mpc.CASES,
-            figures=pe_mpc.FIGURES,
-            steps_of=pe_mpc.steps_of,
-        ),
-        "pbr": Experiment(
-            name="pbr",
-            title="Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)",
-            run=pbr.run,
-            case_of=pbr.case_of,
-            cases=pbr.CASES,
-            figures=pbr.FIGURES,
-            steps_of=pbr.steps_of,
-        ),
+    return Experiment(
+        name="receding",
+        title="Receding-horizon principle on a two-lag plant, condensed-QP MPC (Figure 2.1)",
+        run=receding.run,
+        case_of=lambda c: "horizon",
+        cases={"horizon": {}},
+        figures={"horizon": ("fig2_01",)},
+        steps_of=lambda c: int(c["run"]["steps"]),
+    )
+
+
+def _unobservable() -> Experiment:
+    from empc_cli.runs import unobservable
+
+    return Experiment(
+        name="unobservable",
+        title="Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)",
+        run=unobservable.run,
+        case_of=lambda c: c["estimator"]["filter"],
+        cases={f: {"estimator.filter": f} for f in unobservable.FILTERS},
+        figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
+        steps_of=lambda c: int(c["run"]["steps"]),
+    )
+
+
+def _auv() -> Experiment:
+    from empc_cli.runs import auv
+
+    return Experiment(
+        name="auv",
+        title="AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)",
+        run=auv.run,
+        case_of=auv.case_of,
+        cases={**auv.thesis_cases(), **auv.nmpc_cases()},
+        figures=auv.FIGURES,
+        steps_of=auv.steps_of,
+    )
+
+
+def _pe_mpc() -> Experiment:
+    from empc_cli.runs import pe_mpc
+
+    return Experiment(
+        name="pe-mpc",
+        title="Persistently exciting MPC with RLS adaptation, FIR and state space (chapter 4)",
+        run=pe_mpc.run,
+        case_of=pe_mpc.case_name,
+        cases=pe_mpc.CASES,
+        figures=pe_mpc.FIGURES,
+        steps_of=pe_mpc.steps_of,
+    )
+
+
+def _pbr() -> Experiment:
+    from empc_cli.runs import pbr
+
+    return Experiment(
+        name="pbr",
+        title="Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)",
+        run=pbr.run,
+        case_of=pbr.case_of,
+        cases=pbr.CASES,
+        figures=pbr.FIGURES,
+        steps_of=pbr.steps_of,
+    )
+
+
+class _Registry(Mapping[str, Experiment]):
+    """The experiment families by name; a family's run module is imported on first use, so
+    ``empc --help`` or ``empc version`` import none of them (start-up, docs/performance.md)."""
+
+    _builders: dict[str, Callable[[], Experiment]] = {
+        "receding": _receding,
+        "unobservable": _unobservable,
+        "auv": _auv,
+        "pe-mpc": _pe_mpc,
+        "pbr": _pbr,
     }
 
+    def __init__(self) -> None:
+        self._loaded: dict[str, Experiment] = {}
 
-EXPERIMENTS: dict[str, Experiment] = _registry()
+    def __getitem__(self, name: str) -> Experiment:
+        if name not in self._loaded:
+            self._loaded[name] = self._builders[name]()
+        return self._loaded[name]
+
+    def __contains__(self, name: object) -> bool:  # without importing the family
+        return name in self._builders
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._builders)
+
+    def __len__(self) -> int:
+        return len(self._builders)
+
+
+EXPERIMENTS: Mapping[str, Experiment] = _Registry()
 
 
 def experiment(name: str) -> Experiment:
@@ -135,6 +185,8 @@ class Job(NamedTuple):
 
 def trace_is_current(out: Path, config: dict[str, Any]) -> bool:
     """A trace exists at ``out`` with the config hash of ``config`` (the run can be skipped)."""
+    from empc_cli.core.trace import stored_config_sha256
+
     return out.exists() and stored_config_sha256(out) == config_sha256(config)
 
 
@@ -144,6 +196,8 @@ def progress_bar(quiet: bool) -> Iterator[Progress | None]:
     if quiet:
         yield None
         return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     columns = (
         TextColumn("{task.description}"),
         BarColumn(),
@@ -162,6 +216,8 @@ def execute(
     force: bool = False,
 ) -> Outcome:
     """Run one case and write its trace, unless a trace with the same config hash exists."""
+    from empc_cli.core.trace import write_trace
+
     if not force and trace_is_current(out, config):
         return Outcome(out, True, 0.0)
     hooks: list[StepHook] = []
