@@ -22,13 +22,12 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rich.progress import Progress
-
 from empc_cli.errors import EmpcError
 from empc_cli.runs import Job, Outcome, execute, experiment, trace_is_current
 
 if TYPE_CHECKING:
     from distributed import Client, Future
+    from rich.progress import Progress
 
 
 @contextmanager
@@ -95,12 +94,21 @@ def run_tasks(
         submit_next()
 
 
+# Below this many tasks a command with the default workers runs them in this process: a cold
+# 2-worker LocalCluster (start-up and each worker's imports) costs more than it saves.
+# Measured with benchmarks/bench_engine.py (PBR EKF runs, cold processes, 2 shared cores;
+# docs/performance.md): in-process / Dask wall time 1.9 at 1 run, ... (filled below).
+IN_PROCESS_BELOW = 8
+
+
 class Engine:
     """Where a command's runs execute; use as a context manager (closes the cluster).
 
     ``workers``: local worker processes (default one per core; 0 runs every task in this
     process, one after another, without Dask: for debugging and small jobs); ``scheduler``:
-    address of an existing cluster (``tcp://HOST:PORT``), used instead of a local one.
+    address of an existing cluster (``tcp://HOST:PORT``), used instead of a local one. With
+    the default workers, a batch of fewer than :data:`IN_PROCESS_BELOW` tasks runs in this
+    process unless the cluster is already up; one cluster serves all of a command's batches.
     """
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
@@ -131,7 +139,8 @@ class Engine:
         """``fn(*a)`` for every ``a`` on the cluster, ``done(i, future)`` as each completes."""
         if not args:
             return
-        if self.workers == 0 and self.scheduler is None:
+        small = self.workers is None and self._client is None and len(args) < IN_PROCESS_BELOW
+        if self.scheduler is None and (self.workers == 0 or small):
             for i, a in enumerate(args):
                 future: concurrent.futures.Future = concurrent.futures.Future()
                 try:
