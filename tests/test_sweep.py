@@ -284,3 +284,18 @@ def test_failed_rows_fit_after_ok_rows_written_first(tmp_path):
     again.rows = list(bad)
     again.flush()
     assert list(read_table(legacy)["status"]) == ["ok", "ok", "failed", "failed"]
+
+
+def test_default_engine_runs_a_small_batch_in_process_without_a_cluster():
+    # below the measured break-even no LocalCluster is started (engine.IN_PROCESS_BELOW)
+    from empc_cli.runs import engine as engine_module
+
+    pids: list[int] = []
+    with Engine() as engine:
+        engine.map(
+            os.getpid,
+            [()] * (engine_module.IN_PROCESS_BELOW - 1),
+            lambda i, f: pids.append(f.result()),
+        )
+        assert engine._client is None
+    assert pids == [os.getpid()] * (engine_module.IN_PROCESS_BELOW - 1)

@@ -30,6 +30,7 @@ from rich.progress import Progress
 
 from empc_cli import __version__
 from empc_cli.claims import ClaimResult, evaluate
+from empc_cli.config import BASELINE_FILE, CLAIMS_FILE  # noqa: F401 (their home is config)
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
 from empc_cli.runs import EXPERIMENTS, Job, case_jobs, experiment
