@@ -96,8 +96,10 @@ def run_tasks(
 
 # Below this many tasks a command with the default workers runs them in this process: a cold
 # 2-worker LocalCluster (start-up and each worker's imports) costs more than it saves.
-# Measured with benchmarks/bench_engine.py (PBR EKF runs, cold processes, 2 shared cores;
-# docs/performance.md): in-process / Dask wall time 1.9 at 1 run, ... (filled below).
+# Measured with benchmarks/bench_engine.py (PBR EKF runs, cold processes, 2 cores shared with
+# other jobs, docs/performance.md): Dask took 3.1x the in-process time at 1 run, 2.2x at 4,
+# 1.2x at 8, 1.3x at 32 (no break-even on the shared machine); the idle figures of the README
+# (2-worker start-up 2.8 s, scaling 1.7-2.1x) put it near 6 runs of ~1 s.
 IN_PROCESS_BELOW = 8
 
 
