@@ -132,3 +132,14 @@ def test_compiled_points_step_equals_the_scalar_and_the_numpy_step():
         for other in (ref, batch):
             np.testing.assert_allclose(got[:, 0], other[:, 0], rtol=1e-12, atol=1e-14)
             np.testing.assert_allclose(got[:, 1], other[:, 1], rtol=1e-12, atol=1e-17)
+
+
+def test_compiled_trajectory_equals_the_scalar_steps():
+    # the surrogate's truth: trajectory is step (compiled) applied along the inputs
+    U = np.array([(0.025, 120.0, 6.8, 0.02), (0.0, 80.0, 6.5, 0.03), (0.045, 150.0, 7.0, 0.02)])
+    x = np.array([1.8, 4.51e-3])
+    got = m.trajectory(x, 0.03, U, 0.5, 5, P)
+    for k, u in enumerate(U):
+        np.testing.assert_allclose(got[k], x, rtol=1e-12, atol=0)
+        x = np.array(m.step(*x, 0.03, tuple(u), 0.5, 5, P))
+    np.testing.assert_allclose(got[-1], x, rtol=1e-12, atol=0)

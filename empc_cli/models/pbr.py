@@ -191,6 +191,19 @@ def step_points(
     return out
 
 
+@njit(cache=True)
+def trajectory(
+    x0: np.ndarray, mu_max: float, U: np.ndarray, dt: float, substeps: int, p: PbrParams
+) -> np.ndarray:
+    """States x_0..x_T (rows [X, TIC]) under the inputs U (T rows), :func:`step` compiled."""
+    x = np.empty((U.shape[0] + 1, 2))
+    x[0, 0], x[0, 1] = x0[0], x0[1]
+    for k in range(U.shape[0]):
+        u = (U[k, 0], U[k, 1], U[k, 2], U[k, 3])
+        x[k + 1, 0], x[k + 1, 1] = step(x[k, 0], x[k, 1], mu_max, u, dt, substeps, p)
+    return x
+
+
 def equilibrium_tic(pH: float, PCO2: float, p: PbrParams) -> float:
     """TIC (mol/l) in equilibrium with the gas when X = 0 and F = 0: CO2 = CO2*."""
     return PCO2 / p.H * carbonate_factor(pH, p)

@@ -81,11 +81,10 @@ def surrogate(config: dict[str, Any], seed: int) -> PbrData:
     T = int(round(float(mode_cfg["duration_h"]) / dt))
     t = np.arange(T) * dt
     u = input_profile(mode_cfg, t)
-    x = np.empty((T, 2))
-    x[0] = mode_cfg["X0"], mode_cfg["TIC0"]
+    x0 = np.array([mode_cfg["X0"], mode_cfg["TIC0"]], dtype=float)
     mu_true = float(mode_cfg["mu_max_true"])
-    for k in range(T - 1):
-        x[k + 1] = model.step(*x[k].tolist(), mu_true, tuple(u[k].tolist()), dt, substeps, p)
+    U = np.ascontiguousarray(u[: T - 1], dtype=float)
+    x = model.trajectory(x0, mu_true, U, dt, substeps, p)  # compiled step along the inputs
     rng = np.random.default_rng(seed)
     gaps = [float(g) for g in mode_cfg["tic_gap_h"]]
     k_tic = np.unique(np.round(_event_times(rng, gaps, t[-1] + dt, "uniform") / dt).astype(int))
