@@ -20,8 +20,9 @@ reference (plain Python floats); :func:`step_points` compiles that same source w
 (``register_jitable``: one implementation, compiled once per machine, ``cache=True``) and
 loops it over a few points, as the EKF's difference quotients and the UKF's sigma points need
 (numba beats numpy for up to ~600 points); :func:`step_batch` is the map in numpy array
-arithmetic for the particle filter's 1000 particles (numpy's SIMD exp and power win there).
-Tests hold all three to 1e-12.
+arithmetic for the particle filter's 1000 particles (numpy's SIMD exp and power win there);
+:func:`trajectory` is the compiled step along an input sequence (the surrogate's truth).
+Tests hold all of them to 1e-12.
 """
 
 from __future__ import annotations
