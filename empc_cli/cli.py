@@ -15,7 +15,7 @@ import typer
 from typer._click.exceptions import NoArgsIsHelpError
 
 from empc_cli import __version__
-from empc_cli.claims.ledger import BASELINE_FILE, CLAIMS_FILE
+from empc_cli.config import BASELINE_FILE, CLAIMS_FILE
 from empc_cli.core.files import check_folder, check_output_file
 from empc_cli.errors import EmpcError, RunFailed
 from empc_cli.runs import (
@@ -701,6 +701,32 @@ def bench_auv(
     delta = resolve_config("auv", {}, spec)["mpc"]["sample_time_s"]
     overrides = {"run.offset_m": offset, "run.duration_s": steps * delta}
     typer.echo(benchmark(resolve_config("auv", overrides, spec)))
+
+
+@bench_app.command("pbr")
+def bench_pbr(seed: Seed = None, spec: SpecFile = None) -> None:
+    """Per-step median times of the PBR filters (EKF, UKF, UKF + mu_max, PF, PF + mu_max)."""
+    from empc_cli.runs.bench_filters import PBR_FILTERS, filter_table
+
+    overrides = {"run.mode": "continuous"} | ({} if seed is None else {"run.seed": seed})
+    typer.echo(filter_table("pbr", PBR_FILTERS, overrides, spec))
+
+
+@bench_app.command("unobservable")
+def bench_unobservable(
+    steps: Annotated[
+        int, typer.Option(min=1, max=STEPS_MAX, help="Closed-loop steps per filter.")
+    ] = 50,
+    seed: Seed = None,
+    spec: SpecFile = None,
+) -> None:
+    """Per-step median times of the section 5.4 filters (EKF, UKF, PF) in the NMPC loop."""
+    from empc_cli.runs.bench_filters import UNOBSERVABLE_FILTERS, filter_table
+
+    overrides: dict[str, object] = {"run.steps": steps}
+    if seed is not None:
+        overrides["run.seed"] = seed
+    typer.echo(filter_table("unobservable", UNOBSERVABLE_FILTERS, overrides, spec))
 
 
 @app.command()

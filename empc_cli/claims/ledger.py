@@ -30,13 +30,12 @@ from rich.progress import Progress
 
 from empc_cli import __version__
 from empc_cli.claims import ClaimResult, evaluate
+from empc_cli.config import BASELINE_FILE, CLAIMS_FILE  # noqa: F401 (their home is config)
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
 from empc_cli.runs import EXPERIMENTS, Job, case_jobs, experiment
 from empc_cli.runs.engine import Engine, run_jobs
 
-CLAIMS_FILE = "claims.json"
-BASELINE_FILE = Path("results/baseline/metrics.json")
 BASELINE_SCHEMA = "empc-baseline/1"
 RELATIVE_TOL = 1e-6
 ABSOLUTE_TOL = 1e-9
