@@ -6,12 +6,15 @@ a claim did not reproduce it is ``expected=False`` with the measured reason.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from empc_cli.claims import Claim
+from empc_cli.claims import Claim, Trivialiser, trivial_estimate
 from empc_cli.core.trace import Trace
 from empc_cli.metrics.pe_mpc import (
     THETA_TOL,
+    complex_sinusoids,
     convergence_step,
     pe_metrics,
     spectral_peaks,
@@ -27,6 +30,29 @@ ONE_QP_SHARE = 0.95  # "only one QP per step": share of steps solved by the plai
 SLOWER_SHARE = 0.8  # "converges more slowly": in this share of seeds
 PLANT_CHANGE_FIR_BASE = 55  # k of the plant change in 4.8-4.13 (spec [fir.base])
 SETPOINT_CHANGE_SS = 200  # k of the set-point change / start of the sinusoid (4.4.1)
+# Figure 4.6: the longest stretch of the set-point run free of set-point steps (75 -> 200),
+# 25 steps after the step at k = 75 (the settle of segment_offsets); 25 whole periods of P = 4.
+SP_SPECTRUM_WINDOW = (100, 200)
+N_FIR = 3  # FIR parameters: excitation of order 3 ("three-parameter model", 4.3.1)
+
+
+def theta_held(cases: tuple[str, ...]) -> Trivialiser:
+    """A :data:`Trivialiser` for the adaptation claims: ``theta_hat`` held at the initial MPC
+    model (``theta_model0`` of the spec) for the whole run, i.e. no learning at all."""
+
+    def trivialise(traces: dict[str, Trace]) -> dict[str, Trace]:
+        from empc_cli.runs.pe_mpc import scenario_params
+
+        out = dict(traces)
+        for case in cases:
+            tr = traces[case]
+            theta0 = np.asarray(scenario_params(tr.config)["theta_model0"], dtype=float)
+            ad = dict(tr.groups["adaptation"])
+            ad["theta_hat"] = np.broadcast_to(theta0, ad["theta_hat"].shape).copy()
+            out[case] = replace(tr, groups={**tr.groups, "adaptation": ad}, metrics={})
+        return out
+
+    return trivialise
 
 
 def _m(traces: dict[str, Trace], case: str) -> dict[str, float | int]:
@@ -71,6 +97,22 @@ def segment_offsets(tr: Trace, settle: int = 25) -> list[float]:
         for a, b in zip(edges[:-1], edges[1:], strict=True)
         if b - a > settle
     ]
+
+
+def _regulates(case: str):
+    """Zero set-point runs: |mean y| from k = 25 on (the settle of the tracking claim)."""
+
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        value = max(segment_offsets(traces[case]))
+        return value < TRACK_BAND, value
+
+    return predicate
+
+
+def _sp_input_rich(traces: dict[str, Trace]) -> tuple[bool, float]:
+    lo, hi = SP_SPECTRUM_WINDOW
+    value = float(complex_sinusoids(traces["fir-setpoint"].u.values[lo:hi, 0]))
+    return value >= N_FIR, value
 
 
 def _sp_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -251,6 +293,17 @@ CLAIMS = [
         expected=False,
     ),
     Claim(
+        "pe-reg-regulates",
+        "fig4_01",
+        "Regulation to zero: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-regulation",),
+        _regulates("fir-regulation"),
+        seeded=True,
+    ),
+    Claim(
         "pe-reg-rls-converges",
         "fig4_02",
         "Regulation: the RLS estimates converge to the true FIR coefficients",
@@ -260,6 +313,7 @@ CLAIMS = [
         ("fir-regulation",),
         _reg_rls,
         seeded=True,
+        trivial=theta_held(("fir-regulation",)),
     ),
     Claim(
         "pe-reg-periodic",
@@ -323,6 +377,7 @@ CLAIMS = [
         ("fir-setpoint",),
         _sp_converges,
         seeded=True,
+        trivial=theta_held(("fir-setpoint",)),
     ),
     Claim(
         "pe-sp-reset-speedup",
@@ -333,6 +388,19 @@ CLAIMS = [
         E,
         ("fir-setpoint",),
         _sp_reset_speedup,
+        seeded=True,
+        trivial=theta_held(("fir-setpoint",)),
+    ),
+    Claim(
+        "pe-sp-input-rich",
+        "fig4_06",
+        "Set-point: the input spectrum shows excitation suited to three parameters",
+        f"two-sided spectral lines (> 10 % of max, DC once) of u over k = {SP_SPECTRUM_WINDOW[0]}"
+        f"..{SP_SPECTRUM_WINDOW[1] - 1} (no set-point step inside)",
+        f">= {N_FIR}",
+        E,
+        ("fir-setpoint",),
+        _sp_input_rich,
         seeded=True,
     ),
     Claim(
@@ -369,6 +437,17 @@ CLAIMS = [
         expected=False,
     ),
     Claim(
+        "pe-base-regulates",
+        "fig4_08",
+        "Base example: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-base",),
+        _regulates("fir-base"),
+        seeded=True,
+    ),
+    Claim(
         "pe-base-converges",
         "fig4_09",
         "Base example (P = 3, rho0 = 2.5): estimates converge after the plant change at k = 55",
@@ -377,6 +456,18 @@ CLAIMS = [
         E,
         ("fir-base",),
         _base_converges,
+        seeded=True,
+        trivial=theta_held(("fir-base",)),
+    ),
+    Claim(
+        "pe-long-horizon-regulates",
+        "fig4_10",
+        "P = 5: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-long-horizon",),
+        _regulates("fir-long-horizon"),
         seeded=True,
     ),
     Claim(
@@ -389,12 +480,24 @@ CLAIMS = [
         ("fir-base", "fir-long-horizon"),
         _slower("fir-long-horizon"),
         seeded=True,
+        trivial=theta_held(("fir-base", "fir-long-horizon")),
         min_fraction=SLOWER_SHARE,
         # Does not reproduce consistently: slower than the base in 60 % of seeds 0-49
         # (median +3 steps). It passed (100 %, +23) only while the base run's PE set was
         # computed inexactly on the boundary (spurious empty sets and roots off by ~1e-9,
         # 755 fallback steps over seeds 0-49, now 152; P = 5 has none either way).
         expected=False,
+    ),
+    Claim(
+        "pe-small-rho-regulates",
+        "fig4_12",
+        "rho0 = 1.8: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-small-rho",),
+        _regulates("fir-small-rho"),
+        seeded=True,
     ),
     Claim(
         "pe-small-rho-slower",
@@ -406,6 +509,7 @@ CLAIMS = [
         ("fir-base", "fir-small-rho"),
         _slower("fir-small-rho"),
         seeded=True,
+        trivial=theta_held(("fir-base", "fir-small-rho")),
         min_fraction=SLOWER_SHARE,
         # Does not reproduce: slower than the base in 28 % of seeds 0-49 (median -8.5 steps,
         # i.e. usually faster); PE-NOTES.md's prototype found about a third. (70 %, +5.5,
@@ -439,6 +543,7 @@ CLAIMS = [
         ("ss-full-state",),
         _ss_estimates("ss-full-state"),
         seeded=True,
+        trivial=theta_held(("ss-full-state",)),
     ),
     Claim(
         "pe-ss-tracks",
@@ -515,6 +620,7 @@ CLAIMS = [
         ("ss-kalman",),
         _ss_estimates("ss-kalman"),
         seeded=True,
+        trivial=theta_held(("ss-kalman",)),
     ),
     Claim(
         "pe-ssk-sine-pe-inactive",
@@ -568,6 +674,7 @@ CLAIMS = [
         ("ss-kalman",),
         _ssk_kf,
         seeded=True,
+        trivial=trivial_estimate(("ss-kalman",), "prior"),
         # Borderline: rms(x - x_hat) median 0.024, below sd(v) in 58 % of seeds. The filter
         # runs on the RLS model (wrong before the first update at k = 50), so its error is
         # above the ~0.014 of a filter with the true model.

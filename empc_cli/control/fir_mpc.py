@@ -12,8 +12,10 @@ Cost over ``y_{k+1} ... y_{k+Np}`` and ``u_k ... u_{k+Np-1}``::
     J = 1/2 sum_j Q (y_{k+j+1} - y_s)^2 + R v_j^2,   v_j = u_{k+j} (4.31a) or
                                                       v_j = u_{k+j} - u_{k+j-1} (4.32, 4.33a)
 
-condensed into ``1/2 U' H U + g' U + const``. ``H`` is built when the model changes (every
-model update), ``g`` each step.
+condensed into ``1/2 U' H U + g' U + const``. ``delta_u_first = False`` (a reading of
+(4.32) tested in docs/deviations.md, not the default) drops the first move's term
+``R (u_k - u_{k-1})^2``, so the cost no longer ties ``u_k`` to the applied ``u_{k-1}``.
+``H`` is built when the model changes (every model update), ``g`` each step.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from empc_cli.control.pe import (
     feasible_set,
     rescue_vertex,
     schur_coefficients,
+    shift_set,
     solve_pe_qp,
 )
 from empc_cli.control.qp import solve_box_qp
@@ -59,11 +62,16 @@ def arma_model(theta: ArrayLike) -> Model:
 class OutputMPC:
     """Condensed output-tracking MPC with a penalty on ``u`` or on ``delta u``."""
 
-    def __init__(self, horizon: int, Q: float, R: float, delta_u: bool) -> None:
+    def __init__(
+        self, horizon: int, Q: float, R: float, delta_u: bool, delta_u_first: bool = True
+    ) -> None:
         self.Np, self.Q, self.R, self.delta_u = int(horizon), float(Q), float(R), delta_u
+        self.delta_u_first = delta_u_first
         M = np.eye(self.Np)
         if delta_u:
             M -= np.eye(self.Np, k=-1)  # v = M U - e_1 u_prev
+            if not delta_u_first:
+                M[0] = 0.0  # (4.32) read from j = 1: no term on u_k - u_{k-1}
         self.M = M
         self.H = np.zeros((self.Np, self.Np))
         self.Phi = np.zeros((self.Np, 1))
@@ -88,7 +96,7 @@ class OutputMPC:
         """``g`` and the constant of the cost for state ``x0``, set-point and last input."""
         e = self.Phi @ np.asarray(x0, dtype=float) - y_s
         d = np.zeros(self.Np)
-        if self.delta_u:
+        if self.delta_u and self.delta_u_first:
             d[0] = u_prev
         g = self.Q * self.Gamma.T @ e - self.R * self.M.T @ d
         return g, 0.5 * (self.Q * e @ e + self.R * d @ d)
@@ -100,6 +108,10 @@ class PESettings:
     n_lags: int  # N, dimension of the excited regressor
     rho0: float  # SRC level (4.22)
     regressor: str  # "inputs": N input lags (4.24); "arma": the RLS regressor [u_k, y_k]
+    # Input entries of the regressors (a reading tested in docs/deviations.md): "input" u_i
+    # as (4.22)-(4.24) write it; "steady" u_i - u_s, u_s = y_s / (model DC gain) of the
+    # current model and set-point; "mean" u_i minus the mean of the past inputs in Omega_k.
+    signal: str = "input"
 
 
 class AdaptivePEMPC:
@@ -163,17 +175,28 @@ class AdaptivePEMPC:
             self.on_model_update(self.theta_model)
         return True
 
-    def _rows(self, n: int) -> FloatArray:
-        """Regressors ``phi_{k-j}``, j = 0..P-1, decision slot first, first ``n`` entries."""
+    def _offset(self, k: int) -> float:
+        """What ``pe.signal`` subtracts from each input entry of the regressors."""
+        sig = self.pe.signal
+        if sig == "input":
+            return 0.0
+        if sig == "steady":  # steady-state input of the current model: y_s / sum(Markov)
+            return self.setpoint(k) / float(np.sum(self.mpc.Gamma[:, 0]))
+        P, n = self.pe.P, self.pe.n_lags  # "mean": past inputs that enter Omega_k
+        return float(np.mean(self.u_hist[-(P + n - 2) :]))
+
+    def _rows(self, n: int, offset: float = 0.0) -> FloatArray:
+        """Regressors ``phi_{k-j}``, j = 0..P-1, decision slot first, first ``n`` entries;
+        input entries minus ``offset``."""
         P, u, y = self.pe.P, self.u_hist, self.y_hist
         k = len(u)  # u_hist holds u_0 .. u_{k-1}
         rows = np.zeros((P, n))
         for j in range(P):
             i = k - j  # phi_i, with u_k the decision (0 placeholder)
             if self.pe.regressor == "inputs":
-                entries = [0.0 if j == lag == 0 else u[i - lag] for lag in range(n)]
+                entries = [0.0 if j == lag == 0 else u[i - lag] - offset for lag in range(n)]
             else:  # [u_i, y_i]
-                entries = [0.0 if j == 0 else u[i], y[i]][:n]
+                entries = [0.0 if j == 0 else u[i] - offset, y[i]][:n]
             rows[j] = entries
         return rows
 
@@ -182,15 +205,16 @@ class AdaptivePEMPC:
         if pe is None or k < pe.P + 1 or len(self.u_hist) < pe.P + pe.n_lags - 2:
             return None, None, 0  # warm-up: plain MPC for the first P + 1 steps (4.3.1)
         n = min(self._lags + 1, pe.n_lags)
+        off = self._offset(k)
         while True:
-            rows = self._rows(n)
+            rows = self._rows(n, off)
             c = schur_coefficients(rows[0, 1:], rows[1:], pe.rho0)
             if c.d_positive or n == 1:
                 break
             n -= 1
         self._lags = n
-        fs = feasible_set(c, self.u_min, self.u_max)
-        return c, rescue_vertex(fs, c, rows[0, 1:], rows[1:], pe.rho0), n
+        fs = feasible_set(c, self.u_min - off, self.u_max - off)
+        return c, shift_set(rescue_vertex(fs, c, rows[0, 1:], rows[1:], pe.rho0), off), n
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[FloatArray, dict[str, object]]:
         t0 = time.perf_counter()
@@ -212,12 +236,14 @@ class AdaptivePEMPC:
         if fs is None or fs.full_box:
             res = solve_box_qp(self.mpc.H, g, lb, ub, method=self.qp_method)
             active, binding, n_qp, st_up, st_lo, fallback = Side.NONE, False, 1, -1, -1, False
+            u_up = u_lo = nan
         else:
             sol = solve_pe_qp(
                 self.mpc.H, g, lb, ub, fs, self.u_hist[-self.pe.P], method=self.qp_method
             )
             res, active, binding, n_qp = sol.result, sol.active, sol.binding, sol.n_qp
             st_up, st_lo, fallback = sol.status_upper, sol.status_lower, sol.fallback
+            u_up, u_lo = sol.u_upper, sol.u_lower
         if c is not None:
             info.update(
                 {
@@ -238,6 +264,8 @@ class AdaptivePEMPC:
                 "pe.status_upper": st_up,
                 "pe.status_lower": st_lo,
                 "pe.fallback": int(fallback),
+                "pe.u_upper": u_up,
+                "pe.u_lower": u_lo,
                 "status": int(res.status),
                 "cost": res.obj + const,
                 "solve_time_s": time.perf_counter() - t0,

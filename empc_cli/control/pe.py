@@ -228,6 +228,21 @@ def rescue_vertex(
     )
 
 
+def shift_set(fs: FeasibleSet, offset: float) -> FeasibleSet:
+    """``fs`` computed for ``v = u - offset``, moved back to ``u`` (roots, intervals, bounds).
+
+    Used when the excitation condition is read on a deviation of the input (spec
+    ``pe_signal``): the regressors hold ``u_i - offset`` and the feasible set of ``v_k`` is
+    cut to ``[u_min - offset, u_max - offset]``.
+    """
+    if offset == 0.0:
+        return fs
+    roots = (fs.roots[0] + offset, fs.roots[1] + offset)
+    intervals = tuple((lo + offset, hi + offset, side) for lo, hi, side in fs.intervals)
+    bounds = (fs.bounds[0] + offset, fs.bounds[1] + offset)
+    return FeasibleSet(fs.case, roots, intervals, fs.full_box, bounds)
+
+
 @dataclass(frozen=True)
 class PESolution:
     result: QPResult  # the chosen QP (or the fallback QP with u_0 fixed)
@@ -237,6 +252,8 @@ class PESolution:
     status_upper: int  # QP of the branch on/above the high root; -1 when not solved
     status_lower: int  # QP of the branch on/below the low root; -1 when not solved
     fallback: bool
+    u_upper: float = float("nan")  # first move of the upper-branch QP (NaN: not solved / failed)
+    u_lower: float = float("nan")  # first move of the lower-branch QP
 
 
 def _chosen_side(u0: float, side: Side, fs: FeasibleSet) -> Side:
@@ -269,6 +286,7 @@ def solve_pe_qp(
     lb = np.array(lb, dtype=float)
     ub = np.array(ub, dtype=float)
     status = {Side.UPPER: -1, Side.LOWER: -1}
+    first = {Side.UPPER: float("nan"), Side.LOWER: float("nan")}
     best: tuple[QPResult, Side] | None = None
     for lo, hi, side in fs.intervals:
         lb_i, ub_i = lb.copy(), ub.copy()
@@ -276,6 +294,8 @@ def solve_pe_qp(
         res = solve_box_qp(H, g, lb_i, ub_i, method=method)
         if side in status:
             status[side] = int(res.status)
+            if res.ok:
+                first[side] = float(res.u[0])
         if res.ok and (best is None or res.obj < best[0].obj):
             best = (res, side)
     n_qp = len(fs.intervals)
@@ -284,7 +304,15 @@ def solve_pe_qp(
         lb[0] = ub[0] = u0
         res = solve_box_qp(H, g, lb, ub, method=method)
         return PESolution(
-            res, Side.NONE, False, n_qp + 1, status[Side.UPPER], status[Side.LOWER], True
+            res,
+            Side.NONE,
+            False,
+            n_qp + 1,
+            status[Side.UPPER],
+            status[Side.LOWER],
+            True,
+            first[Side.UPPER],
+            first[Side.LOWER],
         )
     res, side = best
     u0 = float(res.u[0])
@@ -296,4 +324,6 @@ def solve_pe_qp(
         status[Side.UPPER],
         status[Side.LOWER],
         False,
+        first[Side.UPPER],
+        first[Side.LOWER],
     )

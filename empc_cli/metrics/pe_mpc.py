@@ -45,6 +45,23 @@ def spectral_peaks(signal: FloatArray, fraction: float = PEAK_FRACTION) -> int:
     return int(np.sum(is_peak & (a >= fraction * a.max())))
 
 
+def complex_sinusoids(signal: FloatArray, fraction: float = PEAK_FRACTION) -> int:
+    """Spectral lines of the two-sided spectrum (complex sinusoids, Corollary 4.2.3): local
+    maxima of the one-sided amplitude above ``fraction`` of the largest line, DC included;
+    a line at 0 or at the Nyquist frequency counts once, any other twice (+-f)."""
+    _, amp = amplitude_spectrum(signal)
+    if amp.size < 2 or amp.max() == 0:
+        return 0
+    padded = np.concatenate([[0.0], amp, [0.0]])
+    is_peak = (padded[1:-1] > padded[:-2]) & (padded[1:-1] >= padded[2:])
+    is_peak &= amp >= fraction * amp.max()
+    weight = np.full(amp.size, 2)
+    weight[0] = 1
+    if signal.size % 2 == 0:
+        weight[-1] = 1  # the Nyquist line of an even-length window
+    return int(np.sum(weight[is_peak]))
+
+
 def periodicity_error(u: FloatArray, period: int, window: int) -> float:
     """max |u_k - u_{k-P}| over the last ``window`` steps, relative to max |u| there."""
     tail = u[-window:]

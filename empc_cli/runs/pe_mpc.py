@@ -23,6 +23,8 @@ solve_time_s (wall time of the whole PE-MPC step: RLS, coefficients, all QPs);
 - status_upper / status_lower: QP status of each branch, -1 when not solved
 - fallback: 1 when the PE set within the bounds was empty and u_k = u_{k-P} was applied
   (Theorem 4.2.2)
+- u_upper / u_lower: first move of the upper / lower branch QP (NaN when that branch was
+  not solved or failed; the chosen u_k is the one with the lower cost)
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ SCENARIOS = {
     "ss": ("full-state", "kalman", "full-state-arma", "kalman-arma"),
 }
 REGRESSORS = ("inputs", "arma")
+PE_SIGNALS = ("input", "steady", "mean")  # readings of the excitation condition (fir_mpc.py)
 FIGURES = {
     "fir-regulation": ("fig4_01", "fig4_02", "fig4_03"),
     "fir-setpoint": ("fig4_04", "fig4_05", "fig4_06", "fig4_07"),
@@ -86,6 +89,10 @@ def scenario_params(config: dict[str, Any]) -> dict[str, Any]:
     params = {**base, **table[scenario]}
     if params["pe_regressor"] not in REGRESSORS:
         raise EmpcError(f"pe_regressor must be one of {', '.join(REGRESSORS)}")
+    if params["pe_signal"] not in PE_SIGNALS:
+        raise EmpcError(f"pe_signal must be one of {', '.join(PE_SIGNALS)}")
+    if params["pe_signal"] == "steady" and model != "fir":
+        raise EmpcError("pe_signal = 'steady' needs a model with a DC gain (fir only)")
     if int(params["steps"]) <= 0:
         raise EmpcError(f"steps must be positive, got {params['steps']}")
     return params
@@ -173,10 +180,12 @@ def build(config: dict[str, Any]):
     """Plant, controller, estimator, initial state and parameters of one case."""
     model = config["run"]["model"]
     p = scenario_params(config)
-    mpc = OutputMPC(p["horizon"], p["Q"], p["R"], bool(p["delta_u"]))
+    mpc = OutputMPC(p["horizon"], p["Q"], p["R"], bool(p["delta_u"]), bool(p["delta_u_first"]))
     n_theta = len(p["rls_theta0"])
     rls = RLS(p["rls_theta0"], float(p["rls_P0"]) * np.eye(n_theta))
-    pe = PESettings(int(p["P"]), int(p["n_lags"]), float(p["rho0"]), p["pe_regressor"])
+    pe = PESettings(
+        int(p["P"]), int(p["n_lags"]), float(p["rho0"]), p["pe_regressor"], p["pe_signal"]
+    )
     estimator = None
     if model == "fir":
         plant = FIRPlant(p["change_steps"], p["thetas"], p["var_v"])
