@@ -39,6 +39,7 @@ READINGS = (
     ("Delta u of (4.32) without the first move's term", {"fir.delta_u_first": False}),
 )
 GRID = 1001
+FIGURE_SEED = 1  # run.seed of experiments/pe_mpc.toml: the run drawn in Figures 4.1-4.18
 
 
 def config(seed: int, overrides: dict) -> dict:
@@ -70,6 +71,7 @@ class BruteForce:
     def __init__(self, ctl, start: int = 75) -> None:
         self.ctl, self.start = ctl, start
         self.steps = 0
+        self.agree = 0  # steps where the brute-force optimum equals the applied cost
         self.worse: list[tuple[int, float]] = []  # (k, chosen cost - brute-force cost)
 
     def control(self, x_hat, k):
@@ -121,7 +123,9 @@ class BruteForce:
                 )
                 best = min(best, float(r.fun))
         gap = chosen - best
-        if gap > 1e-7 * (1.0 + abs(chosen)):
+        tol = 1e-7 * (1.0 + abs(chosen))
+        self.agree += abs(gap) <= tol
+        if gap > tol:
             self.worse.append((k, gap))
 
 
@@ -135,7 +139,7 @@ def _bisect(slack, bad: float, good: float, iters: int = 40) -> float:
     return good
 
 
-def brute_force_run(seed: int) -> tuple[int, list[tuple[int, float]], float]:
+def brute_force_run(seed: int) -> tuple[int, int, list[tuple[int, float]], float]:
     cfg = config(seed, {})
     plant, ctl, estimator, x0, p = build(cfg)
     bf = BruteForce(ctl)
@@ -147,7 +151,7 @@ def brute_force_run(seed: int) -> tuple[int, list[tuple[int, float]], float]:
         abs(np.mean(y[a + 25 : b] - ys[a + 25 : b]))
         for a, b in ((0, 75), (75, 200), (200, res.y.shape[0]))
     ]
-    return bf.steps, bf.worse, float(max(seg))
+    return bf.steps, bf.agree, bf.worse, float(max(seg))
 
 
 def main() -> None:
@@ -161,8 +165,9 @@ def main() -> None:
         f"(`python benchmarks/pe_readings.py --seeds {args.seeds}`); offset = max over set-point "
         f"segments of |mean(y - y_s)| from 25 steps in; tracking = offset < {TRACK_BAND}.",
         "",
-        "| reading | spec option | median offset | fraction tracking | median fallback steps |",
-        "|---|---|---|---|---|",
+        "| reading | spec option | median offset | fraction tracking | median fallback steps "
+        f"| seed {FIGURE_SEED} offset (rank of {args.seeds}) |",
+        "|---|---|---|---|---|---|",
     ]
     default_traces = []
     for name, over in READINGS:
@@ -175,8 +180,13 @@ def main() -> None:
                 default_traces.append(tr)
         opt = ", ".join(f"`{k} = {str(v).lower()}`" for k, v in over.items()) or "(default)"
         tracking = np.mean(np.array(offs) < TRACK_BAND)
+        fig = ""
+        if FIGURE_SEED < args.seeds:  # rank 1 = smallest offset
+            rank = int(np.sum(np.array(offs) < offs[FIGURE_SEED])) + 1
+            fig = f"{offs[FIGURE_SEED]:.3f} ({rank})"
         lines.append(
-            f"| {name} | {opt} | {np.median(offs):.3f} | {tracking:.2f} | {np.median(fbs):.0f} |"
+            f"| {name} | {opt} | {np.median(offs):.3f} | {tracking:.2f} | {np.median(fbs):.0f} "
+            f"| {fig} |"
         )
         print(lines[-1], flush=True)
     gap = max(omega_gap_rls(tr) for tr in default_traces)
@@ -184,12 +194,13 @@ def main() -> None:
         "",
         f"RLS regressor vs (4.24): max |Omega_k difference| over all steps and seeds = {gap:.1e}.",
     ]
-    steps = worse_total = 0
+    steps = worse_total = agree = 0
     worse_lost = steps_lost = 0
     max_gap = 0.0
     for seed in range(args.seeds):
-        n, worse, off = brute_force_run(seed)
+        n, same, worse, off = brute_force_run(seed)
         steps += n
+        agree += same
         worse_total += len(worse)
         max_gap = max([max_gap, *(w for _, w in worse)])
         if off >= TRACK_BAND:
@@ -198,8 +209,8 @@ def main() -> None:
     lines.append(
         "Two-QP split vs brute-force 1-D search over u_k (default reading, k >= 75, all N "
         f"lags, no fallback): {steps} steps checked, {steps_lost} of them in seeds that lose "
-        f"tracking; brute force cheaper at {worse_total} steps ({worse_lost} in those seeds), "
-        f"largest cost gap {max_gap:.1e}."
+        f"tracking; same optimal cost (to 1e-7 relative) at {agree}; brute force cheaper at "
+        f"{worse_total} steps ({worse_lost} in those seeds), largest cost gap {max_gap:.1e}."
     )
     lines.append(f"Wall time {time.perf_counter() - t0:.0f} s.")
     text = "\n".join(lines) + "\n"

@@ -198,10 +198,14 @@ def _constraints_axis(ax, trace: Trace, window: slice, branches: bool = False) -
     ax.plot(t, u, "-", color=COLORS["input"], lw=0.8)
     ax.plot(t, u, "o", color=COLORS["input"], ms=ms - 1, label="chosen u_k")
     case = pe["case_code"][window]
-    interval = case == 3
-    ax.vlines(t[interval], roots[interval, 0], roots[interval, 1], color="k", lw=2.5, alpha=0.3)
-    exterior = case == 2
-    ax.vlines(t[exterior], roots[exterior, 0], roots[exterior, 1], color="red", lw=2.5, alpha=0.2)
+    for code, color, alpha, name in (
+        (3, "k", 0.3, "feasible between roots (alpha < 0)"),
+        (2, "red", 0.2, "excluded between roots (alpha > 0)"),
+    ):
+        sel = case == code
+        if sel.any():
+            r = np.clip(roots[sel], lo_ax, hi_ax)
+            ax.vlines(t[sel], r[:, 0], r[:, 1], color=color, lw=2.5, alpha=alpha, label=name)
     ax.set_ylabel("u and constraints [-]")
     ax.set_xlabel("time step k")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, markerscale=0.8)
@@ -216,8 +220,7 @@ def draw_constraints_window(trace: Trace, fig_id: str) -> Figure:
         fig,
         fig_id,
         trace,
-        f"k = {lo}..{hi - 1}; red bar: excluded (alpha > 0); grey bar: feasible (alpha < 0);"
-        "\nsquares: each branch QP's first move, the cheaper one is applied",
+        f"k = {lo}..{hi - 1}; squares: each branch QP's first move,\nthe cheaper one is applied",
     )
     return fig
 
