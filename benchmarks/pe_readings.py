@@ -14,6 +14,11 @@ It also checks, on the default runs, two things that are not spec options:
   step with all N lags and no fallback from k = 75 on.
 
     nice -n 5 .venv/bin/python benchmarks/pe_readings.py --seeds 50 --out build/pe_readings.md
+
+With ``--regulation`` it instead measures the zero-set-point runs (Figs 4.1, 4.8, 4.10,
+4.12): the mean input and output over the last whole periods against sqrt(rho0) / P, the
+mean of the impulse train +-sqrt(rho0) every P steps (Omega = rho0 I, the least-energy
+PE input the loop settles on).
 """
 
 from __future__ import annotations
@@ -28,8 +33,9 @@ from scipy.optimize import minimize_scalar
 from empc_cli.claims.pe_mpc import TRACK_BAND, segment_offsets
 from empc_cli.control.qp import solve_box_qp
 from empc_cli.core.loop import simulate
+from empc_cli.metrics.pe_mpc import periodicity_error
 from empc_cli.runs import EXPERIMENTS, resolve_config
-from empc_cli.runs.pe_mpc import MeasurementTap, build, run
+from empc_cli.runs.pe_mpc import MeasurementTap, build, run, scenario_params
 
 CASE = "fir-setpoint"
 READINGS = (
@@ -154,12 +160,55 @@ def brute_force_run(seed: int) -> tuple[int, int, list[tuple[int, float]], float
     return bf.steps, bf.agree, bf.worse, float(max(seg))
 
 
+REGULATION = ("fir-regulation", "fir-base", "fir-long-horizon", "fir-small-rho")
+
+
+def regulation_table(seeds: int) -> list[str]:
+    lines = [
+        f"Zero-set-point runs, seeds 0-{seeds - 1} (`python benchmarks/pe_readings.py "
+        f"--regulation --seeds {seeds}`), over the last whole periods of P (>= 60 steps); "
+        "periodic = max |u_k - u_{k-P}| / max |u| < 0.05 there.",
+        "",
+        "| case | P | rho0 | sqrt(rho0) / P | median abs mean u | median abs mean y "
+        "| fraction periodic | min abs mean u, periodic seeds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for case in REGULATION:
+        mean_u, mean_y, periodic = [], [], []
+        for seed in range(seeds):
+            tr = run(
+                resolve_config("pe-mpc", {**EXPERIMENTS["pe-mpc"].cases[case], "run.seed": seed})
+            )
+            p = scenario_params(tr.config)
+            P, rho0 = int(p["P"]), float(p["rho0"])
+            u, y = tr.u.values[:, 0], tr.y.values[:, 0]
+            w = P * int(np.ceil(60 / P))
+            mean_u.append(abs(u[-w:].mean()))
+            mean_y.append(abs(y[-w:].mean()))
+            periodic.append(periodicity_error(u, P, w) < 0.05)
+        mu, per = np.array(mean_u), np.array(periodic)
+        low = f"{mu[per].min():.3f}" if per.any() else "-"
+        lines.append(
+            f"| {case} | {P} | {rho0:g} | {np.sqrt(rho0) / P:.3f} | {np.median(mu):.3f} "
+            f"| {np.median(mean_y):.3f} | {per.mean():.2f} | {low} |"
+        )
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--regulation", action="store_true", help="zero-set-point runs instead")
     args = ap.parse_args()
     t0 = time.perf_counter()
+    if args.regulation:
+        text = "\n".join(regulation_table(args.seeds)) + "\n"
+        print(text)
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(text)
+        return
     lines = [
         f"Readings of (4.22)-(4.32) on case {CASE}, seeds 0-{args.seeds - 1} "
         f"(`python benchmarks/pe_readings.py --seeds {args.seeds}`); offset = max over set-point "

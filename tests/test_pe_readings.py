@@ -104,3 +104,22 @@ def test_bad_pe_signal_is_a_one_line_error():
         run(_config("fir-setpoint", **{"fir.pe_signal": "other"}))
     with pytest.raises(EmpcError, match="fir only"):
         run(_config("ss-full-state", **{"ss.pe_signal": "steady"}))
+
+
+def test_with_p_equal_n_the_excitation_condition_forces_a_mean_input():
+    """P = N (Figs 4.8, 4.12): 1'Omega_k 1 / N is the mean square of the N-step input sums,
+    so Omega_k >= rho0 I keeps them away from zero; for a P-periodic input 1 is an
+    eigenvector of Omega_k with eigenvalue (sum over a period)^2, so |mean u| >=
+    sqrt(rho0) / P in the periodic limit."""
+    rng = np.random.default_rng(0)
+    N = P = 3
+    for _ in range(50):
+        u = rng.normal(size=P + N - 1)
+        phis = np.array([u[j : j + N][::-1] for j in range(P)])
+        omega = phis.T @ phis
+        sums = phis.sum(axis=1)
+        assert np.linalg.eigvalsh(omega)[0] <= np.mean(sums**2) + 1e-12
+        period = rng.normal(size=P)
+        seq = np.tile(period, 3)
+        phis = np.array([seq[j + N : j + 2 * N][::-1] for j in range(P)])
+        np.testing.assert_allclose(phis.T @ phis @ np.ones(N), period.sum() ** 2 * np.ones(N))

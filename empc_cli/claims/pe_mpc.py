@@ -302,6 +302,14 @@ CLAIMS = [
         ("fir-regulation",),
         _regulates("fir-regulation"),
         seeded=True,
+        # Threshold: the band of pe-sp-tracks (a quarter of a unit set-point step), reused
+        # unchanged for every zero-set-point run (chosen from the thesis's "regulation to
+        # zero"/"follow the set-point", not from these runs). Holds in 62 % of seeds 0-49
+        # (median 0.14): the loop settles near the least-energy PE input, the impulse train
+        # +-sqrt(rho0) every P steps (Omega = rho0 I), whose mean is sqrt(rho0) / P = 0.23
+        # for P = 7 whenever the pulses share a sign; the output mean is the DC gain (0.94)
+        # times that. `python benchmarks/pe_readings.py --regulation` measures it.
+        expected=False,
     ),
     Claim(
         "pe-reg-rls-converges",
@@ -355,7 +363,7 @@ CLAIMS = [
         # Omega ~ rho0 I, where alpha << 0 and the feasible first move shrinks to a point, so
         # the input is pinned to a periodic pattern whose mean the MPC cannot move; measured
         # offsets 0.19-1.56 (seeds 0-3). The thesis-literal split (u <= low root or u >= high
-        # root also when alpha < 0) tracked no better (PE-NOTES.md saw 0.5-0.8). Branch
+        # root also when alpha < 0) tracked no better (an earlier prototype: 0.5-0.8). Branch
         # ties are not the cause (seed 1: one tie in 48 two-QP steps). Not a bug of the loop
         # (review, seeds 0-3): the same loop without PE, fed the PE run's model updates,
         # tracks (offsets <= 0.036; without PE and with its own RLS, u stays 0 and
@@ -365,6 +373,10 @@ CLAIMS = [
         # intervals, all 3 lags, no fallback; by k = 224 u locks into a 4-periodic pattern
         # (max |u_k - u_{k-4}| = 0.006 over k = 240-299) of mean -0.58, and y stays at -0.58.
         # (Before the PE-set fixes of the review the same seed drifted to y = +3.)
+        # Readings ruled out over seeds 0-49 (docs/deviations.md, benchmarks/pe_readings.py):
+        # PE on u - u_s or on u minus the window mean, the RLS regressor (the same Omega_k
+        # for the FIR model), (4.32) without the first move's term: none tracks in any seed;
+        # the two-QP choice equals a brute-force 1-D search over u_k at every checked step.
         expected=False,
     ),
     Claim(
@@ -446,6 +458,12 @@ CLAIMS = [
         ("fir-base",),
         _regulates("fir-base"),
         seeded=True,
+        # Holds in 18 % of seeds 0-49 (median 0.67). With P = N = 3 the constant vector is an
+        # eigenvector of Omega_k of a P-periodic input with eigenvalue (sum over a period)^2,
+        # so Omega_k >= rho0 I forces |mean u| >= sqrt(rho0) / P = 0.53 (plant DC gain 1.0
+        # after k = 55): a zero-mean periodic limit is infeasible
+        # (test_with_p_equal_n_the_excitation_condition_forces_a_mean_input).
+        expected=False,
     ),
     Claim(
         "pe-base-converges",
@@ -469,6 +487,10 @@ CLAIMS = [
         ("fir-long-horizon",),
         _regulates("fir-long-horizon"),
         seeded=True,
+        # Holds in no seed of 0-49 (median 0.35): the input becomes P-periodic near the
+        # impulse train of mean sqrt(rho0) / P = 0.32 (benchmarks/pe_readings.py
+        # --regulation), and the plant's DC gain after k = 55 is 1.0.
+        expected=False,
     ),
     Claim(
         "pe-long-horizon-slower",
@@ -498,6 +520,11 @@ CLAIMS = [
         ("fir-small-rho",),
         _regulates("fir-small-rho"),
         seeded=True,
+        # Holds in 36 % of seeds 0-49 (median 0.31); as for the base case (P = N = 3) a
+        # periodic limit needs |mean u| >= sqrt(1.8) / 3 = 0.45; only 22 % of seeds are
+        # periodic over the last 60 steps, and the claim's window (k >= 25) holds the
+        # transient (benchmarks/pe_readings.py --regulation).
+        expected=False,
     ),
     Claim(
         "pe-small-rho-slower",
@@ -512,7 +539,7 @@ CLAIMS = [
         trivial=theta_held(("fir-base", "fir-small-rho")),
         min_fraction=SLOWER_SHARE,
         # Does not reproduce: slower than the base in 28 % of seeds 0-49 (median -8.5 steps,
-        # i.e. usually faster); PE-NOTES.md's prototype found about a third. (70 %, +5.5,
+        # i.e. usually faster); an earlier prototype found about a third. (70 %, +5.5,
         # before the review's PE-set fixes: the base run then had 755 spurious-or-real
         # fallback steps over these seeds, now 152.)
         expected=False,
@@ -558,7 +585,7 @@ CLAIMS = [
         # Does not reproduce: with Q = 0.1 on y_s - y and R = 1000 on delta u the delta-u term
         # dominates the QP objective, so the PE branch nearest u_{k-1} wins whatever the
         # tracking error; y wanders (offset < 0.1 in 36 % of seeds). Even without PE
-        # (rho0 = 0) the loop overshoots to ~1.7 (PE-NOTES.md: ~1.65). The weights alone do
+        # (rho0 = 0) the loop overshoots to ~1.7 (an earlier prototype: ~1.65). The weights alone do
         # it: the unconstrained MPC law on the true model gives closed-loop poles
         # 0.9947 +- 0.036j (|z| = 0.9953); noise-free with the bounds, y peaks at 1.67
         # (k = 85) and is 0.75 at k = 199.
@@ -574,7 +601,7 @@ CLAIMS = [
         ("ss-full-state",),
         _approach_one_qp("ss-full-state"),
         seeded=True,
-        # Does not reproduce (as PE-NOTES.md found): with PE on two input lags the slowly
+        # Does not reproduce (as an earlier prototype found): with PE on two input lags the slowly
         # ramping input (R = 1000 on delta u) is not rich, so PE is active from the end of
         # the warm-up; median plain-QP share 0.37 (seeds 0-19).
         expected=False,
@@ -591,7 +618,7 @@ CLAIMS = [
         seeded=True,
         # Not reproduced either: median plain-QP share 0.75 (seeds 0-19). The warm-up ramp
         # (u ~ 0.01-0.02 after P + 1 = 19 steps) leaves sum u^2 < rho0, so the first PE steps
-        # force a split; the forced sign flip then slows the approach. PE-NOTES.md's
+        # force a split; the forced sign flip then slows the approach. An earlier
         # prototype reproduced it.
         expected=False,
     ),

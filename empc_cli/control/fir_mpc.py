@@ -122,7 +122,7 @@ class AdaptivePEMPC:
     (covariance reset if asked), PE coefficients from the past inputs, one QP or the split.
 
     While the trailing block D (4.25) is not positive definite no first move can make
-    ``Omega_k > rho0 I``. Rule (PE-NOTES.md): the exact test is applied to the largest
+    ``Omega_k > rho0 I``. Rule (docs/deviations.md): the exact test is applied to the largest
     ``n <= N`` leading regressor entries whose D is positive definite, with ``n`` growing by
     at most one per step (``pe/lags``). A PE set that only rounding made empty (D nearly
     singular on the boundary) is replaced by its vertex if that passes the full-matrix test

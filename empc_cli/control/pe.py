@@ -18,7 +18,7 @@ By Theorem 4.1.2 (Schur complement, 4.25-4.26) the matrix is positive definite i
     alpha = 1 - z' D^-1 z,  beta = -z' D^-1 c,  gamma = s - rho0 - c' D^-1 c.
 
 This is (4.27)-(4.28) with a corrected (4.28b): the printed beta multiplies the sum of
-past inputs by ``z' D^-1 z`` instead of taking ``z' D^-1 c`` (see shared/PE-NOTES.md).
+past inputs by ``z' D^-1 z`` instead of taking ``z' D^-1 c`` (docs/deviations.md).
 For PE on N input lags, ``z = [u_{k-1}, ..., u_{k-N+1}]`` and ``phi_{k-j}`` are the input
 lag vectors (4.24); the same form covers any regressor whose only unknown entry is ``u``
 (e.g. the ARMA regressor ``[u_k, y_k]`` of (4.35) one step ahead).
@@ -279,7 +279,7 @@ def solve_pe_qp(
 ) -> PESolution:
     """Best of one box QP per PE interval (first move bounded to it): (4.31d) as two QPs.
 
-    When the PE set is empty within the bounds (the boundary degeneracy of PE-NOTES.md)
+    When the PE set is empty within the bounds (boundary degeneracy: Omega_{k-1} ~ rho0 I)
     the first move is fixed to ``fallback_u0`` (``u_{k-P}`` of Theorem 4.2.2, clipped to
     the bounds), the rest of the horizon is optimised and the result is flagged.
     """
