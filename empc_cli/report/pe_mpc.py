@@ -63,10 +63,20 @@ def _io(ax_u, ax_y, trace: Trace) -> None:
 
 
 def draw_io(trace: Trace, fig_id: str) -> Figure:
-    """Input (with bounds dotted) and output with the set-point dashed."""
-    fig, (ax_u, ax_y) = new_figure(2, height_in=4.2)
+    """Input (with bounds dotted) and output with the set-point dashed; the title states the
+    offset the tracking/regulation claims measure on this trace."""
+    from empc_cli.claims.pe_mpc import segment_offsets
+
+    fig, (ax_u, ax_y) = new_figure(2, height_in=4.4)
     _io(ax_u, ax_y, trace)
-    _suptitle(fig, fig_id, trace)
+    offset = max(segment_offsets(trace))
+    _suptitle(
+        fig,
+        fig_id,
+        trace,
+        "thesis: the output follows the set-point;\n"
+        f"here: |mean(y - y_s)| up to {offset:.2f} (per set-point segment, from 25 steps in)",
+    )
     return fig
 
 
