@@ -94,6 +94,7 @@ RULES: tuple[tuple[str, str, Rule], ...] = (
         ),
     ),
     ("pe-mpc", "*pe_regressor", Rule(choices=("inputs", "arma"))),
+    ("pe-mpc", "*pe_signal", Rule(choices=("input", "steady", "mean"))),
     ("pe-mpc", "*.estimator", Rule(choices=("none", "kalman"))),
     # counts, seeds, step indices
     ("pe-mpc", "*change_steps", NON_NEGATIVE),

@@ -521,7 +521,7 @@ CLAIMS = [
         _regulates("fir-small-rho"),
         seeded=True,
         # Holds in 36 % of seeds 0-49 (median 0.31); as for the base case (P = N = 3) a
-        # periodic limit needs |mean u| >= sqrt(1.8) / 3 = 0.45; only 22 % of seeds are
+        # periodic limit needs |mean u| >= sqrt(rho0) / P = 0.45; only 22 % of seeds are
         # periodic over the last 60 steps, and the claim's window (k >= 25) holds the
         # transient (benchmarks/pe_readings.py --regulation).
         expected=False,
