@@ -149,7 +149,10 @@ def test_state_space_mpc_cost_equals_chapter3_condensed_qp(delta_u):
     [
         (["--model", "fir", "--scenario", "kalman"], "unknown scenario 'kalman'"),
         (["--model", "arx", "--scenario", "base"], "'arx' is not one of"),
-        (["--model", "fir", "--scenario", "base", "--steps", "0"], "--steps must be positive"),
+        (
+            ["--model", "fir", "--scenario", "base", "--steps", "0"],
+            "--steps': Input should be greater than or equal to 1",
+        ),
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(args, fragment):
