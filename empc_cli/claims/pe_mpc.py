@@ -6,12 +6,15 @@ a claim did not reproduce it is ``expected=False`` with the measured reason.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from empc_cli.claims import Claim
+from empc_cli.claims import Claim, Trivialiser, trivial_estimate
 from empc_cli.core.trace import Trace
 from empc_cli.metrics.pe_mpc import (
     THETA_TOL,
+    complex_sinusoids,
     convergence_step,
     pe_metrics,
     spectral_peaks,
@@ -27,6 +30,29 @@ ONE_QP_SHARE = 0.95  # "only one QP per step": share of steps solved by the plai
 SLOWER_SHARE = 0.8  # "converges more slowly": in this share of seeds
 PLANT_CHANGE_FIR_BASE = 55  # k of the plant change in 4.8-4.13 (spec [fir.base])
 SETPOINT_CHANGE_SS = 200  # k of the set-point change / start of the sinusoid (4.4.1)
+# Figure 4.6: the longest stretch of the set-point run free of set-point steps (75 -> 200),
+# 25 steps after the step at k = 75 (the settle of segment_offsets); 25 whole periods of P = 4.
+SP_SPECTRUM_WINDOW = (100, 200)
+N_FIR = 3  # FIR parameters: excitation of order 3 ("three-parameter model", 4.3.1)
+
+
+def theta_held(cases: tuple[str, ...]) -> Trivialiser:
+    """A :data:`Trivialiser` for the adaptation claims: ``theta_hat`` held at the initial MPC
+    model (``theta_model0`` of the spec) for the whole run, i.e. no learning at all."""
+
+    def trivialise(traces: dict[str, Trace]) -> dict[str, Trace]:
+        from empc_cli.runs.pe_mpc import scenario_params
+
+        out = dict(traces)
+        for case in cases:
+            tr = traces[case]
+            theta0 = np.asarray(scenario_params(tr.config)["theta_model0"], dtype=float)
+            ad = dict(tr.groups["adaptation"])
+            ad["theta_hat"] = np.broadcast_to(theta0, ad["theta_hat"].shape).copy()
+            out[case] = replace(tr, groups={**tr.groups, "adaptation": ad}, metrics={})
+        return out
+
+    return trivialise
 
 
 def _m(traces: dict[str, Trace], case: str) -> dict[str, float | int]:
@@ -71,6 +97,22 @@ def segment_offsets(tr: Trace, settle: int = 25) -> list[float]:
         for a, b in zip(edges[:-1], edges[1:], strict=True)
         if b - a > settle
     ]
+
+
+def _regulates(case: str):
+    """Zero set-point runs: |mean y| from k = 25 on (the settle of the tracking claim)."""
+
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        value = max(segment_offsets(traces[case]))
+        return value < TRACK_BAND, value
+
+    return predicate
+
+
+def _sp_input_rich(traces: dict[str, Trace]) -> tuple[bool, float]:
+    lo, hi = SP_SPECTRUM_WINDOW
+    value = float(complex_sinusoids(traces["fir-setpoint"].u.values[lo:hi, 0]))
+    return value >= N_FIR, value
 
 
 def _sp_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -251,6 +293,25 @@ CLAIMS = [
         expected=False,
     ),
     Claim(
+        "pe-reg-regulates",
+        "fig4_01",
+        "Regulation to zero: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-regulation",),
+        _regulates("fir-regulation"),
+        seeded=True,
+        # Threshold: the band of pe-sp-tracks (a quarter of a unit set-point step), reused
+        # unchanged for every zero-set-point run (chosen from the thesis's "regulation to
+        # zero"/"follow the set-point", not from these runs). Holds in 62 % of seeds 0-49
+        # (median 0.14): the loop settles near the least-energy PE input, the impulse train
+        # +-sqrt(rho0) every P steps (Omega = rho0 I), whose mean is sqrt(rho0) / P = 0.23
+        # for P = 7 whenever the pulses share a sign; the output mean is the DC gain (0.94)
+        # times that. `python benchmarks/pe_readings.py --regulation` measures it.
+        expected=False,
+    ),
+    Claim(
         "pe-reg-rls-converges",
         "fig4_02",
         "Regulation: the RLS estimates converge to the true FIR coefficients",
@@ -260,6 +321,7 @@ CLAIMS = [
         ("fir-regulation",),
         _reg_rls,
         seeded=True,
+        trivial=theta_held(("fir-regulation",)),
     ),
     Claim(
         "pe-reg-periodic",
@@ -301,7 +363,7 @@ CLAIMS = [
         # Omega ~ rho0 I, where alpha << 0 and the feasible first move shrinks to a point, so
         # the input is pinned to a periodic pattern whose mean the MPC cannot move; measured
         # offsets 0.19-1.56 (seeds 0-3). The thesis-literal split (u <= low root or u >= high
-        # root also when alpha < 0) tracked no better (PE-NOTES.md saw 0.5-0.8). Branch
+        # root also when alpha < 0) tracked no better (an earlier prototype: 0.5-0.8). Branch
         # ties are not the cause (seed 1: one tie in 48 two-QP steps). Not a bug of the loop
         # (review, seeds 0-3): the same loop without PE, fed the PE run's model updates,
         # tracks (offsets <= 0.036; without PE and with its own RLS, u stays 0 and
@@ -311,6 +373,10 @@ CLAIMS = [
         # intervals, all 3 lags, no fallback; by k = 224 u locks into a 4-periodic pattern
         # (max |u_k - u_{k-4}| = 0.006 over k = 240-299) of mean -0.58, and y stays at -0.58.
         # (Before the PE-set fixes of the review the same seed drifted to y = +3.)
+        # Readings ruled out over seeds 0-49 (docs/deviations.md, benchmarks/pe_readings.py):
+        # PE on u - u_s or on u minus the window mean, the RLS regressor (the same Omega_k
+        # for the FIR model), (4.32) without the first move's term: none tracks in any seed;
+        # the two-QP choice equals a brute-force 1-D search over u_k at every checked step.
         expected=False,
     ),
     Claim(
@@ -323,6 +389,7 @@ CLAIMS = [
         ("fir-setpoint",),
         _sp_converges,
         seeded=True,
+        trivial=theta_held(("fir-setpoint",)),
     ),
     Claim(
         "pe-sp-reset-speedup",
@@ -333,6 +400,19 @@ CLAIMS = [
         E,
         ("fir-setpoint",),
         _sp_reset_speedup,
+        seeded=True,
+        trivial=theta_held(("fir-setpoint",)),
+    ),
+    Claim(
+        "pe-sp-input-rich",
+        "fig4_06",
+        "Set-point: the input spectrum shows excitation suited to three parameters",
+        f"two-sided spectral lines (> 10 % of max, DC once) of u over k = {SP_SPECTRUM_WINDOW[0]}"
+        f"..{SP_SPECTRUM_WINDOW[1] - 1} (no set-point step inside)",
+        f">= {N_FIR}",
+        E,
+        ("fir-setpoint",),
+        _sp_input_rich,
         seeded=True,
     ),
     Claim(
@@ -369,6 +449,23 @@ CLAIMS = [
         expected=False,
     ),
     Claim(
+        "pe-base-regulates",
+        "fig4_08",
+        "Base example: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-base",),
+        _regulates("fir-base"),
+        seeded=True,
+        # Holds in 18 % of seeds 0-49 (median 0.67). With P = N = 3 the constant vector is an
+        # eigenvector of Omega_k of a P-periodic input with eigenvalue (sum over a period)^2,
+        # so Omega_k >= rho0 I forces |mean u| >= sqrt(rho0) / P = 0.53 (plant DC gain 1.0
+        # after k = 55): a zero-mean periodic limit is infeasible
+        # (test_with_p_equal_n_the_excitation_condition_forces_a_mean_input).
+        expected=False,
+    ),
+    Claim(
         "pe-base-converges",
         "fig4_09",
         "Base example (P = 3, rho0 = 2.5): estimates converge after the plant change at k = 55",
@@ -378,6 +475,22 @@ CLAIMS = [
         ("fir-base",),
         _base_converges,
         seeded=True,
+        trivial=theta_held(("fir-base",)),
+    ),
+    Claim(
+        "pe-long-horizon-regulates",
+        "fig4_10",
+        "P = 5: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-long-horizon",),
+        _regulates("fir-long-horizon"),
+        seeded=True,
+        # Holds in no seed of 0-49 (median 0.35): the input becomes P-periodic near the
+        # impulse train of mean sqrt(rho0) / P = 0.32 (benchmarks/pe_readings.py
+        # --regulation), and the plant's DC gain after k = 55 is 1.0.
+        expected=False,
     ),
     Claim(
         "pe-long-horizon-slower",
@@ -389,11 +502,28 @@ CLAIMS = [
         ("fir-base", "fir-long-horizon"),
         _slower("fir-long-horizon"),
         seeded=True,
+        trivial=theta_held(("fir-base", "fir-long-horizon")),
         min_fraction=SLOWER_SHARE,
         # Does not reproduce consistently: slower than the base in 60 % of seeds 0-49
         # (median +3 steps). It passed (100 %, +23) only while the base run's PE set was
         # computed inexactly on the boundary (spurious empty sets and roots off by ~1e-9,
         # 755 fallback steps over seeds 0-49, now 152; P = 5 has none either way).
+        expected=False,
+    ),
+    Claim(
+        "pe-small-rho-regulates",
+        "fig4_12",
+        "rho0 = 1.8: the output is regulated to the zero set-point",
+        "|mean(y - y_s)| from k = 25 to the end (zero set-point)",
+        f"< {TRACK_BAND}",
+        E,
+        ("fir-small-rho",),
+        _regulates("fir-small-rho"),
+        seeded=True,
+        # Holds in 36 % of seeds 0-49 (median 0.31); as for the base case (P = N = 3) a
+        # periodic limit needs |mean u| >= sqrt(rho0) / P = 0.45; only 22 % of seeds are
+        # periodic over the last 60 steps, and the claim's window (k >= 25) holds the
+        # transient (benchmarks/pe_readings.py --regulation).
         expected=False,
     ),
     Claim(
@@ -406,9 +536,10 @@ CLAIMS = [
         ("fir-base", "fir-small-rho"),
         _slower("fir-small-rho"),
         seeded=True,
+        trivial=theta_held(("fir-base", "fir-small-rho")),
         min_fraction=SLOWER_SHARE,
         # Does not reproduce: slower than the base in 28 % of seeds 0-49 (median -8.5 steps,
-        # i.e. usually faster); PE-NOTES.md's prototype found about a third. (70 %, +5.5,
+        # i.e. usually faster); an earlier prototype found about a third. (70 %, +5.5,
         # before the review's PE-set fixes: the base run then had 755 spurious-or-real
         # fallback steps over these seeds, now 152.)
         expected=False,
@@ -439,6 +570,7 @@ CLAIMS = [
         ("ss-full-state",),
         _ss_estimates("ss-full-state"),
         seeded=True,
+        trivial=theta_held(("ss-full-state",)),
     ),
     Claim(
         "pe-ss-tracks",
@@ -453,7 +585,7 @@ CLAIMS = [
         # Does not reproduce: with Q = 0.1 on y_s - y and R = 1000 on delta u the delta-u term
         # dominates the QP objective, so the PE branch nearest u_{k-1} wins whatever the
         # tracking error; y wanders (offset < 0.1 in 36 % of seeds). Even without PE
-        # (rho0 = 0) the loop overshoots to ~1.7 (PE-NOTES.md: ~1.65). The weights alone do
+        # (rho0 = 0) the loop overshoots to ~1.7 (an earlier prototype: ~1.65). The weights alone do
         # it: the unconstrained MPC law on the true model gives closed-loop poles
         # 0.9947 +- 0.036j (|z| = 0.9953); noise-free with the bounds, y peaks at 1.67
         # (k = 85) and is 0.75 at k = 199.
@@ -469,7 +601,7 @@ CLAIMS = [
         ("ss-full-state",),
         _approach_one_qp("ss-full-state"),
         seeded=True,
-        # Does not reproduce (as PE-NOTES.md found): with PE on two input lags the slowly
+        # Does not reproduce (as an earlier prototype found): with PE on two input lags the slowly
         # ramping input (R = 1000 on delta u) is not rich, so PE is active from the end of
         # the warm-up; median plain-QP share 0.37 (seeds 0-19).
         expected=False,
@@ -486,7 +618,7 @@ CLAIMS = [
         seeded=True,
         # Not reproduced either: median plain-QP share 0.75 (seeds 0-19). The warm-up ramp
         # (u ~ 0.01-0.02 after P + 1 = 19 steps) leaves sum u^2 < rho0, so the first PE steps
-        # force a split; the forced sign flip then slows the approach. PE-NOTES.md's
+        # force a split; the forced sign flip then slows the approach. An earlier
         # prototype reproduced it.
         expected=False,
     ),
@@ -515,6 +647,7 @@ CLAIMS = [
         ("ss-kalman",),
         _ss_estimates("ss-kalman"),
         seeded=True,
+        trivial=theta_held(("ss-kalman",)),
     ),
     Claim(
         "pe-ssk-sine-pe-inactive",
@@ -568,6 +701,7 @@ CLAIMS = [
         ("ss-kalman",),
         _ssk_kf,
         seeded=True,
+        trivial=trivial_estimate(("ss-kalman",), "prior"),
         # Borderline: rms(x - x_hat) median 0.024, below sd(v) in 58 % of seeds. The filter
         # runs on the RLS model (wrong before the first update at k = 50), so its error is
         # above the ~0.014 of a filter with the true model.
