@@ -6,9 +6,9 @@ seeded by ``run.seed``. Statistics come from ``metrics.auv`` recomputed on the t
 
 from __future__ import annotations
 
-from empc_cli.claims import Claim
+from empc_cli.claims import Claim, trivial_estimate
 from empc_cli.core.trace import Trace
-from empc_cli.metrics.auv import auv_metrics, closed_loop_cost
+from empc_cli.metrics.auv import UNMEASURED_STATES, auv_metrics, closed_loop_cost
 
 OFFSETS = (20, 50, 100)
 OSCILLATION_RATIO = 5.0  # "far above": total variation at least 5x the C4 run's
@@ -21,6 +21,27 @@ EKF_MAX_RMS_M = 0.2  # EKF kappa error below the altimeter noise sd (the raw mea
 # closed-loop cost reduction from C3 (one QP, R_c) to C7 (SQP to convergence, R_c), at 50 and
 # 100 m, where C3 oscillates.
 BENEFIT_SHARE = 0.5
+# Heading backward. Section 3.2.2: Q_c is "a penalty on the angle theta in order to avoid the
+# vehicle heading backward"; section 3.3, C4 from 50 m: "without any potentially dangerous
+# transient". Read (fixed before any multi-seed run was looked at): the nose never passes the
+# vertical dive theta_v = -pi/2 (section 3.3 draws it as "the shortest path" down; past it
+# the vehicle points backwards) and x_c never runs back by more than 1 m, less than half
+# the 2.5 m hull of the chosen vehicle: a drift within the vehicle's own length, invisible
+# on the thesis's trajectory plots (x axes of 100-150 m), is not "heading backward".
+BACKWARD_MARGIN_M = 1.0
+# "the EKF state estimation gives very satisfactory estimates" (section 3.3, read from Fig
+# 3.3(a)), applied to the states the altimeter does not measure (theta, w, q, x_f). Fixed
+# before any multi-seed run was looked at: very satisfactory = rms error after the first
+# 10 s at most a quarter of the state's own sd over the same window, i.e. the estimate
+# explains >= 94 % of the state's variance (on a panel spanning ~4 sd the two curves stay
+# within 1/16 of its height). x_hat = 0 or held at the prior scores >= 1.
+EKF_MAX_ERROR_OVER_SPREAD = 0.25
+# Section 3.5: with the constant weight "the linearized model used in the MPC produces then
+# an ill-conditioned optimization problem"; section 3.4.2: with an ill-conditioned H "a small
+# error in H (stemming from a small model error) can lead to a large error in H^-1" (3.49).
+# Read (fixed before any run was looked at): cond(H) > 100, where a 1 % relative error of H
+# can move the unconstrained plan (3.49) by up to 100 % (relative error <= cond(H) x 1 %).
+COND_LARGE = 100.0
 
 
 def case(controller: str, offset: int) -> str:
@@ -111,16 +132,63 @@ def _saturates(traces: dict[str, Trace]) -> tuple[bool, float]:
     return abs(first - bound) < 1e-9, first
 
 
+def _worst_converged(traces: dict[str, Trace], key: str) -> float:
+    """Max of metric ``key`` over the converged runs; NaN (the claim fails) if none is."""
+    values = [float(m[key]) for m in map(auv_metrics, traces.values()) if m["converged"]]
+    return max(values) if values else float("nan")
+
+
 def _ekf_accurate(traces: dict[str, Trace]) -> tuple[bool, float]:
-    worst = 0.0
-    for tr in traces.values():
-        m = auv_metrics(tr)
-        if m["converged"]:
-            worst = max(worst, float(m["ekf_kappa_rms_error_m"]))
-    return worst < EKF_MAX_RMS_M, worst
+    worst = _worst_converged(traces, "ekf_kappa_rms_error_m")
+    return bool(worst < EKF_MAX_RMS_M), worst
+
+
+def _ekf_unmeasured(state: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        worst = _worst_converged(traces, f"ekf_{state}_error_over_spread")
+        return bool(worst <= EKF_MAX_ERROR_OVER_SPREAD), worst
+
+    return predicate
+
+
+def _no_heading_backward(offset: int):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        m = auv_metrics(traces[case("C4", offset)])
+        drift = float(m["backward_drift_m"])
+        upright = m["time_theta_below_vertical_s"] == 0.0
+        return bool(upright and drift <= BACKWARD_MARGIN_M), drift
+
+    return predicate
+
+
+def _c2_50_fails(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """C2 from 50 m does not converge; the value shown is its backward drift of x_c (m)."""
+    m = auv_metrics(traces[case("C2", 50)])
+    return not m["converged"], float(m["backward_drift_m"])
+
+
+def _cond_large(traces: dict[str, Trace]) -> tuple[bool, float]:
+    cond = _metric(traces, "C3", 100, "median_cond_hessian_transient")
+    return bool(cond > COND_LARGE), cond
 
 
 ALL = tuple(case(c, o) for c in ("C1", "C2", "C3", "C4", "C5", "C6") for o in OFFSETS)
+
+
+def _ekf_unmeasured_claim(state: str, finding: str = "") -> Claim:
+    return Claim(
+        f"auv-ekf-{state.replace('_', '')}-accurate",
+        "fig3_02-32",
+        f"section 3.3: the EKF gives very satisfactory estimates, here of the unmeasured {state}",
+        f"max over converged runs of rms({state}_hat - {state}) / sd({state}) after 10 s",
+        f"<= {EKF_MAX_ERROR_OVER_SPREAD}",
+        "auv",
+        ALL,
+        _ekf_unmeasured(state),
+        trivial=trivial_estimate(ALL, "zero"),
+        expected=not finding,
+    )
+
 
 CLAIMS = [
     Claim(
@@ -167,11 +235,12 @@ CLAIMS = [
         "auv-c2-50-fails",
         "fig3_08-09",
         "C2 fails from 50 m as well (the variable weight is not enough)",
-        "runs that do not converge (loop or no convergence)",
-        "1 of 1",
+        "C2 from 50 m does not converge (loop or no convergence); value shown: its backward "
+        f"drift of x_c [m] (> {BACKWARD_MARGIN_M:g} m: it heads backward)",
+        "not converged",
         "auv",
         (case("C2", 50),),
-        _converged(("C2",), (50,), False),
+        _c2_50_fails,
         # Finding: with our (chosen) vehicle parameters C2 converges from 50 m, slowly
         # (settling ~87 s against ~48 s for C4) and without a loop; it loops from 100 m. The
         # offset where C2 starts to fail is shown by the sweep (figS3_1).
@@ -290,6 +359,44 @@ CLAIMS = [
         "auv",
         ALL,
         _ekf_accurate,
+        trivial=trivial_estimate(ALL, "zero"),
+    ),
+    *(_ekf_unmeasured_claim(state) for state in UNMEASURED_STATES),
+    Claim(
+        "auv-c4-50-no-backward",
+        "fig3_16-17",
+        "C4 from 50 m: no 'potentially dangerous transient', Q_c keeps the vehicle from "
+        "heading backward (sections 3.3, 3.2.2)",
+        "C4 from 50 m: time with theta < -pi/2 and backward drift of x_c [m, value shown]",
+        f"0 s and <= {BACKWARD_MARGIN_M:g} m",
+        "auv",
+        (case("C4", 50),),
+        _no_heading_backward(50),
+        seeded=True,
+    ),
+    Claim(
+        "auv-c4-100-no-backward",
+        "fig3_20-21",
+        "C4 from 100 m: Q_c keeps the vehicle from heading backward (section 3.2.2)",
+        "C4 from 100 m: time with theta < -pi/2 and backward drift of x_c [m, value shown]",
+        f"0 s and <= {BACKWARD_MARGIN_M:g} m",
+        "auv",
+        (case("C4", 100),),
+        _no_heading_backward(100),
+        seeded=True,
+    ),
+    Claim(
+        "auv-cond-c3-100-large",
+        "fig3_34",
+        "section 3.5: with the constant weight the linearised model gives an ill-conditioned "
+        "QP (C3 from 100 m)",
+        "median cond(H) (3.43) of C3 from 100 m over the transient; why and what would make "
+        "it large: tableS3_3 (cond(H) against horizon and speed)",
+        f"> {COND_LARGE:g}",
+        "auv",
+        (case("C3", 100),),
+        _cond_large,
+        expected=False,
     ),
     Claim(
         "auv-c7-succeeds",

@@ -18,6 +18,15 @@ Definitions (AUV-PARAMETERS.md, "MPC settings that worked"):
 - ``ekf_kappa_rms_error_m``: rms of kappa_hat - kappa after the first 10 s (NaN without an
   estimator, i.e. full state feedback).
 - ``fallback_steps``: steps whose controller status is 5 (shifted previous plan applied).
+- ``backward_drift_m``: the largest backward run of the earth-fixed x_c, max over t of
+  (max_{s <= t} x_c(s) - x_c(t)): how far the vehicle travelled back against its heading
+  (section 3.2.2: Q_c is there "to avoid the vehicle heading backward").
+- ``time_theta_below_vertical_s``: time with theta < -pi/2, nose past the vertical dive
+  theta_v = -pi/2 of section 3.3 (theta is the state, the pitch relative to the floor, as in
+  the thesis's figures).
+- ``ekf_<state>_error_over_spread`` for theta, w, q, x_f (the states the altimeter does not
+  measure): rms(x_hat - x) / sd(x) after the first 10 s (NaN without an estimator). The
+  estimate x_hat = 0 gives at least 1 (rms(x) >= sd(x)).
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ CONVERGED_WINDOW_S = 20.0
 SETTLED_BAND_M = 1.0
 REVERSAL_MIN_MOVE_RAD = 0.05
 EKF_SKIP_S = 10.0
+UNMEASURED_STATES = ("theta", "w", "q", "x_f")
 
 
 def settling_time(t: np.ndarray, kappa: np.ndarray) -> float:
@@ -51,6 +61,19 @@ def reversals(beta: np.ndarray) -> int:
     return int(np.count_nonzero(signs[1:] != signs[:-1]))
 
 
+def backward_drift(x_c: np.ndarray) -> float:
+    """Largest drop of x_c below its running maximum (m); 0 if x_c never decreases."""
+    return float(np.max(np.maximum.accumulate(x_c) - x_c)) if x_c.size else 0.0
+
+
+def error_over_spread(estimate: np.ndarray, truth: np.ndarray) -> float:
+    """rms(estimate - truth) / sd(truth); NaN if the truth does not vary."""
+    spread = float(np.std(truth))
+    if truth.size == 0 or spread == 0.0:
+        return float("nan")
+    return float(np.sqrt(np.mean((estimate - truth) ** 2))) / spread
+
+
 def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
     """The metrics above for one AUV trace."""
     t = trace.t
@@ -65,12 +88,18 @@ def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
     transient = np.ones(t.size, dtype=bool) if np.isnan(settling) else t <= settling
     moves = np.abs(np.diff(beta))
     cond = ctl["cond_hessian"][transient]
+    late = t >= EKF_SKIP_S
+    ekf_ratio = dict.fromkeys(UNMEASURED_STATES, float("nan"))
     if "estimator" in trace.groups:
-        late = t >= EKF_SKIP_S
         error = trace.x_hat.col("kappa")[late] - kappa[late]
         ekf_rms = float(np.sqrt(np.mean(error**2))) if error.size else float("nan")
+        for name in UNMEASURED_STATES:
+            ekf_ratio[name] = error_over_spread(
+                trace.x_hat.col(name)[late], trace.x.col(name)[late]
+            )
     else:
         ekf_rms = float("nan")
+    theta = trace.x.col("theta")
     return {
         "converged": converged,
         "looped": looped,
@@ -85,6 +114,13 @@ def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
         "median_solve_time_s": float(np.median(ctl["solve_time_s"])),
         "mean_solve_time_s": float(np.mean(ctl["solve_time_s"])),
         "ekf_kappa_rms_error_m": ekf_rms,
+        **{f"ekf_{name}_error_over_spread": ekf_ratio[name] for name in UNMEASURED_STATES},
+        "backward_drift_m": (
+            backward_drift(trace.extra["position"].col("x_c"))
+            if "position" in trace.extra
+            else float("nan")
+        ),
+        "time_theta_below_vertical_s": dt * int(np.count_nonzero(theta < -np.pi / 2)),
         "fallback_steps": int(np.count_nonzero(ctl["status"] == STATUS_FALLBACK)),
         "non_optimal_steps": int(np.count_nonzero(ctl["status"] != 0)),
         "closed_loop_cost": closed_loop_cost(trace),
