@@ -247,7 +247,17 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
         return []
     note_3_1 = (
         "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
-        "traces; cond(H) over the transient (until settling)."
+        "traces; cond(H) over the transient (until settling); backward drift = largest run "
+        "of x_c back below its running maximum; time with theta < -pi/2 (past the vertical "
+        "dive); step time = the whole controller call, QP solve time = the solver call; "
+        "'-' = no value (no settling, or no estimator)."
+    )
+    note_s3_3 = (
+        "tableS3_3 (beyond the thesis): cond(H) (3.43) of C3's QP at the release point from "
+        "100 m (trim, zero previous plan) against the horizon Np and the surge speed u0, "
+        "rebuilt from the run's config; l = eigenvalues of Gamma' Qhat Gamma, "
+        "cond(H) = (l_max + R_c) / (l_min + R_c); the last column is the cond(H) the C3 run "
+        "recorded at its first step (same point)."
     )
     note_3_2 = (
         "table3_2 (beyond the thesis): C3 (LTV, R_c) vs C4 (LTV, state-dependent R) vs C7 "
@@ -285,5 +295,13 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
             "table3_2",
             auv.fmt,
             note_3_2,
+        )
+        + _table(
+            [trace_path(results, "auv", "C3-offset100")],
+            lambda traces: auv.cond_sweep_rows(traces[0]),
+            out,
+            "tableS3_3",
+            auv.fmt,
+            note_s3_3,
         )
     )
