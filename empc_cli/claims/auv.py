@@ -175,7 +175,7 @@ def _cond_large(traces: dict[str, Trace]) -> tuple[bool, float]:
 ALL = tuple(case(c, o) for c in ("C1", "C2", "C3", "C4", "C5", "C6") for o in OFFSETS)
 
 
-def _ekf_unmeasured_claim(state: str, finding: str = "") -> Claim:
+def _ekf_unmeasured_claim(state: str) -> Claim:
     return Claim(
         f"auv-ekf-{state.replace('_', '')}-accurate",
         "fig3_02-32",
@@ -186,7 +186,13 @@ def _ekf_unmeasured_claim(state: str, finding: str = "") -> Claim:
         ALL,
         _ekf_unmeasured(state),
         trivial=trivial_estimate(ALL, "zero"),
-        expected=not finding,
+        # Finding for x_f (the floor filter): its error is about its own spread (ratio 0.93
+        # in the seed-0 figure runs; theta, w, q: 0.07-0.15). Measured reason: the EKF's own
+        # posterior sd of x_f after 10 s is 0.90-0.93 of x_f's sd (estimator/P of C1-20,
+        # C4-20, C4-100): the altimeter hardly informs x_f, which reaches kappa only through
+        # two integrations (theta' = q + C_f x_f (3.15), kappa' ~ u sin(theta) (3.16)) under
+        # 0.2 m noise; x_hat_f follows x_f with correlation 0.4-0.5.
+        expected=state != "x_f",
     )
 
 
@@ -243,7 +249,9 @@ CLAIMS = [
         _c2_50_fails,
         # Finding: with our (chosen) vehicle parameters C2 converges from 50 m, slowly
         # (settling ~87 s against ~48 s for C4) and without a loop; it loops from 100 m. The
-        # offset where C2 starts to fail is shown by the sweep (figS3_1).
+        # offset where C2 starts to fail is shown by the sweep (figS3_1). It converges
+        # heading backward: the value shown is its backward drift (73 m in the seed-0 run,
+        # 67 s with theta < -pi/2, table3_1), so in the thesis's sense it is no success.
         expected=False,
     ),
     Claim(
@@ -373,6 +381,14 @@ CLAIMS = [
         (case("C4", 50),),
         _no_heading_backward(50),
         seeded=True,
+        # Finding: C4 from 50 m pitches past the vertical and runs back several metres on
+        # every seed (seed-0 figure run: 22.6 s with theta < -pi/2, 6.5 m back, table3_1);
+        # C3 from 50 m does neither. Measured reason: the cost (3.29) hardly resists it far
+        # from the target, Q_c theta^2 = 10 (pi/2)^2 = 25 at the vertical against kappa^2 =
+        # 2500 at 50 m, so even C7 (the nonlinear optimum with R_c) passes the vertical
+        # (3.4 s in its seed-0 run); C4 dives harder than both in the first 10 s (mean beta
+        # 0.264 rad against 0.241 for C3 and 0.225 for C7, seed 0) and pitches to -1.85 rad.
+        expected=False,
     ),
     Claim(
         "auv-c4-100-no-backward",
@@ -384,6 +400,10 @@ CLAIMS = [
         (case("C4", 100),),
         _no_heading_backward(100),
         seeded=True,
+        # Finding: as from 50 m, larger (seed-0 figure run: 66.6 s past the vertical, 41 m
+        # back, theta down to -2.09 rad, table3_1); C3 and C7 from 100 m also pass the
+        # vertical there (22 s, 27 s), less far (9 m, 10 m back).
+        expected=False,
     ),
     Claim(
         "auv-cond-c3-100-large",
@@ -396,6 +416,11 @@ CLAIMS = [
         "auv",
         (case("C3", 100),),
         _cond_large,
+        # Finding (expected from the 18 runs, cond(H) 1.1-10.7): R_c = 150 dominates H.
+        # tableS3_3 measures why: cond(H) = (l_max + R_c) / (l_min + R_c) with l the
+        # eigenvalues of Gamma' Qhat Gamma, l_min ~ 0, so cond(H) ~ 1 + l_max / R_c, and
+        # l_max / R_c stays ~7 at Np = 30, u0 = 1.2 m/s; it passes 100 only with a longer
+        # horizon (18 s) or a faster vehicle (3.6 m/s at 6 s).
         expected=False,
     ),
     Claim(
