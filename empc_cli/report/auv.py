@@ -3,6 +3,9 @@ Figs 3.34-3.35 (Hessian condition number, C3 vs C4), drawn from AUV traces only.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
@@ -63,6 +66,17 @@ TRAJECTORY_BOX_ASPECT = 0.45  # height / width of the trajectory panel; scale st
 INSET_SIZE = (0.3, 0.36)  # width, height of an inset, axes fraction
 
 
+def _styled(draw: Callable[..., Figure]) -> Callable[..., Figure]:
+    """Run a drawing function inside the shared style (fonts of every artist it creates)."""
+
+    @functools.wraps(draw)
+    def wrapper(*args: object, **kwargs: object) -> Figure:
+        with plt.rc_context(RC):
+            return draw(*args, **kwargs)
+
+    return wrapper
+
+
 def _legend_below(fig: Figure, axes: list, ncols: int = 3) -> None:
     """One legend for the figure, below the panels (never over data); each label once."""
     handles, labels = [], []
@@ -107,6 +121,7 @@ def _step_polyline(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.column_stack([tt, uu])
 
 
+@_styled
 def draw_state(trace: Trace, fig_id: str) -> Figure:
     """Even figures 3.2-3.32: true state (solid, on top) and EKF estimate (dashed), one panel
     each; theta_v = -pi/2 (the vertical dive, section 3.3) in the theta panel."""
@@ -175,6 +190,7 @@ def _nmp_inset(ax, t: np.ndarray, x_c: np.ndarray, up: np.ndarray) -> None:
     inset.grid(False)
 
 
+@_styled
 def draw_io_trajectory(trace: Trace, fig_id: str) -> Figure:
     """Odd figures 3.3-3.33: (a) rudder beta, measured y and the EKF's kappa_hat (the thesis
     reads the EKF's quality from this panel); (b) earth-fixed trajectory, with a zoom on the
@@ -232,6 +248,7 @@ def draw_io_trajectory(trace: Trace, fig_id: str) -> Figure:
     return fig
 
 
+@_styled
 def draw_condition(const_weight: Trace, state_weight: Trace, fig_id: str) -> Figure:
     """Figs 3.34/3.35: condition number of the QP Hessian (3.43), constant vs (3.34) weight;
     (b) their ratio (1 where the weights agree, after settling)."""
@@ -351,6 +368,7 @@ def nmpc_sweep_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
 COST_RATIO_TOP = 2.0  # figS3_1 (c): linear axis up to 2x C7's cost; larger ratios marked on top
 
 
+@_styled
 def draw_sweep(frame: pd.DataFrame) -> Figure:
     """figS3_1 (beyond the thesis), from the offset sweep's rows (one per run and seed):
     (a) successes per controller and initial offset with the Wilson 95 % interval of the
@@ -362,11 +380,14 @@ def draw_sweep(frame: pd.DataFrame) -> Figure:
     offsets = sorted(cells["offset_m"].unique())
     fig, (first,) = new_figure(1, 1, height_in=10.5)
     first.remove()
-    with plt.rc_context(RC):
-        grid = fig.add_gridspec(4, 4, height_ratios=[2.6, 1.2, 1.2, 2.0])
-        ax_ok = fig.add_subplot(grid[0, :])
-        small = [fig.add_subplot(grid[1 + i // 4, i % 4]) for i in range(len(controllers))]
-        ax_cost = fig.add_subplot(grid[3, :])
+    part_a, part_b, part_c = fig.subfigures(3, 1, height_ratios=[2.6, 2.4, 2.0])
+    ax_ok = part_a.subplots()
+    rows = 1 if len(controllers) <= 4 else 2
+    grid_b = part_b.subplots(rows, 4, sharex=True, sharey=True, squeeze=False).ravel()
+    small = list(grid_b[: len(controllers)])
+    for spare in grid_b[len(controllers) :]:
+        spare.set_axis_off()
+    ax_cost = part_c.subplots()
     colors = {c: f"C{i}" for i, c in enumerate(controllers)}
 
     grid_p = cells.pivot(index="controller", columns="offset_m", values="p_success")
@@ -405,19 +426,16 @@ def draw_sweep(frame: pd.DataFrame) -> Figure:
         ax.set_title(ctl, fontsize=8, pad=2)
         ax.tick_params(labelsize=6.5)
     for i, ax in enumerate(small):
-        if i % 4:
-            ax.sharey(small[0])
-            ax.tick_params(labelleft=False)
-        else:
+        if i % 4 == 0:
             ax.set_ylabel("settling [s]", fontsize=7)
         if i >= len(controllers) - 4:
             ax.set_xlabel("offset [m]", fontsize=7)
-    small[0].set_title(
-        "(b) median settling time of the successful runs (grey: the other controllers)\n"
-        + controllers[0],
-        loc="left",
+    part_b.suptitle(
+        "(b) median settling time of the successful runs, one panel per controller "
+        "(grey: the others)",
+        x=0.01,
+        ha="left",
         fontsize=8,
-        pad=2,
     )
 
     ax_cost.axhline(1.0, color="0.5", lw=0.8)
@@ -434,7 +452,8 @@ def draw_sweep(frame: pd.DataFrame) -> Figure:
             ax_cost.plot(
                 r.index[above], np.full(above.sum(), COST_RATIO_TOP), "^", ms=6, color=colors[ctl]
             )
-    ax_cost.set_ylim(top=COST_RATIO_TOP * 1.04)
+    lowest = float(ratios.min()) if len(ratios) else 1.0
+    ax_cost.set_ylim(min(0.95, 0.98 * lowest), COST_RATIO_TOP * 1.04)
     ax_cost.set_xlabel("initial offset [m]")
     ax_cost.set_ylabel(f"cost / {REFERENCE_CONTROLLER} cost [-]")
     ax_cost.set_title(
@@ -530,6 +549,7 @@ def nmpc_rows(traces: list[Trace]) -> list[dict[str, object]]:
     return sorted(rows, key=lambda r: (r["offset_m"], r["controller"]))
 
 
+@_styled
 def draw_nmpc(*traces: Trace) -> Figure:
     """figS3_2 (beyond the thesis): altitude error kappa (left) and rudder beta (right) of
     C3, C4, C7 per offset (C3 drawn first and wide, so it shows under C7); step times."""
@@ -539,11 +559,10 @@ def draw_nmpc(*traces: Trace) -> Figure:
     n = len(offsets)
     fig, (first,) = new_figure(1, 1, height_in=2.1 * (n + 1) + 0.6)
     first.remove()
-    with plt.rc_context(RC):
-        grid = fig.add_gridspec(n + 1, 2)
-        kappa_axes = [fig.add_subplot(grid[i, 0]) for i in range(n)]
-        beta_axes = [fig.add_subplot(grid[i, 1], sharex=kappa_axes[i]) for i in range(n)]
-        ax_time = fig.add_subplot(grid[n, :])
+    grid = fig.add_gridspec(n + 1, 2)
+    kappa_axes = [fig.add_subplot(grid[i, 0]) for i in range(n)]
+    beta_axes = [fig.add_subplot(grid[i, 1], sharex=kappa_axes[i]) for i in range(n)]
+    ax_time = fig.add_subplot(grid[n, :])
     styles = {  # linestyle, width, alpha, zorder
         "C3": ("-", 2.2, 0.45, 1),
         "C4": ("--", 1.1, 1.0, 3),
