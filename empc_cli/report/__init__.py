@@ -249,7 +249,8 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
         "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
         "traces; cond(H) over the transient (until settling); backward drift = largest run "
         "of x_c back below its running maximum; time with theta < -pi/2 (past the vertical "
-        "dive); step time = the whole controller call, QP solve time = the solver call; "
+        "dive); step time = median of the whole controller call, QP solve time = mean of the "
+        "solver call (a few slow solves lift the mean above the median step); "
         "'-' = no value (no settling, or no estimator)."
     )
     note_s3_3 = (
