@@ -10,7 +10,7 @@ SEEDS ?= 50
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
 CI_SEEDS ?= 20
 
-.PHONY: all-figures test lint check-ci baseline venv clean
+.PHONY: all-figures test lint check-ci baseline docs venv clean
 
 venv: $(STAMP)
 
@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-## Every run (finished ones kept), every figure and table, the claim ledger, the gallery
-## results/index.html, and one summary line; exit 1 if an expected claim fails.
+## Every run (finished ones kept), every figure and table, the claim ledger, the report
+## results/REPORT.md, the gallery results/index.html and one summary line; exit 1 if an
+## expected claim fails.
 ## make all-figures FORCE=1 reruns every run.
 all-figures: $(STAMP)
 	$(BIN)/empc all --seeds $(SEEDS) $(if $(FORCE),--force)
@@ -32,8 +33,8 @@ test: $(STAMP) lint
 	$(MAKE) --no-print-directory check-ci
 
 lint: $(STAMP)
-	$(BIN)/ruff check empc_cli tests benchmarks
-	$(BIN)/ruff format --check empc_cli tests benchmarks
+	$(BIN)/ruff check empc_cli tests benchmarks examples
+	$(BIN)/ruff format --check empc_cli tests benchmarks examples
 
 check-ci: $(STAMP)
 	rm -rf build/ci-results
@@ -44,6 +45,12 @@ baseline: $(STAMP)
 	rm -rf build/baseline-runs
 	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
+## Regenerate the generated documents: docs/cli.md and the equation index of
+## docs/architecture.md from the code, docs/parameters.md from the spec schema.
+docs: $(STAMP)
+	$(BIN)/python -m empc_cli.docs
+	$(BIN)/python -m empc_cli.schema > docs/parameters.md
+
 clean:
 	rm -rf build results/traces results/figures results/tables results/index.html \
-		results/claims.json
+		results/REPORT.md results/claims.json
