@@ -175,10 +175,14 @@ def _cond_large(traces: dict[str, Trace]) -> tuple[bool, float]:
 ALL = tuple(case(c, o) for c in ("C1", "C2", "C3", "C4", "C5", "C6") for o in OFFSETS)
 
 
+# the even figures 3.2-3.32, where the unmeasured states and their estimates are drawn
+STATE_FIGURES = "fig3_" + ",".join(f"{n:02d}" for n in range(2, 33, 2))
+
+
 def _ekf_unmeasured_claim(state: str) -> Claim:
     return Claim(
         f"auv-ekf-{state.replace('_', '')}-accurate",
-        "fig3_02-32",
+        STATE_FIGURES,
         f"section 3.3: the EKF gives very satisfactory estimates, here of the unmeasured {state}",
         f"max over converged runs of rms({state}_hat - {state}) / sd({state}) after 10 s",
         f"<= {EKF_MAX_ERROR_OVER_SPREAD}",
