@@ -1,6 +1,6 @@
 """Chapter 3 claims, metrics and figures of the referee pass (issue 12, points 1-9, 14):
 estimation claims fail for a trivial estimator, the heading-backward and cond(H) metrics,
-tableS3_3 against the controller's own cond(H), figures keep their text on the canvas."""
+tableS3_5 against the controller's own cond(H), figures keep their text on the canvas."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def settled() -> Trace:
 
 @pytest.fixture(scope="module")
 def c3_start() -> Trace:
-    """The first second of C3 from 100 m (tableS3_3 reads its config and first step)."""
+    """The first second of C3 from 100 m (tableS3_5 reads its config and first step)."""
     config = resolve_config(
         "auv", {"mpc.controller": "C3", "run.offset_m": 100.0, "run.duration_s": 1.0}
     )

@@ -415,13 +415,13 @@ CLAIMS = [
         "section 3.5: with the constant weight the linearised model gives an ill-conditioned "
         "QP (C3 from 100 m)",
         "median cond(H) (3.43) of C3 from 100 m over the transient; why and what would make "
-        "it large: tableS3_3 (cond(H) against horizon and speed)",
+        "it large: tableS3_5 (cond(H) against horizon and speed)",
         f"> {COND_LARGE:g}",
         "auv",
         (case("C3", 100),),
         _cond_large,
         # Finding (expected from the 18 runs, cond(H) 1.1-10.7): R_c = 150 dominates H.
-        # tableS3_3 measures why: cond(H) = (l_max + R_c) / (l_min + R_c) with l the
+        # tableS3_5 measures why: cond(H) = (l_max + R_c) / (l_min + R_c) with l the
         # eigenvalues of Gamma' Qhat Gamma, l_min ~ 0, so cond(H) ~ 1 + l_max / R_c, and
         # l_max / R_c stays ~7 at Np = 30, u0 = 1.2 m/s; it passes 100 only with a longer
         # horizon (18 s) or a faster vehicle (3.6 m/s at 6 s).

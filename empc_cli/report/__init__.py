@@ -254,7 +254,7 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
         "'-' = no value (no settling, or no estimator)."
     )
     note_s3_3 = (
-        "tableS3_3 (beyond the thesis): cond(H) (3.43) of C3's QP at the release point from "
+        "tableS3_5 (beyond the thesis): cond(H) (3.43) of C3's QP at the release point from "
         "100 m (trim, zero previous plan) against the horizon Np and the surge speed u0, "
         "rebuilt from the run's config; l = eigenvalues of Gamma' Qhat Gamma, "
         "cond(H) = (l_max + R_c) / (l_min + R_c); the last column is the cond(H) the C3 run "
@@ -301,7 +301,7 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
             [trace_path(results, "auv", "C3-offset100")],
             lambda traces: auv.cond_sweep_rows(traces[0]),
             out,
-            "tableS3_3",
+            "tableS3_5",
             auv.fmt,
             note_s3_3,
         )

@@ -614,14 +614,14 @@ def draw_nmpc(*traces: Trace) -> Figure:
     return fig
 
 
-# tableS3_3: the grid of the cond(H) sweep; provenance: chosen around the spec's Np = 30
+# tableS3_5: the grid of the cond(H) sweep; provenance: chosen around the spec's Np = 30
 # (6 s) and u0 = 1.2 m/s, a factor 1/3 to 4 in horizon and 1/2 to 3 in speed.
 COND_SWEEP_HORIZONS = (10, 20, 30, 45, 60, 90, 120)
 COND_SWEEP_SPEEDS_M_S = (0.6, 1.2, 2.4, 3.6)
 
 
 def cond_sweep_rows(trace: Trace) -> list[dict[str, object]]:
-    """tableS3_3 (beyond the thesis): why cond(H) (3.43) of C3 stays small, and what would
+    """tableS3_5 (beyond the thesis): why cond(H) (3.43) of C3 stays small, and what would
     make it large. H = 2 (Gamma' Qhat Gamma + R_c I) of the QP at the release point (trim
     with the initial offset, zero previous plan: C3's first step; kappa does not enter the
     Jacobians, so it is also C1's H at every step), rebuilt from ``trace``'s config for each
