@@ -131,7 +131,7 @@ def test_no_file_names_a_path_outside_the_repository():
 
 def test_outside_pattern_matches_what_it_should():
     assert OUTSIDE.search("see " + "shared" + "/NOTES.md")
-    assert OUTSIDE.search("(see /work/x)") and OUTSIDE.search('"/home/me"')
+    assert OUTSIDE.search("(see /" + "work/x)") and OUTSIDE.search('"/' + 'home/me"')
     assert not OUTSIDE.search("results/traces/auv/x.h5 and docs/trace-format.md")
     assert not OUTSIDE.search("https://example.org/home/x")
 
