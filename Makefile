@@ -33,8 +33,8 @@ test: $(STAMP) lint
 	$(MAKE) --no-print-directory check-ci
 
 lint: $(STAMP)
-	$(BIN)/ruff check empc_cli tests benchmarks
-	$(BIN)/ruff format --check empc_cli tests benchmarks
+	$(BIN)/ruff check empc_cli tests benchmarks examples
+	$(BIN)/ruff format --check empc_cli tests benchmarks examples
 
 check-ci: $(STAMP)
 	rm -rf build/ci-results
@@ -49,8 +49,7 @@ baseline: $(STAMP)
 ## docs/architecture.md from the code, docs/parameters.md from the spec schema.
 docs: $(STAMP)
 	$(BIN)/python -m empc_cli.docs
-	if $(BIN)/python -c "import empc_cli.schema" 2>/dev/null; then \
-		$(BIN)/python -m empc_cli.schema > docs/parameters.md; fi
+	$(BIN)/python -m empc_cli.schema > docs/parameters.md
 
 clean:
 	rm -rf build results/traces results/figures results/tables results/index.html \

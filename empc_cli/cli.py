@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 import time
+from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -13,7 +16,8 @@ from typer._click.exceptions import NoArgsIsHelpError
 
 from empc_cli import __version__
 from empc_cli.claims.ledger import BASELINE_FILE, CLAIMS_FILE
-from empc_cli.errors import EmpcError
+from empc_cli.core.files import check_folder, check_output_file
+from empc_cli.errors import EmpcError, RunFailed
 from empc_cli.runs import (
     EXPERIMENTS,
     RESULTS_DIR,
@@ -24,6 +28,9 @@ from empc_cli.runs import (
     resolve_config,
     trace_path,
 )
+from empc_cli.schema import SEED_MAX, STEPS_MAX
+
+MAX_RUNS = 1_000_000  # runs of one sweep grid unless --max-runs raises it
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -35,7 +42,6 @@ if TYPE_CHECKING:
     from empc_cli.runs.engine import Engine
 
 app = typer.Typer(
-    add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     help="Reproduce Marafioti (NTNU 2010), Enhanced MPC, from closed-loop runs.",
@@ -45,17 +51,77 @@ app.add_typer(run_app, name="run")
 bench_app = typer.Typer(no_args_is_help=True, help="Step-time benchmarks.")
 app.add_typer(bench_app, name="bench")
 
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+
+
+def _finite_range(low: float, high: float) -> Callable[[float | None], float | None]:
+    """Typer callback: a float option in (low, high], finite (no inf, no NaN)."""
+
+    def check(value: float | None) -> float | None:
+        if value is not None and not (math.isfinite(value) and low < value <= high):
+            raise typer.BadParameter(f"{value:g} is not in ({low:g}, {high:g}]")
+        return value
+
+    return check
+
+
+def _results_folder(value: Path) -> Path:
+    try:
+        return check_folder(value, "--results")
+    except EmpcError as exc:
+        raise typer.BadParameter(str(exc)) from None
+
+
+def _out_file(value: Path | None) -> Path | None:
+    try:
+        return value and check_output_file(value)
+    except EmpcError as exc:
+        raise typer.BadParameter(str(exc)) from None
+
+
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")]
-Results = Annotated[Path, typer.Option(help="Results folder (traces/, figures/, tables/).")]
+Results = Annotated[
+    Path,
+    typer.Option(help="Results folder (traces/, figures/, tables/).", callback=_results_folder),
+]
 SpecFile = Annotated[Path | None, typer.Option("--spec", help="Spec file instead of the default.")]
-Seed = Annotated[int | None, typer.Option(help="Seed of the run's Generator.")]
-Steps = Annotated[int | None, typer.Option(help="Closed-loop steps.")]
-Out = Annotated[Path | None, typer.Option(help="Trace file to write.")]
+Seed = Annotated[
+    int | None,
+    typer.Option(min=0, max=SEED_MAX, help="Seed of the run's Generator (0 to 2^63-1)."),
+]
+Steps = Annotated[
+    int | None, typer.Option(min=1, max=STEPS_MAX, help=f"Closed-loop steps (1 to {STEPS_MAX:,}).")
+]
+Out = Annotated[Path | None, typer.Option(help="Trace file to write.", callback=_out_file)]
 Force = Annotated[bool, typer.Option("--force", help="Rerun even if an identical trace exists.")]
+SetItems = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="KEY=VALUE",
+        help="Any spec value, repeatable: a dotted key (mpc.horizon=40) or its unique leaf, "
+        "typed like the spec ([0.9, 0.3] for a list); recorded in the trace's config.",
+    ),
+]
+PrintConfig = Annotated[
+    bool,
+    typer.Option("--print-config", help="Print the resolved config and its hash; run nothing."),
+]
 Workers = Annotated[
     int | None,
     typer.Option(
-        help="Local Dask worker processes (default: one per core; 0: in this process, no Dask)."
+        min=0,
+        max=MAX_WORKERS,
+        help="Local Dask worker processes (default: one per core; 0: in this process, no Dask; "
+        f"at most 4 per core, {MAX_WORKERS} here).",
+    ),
+]
+OFFSET_RANGE = (0.0, 1000.0)  # m, as run.offset_m in empc_cli.schema
+Offset = Annotated[
+    float | None,
+    typer.Option(
+        help="Initial height above the 10 m target altitude (m, in (0, 1000]).",
+        callback=_finite_range(*OFFSET_RANGE),
     ),
 ]
 Scheduler = Annotated[
@@ -78,28 +144,45 @@ class AuvEstimator(StrEnum):
     true = "true"
 
 
-def _positive_offset(offset: float) -> float:
-    if not offset > 0:
-        raise EmpcError(f"--offset must be positive, got {offset:g}")
-    return offset
-
-
-def _positive(name: str, value: int | None) -> int | None:
-    if value is not None and value <= 0:
-        raise EmpcError(f"{name} must be positive, got {value}")
-    return value
-
-
 def _report_outcome(outcome, quiet: bool) -> None:
     if not quiet:
         what = "kept (same config hash)" if outcome.skipped else f"{outcome.seconds:.2f} s"
         typer.echo(f"{outcome.path}: {what}")
 
 
+def _resolve(exp: Experiment, overrides: dict, spec: Path | None, sets: list[str] | None) -> dict:
+    """The spec with the command's options and its ``--set KEY=VALUE`` items applied."""
+    from empc_cli.overrides import parse_set
+
+    extra = parse_set(exp.name, list(sets or []), resolve_config(exp.name, {}, spec))
+    for key, value in extra.items():
+        if overrides.get(key) is not None and overrides[key] != value:
+            raise EmpcError(f"--set {key}={value} contradicts another option of the command")
+    return resolve_config(exp.name, {**overrides, **extra}, spec)
+
+
+def _print_config(config: dict) -> None:
+    import json
+
+    from empc_cli.config import config_sha256
+
+    typer.echo(json.dumps(config, indent=2, sort_keys=True))
+    typer.echo(f"config_sha256: {config_sha256(config)}")
+
+
 def _run_one(
-    exp: Experiment, config: dict, out: Path | None, results: Path, force: bool, quiet: bool
+    exp: Experiment,
+    config: dict,
+    out: Path | None,
+    results: Path,
+    force: bool,
+    quiet: bool,
+    print_config: bool = False,
 ) -> None:
     """Run one resolved case (unless kept) with its progress bar, and say where it went."""
+    if print_config:
+        _print_config(config)
+        return
     with progress_bar(quiet) as bar:
         path = out or trace_path(results, exp.name, exp.case_of(config))
         _report_outcome(execute(exp, config, path, bar, force), quiet)
@@ -122,6 +205,8 @@ def run_unobservable(
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
@@ -130,10 +215,10 @@ def run_unobservable(
     overrides = {
         "estimator.filter": filter.value,
         "run.seed": seed,
-        "run.steps": _positive("--steps", steps),
+        "run.steps": steps,
     }
-    config = resolve_config(exp.name, overrides, spec)
-    _run_one(exp, config, out, results, force, quiet)
+    config = _resolve(exp, overrides, spec, set_)
+    _run_one(exp, config, out, results, force, quiet, print_config)
 
 
 @run_app.command("auv")
@@ -142,9 +227,7 @@ def run_auv(
         AuvController | None,
         typer.Option(help="MPC C1-C6 (section 3.3); C7: SQP nonlinear MPC (beyond the thesis)."),
     ] = None,
-    offset: Annotated[
-        float | None, typer.Option(help="Initial height above the 10 m target altitude (m).")
-    ] = None,
+    offset: Offset = None,
     all_cases: Annotated[
         bool,
         typer.Option("--all", help="The 18 thesis runs C1-C6 and C7 x 20, 50, 100 m."),
@@ -153,17 +236,20 @@ def run_auv(
     estimator: Annotated[
         AuvEstimator | None, typer.Option(help="EKF, or the true state (full state feedback).")
     ] = None,
-    duration: Annotated[float | None, typer.Option(help="Run length (s).")] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option(help="Run length (s, in (0, 100000]).", callback=_finite_range(0, 1e5)),
+    ] = None,
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
     """Chapter 3: AUV bottom following with MPC C1-C6 and an EKF (one case, or --all)."""
     exp = experiment("auv")
-    if duration is not None and not duration > 0:
-        raise EmpcError(f"--duration must be positive, got {duration:g}")
     common = {
         "run.seed": seed,
         "run.estimator": estimator and estimator.value,
@@ -178,10 +264,14 @@ def run_auv(
     elif controller is None or offset is None:
         raise EmpcError("give --controller and --offset, or --all")
     else:
-        cases = [{"mpc.controller": controller.value, "run.offset_m": _positive_offset(offset)}]
+        cases = [{"mpc.controller": controller.value, "run.offset_m": offset}]
+    configs = [_resolve(exp, {**overrides, **common}, spec, set_) for overrides in cases]
+    if print_config:
+        for config in configs:
+            _print_config(config)
+        return
     with progress_bar(quiet) as bar:
-        for overrides in cases:
-            config = resolve_config(exp.name, {**overrides, **common}, spec)
+        for config in configs:
             path = out or trace_path(results, exp.name, exp.case_of(config))
             _report_outcome(execute(exp, config, path, bar, force), quiet)
 
@@ -207,6 +297,8 @@ def run_pe_mpc(
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
@@ -221,10 +313,10 @@ def run_pe_mpc(
         "run.model": model.value,
         "run.scenario": scenario,
         "run.seed": seed,
-        f"{model.value}.{scenario}.steps": _positive("--steps", steps),
+        f"{model.value}.{scenario}.steps": steps,
     }
-    config = resolve_config(exp.name, overrides, spec)
-    _run_one(exp, config, out, results, force, quiet)
+    config = _resolve(exp, overrides, spec, set_)
+    _run_one(exp, config, out, results, force, quiet, print_config)
 
 
 class PbrMode(StrEnum):
@@ -249,6 +341,8 @@ def run_pbr(
     out: Out = None,
     results: Results = RESULTS_DIR,
     spec: SpecFile = None,
+    set_: SetItems = None,
+    print_config: PrintConfig = False,
     force: Force = False,
     quiet: Quiet = False,
 ) -> None:
@@ -264,8 +358,8 @@ def run_pbr(
         "run.seed": seed,
         "run.data": data and str(data),
     }
-    config = with_data_hash(resolve_config(exp.name, overrides, spec))
-    _run_one(exp, config, out, results, force, quiet)
+    config = with_data_hash(_resolve(exp, overrides, spec, set_))
+    _run_one(exp, config, out, results, force, quiet, print_config)
 
 
 data_app = typer.Typer(no_args_is_help=True, help="Data sets of the experiments.")
@@ -308,8 +402,6 @@ def run_all(
 def _engine(workers: int | None, scheduler: str | None) -> Engine:
     from empc_cli.runs.engine import Engine
 
-    if workers is not None and workers < 0:
-        raise EmpcError(f"--workers must be 0 or more, got {workers}")
     return Engine(workers, scheduler)
 
 
@@ -372,6 +464,10 @@ def sweep(
         Path | None,
         typer.Option(help="Table of --metrics-only (default: <results>/sweeps/<name>.h5)."),
     ] = None,
+    max_runs: Annotated[
+        int,
+        typer.Option(min=1, help=f"Refuse a grid of more runs than this (default {MAX_RUNS:,})."),
+    ] = MAX_RUNS,
     workers: Workers = None,
     scheduler: Scheduler = None,
     results: Results = RESULTS_DIR,
@@ -380,6 +476,7 @@ def sweep(
     """Sweep on Dask: traces in results/traces/<experiment>/sweep/, or one metrics table."""
     from empc_cli.runs.sweep import (
         auv_grid,
+        check_size,
         default_points,
         parse_grid,
         parse_values,
@@ -390,13 +487,16 @@ def sweep(
     from empc_cli.runs.sweep import grid as product
 
     experiment(name)
-    axes = parse_grid(name, list(grid or []))
+    axes = parse_grid(name, list(grid or []), max_runs)
     if controllers or offsets:
         if name != "auv" or axes:
             raise EmpcError("--controllers/--offsets are AUV options, not used with --grid")
         ctl = [c.strip() for c in controllers.split(",")] if controllers else None
-        points = with_seeds(auv_grid(ctl, parse_values(offsets) if offsets else None), seeds)
+        values = parse_values(offsets, max_runs) if offsets else None
+        check_size([len(ctl or [1]), len(values or [1]), seeds or 1], max_runs)
+        points = with_seeds(auv_grid(ctl, values), seeds)
     elif axes:
+        check_size([*map(len, axes.values()), seeds or 1], max_runs)
         points = with_seeds(product(axes), seeds)
     else:
         points = default_points(name, seeds)  # the spec's sweep, its seeds unless --seeds
@@ -408,7 +508,7 @@ def sweep(
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         if metrics_only:
-            table = out or results / "sweeps" / f"{name}.h5"
+            table = check_output_file(out or results / "sweeps" / f"{name}.h5")
             ran, kept, failed = run_metrics_sweep(name, points, table, engine, bar)
             summary = f"{ran} rows written ({failed} failed), {kept} kept; {table}"
         else:
@@ -431,6 +531,11 @@ def report(
 
     target = out or results
     written, skipped, kept = draw_figures(results, target, only)
+    if not any((results / "traces").glob("*/*.h5")) and not any(results.glob("sweeps/*.h5")):
+        raise EmpcError(
+            f"no traces in {results / 'traces'} (the folder "
+            f"{'is empty' if results.is_dir() else 'does not exist'}); 'empc run all' fills it"
+        )
     typer.echo(
         f"figures: {len(written) // 2} written, {len(kept)} up to date in {target / 'figures'}"
     )
@@ -453,7 +558,9 @@ BaselineFile = Annotated[
 
 @app.command()
 def check(
-    seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
+    seeds: Annotated[
+        int, typer.Option(min=1, max=10_000, help="Seeds for claims that rest on noise (1-10000).")
+    ] = 50,
     results: Results = RESULTS_DIR,
     json_out: Annotated[
         bool, typer.Option("--json", help="Also write the ledger to <results>/claims.json.")
@@ -479,7 +586,6 @@ def check(
         write_claims,
     )
 
-    _positive("--seeds", seeds)
     reference = read_baseline(baseline_file) if baseline else None
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         rows = evaluate_claims(results, seeds, engine, bar)
@@ -540,7 +646,9 @@ def write_baseline_cmd(
 
 @app.command("all")
 def all_cmd(
-    seeds: Annotated[int, typer.Option(help="Seeds for claims that rest on noise.")] = 50,
+    seeds: Annotated[
+        int, typer.Option(min=1, max=10_000, help="Seeds for claims that rest on noise (1-10000).")
+    ] = 50,
     results: Results = RESULTS_DIR,
     force: Force = False,
     workers: Workers = None,
@@ -556,7 +664,6 @@ def all_cmd(
     from empc_cli.report import draw_figures, write_tables
     from empc_cli.report.records import write_documents
 
-    _positive("--seeds", seeds)
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         claim_runs = flat_jobs(claim_jobs(results, seeds))
@@ -580,17 +687,39 @@ def all_cmd(
 
 @bench_app.command("auv")
 def bench_auv(
-    steps: Annotated[int, typer.Option(help="Closed-loop steps per controller.")] = 500,
-    offset: Annotated[float, typer.Option(help="Initial offset (m).")] = 100.0,
+    steps: Annotated[
+        int, typer.Option(min=1, max=STEPS_MAX, help="Closed-loop steps per controller.")
+    ] = 500,
+    offset: Annotated[
+        float,
+        typer.Option(help="Initial offset (m, in (0, 1000]).", callback=_finite_range(0, 1e3)),
+    ] = 100.0,
     spec: SpecFile = None,
 ) -> None:
-    """Per-step median times of C1, C3, C5 (linearise, assemble, solve, EKF, whole step)."""
+    """Per-step median times of C1-C7 and the EKF (linearise, assemble, solve, whole step)."""
     from empc_cli.runs.auv import benchmark
 
-    _positive("--steps", steps)
     delta = resolve_config("auv", {}, spec)["mpc"]["sample_time_s"]
-    overrides = {"run.offset_m": _positive_offset(offset), "run.duration_s": steps * delta}
+    overrides = {"run.offset_m": offset, "run.duration_s": steps * delta}
     typer.echo(benchmark(resolve_config("auv", overrides, spec)))
+
+
+@app.command()
+def diff(
+    a: Annotated[Path, typer.Argument(metavar="A.h5", help="First trace.")],
+    b: Annotated[Path, typer.Argument(metavar="B.h5", help="Second trace.")],
+) -> None:
+    """Two traces side by side: the config keys that differ, every metric and B/A."""
+    from empc_cli.api import diff as diff_traces
+
+    keys, metrics = diff_traces(a, b)
+    typer.echo(f"A: {a}\nB: {b}")
+    typer.echo(f"config: {len(keys)} {'key differs' if len(keys) == 1 else 'keys differ'}")
+    for key, row in keys.iterrows():
+        typer.echo(f"  {key}: {row['a']} -> {row['b']}")
+    typer.echo("metrics:" if len(metrics) else "metrics: none")
+    if len(metrics):
+        typer.echo(metrics.to_string(float_format=lambda v: f"{v:.6g}", na_rep="-"))
 
 
 @app.command()
@@ -616,6 +745,9 @@ def main() -> None:
     except EmpcError as exc:
         typer.echo(f"empc: error: {exc}", err=True)
         code = 2
+    except RunFailed as exc:
+        typer.echo(f"empc: run failed: {exc}", err=True)
+        code = 1
     except typer.Abort:
         typer.echo("empc: interrupted", err=True)
         code = 130
