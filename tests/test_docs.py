@@ -15,7 +15,7 @@ from empc_cli.report.records import slug
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-# Written by `make all-figures` (never committed): a link or path may name them.
+# Written by `make all-figures` or the examples (never committed): a link or path may name them.
 GENERATED = (
     f"results/{REPORT_FILE}",
     "results/index.html",
@@ -24,6 +24,7 @@ GENERATED = (
     "results/figures/",
     "results/tables/",
     "results/sweeps/",
+    "results/examples/",  # examples/*.py write their figures there
 )
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
 CODE = re.compile(r"`([^`\s]+)`")
