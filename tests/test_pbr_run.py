@@ -33,7 +33,14 @@ def test_same_seed_same_data_for_every_filter_other_seed_other_data():
     runs = {
         f: exp.run(_config(**{"estimator.filter": f, "run.seed": 3}), None) for f in ("ekf", "ukf")
     }
-    np.testing.assert_array_equal(runs["ekf"].y.values, runs["ukf"].y.values)
+    # the thesis's handling: the UKF sees the zero-order hold of the same samples the EKF
+    # sees at the sample instants only
+    y_ekf, y_ukf = runs["ekf"].y.values[:, 0], runs["ukf"].y.values[:, 0]
+    sampled = np.isfinite(y_ekf)
+    assert 0 < sampled.sum() < sampled.size and np.all(np.isfinite(y_ukf))
+    np.testing.assert_array_equal(y_ekf[sampled], y_ukf[sampled])
+    held = pbr.Replay(pbr_data.surrogate(_config(), 3), hold=True).tic
+    np.testing.assert_array_equal(y_ukf, held)
     np.testing.assert_array_equal(runs["ekf"].x.values, runs["ukf"].x.values)
     again = exp.run(_config(**{"estimator.filter": "ukf", "run.seed": 3}), None)
     np.testing.assert_array_equal(again.x_hat.values, runs["ukf"].x_hat.values)
@@ -196,14 +203,19 @@ def test_every_filter_records_its_step_time_for_the_companion_table():
         ms = 1e3 * np.median(trace.groups["estimator"]["step_time_s"])
         assert row["median time per filter step [ms]"] == pytest.approx(ms)
     assert rows[3]["thesis MSE (Table 5.3)"] == report_pbr.NONE  # no thesis value for a PF
-    assert set(report_pbr.table5_3_rows(traces[:3])[0]) == {  # table5_3 keeps its columns
-        "filter",
-        "MSE vs counts",
-        "MSE vs true X",
-        "MSE vs true X after 300 h",
-        "t to enter +-15 % [h]",
-        "thesis MSE (Table 5.3)",
-    }
+    rows, shown = report_pbr.table5_3_rows(traces[:3], [{t.case: t for t in traces}] * 2)
+    assert [r["seeds"] for r in rows] == [2, 2, 2]
+    assert [r["MSE vs true X median"] for r in rows] == [r["MSE vs true X (seed)"] for r in rows]
+    assert shown[0]["thesis MSE (Table 5.3)"] == "13.60"  # two decimals, as the thesis
+
+
+def test_measurement_handling_per_filter():
+    for how, ekf, ukf in (("thesis", False, True), ("zoh", True, True), ("samples", False, False)):
+        for f, held in (("ekf", ekf), ("ukf", ukf), ("ukf-param", ukf)):
+            config = _config(**{"estimator.filter": f, "run.measurement": how})
+            assert pbr.holds_samples(config) is held
+    with pytest.raises(EmpcError, match="run.measurement"):
+        pbr.holds_samples(_config(**{"run.measurement": "hold"}))
 
 
 def test_particle_filter_run_is_deterministic_for_a_seed():

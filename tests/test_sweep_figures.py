@@ -73,7 +73,9 @@ def test_sensitivity_rows_pair_filters_by_seed(tmp_path, monkeypatch):
     points = [
         {**p, "continuous.duration_h": 40.0}
         for p in sweep.pbr_grid(2)
-        if p["continuous.X_hat0"] == 0.9 and p["continuous.sd_X0"] == 1.0
+        if p["continuous.X_hat0"] == 0.9
+        and p["continuous.sd_X0"] == 1.0
+        and p["run.measurement"] == "thesis"
     ]
     with Engine(0) as engine:
         run_metrics_sweep("pbr", points, figure_table(tmp_path, "figS5_1"), engine, None)

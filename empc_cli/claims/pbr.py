@@ -7,7 +7,7 @@ also lists the MSE against the offline counts).
 
 from __future__ import annotations
 
-from empc_cli.claims import Claim, Predicate
+from empc_cli.claims import Claim, Predicate, trivial_estimate
 from empc_cli.core.trace import Trace
 from empc_cli.metrics.pbr import BAND, LATE_H, pbr_metrics
 
@@ -127,20 +127,22 @@ CLAIMS = [
         # dynamics grow with the culture: the filter's own sd of X grows from 1.5 to ~3
         # while the +64 % initial error decays only slowly.
         expected=False,
+        trivial=trivial_estimate(("batch-ukf",), "prior"),
     ),
     _claim(
         "pbr-ukf-mse-below-ekf",
         "table5_3",
-        "UKF biomass MSE < EKF biomass MSE (13.60 vs 6.12)",
+        "UKF biomass MSE < EKF biomass MSE (thesis Table 5.3: 6.12 vs 13.60)",
         "MSE(UKF) / MSE(EKF) vs true X, same data set",
         "< 1",
         CONTINUOUS,
         _ukf_mse_below_ekf,
+        trivial=trivial_estimate(("continuous-ukf",), "prior"),
     ),
     _claim(
         "pbr-ukfpar-mse-below-ekf",
         "table5_3",
-        "UKF with mu_max estimation: MSE < EKF MSE (6.12 vs 13.60)",
+        "UKF with mu_max estimation: MSE < EKF MSE (thesis Table 5.3: 6.12 vs 13.60)",
         "MSE(UKF+mu) / MSE(EKF) vs true X, same data set",
         "< 1",
         CONTINUOUS,
@@ -149,11 +151,12 @@ CLAIMS = [
         # seeds the UKF+mu error is larger before 300 h (4 seeds) or after it (4 seeds;
         # the mu_max estimate wanders off in a data set with few informative samples).
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-ukfpar-mse-near-ukf",
         "table5_3",
-        "UKF with and without mu_max estimation: equal MSE (6.12 both)",
+        "UKF with and without mu_max estimation: equal MSE (thesis Table 5.3: 6.12 both)",
         "MSE(UKF+mu) / MSE(UKF) vs true X",
         f"<= {MARGIN}",
         CONTINUOUS,
@@ -163,6 +166,7 @@ CLAIMS = [
         # median 1.15, > 1 in 90 % of seeds; "slightly reduces the speed of convergence")
         # and gains after it (median 0.66); the two do not always cancel.
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-ukfs-converge-faster",
@@ -177,6 +181,7 @@ CLAIMS = [
         # on its way up; it rarely stays there (enter-and-stay by the end: EKF 20 %, UKF
         # 18 %, UKF+mu 70 % of seeds; both UKFs have the smaller MSE).
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf", "continuous-ukf-param"), "prior"),
     ),
     _claim(
         "pbr-ukfpar-best-late",
@@ -189,6 +194,7 @@ CLAIMS = [
         # FINDING: holds in 64 % of seeds; the median MSE after 300 h is UKF+mu 1.48, UKF
         # 2.19, EKF 3.25 (the ordering of the medians is the thesis's; not seed by seed).
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-mu-toward-true",
@@ -202,6 +208,7 @@ CLAIMS = [
         # 0.030): the estimate moves toward the true value but slowly, TIC carries little
         # information on X and hence on the growth rate.
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-mu-variance-shrinks",
@@ -225,6 +232,7 @@ CLAIMS = [
         # UKF with mu_max (88 %): 5 of the 7 failing seeds are the UKF+mu's failing seeds; in
         # all 7 the PF+mu error before 300 h is the larger one (in 5 also after 300 h).
         expected=False,
+        trivial=trivial_estimate(("continuous-pf-param",), "prior"),
     ),
     _claim(
         "pbr-pf-mse-near-ukf",
@@ -242,6 +250,7 @@ CLAIMS = [
         # (continuous.mu_max_true = 0.0337, seeds 0-11) the ratio is 0.50, <= 1.25 in 11 of
         # 12 seeds; with mu_max estimated, PF+mu / UKF+mu = 1.01 (median).
         expected=False,
+        trivial=trivial_estimate(("continuous-pf",), "prior"),
     ),
     _claim(
         "pbr-pfpar-mu-toward-true",
@@ -256,6 +265,7 @@ CLAIMS = [
         # 1/h; model 0.0337, true 0.030), short of 90 %: further toward the truth than the
         # UKF with mu_max (72 %, median end 0.0327), but TIC is little informative on growth.
         expected=False,
+        trivial=trivial_estimate(("continuous-pf-param",), "prior"),
     ),
     _claim(
         "pbr-pfpar-mu-variance-shrinks",

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from empc_cli.claims import Claim
+from empc_cli.claims import Claim, trivial_estimate
 from empc_cli.core.trace import Trace
 from empc_cli.metrics.unobservable import ZERO_BAND, unobservable_metrics
 
 GAIN_COLLAPSED = 0.01  # |K| below this is "the gain is ~0"
 CONTROL_ZERO = 0.01  # mean |u| below this is "the control is ~0"
-# One boundary separates "drifts" from "regulated near 0" (and "estimate tracks"): rms over
+# One boundary separates "drifts" from "regulated near 0" : rms over
 # the last half of 0.5, five one-step process-noise sd. A first choice of 0.3 for the UKF
 # side, made before any run, lay inside the UKF loop's own stationary spread (0.31-0.35 over
 # seeds 0-19): near x = 0 the measurement x^3 carries almost no information (x = 0.3 gives
@@ -19,6 +19,15 @@ DRIFT_RMS = 0.5
 # statistic, rms x > 0.5 in >= 80 % of seeds, held in 76 % of 50 seeds: the loop stops acting
 # in every seed, but how far a random walk wanders in 100 steps is itself random.
 RESTORING_Z = 2.0
+# "The filter is able to estimate the state" (section 5.4) must mean more than the constant
+# estimate 0, which the old bound rms(x - x_hat) < 0.5 let pass (seed 1: error rms 0.353
+# against a state rms of 0.349). An estimate "estimates the state" when its error is smaller
+# than the state itself: rms(x - x_hat) < 0.7 rms(x) over the last half, i.e. it explains at
+# least half of the state's mean square (1 - 0.7^2 = 0.51). Threshold chosen from the thesis's
+# words before any multi-seed run of this statistic; only the seed-1 numbers above had been
+# seen (they come from the issue that asked for it). x_hat = 0 gives exactly 1, x_hat held at
+# the prior 0.5 more than 1.
+TRACKING_RATIO = 0.7
 
 
 def _m(traces: dict[str, Trace], case: str) -> dict[str, float | int]:
@@ -46,9 +55,17 @@ def _ukf_regulates(traces: dict[str, Trace]) -> tuple[bool, float]:
     return value < DRIFT_RMS, value
 
 
-def _ukf_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
-    value = float(_m(traces, "ukf")["rms_estimate_error_last_half"])
-    return value < DRIFT_RMS, value
+def _tracking_ratio(m: dict[str, float | int]) -> float:
+    """rms(x - x_hat) / rms(x) over the last half: 1 for x_hat = 0."""
+    return float(m["rms_estimate_error_last_half"]) / float(m["rms_x_last_half"])
+
+
+def _tracks(case: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        value = _tracking_ratio(_m(traces, case))
+        return value < TRACKING_RATIO, value
+
+    return predicate
 
 
 def _ukf_beats_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -62,18 +79,17 @@ def _pf_regulates(traces: dict[str, Trace]) -> tuple[bool, float]:
     return value < DRIFT_RMS, value
 
 
-def _pf_tracks(traces: dict[str, Trace]) -> tuple[bool, float]:
-    value = float(_m(traces, "pf")["rms_estimate_error_last_half"])
-    return value < DRIFT_RMS, value
-
-
 def _pf_error_below_ukf(traces: dict[str, Trace]) -> tuple[bool, float]:
-    """Same plant noise in both loops; the PF's own draws come from a separate stream."""
-    ratio = float(
-        _m(traces, "pf")["rms_estimate_error_last_half"]
-        / _m(traces, "ukf")["rms_estimate_error_last_half"]
+    """Same plant noise in both loops; the PF's own draws come from a separate stream.
+
+    A smaller error counts only when the PF also estimates the state (its tracking ratio
+    below TRACKING_RATIO): otherwise x_hat = 0 "beats" a UKF whose error exceeds rms x.
+    """
+    pf = _m(traces, "pf")
+    ratio = float(pf["rms_estimate_error_last_half"]) / float(
+        _m(traces, "ukf")["rms_estimate_error_last_half"]
     )
-    return ratio < 1.0, ratio
+    return ratio < 1.0 and _tracking_ratio(pf) < TRACKING_RATIO, ratio
 
 
 CLAIMS = [
@@ -124,13 +140,14 @@ CLAIMS = [
     Claim(
         "unobs-ukf-tracks",
         "fig5_07",
-        "UKF: the estimate tracks the state (no drift of the estimate)",
-        "rms of x - x_hat over the last half",
-        f"< {DRIFT_RMS}",
+        "UKF: the filter is able to estimate the state (no drift of the estimate)",
+        "rms(x - x_hat) / rms(x) over the last half (1 for x_hat = 0)",
+        f"< {TRACKING_RATIO}",
         "unobservable",
         ("ukf",),
-        _ukf_tracks,
+        _tracks("ukf"),
         seeded=True,
+        trivial=trivial_estimate(("ukf",), "zero"),
     ),
     Claim(
         "unobs-ukf-beats-ekf",
@@ -157,24 +174,26 @@ CLAIMS = [
     Claim(
         "unobs-pf-tracks",
         "figS5_2",
-        "PF (beyond the thesis): the estimate tracks the state",
-        "rms of x - x_hat over the last half",
-        f"< {DRIFT_RMS}",
+        "PF (beyond the thesis): the filter is able to estimate the state",
+        "rms(x - x_hat) / rms(x) over the last half (1 for x_hat = 0)",
+        f"< {TRACKING_RATIO}",
         "unobservable",
         ("pf",),
-        _pf_tracks,
+        _tracks("pf"),
         seeded=True,
+        trivial=trivial_estimate(("pf",), "zero"),
     ),
     Claim(
         "unobs-pf-error-below-ukf",
         "figS5_2",
         "PF (beyond the thesis): smaller estimation error than the UKF in the same loop",
         "rms(x - x_hat) PF loop / UKF loop, last half, same plant noise",
-        "< 1",
+        f"< 1 (and the PF's rms(x - x_hat) / rms(x) < {TRACKING_RATIO})",
         "unobservable",
         ("ukf", "pf"),
         _pf_error_below_ukf,
         seeded=True,
+        trivial=trivial_estimate(("pf",), "zero"),
         # Finding: a tie, not a win. Over seeds 0-19 the PF's error is below the UKF's in 11
         # (55 %), median ratio 0.99; mean squared error 0.093 (PF) vs 0.094 (UKF). Near x = 0
         # the measurement x^3 carries almost no information, so both filters sit at the

@@ -9,6 +9,7 @@ function; which case feeds which figure comes from the run registry. The sweep f
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -182,28 +183,59 @@ def _unobs_tables(results: Path, out: Path) -> list[Path]:
     return _table(paths, unobservable.table_rows, out, "tableS5_2", _fmt, note, latex=True)
 
 
+# table5_3: the thesis's three filters, then the same at sample instants (beyond the thesis)
+PBR_TABLE_CASES = tuple(
+    f"continuous-{f}{m}" for m in ("", "-samples") for f in ("ekf", "ukf", "ukf-param")
+)
+
+
+def _seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[str, Trace]]:
+    """The claims' seed runs of ``cases``: seeds 0, 1, ... as long as every case's seed trace
+    exists with the current config (``empc check`` / ``empc all`` write them)."""
+    from empc_cli.runs import resolve_config, trace_is_current
+
+    exp, batches = EXPERIMENTS[name], []
+    for seed in itertools.count():
+        paths = {}
+        for case in cases:
+            config = resolve_config(name, {**exp.cases[case], "run.seed": seed})
+            path = trace_path(results, name, case, seed)
+            if not trace_is_current(path, config):
+                return batches
+            paths[case] = path
+        batches.append({case: read_trace(path) for case, path in paths.items()})
+    return batches
+
+
 def _pbr_tables(results: Path, out: Path) -> list[Path]:
     if "pbr" not in EXPERIMENTS:
         return []
-    cases = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
-    note_5_3 = (
-        "table5_3: MSE of biomass [(1e9 cell/l)^2] of the three filters on the synthetic "
-        "surrogate (seed of the figures), against the offline counts (the thesis's "
-        "reference) and against the surrogate's true X; thesis values for comparison."
-    )
+    written: list[Path] = []
+    paths = [trace_path(results, "pbr", c) for c in PBR_TABLE_CASES]
+    if all(p.exists() for p in paths):
+        seeds = _seed_traces(results, "pbr", PBR_TABLE_CASES)
+        rows, shown = pbr.table5_3_rows([read_trace(p) for p in paths], seeds)
+        caption = (
+            "Mean squared error of the biomass estimate [(1e9 cell/l)^2] over the whole run, "
+            "synthetic surrogate of the continuous culture (the laboratory data are not "
+            f"public): the figure seed and the median [quartiles] over {len(seeds)} seeds "
+            "(one data set per seed, seen by every filter), against the surrogate's true X "
+            "and the offline counts (the thesis's reference). First three rows: the thesis's "
+            "handling of the irregular TIC samples (zero-order hold for the UKFs, updates at "
+            "sample instants for the continuous-discrete EKF); last three: every filter at "
+            "the sample instants (beyond the thesis). Thesis (Table 5.3): EKF 13.60, UKF 6.12, "
+            "UKF with mu_max estimation 6.12."
+        )
+        written += tables.write_table(
+            rows, out / "tables", "table5_3", _fmt, "table5_3: " + caption, True, caption, shown
+        )
     note_s5_1 = (
         "tableS5_1: sensitivity of the EKF/UKF ordering to the initial biomass guess "
-        "X_hat0 (true 1.8) and the sd of X in P0; MSE vs the true X over the whole run."
+        "X_hat0 (true 1.8) and the sd of X in P0, for the thesis's handling of the TIC "
+        "samples and for updates at sample instants only (beyond the thesis); MSE vs the "
+        "true X over the whole run."
     )
-    return _table(
-        [trace_path(results, "pbr", c) for c in cases],
-        pbr.table5_3_rows,
-        out,
-        "table5_3",
-        _fmt,
-        note_5_3,
-        latex=True,
-    ) + _sweep_table(
+    return written + _sweep_table(
         figure_rows(results, "figS5_1"), out, pbr.sensitivity_rows, "tableS5_1", note_s5_1
     )
 

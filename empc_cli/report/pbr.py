@@ -26,6 +26,11 @@ FILTER_COLORS = {
     "pf-param": COLORS["bound"],
 }
 THESIS_MSE = {"ekf": 13.60, "ukf": 6.12, "ukf-param": 6.12}  # Table 5.3
+SWEEP_MEASUREMENTS = {  # run.measurement -> table cell
+    "thesis": "thesis (UKF zero-order hold, EKF at samples)",
+    "zoh": "zero-order hold, every filter",
+    "samples": "sample instants, every filter",
+}
 NONE = "—"  # a table cell with no value (no thesis number, no mu_max estimate)
 
 
@@ -54,7 +59,7 @@ def draw_batch(trace: Trace) -> Figure:
         (1 + BAND) * trace.x.col("X"),
         alpha=0.15,
         color=COLORS["true"],
-        label=f"+-{BAND:.0%} of true X",
+        label=f"±{BAND:.0%} of true X",
     )
     ax_x.set_ylabel("X [1e9 cell/l]")
     ax_x.legend(loc="upper left")
@@ -139,13 +144,13 @@ def draw_estimates(*traces: Trace) -> Figure:
 
 
 def draw_mu(trace: Trace) -> Figure:
-    """Fig 5.5: mu_max estimate with +-2 sd, identified (model) and true (surrogate) value."""
+    """Fig 5.5: mu_max estimate with ±2 sd, identified (model) and true (surrogate) value."""
     fig, (ax_m, ax_s) = new_figure(2, height_in=5.0)
     t = trace.t
     mu = trace.x_hat.col("mu_max")
     sd = np.sqrt(trace.groups["estimator"]["P"][:, 2, 2])
     ax_m.fill_between(
-        t, mu - 2 * sd, mu + 2 * sd, color=COLORS["estimate"], alpha=0.2, label="+-2 sd"
+        t, mu - 2 * sd, mu + 2 * sd, color=COLORS["estimate"], alpha=0.2, label="±2 sd"
     )
     ax_m.plot(t, mu, color=COLORS["estimate"], label="UKF estimate")
     ax_m.axhline(
@@ -173,23 +178,78 @@ def draw_mu(trace: Trace) -> Figure:
     return fig
 
 
-def table5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
-    """Table 5.3 next to the thesis values; metrics recomputed from the traces."""
-    rows = []
-    for tr in traces:
-        m = pbr_metrics(tr)
+def _samples_of(trace: Trace) -> str:
+    """How the filter of ``trace`` saw the irregular TIC samples (table cell)."""
+    from empc_cli.runs.pbr import holds_samples
+
+    how = "zero-order hold" if holds_samples(trace.config) else "sample instants"
+    m = str(trace.config["run"]["measurement"])
+    return how + (" (thesis)" if m == "thesis" else "")
+
+
+def _quartiles(values: list[float]) -> tuple[float, float, float]:
+    if not values:
+        return (float("nan"),) * 3
+    q1, med, q3 = np.percentile(values, [25, 50, 75])
+    return float(med), float(q1), float(q3)
+
+
+def _num(value: float, digits: int) -> str:
+    return NONE if not np.isfinite(value) else f"{value:.{digits}f}"
+
+
+def table5_3_rows(
+    figure: list[Trace], seeds: list[dict[str, Trace]]
+) -> tuple[list[dict[str, object]], list[dict[str, str]]]:
+    """Table 5.3: per filter, the figure seed's MSE and the median [quartiles] over the claim
+    seeds (``seeds``: one {case: trace} per seed, same cases as ``figure``); (CSV rows,
+    printed rows). MSE with two decimals as in the thesis, times in whole hours."""
+    rows, shown = [], []
+    n = len(seeds)
+    for tr in figure:
         f = _filter(tr)
+        m = pbr_metrics(tr)
+        per_seed = [pbr_metrics(batch[tr.case]) for batch in seeds]
+
+        def stat(key: str, per_seed=per_seed) -> tuple[float, float, float]:
+            return _quartiles([float(x.get(key, float("nan"))) for x in per_seed])
+
+        mse, counts, late, enter = (
+            stat(k) for k in ("mse_true", "mse_counts", "mse_true_after_300h", "t_enter15_h")
+        )
+        thesis = THESIS_MSE[f] if tr.config["run"]["measurement"] == "thesis" else float("nan")
         rows.append(
             {
                 "filter": FILTER_LABELS[f],
-                "MSE vs counts": m["mse_counts"],
-                "MSE vs true X": m.get("mse_true", float("nan")),
-                "MSE vs true X after 300 h": m.get("mse_true_after_300h", float("nan")),
-                "t to enter +-15 % [h]": m.get("t_enter15_h", float("nan")),
-                "thesis MSE (Table 5.3)": THESIS_MSE[f],
+                "TIC samples": _samples_of(tr),
+                "seed": tr.seed,
+                "MSE vs true X (seed)": m.get("mse_true", float("nan")),
+                "MSE vs counts (seed)": m["mse_counts"],
+                "seeds": n,
+                "MSE vs true X median": mse[0],
+                "MSE vs true X q1": mse[1],
+                "MSE vs true X q3": mse[2],
+                "MSE vs counts median": counts[0],
+                "MSE vs true X after 300 h median": late[0],
+                "t to enter ±15 % median [h]": enter[0],
+                "thesis MSE (Table 5.3)": thesis,
             }
         )
-    return rows
+        shown.append(
+            {
+                "filter": FILTER_LABELS[f],
+                "TIC samples": _samples_of(tr),
+                f"MSE vs true X, seed {tr.seed}": _num(m.get("mse_true", float("nan")), 2),
+                f"MSE vs true X, median [quartiles] of {n} seeds": (
+                    f"{_num(mse[0], 2)} [{_num(mse[1], 2)}, {_num(mse[2], 2)}]" if n else NONE
+                ),
+                "MSE vs counts, median": _num(counts[0], 2),
+                "MSE after 300 h, median": _num(late[0], 2),
+                "t to enter ±15 % [h], median": _num(enter[0], 0),
+                "thesis MSE (Table 5.3)": _num(thesis, 2),
+            }
+        )
+    return rows, shown
 
 
 def tableS5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
@@ -208,7 +268,7 @@ def tableS5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
                 "MSE vs counts": m["mse_counts"],
                 "MSE vs true X": m.get("mse_true", float("nan")),
                 "MSE vs true X after 300 h": m.get("mse_true_after_300h", float("nan")),
-                "t to enter +-15 % [h]": m.get("t_enter15_h", float("nan")),
+                "t to enter ±15 % [h]": m.get("t_enter15_h", float("nan")),
                 "mu_max at the end [1/h]": m.get("mu_max_end", NONE),
                 "median time per filter step [ms]": 1e3 * step,
                 "thesis MSE (Table 5.3)": THESIS_MSE.get(_filter(tr), NONE),
@@ -218,7 +278,7 @@ def tableS5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
 
 
 def draw_pf(ukf: Trace, ukf_param: Trace, pf: Trace, pf_param: Trace) -> Figure:
-    """figS5_3: particle filters vs UKFs, biomass estimates and mu_max with +-2 sd."""
+    """figS5_3: particle filters vs UKFs, biomass estimates and mu_max with ±2 sd."""
     fig, (ax_x, ax_m) = new_figure(2, height_in=5.5)
     if ukf.x is not None:
         ax_x.plot(ukf.t, ukf.x.col("X"), color=COLORS["true"], lw=1.6, label="true X")
@@ -232,7 +292,7 @@ def draw_pf(ukf: Trace, ukf_param: Trace, pf: Trace, pf_param: Trace) -> Figure:
         f, mu = _filter(tr), tr.x_hat.col("mu_max")
         sd = np.sqrt(tr.groups["estimator"]["P"][:, 2, 2])
         ax_m.fill_between(tr.t, mu - 2 * sd, mu + 2 * sd, color=FILTER_COLORS[f], alpha=0.1)
-        ax_m.plot(tr.t, mu, color=FILTER_COLORS[f], label=f"{FILTER_LABELS[f]} (+-2 sd)")
+        ax_m.plot(tr.t, mu, color=FILTER_COLORS[f], label=f"{FILTER_LABELS[f]} (±2 sd)")
     ax_m.axhline(ukf.config["model"]["mu_max"], color=COLORS["model"], ls="--", label="model")
     if ukf.x is not None:
         ax_m.axhline(ukf.config["continuous"]["mu_max_true"], color=COLORS["true"], label="true")
@@ -250,14 +310,22 @@ def draw_pf(ukf: Trace, ukf_param: Trace, pf: Trace, pf_param: Trace) -> Figure:
 
 
 def sensitivity_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
-    """Per (X_hat0, sd X0) of the sensitivity sweep's rows (one per run, metrics only):
-    median MSE vs true X per filter and the share of seeds where the UKF beats the EKF."""
+    """Per (TIC handling, X_hat0, sd X0) of the sensitivity sweep's rows (one per run,
+    metrics only): median MSE vs true X per filter and the share of seeds where the UKF beats
+    the EKF."""
+    frame = frame.assign(**{"run.measurement": frame.get("run.measurement", "thesis")})
+    keys = ["run.measurement", "continuous.X_hat0", "continuous.sd_X0"]
     ok = frame[frame["status"] == "ok"]
+    failed_runs = frame[frame["status"] != "ok"].groupby(keys).size()
     rows = []
-    for (x0, sd), cell in ok.groupby(["continuous.X_hat0", "continuous.sd_X0"]):
+    for (how, x0, sd), cell in ok.groupby(keys, sort=False):
         mse = cell.pivot(index="run.seed", columns="estimator.filter", values="mse_true")
         paired = mse.dropna(subset=["ekf", "ukf"])
-        row: dict[str, object] = {"X_hat0": float(x0), "sd X in P0": float(sd)}
+        row: dict[str, object] = {
+            "TIC samples": SWEEP_MEASUREMENTS.get(str(how), str(how)),
+            "X_hat0 [1e9 cell/l]": float(x0),
+            "sd X in P0 [1e9 cell/l]": float(sd),
+        }
         for f in mse.columns:
             row[f"median MSE {FILTER_LABELS[f]}"] = float(mse[f].median())
         row["median EKF/UKF MSE ratio"] = float((paired["ekf"] / paired["ukf"]).median())
@@ -267,12 +335,7 @@ def sensitivity_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
                 (paired["ukf-param"] < paired["ekf"]).mean()
             )
         row["seeds"] = len(paired)
-        failed = frame[
-            (frame["continuous.X_hat0"] == x0)
-            & (frame["continuous.sd_X0"] == sd)
-            & (frame["status"] != "ok")
-        ]
-        row["failed runs"] = len(failed)
+        row["failed runs"] = int(failed_runs.get((how, x0, sd), 0))
         rows.append(row)
     return rows
 
@@ -281,12 +344,15 @@ def draw_sensitivity(frame: pd.DataFrame) -> Figure:
     """figS5_1: EKF/UKF MSE ratio and share of UKF wins over X_hat0 x sd(X) in P0, from the
     rows of the sensitivity sweep (metrics-only table)."""
     rows = sensitivity_rows(frame)
-    xs = sorted({float(r["X_hat0"]) for r in rows})
-    sds = sorted({float(r["sd X in P0"]) for r in rows})
+    shown = rows[0]["TIC samples"]  # the spec's first handling (the thesis's)
+    rows = [r for r in rows if r["TIC samples"] == shown]
+    xs = sorted({float(r["X_hat0 [1e9 cell/l]"]) for r in rows})
+    sds = sorted({float(r["sd X in P0 [1e9 cell/l]"]) for r in rows})
     ratio = np.full((len(sds), len(xs)), np.nan)
     wins = np.full_like(ratio, np.nan)
     for r in rows:
-        i, j = sds.index(float(r["sd X in P0"])), xs.index(float(r["X_hat0"]))
+        i = sds.index(float(r["sd X in P0 [1e9 cell/l]"]))
+        j = xs.index(float(r["X_hat0 [1e9 cell/l]"]))
         ratio[i, j] = float(r["median EKF/UKF MSE ratio"])
         wins[i, j] = float(r["UKF < EKF (share of seeds)"])
     fig, axes = new_figure(1, 2, height_in=3.6)

@@ -1,9 +1,15 @@
 """Run wiring of section 5.3: photobioreactor biomass estimation, EKF vs UKF vs UKF + mu_max.
 
 The "plant" replays a data set (runs/pbr_data.py: the seeded synthetic surrogate, or a
-user's CSV): ``measure`` gives the TIC sample of step k (NaN between samples, so the filter
-makes its measurement update only at real sample instants), ``step`` the true state. The
+user's CSV): ``measure`` gives the TIC measurement of step k, ``step`` the true state. The
 "controller" is the open-loop input profile u_k = [F_in, I_in, pH, PCO2].
+
+Irregular TIC samples (``run.measurement``, section 5.3.2): ``thesis`` (default) is the
+thesis's handling: the UKFs (and the particle filters beside them) see a zero-order hold of
+the samples, the last sample re-used at every 0.5 h step ("a zero order hold is applied to the
+measurements"), while the EKF, as the continuous-discrete EKF of Becerra-Celis et al. [2008],
+updates only at the sample instants (NaN between samples). ``zoh``: every filter sees the
+hold; ``samples``: every filter updates only at sample instants (beyond the thesis).
 
 Filters work in scaled coordinates z = x / scale (X in 1e9 cell/l, TIC in mmol/l, mu_max in
 0.01 1/h); :class:`ScaledFilter` converts x_hat, P and the gain back to model units for the
@@ -47,11 +53,22 @@ from empc_cli.runs.pbr_data import PbrData
 
 MODES = ("batch", "continuous")
 FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
+MEASUREMENTS = ("thesis", "zoh", "samples")  # run.measurement, see the module docstring
 PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
 Inner = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 CASES: dict[str, dict[str, Any]] = {
     "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
     **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
+    # beyond the thesis: every filter updates only at the sample instants (table5_3's row)
+    **{
+        f"continuous-{f}-samples": {
+            "run.mode": "continuous",
+            "estimator.filter": f,
+            "run.measurement": "samples",
+            "run.label": "samples",
+        }
+        for f in ("ekf", "ukf", "ukf-param")
+    },
 }
 FIGURES: dict[str, tuple[str, ...]] = {
     "batch-ukf": ("fig5_02",),
@@ -274,6 +291,18 @@ def with_data_hash(config: dict[str, Any]) -> dict[str, Any]:
     return {**config, "run": {**config["run"], "data_sha256": digest}}
 
 
+def holds_samples(config: dict[str, Any]) -> bool:
+    """Whether the filter of ``config`` sees the zero-order hold of the TIC samples."""
+    measurement = config["run"]["measurement"]
+    if measurement not in MEASUREMENTS:
+        raise EmpcError(
+            f"unknown run.measurement {measurement!r} (choose from {', '.join(MEASUREMENTS)})"
+        )
+    if measurement == "thesis":
+        return config["estimator"]["filter"] != "ekf"
+    return measurement == "zoh"
+
+
 def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     """One filter run over the data set; returns the trace (not yet written)."""
     data = load_data(config)
@@ -281,10 +310,7 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     seed = int(config["run"]["seed"])
     T = data.t.size
     x0 = data.x_true[0] if data.x_true is not None else np.full(2, np.nan)
-    measurement = config["run"]["measurement"]
-    if measurement not in ("samples", "zoh"):
-        raise EmpcError(f"unknown run.measurement {measurement!r} (samples or zoh)")
-    plant = Replay(data, hold=measurement == "zoh")
+    plant = Replay(data, hold=holds_samples(config))
     res = simulate(
         plant, InputProfile(data.u), x0, T, np.random.default_rng(seed), estimator, hooks
     )
@@ -313,25 +339,27 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     return trace
 
 
-def sweep_label(X_hat0: float, sd_X0: float, seed: int) -> str:
-    return f"x{X_hat0:g}-sd{sd_X0:g}-seed{seed}"
+def sweep_label(X_hat0: float, sd_X0: float, seed: int, measurement: str = "thesis") -> str:
+    return f"x{X_hat0:g}-sd{sd_X0:g}-{measurement}-seed{seed}"
 
 
 def pbr_grid(seeds: int | None = None) -> list[dict[str, Any]]:
-    """Sensitivity grid of the spec's [sweep] table: X_hat0 x sd(X) in P0 x filter x seed
-    (seeds 0..N-1, N = the table's ``seeds`` unless given)."""
+    """Sensitivity grid of the spec's [sweep] table: measurement handling x X_hat0 x sd(X) in
+    P0 x filter x seed (seeds 0..N-1, N = the table's ``seeds`` unless given)."""
     from empc_cli.config import load_spec, spec_path
 
     table = load_spec(spec_path("pbr"))["sweep"]
     return [
         {
             "run.mode": "continuous",
+            "run.measurement": m,
             "estimator.filter": f,
             "continuous.X_hat0": float(x),
             "continuous.sd_X0": float(sd),
             "run.seed": s,
-            "run.label": sweep_label(float(x), float(sd), s),
+            "run.label": sweep_label(float(x), float(sd), s, m),
         }
+        for m in table["measurement"]
         for x in table["X_hat0"]
         for sd in table["sd_X0"]
         for f in table["filters"]
