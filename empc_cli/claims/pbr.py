@@ -12,6 +12,8 @@ from empc_cli.core.trace import Trace
 from empc_cli.metrics.pbr import BAND, LATE_H, pbr_metrics
 
 CONTINUOUS = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
+# beyond the thesis: every filter updates only at the TIC sample instants (table5_3's rows)
+SAMPLES = tuple(f"{c}-samples" for c in CONTINUOUS)
 MARGIN = 1.10  # "UKF+par <= UKF + small margin" (Table 5.3: 6.12 both): within 10 %
 # Particle filter (beyond the thesis: section 5.1 sets Monte-Carlo filters aside for their
 # cost, chapter 6 calls the UKF's sigma points "a relatively small set of 'particles'").
@@ -24,9 +26,15 @@ def _m(traces: dict[str, Trace], case: str) -> dict[str, float]:
     return pbr_metrics(traces[case])
 
 
-def _ukf_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
-    ratio = _m(traces, "continuous-ukf")["mse_true"] / _m(traces, "continuous-ekf")["mse_true"]
-    return ratio < 1.0, ratio
+def _ukf_mse_below_ekf_of(ukf: str, ekf: str) -> Predicate:
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        ratio = _m(traces, ukf)["mse_true"] / _m(traces, ekf)["mse_true"]
+        return ratio < 1.0, ratio
+
+    return predicate
+
+
+_ukf_mse_below_ekf = _ukf_mse_below_ekf_of("continuous-ukf", "continuous-ekf")
 
 
 def _ukf_param_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -138,6 +146,17 @@ CLAIMS = [
         CONTINUOUS,
         _ukf_mse_below_ekf,
         trivial=trivial_estimate(("continuous-ukf",), "prior"),
+    ),
+    _claim(
+        "pbr-ukf-mse-below-ekf-samples",
+        "table5_3",
+        "Beyond the thesis (section 5.3.4): with every filter updating only at the TIC sample "
+        "instants (no zero-order hold), UKF biomass MSE < EKF biomass MSE",
+        "MSE(UKF) / MSE(EKF) vs true X, same data set, both at sample instants",
+        "< 1",
+        SAMPLES,
+        _ukf_mse_below_ekf_of("continuous-ukf-samples", "continuous-ekf-samples"),
+        trivial=trivial_estimate(("continuous-ukf-samples",), "prior"),
     ),
     _claim(
         "pbr-ukfpar-mse-below-ekf",
@@ -265,7 +284,10 @@ CLAIMS = [
         # 1/h; model 0.0337, true 0.030), short of 90 %: further toward the truth than the
         # UKF with mu_max (72 %, median end 0.0327), but TIC is little informative on growth.
         expected=False,
-        trivial=trivial_estimate(("continuous-pf-param",), "prior"),
+        # x_hat = 0, not the prior: the particle cloud's first mean of mu_max is already off
+        # the model value by sampling noise (seed 0: ratio 0.97), so "the prior held" would
+        # pass; the claim's own threshold (< 1) is what the thesis's words allow.
+        trivial=trivial_estimate(("continuous-pf-param",), "zero"),
     ),
     _claim(
         "pbr-pfpar-mu-variance-shrinks",

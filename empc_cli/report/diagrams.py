@@ -16,6 +16,7 @@ from matplotlib.patches import Arc, Circle, Ellipse, FancyBboxPatch, Rectangle
 from empc_cli.core.trace import Trace
 from empc_cli.report.style import COLORS, new_figure
 
+REFERENCE_COLOR = "#7b3294"  # reference trajectory: its own colour, apart from the prediction
 BOX = {"boxstyle": "round,pad=0.02,rounding_size=0.12", "linewidth": 1.2}
 ARROW = {"arrowstyle": "-|>", "color": "black", "lw": 1.1, "shrinkA": 0, "shrinkB": 0}
 
@@ -43,7 +44,12 @@ def _arrow(ax: Axes, points: list[tuple[float, float]], label: str = "") -> None
     ax.annotate("", xy=points[-1], xytext=points[-2], arrowprops=ARROW)
     if label:
         (x0, y0), (x1, y1) = points[0], points[1]
-        ax.text((x0 + x1) / 2, (y0 + y1) / 2 + 0.12, label, ha="center", va="bottom", fontsize=9)
+        if x0 == x1:  # vertical first segment: the label to its right, off the line
+            ax.text(x0 + 0.12, (y0 + y1) / 2, label, ha="left", va="center", fontsize=9)
+        else:
+            ax.text(
+                (x0 + x1) / 2, (y0 + y1) / 2 + 0.12, label, ha="center", va="bottom", fontsize=9
+            )
 
 
 def draw_mpc_structure() -> Figure:
@@ -61,13 +67,14 @@ def draw_mpc_structure() -> Figure:
     _arrow(ax, [(1.5, 3.45), (3.1, 3.45)], "$r$")
     _arrow(ax, [(3.25, 4.1), (3.6, 3.4)])  # model predictions into the optimiser
     _arrow(ax, [(5.3, 4.1), (4.9, 3.4)])  # cost and constraints define the problem
-    _arrow(ax, [(5.4, 2.9), (7.3, 2.9)], "$u_k$")
+    _arrow(ax, [(5.4, 2.9), (7.3, 2.9)])
+    ax.text(6.85, 3.02, "$u_k$", ha="center", va="bottom", fontsize=9)  # outside the box
     _arrow(ax, [(8.15, 4.6), (8.15, 3.35)], "$d$")
     _arrow(ax, [(9.0, 2.9), (10.2, 2.9)], "$y_k$")
     _arrow(ax, [(9.6, 2.9), (9.6, 0.75), (6.4, 0.75)])
     _arrow(ax, [(6.9, 2.9), (6.9, 1.05), (6.4, 1.05)])  # the applied input, also measured
     _arrow(ax, [(4.0, 0.75), (2.6, 0.75), (2.6, 2.7), (3.1, 2.7)])
-    ax.text(2.5, 1.7, r"$\hat{x}_k$", ha="right", fontsize=9)
+    ax.text(2.5, 1.3, r"$\hat{x}_k$", ha="right", va="center", fontsize=9)
     fig.suptitle("Figure 1.1: General MPC structure (drawing)")
     return fig
 
@@ -93,12 +100,23 @@ def draw_auv_frames() -> Figure:
         tip = c + 2.8 * vec
         ax.annotate("", xy=tip, xytext=c, arrowprops={**ARROW, "color": COLORS["true"]})
         ax.text(*(tip + 0.25 * vec), label, color=COLORS["true"], fontsize=10, ha="center")
-    for vec, offset, label in ((along, 0.75, "surge u"), (down, -0.9, "heave w")):
+    for vec, offset, label, ha in (
+        (along, 0.75, "surge u", "center"),
+        (down, -0.9, "heave w", "right"),
+    ):
         base = c + offset * np.array([-vec[1], vec[0]]) + 0.6 * vec
         ax.annotate(
             "", xy=base + 1.3 * vec, xytext=base, arrowprops={**ARROW, "color": COLORS["input"]}
         )
-        ax.text(*(base + 1.5 * vec + [0.1, 0.1]), label, color=COLORS["input"], fontsize=9)
+        side = offset * np.array([-vec[1], vec[0]]) * 0.5  # away from the body axis
+        ax.text(
+            *(base + 0.65 * vec + side),
+            label,
+            color=COLORS["input"],
+            fontsize=9,
+            ha=ha,
+            va="center",
+        )
     ax.plot([c[0], c[0] + 3.2], [c[1], c[1]], ":", color="0.3", lw=1)  # parallel to X
     ax.add_patch(Arc(c, 4.4, 4.4, theta1=np.rad2deg(theta), theta2=0.0, color=COLORS["estimate"]))
     ax.text(c[0] + 2.35, c[1] - 0.45, r"$\theta_c$", color=COLORS["estimate"], fontsize=10)
@@ -116,35 +134,49 @@ def draw_auv_frames() -> Figure:
 
 
 def draw_photobioreactor() -> Figure:
-    """Figure 5.1: bubble-column photobioreactor with light, gas, feed and sensors."""
-    fig, ax = _canvas(4.2, (0, 10.0), (0, 7.4))
-    ax.add_patch(Rectangle((3.8, 1.2), 2.2, 4.8, facecolor="#cfe8d0", edgecolor="black", lw=1.4))
-    ax.add_patch(Rectangle((3.6, 1.0), 2.6, 5.2, fill=False, edgecolor="#6aa7c8", lw=1.2, ls="--"))
-    ax.text(6.3, 0.75, "thermostated jacket, 25 °C", fontsize=8, color="#3b7ea1")
-    ax.text(4.9, 4.8, "culture\n2.5 l\nX, TIC", ha="center", fontsize=8)
+    """Figure 5.1: bubble-column photobioreactor (section 5.3.1): seven fluorescent tubes
+    (four white, three pink), gas and medium in, online pH and dissolved-O2 sensors, and the
+    sampling port whose samples give the offline cell counts and TIC (gas chromatography)."""
+    fig, ax = _canvas(4.4, (0, 11.0), (0, 7.6))
+    ax.add_patch(Rectangle((4.4, 1.2), 2.2, 4.8, facecolor="#cfe8d0", edgecolor="black", lw=1.4))
+    ax.add_patch(Rectangle((4.2, 1.0), 2.6, 5.2, fill=False, edgecolor="#6aa7c8", lw=1.2, ls="--"))
+    ax.text(6.95, 0.6, "thermostated jacket, 25 °C", fontsize=8, color="#3b7ea1", va="center")
+    ax.text(5.5, 5.0, "culture 2.5 l\nX, TIC", ha="center", va="center", fontsize=8)
     rng = np.random.default_rng(0)  # bubble positions of the drawing only
-    for x, y in zip(rng.uniform(4.0, 5.8, 30), rng.uniform(1.4, 4.2, 30), strict=True):
+    for x, y in zip(rng.uniform(4.6, 6.4, 30), rng.uniform(1.5, 4.3, 30), strict=True):
         ax.add_patch(Circle((x, y), 0.06, facecolor="white", edgecolor="#4a7", lw=0.6))
-    for x in (2.6, 3.0, 6.8, 7.2):
-        ax.add_patch(Rectangle((x, 1.4), 0.18, 4.4, facecolor="#fff3b0", edgecolor="#b8a000"))
-    ax.text(2.8, 6.1, "fluorescent\ntubes", ha="center", fontsize=8)
-    ax.text(7.3, 6.1, "light\n120 µE m$^{-2}$ s$^{-1}$", ha="center", fontsize=8)
+    white, pink = ("#fffbe6", "#b8a000"), ("#f9c9dc", "#c2185b")
+    tubes = [(2.9, white), (3.3, pink), (3.7, white), (7.1, pink), (7.5, white), (7.9, pink)]
+    for x, (face, edge) in [*tubes, (8.3, white)]:  # 4 white + 3 pink (section 5.3.1)
+        ax.add_patch(
+            Rectangle((x, 1.9), 0.2, 3.2, facecolor=face, edgecolor=edge, lw=1.0, zorder=3)
+        )
+    ax.text(3.2, 5.2, "4 white, 3 pink\nfluorescent tubes", ha="center", fontsize=8)
+    ax.text(7.8, 5.95, "light on the surface\n120 µE m$^{-2}$ s$^{-1}$", ha="center", fontsize=8)
     _box(ax, 0.2, 0.3, 2.0, 0.7, "air + 2 % CO$_2$", "#e4eaf4")
-    _arrow(ax, [(2.2, 0.65), (4.9, 0.65), (4.9, 1.2)])
-    ax.text(2.3, 0.5, "filter, valve, flowmeter", fontsize=8, va="top")
-    _box(ax, 0.2, 3.2, 1.6, 0.7, "feed $F_{in}$", "#fdf1dc")
-    _arrow(ax, [(1.8, 3.55), (3.8, 3.55)])
-    _arrow(ax, [(6.0, 5.2), (9.4, 5.2)])
-    ax.text(7.6, 5.3, "outflow", fontsize=8, va="bottom")
-    _arrow(ax, [(4.9, 6.0), (4.9, 7.0)])
-    ax.text(5.0, 6.9, "gas out", fontsize=8, va="top")
-    _box(ax, 7.7, 2.0, 2.1, 0.7, "TIC (measured)", "#f6e0e3")
-    _box(ax, 7.7, 3.0, 2.1, 0.7, "pH, dissolved O$_2$", "#e4eaf4")
-    _arrow(ax, [(5.6, 2.35), (7.7, 2.35)])
-    _arrow(ax, [(5.6, 3.35), (7.7, 3.35)])
-    _box(ax, 0.2, 5.3, 2.0, 0.9, "sampling port:\noffline cell\ncounts X", "#e8f3ec")
-    _arrow(ax, [(4.3, 6.0), (4.3, 6.5), (1.2, 6.5), (1.2, 6.2)])
-    fig.suptitle("Figure 5.1: Bubble-column photobioreactor, 0.4 m x 0.1 m (drawing)")
+    _arrow(ax, [(2.2, 0.65), (5.5, 0.65), (5.5, 1.2)])
+    ax.text(2.35, 0.55, "filter, valve, flowmeter", fontsize=8, va="top")
+    _box(ax, 0.2, 1.25, 2.0, 0.7, "medium $F_{in}$", "#fdf1dc")
+    _arrow(ax, [(2.2, 1.6), (4.4, 1.6)])
+    _arrow(ax, [(6.6, 5.45), (10.8, 5.45)])
+    ax.text(9.75, 5.55, "outflow $F_{out}$", fontsize=8, va="bottom", ha="center")
+    _arrow(ax, [(6.1, 6.0), (6.1, 7.3)])
+    ax.text(6.2, 7.2, "gas out", fontsize=8, va="top")
+    _box(ax, 8.8, 2.9, 2.1, 0.9, "online sensors:\npH, dissolved O$_2$", "#e4eaf4")
+    _arrow(ax, [(6.2, 3.35), (8.8, 3.35)])
+    _box(ax, 0.2, 5.9, 2.3, 0.9, "sampling port\n(every 6, 8, 12 h)", "#e8f3ec")
+    _arrow(ax, [(4.9, 6.0), (4.9, 7.2), (1.35, 7.2), (1.35, 6.8)])
+    _box(
+        ax,
+        0.1,
+        2.5,
+        2.5,
+        1.9,
+        "offline analysis:\ncell count X\n(microscope)\nTIC (gas\nchromatography)",
+        "#f6e0e3",
+    )
+    _arrow(ax, [(1.35, 5.9), (1.35, 4.4)])
+    fig.suptitle("Figure 5.1: Photobioreactor diagram (drawing)")
     return fig
 
 
@@ -159,14 +191,22 @@ def _horizon_panel(trace: Trace, k: int, ax_y: Axes, ax_u: Axes, previous: int |
     for ax in (ax_y, ax_u):
         ax.axvspan(tk, future[-1], color="0.93", zorder=0)
         ax.axvline(tk, color="black", lw=0.8)
-    ax_y.plot(t[: k + 1], w[: k + 1], color=COLORS["setpoint"], lw=1.4, label="set-point w")
-    ax_y.plot(future, np.full(Np + 1, w[k]), color=COLORS["setpoint"], lw=1.4)
+    ax_y.step(  # the set-point is a step, held over the horizon
+        np.r_[t[: k + 1], future[1:]],
+        np.r_[w[: k + 1], np.full(Np, w[k])],
+        where="post",
+        color=COLORS["setpoint"],
+        lw=1.4,
+        label="set-point w",
+    )
     ax_y.plot(
         future,
         ctl["r_traj"][k],
-        ":",
-        color=COLORS["setpoint"],
-        lw=1.6,
+        "^:",
+        ms=4,
+        mfc="white",
+        color=REFERENCE_COLOR,
+        lw=1.4,
         label="reference trajectory r(k+i|k)",
     )
     ax_y.plot(t[: k + 1], y[: k + 1], "o-", ms=3, color=COLORS["true"], label="past output y")
@@ -206,8 +246,11 @@ def _horizon_panel(trace: Trace, k: int, ax_y: Axes, ax_u: Axes, previous: int |
             label="prediction made at k - 1",
         )
     bounds = trace.config["controller"]
-    for b in (bounds["u_min"], bounds["u_max"]):
-        ax_u.axhline(b, color=COLORS["bound"], lw=0.8, ls="-.")
+    for b, label in (
+        (bounds["u_max"], f"input bounds {bounds['u_min']:g} <= u <= {bounds['u_max']:g}"),
+        (bounds["u_min"], None),
+    ):
+        ax_u.axhline(b, color=COLORS["bound"], lw=0.8, ls="-.", label=label)
     ax_u.set_ylim(min(0.0, float(np.min(u))) - 0.3, bounds["u_max"] + 0.3)
     ax_y.set_ylabel("output y [-]")
     ax_u.set_ylabel("input u [-]")

@@ -9,7 +9,7 @@ from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace
 from empc_cli.metrics.pbr import BAND, pbr_metrics
-from empc_cli.report.style import COLORS, new_figure
+from empc_cli.report.style import COLORS, new_figure, title
 
 FILTER_LABELS = {
     "ekf": "EKF",
@@ -40,6 +40,15 @@ def _filter(trace: Trace) -> str:
 
 def _source(trace: Trace) -> str:
     return str(trace.metrics.get("data_source", ""))
+
+
+def _how(trace: Trace) -> str:
+    """The run's handling of the irregular TIC samples, for a title."""
+    return {
+        "thesis": "zero-order hold for the UKFs, sample instants for the EKF (thesis)",
+        "zoh": "zero-order hold for every filter",
+        "samples": "sample instants for every filter",
+    }[str(trace.config["run"]["measurement"])]
 
 
 def _counts(ax, trace: Trace) -> None:
@@ -73,7 +82,7 @@ def draw_batch(trace: Trace) -> Figure:
     ax_c.legend(loc="upper right")
     for ax, letter in zip((ax_x, ax_c), "ab", strict=True):
         ax.set_title(f"({letter})", loc="left")
-    fig.suptitle(f"Figure 5.2: UKF estimation, simulated batch mode (seed {trace.seed})")
+    title(fig, "fig5_02", f"UKF estimation, simulated batch mode (seed {trace.seed})")
     return fig
 
 
@@ -105,9 +114,11 @@ def draw_data(trace: Trace) -> Figure:
     for ax, letter in zip((ax_f, ax_c, ax_x), "abc", strict=True):
         ax.set_title(f"({letter})", loc="left")
     what = _source(trace).upper() if _source(trace) == "synthetic surrogate" else _source(trace)
-    fig.suptitle(
-        f"Figure 5.3: continuous-mode input and output data\n{what}, seed {trace.seed}\n"
-        "(the laboratory data of Becerra-Celis et al. 2008 are not public)"
+    title(
+        fig,
+        "fig5_03",
+        f"continuous-mode input and output data\n{what}, seed {trace.seed}\n"
+        "(the laboratory data of Becerra-Celis et al. 2008 are not public)",
     )
     return fig
 
@@ -137,8 +148,11 @@ def draw_estimates(*traces: Trace) -> Figure:
     ax_x.set_title("(a) biomass estimates", loc="left")
     ref_name = "true X" if first.x is not None else "interpolated counts"
     ax_e.set_title(f"(b) estimation error against the {ref_name}", loc="left")
-    fig.suptitle(
-        f"Figure 5.4: biomass estimation, continuous culture\n({_source(first)}, seed {first.seed})"
+    title(
+        fig,
+        "fig5_04",
+        f"biomass estimation, continuous culture\n{_source(first)}, seed {first.seed}; "
+        f"TIC samples: {_how(first)}",
     )
     return fig
 
@@ -172,8 +186,11 @@ def draw_mu(trace: Trace) -> Figure:
     ax_s.set_xlabel("time [h]")
     ax_m.set_title("(a) estimate", loc="left")
     ax_s.set_title("(b) UKF error covariance", loc="left")
-    fig.suptitle(
-        f"Figure 5.5: mu_max estimate, continuous culture\n({_source(trace)}, seed {trace.seed})"
+    title(
+        fig,
+        "fig5_05",
+        f"mu_max estimate, continuous culture\n{_source(trace)}, seed {trace.seed}; "
+        f"TIC samples: {_how(trace)}",
     )
     return fig
 
@@ -302,9 +319,12 @@ def draw_pf(ukf: Trace, ukf_param: Trace, pf: Trace, pf_param: Trace) -> Figure:
     ax_x.set_title("(a) biomass estimates", loc="left")
     ax_m.set_title("(b) mu_max estimates (5.53b)", loc="left")
     n = int(pf.config["estimator"]["pf_particles"])
-    fig.suptitle(
-        f"figS5_3: bootstrap particle filter ({n} particles) vs UKF, continuous culture\n"
-        f"({_source(ukf)}, seed {ukf.seed}; beyond the thesis, section 5.1)"
+    title(
+        fig,
+        "figS5_3",
+        f"bootstrap particle filter ({n} particles) vs UKF, continuous culture\n"
+        f"beyond the thesis (section 5.1); {_source(ukf)}, seed {ukf.seed}; "
+        f"TIC samples: {_how(ukf)}",
     )
     return fig
 
@@ -344,8 +364,8 @@ def draw_sensitivity(frame: pd.DataFrame) -> Figure:
     """figS5_1: EKF/UKF MSE ratio and share of UKF wins over X_hat0 x sd(X) in P0, from the
     rows of the sensitivity sweep (metrics-only table)."""
     rows = sensitivity_rows(frame)
-    shown = rows[0]["TIC samples"]  # the spec's first handling (the thesis's)
-    rows = [r for r in rows if r["TIC samples"] == shown]
+    handling = rows[0]["TIC samples"]  # the spec's first handling (the thesis's)
+    rows = [r for r in rows if r["TIC samples"] == handling]
     xs = sorted({float(r["X_hat0 [1e9 cell/l]"]) for r in rows})
     sds = sorted({float(r["sd X in P0 [1e9 cell/l]"]) for r in rows})
     ratio = np.full((len(sds), len(xs)), np.nan)
@@ -355,33 +375,46 @@ def draw_sensitivity(frame: pd.DataFrame) -> Figure:
         j = xs.index(float(r["X_hat0 [1e9 cell/l]"]))
         ratio[i, j] = float(r["median EKF/UKF MSE ratio"])
         wins[i, j] = float(r["UKF < EKF (share of seeds)"])
-    fig, axes = new_figure(1, 2, height_in=3.6)
-    for ax, values, title, fmt in (
-        (axes[0], np.log2(ratio), "(a) MSE ratio EKF/UKF (median)", "{:.2f}"),
-        (axes[1], wins, "(b) share with UKF < EKF", "{:.0%}"),
+    fig, axes = new_figure(1, 2, height_in=3.9)
+    limit = float(np.nanmax(np.abs(np.log2(ratio))))
+    for ax, values, name, fmt, bar in (
+        (axes[0], np.log2(ratio), "(a) median MSE ratio EKF/UKF", "{:.2f}", "log2(EKF/UKF) [-]"),
+        (axes[1], wins, "(b) share of seeds with UKF < EKF", "{:.0%}", "share of seeds [-]"),
     ):
+        ratio_panel = fmt == "{:.2f}"
         im = ax.imshow(
             values,
             origin="lower",
             cmap="RdBu",
             aspect="auto",
-            vmin=-np.nanmax(np.abs(values)) if fmt == "{:.2f}" else 0.0,
-            vmax=np.nanmax(np.abs(values)) if fmt == "{:.2f}" else 1.0,
+            vmin=-limit if ratio_panel else 0.0,
+            vmax=limit if ratio_panel else 1.0,
         )
         for i in range(len(sds)):
             for j in range(len(xs)):
-                shown = ratio[i, j] if fmt == "{:.2f}" else wins[i, j]
-                ax.text(j, i, fmt.format(shown), ha="center", va="center", fontsize=8)
+                cell = ratio[i, j] if ratio_panel else wins[i, j]
+                strong = abs(im.norm(values[i, j]) - 0.5) > 0.3  # dark cell: white text
+                ax.text(
+                    j,
+                    i,
+                    fmt.format(cell),
+                    ha="center",
+                    va="center",
+                    fontsize=9,
+                    color="white" if strong else "black",
+                )
         ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
         ax.set_yticks(range(len(sds)), [f"{s:g}" for s in sds])
         ax.set_xlabel("X_hat0 [1e9 cell/l] (true X0 = 1.8)")
         ax.set_ylabel("sd of X in P0 [1e9 cell/l]")
-        ax.set_title(title, loc="left")
+        ax.set_title(name, loc="left")
         ax.grid(False)
-        fig.colorbar(im, ax=ax)
+        fig.colorbar(im, ax=ax, location="bottom", label=bar, shrink=0.8)
     n = max(int(r["seeds"]) for r in rows)
-    fig.suptitle(
-        "figS5_1: the EKF/UKF ordering depends on the initial guess and P0\n"
-        f"(surrogate, {n} seeds per cell, MSE vs true X; colour of (a): log2)"
+    title(
+        fig,
+        "figS5_1",
+        "the EKF/UKF ordering depends on the initial guess and P0\n"
+        f"surrogate, {n} seeds per cell, MSE vs true X; TIC samples: {handling}",
     )
     return fig

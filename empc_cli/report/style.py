@@ -1,14 +1,35 @@
-"""One figure style for every chapter: fonts readable at thesis print size, fixed colours."""
+"""One figure style for every chapter: fonts readable at thesis print size, fixed colours.
+
+The rules every figure follows (``tests/test_figure_layout.py`` checks them on every
+registered figure):
+
+- one title format, ``Figure 4.9: ...`` / ``Figure S5.2: ...`` (:func:`title`);
+- every text inside the canvas: :func:`finish` wraps a title wider than its figure or axes;
+- legends off the data: a legend covering more than ``LEGEND_MAX_SHARE`` of a line's points
+  in its axes is moved outside the axes, to the right (:func:`finish`);
+- dimensionless axes are labelled ``[-]``; PNG at ``DPI`` (>= 150) dots per inch.
+"""
 
 from __future__ import annotations
 
+import re
+import textwrap
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.legend import Legend  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.text import Text  # noqa: E402
+
+DPI = 150
+LEGEND_MAX_SHARE = 0.05  # a legend may cover at most 5 % of any line's points in its axes
+_FIG_ID = re.compile(r"^fig(S?)(\d+)_0*(\d+)$")
 
 COLORS = {
     "true": "#1f3b73",  # true plant state
@@ -31,7 +52,7 @@ RC = {
     "axes.grid": True,
     "grid.alpha": 0.3,
     "lines.linewidth": 1.2,
-    "savefig.dpi": 150,
+    "savefig.dpi": DPI,
     "figure.constrained_layout.use": True,
 }
 
@@ -45,12 +66,79 @@ def new_figure(nrows: int, ncols: int = 1, height_in: float | None = None) -> tu
     return fig, list(axes.ravel())
 
 
+def figure_number(fig_id: str) -> str:
+    """``fig4_09`` -> ``4.9``, ``figS5_2`` -> ``S5.2``."""
+    match = _FIG_ID.match(fig_id)
+    if not match:
+        raise ValueError(f"not a figure id: {fig_id!r}")
+    supplement, chapter, number = match.groups()
+    return f"{supplement}{chapter}.{number}"
+
+
+def title(fig: Figure, fig_id: str, text: str) -> Text:
+    """The figure's title in the one format: ``Figure 5.4: <text>``."""
+    return fig.suptitle(f"Figure {figure_number(fig_id)}: {text}")
+
+
+def _wrap_to(text: Text, width_px: float, renderer) -> None:
+    """Re-wrap ``text`` (paragraph by paragraph) until its extent fits ``width_px``."""
+    lines = text.get_text().split("\n")
+    chars = max(len(line) for line in lines)
+    while text.get_window_extent(renderer).width > width_px and chars > 20:
+        chars = int(chars * 0.9)
+        text.set_text("\n".join(textwrap.fill(line, chars) for line in lines))
+        fig = text.get_figure()
+        fig.draw_without_rendering()
+
+
+def line_points_covered(legend: Legend, line: Line2D) -> float:
+    """Share of ``line``'s points (in display coordinates) inside the legend's box."""
+    xy = line.get_transform().transform(np.asarray(line.get_xydata(), dtype=float))
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    if not xy.size:
+        return 0.0
+    box = legend.get_window_extent()
+    inside = (xy[:, 0] >= box.x0) & (xy[:, 0] <= box.x1) & (xy[:, 1] >= box.y0)
+    return float(np.mean(inside & (xy[:, 1] <= box.y1)))
+
+
+def legend_covers_data(ax: Axes) -> bool:
+    """The axes' legend (inside the axes) covers more than LEGEND_MAX_SHARE of a line."""
+    legend = ax.get_legend()
+    if legend is None or legend.get_bbox_to_anchor() is not ax.bbox:
+        return False  # no legend, or one anchored outside the axes
+    return any(line_points_covered(legend, line) > LEGEND_MAX_SHARE for line in ax.lines)
+
+
+def finish(fig: Figure) -> Figure:
+    """Apply the layout rules of the module docstring to a drawn figure."""
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+    moved = False
+    for ax in fig.axes:
+        if legend_covers_data(ax):
+            legend = ax.get_legend()
+            handles, labels = legend.legend_handles, [t.get_text() for t in legend.texts]
+            ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            moved = True
+    if moved:
+        fig.draw_without_rendering()
+    if fig._suptitle is not None:
+        _wrap_to(fig._suptitle, 0.98 * fig.bbox.width, renderer)
+    for ax in fig.axes:
+        for t in (ax.title, ax._left_title, ax._right_title):
+            if t.get_text():
+                _wrap_to(t, ax.bbox.width, renderer)
+    return fig
+
+
 def save(fig: Figure, out_dir: Path, fig_id: str) -> list[Path]:
-    """Write ``<fig_id>.png`` and ``.pdf`` and close the figure."""
+    """Apply :func:`finish`, write ``<fig_id>.png`` (``DPI``) and ``.pdf``, close the figure."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{fig_id}.{ext}" for ext in ("png", "pdf")]
     with plt.rc_context(RC):
+        finish(fig)
         for p in paths:
-            fig.savefig(p)
+            fig.savefig(p, dpi=DPI)
     plt.close(fig)
     return paths

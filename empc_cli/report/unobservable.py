@@ -6,11 +6,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from empc_cli.core.trace import Trace
-from empc_cli.report.style import COLORS, new_figure
+from empc_cli.report.style import COLORS, new_figure, title
 
-TITLES = {
-    "ekf": "Figure 5.6: EKF as state estimator - the gain vanishes at x_hat = 0, the state drifts",
-    "ukf": "Figure 5.7: UKF as state estimator - the estimate tracks and NMPC regulates",
+FIGURES = {"ekf": "fig5_06", "ukf": "fig5_07"}
+TITLES = {  # what the thesis's caption says; the claims (gallery) say whether ours shows it
+    "ekf": "EKF as state estimator (thesis: the gain vanishes at x_hat = 0, the state drifts)",
+    "ukf": "UKF as state estimator (thesis: the estimate tracks, NMPC regulates)",
 }
 
 
@@ -46,7 +47,7 @@ def draw(trace: Trace) -> Figure:
     ax_k.set_xlabel(f"time [{trace.t_units}]")
     for ax, letter in zip((ax_x, ax_u, ax_y, ax_k), "abcd", strict=True):
         ax.set_title(f"({letter})", loc="left")
-    fig.suptitle(f"{TITLES[trace.case]}\n(seed {trace.seed}, {trace.steps} steps)")
+    title(fig, FIGURES[trace.case], f"{TITLES[trace.case]}\nseed {trace.seed}, {trace.steps} steps")
     return fig
 
 
@@ -72,7 +73,13 @@ def draw_filters(*traces: Trace) -> Figure:
         ax_e.plot(t, trace.x.col("x") - trace.x_hat.col("x"), style, lw=1.0)
         ax_k.plot(t, trace.groups["estimator"]["gain"][:, 0, 0], style, lw=1.0)
         step_ms = 1e3 * trace.groups["estimator"]["step_time_s"]
-        ax_t.plot(t, step_ms, style, lw=0.8, label=f"median {np.median(step_ms):.3f} ms")
+        ax_t.plot(
+            t,
+            step_ms,
+            style,
+            lw=0.8,
+            label=f"{FILTER_LABELS[trace.case]}: median {np.median(step_ms):.3f} ms",
+        )
     ax_x.set_ylabel("true x [-]")
     ax_x.legend(loc="best", fontsize="small")
     ax_e.set_ylabel("x - x_hat [-]")
@@ -85,9 +92,11 @@ def draw_filters(*traces: Trace) -> Figure:
         ax.set_title(f"({letter})", loc="left")
     pf = next(tr for tr in traces if tr.case == "pf")
     n = pf.config["estimator"]["pf_particles"]
-    fig.suptitle(
-        f"Figure S5.2 (beyond the thesis): EKF vs UKF vs particle filter, N = {n}\n"
-        f"section 5.4 NMPC loop, same plant noise (seed {pf.seed})"
+    title(
+        fig,
+        "figS5_2",
+        f"EKF vs UKF vs particle filter (N = {n}), beyond the thesis\n"
+        f"section 5.4 NMPC loop, same plant noise, seed {pf.seed}",
     )
     return fig
 
@@ -97,13 +106,16 @@ def table_rows(traces: list[Trace]) -> list[dict[str, object]]:
     rows: list[dict[str, object]] = []
     for trace in traces:
         m = trace.metrics
+        step_ms = 1e3 * trace.groups["estimator"]["step_time_s"]
         rows.append(
             {
                 "filter": FILTER_LABELS[trace.case],
-                "mse_x_last_half": float(m["rms_x_last_half"]) ** 2,
-                "mse_estimate_last_half": float(m["rms_estimate_error_last_half"]) ** 2,
-                "median_step_ms": 1e3 * float(np.median(trace.groups["estimator"]["step_time_s"])),
-                "max_step_ms": 1e3 * float(np.max(trace.groups["estimator"]["step_time_s"])),
+                "MSE of x, last half [-]": float(m["rms_x_last_half"]) ** 2,
+                "MSE of x - x_hat, last half [-]": float(m["rms_estimate_error_last_half"]) ** 2,
+                "rms(x - x_hat) / rms(x), last half [-]": float(m["rms_estimate_error_last_half"])
+                / float(m["rms_x_last_half"]),
+                "median time per filter step [ms]": float(np.median(step_ms)),
+                "max time per filter step [ms]": float(np.max(step_ms)),
             }
         )
     return rows

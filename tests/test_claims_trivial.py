@@ -1,0 +1,98 @@
+"""No estimation claim can be passed by a trivial estimator (issue: "checks that keep it so").
+
+For every registered claim with ``Claim.trivial`` set (all chapters), the claim's predicate is
+evaluated on real runs whose ``x_hat`` is replaced by the trivial estimator (x_hat = 0, or the
+prior held): it must fail. Claims of chapters 3 and 4 get ``trivial`` on their own branches;
+whatever has it set is tested here.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from empc_cli.claims.registry import CLAIMS
+from empc_cli.core.trace import Trace
+from empc_cli.runs import EXPERIMENTS, resolve_config
+
+BY_ID = {c.id: c for c in CLAIMS}
+OTHER_CHAPTERS = ("auv", "pe-mpc")  # their claims are audited on branches ref-ch3 / ref-ch4
+
+# Claims whose predicate reads x_hat: each must set Claim.trivial.
+READS_X_HAT = (
+    "auv-ekf-accurate",  # chapter 3: kappa_hat against kappa
+    "pe-ssk-kf-follows",  # chapter 4: the Kalman filter's x_hat against x
+    "pbr-batch-ukf-band",
+    "pbr-ukf-mse-below-ekf",
+    "pbr-ukf-mse-below-ekf-samples",
+    "pbr-ukfpar-mse-below-ekf",
+    "pbr-ukfpar-mse-near-ukf",
+    "pbr-ukfs-converge-faster",
+    "pbr-ukfpar-best-late",
+    "pbr-mu-toward-true",
+    "pbr-pfpar-mse-below-ekf",
+    "pbr-pf-mse-near-ukf",
+    "pbr-pfpar-mu-toward-true",
+    "unobs-ukf-tracks",
+    "unobs-pf-tracks",
+    "unobs-pf-error-below-ukf",
+)
+# Chapter-5 claims that read no x_hat, and why no trivial estimator applies.
+NO_X_HAT = {
+    "pbr-mu-variance-shrinks": "the filter's own covariance P, not its estimate",
+    "pbr-pfpar-mu-variance-shrinks": "the particles' covariance, not the estimate",
+    "pbr-pf-costlier-than-ukf": "wall time per filter step",
+    "unobs-ekf-gain-collapse": "a claim that the EKF fails: its gain K",
+    "unobs-ekf-control-zero": "a claim that the EKF fails: the input u",
+    "unobs-ekf-state-drifts": "a claim that the EKF fails: the true state x",
+    # closed loop: x_hat = 0 would change the loop itself (the NMPC applies u = 0), which is
+    # the EKF loop after its gain collapsed; unobs-ekf-state-drifts shows that loop drifting
+    "unobs-ukf-regulates": "the closed-loop true state x",
+    "unobs-pf-regulates": "the closed-loop true state x",
+    "unobs-ukf-beats-ekf": "the closed-loop true states of two loops",
+}
+# The trivial statistics need no full-length run of the slow NMPC loop (the tracking ratio of
+# x_hat = 0 is exactly 1 on any window); the photobioreactor runs keep their length (its
+# claims read the part after 300 h).
+SHORT = {"unobservable": {"run.steps": 40}}
+
+
+@cache
+def _trace(experiment: str, case: str) -> Trace:
+    exp = EXPERIMENTS[experiment]
+    config = resolve_config(experiment, {**exp.cases[case], **SHORT.get(experiment, {})})
+    return exp.run(config, None)
+
+
+@pytest.mark.parametrize("cid", READS_X_HAT)
+def test_claims_reading_x_hat_have_a_trivial_estimator(cid: str) -> None:
+    claim = BY_ID.get(cid)
+    if claim is None:
+        assert cid.split("-")[0] in ("auv", "pe"), f"chapter-5 claim {cid} is not registered"
+        pytest.skip(f"{cid} is not registered on this branch (renamed on its chapter's branch)")
+    if claim.trivial is None and claim.experiment in OTHER_CHAPTERS:
+        pytest.xfail("fixed on branch ref-ch3/ref-ch4")
+    assert claim.trivial is not None, f"{cid} reads x_hat but sets no trivial estimator"
+
+
+def test_every_chapter5_claim_is_classified() -> None:
+    chapter5 = {c.id for c in CLAIMS if c.experiment in ("pbr", "unobservable")}
+    assert chapter5 == (set(READS_X_HAT) | set(NO_X_HAT)) & chapter5
+    assert not set(NO_X_HAT) & set(READS_X_HAT)
+    for cid in NO_X_HAT:
+        assert BY_ID[cid].trivial is None
+
+
+@pytest.mark.parametrize("claim", [c for c in CLAIMS if c.trivial is not None], ids=lambda c: c.id)
+def test_trivial_estimator_fails_the_claim(claim) -> None:
+    traces = {case: _trace(claim.experiment, case) for case in claim.cases}
+    trivial = claim.trivial(traces)
+    replaced = [c for c in claim.cases if trivial[c].x_hat is not traces[c].x_hat]
+    assert replaced, "the trivialiser replaced no estimate"
+    for case in replaced:  # a constant estimate (0, or the prior held from the first step)
+        values = trivial[case].x_hat.values
+        np.testing.assert_array_equal(values, np.broadcast_to(values[:1], values.shape))
+    holds, value = claim.predicate(trivial)
+    assert not holds, f"{claim.id} holds for a trivial estimator (statistic {value:.4g})"

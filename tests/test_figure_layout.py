@@ -1,0 +1,141 @@
+"""Every registered figure, rendered from short real runs: no text outside the canvas, no
+legend over the data (the rules of empc_cli/report/style.py).
+
+Runs are shortened (the layout does not depend on the run length) and shared by all figures;
+each case runs once. Figures of chapters 3 and 4 are fixed on their own branches: where they
+still fail here they are xfailed with that reason.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+import pytest
+from matplotlib.figure import Figure
+
+from empc_cli.core.trace import Trace
+from empc_cli.report import figure_specs, style
+from empc_cli.runs import EXPERIMENTS, resolve_config, sweep
+from empc_cli.runs.engine import Engine
+from empc_cli.runs.sweep import figure_rows, figure_table, grid, run_metrics_sweep, with_seeds
+
+SHORT = {
+    "auv": {"run.duration_s": 6.0},
+    "unobservable": {"run.steps": 30},
+    "pbr": {
+        "continuous.duration_h": 40.0,
+        "batch.duration_h": 40.0,
+        "estimator.pf_particles": 100,
+    },
+}
+SWEEPS = {  # a small real grid per sweep figure, run in this process
+    "figS3_1": (
+        "auv",
+        with_seeds(
+            grid(
+                {
+                    "mpc.controller": ["C1", "C3", "C4", "C7"],
+                    "run.offset_m": [20.0, 50.0],
+                    "run.duration_s": [4.0],
+                }
+            ),
+            2,
+        ),
+    ),
+    "figS5_1": (
+        "pbr",
+        [{**p, "continuous.duration_h": 20.0} for p in sweep.pbr_grid(2)],
+    ),
+}
+OTHER_BRANCHES = ("fig3_", "fig4_", "figS3_")  # chapters 3 and 4: fixed on their branches
+SPECS = figure_specs()
+
+
+@cache
+def _trace(experiment: str, case: str) -> Trace:
+    exp = EXPERIMENTS[experiment]
+    config = resolve_config(experiment, {**exp.cases[case], **SHORT.get(experiment, {})})
+    return exp.run(config, None)
+
+
+@cache
+def _sweep_rows(fig_id: str, results: Path):
+    name, points = SWEEPS[fig_id]
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sweep, "default_points", lambda name, seeds=None: points)
+        with Engine(0) as engine:
+            run_metrics_sweep(name, points, figure_table(results, fig_id), engine, None)
+        return figure_rows(results, fig_id)
+
+
+def _draw(fig_id: str, scratch: Path) -> Figure:
+    spec = SPECS[fig_id]
+    if spec.table:
+        return spec.draw(_sweep_rows(fig_id, scratch))
+    return spec.draw(*[_trace(spec.experiment, c) for c in spec.cases])
+
+
+@pytest.fixture(scope="module")
+def scratch(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("sweeps")
+
+
+def layout_problems(fig: Figure) -> list[str]:
+    """Texts outside the canvas, legends covering more than the allowed share of a line."""
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+    canvas = fig.bbox
+
+    def outside(box) -> bool:
+        return (
+            box.x0 < canvas.x0 - 1
+            or box.y0 < canvas.y0 - 1
+            or box.x1 > canvas.x1 + 1
+            or box.y1 > canvas.y1 + 1
+        )
+
+    problems = []
+    # figure-level texts and legends, and each axes' drawn texts (title, labels, tick labels,
+    # annotations, legend: its tight box holds only what is drawn)
+    texts = {id(t): t for t in [fig._suptitle, *fig.texts] if t is not None}  # suptitle once
+    for text in texts.values():
+        if text.get_text().strip() and outside(text.get_window_extent(renderer)):
+            problems.append(f"text {text.get_text()[:40]!r} outside the canvas")
+    for legend in fig.legends:
+        if outside(legend.get_window_extent(renderer)):
+            problems.append("figure legend outside the canvas")
+    for i, ax in enumerate(fig.axes):
+        if outside(ax.get_tightbbox(renderer)):
+            problems.append(f"axes {i} ({ax.get_title(loc='left')!r}): text outside the canvas")
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        if legend is None or legend.get_bbox_to_anchor() is not ax.bbox:
+            continue  # none, or placed outside the axes by rule
+        for line in ax.lines:
+            share = style.line_points_covered(legend, line)
+            if share > style.LEGEND_MAX_SHARE:
+                problems.append(f"legend covers {share:.0%} of line {line.get_label()!r}")
+    return problems
+
+
+@pytest.mark.parametrize("fig_id", sorted(SPECS))
+def test_figure_layout(fig_id: str, scratch: Path) -> None:
+    fig = style.finish(_draw(fig_id, scratch))
+    problems = layout_problems(fig)
+    if problems and fig_id.startswith(OTHER_BRANCHES):
+        pytest.xfail("fixed on branch ref-ch3/ref-ch4")
+    assert not problems, problems
+    title = fig._suptitle.get_text() if fig._suptitle is not None else ""
+    if not fig_id.startswith(OTHER_BRANCHES):
+        assert title.startswith(f"Figure {style.figure_number(fig_id)}: "), title
+
+
+def test_the_rules_catch_a_clipped_title_and_a_legend_over_data() -> None:
+    fig, (ax,) = style.new_figure(1)
+    ax.plot(range(100), range(100), label="a line under its legend")
+    ax.legend(loc="center")  # over the middle of the diagonal
+    fig.suptitle("a title far too long for the canvas " * 4)
+    assert len(layout_problems(fig)) == 2
+    assert not layout_problems(style.finish(fig))
+    assert ax.get_legend().get_bbox_to_anchor() is not ax.bbox  # moved outside by rule
