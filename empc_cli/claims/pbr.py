@@ -116,8 +116,13 @@ def _claim(
     return Claim(cid, fig, statement, statistic, threshold, "pbr", cases, pred, seeded=True, **kw)
 
 
-# Findings below: measured over seeds 0-49 with the spec's a-priori initial guess
-# (X_hat0 = 0.9 against the true 1.8, sd(X) in P0 = 1); tableS5_1 shows other guesses.
+# Findings below: measured with the spec's a-priori initial guess (X_hat0 = 0.9 against the
+# true 1.8, sd(X) in P0 = 1; tableS5_1 shows other guesses) and the thesis's handling of the
+# TIC samples (run.measurement = "thesis": the UKFs see a zero-order hold, the EKF updates at
+# the sample instants). With the hold as default (issue 12) the continuous-mode claims were
+# re-measured over seeds 0-19 only (the build machine was overloaded; `empc check --seeds 50`
+# gives the 50-seed fractions); the numbers before the change (every filter at the sample
+# instants, seeds 0-49) are kept where they explain the change.
 
 
 CLAIMS = [
@@ -145,6 +150,13 @@ CLAIMS = [
         "< 1",
         CONTINUOUS,
         _ukf_mse_below_ekf,
+        # FINDING: holds in 65 % of seeds 0-19 (median ratio 0.87, quartiles 0.54-1.16);
+        # median MSE EKF 3.53, UKF 2.95, after 300 h EKF 3.25, UKF 3.76. The hold re-uses
+        # each TIC sample at every 0.5 h step as if it were a new measurement (2-12 times),
+        # so the UKF over-weights the data and follows their noise; at the sample instants
+        # only (pbr-ukf-mse-below-ekf-samples, beyond the thesis) the UKF wins in 96 % of
+        # seeds 0-49 (median MSE 2.44). Before issue 12 this claim used that handling: PASS.
+        expected=False,
         trivial=trivial_estimate(("continuous-ukf",), "prior"),
     ),
     _claim(
@@ -166,9 +178,10 @@ CLAIMS = [
         "< 1",
         CONTINUOUS,
         _ukf_param_mse_below_ekf,
-        # FINDING: holds in 88 % of seeds (median ratio 0.57), short of 90 %. In the 6 other
-        # seeds the UKF+mu error is larger before 300 h (4 seeds) or after it (4 seeds;
-        # the mu_max estimate wanders off in a data set with few informative samples).
+        # FINDING: holds in 65 % of seeds 0-19 (median ratio 0.91; median MSE UKF+mu 3.53,
+        # EKF 3.53). At the sample instants only it held in 88 % of seeds 0-49 (median ratio
+        # 0.57): the hold over-weights the data (see pbr-ukf-mse-below-ekf) and the mu_max
+        # estimate moves further and wanders (median end 0.0314 1/h).
         expected=False,
         trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
@@ -180,10 +193,10 @@ CLAIMS = [
         f"<= {MARGIN}",
         CONTINUOUS,
         _ukf_param_close_to_ukf,
-        # FINDING: the median ratio is 1.01 (equal, as in the thesis) but it exceeds 1.1 in
-        # 22 % of seeds: estimating mu_max costs accuracy before 300 h (MSE ratio to the UKF
-        # median 1.15, > 1 in 90 % of seeds; "slightly reduces the speed of convergence")
-        # and gains after it (median 0.66); the two do not always cancel.
+        # FINDING: holds in 55 % of seeds 0-19 (median ratio 1.07). At the sample instants
+        # only: 78 % of seeds 0-49, median 1.01. Estimating mu_max costs accuracy before
+        # 300 h ("slightly reduces the speed of convergence") and gains after it (median MSE
+        # after 300 h UKF+mu 3.08, UKF 3.76); the two do not always cancel.
         expected=False,
         trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
@@ -195,11 +208,10 @@ CLAIMS = [
         "> 0",
         CONTINUOUS,
         _ukfs_converge_faster,
-        # FINDING: holds in 34 % of seeds. Median first entry into the band: EKF 110 h, UKF
-        # 137 h, UKF+mu 145 h. The EKF's estimate undershoots first and then crosses the band
-        # on its way up; it rarely stays there (enter-and-stay by the end: EKF 20 %, UKF
-        # 18 %, UKF+mu 70 % of seeds; both UKFs have the smaller MSE).
-        expected=False,
+        # Holds in 100 % of seeds 0-19 with the thesis's zero-order hold (median lead 74 h;
+        # first entry into the band: EKF 110 h, UKF 25 h, UKF+mu 32 h): the hold feeds the
+        # UKFs a measurement every step. At the sample instants only (before issue 12) it
+        # held in 34 % of seeds 0-49 (EKF 110 h, UKF 137 h, UKF+mu 145 h): a FINDING then.
         trivial=trivial_estimate(("continuous-ukf", "continuous-ukf-param"), "prior"),
     ),
     _claim(
@@ -210,8 +222,9 @@ CLAIMS = [
         "< 1",
         CONTINUOUS,
         _ukf_param_best_late,
-        # FINDING: holds in 64 % of seeds; the median MSE after 300 h is UKF+mu 1.48, UKF
-        # 2.19, EKF 3.25 (the ordering of the medians is the thesis's; not seed by seed).
+        # FINDING: holds in 45 % of seeds 0-19; median MSE after 300 h UKF+mu 3.08, EKF
+        # 3.25, UKF 3.76 (UKF+mu lowest in the median, not seed by seed). At the sample
+        # instants only: 64 %, medians 1.48 / 3.25 / 2.19.
         expected=False,
         trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
@@ -223,9 +236,10 @@ CLAIMS = [
         "< 1",
         ("continuous-ukf-param",),
         _mu_toward_true("continuous-ukf-param"),
-        # FINDING: holds in 72 % of seeds; median end value 0.0327 1/h (model 0.0337, true
-        # 0.030): the estimate moves toward the true value but slowly, TIC carries little
-        # information on X and hence on the growth rate.
+        # FINDING: holds in 65 % of seeds 0-19; median end value 0.0314 1/h (model 0.0337,
+        # true 0.030): it moves toward the true value in most seeds but overshoots or wanders
+        # in the others (the hold over-weights the data). At the sample instants only: 72 %
+        # of seeds 0-49, median end 0.0327: TIC carries little information on growth.
         expected=False,
         trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),

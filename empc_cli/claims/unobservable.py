@@ -148,6 +148,14 @@ CLAIMS = [
         _tracks("ukf"),
         seeded=True,
         trivial=trivial_estimate(("ukf",), "zero"),
+        # FINDING: holds in none of seeds 0-9 (the 200-step NMPC runs were too slow on the
+        # loaded build machine for 50 seeds; the old bound rms(x - x_hat) < 0.5 held in all
+        # 10): median ratio 0.97 (0.93-1.01), correlation of x_hat with x 0.16-0.38. The UKF's
+        # estimate is barely better than x_hat = 0: near x = 0 the measurement x^3 carries
+        # almost no information (x = 0.3 gives 0.027 against a noise sd of 0.32), so the
+        # estimate reacts only to the larger excursions. That is enough for the loop to
+        # regulate (unobs-ukf-regulates) but not to "estimate the state".
+        expected=False,
     ),
     Claim(
         "unobs-ukf-beats-ekf",

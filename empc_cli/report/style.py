@@ -28,7 +28,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.text import Text  # noqa: E402
 
 DPI = 150
-LEGEND_MAX_SHARE = 0.05  # a legend may cover at most 5 % of any line's points in its axes
+LEGEND_MAX_SHARE = 0.01  # a legend may cover at most 1 % of any line's points in its axes
 _FIG_ID = re.compile(r"^fig(S?)(\d+)_0*(\d+)$")
 
 COLORS = {
@@ -119,7 +119,8 @@ def finish(fig: Figure) -> Figure:
         if legend_covers_data(ax):
             legend = ax.get_legend()
             handles, labels = legend.legend_handles, [t.get_text() for t in legend.texts]
-            ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            size = legend.texts[0].get_fontsize() if legend.texts else None
+            ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=size)
             moved = True
     if moved:
         fig.draw_without_rendering()

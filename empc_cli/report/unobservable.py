@@ -10,8 +10,8 @@ from empc_cli.report.style import COLORS, new_figure, title
 
 FIGURES = {"ekf": "fig5_06", "ukf": "fig5_07"}
 TITLES = {  # what the thesis's caption says; the claims (gallery) say whether ours shows it
-    "ekf": "EKF as state estimator (thesis: the gain vanishes at x_hat = 0, the state drifts)",
-    "ukf": "UKF as state estimator (thesis: the estimate tracks, NMPC regulates)",
+    "ekf": "EKF as state estimator\n(thesis: the gain vanishes at x_hat = 0, the state drifts)",
+    "ukf": "UKF as state estimator\n(thesis: the estimate tracks the state, NMPC regulates)",
 }
 
 
@@ -47,7 +47,7 @@ def draw(trace: Trace) -> Figure:
     ax_k.set_xlabel(f"time [{trace.t_units}]")
     for ax, letter in zip((ax_x, ax_u, ax_y, ax_k), "abcd", strict=True):
         ax.set_title(f"({letter})", loc="left")
-    title(fig, FIGURES[trace.case], f"{TITLES[trace.case]}\nseed {trace.seed}, {trace.steps} steps")
+    title(fig, FIGURES[trace.case], f"{TITLES[trace.case]}; seed {trace.seed}, {trace.steps} steps")
     return fig
 
 
@@ -66,8 +66,8 @@ def draw_filters(*traces: Trace) -> Figure:
         t, style = trace.t, FILTER_STYLES[trace.case]
         m = trace.metrics
         label = (
-            f"{FILTER_LABELS[trace.case]}: rms x {m['rms_x_last_half']:.2f}, "
-            f"rms error {m['rms_estimate_error_last_half']:.2f} (last half)"
+            f"{FILTER_LABELS[trace.case]}: {m['rms_x_last_half']:.2f} / "
+            f"{m['rms_estimate_error_last_half']:.2f}"
         )
         ax_x.plot(t, trace.x.col("x"), style, lw=1.0, label=label)
         ax_e.plot(t, trace.x.col("x") - trace.x_hat.col("x"), style, lw=1.0)
@@ -78,15 +78,15 @@ def draw_filters(*traces: Trace) -> Figure:
             step_ms,
             style,
             lw=0.8,
-            label=f"{FILTER_LABELS[trace.case]}: median {np.median(step_ms):.3f} ms",
+            label=f"{FILTER_LABELS[trace.case]}: {np.median(step_ms):.3f} ms",
         )
     ax_x.set_ylabel("true x [-]")
-    ax_x.legend(loc="best", fontsize="small")
+    ax_x.legend(loc="best", fontsize="small", title="rms x / rms(x - x_hat), last half")
     ax_e.set_ylabel("x - x_hat [-]")
     ax_k.set_ylabel("gain K [-]")
     ax_t.set_ylabel("filter step [ms]")
     ax_t.set_yscale("log")
-    ax_t.legend(loc="best", fontsize="small")
+    ax_t.legend(loc="best", fontsize="small", title="median per step")
     ax_t.set_xlabel(f"time [{traces[0].t_units}]")
     for ax, letter in zip((ax_x, ax_e, ax_k, ax_t), "abcd", strict=True):
         ax.set_title(f"({letter})", loc="left")
