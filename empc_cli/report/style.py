@@ -29,6 +29,7 @@ from matplotlib.text import Text  # noqa: E402
 
 DPI = 150
 LEGEND_MAX_SHARE = 0.01  # a legend may cover at most 1 % of any line's points in its axes
+LEGEND_LABEL_CHARS = 28  # labels of a legend moved outside the axes wrap at this width
 _FIG_ID = re.compile(r"^fig(S?)(\d+)_0*(\d+)$")
 
 COLORS = {
@@ -92,11 +93,18 @@ def _wrap_to(text: Text, width_px: float, renderer) -> None:
 
 
 def line_points_covered(legend: Legend, line: Line2D) -> float:
-    """Share of ``line``'s points (in display coordinates) inside the legend's box."""
+    """Share of ``line``'s points inside the legend's box (display coordinates). A line
+    drawn with a line style is sampled along its segments (10 points each), so a straight
+    line of two points (axhline) counts where it runs under the legend."""
     xy = line.get_transform().transform(np.asarray(line.get_xydata(), dtype=float))
     xy = xy[np.all(np.isfinite(xy), axis=1)]
     if not xy.size:
         return 0.0
+    if line.get_linestyle() not in ("None", "", " ") and len(xy) > 1:
+        f = np.linspace(0.0, 1.0, 10, endpoint=False)[None, :, None]
+        xy = np.concatenate(
+            [(xy[:-1, None, :] + f * (xy[1:, None, :] - xy[:-1, None, :])).reshape(-1, 2), xy]
+        )
     box = legend.get_window_extent()
     inside = (xy[:, 0] >= box.x0) & (xy[:, 0] <= box.x1) & (xy[:, 1] >= box.y0)
     return float(np.mean(inside & (xy[:, 1] <= box.y1)))
@@ -111,26 +119,43 @@ def legend_covers_data(ax: Axes) -> bool:
 
 
 def finish(fig: Figure) -> Figure:
-    """Apply the layout rules of the module docstring to a drawn figure."""
+    """Apply the layout rules of the module docstring to a drawn figure.
+
+    Titles are wrapped first (that changes the layout), then legends are checked on the final
+    layout; a legend placed by ``loc="best"`` is placed anew at every draw, so the check is
+    repeated until nothing moves.
+    """
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
-    moved = False
-    for ax in fig.axes:
-        if legend_covers_data(ax):
-            legend = ax.get_legend()
-            handles, labels = legend.legend_handles, [t.get_text() for t in legend.texts]
-            size = legend.texts[0].get_fontsize() if legend.texts else None
-            ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=size)
-            moved = True
-    if moved:
-        fig.draw_without_rendering()
     if fig._suptitle is not None:
         _wrap_to(fig._suptitle, 0.98 * fig.bbox.width, renderer)
     for ax in fig.axes:
         for t in (ax.title, ax._left_title, ax._right_title):
             if t.get_text():
                 _wrap_to(t, ax.bbox.width, renderer)
+    for _ in range(3):
+        fig.draw_without_rendering()
+        covering = [ax for ax in fig.axes if legend_covers_data(ax)]
+        if not covering:
+            break
+        for ax in covering:
+            _move_legend_outside(ax)
     return fig
+
+
+def _move_legend_outside(ax: Axes) -> None:
+    """The axes' legend to the right of the axes, labels wrapped, same font size."""
+    legend = ax.get_legend()
+    size = legend.texts[0].get_fontsize() if legend.texts else None
+    labels = [textwrap.fill(t.get_text(), LEGEND_LABEL_CHARS) for t in legend.texts]
+    ax.legend(
+        legend.legend_handles,
+        labels,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        fontsize=size,
+        title=legend.get_title().get_text() or None,
+    )
 
 
 def save(fig: Figure, out_dir: Path, fig_id: str) -> list[Path]:
