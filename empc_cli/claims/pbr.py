@@ -168,6 +168,8 @@ CLAIMS = [
         "< 1",
         SAMPLES,
         _ukf_mse_below_ekf_of("continuous-ukf-samples", "continuous-ekf-samples"),
+        # Holds in 95 % of seeds 0-19 (median ratio 0.63); 96 % of seeds 0-49 when this was
+        # the default handling (before issue 12).
         trivial=trivial_estimate(("continuous-ukf-samples",), "prior"),
     ),
     _claim(
@@ -261,9 +263,9 @@ CLAIMS = [
         "< 1",
         PF_CASES,
         _pf_param_mse_below_ekf,
-        # FINDING: holds in 86 % of seeds 0-49 (median ratio 0.54), short of 90 %, like the
-        # UKF with mu_max (88 %): 5 of the 7 failing seeds are the UKF+mu's failing seeds; in
-        # all 7 the PF+mu error before 300 h is the larger one (in 5 also after 300 h).
+        # FINDING: holds in 65 % of seeds 0-19 (median ratio 0.86) with the PFs on the UKFs'
+        # zero-order hold, like the UKF with mu_max (65 %). At the sample instants only: 86 %
+        # of seeds 0-49 (median 0.54): the hold over-weights the data for the PF as well.
         expected=False,
         trivial=trivial_estimate(("continuous-pf-param",), "prior"),
     ),
@@ -276,9 +278,11 @@ CLAIMS = [
         f"<= {PF_MARGIN}",
         PF_CASES,
         _pf_close_to_ukf,
-        # FINDING: holds in 38 % of seeds 0-49; median MSE ratio PF/UKF 1.39 (before 300 h
-        # 1.38, after 1.48), PF < UKF in 18 % of seeds. The surrogate's mu_max (0.030) is 11 %
-        # below the filters' model value: the PF follows the wrong model more faithfully
+        # FINDING: holds in 85 % of seeds 0-19 with both on the zero-order hold (median ratio
+        # 1.06), short of 90 %. At the sample instants only: 38 % of seeds 0-49; median MSE
+        # ratio PF/UKF 1.39 (before 300 h 1.38, after 1.48), PF < UKF in 18 % of seeds.
+        # The surrogate's mu_max (0.030) is 11 % below the filters' model value: the PF
+        # follows the wrong model more faithfully
         # (its biomass runs above the true X, figS5_3) than the UKF. With the model matched
         # (continuous.mu_max_true = 0.0337, seeds 0-11) the ratio is 0.50, <= 1.25 in 11 of
         # 12 seeds; with mu_max estimated, PF+mu / UKF+mu = 1.01 (median).
@@ -294,9 +298,9 @@ CLAIMS = [
         "< 1",
         PF_CASES,
         _mu_toward_true("continuous-pf-param"),
-        # FINDING: holds in 84 % of seeds 0-49 (median ratio 0.55, median end value 0.0320
-        # 1/h; model 0.0337, true 0.030), short of 90 %: further toward the truth than the
-        # UKF with mu_max (72 %, median end 0.0327), but TIC is little informative on growth.
+        # FINDING: holds in 65 % of seeds 0-19 on the zero-order hold (median ratio 0.68).
+        # At the sample instants only: 84 % of seeds 0-49 (median ratio 0.55, median end
+        # 0.0320 1/h; model 0.0337, true 0.030): TIC is little informative on growth.
         expected=False,
         # x_hat = 0, not the prior: the particle cloud's first mean of mu_max is already off
         # the model value by sampling noise (seed 0: ratio 0.97), so "the prior held" would

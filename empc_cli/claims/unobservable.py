@@ -190,6 +190,9 @@ CLAIMS = [
         _tracks("pf"),
         seeded=True,
         trivial=trivial_estimate(("pf",), "zero"),
+        # FINDING: holds in none of seeds 0-9 (old bound rms(x - x_hat) < 0.5: all): median
+        # ratio 0.98, as the UKF's (see unobs-ukf-tracks): no filter reads x near 0 from x^3.
+        expected=False,
     ),
     Claim(
         "unobs-pf-error-below-ukf",
@@ -205,7 +208,8 @@ CLAIMS = [
         # Finding: a tie, not a win. Over seeds 0-19 the PF's error is below the UKF's in 11
         # (55 %), median ratio 0.99; mean squared error 0.093 (PF) vs 0.094 (UKF). Near x = 0
         # the measurement x^3 carries almost no information, so both filters sit at the
-        # same limit (see DRIFT_RMS).
+        # same limit (see DRIFT_RMS). With the tracking condition added (issue 12) it holds
+        # in none of seeds 0-9: neither filter's error is below 0.7 rms(x).
         expected=False,
     ),
 ]
