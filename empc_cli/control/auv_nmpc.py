@@ -8,9 +8,11 @@ rolled out from the estimate, not from a linearisation. The NLP in U = (beta_0..
     J(U) = z_0' Q z_0 + sum_{i=1}^{Np-1} z_i' Q z_i + z_Np' S z_Np + R_c sum_i beta_i^2,
     x_{i+1} = x_i + delta f(x_i, beta_i, 0)  (3.27),  z_i = x_i[1:]
 
-is solved by a Gauss-Newton SQP of our own on the analytic Jacobians of ``models.auv`` (no
-CasADi/IPOPT: not a dependency of empc, and the NLP has box constraints only, so each SQP
-subproblem is exactly the C3 condensed box QP):
+is solved by a Gauss-Newton SQP of our own (no IPOPT: the NLP has box constraints only, so
+each SQP subproblem is exactly the C3 condensed box QP). The rollout, its Jacobians, the
+prediction matrices and J(U) are evaluated by the compiled model of ``models/auv_casadi.py``
+(the same expressions as ``models.auv``; ``nonlinear_cost`` and ``ltv_along_plan`` are the
+test oracles):
 
 1. iterate U^0 = the previous plan shifted by one with 0 appended (3.35), as C3;
 2. linearise the Euler model along the rollout of U^j (section 3.2.3, (3.36), (3.28)),
@@ -38,14 +40,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from empc_cli.control.auv_mpc import (
+    N_PRED,
     STATUS_FALLBACK,
     Array,
     MpcSettings,
-    ltv_along_plan,
     stage_weight,
     terminal_weight,
 )
-from empc_cli.control.condensed import cond_hessian, condense
+from empc_cli.control.condensed import Prediction, cond_hessian, condense_prediction
 from empc_cli.control.qp import solve_box_qp
 from empc_cli.models import auv
 
@@ -95,26 +97,43 @@ class AuvNmpc:
         self.S = terminal_weight(p, s)
         self.R = s.input_weight  # constant R_c, as C3
         self.plan = np.zeros(s.horizon)
+        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
+        self._unpack = auv_casadi.unpack_prediction
+        # Compiled model (models/auv_casadi.py): the LTV prediction along a plan and J(U);
+        # the numpy ltv_along_plan + condense and nonlinear_cost are their test oracles.
+        dt = s.sample_time_s
+        self._ltv = auv_casadi.Evaluator(auv_casadi.ltv_prediction(p, dt, s.horizon))
+        weights = (tuple(map(tuple, self.Q)), tuple(map(tuple, self.S)))
+        cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
+        self._cost = auv_casadi.Evaluator(cost)
 
     def cost(self, x_hat: Array, plan: Array) -> float:
-        return nonlinear_cost(x_hat, plan, self.Q, self.S, self.R, self.p, self.s.sample_time_s)
+        """J(U) of :func:`nonlinear_cost`, by the compiled rollout."""
+        return float(self._cost(x_hat, plan)[0])
+
+    def prediction(self, x_hat: Array, plan: Array) -> Prediction:
+        """Prediction matrices (3.42) of the LTV model along ``plan`` (3.36), (3.28)."""
+        flat = self._ltv(x_hat, plan)
+        M = self._unpack(flat, self.s.horizon, True)[1]
+        return Prediction.from_matrix(M, N_PRED)
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
         t0 = time.perf_counter()
         x_hat = np.asarray(x_hat, dtype=float)
-        z0, dt, bound = x_hat[1:], self.s.sample_time_s, self.s.beta_max_rad
+        z0, bound = x_hat[1:], self.s.beta_max_rad
         U = np.append(self.plan[1:], 0.0)  # (3.35)
         J = self.cost(x_hat, U)
         status, cond, qp_status, qp_iters, sqp_iters = STATUS_NOT_CONVERGED, np.nan, 0, 0, 0
         lin_t = asm_t = solve_t = search_t = cond_t = 0.0
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
-            model = ltv_along_plan(x_hat, U, self.p, dt)[0]  # (3.36), (3.28)
+            prediction = self.prediction(x_hat, U)  # (3.36), (3.28), (3.42)
             t2 = time.perf_counter()
-            qp = condense(
-                model.A, model.B, z0, self.Q, self.R, self.S, c=model.c, u_min=-bound, u_max=bound
-            )  # (3.42)-(3.48)
+            qp = condense_prediction(
+                prediction, z0, self.Q, self.R, self.S, u_min=-bound, u_max=bound
+            )  # (3.43)-(3.48)
             t3 = time.perf_counter()
             result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
             lin_t, asm_t = lin_t + t2 - t1, asm_t + t3 - t2
