@@ -83,7 +83,7 @@ RULES: tuple[tuple[str, str, Rule], ...] = (
     ("unobservable", "estimator.filter", Rule(choices=("ekf", "ukf", "pf"))),
     ("pbr", "estimator.filter", Rule(choices=("ekf", "ukf", "ukf-param", "pf", "pf-param"))),
     ("pbr", "run.mode", Rule(choices=("batch", "continuous"))),
-    ("pbr", "run.measurement", Rule(choices=("samples", "zoh"))),
+    ("pbr", "run.measurement", Rule(choices=("thesis", "zoh", "samples"))),
     ("pe-mpc", "run.model", Rule(choices=("fir", "ss"))),
     (
         "pe-mpc",
