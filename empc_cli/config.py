@@ -18,6 +18,8 @@ from empc_cli.errors import EmpcError
 
 EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
 PRIORS_TABLE = "priors"
+CLAIMS_FILE = "claims.json"  # the claim ledger, in the results folder
+BASELINE_FILE = Path("results/baseline/metrics.json")  # the committed metric baseline
 
 
 def spec_path(experiment: str, directory: Path | None = None) -> Path:
@@ -85,5 +87,5 @@ def canonical_json(config: dict[str, Any]) -> str:
 
 
 def config_sha256(config: dict[str, Any]) -> str:
-    """SHA-256 of the canonical config JSON (TRACE_SCHEMA.md)."""
+    """SHA-256 of the canonical config JSON (docs/trace-format.md)."""
     return hashlib.sha256(canonical_json(config).encode()).hexdigest()

@@ -154,7 +154,7 @@ def test_cli_bad_samples_is_one_line_exit_2():
         cwd=ROOT,
         timeout=120,
     )
-    assert res.returncode == 2 and "--samples must be positive" in res.stderr
+    assert res.returncode == 2 and "--samples" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 
 

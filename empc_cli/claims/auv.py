@@ -6,9 +6,9 @@ seeded by ``run.seed``. Statistics come from ``metrics.auv`` recomputed on the t
 
 from __future__ import annotations
 
-from empc_cli.claims import Claim
+from empc_cli.claims import Claim, trivial_estimate
 from empc_cli.core.trace import Trace
-from empc_cli.metrics.auv import auv_metrics, closed_loop_cost
+from empc_cli.metrics.auv import UNMEASURED_STATES, auv_metrics, closed_loop_cost
 
 OFFSETS = (20, 50, 100)
 OSCILLATION_RATIO = 5.0  # "far above": total variation at least 5x the C4 run's
@@ -21,6 +21,27 @@ EKF_MAX_RMS_M = 0.2  # EKF kappa error below the altimeter noise sd (the raw mea
 # closed-loop cost reduction from C3 (one QP, R_c) to C7 (SQP to convergence, R_c), at 50 and
 # 100 m, where C3 oscillates.
 BENEFIT_SHARE = 0.5
+# Heading backward. Section 3.2.2: Q_c is "a penalty on the angle theta in order to avoid the
+# vehicle heading backward"; section 3.3, C4 from 50 m: "without any potentially dangerous
+# transient". Read (fixed before any multi-seed run was looked at): the nose never passes the
+# vertical dive theta_v = -pi/2 (section 3.3 draws it as "the shortest path" down; past it
+# the vehicle points backwards) and x_c never runs back by more than 1 m, less than half
+# the 2.5 m hull of the chosen vehicle: a drift within the vehicle's own length, invisible
+# on the thesis's trajectory plots (x axes of 100-150 m), is not "heading backward".
+BACKWARD_MARGIN_M = 1.0
+# "the EKF state estimation gives very satisfactory estimates" (section 3.3, read from Fig
+# 3.3(a)), applied to the states the altimeter does not measure (theta, w, q, x_f). Fixed
+# before any multi-seed run was looked at: very satisfactory = rms error after the first
+# 10 s at most a quarter of the state's own sd over the same window, i.e. the estimate
+# explains >= 94 % of the state's variance (on a panel spanning ~4 sd the two curves stay
+# within 1/16 of its height). x_hat = 0 or held at the prior scores >= 1.
+EKF_MAX_ERROR_OVER_SPREAD = 0.25
+# Section 3.5: with the constant weight "the linearized model used in the MPC produces then
+# an ill-conditioned optimization problem"; section 3.4.2: with an ill-conditioned H "a small
+# error in H (stemming from a small model error) can lead to a large error in H^-1" (3.49).
+# Read (fixed before any run was looked at): cond(H) > 100, where a 1 % relative error of H
+# can move the unconstrained plan (3.49) by up to 100 % (relative error <= cond(H) x 1 %).
+COND_LARGE = 100.0
 
 
 def case(controller: str, offset: int) -> str:
@@ -111,16 +132,73 @@ def _saturates(traces: dict[str, Trace]) -> tuple[bool, float]:
     return abs(first - bound) < 1e-9, first
 
 
+def _worst_converged(traces: dict[str, Trace], key: str) -> float:
+    """Max of metric ``key`` over the converged runs; NaN (the claim fails) if none is."""
+    values = [float(m[key]) for m in map(auv_metrics, traces.values()) if m["converged"]]
+    return max(values) if values else float("nan")
+
+
 def _ekf_accurate(traces: dict[str, Trace]) -> tuple[bool, float]:
-    worst = 0.0
-    for tr in traces.values():
-        m = auv_metrics(tr)
-        if m["converged"]:
-            worst = max(worst, float(m["ekf_kappa_rms_error_m"]))
-    return worst < EKF_MAX_RMS_M, worst
+    worst = _worst_converged(traces, "ekf_kappa_rms_error_m")
+    return bool(worst < EKF_MAX_RMS_M), worst
+
+
+def _ekf_unmeasured(state: str):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        worst = _worst_converged(traces, f"ekf_{state}_error_over_spread")
+        return bool(worst <= EKF_MAX_ERROR_OVER_SPREAD), worst
+
+    return predicate
+
+
+def _no_heading_backward(offset: int):
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        m = auv_metrics(traces[case("C4", offset)])
+        drift = float(m["backward_drift_m"])
+        upright = m["time_theta_below_vertical_s"] == 0.0
+        return bool(upright and drift <= BACKWARD_MARGIN_M), drift
+
+    return predicate
+
+
+def _c2_50_fails(traces: dict[str, Trace]) -> tuple[bool, float]:
+    """C2 from 50 m does not converge; the value shown is its backward drift of x_c (m)."""
+    m = auv_metrics(traces[case("C2", 50)])
+    return not m["converged"], float(m["backward_drift_m"])
+
+
+def _cond_large(traces: dict[str, Trace]) -> tuple[bool, float]:
+    cond = _metric(traces, "C3", 100, "median_cond_hessian_transient")
+    return bool(cond > COND_LARGE), cond
 
 
 ALL = tuple(case(c, o) for c in ("C1", "C2", "C3", "C4", "C5", "C6") for o in OFFSETS)
+
+
+# the even figures 3.2-3.32, where the unmeasured states and their estimates are drawn
+STATE_FIGURES = "fig3_" + ",".join(f"{n:02d}" for n in range(2, 33, 2))
+
+
+def _ekf_unmeasured_claim(state: str) -> Claim:
+    return Claim(
+        f"auv-ekf-{state.replace('_', '')}-accurate",
+        STATE_FIGURES,
+        f"section 3.3: the EKF gives very satisfactory estimates, here of the unmeasured {state}",
+        f"max over converged runs of rms({state}_hat - {state}) / sd({state}) after 10 s",
+        f"<= {EKF_MAX_ERROR_OVER_SPREAD}",
+        "auv",
+        ALL,
+        _ekf_unmeasured(state),
+        trivial=trivial_estimate(ALL, "zero"),
+        # Finding for x_f (the floor filter): its error is about its own spread (ratio 0.93
+        # in the seed-0 figure runs; theta, w, q: 0.07-0.15). Measured reason: the EKF's own
+        # posterior sd of x_f after 10 s is 0.90-0.93 of x_f's sd (estimator/P of C1-20,
+        # C4-20, C4-100): the altimeter hardly informs x_f, which reaches kappa only through
+        # two integrations (theta' = q + C_f x_f (3.15), kappa' ~ u sin(theta) (3.16)) under
+        # 0.2 m noise; x_hat_f follows x_f with correlation 0.4-0.5.
+        expected=state != "x_f",
+    )
+
 
 CLAIMS = [
     Claim(
@@ -167,14 +245,17 @@ CLAIMS = [
         "auv-c2-50-fails",
         "fig3_08-09",
         "C2 fails from 50 m as well (the variable weight is not enough)",
-        "runs that do not converge (loop or no convergence)",
-        "1 of 1",
+        "C2 from 50 m does not converge (loop or no convergence); value shown: its backward "
+        f"drift of x_c [m] (> {BACKWARD_MARGIN_M:g} m: it heads backward)",
+        "not converged",
         "auv",
         (case("C2", 50),),
-        _converged(("C2",), (50,), False),
+        _c2_50_fails,
         # Finding: with our (chosen) vehicle parameters C2 converges from 50 m, slowly
         # (settling ~87 s against ~48 s for C4) and without a loop; it loops from 100 m. The
-        # offset where C2 starts to fail is shown by the sweep (figS3_1).
+        # offset where C2 starts to fail is shown by the sweep (figS3_1). It converges
+        # heading backward: the value shown is its backward drift (73 m in the seed-0 run,
+        # 67 s with theta < -pi/2, table3_1), so in the thesis's sense it is no success.
         expected=False,
     ),
     Claim(
@@ -242,7 +323,7 @@ CLAIMS = [
         "auv",
         tuple(case("C6", o) for o in OFFSETS),
         _grows("C6"),
-        # Finding (as the prototype of shared/AUV-PARAMETERS.md): C6 stays smooth from every
+        # Finding: C6 stays smooth from every
         # offset. With the state-dependent weight R = kappa^2 + 150 the large-offset moves
         # are damped hard, so the poor within-horizon accuracy of the LTV-LTI model never
         # shows as oscillation; C5 (constant weight) does oscillate, as the thesis says.
@@ -290,6 +371,61 @@ CLAIMS = [
         "auv",
         ALL,
         _ekf_accurate,
+        trivial=trivial_estimate(ALL, "zero"),
+    ),
+    *(_ekf_unmeasured_claim(state) for state in UNMEASURED_STATES),
+    Claim(
+        "auv-c4-50-no-backward",
+        "fig3_16-17",
+        "C4 from 50 m: no 'potentially dangerous transient', Q_c keeps the vehicle from "
+        "heading backward (sections 3.3, 3.2.2)",
+        "C4 from 50 m: time with theta < -pi/2 and backward drift of x_c [m, value shown]",
+        f"0 s and <= {BACKWARD_MARGIN_M:g} m",
+        "auv",
+        (case("C4", 50),),
+        _no_heading_backward(50),
+        seeded=True,
+        # Finding: C4 from 50 m pitches past the vertical and runs back several metres on
+        # every seed (seed-0 figure run: 22.6 s with theta < -pi/2, 6.5 m back, table3_1);
+        # C3 from 50 m does neither. Measured reason: the cost (3.29) hardly resists it far
+        # from the target, Q_c theta^2 = 10 (pi/2)^2 = 25 at the vertical against kappa^2 =
+        # 2500 at 50 m, so even C7 (the nonlinear optimum with R_c) passes the vertical
+        # (3.4 s in its seed-0 run); C4 dives harder than both in the first 10 s (mean beta
+        # 0.264 rad against 0.241 for C3 and 0.225 for C7, seed 0) and pitches to -1.85 rad.
+        expected=False,
+    ),
+    Claim(
+        "auv-c4-100-no-backward",
+        "fig3_20-21",
+        "C4 from 100 m: Q_c keeps the vehicle from heading backward (section 3.2.2)",
+        "C4 from 100 m: time with theta < -pi/2 and backward drift of x_c [m, value shown]",
+        f"0 s and <= {BACKWARD_MARGIN_M:g} m",
+        "auv",
+        (case("C4", 100),),
+        _no_heading_backward(100),
+        seeded=True,
+        # Finding: as from 50 m, larger (seed-0 figure run: 66.6 s past the vertical, 41 m
+        # back, theta down to -2.09 rad, table3_1); C3 and C7 from 100 m also pass the
+        # vertical there (22 s, 27 s), less far (9 m, 10 m back).
+        expected=False,
+    ),
+    Claim(
+        "auv-cond-c3-100-large",
+        "fig3_34",
+        "section 3.5: with the constant weight the linearised model gives an ill-conditioned "
+        "QP (C3 from 100 m)",
+        "median cond(H) (3.43) of C3 from 100 m over the transient; why and what would make "
+        "it large: tableS3_5 (cond(H) against horizon and speed)",
+        f"> {COND_LARGE:g}",
+        "auv",
+        (case("C3", 100),),
+        _cond_large,
+        # Finding (expected from the 18 runs, cond(H) 1.1-10.7): R_c = 150 dominates H.
+        # tableS3_5 measures why: cond(H) = (l_max + R_c) / (l_min + R_c) with l the
+        # eigenvalues of Gamma' Qhat Gamma, l_min ~ 0, so cond(H) ~ 1 + l_max / R_c, and
+        # l_max / R_c stays ~7 at Np = 30, u0 = 1.2 m/s; it passes 100 only with a longer
+        # horizon (18 s) or a faster vehicle (3.6 m/s at 6 s).
+        expected=False,
     ),
     Claim(
         "auv-c7-succeeds",

@@ -7,11 +7,13 @@ also lists the MSE against the offline counts).
 
 from __future__ import annotations
 
-from empc_cli.claims import Claim, Predicate
+from empc_cli.claims import Claim, Predicate, trivial_estimate
 from empc_cli.core.trace import Trace
 from empc_cli.metrics.pbr import BAND, LATE_H, pbr_metrics
 
 CONTINUOUS = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
+# beyond the thesis: every filter updates only at the TIC sample instants (table5_3's rows)
+SAMPLES = tuple(f"{c}-samples" for c in CONTINUOUS)
 MARGIN = 1.10  # "UKF+par <= UKF + small margin" (Table 5.3: 6.12 both): within 10 %
 # Particle filter (beyond the thesis: section 5.1 sets Monte-Carlo filters aside for their
 # cost, chapter 6 calls the UKF's sigma points "a relatively small set of 'particles'").
@@ -24,9 +26,15 @@ def _m(traces: dict[str, Trace], case: str) -> dict[str, float]:
     return pbr_metrics(traces[case])
 
 
-def _ukf_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
-    ratio = _m(traces, "continuous-ukf")["mse_true"] / _m(traces, "continuous-ekf")["mse_true"]
-    return ratio < 1.0, ratio
+def _ukf_mse_below_ekf_of(ukf: str, ekf: str) -> Predicate:
+    def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
+        ratio = _m(traces, ukf)["mse_true"] / _m(traces, ekf)["mse_true"]
+        return ratio < 1.0, ratio
+
+    return predicate
+
+
+_ukf_mse_below_ekf = _ukf_mse_below_ekf_of("continuous-ukf", "continuous-ekf")
 
 
 def _ukf_param_mse_below_ekf(traces: dict[str, Trace]) -> tuple[bool, float]:
@@ -108,8 +116,13 @@ def _claim(
     return Claim(cid, fig, statement, statistic, threshold, "pbr", cases, pred, seeded=True, **kw)
 
 
-# Findings below: measured over seeds 0-49 with the spec's a-priori initial guess
-# (X_hat0 = 0.9 against the true 1.8, sd(X) in P0 = 1); tableS5_1 shows other guesses.
+# Findings below: measured with the spec's a-priori initial guess (X_hat0 = 0.9 against the
+# true 1.8, sd(X) in P0 = 1; tableS5_1 shows other guesses) and the thesis's handling of the
+# TIC samples (run.measurement = "thesis": the UKFs see a zero-order hold, the EKF updates at
+# the sample instants). With the hold as default (issue 12) the continuous-mode claims were
+# re-measured over seeds 0-19 only (the build machine was overloaded; `empc check --seeds 50`
+# gives the 50-seed fractions); the numbers before the change (every filter at the sample
+# instants, seeds 0-49) are kept where they explain the change.
 
 
 CLAIMS = [
@@ -127,42 +140,67 @@ CLAIMS = [
         # dynamics grow with the culture: the filter's own sd of X grows from 1.5 to ~3
         # while the +64 % initial error decays only slowly.
         expected=False,
+        trivial=trivial_estimate(("batch-ukf",), "prior"),
     ),
     _claim(
         "pbr-ukf-mse-below-ekf",
         "table5_3",
-        "UKF biomass MSE < EKF biomass MSE (13.60 vs 6.12)",
+        "UKF biomass MSE < EKF biomass MSE (thesis Table 5.3: 6.12 vs 13.60)",
         "MSE(UKF) / MSE(EKF) vs true X, same data set",
         "< 1",
         CONTINUOUS,
         _ukf_mse_below_ekf,
+        # FINDING: holds in 65 % of seeds 0-19 (median ratio 0.87, quartiles 0.54-1.16);
+        # median MSE EKF 3.53, UKF 2.95, after 300 h EKF 3.25, UKF 3.76. The hold re-uses
+        # each TIC sample at every 0.5 h step as if it were a new measurement (2-12 times),
+        # so the UKF over-weights the data and follows their noise; at the sample instants
+        # only (pbr-ukf-mse-below-ekf-samples, beyond the thesis) the UKF wins in 96 % of
+        # seeds 0-49 (median MSE 2.44). Before issue 12 this claim used that handling: PASS.
+        expected=False,
+        trivial=trivial_estimate(("continuous-ukf",), "prior"),
+    ),
+    _claim(
+        "pbr-ukf-mse-below-ekf-samples",
+        "table5_3",
+        "Beyond the thesis (section 5.3.4): with every filter updating only at the TIC sample "
+        "instants (no zero-order hold), UKF biomass MSE < EKF biomass MSE",
+        "MSE(UKF) / MSE(EKF) vs true X, same data set, both at sample instants",
+        "< 1",
+        SAMPLES,
+        _ukf_mse_below_ekf_of("continuous-ukf-samples", "continuous-ekf-samples"),
+        # Holds in 95 % of seeds 0-19 (median ratio 0.63); 96 % of seeds 0-49 when this was
+        # the default handling (before issue 12).
+        trivial=trivial_estimate(("continuous-ukf-samples",), "prior"),
     ),
     _claim(
         "pbr-ukfpar-mse-below-ekf",
         "table5_3",
-        "UKF with mu_max estimation: MSE < EKF MSE (6.12 vs 13.60)",
+        "UKF with mu_max estimation: MSE < EKF MSE (thesis Table 5.3: 6.12 vs 13.60)",
         "MSE(UKF+mu) / MSE(EKF) vs true X, same data set",
         "< 1",
         CONTINUOUS,
         _ukf_param_mse_below_ekf,
-        # FINDING: holds in 88 % of seeds (median ratio 0.57), short of 90 %. In the 6 other
-        # seeds the UKF+mu error is larger before 300 h (4 seeds) or after it (4 seeds;
-        # the mu_max estimate wanders off in a data set with few informative samples).
+        # FINDING: holds in 65 % of seeds 0-19 (median ratio 0.91; median MSE UKF+mu 3.53,
+        # EKF 3.53). At the sample instants only it held in 88 % of seeds 0-49 (median ratio
+        # 0.57): the hold over-weights the data (see pbr-ukf-mse-below-ekf) and the mu_max
+        # estimate moves further and wanders (median end 0.0314 1/h).
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-ukfpar-mse-near-ukf",
         "table5_3",
-        "UKF with and without mu_max estimation: equal MSE (6.12 both)",
+        "UKF with and without mu_max estimation: equal MSE (thesis Table 5.3: 6.12 both)",
         "MSE(UKF+mu) / MSE(UKF) vs true X",
         f"<= {MARGIN}",
         CONTINUOUS,
         _ukf_param_close_to_ukf,
-        # FINDING: the median ratio is 1.01 (equal, as in the thesis) but it exceeds 1.1 in
-        # 22 % of seeds: estimating mu_max costs accuracy before 300 h (MSE ratio to the UKF
-        # median 1.15, > 1 in 90 % of seeds; "slightly reduces the speed of convergence")
-        # and gains after it (median 0.66); the two do not always cancel.
+        # FINDING: holds in 55 % of seeds 0-19 (median ratio 1.07). At the sample instants
+        # only: 78 % of seeds 0-49, median 1.01. Estimating mu_max costs accuracy before
+        # 300 h ("slightly reduces the speed of convergence") and gains after it (median MSE
+        # after 300 h UKF+mu 3.08, UKF 3.76); the two do not always cancel.
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-ukfs-converge-faster",
@@ -172,11 +210,11 @@ CLAIMS = [
         "> 0",
         CONTINUOUS,
         _ukfs_converge_faster,
-        # FINDING: holds in 34 % of seeds. Median first entry into the band: EKF 110 h, UKF
-        # 137 h, UKF+mu 145 h. The EKF's estimate undershoots first and then crosses the band
-        # on its way up; it rarely stays there (enter-and-stay by the end: EKF 20 %, UKF
-        # 18 %, UKF+mu 70 % of seeds; both UKFs have the smaller MSE).
-        expected=False,
+        # Holds in 100 % of seeds 0-19 with the thesis's zero-order hold (median lead 74 h;
+        # first entry into the band: EKF 110 h, UKF 25 h, UKF+mu 32 h): the hold feeds the
+        # UKFs a measurement every step. At the sample instants only (before issue 12) it
+        # held in 34 % of seeds 0-49 (EKF 110 h, UKF 137 h, UKF+mu 145 h): a FINDING then.
+        trivial=trivial_estimate(("continuous-ukf", "continuous-ukf-param"), "prior"),
     ),
     _claim(
         "pbr-ukfpar-best-late",
@@ -186,9 +224,11 @@ CLAIMS = [
         "< 1",
         CONTINUOUS,
         _ukf_param_best_late,
-        # FINDING: holds in 64 % of seeds; the median MSE after 300 h is UKF+mu 1.48, UKF
-        # 2.19, EKF 3.25 (the ordering of the medians is the thesis's; not seed by seed).
+        # FINDING: holds in 45 % of seeds 0-19; median MSE after 300 h UKF+mu 3.08, EKF
+        # 3.25, UKF 3.76 (UKF+mu lowest in the median, not seed by seed). At the sample
+        # instants only: 64 %, medians 1.48 / 3.25 / 2.19.
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-mu-toward-true",
@@ -198,10 +238,12 @@ CLAIMS = [
         "< 1",
         ("continuous-ukf-param",),
         _mu_toward_true("continuous-ukf-param"),
-        # FINDING: holds in 72 % of seeds; median end value 0.0327 1/h (model 0.0337, true
-        # 0.030): the estimate moves toward the true value but slowly, TIC carries little
-        # information on X and hence on the growth rate.
+        # FINDING: holds in 65 % of seeds 0-19; median end value 0.0314 1/h (model 0.0337,
+        # true 0.030): it moves toward the true value in most seeds but overshoots or wanders
+        # in the others (the hold over-weights the data). At the sample instants only: 72 %
+        # of seeds 0-49, median end 0.0327: TIC carries little information on growth.
         expected=False,
+        trivial=trivial_estimate(("continuous-ukf-param",), "prior"),
     ),
     _claim(
         "pbr-mu-variance-shrinks",
@@ -221,10 +263,11 @@ CLAIMS = [
         "< 1",
         PF_CASES,
         _pf_param_mse_below_ekf,
-        # FINDING: holds in 86 % of seeds 0-49 (median ratio 0.54), short of 90 %, like the
-        # UKF with mu_max (88 %): 5 of the 7 failing seeds are the UKF+mu's failing seeds; in
-        # all 7 the PF+mu error before 300 h is the larger one (in 5 also after 300 h).
+        # FINDING: holds in 65 % of seeds 0-19 (median ratio 0.86) with the PFs on the UKFs'
+        # zero-order hold, like the UKF with mu_max (65 %). At the sample instants only: 86 %
+        # of seeds 0-49 (median 0.54): the hold over-weights the data for the PF as well.
         expected=False,
+        trivial=trivial_estimate(("continuous-pf-param",), "prior"),
     ),
     _claim(
         "pbr-pf-mse-near-ukf",
@@ -235,13 +278,16 @@ CLAIMS = [
         f"<= {PF_MARGIN}",
         PF_CASES,
         _pf_close_to_ukf,
-        # FINDING: holds in 38 % of seeds 0-49; median MSE ratio PF/UKF 1.39 (before 300 h
-        # 1.38, after 1.48), PF < UKF in 18 % of seeds. The surrogate's mu_max (0.030) is 11 %
-        # below the filters' model value: the PF follows the wrong model more faithfully
+        # FINDING: holds in 85 % of seeds 0-19 with both on the zero-order hold (median ratio
+        # 1.06), short of 90 %. At the sample instants only: 38 % of seeds 0-49; median MSE
+        # ratio PF/UKF 1.39 (before 300 h 1.38, after 1.48), PF < UKF in 18 % of seeds.
+        # The surrogate's mu_max (0.030) is 11 % below the filters' model value: the PF
+        # follows the wrong model more faithfully
         # (its biomass runs above the true X, figS5_3) than the UKF. With the model matched
         # (continuous.mu_max_true = 0.0337, seeds 0-11) the ratio is 0.50, <= 1.25 in 11 of
         # 12 seeds; with mu_max estimated, PF+mu / UKF+mu = 1.01 (median).
         expected=False,
+        trivial=trivial_estimate(("continuous-pf",), "prior"),
     ),
     _claim(
         "pbr-pfpar-mu-toward-true",
@@ -252,10 +298,14 @@ CLAIMS = [
         "< 1",
         PF_CASES,
         _mu_toward_true("continuous-pf-param"),
-        # FINDING: holds in 84 % of seeds 0-49 (median ratio 0.55, median end value 0.0320
-        # 1/h; model 0.0337, true 0.030), short of 90 %: further toward the truth than the
-        # UKF with mu_max (72 %, median end 0.0327), but TIC is little informative on growth.
+        # FINDING: holds in 65 % of seeds 0-19 on the zero-order hold (median ratio 0.68).
+        # At the sample instants only: 84 % of seeds 0-49 (median ratio 0.55, median end
+        # 0.0320 1/h; model 0.0337, true 0.030): TIC is little informative on growth.
         expected=False,
+        # x_hat = 0, not the prior: the particle cloud's first mean of mu_max is already off
+        # the model value by sampling noise (seed 0: ratio 0.97), so "the prior held" would
+        # pass; the claim's own threshold (< 1) is what the thesis's words allow.
+        trivial=trivial_estimate(("continuous-pf-param",), "zero"),
     ),
     _claim(
         "pbr-pfpar-mu-variance-shrinks",

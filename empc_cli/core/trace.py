@@ -1,26 +1,31 @@
-"""HDF5 trace I/O, contract ``empc-trace/1`` (shared/TRACE_SCHEMA.md).
+"""HDF5 trace I/O, contract ``empc-trace/1`` (docs/trace-format.md).
 
-One closed-loop run is one HDF5 file of plain datasets and attributes. Writing goes to a
-temporary file in the same folder that is renamed into place only when complete, so a
-killed run never leaves a file that looks finished. The reader is strict: a foreign,
-truncated or inconsistent file raises :class:`EmpcError` naming the file and the item.
+One closed-loop run is one HDF5 file of plain datasets and attributes. The file is built in
+memory and written to a temporary file in the same folder that is renamed into place only
+when complete, so a killed run or a full disk never leaves a file that looks finished. The
+reader is strict: a foreign, truncated or inconsistent file (or one without a dataset its
+experiment always writes) raises :class:`EmpcError` naming the file and the item.
 """
 
 from __future__ import annotations
 
+import io
 import json
-import os
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
 
 from empc_cli import __version__
 from empc_cli.config import canonical_json, config_sha256
+from empc_cli.core.files import atomic_write
 from empc_cli.errors import EmpcError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SCHEMA = "empc-trace/1"
 ROOT_ATTRS = (
@@ -34,6 +39,14 @@ ROOT_ATTRS = (
     "created_utc",
 )
 GROUPS = ("controller", "estimator", "adaptation", "pe", "data")
+# datasets every trace of an experiment has besides t, u, y (a PBR run on data has no true x)
+REQUIRED = {
+    "receding": ("x",),
+    "unobservable": ("x", "x_hat"),
+    "auv": ("x", "x_hat"),
+    "pe-mpc": ("x", "x_hat"),
+    "pbr": ("x_hat",),
+}
 
 
 @dataclass
@@ -59,7 +72,7 @@ class Signal:
 
 @dataclass
 class Trace:
-    """Everything one run recorded; see TRACE_SCHEMA.md for the meaning of each item."""
+    """Everything one run recorded; see docs/trace-format.md for the meaning of each item."""
 
     experiment: str
     case: str
@@ -87,6 +100,45 @@ class Trace:
     def steps(self) -> int:
         return int(self.t.shape[0])
 
+    def frame(self) -> pd.DataFrame:
+        """The per-step data as a pandas DataFrame indexed by time.
+
+        Columns are ``<dataset>.<name>``: the true state ``x.*``, the estimate ``x_hat.*``,
+        the input ``u.*``, the measurement ``y.*``, other root datasets (e.g.
+        ``position.x_c``), and the per-step datasets of the groups (``controller.status``,
+        ``pe.roots.0``, ...). A group dataset of more than two dimensions (a covariance
+        ``estimator.P``) is left out: read it from ``groups``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> trace = Trace("demo", "case", {}, 0, np.arange(3.0), "s",
+        ...               Signal(np.zeros(3), ["beta"], ["rad"]),
+        ...               Signal(np.ones(3), ["kappa"], ["m"]))
+        >>> trace.frame().columns.tolist()
+        ['u.beta', 'y.kappa']
+        """
+        import pandas as pd
+
+        columns: dict[str, np.ndarray] = {}
+        signals = {"x": self.x, "x_hat": self.x_hat, "u": self.u, "y": self.y, **self.extra}
+        for prefix, sig in signals.items():
+            if sig is not None:
+                for i, name in enumerate(sig.names):
+                    columns[f"{prefix}.{name}"] = sig.values[:, i]
+        for group, datasets in sorted(self.groups.items()):
+            for name, data in sorted(datasets.items()):
+                data = np.asarray(data)
+                if data.ndim == 0 or data.shape[0] != self.steps or data.ndim > 2:
+                    continue
+                if data.ndim == 1:
+                    columns[f"{group}.{name}"] = data
+                else:
+                    for j in range(data.shape[1]):
+                        columns[f"{group}.{name}.{j}"] = data[:, j]
+        index = pd.Index(np.asarray(self.t, dtype=float), name=f"t [{self.t_units}]")
+        return pd.DataFrame(columns, index=index)
+
 
 def _write_signal(h5: h5py.File, name: str, sig: Signal) -> None:
     ds = h5.create_dataset(name, data=sig.values)
@@ -95,49 +147,41 @@ def _write_signal(h5: h5py.File, name: str, sig: Signal) -> None:
 
 
 def write_trace(path: Path, trace: Trace) -> Path:
-    """Write ``trace`` to ``path`` atomically (temporary file + rename)."""
+    """Write ``trace`` to ``path`` atomically: the HDF5 file is built in memory and written
+    by :func:`empc_cli.core.files.atomic_write` (temporary file, fsync, rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.h5")
     T = trace.steps
-    try:
-        with h5py.File(tmp, "w") as h5:
-            h5.attrs["schema"] = SCHEMA
-            h5.attrs["experiment"] = trace.experiment
-            h5.attrs["case"] = trace.case
-            h5.attrs["config"] = canonical_json(trace.config)
-            h5.attrs["config_sha256"] = trace.config_sha256
-            h5.attrs["seed"] = int(trace.seed)
-            h5.attrs["empc_version"] = trace.empc_version
-            h5.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="microseconds")
-            h5.create_dataset("t", data=np.asarray(trace.t, dtype=float)).attrs["units"] = (
-                trace.t_units
-            )
-            for name, sig in (
-                ("x", trace.x),
-                ("u", trace.u),
-                ("y", trace.y),
-                ("x_hat", trace.x_hat),
-                *trace.extra.items(),
-            ):
-                if sig is None:
-                    continue
-                if sig.values.shape[0] != T:
-                    raise ValueError(f"dataset {name} has {sig.values.shape[0]} rows, t has {T}")
-                _write_signal(h5, name, sig)
-            for gname, datasets in trace.groups.items():
-                grp = h5.create_group(gname)
-                for dname, data in datasets.items():
-                    grp.create_dataset(dname, data=np.asarray(data))
-            metrics = h5.create_group("metrics")
-            for key, value in trace.metrics.items():
-                metrics.attrs[key] = value
-            h5.flush()
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    image = io.BytesIO()
+    with h5py.File(image, "w") as h5:
+        h5.attrs["schema"] = SCHEMA
+        h5.attrs["experiment"] = trace.experiment
+        h5.attrs["case"] = trace.case
+        h5.attrs["config"] = canonical_json(trace.config)
+        h5.attrs["config_sha256"] = trace.config_sha256
+        h5.attrs["seed"] = int(trace.seed)
+        h5.attrs["empc_version"] = trace.empc_version
+        h5.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="microseconds")
+        h5.create_dataset("t", data=np.asarray(trace.t, dtype=float)).attrs["units"] = trace.t_units
+        for name, sig in (
+            ("x", trace.x),
+            ("u", trace.u),
+            ("y", trace.y),
+            ("x_hat", trace.x_hat),
+            *trace.extra.items(),
+        ):
+            if sig is None:
+                continue
+            if sig.values.shape[0] != T:
+                raise ValueError(f"dataset {name} has {sig.values.shape[0]} rows, t has {T}")
+            _write_signal(h5, name, sig)
+        for gname, datasets in trace.groups.items():
+            grp = h5.create_group(gname)
+            for dname, data in datasets.items():
+                grp.create_dataset(dname, data=np.asarray(data))
+        metrics = h5.create_group("metrics")
+        for key, value in trace.metrics.items():
+            metrics.attrs[key] = value
+    atomic_write(path, image.getvalue())
     trace.path = path
     return path
 
@@ -161,6 +205,8 @@ def _attr(value: Any) -> Any:
 def read_trace(path: Path) -> Trace:
     """Read and validate a trace; every defect is an :class:`EmpcError` naming the item."""
     path = Path(path)
+    if path.is_dir():
+        raise EmpcError(f"trace {path} is a directory, not a trace file")
     if not path.is_file():
         raise EmpcError(f"trace {path} does not exist")
     try:
@@ -185,7 +231,8 @@ def read_trace(path: Path) -> Trace:
             sha = _attr(h5.attrs["config_sha256"])
             if sha != config_sha256(config):
                 raise EmpcError(f"trace {path}: config_sha256 does not match its config")
-            for name in ("t", "u", "y"):
+            experiment = _attr(h5.attrs["experiment"])
+            for name in ("t", "u", "y", *REQUIRED.get(experiment, ())):
                 if name not in h5:
                     raise EmpcError(f"trace {path}: missing dataset {name!r}")
             t = h5["t"][()]
@@ -206,7 +253,7 @@ def read_trace(path: Path) -> Trace:
                 {k: _attr(v) for k, v in h5["metrics"].attrs.items()} if "metrics" in h5 else {}
             )
             return Trace(
-                experiment=_attr(h5.attrs["experiment"]),
+                experiment=experiment,
                 case=_attr(h5.attrs["case"]),
                 config=config,
                 seed=int(_attr(h5.attrs["seed"])),
@@ -224,7 +271,7 @@ def read_trace(path: Path) -> Trace:
                 created_utc=_attr(h5.attrs["created_utc"]),
                 path=path,
             )
-    except (KeyError, OSError, ValueError) as exc:
+    except (KeyError, OSError, ValueError, RuntimeError) as exc:
         raise EmpcError(f"trace {path} is corrupt: {exc}") from None
 
 

@@ -9,6 +9,7 @@ function; which case feeds which figure comes from the run registry. The sweep f
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -238,28 +239,59 @@ def _unobs_tables(results: Path, out: Path) -> list[Path]:
     return _table(paths, unobservable.table_rows, out, "tableS5_2", _fmt, note, latex=True)
 
 
+# table5_3: the thesis's three filters, then the same at sample instants (beyond the thesis)
+PBR_TABLE_CASES = tuple(
+    f"continuous-{f}{m}" for m in ("", "-samples") for f in ("ekf", "ukf", "ukf-param")
+)
+
+
+def _seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[str, Trace]]:
+    """The claims' seed runs of ``cases``: seeds 0, 1, ... as long as every case's seed trace
+    exists with the current config (``empc check`` / ``empc all`` write them)."""
+    from empc_cli.runs import resolve_config, trace_is_current
+
+    exp, batches = EXPERIMENTS[name], []
+    for seed in itertools.count():
+        paths = {}
+        for case in cases:
+            config = resolve_config(name, {**exp.cases[case], "run.seed": seed})
+            path = trace_path(results, name, case, seed)
+            if not trace_is_current(path, config):
+                return batches
+            paths[case] = path
+        batches.append({case: read_trace(path) for case, path in paths.items()})
+    return batches
+
+
 def _pbr_tables(results: Path, out: Path) -> list[Path]:
     if "pbr" not in EXPERIMENTS:
         return []
-    cases = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
-    note_5_3 = (
-        "table5_3: MSE of biomass [(1e9 cell/l)^2] of the three filters on the synthetic "
-        "surrogate (seed of the figures), against the offline counts (the thesis's "
-        "reference) and against the surrogate's true X; thesis values for comparison."
-    )
+    written: list[Path] = []
+    paths = [trace_path(results, "pbr", c) for c in PBR_TABLE_CASES]
+    if all(p.exists() for p in paths):
+        seeds = _seed_traces(results, "pbr", PBR_TABLE_CASES)
+        rows, shown = pbr.table5_3_rows([read_trace(p) for p in paths], seeds)
+        caption = (
+            "Mean squared error of the biomass estimate [(1e9 cell/l)^2] over the whole run, "
+            "synthetic surrogate of the continuous culture (the laboratory data are not "
+            f"public): the figure seed and the median [quartiles] over {len(seeds)} seeds "
+            "(one data set per seed, seen by every filter), against the surrogate's true X "
+            "and the offline counts (the thesis's reference). First three rows: the thesis's "
+            "handling of the irregular TIC samples (zero-order hold for the UKFs, updates at "
+            "sample instants for the continuous-discrete EKF); last three: every filter at "
+            "the sample instants (beyond the thesis). Thesis (Table 5.3): EKF 13.60, UKF 6.12, "
+            "UKF with mu_max estimation 6.12."
+        )
+        written += tables.write_table(
+            rows, out / "tables", "table5_3", _fmt, "table5_3: " + caption, True, caption, shown
+        )
     note_s5_1 = (
         "tableS5_1: sensitivity of the EKF/UKF ordering to the initial biomass guess "
-        "X_hat0 (true 1.8) and the sd of X in P0; MSE vs the true X over the whole run."
+        "X_hat0 (true 1.8) and the sd of X in P0, for the thesis's handling of the TIC "
+        "samples and for updates at sample instants only (beyond the thesis); MSE vs the "
+        "true X over the whole run."
     )
-    return _table(
-        [trace_path(results, "pbr", c) for c in cases],
-        pbr.table5_3_rows,
-        out,
-        "table5_3",
-        _fmt,
-        note_5_3,
-        latex=True,
-    ) + _sweep_table(
+    return written + _sweep_table(
         figure_rows(results, "figS5_1"), out, pbr.sensitivity_rows, "tableS5_1", note_s5_1
     )
 
@@ -303,7 +335,18 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
         return []
     note_3_1 = (
         "table3_1: the 18 thesis runs (C1-C6 x 20/50/100 m), metrics recomputed from the "
-        "traces; cond(H) over the transient (until settling)."
+        "traces; cond(H) over the transient (until settling); backward drift = largest run "
+        "of x_c back below its running maximum; time with theta < -pi/2 (past the vertical "
+        "dive); step time = median of the whole controller call, QP solve time = mean of the "
+        "solver call (a few slow solves lift the mean above the median step); "
+        "'-' = no value (no settling, or no estimator)."
+    )
+    note_s3_3 = (
+        "tableS3_5 (beyond the thesis): cond(H) (3.43) of C3's QP at the release point from "
+        "100 m (trim, zero previous plan) against the horizon Np and the surge speed u0, "
+        "rebuilt from the run's config; l = eigenvalues of Gamma' Qhat Gamma, "
+        "cond(H) = (l_max + R_c) / (l_min + R_c); the last column is the cond(H) the C3 run "
+        "recorded at its first step (same point)."
     )
     note_3_2 = (
         "table3_2 (beyond the thesis): C3 (LTV, R_c) vs C4 (LTV, state-dependent R) vs C7 "
@@ -341,5 +384,13 @@ def _auv_tables(results: Path, out: Path) -> list[Path]:
             "table3_2",
             auv.fmt,
             note_3_2,
+        )
+        + _table(
+            [trace_path(results, "auv", "C3-offset100")],
+            lambda traces: auv.cond_sweep_rows(traces[0]),
+            out,
+            "tableS3_5",
+            auv.fmt,
+            note_s3_3,
         )
     )

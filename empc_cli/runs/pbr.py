@@ -1,9 +1,15 @@
 """Run wiring of section 5.3: photobioreactor biomass estimation, EKF vs UKF vs UKF + mu_max.
 
 The "plant" replays a data set (runs/pbr_data.py: the seeded synthetic surrogate, or a
-user's CSV): ``measure`` gives the TIC sample of step k (NaN between samples, so the filter
-makes its measurement update only at real sample instants), ``step`` the true state. The
+user's CSV): ``measure`` gives the TIC measurement of step k, ``step`` the true state. The
 "controller" is the open-loop input profile u_k = [F_in, I_in, pH, PCO2].
+
+Irregular TIC samples (``run.measurement``, section 5.3.2): ``thesis`` (default) is the
+thesis's handling: the UKFs (and the particle filters beside them) see a zero-order hold of
+the samples, the last sample re-used at every 0.5 h step ("a zero order hold is applied to the
+measurements"), while the EKF, as the continuous-discrete EKF of Becerra-Celis et al. [2008],
+updates only at the sample instants (NaN between samples). ``zoh``: every filter sees the
+hold; ``samples``: every filter updates only at sample instants (beyond the thesis).
 
 Filters work in scaled coordinates z = x / scale (X in 1e9 cell/l, TIC in mmol/l, mu_max in
 0.01 1/h); :class:`ScaledFilter` converts x_hat, P and the gain back to model units for the
@@ -38,7 +44,6 @@ from empc_cli.estimation import (
     AugmentedUKF,
     ExtendedKalmanFilter,
     ParticleFilter,
-    finite_difference_jacobian,
 )
 from empc_cli.metrics.pbr import pbr_metrics
 from empc_cli.models import pbr as model
@@ -47,11 +52,22 @@ from empc_cli.runs.pbr_data import PbrData
 
 MODES = ("batch", "continuous")
 FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
+MEASUREMENTS = ("thesis", "zoh", "samples")  # run.measurement, see the module docstring
 PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
 Inner = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 CASES: dict[str, dict[str, Any]] = {
     "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
     **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
+    # beyond the thesis: every filter updates only at the sample instants (table5_3's row)
+    **{
+        f"continuous-{f}-samples": {
+            "run.mode": "continuous",
+            "estimator.filter": f,
+            "run.measurement": "samples",
+            "run.label": "samples",
+        }
+        for f in ("ekf", "ukf", "ukf-param")
+    },
 }
 FIGURES: dict[str, tuple[str, ...]] = {
     "batch-ukf": ("fig5_02",),
@@ -62,6 +78,7 @@ FIGURES: dict[str, tuple[str, ...]] = {
     "continuous-pf-param": ("figS5_3",),
 }
 X_UNITS = ["1e9 cell/l", "mol/l"]
+FD_STEP = 1e-6  # central-difference step of the EKF's df/dz (finite_difference_jacobian's)
 
 
 def case_of(config: dict[str, Any]) -> str:
@@ -163,15 +180,24 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     mu_model = float(config["model"]["mu_max"])
     s_x, s_tic, s_mu = (float(s) for s in est["scale"])
 
-    def f(z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:  # (5.53a-b)
-        zl = z.tolist()
-        mu = zl[2] * s_mu if with_mu else mu_model
-        X, TIC = model.step(zl[0] * s_x, zl[1] * s_tic, mu, tuple(u.tolist()), dt, substeps, p)
-        nxt = [X / s_x, TIC / s_tic, *zl[2:]]
-        return np.array(nxt) + w
+    def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b)
+        """Points z as rows (compiled step, model.step_points), each plus its noise w."""
+        pts = np.empty((Z.shape[0], 3))
+        pts[:, 0], pts[:, 1] = Z[:, 0] * s_x, Z[:, 1] * s_tic
+        pts[:, 2] = Z[:, 2] * s_mu if with_mu else mu_model
+        xn = model.step_points(pts, tuple(u.tolist()), dt, substeps, p)
+        nxt = Z.copy()
+        nxt[:, 0], nxt[:, 1] = xn[:, 0] / s_x, xn[:, 1] / s_tic
+        return nxt + W
 
-    def h(z: np.ndarray, v: np.ndarray) -> np.ndarray:  # (5.53c)
-        return z[1:2] + v
+    def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), points as rows
+        return Z[..., 1:2] + V
+
+    def jac_x(z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Central differences (as finite_difference_jacobian), the 2n points in one call."""
+        steps = np.vstack([np.eye(n), -np.eye(n)]) * FD_STEP
+        rows = f(z + steps, u, np.zeros((2 * n, n)))
+        return ((rows[:n] - rows[n:]) / (2.0 * FD_STEP)).T
 
     x0 = np.array([mode_cfg["X_hat0"], data.TIC_hat0, mu_model][:n]) / scale
     sd0 = np.array([mode_cfg["sd_X0"], est["sd_TIC0"] * 1e-3, est["sd_mu0"]][:n]) / scale
@@ -179,14 +205,14 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
     z_floor = float(config["model"]["X_floor"]) / s_x
+    model.step_points(np.zeros((1, 3)), (0.0,) * 4, dt, substeps, p)  # compile/load outside steps
     if kind in ("pf", "pf-param"):
         return ScaledFilter(_particle_filter(config, p, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf":
-        w0 = np.zeros(n)
         inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
-            f,
+            lambda z, u, w: f(z[None], u, w[None])[0],
             h,
-            lambda z, u, w: finite_difference_jacobian(lambda q: f(q, u, w0), z),
+            jac_x,
             lambda z, u, w: np.eye(n),
             lambda z, v: np.eye(1, n, 1),
             lambda z, v: np.eye(1),
@@ -197,7 +223,16 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
         )
     else:  # L = n + dim w + dim v (5.31), w = [w_xi; w_eta] (5.56)
         inner = AugmentedUKF(
-            f, h, Q_w, R_v, x0, P0, est["ukf_alpha"], est["ukf_beta"], est["ukf_kappa"]
+            f,
+            h,
+            Q_w,
+            R_v,
+            x0,
+            P0,
+            est["ukf_alpha"],
+            est["ukf_beta"],
+            est["ukf_kappa"],
+            vectorised=True,
         )
     return ScaledFilter(inner, scale, z_floor)
 
@@ -274,6 +309,18 @@ def with_data_hash(config: dict[str, Any]) -> dict[str, Any]:
     return {**config, "run": {**config["run"], "data_sha256": digest}}
 
 
+def holds_samples(config: dict[str, Any]) -> bool:
+    """Whether the filter of ``config`` sees the zero-order hold of the TIC samples."""
+    measurement = config["run"]["measurement"]
+    if measurement not in MEASUREMENTS:
+        raise EmpcError(
+            f"unknown run.measurement {measurement!r} (choose from {', '.join(MEASUREMENTS)})"
+        )
+    if measurement == "thesis":
+        return config["estimator"]["filter"] != "ekf"
+    return measurement == "zoh"
+
+
 def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     """One filter run over the data set; returns the trace (not yet written)."""
     data = load_data(config)
@@ -281,10 +328,7 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     seed = int(config["run"]["seed"])
     T = data.t.size
     x0 = data.x_true[0] if data.x_true is not None else np.full(2, np.nan)
-    measurement = config["run"]["measurement"]
-    if measurement not in ("samples", "zoh"):
-        raise EmpcError(f"unknown run.measurement {measurement!r} (samples or zoh)")
-    plant = Replay(data, hold=measurement == "zoh")
+    plant = Replay(data, hold=holds_samples(config))
     res = simulate(
         plant, InputProfile(data.u), x0, T, np.random.default_rng(seed), estimator, hooks
     )
@@ -313,25 +357,27 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     return trace
 
 
-def sweep_label(X_hat0: float, sd_X0: float, seed: int) -> str:
-    return f"x{X_hat0:g}-sd{sd_X0:g}-seed{seed}"
+def sweep_label(X_hat0: float, sd_X0: float, seed: int, measurement: str = "thesis") -> str:
+    return f"x{X_hat0:g}-sd{sd_X0:g}-{measurement}-seed{seed}"
 
 
 def pbr_grid(seeds: int | None = None) -> list[dict[str, Any]]:
-    """Sensitivity grid of the spec's [sweep] table: X_hat0 x sd(X) in P0 x filter x seed
-    (seeds 0..N-1, N = the table's ``seeds`` unless given)."""
+    """Sensitivity grid of the spec's [sweep] table: measurement handling x X_hat0 x sd(X) in
+    P0 x filter x seed (seeds 0..N-1, N = the table's ``seeds`` unless given)."""
     from empc_cli.config import load_spec, spec_path
 
     table = load_spec(spec_path("pbr"))["sweep"]
     return [
         {
             "run.mode": "continuous",
+            "run.measurement": m,
             "estimator.filter": f,
             "continuous.X_hat0": float(x),
             "continuous.sd_X0": float(sd),
             "run.seed": s,
-            "run.label": sweep_label(float(x), float(sd), s),
+            "run.label": sweep_label(float(x), float(sd), s, m),
         }
+        for m in table["measurement"]
         for x in table["X_hat0"]
         for sd in table["sd_X0"]
         for f in table["filters"]
