@@ -304,8 +304,12 @@ def run_metrics_sweep(
     progress: Progress | None,
     task: Callable[[str, dict[str, Any], dict[str, Any]], dict[str, Any]] = metric_row,
     flush_every: int = 50,
+    resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
 ) -> tuple[int, int, int]:
     """One row per point appended to ``table``; points with an ``ok`` row are not rerun.
+
+    ``resolve_point(name, point)`` makes a point's config (default: the spec with the
+    point's dotted-key overrides).
 
     A run that raises, or whose worker died, is a ``failed`` row (rerun by the next call).
     Rows are appended every ``flush_every`` rows, or every tenth of the table's rows when
@@ -313,7 +317,7 @@ def run_metrics_sweep(
     Returns (rows written and verified on disk, rows kept, failed rows written).
     """
     experiment(name)
-    configs = [resolve_config(name, p) for p in points]
+    configs = [resolve_point(name, p) for p in points]
     writer = _TableWriter(table, sorted({k for p in points for k in p}))
     done = writer.finished()
     todo = [
