@@ -34,17 +34,16 @@ def load_spec(path: Path) -> dict[str, Any]:
     except OSError as exc:
         raise EmpcError(f"cannot read spec {path}: {exc.strerror or exc}") from None
     try:
-        spec = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise EmpcError(f"malformed spec {path}: {exc}") from None
-    spec.pop(PRIORS_TABLE, None)  # robustness priors are not run config (load_priors)
-    return spec
 
 
 def load_priors(experiment: str, directory: Path | None = None) -> dict[str, Any]:
     """The ``[priors]`` table of an experiment's spec (dotted key -> range or options), {} if
-    none. It describes the robustness draws (``empc robustness``), never a run: ``load_spec``
-    drops it, so it is never hashed nor passed to a run."""
+    none. It describes the robustness draws (``empc robustness``), never a run:
+    ``runs.resolve_config`` validates and drops it, so it is never hashed nor passed to a
+    run."""
     path = spec_path(experiment, directory)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))

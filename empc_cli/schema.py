@@ -365,9 +365,12 @@ def validate_priors(experiment: str, priors: Any, where: str = "") -> None:
         raise EmpcError(f'{where} must be a table of "dotted.key" = [low, high] or [options]')
     known = schema(experiment)
     for key, value in priors.items():
-        if key not in known:
-            raise EmpcError(f"{where}: unknown parameter {key}{_closest(key, known)}")
-        param = known[key]
+        base, _, index = key.partition("[")  # an element of a list: plant.damping_matrix[1][2]
+        if base not in known:
+            raise EmpcError(f"{where}: unknown parameter {key}{_closest(base, known)}")
+        param = known[base]
+        if index:
+            param = _element(param, key, f"[{index}", where)
         if not isinstance(value, list) or not value:
             raise EmpcError(f"{where}: {key} must be [low, high] or a list of options")
         numeric = param.kind in ("int", "float")
@@ -380,6 +383,19 @@ def validate_priors(experiment: str, priors: Any, where: str = "") -> None:
         for option in value:
             if problem := value_problem(param, option):
                 raise EmpcError(f"{where}: {key} option {_show(option)} {problem}")
+
+
+def _element(param: Param, key: str, index: str, where: str) -> Param:
+    """The parameter of one element ``key`` (``path[i][j]``) of the list ``param``."""
+    element: Any = param.default
+    try:
+        for i in re.findall(r"\[(\d+)\]", index):
+            element = element[int(i)]
+    except (IndexError, TypeError):
+        element = None
+    if re.fullmatch(r"(\[\d+\])+", index) is None or isinstance(element, list | None):
+        raise EmpcError(f"{where}: {key} names no number of {param.path} ({_show(param.default)})")
+    return Param(key, _kind(element), element, param.rule, param.note)
 
 
 def markdown() -> str:

@@ -85,14 +85,26 @@ def test_every_chapter5_claim_is_classified() -> None:
         assert BY_ID[cid].trivial is None
 
 
+def _estimates(trace: Trace) -> list[np.ndarray]:
+    """The estimates a trivialiser may replace: x_hat, and the RLS estimate theta_hat."""
+    found = [] if trace.x_hat is None else [trace.x_hat.values]
+    if "theta_hat" in trace.groups.get("adaptation", {}):
+        found.append(trace.groups["adaptation"]["theta_hat"])
+    return found
+
+
 @pytest.mark.parametrize("claim", [c for c in CLAIMS if c.trivial is not None], ids=lambda c: c.id)
 def test_trivial_estimator_fails_the_claim(claim) -> None:
     traces = {case: _trace(claim.experiment, case) for case in claim.cases}
     trivial = claim.trivial(traces)
-    replaced = [c for c in claim.cases if trivial[c].x_hat is not traces[c].x_hat]
+    replaced = [
+        new
+        for c in claim.cases
+        for new, old in zip(_estimates(trivial[c]), _estimates(traces[c]), strict=True)
+        if new is not old
+    ]
     assert replaced, "the trivialiser replaced no estimate"
-    for case in replaced:  # a constant estimate (0, or the prior held from the first step)
-        values = trivial[case].x_hat.values
+    for values in replaced:  # a constant estimate (0, or the prior held from the first step)
         np.testing.assert_array_equal(values, np.broadcast_to(values[:1], values.shape))
     holds, value = claim.predicate(trivial)
     assert not holds, f"{claim.id} holds for a trivial estimator (statistic {value:.4g})"

@@ -26,9 +26,9 @@ STUDIES = ("auv", "pbr", "pe-mpc")
 
 @pytest.mark.parametrize("name", STUDIES)
 def test_priors_are_not_run_config(name, tmp_path):
-    """The loader drops [priors]: the spec's config and hash are those of the spec without it."""
+    """resolve_config drops [priors]: the config and hash are those of the spec without it."""
     assert load_priors(name)
-    assert "priors" not in load_spec(spec_path(name))
+    assert "priors" not in resolve_config(name, {})
     text = spec_path(name).read_text()
     stripped = tmp_path / spec_path(name).name
     stripped.write_text(text[: text.index("\n[priors]")] + "\n")

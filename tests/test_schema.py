@@ -40,8 +40,10 @@ def test_overrides_name_the_closest_key():
 
 
 def _with_priors(tmp_path: Path, table: str) -> Path:
+    """The default AUV spec with its own [priors] table (the last table) replaced by ``table``."""
     spec = tmp_path / "auv.toml"
-    spec.write_text(f"[priors]\n{table}\n\n" + spec_path("auv").read_text())
+    text = spec_path("auv").read_text()
+    spec.write_text(f"[priors]\n{table}\n\n" + text[: text.index("\n[priors]")] + "\n")
     return spec
 
 
