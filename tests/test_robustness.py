@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from empc_cli.config import config_sha256, load_priors, load_spec, spec_path
+from empc_cli.config import config_sha256, load_priors, spec_path
 from empc_cli.errors import EmpcError
 from empc_cli.models import auv
 from empc_cli.runs import resolve_config
