@@ -18,11 +18,14 @@ from empc_cli.core.trace import Trace
 from empc_cli.runs import EXPERIMENTS, resolve_config
 
 BY_ID = {c.id: c for c in CLAIMS}
-OTHER_CHAPTERS = ("auv", "pe-mpc")  # their claims are audited on branches ref-ch3 / ref-ch4
 
 # Claims whose predicate reads x_hat: each must set Claim.trivial.
 READS_X_HAT = (
     "auv-ekf-accurate",  # chapter 3: kappa_hat against kappa
+    "auv-ekf-theta-accurate",  # chapter 3: the unmeasured states against their spread
+    "auv-ekf-w-accurate",
+    "auv-ekf-q-accurate",
+    "auv-ekf-xf-accurate",
     "pe-ssk-kf-follows",  # chapter 4: the Kalman filter's x_hat against x
     "pbr-batch-ukf-band",
     "pbr-ukf-mse-below-ekf",
@@ -69,11 +72,7 @@ def _trace(experiment: str, case: str) -> Trace:
 @pytest.mark.parametrize("cid", READS_X_HAT)
 def test_claims_reading_x_hat_have_a_trivial_estimator(cid: str) -> None:
     claim = BY_ID.get(cid)
-    if claim is None:
-        assert cid.split("-")[0] in ("auv", "pe"), f"chapter-5 claim {cid} is not registered"
-        pytest.skip(f"{cid} is not registered on this branch (renamed on its chapter's branch)")
-    if claim.trivial is None and claim.experiment in OTHER_CHAPTERS:
-        pytest.xfail("fixed on branch ref-ch3/ref-ch4")
+    assert claim is not None, f"{cid} is not registered"
     assert claim.trivial is not None, f"{cid} reads x_hat but sets no trivial estimator"
 
 

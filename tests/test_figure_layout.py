@@ -2,8 +2,7 @@
 legend over the data (the rules of empc_cli/report/style.py).
 
 Runs are shortened (the layout does not depend on the run length) and shared by all figures;
-each case runs once. Figures of chapters 3 and 4 are fixed on their own branches: where they
-still fail here they are xfailed with that reason.
+each case runs once.
 """
 
 from __future__ import annotations
@@ -48,7 +47,6 @@ SWEEPS = {  # a small real grid per sweep figure, run in this process
         [{**p, "continuous.duration_h": 20.0} for p in sweep.pbr_grid(2)],
     ),
 }
-OTHER_BRANCHES = ("fig3_", "fig4_", "figS3_")  # chapters 3 and 4: fixed on their branches
 SPECS = figure_specs()
 
 
@@ -123,12 +121,9 @@ def layout_problems(fig: Figure) -> list[str]:
 def test_figure_layout(fig_id: str, scratch: Path) -> None:
     fig = style.finish(_draw(fig_id, scratch))
     problems = layout_problems(fig)
-    if problems and fig_id.startswith(OTHER_BRANCHES):
-        pytest.xfail("fixed on branch ref-ch3/ref-ch4")
     assert not problems, problems
     title = fig._suptitle.get_text() if fig._suptitle is not None else ""
-    if not fig_id.startswith(OTHER_BRANCHES):
-        assert title.startswith(f"Figure {style.figure_number(fig_id)}: "), title
+    assert title.startswith(f"Figure {style.figure_number(fig_id)}: "), title
 
 
 def test_the_rules_catch_a_clipped_title_and_a_legend_over_data() -> None:

@@ -81,14 +81,14 @@ def title(fig: Figure, fig_id: str, text: str) -> Text:
     return fig.suptitle(f"Figure {figure_number(fig_id)}: {text}")
 
 
-def _wrap_to(text: Text, width_px: float, renderer) -> None:
-    """Re-wrap ``text`` (paragraph by paragraph) until its extent fits ``width_px``."""
+def _wrap_to(text: Text, width_px: float, renderer, fig: Figure) -> None:
+    """Re-wrap ``text`` (paragraph by paragraph) until its extent fits ``width_px``; ``fig``
+    is the root figure (a text of a subfigure cannot redraw on its own)."""
     lines = text.get_text().split("\n")
     chars = max(len(line) for line in lines)
     while text.get_window_extent(renderer).width > width_px and chars > 20:
         chars = int(chars * 0.9)
         text.set_text("\n".join(textwrap.fill(line, chars) for line in lines))
-        fig = text.get_figure()
         fig.draw_without_rendering()
 
 
@@ -128,11 +128,11 @@ def finish(fig: Figure) -> Figure:
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
     if fig._suptitle is not None:
-        _wrap_to(fig._suptitle, 0.98 * fig.bbox.width, renderer)
+        _wrap_to(fig._suptitle, 0.98 * fig.bbox.width, renderer, fig)
     for ax in fig.axes:
         for t in (ax.title, ax._left_title, ax._right_title):
             if t.get_text():
-                _wrap_to(t, ax.bbox.width, renderer)
+                _wrap_to(t, ax.bbox.width, renderer, fig)
     for _ in range(3):
         fig.draw_without_rendering()
         covering = [ax for ax in fig.axes if legend_covers_data(ax)]
