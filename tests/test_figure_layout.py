@@ -10,12 +10,15 @@ from __future__ import annotations
 from functools import cache
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
+from empc_cli.claims.registry import CLAIMS
 from empc_cli.core.trace import Trace
 from empc_cli.report import figure_specs, style
-from empc_cli.runs import EXPERIMENTS, resolve_config, sweep
+from empc_cli.runs import EXPERIMENTS, resolve_config, robustness, sweep
 from empc_cli.runs.engine import Engine
 from empc_cli.runs.sweep import figure_rows, figure_table, grid, run_metrics_sweep, with_seeds
 
@@ -67,8 +70,31 @@ def _sweep_rows(fig_id: str, results: Path):
         return figure_rows(results, fig_id)
 
 
+def _robustness_rows(name: str) -> pd.DataFrame:
+    """Rows of the shape runs.robustness.summarise returns, one per claim of ``name``: the
+    layout depends on the claim names and their count, not on the shares."""
+    claims = [c for c in CLAIMS if c.experiment == name]
+    share = np.linspace(0.0, 1.0, len(claims))
+    low, high = np.clip(share - 0.1, 0, 1), np.clip(share + 0.1, 0, 1)
+    return pd.DataFrame(
+        {
+            "claim": [c.id for c in claims],
+            "figure": [c.figure for c in claims],
+            "default verdict": ["reproduces" if c.expected else "FINDING" for c in claims],
+            "sets": 64,
+            "share": share,
+            "ci95_low": low,
+            "ci95_high": high,
+            "label": [robustness.label(s) for s in share],
+            "deciding parameters": "",
+        }
+    )
+
+
 def _draw(fig_id: str, scratch: Path) -> Figure:
     spec = SPECS[fig_id]
+    if spec.rows_of is not None:
+        return spec.draw(_robustness_rows(spec.experiment))
     if spec.table:
         return spec.draw(_sweep_rows(fig_id, scratch))
     return spec.draw(*[_trace(spec.experiment, c) for c in spec.cases])

@@ -96,7 +96,7 @@ def figure_specs() -> dict[str, FigureSpec]:
                 fig_id,
                 name,
                 (),
-                partial(robustness.draw, title=f"{fig_id} {EXPERIMENTS[name].name}"),
+                partial(robustness.draw, fig_id=fig_id, experiment=EXPERIMENTS[name].name),
                 rows_of=partial(robust_runs.summarise, name=name),
                 source=partial(robust_runs.table_path, name=name),
             )

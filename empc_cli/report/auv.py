@@ -464,7 +464,7 @@ def draw_sweep(frame: pd.DataFrame) -> Figure:
     )
     ax_cost.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.suptitle(
-        f"Figure S3.1 (beyond the thesis): AUV offset sweep, {controllers[0]}-{controllers[-1]}"
+        f"Figure S3.1: AUV offset sweep, {controllers[0]}-{controllers[-1]} (beyond the thesis)"
     )
     return fig
 
@@ -608,8 +608,8 @@ def draw_nmpc(*traces: Trace) -> Figure:
         [h for _, h in pairs], [names[x] for x, _ in pairs], loc="outside lower center", ncols=3
     )
     fig.suptitle(
-        "Figure S3.2 (beyond the thesis): C3 (LTV, R_c) vs C4 (LTV, R(k))\n"
-        "vs C7 (SQP nonlinear MPC, R_c); cost = (3.30) with R_c, true state"
+        "Figure S3.2: C3 (LTV, R_c) vs C4 (LTV, R(k)) vs C7 (SQP nonlinear MPC, R_c),\n"
+        "beyond the thesis; cost = (3.30) with R_c, true state"
     )
     return fig
 

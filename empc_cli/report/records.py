@@ -122,6 +122,12 @@ CAPTIONS = {
     "a bootstrap particle filter on the same plant noise; state, error, gain, filter step time.",
     "figS5_3": "Supplementary (beyond the thesis): the photobioreactor with a bootstrap particle "
     "filter without and with mu_max estimation against the two UKFs; biomass and mu_max.",
+    **{
+        fig_id: f"Supplementary (beyond the thesis): each {name} claim over the parameter sets "
+        "drawn from the spec's priors (empc robustness): share of sets on which the thesis's "
+        "statement holds, with its Wilson 95 % interval and label."
+        for fig_id, name in (("figS3_3", "AUV"), ("figS4_1", "PE-MPC"), ("figS5_4", "PBR"))
+    },
 }
 for _case, _ids in AUV_FIGURES.items():  # Figs 3.2-3.33: one pair per thesis case
     _ctl, _offset = _case.split("-offset")

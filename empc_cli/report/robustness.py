@@ -7,13 +7,13 @@ from __future__ import annotations
 import pandas as pd
 from matplotlib.figure import Figure
 
-from empc_cli.report.style import new_figure
+from empc_cli.report.style import new_figure, title
 from empc_cli.runs.robustness import HOLDS_ROBUSTLY, LABELS, STRUCTURAL
 
 LABEL_COLORS = dict(zip(LABELS, ("#2e8b57", "#edae49", "#d1495b"), strict=True))
 
 
-def draw(frame: pd.DataFrame, title: str) -> Figure:
+def draw(frame: pd.DataFrame, fig_id: str, experiment: str) -> Figure:
     """Claim x share with its Wilson 95 % interval; colour = label, open marker = a claim
     that is a FINDING on the spec's own calibration."""
     n = len(frame)
@@ -41,9 +41,9 @@ def draw(frame: pd.DataFrame, title: str) -> Figure:
     ]
     fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
     sets = int(frame["sets"].max())
+    title(fig, fig_id, f"claims of {experiment} over {sets} parameter sets from the priors")
     ax.set_title(
-        f"{title}: {sets} parameter sets from the spec's priors\n(n per claim in "
-        "brackets; bars: Wilson 95 % interval; dashed: 10 %, 90 %)",
+        "n per claim in brackets; bars: Wilson 95 % interval; dashed: 10 %, 90 %",
         loc="left",
         fontsize=8,
     )
