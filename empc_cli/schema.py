@@ -22,6 +22,7 @@ from typing import Any
 
 from empc_cli.config import spec_path
 from empc_cli.errors import EmpcError
+from empc_cli.overrides import flat_keys
 
 SEED_MAX = 2**63 - 1  # seeds are stored as int64 HDF5 attributes
 STEPS_MAX = 1_000_000  # closed-loop steps of one run (memory: arrays of steps x states)
@@ -219,16 +220,6 @@ def _kind(value: Any) -> str:
     raise EmpcError(f"unsupported spec value {value!r}")
 
 
-def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
 _TABLE = re.compile(r"^\[([^\]]+)\]")
 _KEY = re.compile(r'^("[^"]+"|[A-Za-z0-9_-]+)\s*=')
 
@@ -271,7 +262,7 @@ def schema(experiment: str) -> dict[str, Param]:
     notes = _notes(text)
     return {
         key: Param(key, _kind(value), value, rule_of(experiment, key), notes.get(key, ""))
-        for key, value in _flat(spec).items()
+        for key, value in flat_keys(spec).items()
     }
 
 
@@ -347,7 +338,7 @@ def validate_config(experiment: str, config: dict[str, Any], where: str = "") ->
     """A resolved run config: every key known, every key of the schema present, every
     value of its type, finite and in range."""
     where = where or f"{experiment} config"
-    flat = _flat(config)
+    flat = flat_keys(config)
     known = schema(experiment)
     for key, value in flat.items():
         check_value(experiment, key, value, where)
