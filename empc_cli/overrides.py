@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
+from collections.abc import Iterable
 from typing import Any
 
 from empc_cli.errors import EmpcError
@@ -26,12 +27,22 @@ def flat_keys(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def closest(key: str, known: list[str]) -> str:
+def nearest(name: str, known: Iterable[str]) -> list[str]:
+    """Up to three of the ``known`` dotted keys nearest to ``name``: by whole key, then by
+    leaf name (every key with a near leaf)."""
+    known = list(known)
+    leaves: dict[str, list[str]] = {}
+    for key in known:
+        leaves.setdefault(key.rsplit(".", 1)[-1], []).append(key)
+    near = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
+    for leaf in difflib.get_close_matches(name.rsplit(".", 1)[-1], leaves, n=3, cutoff=0.6):
+        near += leaves[leaf]
+    return list(dict.fromkeys(near))[:3]
+
+
+def closest(key: str, known: Iterable[str]) -> str:
     """``" (closest: a, b)"`` for an error message, or ``""`` when nothing is close."""
-    leaves = {k.rsplit(".", 1)[-1]: k for k in known}
-    near = difflib.get_close_matches(key, known, n=3, cutoff=0.6)
-    near += [leaves[m] for m in difflib.get_close_matches(key, list(leaves), n=3, cutoff=0.6)]
-    near = list(dict.fromkeys(near))[:3]
+    near = nearest(key, known)
     return f" (closest: {', '.join(near)})" if near else ""
 
 

@@ -11,7 +11,6 @@ docs/parameters.md is generated from it: ``python -m empc_cli.schema > docs/para
 
 from __future__ import annotations
 
-import difflib
 import fnmatch
 import math
 import re
@@ -22,7 +21,7 @@ from typing import Any
 
 from empc_cli.config import spec_path
 from empc_cli.errors import EmpcError
-from empc_cli.overrides import flat_keys
+from empc_cli.overrides import flat_keys, nearest
 
 SEED_MAX = 2**63 - 1  # seeds are stored as int64 HDF5 attributes
 STEPS_MAX = 1_000_000  # closed-loop steps of one run (memory: arrays of steps x states)
@@ -267,14 +266,7 @@ def schema(experiment: str) -> dict[str, Param]:
 
 
 def _closest(name: str, known: dict[str, Param]) -> str:
-    """The known keys nearest to ``name``: by whole dotted key, then by leaf name."""
-    leaves: dict[str, list[str]] = {}
-    for key in known:
-        leaves.setdefault(key.rsplit(".", 1)[-1], []).append(key)
-    near = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
-    for leaf in difflib.get_close_matches(name.rsplit(".", 1)[-1], leaves, n=3, cutoff=0.6):
-        near += leaves[leaf]
-    near = list(dict.fromkeys(near))[:3]
+    near = nearest(name, known)
     return f" (closest known: {', '.join(near)})" if near else ""
 
 
