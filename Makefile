@@ -49,7 +49,7 @@ baseline: $(STAMP)
 ## docs/architecture.md from the code, docs/parameters.md from the spec schema.
 docs: $(STAMP)
 	$(BIN)/python -m empc_cli.docs
-	$(BIN)/python -m empc_cli.schema > docs/parameters.md
+	$(BIN)/python -m empc_cli.core.schema > docs/parameters.md
 
 clean:
 	rm -rf build results/traces results/figures results/tables results/index.html \

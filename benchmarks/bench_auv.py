@@ -12,8 +12,8 @@ import sys
 
 import numpy as np
 
-from empc_cli.runs import resolve_config
-from empc_cli.runs.auv import benchmark
+from empc_cli.core.runner import resolve_config
+from empc_cli.studies.auv.run import benchmark
 
 
 def main() -> None:

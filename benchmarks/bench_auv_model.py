@@ -22,11 +22,11 @@ import time
 
 import numpy as np
 
-from empc_cli.control.auv_mpc import MpcSettings, affine_at, ltv_along_plan
-from empc_cli.control.auv_nmpc import nonlinear_cost
 from empc_cli.control.condensed import prediction_matrices
-from empc_cli.models import auv
-from empc_cli.runs import resolve_config
+from empc_cli.core.runner import resolve_config
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv.mpc import MpcSettings, affine_at, ltv_along_plan
+from empc_cli.studies.auv.nmpc import nonlinear_cost
 
 
 def joined(model) -> np.ndarray:
@@ -40,7 +40,7 @@ def main() -> None:
     p, s = auv.AuvParams.from_spec(config), MpcSettings.from_spec(config)
     dt, Np = s.sample_time_s, s.horizon
     t0 = time.perf_counter()
-    from empc_cli.models import auv_casadi as ac  # imports CasADi
+    from empc_cli.studies.auv import model_casadi as ac  # imports CasADi
 
     t1 = time.perf_counter()
     ltv = ac.Evaluator(ac.ltv_prediction(p, dt, Np))

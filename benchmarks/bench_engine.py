@@ -3,7 +3,7 @@
 For each run count n, two fresh processes make the same n PBR runs (continuous EKF, seeds
 0..n-1, metrics only): one in-process, one on a cold 2-worker Dask LocalCluster (start-up,
 worker imports and the runs). Prints both wall times and their ratio; the smallest n where
-the cluster wins is the break-even of ``empc_cli.runs.engine.IN_PROCESS_BELOW``. The machine
+the cluster wins is the break-even of ``empc_cli.core.engine.IN_PROCESS_BELOW``. The machine
 is shared: run the pairs interleaved and read the ratios.
 """
 
@@ -13,8 +13,8 @@ import sys
 CHILD = """
 import sys, time
 start = time.perf_counter()
-from empc_cli.runs import experiment, resolve_config
-from empc_cli.runs.engine import Engine
+from empc_cli.core.runner import experiment, resolve_config
+from empc_cli.core.engine import Engine
 
 def one(seed):
     cfg = resolve_config("pbr", {"estimator.filter": "ekf", "run.seed": seed})

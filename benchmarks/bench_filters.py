@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 
-from empc_cli.runs import experiment, resolve_config
+from empc_cli.core.runner import experiment, resolve_config
 
 CASES = {"pbr": ("ekf", "ukf", "ukf-param", "pf", "pf-param"), "unobservable": ("ekf", "ukf", "pf")}
 

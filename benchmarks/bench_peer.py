@@ -21,11 +21,12 @@ import warnings
 
 import numpy as np
 
-from empc_cli.control.auv_mpc import AuvMpc, MpcSettings
-from empc_cli.control.auv_nmpc import AuvNmpc, SqpSettings
-from empc_cli.models import auv, auv_casadi
-from empc_cli.runs import resolve_config
-from empc_cli.runs.auv import run
+from empc_cli.core.runner import resolve_config
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv import model_casadi as auv_casadi
+from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings
+from empc_cli.studies.auv.nmpc import AuvNmpc, SqpSettings
+from empc_cli.studies.auv.run import run
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # do-mpc's notices about optional features

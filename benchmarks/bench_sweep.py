@@ -13,9 +13,9 @@ import os
 import sys
 import time
 
-from empc_cli.runs import resolve_config
-from empc_cli.runs.engine import dask_client, run_tasks
-from empc_cli.runs.sweep import grid, metric_row, with_seeds
+from empc_cli.core.engine import dask_client, run_tasks
+from empc_cli.core.runner import resolve_config
+from empc_cli.core.sweep import grid, metric_row, with_seeds
 
 
 def points(runs: int, duration: float) -> list[dict]:

@@ -30,12 +30,12 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from empc_cli.claims.pe_mpc import TRACK_BAND, segment_offsets
 from empc_cli.control.qp import solve_box_qp
 from empc_cli.core.loop import simulate
-from empc_cli.metrics.pe_mpc import periodicity_error
-from empc_cli.runs import EXPERIMENTS, resolve_config
-from empc_cli.runs.pe_mpc import MeasurementTap, build, run, scenario_params
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
+from empc_cli.studies.pe_mpc.claims import TRACK_BAND, segment_offsets
+from empc_cli.studies.pe_mpc.metrics import periodicity_error
+from empc_cli.studies.pe_mpc.run import MeasurementTap, build, run, scenario_params
 
 CASE = "fir-setpoint"
 READINGS = (

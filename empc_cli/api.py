@@ -21,11 +21,11 @@ from numbers import Real
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from empc_cli.config import config_sha256
+from empc_cli.core.config import config_sha256
+from empc_cli.core.overrides import closest, coerce, dotted_key, flat_keys
+from empc_cli.core.runner import RESULTS_DIR, experiment, resolve_config
 from empc_cli.core.trace import Trace, read_trace, write_trace
 from empc_cli.errors import EmpcError
-from empc_cli.overrides import closest, coerce, dotted_key, flat_keys
-from empc_cli.runs import RESULTS_DIR, experiment, resolve_config
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -75,7 +75,7 @@ def resolved_config(
         settings["run.seed"] = seed
     resolved = resolve_config(name, settings)
     if name == "pbr":
-        from empc_cli.runs.pbr import with_data_hash
+        from empc_cli.studies.pbr.run import with_data_hash
 
         resolved = with_data_hash(resolved)
     return resolved
@@ -124,8 +124,8 @@ def check(
     """
     import pandas as pd
 
-    from empc_cli.claims.ledger import claim_record, evaluate_claims
-    from empc_cli.runs.engine import Engine
+    from empc_cli.core.engine import Engine
+    from empc_cli.report.ledger import claim_record, evaluate_claims
 
     with Engine(workers) as engine:
         rows = evaluate_claims(Path(results), seeds, engine, None)
@@ -155,9 +155,9 @@ def sweep(
     >>> rows[["estimator.filter", "status"]].values.tolist()
     [['ekf', 'ok'], ['ukf', 'ok']]
     """
-    from empc_cli.runs.engine import Engine
-    from empc_cli.runs.sweep import grid as product
-    from empc_cli.runs.sweep import read_table, run_metrics_sweep, with_seeds
+    from empc_cli.core.engine import Engine
+    from empc_cli.core.sweep import grid as product
+    from empc_cli.core.sweep import read_table, run_metrics_sweep, with_seeds
 
     flat = flat_keys(resolve_config(name, {}))
     axes: dict[str, list[Any]] = {}

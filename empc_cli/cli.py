@@ -15,10 +15,9 @@ import typer
 from typer._click.exceptions import NoArgsIsHelpError
 
 from empc_cli import __version__
-from empc_cli.config import BASELINE_FILE, CLAIMS_FILE
+from empc_cli.core.config import BASELINE_FILE, CLAIMS_FILE
 from empc_cli.core.files import check_folder, check_output_file
-from empc_cli.errors import EmpcError, RunFailed
-from empc_cli.runs import (
+from empc_cli.core.runner import (
     EXPERIMENTS,
     RESULTS_DIR,
     Experiment,
@@ -28,7 +27,8 @@ from empc_cli.runs import (
     resolve_config,
     trace_path,
 )
-from empc_cli.schema import SEED_MAX, STEPS_MAX
+from empc_cli.core.schema import SEED_MAX, STEPS_MAX
+from empc_cli.errors import EmpcError, RunFailed
 
 MAX_RUNS = 1_000_000  # runs of one sweep grid unless --max-runs raises it
 
@@ -38,8 +38,8 @@ if TYPE_CHECKING:
     from rich.progress import Progress
 
     from empc_cli.claims import ClaimResult
-    from empc_cli.runs import Job
-    from empc_cli.runs.engine import Engine
+    from empc_cli.core.engine import Engine
+    from empc_cli.core.runner import Job
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -116,7 +116,7 @@ Workers = Annotated[
         f"at most 4 per core, {MAX_WORKERS} here).",
     ),
 ]
-OFFSET_RANGE = (0.0, 1000.0)  # m, as run.offset_m in empc_cli.schema
+OFFSET_RANGE = (0.0, 1000.0)  # m, as run.offset_m in empc_cli.core.schema
 Offset = Annotated[
     float | None,
     typer.Option(
@@ -152,7 +152,7 @@ def _report_outcome(outcome, quiet: bool) -> None:
 
 def _resolve(exp: Experiment, overrides: dict, spec: Path | None, sets: list[str] | None) -> dict:
     """The spec with the command's options and its ``--set KEY=VALUE`` items applied."""
-    from empc_cli.overrides import parse_set
+    from empc_cli.core.overrides import parse_set
 
     extra = parse_set(exp.name, list(sets or []), resolve_config(exp.name, {}, spec))
     for key, value in extra.items():
@@ -164,7 +164,7 @@ def _resolve(exp: Experiment, overrides: dict, spec: Path | None, sets: list[str
 def _print_config(config: dict) -> None:
     import json
 
-    from empc_cli.config import config_sha256
+    from empc_cli.core.config import config_sha256
 
     typer.echo(json.dumps(config, indent=2, sort_keys=True))
     typer.echo(f"config_sha256: {config_sha256(config)}")
@@ -303,7 +303,7 @@ def run_pe_mpc(
     quiet: Quiet = False,
 ) -> None:
     """Chapter 4: persistently exciting MPC with RLS adaptation (Figures 4.1-4.18)."""
-    from empc_cli.runs.pe_mpc import SCENARIOS
+    from empc_cli.studies.pe_mpc.run import SCENARIOS
 
     exp = experiment("pe-mpc")
     if scenario not in SCENARIOS[model.value]:
@@ -347,7 +347,7 @@ def run_pbr(
     quiet: Quiet = False,
 ) -> None:
     """Section 5.3: photobioreactor biomass from TIC (Figs 5.2-5.5, Table 5.3)."""
-    from empc_cli.runs.pbr import with_data_hash
+    from empc_cli.studies.pbr.run import with_data_hash
 
     exp = experiment("pbr")
     if data is not None and mode is PbrMode.batch:
@@ -375,7 +375,7 @@ def data_export(
     spec: SpecFile = None,
 ) -> None:
     """Write the synthetic surrogate data set of a seed as CSV (the --data format)."""
-    from empc_cli.runs.pbr_data import surrogate, write_csv
+    from empc_cli.studies.pbr.data import surrogate, write_csv
 
     if name != "pbr":
         raise EmpcError(f"no data set to export for experiment {name!r} (only 'pbr')")
@@ -400,7 +400,7 @@ def run_all(
 
 
 def _engine(workers: int | None, scheduler: str | None) -> Engine:
-    from empc_cli.runs.engine import Engine
+    from empc_cli.core.engine import Engine
 
     return Engine(workers, scheduler)
 
@@ -414,9 +414,9 @@ def _run_everything(
 ) -> tuple[int, int]:
     """Every registered case and the ``extra`` runs (the claims' seeds in ``empc all``), then
     each sweep figure's metrics table; (runs and rows done, kept). A trace is counted once."""
-    from empc_cli.runs import case_jobs
-    from empc_cli.runs.engine import run_jobs
-    from empc_cli.runs.sweep import FIGURE_SWEEPS, default_points, figure_table, run_metrics_sweep
+    from empc_cli.core.engine import run_jobs
+    from empc_cli.core.runner import case_jobs
+    from empc_cli.core.sweep import FIGURE_SWEEPS, default_points, figure_table, run_metrics_sweep
 
     jobs = [
         job
@@ -474,7 +474,7 @@ def sweep(
     quiet: Quiet = False,
 ) -> None:
     """Sweep on Dask: traces in results/traces/<experiment>/sweep/, or one metrics table."""
-    from empc_cli.runs.sweep import (
+    from empc_cli.core.sweep import (
         auv_grid,
         check_size,
         default_points,
@@ -484,7 +484,7 @@ def sweep(
         run_sweep,
         with_seeds,
     )
-    from empc_cli.runs.sweep import grid as product
+    from empc_cli.core.sweep import grid as product
 
     experiment(name)
     axes = parse_grid(name, list(grid or []), max_runs)
@@ -537,7 +537,7 @@ def robustness(
     One metrics-only row per (set, seed) in <results>/robustness/<experiment>.h5 (resumes);
     the shares, labels and deciding parameters go to the tables by 'empc report'.
     """
-    from empc_cli.runs.robustness import TABLE_IDS, describe, run_robustness
+    from empc_cli.core.robustness import TABLE_IDS, describe, run_robustness
 
     experiment(name)
     start = time.perf_counter()
@@ -558,7 +558,7 @@ def report(
 ) -> None:
     """Draw figures (results/figures/), tables (results/tables/), the gallery index.html and
     the reproduction report REPORT.md."""
-    from empc_cli.report import draw_figures, write_tables
+    from empc_cli.report.catalogue import draw_figures, write_tables
     from empc_cli.report.records import write_documents
 
     if not results.is_dir():  # a mistyped folder must not look like success
@@ -608,7 +608,7 @@ def check(
 
     With --baseline, exit 1 also when a run's config hash or a metric drifted.
     """
-    from empc_cli.claims.ledger import (
+    from empc_cli.report.ledger import (
         TOLERANCE_TEXT,
         compare,
         current_metrics,
@@ -640,7 +640,7 @@ def check(
 
 
 def _robustness(results: Path) -> dict[str, dict[str, object]]:
-    from empc_cli.runs.robustness import robustness_labels
+    from empc_cli.core.robustness import robustness_labels
 
     return robustness_labels(results)
 
@@ -685,7 +685,7 @@ def write_baseline_cmd(
 
     Generate it from fresh traces (make baseline: an empty build/baseline-runs) and commit it.
     """
-    from empc_cli.claims.ledger import write_baseline
+    from empc_cli.report.ledger import write_baseline
 
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         path = write_baseline(results, out, engine, bar)
@@ -708,8 +708,8 @@ def all_cmd(
 
     Exit 1 when an expected claim fails (after everything is written).
     """
-    from empc_cli.claims.ledger import claim_jobs, evaluate_claims, flat_jobs, write_claims
-    from empc_cli.report import draw_figures, write_tables
+    from empc_cli.report.catalogue import draw_figures, write_tables
+    from empc_cli.report.ledger import claim_jobs, evaluate_claims, flat_jobs, write_claims
     from empc_cli.report.records import write_documents
 
     start = time.perf_counter()
@@ -745,7 +745,7 @@ def bench_auv(
     spec: SpecFile = None,
 ) -> None:
     """Per-step median times of C1-C7 and the EKF (linearise, assemble, solve, whole step)."""
-    from empc_cli.runs.auv import benchmark
+    from empc_cli.studies.auv.run import benchmark
 
     delta = resolve_config("auv", {}, spec)["mpc"]["sample_time_s"]
     overrides = {"run.offset_m": offset, "run.duration_s": steps * delta}
@@ -755,7 +755,7 @@ def bench_auv(
 @bench_app.command("pbr")
 def bench_pbr(seed: Seed = None, spec: SpecFile = None) -> None:
     """Per-step median times of the PBR filters (EKF, UKF, UKF + mu_max, PF, PF + mu_max)."""
-    from empc_cli.runs.bench_filters import PBR_FILTERS, filter_table
+    from empc_cli.core.bench_filters import PBR_FILTERS, filter_table
 
     overrides = {"run.mode": "continuous"} | ({} if seed is None else {"run.seed": seed})
     typer.echo(filter_table("pbr", PBR_FILTERS, overrides, spec))
@@ -770,7 +770,7 @@ def bench_unobservable(
     spec: SpecFile = None,
 ) -> None:
     """Per-step median times of the section 5.4 filters (EKF, UKF, PF) in the NMPC loop."""
-    from empc_cli.runs.bench_filters import UNOBSERVABLE_FILTERS, filter_table
+    from empc_cli.core.bench_filters import UNOBSERVABLE_FILTERS, filter_table
 
     overrides: dict[str, object] = {"run.steps": steps}
     if seed is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from empc_cli.runs import EXPERIMENTS, resolve_config
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import empc_cli as empc
-from empc_cli.config import config_sha256
+from empc_cli.core.config import config_sha256
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
 from tests.test_cli import ROOT

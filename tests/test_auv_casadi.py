@@ -1,4 +1,4 @@
-"""Oracle tests of the compiled AUV model (empc_cli.models.auv_casadi) against the numpy model.
+"""Oracle tests of the compiled AUV model (empc_cli.studies.auv.model_casadi) against numpy.
 
 Every compiled function must agree with the numpy code it replaces at run time to 1e-12
 (relative to the size of the numbers), in every plant mode, at states away from trim.
@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from empc_cli.control.auv_mpc import AuvMpc, MpcSettings, _reduce, affine_at, ltv_along_plan
-from empc_cli.control.auv_nmpc import AuvNmpc, SqpSettings, nonlinear_cost
 from empc_cli.control.condensed import prediction_matrices
-from empc_cli.models import auv, auv_casadi
-from empc_cli.runs.auv import AuvEkf, EkfSettings
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv import model_casadi as auv_casadi
+from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, _reduce, affine_at, ltv_along_plan
+from empc_cli.studies.auv.nmpc import AuvNmpc, SqpSettings, nonlinear_cost
+from empc_cli.studies.auv.run import AuvEkf, EkfSettings
 
 SPEC_PATH = Path(__file__).resolve().parents[1] / "experiments" / "auv.toml"
 DT, NP = 0.2, 30

@@ -9,13 +9,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from empc_cli.claims import auv as auv_claims
 from empc_cli.claims import trivial_estimate
+from empc_cli.core.runner import resolve_config
 from empc_cli.core.trace import Signal, Trace
-from empc_cli.metrics.auv import auv_metrics, backward_drift, error_over_spread
-from empc_cli.report import auv as auv_report
-from empc_cli.runs import auv as auv_run
-from empc_cli.runs import resolve_config
+from empc_cli.studies.auv import claims as auv_claims
+from empc_cli.studies.auv import figures as auv_report
+from empc_cli.studies.auv import run as auv_run
+from empc_cli.studies.auv.metrics import auv_metrics, backward_drift, error_over_spread
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of the chapter 3 AUV plant (empc_cli.models.auv)."""
+"""Tests of the chapter 3 AUV plant (empc_cli.studies.auv.model)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from empc_cli.models import auv
+from empc_cli.studies.auv import model as auv
 
 SPEC_PATH = Path(__file__).resolve().parents[1] / "experiments" / "auv.toml"
 DT = 0.2  # sampling period delta of section 3.3 (s)

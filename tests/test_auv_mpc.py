@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from empc_cli.config import load_spec, spec_path
-from empc_cli.control import auv_mpc
-from empc_cli.control.auv_mpc import AuvMpc, MpcSettings, affine_at, ltv_along_plan
 from empc_cli.control.condensed import cond_hessian, condense
 from empc_cli.control.qp import QPResult, QPStatus, solve_box_qp, solve_box_qp_cvxpy
-from empc_cli.models import auv
+from empc_cli.core.config import load_spec, spec_path
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv import mpc as auv_mpc
+from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, affine_at, ltv_along_plan
 
 
 @pytest.fixture(scope="module")

@@ -6,19 +6,19 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from empc_cli.config import load_spec, spec_path
-from empc_cli.control import auv_nmpc
-from empc_cli.control.auv_mpc import AuvMpc, MpcSettings, ltv_along_plan
-from empc_cli.control.auv_nmpc import (
+from empc_cli.control.condensed import condense
+from empc_cli.control.qp import QPResult, QPStatus
+from empc_cli.core.config import load_spec, spec_path
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv import nmpc as auv_nmpc
+from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, ltv_along_plan
+from empc_cli.studies.auv.nmpc import (
     STATUS_CONVERGED,
     STATUS_FALLBACK,
     AuvNmpc,
     SqpSettings,
     nonlinear_cost,
 )
-from empc_cli.control.condensed import condense
-from empc_cli.control.qp import QPResult, QPStatus
-from empc_cli.models import auv
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_bad_sqp_settings() -> None:
 
 
 def test_c7_closed_loop_run_records_the_sqp() -> None:
-    from empc_cli.runs import EXPERIMENTS, resolve_config
+    from empc_cli.core.runner import EXPERIMENTS, resolve_config
 
     exp = EXPERIMENTS["auv"]
     config = resolve_config("auv", {**exp.cases["C7-offset20"], "run.duration_s": 2.0})

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
 from empc_cli.core.trace import Trace, read_trace, write_trace
 from empc_cli.errors import EmpcError
-from empc_cli.metrics.auv import auv_metrics, reversals, settling_time
-from empc_cli.models import auv
-from empc_cli.runs import EXPERIMENTS, resolve_config
-from empc_cli.runs import auv as auv_run
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv import run as auv_run
+from empc_cli.studies.auv.metrics import auv_metrics, reversals, settling_time
 from tests.test_cli import empc
 
 SHORT = {"run.duration_s": 20.0, "run.offset_m": 20.0}

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from empc_cli.config import spec_path
+from empc_cli.core.config import spec_path
 
 Setup = Callable[[Path], None]
 
@@ -61,8 +61,8 @@ def csv_edit(edit: Callable[[list[str]], list[str]]) -> Setup:
     """The surrogate data set of seed 0 as CSV lines (header first), edited by ``edit``."""
 
     def setup(d: Path) -> None:
-        from empc_cli.runs import resolve_config
-        from empc_cli.runs.pbr_data import surrogate, write_csv
+        from empc_cli.core.runner import resolve_config
+        from empc_cli.studies.pbr.data import surrogate, write_csv
 
         config = resolve_config("pbr", {"run.mode": "continuous"})
         write_csv(surrogate(config, 0), d / "data.csv")
@@ -99,7 +99,7 @@ def receding_trace(d: Path, drop: str | None = None) -> None:
     """A receding-horizon trace in ``d/res``, optionally with one dataset deleted."""
     import h5py
 
-    from empc_cli.runs import EXPERIMENTS, execute, resolve_config, trace_path
+    from empc_cli.core.runner import EXPERIMENTS, execute, resolve_config, trace_path
 
     exp = EXPERIMENTS["receding"]
     path = trace_path(d / "res", "receding", "horizon")

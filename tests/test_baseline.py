@@ -6,12 +6,12 @@ import shutil
 
 import pytest
 
-from empc_cli import config
-from empc_cli.claims import ledger
+from empc_cli.core import config
+from empc_cli.core.engine import Engine
+from empc_cli.core.runner import trace_path
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.runs import trace_path
-from empc_cli.runs.engine import Engine
+from empc_cli.report import ledger
 from tests.test_cli import empc
 
 

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from empc_cli.claims.registry import CLAIMS
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
 from empc_cli.core.trace import Trace
-from empc_cli.runs import EXPERIMENTS, resolve_config
 
 BY_ID = {c.id: c for c in CLAIMS}
 

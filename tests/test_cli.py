@@ -111,7 +111,7 @@ def test_running_a_command_imports_what_it_uses():
     # the check above can fail: loading the PBR family does import numba and pandas
     code = (
         "import sys\n"
-        "from empc_cli.runs import experiment\n"
+        "from empc_cli.core.runner import experiment\n"
         "experiment('pbr')\n"
         "print('numba' in sys.modules, 'pandas' in sys.modules)\n"
     )

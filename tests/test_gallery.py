@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from empc_cli.claims import Claim, ClaimResult
-from empc_cli.claims.ledger import CLAIMS_FILE, write_claims
-from empc_cli.report import draw_figures
+from empc_cli.core.runner import EXPERIMENTS, execute, resolve_config, trace_path
+from empc_cli.report.catalogue import draw_figures
 from empc_cli.report.gallery import THESIS_FIGURES, order_key, write_gallery
+from empc_cli.report.ledger import CLAIMS_FILE, write_claims
 from empc_cli.report.records import TABLES
-from empc_cli.runs import EXPERIMENTS, execute, resolve_config, trace_path
 from tests.test_cli import empc
 
 CHROMIUM_FLAGS = [

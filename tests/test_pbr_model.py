@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from empc_cli.config import load_spec, spec_path
-from empc_cli.models import pbr as m
+from empc_cli.core.config import load_spec, spec_path
+from empc_cli.studies.pbr import model as m
 
 SPEC = load_spec(spec_path("pbr"))
 P = m.PbrParams.from_config(SPEC["model"])

@@ -6,10 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.report import pbr as report_pbr
-from empc_cli.runs import EXPERIMENTS, pbr, pbr_data, resolve_config
+from empc_cli.studies.pbr import data as pbr_data
+from empc_cli.studies.pbr import figures as report_pbr
+from empc_cli.studies.pbr import run as pbr
 from tests.test_cli import empc
 
 

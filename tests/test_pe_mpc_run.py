@@ -7,11 +7,11 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from empc_cli.control.condensed import condense, lti_sequence
-from empc_cli.control.fir_mpc import OutputMPC, fir_model
 from empc_cli.control.pe import omega_minus_rho
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
 from empc_cli.core.trace import read_trace, write_trace
-from empc_cli.runs import EXPERIMENTS, resolve_config
-from empc_cli.runs.pe_mpc import run
+from empc_cli.studies.pe_mpc.adaptive_mpc import OutputMPC, fir_model
+from empc_cli.studies.pe_mpc.run import run
 from tests.test_cli import empc
 
 

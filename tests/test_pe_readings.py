@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from empc_cli.claims.pe_mpc import CLAIMS, theta_held
-from empc_cli.control.fir_mpc import OutputMPC, fir_model
 from empc_cli.control.pe import feasible_set, lag_regressors, schur_coefficients, shift_set
-from empc_cli.metrics.pe_mpc import complex_sinusoids
-from empc_cli.runs import EXPERIMENTS, resolve_config
-from empc_cli.runs.pe_mpc import run
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
+from empc_cli.studies.pe_mpc.adaptive_mpc import OutputMPC, fir_model
+from empc_cli.studies.pe_mpc.claims import CLAIMS, theta_held
+from empc_cli.studies.pe_mpc.metrics import complex_sinusoids
+from empc_cli.studies.pe_mpc.run import run
 
 
 def _config(case: str, **overrides):

@@ -15,10 +15,10 @@ import pandas as pd
 import pytest
 
 from empc_cli.core import files
+from empc_cli.core.engine import Engine
 from empc_cli.core.files import atomic_write, remove_stale_tmp
+from empc_cli.core.sweep import TABLE_KEY, read_table, run_metrics_sweep
 from empc_cli.errors import EmpcError
-from empc_cli.runs.engine import Engine
-from empc_cli.runs.sweep import TABLE_KEY, read_table, run_metrics_sweep
 from tests.test_bad_inputs import run_cli
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def fake_row(name: str, point: dict, config: dict) -> dict:
     """A sweep row without a run (the table mechanics are under test, not the runs)."""
-    from empc_cli.config import config_sha256
+    from empc_cli.core.config import config_sha256
 
     time.sleep(0.01)
     return {**point, "config_sha256": config_sha256(config), "status": "ok", "error": ""}

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from empc_cli.report import draw_figures
-from empc_cli.runs import EXPERIMENTS, execute, resolve_config, trace_path
+from empc_cli.core.runner import EXPERIMENTS, execute, resolve_config, trace_path
+from empc_cli.report.catalogue import draw_figures
 
 
 def test_figure_kept_until_its_trace_changes(tmp_path):

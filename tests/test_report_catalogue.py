@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from empc_cli.report import figure_specs
+from empc_cli.report.catalogue import figure_specs
 from empc_cli.report.gallery import THESIS_FIGURES
 
 CATALOGUE = Path(__file__).resolve().parents[2] / "shared" / "FIGURES.md"

@@ -9,9 +9,9 @@ import re
 import pytest
 
 from empc_cli.claims import ClaimResult
-from empc_cli.claims.ledger import CLAIMS_FILE, figure_ids, write_claims
 from empc_cli.claims.registry import CLAIMS
-from empc_cli.report import figure_specs
+from empc_cli.report.catalogue import figure_specs
+from empc_cli.report.ledger import CLAIMS_FILE, figure_ids, write_claims
 from empc_cli.report.markdown import chapter_anchors
 from empc_cli.report.records import (
     CAPTIONS,

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from empc_cli.config import config_sha256, load_priors, spec_path
+from empc_cli.core import robustness as rb
+from empc_cli.core.config import config_sha256, load_priors, spec_path
+from empc_cli.core.runner import resolve_config
+from empc_cli.core.sweep import _TableWriter
 from empc_cli.errors import EmpcError
-from empc_cli.models import auv
-from empc_cli.runs import resolve_config
-from empc_cli.runs import robustness as rb
-from empc_cli.runs.sweep import _TableWriter
+from empc_cli.studies.auv import model as auv
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("auv", "pbr", "pe-mpc")
@@ -132,7 +132,7 @@ def test_summary_finds_a_planted_dependence(tmp_path):
     best = like.set_index("parameter").loc[key, "thesis-like set"]
     assert best > cut and "pe-base-converges" in text
     from empc_cli.claims import ClaimResult
-    from empc_cli.claims.ledger import read_claims, write_claims
+    from empc_cli.report.ledger import read_claims, write_claims
 
     claim = next(c for c in rb.experiment_claims("pe-mpc") if c.id == "pe-base-converges")
     ledger = write_claims([ClaimResult(claim, True, 1.0, 0.0, 10)], tmp_path / "claims.json")
@@ -161,9 +161,9 @@ def test_cli_bad_samples_is_one_line_exit_2():
 def test_ledger_and_check_carry_the_label(tmp_path):
     """claims.json records the robustness of a claim; the check line of a FINDING shows it."""
     from empc_cli.claims import ClaimResult
-    from empc_cli.claims.ledger import read_claims, write_claims
     from empc_cli.claims.registry import CLAIMS
     from empc_cli.cli import _robust_note
+    from empc_cli.report.ledger import read_claims, write_claims
 
     claim = next(c for c in CLAIMS if c.id == "pe-sp-tracks")  # a FINDING
     result = ClaimResult(claim, False, 0.2, 0.5, 10)

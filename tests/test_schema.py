@@ -7,17 +7,17 @@ from pathlib import Path
 
 import pytest
 
-from empc_cli.config import config_sha256, spec_path
+from empc_cli.core.config import config_sha256, spec_path
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
+from empc_cli.core.schema import markdown, validate_config, validate_overrides
 from empc_cli.errors import EmpcError
-from empc_cli.runs import EXPERIMENTS, resolve_config
-from empc_cli.schema import markdown, validate_config, validate_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_committed_parameter_reference_is_generated():
     committed = (ROOT / "docs" / "parameters.md").read_text()
-    assert committed == markdown() + "\n", "regenerate: python -m empc_cli.schema"
+    assert committed == markdown() + "\n", "regenerate: python -m empc_cli.core.schema"
 
 
 @pytest.mark.parametrize("name", list(EXPERIMENTS))

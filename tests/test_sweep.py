@@ -12,11 +12,9 @@ import pandas as pd
 import pytest
 from distributed import Client
 
-from empc_cli.core.trace import read_trace
-from empc_cli.errors import EmpcError
-from empc_cli.runs import experiment, resolve_config
-from empc_cli.runs.engine import Engine
-from empc_cli.runs.sweep import (
+from empc_cli.core.engine import Engine
+from empc_cli.core.runner import experiment, resolve_config
+from empc_cli.core.sweep import (
     _TableWriter,
     auv_grid,
     grid,
@@ -29,6 +27,8 @@ from empc_cli.runs.sweep import (
     sweep_path,
     with_seeds,
 )
+from empc_cli.core.trace import read_trace
+from empc_cli.errors import EmpcError
 from tests.test_cli import empc
 
 
@@ -237,8 +237,8 @@ def test_sweep_on_a_separately_started_scheduler(tmp_path, scheduler):
 def test_claims_on_a_separately_started_scheduler(tmp_path, scheduler, monkeypatch):
     """empc check --scheduler: seeded claims from runs on that cluster equal in-process ones."""
     from empc_cli.claims import registry
-    from empc_cli.claims.ledger import evaluate_claims
-    from empc_cli.claims.unobservable import CLAIMS
+    from empc_cli.report.ledger import evaluate_claims
+    from empc_cli.studies.unobservable.claims import CLAIMS
 
     chosen = [c for c in CLAIMS if c.id == "unobs-ukf-beats-ekf"]  # EKF and UKF loops
     monkeypatch.setattr(registry, "CLAIMS", chosen)
@@ -303,7 +303,7 @@ def test_failed_rows_fit_after_ok_rows_written_first(tmp_path):
 
 def test_default_engine_runs_a_small_batch_in_process_without_a_cluster():
     # below the measured break-even no LocalCluster is started (engine.IN_PROCESS_BELOW)
-    from empc_cli.runs import engine as engine_module
+    from empc_cli.core import engine as engine_module
 
     pids: list[int] = []
     with Engine() as engine:

@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from empc_cli.report import auv, draw_figures, pbr
-from empc_cli.runs import sweep
-from empc_cli.runs.engine import Engine
-from empc_cli.runs.sweep import figure_rows, figure_table, grid, run_metrics_sweep, with_seeds
+from empc_cli.core import sweep
+from empc_cli.core.engine import Engine
+from empc_cli.core.sweep import figure_rows, figure_table, grid, run_metrics_sweep, with_seeds
+from empc_cli.report.catalogue import draw_figures
+from empc_cli.studies.auv import figures as auv
+from empc_cli.studies.pbr import figures as pbr
 
 AUV_AXES = {
     "mpc.controller": ["C1", "C4", "C7"],

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from empc_cli.config import config_sha256
+from empc_cli.core.config import config_sha256
 from empc_cli.core.trace import SCHEMA, read_trace, write_trace
 from empc_cli.errors import EmpcError
 

@@ -7,9 +7,9 @@ import pytest
 from scipy.optimize import check_grad
 
 from empc_cli.control.nmpc import ShootingNMPC
+from empc_cli.core.runner import EXPERIMENTS, resolve_config
 from empc_cli.estimation import finite_difference_jacobian
-from empc_cli.models import unobservable as m
-from empc_cli.runs import EXPERIMENTS, resolve_config
+from empc_cli.studies.unobservable import model as m
 
 
 @pytest.mark.parametrize("seed", range(10))

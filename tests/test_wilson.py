@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from empc_cli.claims import Claim, ClaimResult, wilson
-from empc_cli.claims.ledger import claim_record
+from empc_cli.report.ledger import claim_record
 
 
 def test_wilson_known_values():

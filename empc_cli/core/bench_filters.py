@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from empc_cli.runs import experiment, resolve_config
+from empc_cli.core.runner import experiment, resolve_config
 
 PBR_FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
 UNOBSERVABLE_FILTERS = ("ekf", "ukf", "pf")

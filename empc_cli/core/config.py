@@ -16,7 +16,7 @@ from typing import Any
 
 from empc_cli.errors import EmpcError
 
-EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "experiments"
 PRIORS_TABLE = "priors"
 CLAIMS_FILE = "claims.json"  # the claim ledger, in the results folder
 BASELINE_FILE = Path("results/baseline/metrics.json")  # the committed metric baseline

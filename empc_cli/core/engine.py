@@ -22,8 +22,8 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from empc_cli.core.runner import Job, Outcome, execute, experiment, trace_is_current
 from empc_cli.errors import EmpcError
-from empc_cli.runs import Job, Outcome, execute, experiment, trace_is_current
 
 if TYPE_CHECKING:
     from distributed import Client, Future

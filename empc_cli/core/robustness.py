@@ -46,11 +46,11 @@ import numpy as np
 import pandas as pd
 
 from empc_cli.claims import Claim, wilson
-from empc_cli.config import config_sha256, load_priors, resolve
+from empc_cli.core.config import config_sha256, load_priors, resolve
+from empc_cli.core.engine import Engine
+from empc_cli.core.runner import experiment, resolve_config
+from empc_cli.core.sweep import ERROR_CHARS, read_table, run_metrics_sweep
 from empc_cli.errors import EmpcError
-from empc_cli.runs import experiment, resolve_config
-from empc_cli.runs.engine import Engine
-from empc_cli.runs.sweep import ERROR_CHARS, read_table, run_metrics_sweep
 
 DESIGN_SEED = 20101  # seed of the scrambled Halton sequence (fixed: same sets on every machine)
 MAX_DRAWS_PER_SET = 16  # give up when fewer than 1 in 16 draws is valid
@@ -196,7 +196,7 @@ def derive(name: str, config: dict[str, Any]) -> dict[str, Any]:
     if name == "auv":
         from scipy.optimize import brentq
 
-        from empc_cli.models import auv
+        from empc_cli.studies.auv import model as auv
 
         plant = config["plant"]
         params = auv.AuvParams.from_spec(config)
@@ -258,7 +258,7 @@ def auv_poles_and_zeros(config: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]
     """Heave-pitch poles (w, q block) and the zeros of beta -> kappa of the LTI model."""
     from scipy.signal import ss2zpk
 
-    from empc_cli.models import auv
+    from empc_cli.studies.auv import model as auv
 
     a, b = auv.linearise_nominal(auv.AuvParams.from_spec(config))
     idx = [auv.W, auv.Q, auv.THETA, auv.KAPPA]
@@ -272,7 +272,7 @@ def auv_poles_and_zeros(config: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]
 
 
 def _auv_invalid(config: dict[str, Any]) -> str:
-    from empc_cli.models import auv
+    from empc_cli.studies.auv import model as auv
 
     params = auv.AuvParams.from_spec(config)
     x_trim, _ = auv.trim(params)
@@ -289,7 +289,7 @@ def _auv_invalid(config: dict[str, Any]) -> str:
 def _pbr_invalid(config: dict[str, Any]) -> str:
     from scipy.optimize import brentq
 
-    from empc_cli.models import pbr
+    from empc_cli.studies.pbr import model as pbr
 
     p = pbr.PbrParams.from_config(config["model"])
     cont = config["continuous"]

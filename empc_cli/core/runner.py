@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from empc_cli.config import config_sha256, load_spec, resolve, spec_path
+from empc_cli.core.config import config_sha256, load_spec, resolve, spec_path
 from empc_cli.core.files import probe_writable
+from empc_cli.core.schema import validate_config, validate_overrides, validate_priors
 from empc_cli.errors import EmpcError, note
-from empc_cli.schema import validate_config, validate_overrides, validate_priors
 
 if TYPE_CHECKING:
     from rich.progress import Progress
@@ -42,7 +42,7 @@ class Experiment:
 
 
 def _receding() -> Experiment:
-    from empc_cli.runs import receding
+    from empc_cli.studies.receding import run as receding
 
     return Experiment(
         name="receding",
@@ -56,7 +56,7 @@ def _receding() -> Experiment:
 
 
 def _unobservable() -> Experiment:
-    from empc_cli.runs import unobservable
+    from empc_cli.studies.unobservable import run as unobservable
 
     return Experiment(
         name="unobservable",
@@ -70,7 +70,7 @@ def _unobservable() -> Experiment:
 
 
 def _auv() -> Experiment:
-    from empc_cli.runs import auv
+    from empc_cli.studies.auv import run as auv
 
     return Experiment(
         name="auv",
@@ -84,7 +84,7 @@ def _auv() -> Experiment:
 
 
 def _pe_mpc() -> Experiment:
-    from empc_cli.runs import pe_mpc
+    from empc_cli.studies.pe_mpc import run as pe_mpc
 
     return Experiment(
         name="pe-mpc",
@@ -98,7 +98,7 @@ def _pe_mpc() -> Experiment:
 
 
 def _pbr() -> Experiment:
-    from empc_cli.runs import pbr
+    from empc_cli.studies.pbr import run as pbr
 
     return Experiment(
         name="pbr",
@@ -154,7 +154,7 @@ def resolve_config(
     name: str, overrides: dict[str, Any], spec_file: Path | None = None
 ) -> dict[str, Any]:
     """Spec of experiment ``name`` with CLI ``overrides`` applied, validated against the
-    experiment's schema (:mod:`empc_cli.schema`) before any run starts.
+    experiment's schema (:mod:`empc_cli.core.schema`) before any run starts.
 
     A ``[sweep]`` table describes a sweep over runs and a ``[priors]`` table plausible ranges
     of chosen values: neither is a run parameter, both are left out of the config (and its

@@ -21,14 +21,14 @@ from pandas.api.types import is_string_dtype
 from rich.progress import Progress
 from tables import NaturalNameWarning
 
-from empc_cli.config import config_sha256, load_spec, spec_path
+from empc_cli.core.config import config_sha256, load_spec, spec_path
+from empc_cli.core.engine import Engine, run_jobs
 from empc_cli.core.files import atomic_write, locked
+from empc_cli.core.overrides import dotted_key, flat_keys
+from empc_cli.core.runner import Job, Outcome, experiment, resolve_config
+from empc_cli.core.schema import validate_overrides
 from empc_cli.errors import EmpcError, note
-from empc_cli.overrides import dotted_key, flat_keys
-from empc_cli.runs import Job, Outcome, experiment, resolve_config
-from empc_cli.runs.engine import Engine, run_jobs
-from empc_cli.runs.pbr import pbr_grid
-from empc_cli.schema import validate_overrides
+from empc_cli.studies.pbr.run import pbr_grid
 
 if TYPE_CHECKING:
     from distributed import Future

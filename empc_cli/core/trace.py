@@ -20,7 +20,7 @@ import h5py
 import numpy as np
 
 from empc_cli import __version__
-from empc_cli.config import canonical_json, config_sha256
+from empc_cli.core.config import canonical_json, config_sha256
 from empc_cli.core.files import atomic_write
 from empc_cli.errors import EmpcError
 

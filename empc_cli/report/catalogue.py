@@ -20,15 +20,19 @@ from typing import NamedTuple
 import pandas as pd
 from matplotlib.figure import Figure
 
+from empc_cli.core import robustness as robust_runs
+from empc_cli.core.robustness import FIGURE_IDS as ROBUST_FIGURES
+from empc_cli.core.robustness import TABLE_IDS as ROBUST_TABLES
+from empc_cli.core.runner import EXPERIMENTS, trace_path
+from empc_cli.core.sweep import figure_rows, figure_table
 from empc_cli.core.trace import Trace, read_trace, trace_stamp
 from empc_cli.errors import EmpcError
-from empc_cli.report import auv, diagrams, pbr, pe_mpc, robustness, style, tables, unobservable
-from empc_cli.runs import EXPERIMENTS, trace_path
-from empc_cli.runs import robustness as robust_runs
-from empc_cli.runs.auv import THESIS_OFFSETS_M, thesis_cases
-from empc_cli.runs.robustness import FIGURE_IDS as ROBUST_FIGURES
-from empc_cli.runs.robustness import TABLE_IDS as ROBUST_TABLES
-from empc_cli.runs.sweep import figure_rows, figure_table
+from empc_cli.report import diagrams, robustness, style, tables
+from empc_cli.studies.auv import figures as auv
+from empc_cli.studies.auv.run import THESIS_OFFSETS_M, thesis_cases
+from empc_cli.studies.pbr import figures as pbr
+from empc_cli.studies.pe_mpc import figures as pe_mpc
+from empc_cli.studies.unobservable import figures as unobservable
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
 # tableS5_3 (all five filters) and figS5_3 (UKFs and PFs) of the photobioreactor
@@ -248,7 +252,7 @@ PBR_TABLE_CASES = tuple(
 def _seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[str, Trace]]:
     """The claims' seed runs of ``cases``: seeds 0, 1, ... as long as every case's seed trace
     exists with the current config (``empc check`` / ``empc all`` write them)."""
-    from empc_cli.runs import resolve_config, trace_is_current
+    from empc_cli.core.runner import resolve_config, trace_is_current
 
     exp, batches = EXPERIMENTS[name], []
     for seed in itertools.count():

@@ -21,7 +21,7 @@ from typing import Any
 import pandas as pd
 
 from empc_cli import __version__
-from empc_cli.claims.ledger import CLAIMS_FILE
+from empc_cli.report.ledger import CLAIMS_FILE
 from empc_cli.report.records import (
     THESIS_FIGURES,
     Collected,

@@ -30,11 +30,11 @@ from rich.progress import Progress
 
 from empc_cli import __version__
 from empc_cli.claims import ClaimResult, evaluate
-from empc_cli.config import BASELINE_FILE, CLAIMS_FILE  # noqa: F401 (their home is config)
+from empc_cli.core.config import BASELINE_FILE, CLAIMS_FILE  # noqa: F401 (their home is config)
+from empc_cli.core.engine import Engine, run_jobs
+from empc_cli.core.runner import EXPERIMENTS, Job, case_jobs, experiment
 from empc_cli.core.trace import Trace, read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.runs import EXPERIMENTS, Job, case_jobs, experiment
-from empc_cli.runs.engine import Engine, run_jobs
 
 BASELINE_SCHEMA = "empc-baseline/1"
 RELATIVE_TOL = 1e-6
@@ -131,7 +131,7 @@ def write_claims(rows: list[ClaimResult], path: Path) -> Path:
     """Write the ledger as JSON (a list of :func:`claim_record` entries, each with the
     claim's ``robustness`` (label, share, ci95, sets) when ``empc robustness`` has rows
     under the ledger's folder, else null)."""
-    from empc_cli.runs.robustness import robustness_labels
+    from empc_cli.core.robustness import robustness_labels
 
     robust = robustness_labels(path.parent)  # label and share over parameter sets, if run
     records = [claim_record(r) | {"robustness": robust.get(r.claim.id)} for r in rows]

@@ -20,13 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from empc_cli.claims.ledger import CLAIMS_FILE, read_claims
+from empc_cli.core.runner import trace_path
+from empc_cli.core.sweep import figure_rows, figure_table
 from empc_cli.core.trace import read_trace, stored_config_sha256
-from empc_cli.report import FigureSpec, figure_specs
-from empc_cli.report.auv import CONTROLLERS
-from empc_cli.runs import trace_path
-from empc_cli.runs.auv import FIGURES as AUV_FIGURES
-from empc_cli.runs.sweep import figure_rows, figure_table
+from empc_cli.report.catalogue import FigureSpec, figure_specs
+from empc_cli.report.ledger import CLAIMS_FILE, read_claims
+from empc_cli.studies.auv.figures import CONTROLLERS
+from empc_cli.studies.auv.run import FIGURES as AUV_FIGURES
 
 # Figures per thesis chapter (tests/test_report_catalogue.py checks the count).
 CHAPTER_FIGURES = {1: 1, 2: 1, 3: 35, 4: 18, 5: 7}

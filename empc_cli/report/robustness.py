@@ -7,8 +7,8 @@ from __future__ import annotations
 import pandas as pd
 from matplotlib.figure import Figure
 
+from empc_cli.core.robustness import HOLDS_ROBUSTLY, LABELS, STRUCTURAL
 from empc_cli.report.style import new_figure, title
-from empc_cli.runs.robustness import HOLDS_ROBUSTLY, LABELS, STRUCTURAL
 
 LABEL_COLORS = dict(zip(LABELS, ("#2e8b57", "#edae49", "#d1495b"), strict=True))
 

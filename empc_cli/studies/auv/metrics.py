@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from empc_cli.control.auv_mpc import STATUS_FALLBACK
 from empc_cli.core.trace import Trace
+from empc_cli.studies.auv.mpc import STATUS_FALLBACK
 
 CONVERGED_BAND_M = 1.5
 CONVERGED_WINDOW_S = 20.0

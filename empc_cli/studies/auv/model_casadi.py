@@ -1,6 +1,6 @@
 """The AUV model (3.1)-(3.19) as CasADi SX functions, built once per process and parameter set.
 
-The expressions come from the numpy model itself: :func:`empc_cli.models.auv._fin`,
+The expressions come from the numpy model itself: :func:`empc_cli.studies.auv.model._fin`,
 ``_rate_terms`` and ``_position_terms`` are elementwise and are called here on CasADi SX
 symbols, so there is one implementation of each equation. The Jacobians are CasADi's
 algorithmic derivatives of that expression; the analytic Jacobians of ``models.auv`` stay as
@@ -28,7 +28,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from empc_cli.models import auv
+from empc_cli.studies.auv import model as auv
 
 Array = np.ndarray
 

@@ -76,7 +76,7 @@ from empc_cli.control.condensed import (
     prediction_matrices,
 )
 from empc_cli.control.qp import solve_box_qp
-from empc_cli.models import auv
+from empc_cli.studies.auv import model as auv
 
 Array = NDArray[np.float64]
 
@@ -276,7 +276,9 @@ class AuvMpc:
             else None
         )
         self.plan = np.zeros(s.horizon)  # previous optimal (or fallback) plan
-        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+        from empc_cli.studies.auv import (
+            model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
+        )
 
         self._unpack = auv_casadi.unpack_prediction
         self._compiled = None  # CasADi prediction (models/auv_casadi.py) for LTV, LTV-LTI

@@ -39,7 +39,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from empc_cli.control.auv_mpc import (
+from empc_cli.control.condensed import Prediction, cond_hessian, condense_prediction
+from empc_cli.control.qp import solve_box_qp
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv.mpc import (
     N_PRED,
     STATUS_FALLBACK,
     Array,
@@ -47,9 +50,6 @@ from empc_cli.control.auv_mpc import (
     stage_weight,
     terminal_weight,
 )
-from empc_cli.control.condensed import Prediction, cond_hessian, condense_prediction
-from empc_cli.control.qp import solve_box_qp
-from empc_cli.models import auv
 
 STATUS_CONVERGED = 0
 STATUS_NOT_CONVERGED = 1
@@ -87,7 +87,7 @@ def nonlinear_cost(
 
 
 class AuvNmpc:
-    """C7: ``control(x_hat, k)`` like :class:`~empc_cli.control.auv_mpc.AuvMpc`."""
+    """C7: ``control(x_hat, k)`` like :class:`~empc_cli.studies.auv.mpc.AuvMpc`."""
 
     def __init__(
         self, p: auv.AuvParams, s: MpcSettings, sqp: SqpSettings, line_search: bool = True
@@ -97,7 +97,9 @@ class AuvNmpc:
         self.S = terminal_weight(p, s)
         self.R = s.input_weight  # constant R_c, as C3
         self.plan = np.zeros(s.horizon)
-        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+        from empc_cli.studies.auv import (
+            model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
+        )
 
         self._unpack = auv_casadi.unpack_prediction
         # Compiled model (models/auv_casadi.py): the LTV prediction along a plan and J(U);

@@ -10,7 +10,7 @@ theta*(0) = 0, so theta_c(0) = theta(0) = 0.
 
 Trace (docs/trace-format.md): ``x`` [u, w, q, theta, kappa, x_f], ``u`` = beta (rad), ``y`` =
 kappa_measured (m), ``x_hat`` (6 columns, u = u0), ``position`` (x_c, z_c, theta_c; z down),
-``controller/`` (the MPC's per-step info, see empc_cli.control.auv_mpc), ``estimator/``
+``controller/`` (the MPC's per-step info, see empc_cli.studies.auv.mpc), ``estimator/``
 (``P`` (T, 6, 6) and ``gain`` (T, 6, 1) with zero u row and column, ``step_time_s`` = time of
 the EKF work that produced x_hat_k: predict(beta_{k-1}) + update(y_k)). With ``run.estimator
 = "true"`` the controller gets the true state, x_hat = x and there is no ``estimator/``.
@@ -26,14 +26,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from empc_cli.control.auv_mpc import CONTROLLERS, NONLINEAR_CONTROLLER, AuvMpc, MpcSettings
-from empc_cli.control.auv_nmpc import AuvNmpc, SqpSettings
 from empc_cli.core.loop import Recorder, StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation import ExtendedKalmanFilter
-from empc_cli.metrics.auv import auv_metrics
-from empc_cli.models import auv
+from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv.metrics import auv_metrics
+from empc_cli.studies.auv.mpc import CONTROLLERS, NONLINEAR_CONTROLLER, AuvMpc, MpcSettings
+from empc_cli.studies.auv.nmpc import AuvNmpc, SqpSettings
 
 Array = NDArray[np.float64]
 
@@ -177,7 +177,9 @@ class AuvPlant:
         self.p, self.dt, self.substeps, self.xi = p, dt, substeps, xi
         self.pose = np.zeros(3)  # x_c, z_c, theta_c
         self.position = np.full((xi.size, 3), np.nan)
-        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+        from empc_cli.studies.auv import (
+            model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
+        )
 
         # rk4_step_with_position compiled (models/auv_casadi.py; the numpy one is its oracle)
         self._rk4 = auv_casadi.Evaluator(auv_casadi.plant_step(p, dt, substeps))
@@ -218,7 +220,9 @@ class AuvEkf:
         def jac_f_x(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n) + dt * auv.jac_x(full(z), u[0], p)[1:, 1:]
 
-        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+        from empc_cli.studies.auv import (
+            model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
+        )
 
         euler_affine = auv_casadi.Evaluator(auv_casadi.euler_affine(p, dt))
         split_affine = auv_casadi.split_affine

@@ -21,7 +21,7 @@ X >= X_floor (the model's light-model guard), so a filter never carries a negati
 ``pf`` and ``pf-param`` (beyond the thesis; section 5.5 leaves Monte-Carlo filters aside for
 their cost): a bootstrap particle filter with the UKFs' x0, P0, Q_w and R_v in the same
 scaled coordinates, the transition (5.53a-b) evaluated on all particles at once
-(:func:`empc_cli.models.pbr.step_batch`). Its floor acts on the particles, not on the mean:
+(:func:`empc_cli.studies.pbr.model.step_batch`). Its floor acts on the particles, not on the mean:
 every particle's X is projected onto X >= X_floor in the prior and after each propagation
 (each particle is one hypothesis of the state, and the UKF's projection of x_hat is the same
 operation on its one point); the weighted mean is then >= X_floor as well. The wall time of
@@ -45,10 +45,10 @@ from empc_cli.estimation import (
     ExtendedKalmanFilter,
     ParticleFilter,
 )
-from empc_cli.metrics.pbr import pbr_metrics
-from empc_cli.models import pbr as model
-from empc_cli.runs import pbr_data
-from empc_cli.runs.pbr_data import PbrData
+from empc_cli.studies.pbr import data as pbr_data
+from empc_cli.studies.pbr import model
+from empc_cli.studies.pbr.data import PbrData
+from empc_cli.studies.pbr.metrics import pbr_metrics
 
 MODES = ("batch", "continuous")
 FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
@@ -364,7 +364,7 @@ def sweep_label(X_hat0: float, sd_X0: float, seed: int, measurement: str = "thes
 def pbr_grid(seeds: int | None = None) -> list[dict[str, Any]]:
     """Sensitivity grid of the spec's [sweep] table: measurement handling x X_hat0 x sd(X) in
     P0 x filter x seed (seeds 0..N-1, N = the table's ``seeds`` unless given)."""
-    from empc_cli.config import load_spec, spec_path
+    from empc_cli.core.config import load_spec, spec_path
 
     table = load_spec(spec_path("pbr"))["sweep"]
     return [

@@ -12,7 +12,7 @@ import numpy as np
 
 from empc_cli.claims import Claim, Trivialiser, trivial_estimate
 from empc_cli.core.trace import Trace
-from empc_cli.metrics.pe_mpc import (
+from empc_cli.studies.pe_mpc.metrics import (
     THETA_TOL,
     complex_sinusoids,
     convergence_step,
@@ -41,7 +41,7 @@ def theta_held(cases: tuple[str, ...]) -> Trivialiser:
     model (``theta_model0`` of the spec) for the whole run, i.e. no learning at all."""
 
     def trivialise(traces: dict[str, Trace]) -> dict[str, Trace]:
-        from empc_cli.runs.pe_mpc import scenario_params
+        from empc_cli.studies.pe_mpc.run import scenario_params
 
         out = dict(traces)
         for case in cases:

@@ -35,19 +35,19 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import solve_discrete_are
 
-from empc_cli.control.fir_mpc import (
+from empc_cli.core.loop import StepHook, simulate
+from empc_cli.core.trace import Signal, Trace
+from empc_cli.errors import EmpcError
+from empc_cli.estimation.kalman import KalmanFilter
+from empc_cli.estimation.rls import RLS
+from empc_cli.studies.pe_mpc.adaptive_mpc import (
     AdaptivePEMPC,
     OutputMPC,
     PESettings,
     arma_model,
     fir_model,
 )
-from empc_cli.core.loop import StepHook, simulate
-from empc_cli.core.trace import Signal, Trace
-from empc_cli.errors import EmpcError
-from empc_cli.estimation.kalman import KalmanFilter
-from empc_cli.estimation.rls import RLS
-from empc_cli.models.pe_plants import FIRPlant, ScalarPlant
+from empc_cli.studies.pe_mpc.plants import FIRPlant, ScalarPlant
 
 FloatArray = NDArray[np.float64]
 SCENARIOS = {
@@ -223,7 +223,7 @@ def build(config: dict[str, Any]):
 
 def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     """One closed-loop PE-MPC run; returns the trace (not yet written)."""
-    from empc_cli.metrics.pe_mpc import pe_metrics
+    from empc_cli.studies.pe_mpc.metrics import pe_metrics
 
     plant, controller, estimator, x0, p = build(config)
     steps, seed = int(p["steps"]), int(config["run"]["seed"])
