@@ -35,6 +35,7 @@ test: $(STAMP) lint
 lint: $(STAMP)
 	$(BIN)/ruff check empc_cli tests benchmarks examples
 	$(BIN)/ruff format --check empc_cli tests benchmarks examples
+	$(BIN)/python tests/test_layers.py
 
 check-ci: $(STAMP)
 	rm -rf build/ci-results

@@ -74,11 +74,8 @@ def resolved_config(
     if seed is not None:
         settings["run.seed"] = seed
     resolved = resolve_config(name, settings)
-    if name == "pbr":
-        from empc_cli.studies.pbr.run import with_data_hash
-
-        resolved = with_data_hash(resolved)
-    return resolved
+    prepare = experiment(name).prepare  # e.g. the PBR's hash of a --data file
+    return prepare(resolved) if prepare else resolved
 
 
 def run(

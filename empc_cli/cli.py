@@ -303,7 +303,7 @@ def run_pe_mpc(
     quiet: Quiet = False,
 ) -> None:
     """Chapter 4: persistently exciting MPC with RLS adaptation (Figures 4.1-4.18)."""
-    from empc_cli.studies.pe_mpc.run import SCENARIOS
+    from empc_cli.studies.pe_mpc.scenarios import SCENARIOS
 
     exp = experiment("pe-mpc")
     if scenario not in SCENARIOS[model.value]:
@@ -347,8 +347,6 @@ def run_pbr(
     quiet: Quiet = False,
 ) -> None:
     """Section 5.3: photobioreactor biomass from TIC (Figs 5.2-5.5, Table 5.3)."""
-    from empc_cli.studies.pbr.run import with_data_hash
-
     exp = experiment("pbr")
     if data is not None and mode is PbrMode.batch:
         raise EmpcError("--data is for the continuous mode")
@@ -358,7 +356,7 @@ def run_pbr(
         "run.seed": seed,
         "run.data": data and str(data),
     }
-    config = with_data_hash(_resolve(exp, overrides, spec, set_))
+    config = exp.prepare(_resolve(exp, overrides, spec, set_))
     _run_one(exp, config, out, results, force, quiet, print_config)
 
 
@@ -416,7 +414,7 @@ def _run_everything(
     each sweep figure's metrics table; (runs and rows done, kept). A trace is counted once."""
     from empc_cli.core.engine import run_jobs
     from empc_cli.core.runner import case_jobs
-    from empc_cli.core.sweep import FIGURE_SWEEPS, default_points, figure_table, run_metrics_sweep
+    from empc_cli.core.sweep import default_points, figure_sweeps, figure_table, run_metrics_sweep
 
     jobs = [
         job
@@ -426,7 +424,7 @@ def _run_everything(
     outcomes = run_jobs([*jobs, *extra], engine, bar, "runs", force).values()
     done = sum(not o.skipped for o in outcomes)
     kept = len(outcomes) - done
-    for fig_id, name in FIGURE_SWEEPS.items():
+    for fig_id, name in figure_sweeps().items():
         table = figure_table(results, fig_id)
         ran, old, _ = run_metrics_sweep(name, default_points(name), table, engine, bar)
         done, kept = done + ran, kept + old

@@ -13,9 +13,10 @@ from functools import cache
 import numpy as np
 import pytest
 
-from empc_cli.claims.registry import CLAIMS
-from empc_cli.core.runner import EXPERIMENTS, resolve_config
+from empc_cli.core.runner import EXPERIMENTS, claims, resolve_config
 from empc_cli.core.trace import Trace
+
+CLAIMS = claims()
 
 BY_ID = {c.id: c for c in CLAIMS}
 

@@ -15,14 +15,15 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-from empc_cli.claims.registry import CLAIMS
 from empc_cli.core import robustness, sweep
 from empc_cli.core.engine import Engine
-from empc_cli.core.runner import EXPERIMENTS, resolve_config
+from empc_cli.core.runner import EXPERIMENTS, claims, resolve_config
 from empc_cli.core.sweep import figure_rows, figure_table, grid, run_metrics_sweep, with_seeds
 from empc_cli.core.trace import Trace
 from empc_cli.report import style
 from empc_cli.report.catalogue import figure_specs
+
+CLAIMS = claims()
 
 SHORT = {
     "auv": {"run.duration_s": 6.0},

@@ -9,7 +9,7 @@ import re
 import pytest
 
 from empc_cli.claims import ClaimResult
-from empc_cli.claims.registry import CLAIMS
+from empc_cli.core.runner import claims
 from empc_cli.report.catalogue import figure_specs
 from empc_cli.report.ledger import CLAIMS_FILE, figure_ids, write_claims
 from empc_cli.report.markdown import chapter_anchors
@@ -23,6 +23,8 @@ from empc_cli.report.records import (
     slug,
     write_documents,
 )
+
+CLAIMS = claims()
 
 
 @pytest.fixture(scope="module")

@@ -161,11 +161,11 @@ def test_cli_bad_samples_is_one_line_exit_2():
 def test_ledger_and_check_carry_the_label(tmp_path):
     """claims.json records the robustness of a claim; the check line of a FINDING shows it."""
     from empc_cli.claims import ClaimResult
-    from empc_cli.claims.registry import CLAIMS
     from empc_cli.cli import _robust_note
+    from empc_cli.core.runner import claims
     from empc_cli.report.ledger import read_claims, write_claims
 
-    claim = next(c for c in CLAIMS if c.id == "pe-sp-tracks")  # a FINDING
+    claim = next(c for c in claims() if c.id == "pe-sp-tracks")  # a FINDING
     result = ClaimResult(claim, False, 0.2, 0.5, 10)
     robust = {
         claim.id: {"label": "structural finding", "share": 0.05, "ci95": [0, 0.2], "sets": 20}

@@ -236,12 +236,12 @@ def test_sweep_on_a_separately_started_scheduler(tmp_path, scheduler):
 
 def test_claims_on_a_separately_started_scheduler(tmp_path, scheduler, monkeypatch):
     """empc check --scheduler: seeded claims from runs on that cluster equal in-process ones."""
-    from empc_cli.claims import registry
+    from empc_cli.core import runner
     from empc_cli.report.ledger import evaluate_claims
     from empc_cli.studies.unobservable.claims import CLAIMS
 
     chosen = [c for c in CLAIMS if c.id == "unobs-ukf-beats-ekf"]  # EKF and UKF loops
-    monkeypatch.setattr(registry, "CLAIMS", chosen)
+    monkeypatch.setattr(runner, "claims", lambda: chosen)
     with Engine(scheduler=scheduler) as remote, Engine(0) as local:
         (far,) = evaluate_claims(tmp_path / "remote", 3, remote, None)
         (near,) = evaluate_claims(tmp_path / "local", 3, local, None)

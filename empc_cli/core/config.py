@@ -22,8 +22,13 @@ CLAIMS_FILE = "claims.json"  # the claim ledger, in the results folder
 BASELINE_FILE = Path("results/baseline/metrics.json")  # the committed metric baseline
 
 
+SPEC_FILES: dict[str, Path] = {}  # spec of a study registered with its own file
+
+
 def spec_path(experiment: str, directory: Path | None = None) -> Path:
     """Path of the spec file of an experiment family (``pe-mpc`` -> ``pe_mpc.toml``)."""
+    if directory is None and experiment in SPEC_FILES:
+        return SPEC_FILES[experiment]
     return (directory or EXPERIMENTS_DIR) / f"{experiment.replace('-', '_')}.toml"
 
 

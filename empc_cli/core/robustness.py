@@ -383,8 +383,9 @@ def design(name: str, samples: int) -> Design:
 
 def experiment_claims(name: str) -> list[Claim]:
     """The claims of ``name`` whose cases the robustness runs make."""
-    from empc_cli.claims.registry import CLAIMS
+    from empc_cli.core import runner
 
+    CLAIMS = runner.claims()
     cases = set(ROBUST_CASES[name])
     return [c for c in CLAIMS if c.experiment == name and set(c.cases) <= cases]
 

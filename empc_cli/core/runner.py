@@ -7,21 +7,29 @@ exists with the same config hash, so an interrupted ``empc run all`` resumes.
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import itertools
+import pkgutil
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from empc_cli.core.config import config_sha256, load_spec, resolve, spec_path
+from empc_cli.core.config import SPEC_FILES, config_sha256, load_spec, resolve, spec_path
 from empc_cli.core.files import probe_writable
 from empc_cli.core.schema import validate_config, validate_overrides, validate_priors
 from empc_cli.errors import EmpcError, note
 
 if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
     from rich.progress import Progress
 
+    from empc_cli.claims import Claim
     from empc_cli.core.loop import StepHook
     from empc_cli.core.trace import Trace
 
@@ -29,8 +37,26 @@ RESULTS_DIR = Path("results")
 
 
 @dataclass(frozen=True)
+class FigureSpec:
+    """One figure a study offers: the traces it reads and how it is drawn."""
+
+    fig_id: str
+    experiment: str  # "" for a drawing (no trace)
+    cases: tuple[str, ...]
+    draw: Callable[..., Figure]  # called with one Trace per case, in order
+    table: bool = False  # draw(rows): reads the rows of its sweep table, not traces
+    # draw(rows_of(results)): rows from another source (robustness summaries), None = not run
+    rows_of: Callable[[Path], pd.DataFrame | None] | None = None
+    source: Callable[[Path], Path] | None = None  # the file rows_of reads (for the stamp)
+
+
+def _no_tables(results: Path, out: Path) -> list[Path]:
+    return []
+
+
+@dataclass(frozen=True)
 class Experiment:
-    """One experiment family: how to run it and which cases the figures need."""
+    """What one study offers: how to run it, its cases, figures, tables and claims."""
 
     name: str
     title: str
@@ -39,109 +65,85 @@ class Experiment:
     cases: dict[str, dict[str, Any]]  # figure case -> overrides
     figures: dict[str, tuple[str, ...]]  # figure case -> figure ids it feeds
     steps_of: Callable[[dict[str, Any]], int]  # closed-loop steps, for the progress bar
+    figure_specs: Callable[[], dict[str, FigureSpec]] = dict  # figure id -> how to draw it
+    tables: Callable[[Path, Path], list[Path]] = _no_tables  # (results, out) -> files written
+    claims: Callable[[], list[Claim]] = list  # its thesis claims, in thesis order
+    sweep_points: Callable[[int | None], list[dict[str, Any]]] | None = None  # spec's sweep
+    sweep_figure: str | None = None  # figure drawn from the rows of that sweep
+    prepare: Callable[[dict[str, Any]], dict[str, Any]] | None = None  # after resolve
 
 
-def _receding() -> Experiment:
-    from empc_cli.studies.receding import run as receding
-
-    return Experiment(
-        name="receding",
-        title="Receding-horizon principle on a two-lag plant, condensed-QP MPC (Figure 2.1)",
-        run=receding.run,
-        case_of=lambda c: "horizon",
-        cases={"horizon": {}},
-        figures={"horizon": ("fig2_01",)},
-        steps_of=lambda c: int(c["run"]["steps"]),
-    )
-
-
-def _unobservable() -> Experiment:
-    from empc_cli.studies.unobservable import run as unobservable
-
-    return Experiment(
-        name="unobservable",
-        title="Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)",
-        run=unobservable.run,
-        case_of=lambda c: c["estimator"]["filter"],
-        cases={f: {"estimator.filter": f} for f in unobservable.FILTERS},
-        figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
-        steps_of=lambda c: int(c["run"]["steps"]),
-    )
-
-
-def _auv() -> Experiment:
-    from empc_cli.studies.auv import run as auv
-
-    return Experiment(
-        name="auv",
-        title="AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)",
-        run=auv.run,
-        case_of=auv.case_of,
-        cases={**auv.thesis_cases(), **auv.nmpc_cases()},
-        figures=auv.FIGURES,
-        steps_of=auv.steps_of,
-    )
-
-
-def _pe_mpc() -> Experiment:
-    from empc_cli.studies.pe_mpc import run as pe_mpc
-
-    return Experiment(
-        name="pe-mpc",
-        title="Persistently exciting MPC with RLS adaptation, FIR and state space (chapter 4)",
-        run=pe_mpc.run,
-        case_of=pe_mpc.case_name,
-        cases=pe_mpc.CASES,
-        figures=pe_mpc.FIGURES,
-        steps_of=pe_mpc.steps_of,
-    )
-
-
-def _pbr() -> Experiment:
-    from empc_cli.studies.pbr import run as pbr
-
-    return Experiment(
-        name="pbr",
-        title="Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)",
-        run=pbr.run,
-        case_of=pbr.case_of,
-        cases=pbr.CASES,
-        figures=pbr.FIGURES,
-        steps_of=pbr.steps_of,
-    )
+STUDIES_PACKAGE = "empc_cli.studies"
 
 
 class _Registry(Mapping[str, Experiment]):
-    """The experiment families by name; a family's run module is imported on first use, so
-    ``empc --help`` or ``empc version`` import none of them (start-up, docs/performance.md)."""
-
-    _builders: dict[str, Callable[[], Experiment]] = {
-        "receding": _receding,
-        "unobservable": _unobservable,
-        "auv": _auv,
-        "pe-mpc": _pe_mpc,
-        "pbr": _pbr,
-    }
+    """The studies by name, in thesis order. A study is a package under ``empc_cli/studies/``
+    found by its folder (the library imports no study by name) whose ``__init__`` declares
+    ``NAME``, ``TITLE``, ``ORDER`` (thesis section, for the order) and ``experiment()``;
+    ``register`` adds one from elsewhere (a test, a plug-in). A study's ``experiment()``
+    (its run, metrics and figure modules) is imported on first use, so ``empc --help`` or
+    ``empc version`` import no solver (start-up, docs/performance.md)."""
 
     def __init__(self) -> None:
+        self._modules: dict[str, ModuleType] | None = None
         self._loaded: dict[str, Experiment] = {}
+
+    def _found(self) -> dict[str, ModuleType]:
+        if self._modules is None:
+            spec = importlib.util.find_spec(STUDIES_PACKAGE)
+            folders = spec.submodule_search_locations if spec else []
+            found = [
+                importlib.import_module(f"{STUDIES_PACKAGE}.{m.name}")
+                for m in pkgutil.iter_modules(folders)
+                if m.ispkg
+            ]
+            self._modules = {}
+            for module in sorted(found, key=_order):
+                self.register(module)
+        return self._modules
+
+    def register(self, module: ModuleType) -> None:
+        """Add a study package (``NAME``, ``TITLE``, ``ORDER``, ``experiment()``)."""
+        modules = self._found()
+        modules[module.NAME] = module
+        self._loaded.pop(module.NAME, None)
+        if getattr(module, "SPEC", None) is not None:  # a spec outside experiments/
+            SPEC_FILES[module.NAME] = Path(module.SPEC)
+
+    def unregister(self, name: str) -> None:
+        self._found().pop(name, None)
+        SPEC_FILES.pop(name, None)
+        self._loaded.pop(name, None)
+
+    def study(self, name: str) -> ModuleType:
+        """The study's declaration module (light: no run module imported)."""
+        return self._found()[name]
 
     def __getitem__(self, name: str) -> Experiment:
         if name not in self._loaded:
-            self._loaded[name] = self._builders[name]()
+            self._loaded[name] = self._found()[name].experiment()
         return self._loaded[name]
 
-    def __contains__(self, name: object) -> bool:  # without importing the family
-        return name in self._builders
+    def __contains__(self, name: object) -> bool:  # without importing the study's run
+        return name in self._found()
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._builders)
+        return iter(list(self._found()))
 
     def __len__(self) -> int:
-        return len(self._builders)
+        return len(self._found())
 
 
-EXPERIMENTS: Mapping[str, Experiment] = _Registry()
+def _order(module: ModuleType) -> tuple[int, ...]:
+    return tuple(int(part) for part in str(module.ORDER).split("."))
+
+
+EXPERIMENTS = _Registry()
+
+
+def claims() -> list[Claim]:
+    """Every claim of every study, in thesis order (what ``empc check`` evaluates)."""
+    return [claim for exp in EXPERIMENTS.values() for claim in exp.claims()]
 
 
 def experiment(name: str) -> Experiment:
@@ -259,4 +261,22 @@ def case_jobs(
             config = resolve_config(exp.name, overrides)
             jobs[case] = Job(exp.name, config, trace_path(results, exp.name, case, seed))
         batches.append(jobs)
+    return batches
+
+
+def seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[str, Trace]]:
+    """The claims' seed runs of ``cases``: seeds 0, 1, ... as long as every case's seed trace
+    exists with the current config (``empc check`` / ``empc all`` write them)."""
+    from empc_cli.core.trace import read_trace
+
+    exp, batches = EXPERIMENTS[name], []
+    for seed in itertools.count():
+        paths = {}
+        for case in cases:
+            config = resolve_config(name, {**exp.cases[case], "run.seed": seed})
+            path = trace_path(results, name, case, seed)
+            if not trace_is_current(path, config):
+                return batches
+            paths[case] = path
+        batches.append({case: read_trace(path) for case, path in paths.items()})
     return batches

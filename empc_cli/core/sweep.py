@@ -25,10 +25,9 @@ from empc_cli.core.config import config_sha256, load_spec, spec_path
 from empc_cli.core.engine import Engine, run_jobs
 from empc_cli.core.files import atomic_write, locked
 from empc_cli.core.overrides import dotted_key, flat_keys
-from empc_cli.core.runner import Job, Outcome, experiment, resolve_config
+from empc_cli.core.runner import EXPERIMENTS, Job, Outcome, experiment, resolve_config
 from empc_cli.core.schema import validate_overrides
 from empc_cli.errors import EmpcError, note
-from empc_cli.studies.pbr.run import pbr_grid
 
 if TYPE_CHECKING:
     from distributed import Future
@@ -108,19 +107,25 @@ def _sweep_table(name: str) -> dict[str, Any]:
     return load_spec(spec_path(name)).get("sweep", {})
 
 
+def spec_seeds(name: str) -> int:
+    """Seeds of the spec's ``[sweep]`` table (1 without one)."""
+    return int(_sweep_table(name).get("seeds", 1))
+
+
 def default_points(name: str, seeds: int | None = None) -> list[dict[str, Any]]:
-    """The spec's own sweep (AUV controllers x offsets, the PBR sensitivity grid) on seeds
-    0..N-1, N from the spec's [sweep] table unless ``seeds`` is given."""
+    """The study's own sweep (its ``sweep_points``: AUV controllers x offsets, the PBR
+    sensitivity grid) on seeds 0..N-1, N from the spec's [sweep] table unless ``seeds``."""
     if seeds is not None and seeds < 1:
         raise EmpcError(f"--seeds must be at least 1, got {seeds}")
-    if name == "auv":
-        return with_seeds(auv_grid(), seeds or int(_sweep_table("auv").get("seeds", 1)))
-    if name == "pbr":
-        return pbr_grid(seeds)
-    raise EmpcError(f"no sweep defined for experiment {name!r}: give --grid KEY=VALUES")
+    points = experiment(name).sweep_points
+    if points is None:
+        raise EmpcError(f"no sweep defined for experiment {name!r}: give --grid KEY=VALUES")
+    return points(seeds)
 
 
-FIGURE_SWEEPS = {"figS3_1": "auv", "figS5_1": "pbr"}  # figure id -> experiment of its sweep
+def figure_sweeps() -> dict[str, str]:
+    """Figure id -> the study whose spec sweep's rows it draws (figS3_1: auv, figS5_1: pbr)."""
+    return {e.sweep_figure: e.name for e in EXPERIMENTS.values() if e.sweep_figure}
 
 
 def figure_table(results: Path, fig_id: str) -> Path:
@@ -131,7 +136,7 @@ def figure_table(results: Path, fig_id: str) -> Path:
 def figure_rows(results: Path, fig_id: str) -> pd.DataFrame | None:
     """The rows of a figure's sweep (its spec grid, by config hash), or None until every
     point has a row; failed rows are included (column ``status``)."""
-    name = FIGURE_SWEEPS[fig_id]
+    name = figure_sweeps()[fig_id]
     path = figure_table(results, fig_id)
     if not path.exists():
         return None

@@ -66,8 +66,9 @@ def figure_ids(text: str) -> list[str]:
 def claim_jobs(results: Path, seeds: int) -> list[list[dict[str, Job]]]:
     """The runs of every registered claim: per claim, one {case: job} per seed (one when
     unseeded), traces under ``results``."""
-    from empc_cli.claims.registry import CLAIMS
+    from empc_cli.core import runner
 
+    CLAIMS = runner.claims()
     return [
         case_jobs(experiment(c.experiment), c.cases, results, seeds if c.seeded else None)
         for c in CLAIMS
@@ -82,8 +83,9 @@ def evaluate_claims(
     results: Path, seeds: int, engine: Engine, progress: Progress | None
 ) -> list[ClaimResult]:
     """Every registered claim on the traces under ``results``; missing runs run on ``engine``."""
-    from empc_cli.claims.registry import CLAIMS
+    from empc_cli.core import runner
 
+    CLAIMS = runner.claims()
     per_claim = claim_jobs(results, seeds)
     run_jobs(flat_jobs(per_claim), engine, progress, "claim runs")
     cache: dict[Path, Trace] = {}  # each trace is read once, however many claims use it

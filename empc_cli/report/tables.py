@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
+
+if TYPE_CHECKING:
+    from empc_cli.core.trace import Trace
 
 
 def write_table(
@@ -41,3 +45,40 @@ def write_table(
     ).replace("±", "$\\pm$")
     tex_path.write_text((f"% {note}\n" if note else "") + tex)
     return [csv_path, md_path, tex_path]
+
+
+def fmt(value: object) -> str:
+    """A table cell: floats to 3 significant digits."""
+    return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+
+def from_traces(
+    paths: list[Path],
+    rows_of: Callable[[list[Trace]], list[dict[str, object]]],
+    out: Path,
+    table_id: str,
+    fmt: Callable[[object], str],
+    note: str,
+    latex: bool = False,
+) -> list[Path]:
+    """Write one table from its traces, or nothing while any of them is not run yet."""
+    from empc_cli.core.trace import read_trace
+
+    if not all(p.exists() for p in paths):
+        return []
+    rows = rows_of([read_trace(p) for p in paths])
+    return write_table(rows, out / "tables", table_id, fmt, note, latex=latex)
+
+
+def from_rows(
+    frame: pd.DataFrame | None,
+    out: Path,
+    rows_of: Callable[[pd.DataFrame], list[dict[str, object]]],
+    table_id: str,
+    note: str,
+) -> list[Path]:
+    """Write a table from a sweep figure's rows (``figure_rows``), or nothing while the sweep
+    has not run (``frame`` None)."""
+    if frame is None:
+        return []
+    return write_table(rows_of(frame), out / "tables", table_id, fmt, note, latex=True)

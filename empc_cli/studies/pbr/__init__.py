@@ -1,0 +1,56 @@
+"""Section 5.3: photobioreactor biomass from TIC, EKF vs UKF (+ mu_max) vs particle filter,
+on a synthetic surrogate of the laboratory data (or a CSV of real data).
+
+The study's one declaration: name, title, place in the thesis and ``experiment()`` (run,
+cases, figures, tables, claims, sweep). Light to import.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from empc_cli.core.runner import Experiment, FigureSpec
+
+NAME = "pbr"
+TITLE = "Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)"
+ORDER = "5.3"
+
+
+def experiment() -> Experiment:
+    from empc_cli.core.runner import Experiment
+    from empc_cli.studies.pbr import claims, run, tables
+
+    return Experiment(
+        name=NAME,
+        title=TITLE,
+        run=run.run,
+        case_of=run.case_of,
+        cases=run.CASES,
+        figures=run.FIGURES,
+        steps_of=run.steps_of,
+        figure_specs=_figure_specs,
+        tables=tables.write,
+        claims=lambda: list(claims.CLAIMS),
+        sweep_points=run.pbr_grid,
+        sweep_figure="figS5_1",
+        prepare=run.with_data_hash,
+    )
+
+
+def _figure_specs() -> dict[str, FigureSpec]:
+    from empc_cli.core.runner import FigureSpec
+    from empc_cli.report import diagrams
+    from empc_cli.studies.pbr import figures
+    from empc_cli.studies.pbr.tables import PF_CASES
+
+    continuous = ("continuous-ekf", "continuous-ukf", "continuous-ukf-param")
+    return {
+        "fig5_01": FigureSpec("fig5_01", "", (), diagrams.draw_photobioreactor),
+        "fig5_02": FigureSpec("fig5_02", NAME, ("batch-ukf",), figures.draw_batch),
+        "fig5_03": FigureSpec("fig5_03", NAME, ("continuous-ekf",), figures.draw_data),
+        "fig5_04": FigureSpec("fig5_04", NAME, continuous, figures.draw_estimates),
+        "fig5_05": FigureSpec("fig5_05", NAME, ("continuous-ukf-param",), figures.draw_mu),
+        "figS5_1": FigureSpec("figS5_1", NAME, (), figures.draw_sensitivity, table=True),
+        "figS5_3": FigureSpec("figS5_3", NAME, PF_CASES[1:], figures.draw_pf),
+    }

@@ -41,7 +41,7 @@ def theta_held(cases: tuple[str, ...]) -> Trivialiser:
     model (``theta_model0`` of the spec) for the whole run, i.e. no learning at all."""
 
     def trivialise(traces: dict[str, Trace]) -> dict[str, Trace]:
-        from empc_cli.studies.pe_mpc.run import scenario_params
+        from empc_cli.studies.pe_mpc.scenarios import scenario_params
 
         out = dict(traces)
         for case in cases:

@@ -38,7 +38,7 @@ CONSTRAINT_WINDOW = (100, 140)  # Figure 4.7: "a short simulation interval"
 
 
 def _params(trace: Trace) -> dict:
-    from empc_cli.studies.pe_mpc.run import scenario_params
+    from empc_cli.studies.pe_mpc.scenarios import scenario_params
 
     return scenario_params(trace.config)
 

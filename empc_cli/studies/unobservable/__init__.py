@@ -1,0 +1,40 @@
+"""Section 5.4: weakly unobservable system, EKF vs UKF vs particle filter in an NMPC loop.
+
+The study's one declaration: name, title, place in the thesis, the choices of its command
+line options and ``experiment()`` (run, cases, figures, tables, claims). Light to import.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from empc_cli.core.runner import Experiment
+
+NAME = "unobservable"
+TITLE = "Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)"
+ORDER = "5.4"
+FILTERS = ("ekf", "ukf", "pf")
+OPTIONS = {"estimator.filter": FILTERS}  # spec key -> the choices of its CLI option
+
+
+def experiment() -> Experiment:
+    from empc_cli.core.runner import Experiment, FigureSpec
+    from empc_cli.studies.unobservable import claims, figures, run, tables
+
+    return Experiment(
+        name=NAME,
+        title=TITLE,
+        run=run.run,
+        case_of=lambda c: c["estimator"]["filter"],
+        cases={f: {"estimator.filter": f} for f in FILTERS},
+        figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
+        steps_of=lambda c: int(c["run"]["steps"]),
+        figure_specs=lambda: {
+            "fig5_06": FigureSpec("fig5_06", NAME, ("ekf",), figures.draw),
+            "fig5_07": FigureSpec("fig5_07", NAME, ("ukf",), figures.draw),
+            "figS5_2": FigureSpec("figS5_2", NAME, FILTERS, figures.draw_filters),
+        },
+        tables=tables.write,
+        claims=lambda: list(claims.CLAIMS),
+    )
