@@ -16,7 +16,19 @@ from typing import Any
 
 from empc_cli.errors import EmpcError
 
-EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "experiments"
+
+def _specs_dir() -> Path:
+    """The checkout's ``experiments/`` (the file a user edits), else the copy the wheel ships
+    as the data-only package ``empc_cli.specs`` (an installed, non-editable empc)."""
+    root = Path(__file__).resolve().parents[2]
+    if (root / "pyproject.toml").is_file() and (root / "experiments").is_dir():
+        return root / "experiments"
+    from importlib.resources import files
+
+    return Path(str(files("empc_cli").joinpath("specs")))
+
+
+EXPERIMENTS_DIR = _specs_dir()
 PRIORS_TABLE = "priors"
 CLAIMS_FILE = "claims.json"  # the claim ledger, in the results folder
 BASELINE_FILE = Path("results/baseline/metrics.json")  # the committed metric baseline
