@@ -8,7 +8,8 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from empc_cli.control.condensed import cond_hessian, condense
-from empc_cli.control.qp import QPResult, QPStatus, solve_box_qp, solve_box_qp_cvxpy
+from empc_cli.control.qp import QPResult, solve_box_qp, solve_box_qp_cvxpy
+from empc_cli.control.status import Status
 from empc_cli.core.config import load_spec, spec_path
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv import mpc as auv_mpc
@@ -71,7 +72,7 @@ def test_condensed_qp_of_one_step_matches_cvxpy_oracle(spec, params, controller)
     assert beta[0] == pytest.approx(oracle.u[0], abs=1e-6)
     assert info["cost"] == pytest.approx(direct.cost(oracle.u), rel=1e-6)
     assert info["cond_hessian"] == pytest.approx(np.linalg.cond(direct.H, 2), rel=1e-8)
-    assert info["status"] == auv_mpc.STATUS_OPTIMAL and info["weight_R"] == R
+    assert info["status"] == Status.OPTIMAL and info["weight_R"] == R
 
 
 def test_unconstrained_lti_mpc_with_dare_terminal_weight_is_the_lqr_gain(spec, params) -> None:
@@ -143,12 +144,12 @@ def test_failed_solve_applies_the_shifted_previous_plan(spec, params, monkeypatc
     plan = mpc.plan.copy()
 
     def failing(H, g, lb, ub, method="daqp"):
-        return QPResult(np.full(g.shape, np.nan), QPStatus.SOLVER_ERROR, 1e-6, 0, float("nan"))
+        return QPResult(np.full(g.shape, np.nan), Status.SOLVER_ERROR, 1e-6, 0, float("nan"))
 
     monkeypatch.setattr(auv_mpc, "solve_box_qp", failing)
     beta, info = mpc.control(x_hat, 1)
-    assert info["status"] == auv_mpc.STATUS_FALLBACK == 5
-    assert info["qp_status"] == int(QPStatus.SOLVER_ERROR)
+    assert info["status"] == Status.FALLBACK == 5
+    assert info["qp_status"] == int(Status.SOLVER_ERROR)
     assert np.isfinite(beta).all() and beta[0] == plan[1]
     np.testing.assert_array_equal(mpc.plan, np.append(plan[1:], 0.0))  # (3.35)
     assert np.isfinite(info["cost"])
@@ -159,5 +160,5 @@ def test_failed_solve_applies_the_shifted_previous_plan(spec, params, monkeypatc
 def test_non_finite_estimate_falls_back_with_the_real_solver(spec, params) -> None:
     for controller in ("C1", "C3", "C5"):
         beta, info = AuvMpc(params, settings(spec, controller)).control(np.full(6, np.nan), 0)
-        assert info["status"] == 5 and info["qp_status"] == int(QPStatus.NON_FINITE)
+        assert info["status"] == 5 and info["qp_status"] == int(Status.NON_FINITE)
         assert beta[0] == 0.0  # the zero plan of k = 0

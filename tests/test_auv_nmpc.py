@@ -7,14 +7,13 @@ import pytest
 from scipy.optimize import minimize
 
 from empc_cli.control.condensed import condense
-from empc_cli.control.qp import QPResult, QPStatus
+from empc_cli.control.qp import QPResult
+from empc_cli.control.status import Status
 from empc_cli.core.config import load_spec, spec_path
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv import nmpc as auv_nmpc
 from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, ltv_along_plan
 from empc_cli.studies.auv.nmpc import (
-    STATUS_CONVERGED,
-    STATUS_FALLBACK,
     AuvNmpc,
     SqpSettings,
     nonlinear_cost,
@@ -105,10 +104,10 @@ def test_failed_first_qp_applies_the_shifted_previous_plan(spec, params, monkeyp
     s = settings(spec)
     nmpc = AuvNmpc(params, s, SqpSettings(5, 1e-6))
     nmpc.plan = np.linspace(0.1, 0.3, s.horizon)
-    failed = QPResult(np.full(s.horizon, np.nan), QPStatus.SOLVER_ERROR, 0.0, 0, np.nan)
+    failed = QPResult(np.full(s.horizon, np.nan), Status.SOLVER_ERROR, 0.0, 0, np.nan)
     monkeypatch.setattr(auv_nmpc, "solve_box_qp", lambda *a, **kw: failed)
     u, info = nmpc.control(state(params, kappa=20.0), 0)
-    assert info["status"] == STATUS_FALLBACK and info["qp_status"] == int(QPStatus.SOLVER_ERROR)
+    assert info["status"] == Status.FALLBACK and info["qp_status"] == int(Status.SOLVER_ERROR)
     assert u[0] == pytest.approx(np.linspace(0.1, 0.3, s.horizon)[1])
     assert nmpc.plan[-1] == 0.0
 
@@ -116,7 +115,7 @@ def test_failed_first_qp_applies_the_shifted_previous_plan(spec, params, monkeyp
 def test_converges_near_the_target(spec, params) -> None:
     nmpc = AuvNmpc(params, settings(spec), SqpSettings(10, 1e-6))
     _, info = nmpc.control(state(params, kappa=1.0), 0)
-    assert info["status"] == STATUS_CONVERGED
+    assert info["status"] == Status.OPTIMAL
 
 
 def test_bad_sqp_settings() -> None:

@@ -9,7 +9,7 @@ from empc_cli.control.condensed import cond_hessian, condense, lti_sequence
 from empc_cli.control.qp import (
     ClarabelBoxQP,
     CvxpyDppBoxQP,
-    QPStatus,
+    Status,
     solve_box_qp,
     solve_box_qp_cvxpy,
 )
@@ -76,7 +76,7 @@ def test_condensed_matches_direct_formulation(ltv_qp):
     n_active = np.sum(np.abs(u_direct) > U_MAX - 1e-6)
     assert 0 < n_active < NP * M  # some, not all, bounds active
     res = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
-    assert res.status == QPStatus.OPTIMAL
+    assert res.status == Status.OPTIMAL
     np.testing.assert_allclose(res.u, u_direct, atol=1e-6)
     assert qp.cost(res.u) == pytest.approx(cost_direct, rel=1e-6, abs=1e-6)
     assert res.obj + qp.const == pytest.approx(qp.cost(res.u), rel=1e-12)
@@ -87,7 +87,7 @@ def test_solvers_agree_with_cvxpy_oracle(ltv_qp, method):
     _, qp = ltv_qp
     oracle = solve_box_qp_cvxpy(qp.H, qp.g, qp.lb, qp.ub)
     res = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=method)
-    assert oracle.status == res.status == QPStatus.OPTIMAL
+    assert oracle.status == res.status == Status.OPTIMAL
     np.testing.assert_allclose(res.u, oracle.u, atol=1e-6)
     assert res.obj == pytest.approx(oracle.obj, rel=1e-6, abs=1e-6)
     assert res.iterations > 0 and res.solve_time_s > 0
@@ -100,7 +100,7 @@ def test_cvxpy_dpp_is_dpp_and_agrees(ltv_qp):
     oracle = solve_box_qp_cvxpy(qp.H, qp.g, qp.lb, qp.ub)
     for scale in (1.0, 0.3):  # re-solve with new data
         res = dpp.solve(qp.H, scale * qp.g, qp.lb, qp.ub)
-        assert res.status == QPStatus.OPTIMAL
+        assert res.status == Status.OPTIMAL
     np.testing.assert_allclose(dpp.solve(qp.H, qp.g, qp.lb, qp.ub).u, oracle.u, atol=1e-6)
 
 
@@ -128,7 +128,7 @@ def test_clarabel_update_agrees_with_oracle(ltv_qp):
     for scale in (0.3, 1.0):  # the second call goes through update()
         res = solver.solve(qp.H, scale * qp.g, qp.lb, qp.ub)
         oracle = solve_box_qp_cvxpy(qp.H, scale * qp.g, qp.lb, qp.ub)
-        assert res.status == QPStatus.OPTIMAL
+        assert res.status == Status.OPTIMAL
         np.testing.assert_allclose(res.u, oracle.u, atol=1e-6)
 
 
@@ -152,7 +152,7 @@ SOLVE_IDS = ["daqp", "clarabel", "cvxpy", "cvxpy-dpp", "clarabel-update"]
 def test_nan_data_gives_status_4(solve):
     g = np.array([1.0, np.nan, 0.0])
     res = solve(np.eye(3), g, -np.ones(3), np.ones(3))
-    assert res.status == QPStatus.NON_FINITE == 4
+    assert res.status == Status.NON_FINITE == 4
     assert not res.ok and np.isnan(res.u).all()
 
 
@@ -160,11 +160,11 @@ def test_nan_data_gives_status_4(solve):
 def test_infeasible_box_is_not_optimal(solve):
     lb, ub = np.array([-1.0, 1.0, -1.0]), np.array([1.0, -1.0, 1.0])  # lb > ub in entry 1
     res = solve(np.eye(3), np.ones(3), lb, ub)
-    assert res.status != QPStatus.OPTIMAL and not res.ok
+    assert res.status != Status.OPTIMAL and not res.ok
     assert np.isnan(res.u).all() and np.isnan(res.obj)
 
 
 @pytest.mark.parametrize("method", ["daqp", "clarabel"])
 def test_infeasible_box_reported_as_infeasible(method):
     res = solve_box_qp(np.eye(2), np.ones(2), [0.0, 1.0], [1.0, 0.0], method=method)
-    assert res.status == QPStatus.INFEASIBLE
+    assert res.status == Status.INFEASIBLE

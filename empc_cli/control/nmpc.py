@@ -16,12 +16,10 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import minimize
 
+from empc_cli.control.status import Status, StepResult
+
 Dynamics = Callable[[np.ndarray, np.ndarray], np.ndarray]
 Jacobian = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-STATUS_OPTIMAL = 0
-STATUS_NOT_CONVERGED = 1  # scipy reported failure; the returned iterate is still used
-STATUS_NONFINITE = 4  # non-finite cost or iterate; the shifted previous plan is applied
 
 
 class ShootingNMPC:
@@ -82,14 +80,11 @@ class ShootingNMPC:
         elapsed = time.perf_counter() - start
         if np.all(np.isfinite(res.x)) and np.isfinite(res.fun):
             self.plan = res.x.reshape(self.horizon, self.m)
-            status = STATUS_OPTIMAL if res.success else STATUS_NOT_CONVERGED
+            # scipy's failure: the returned iterate is still used
+            status = Status.OPTIMAL if res.success else Status.INACCURATE
         else:
-            self.plan = warm
-            status = STATUS_NONFINITE
-        info = {
-            "cost": float(res.fun) if np.isfinite(res.fun) else np.nan,
-            "solve_time_s": elapsed,
-            "status": status,
-            "iterations": int(res.nit),
-        }
-        return self.plan[0].copy(), info
+            self.plan = warm  # non-finite cost or iterate: the shifted previous plan
+            status = Status.NON_FINITE
+        cost = float(res.fun) if np.isfinite(res.fun) else np.nan
+        step = StepResult(self.plan[0].copy(), status, cost, elapsed)
+        return step.u, step.record(iterations=int(res.nit))

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from enum import IntEnum
 from typing import Literal
 
 import clarabel
@@ -32,19 +31,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
+from empc_cli.control.status import Status
+
 FloatArray = NDArray[np.float64]
 Method = Literal["daqp", "clarabel"]
-
-
-class QPStatus(IntEnum):
-    """Outcome of a QP solve; only ``OPTIMAL`` carries a solution."""
-
-    OPTIMAL = 0
-    INACCURATE = 1  # iteration / time limit, reduced accuracy, no progress, cycling
-    INFEASIBLE = 2  # primal infeasible, e.g. lb > ub
-    SOLVER_ERROR = 3  # exception, numerical error, unbounded or non-convex problem
-    NON_FINITE = 4  # NaN / inf in H or g, NaN bound, non-finite solution; infinite bound
-    #                 where finite ones are required (ClarabelBoxQP, CvxpyDppBoxQP)
 
 
 @dataclass(frozen=True)
@@ -52,7 +42,7 @@ class QPResult:
     """Solution ``u`` (NaN unless optimal), status, wall time of the whole call, objective."""
 
     u: FloatArray
-    status: QPStatus
+    status: Status
     solve_time_s: float
     iterations: int
     obj: float  # 1/2 u'Hu + g'u, without the constant of the MPC cost
@@ -60,7 +50,7 @@ class QPResult:
     @property
     def ok(self) -> bool:
         """True when the solve is optimal and ``u`` can be applied."""
-        return self.status == QPStatus.OPTIMAL
+        return self.status == Status.OPTIMAL
 
 
 def _prepare(
@@ -89,14 +79,14 @@ def _result(
     lb: FloatArray,
     ub: FloatArray,
     u: FloatArray | None,
-    status: QPStatus,
+    status: Status,
     t0: float,
     iterations: int,
 ) -> QPResult:
     """Final checks shared by all solvers: finite solution clipped into the box, objective."""
-    if status == QPStatus.OPTIMAL and (u is None or not np.isfinite(u).all()):
-        status = QPStatus.NON_FINITE
-    if status == QPStatus.OPTIMAL:
+    if status == Status.OPTIMAL and (u is None or not np.isfinite(u).all()):
+        status = Status.NON_FINITE
+    if status == Status.OPTIMAL:
         u = np.clip(u, lb, ub)  # remove bound violations within the solver tolerance
         obj = float(0.5 * u @ H @ u + g @ u)
     else:
@@ -109,31 +99,31 @@ def _result(
 # constraints are used here), -1 infeasible, -2 cycling, -3 unbounded, -4 iteration limit,
 # -5 non-convex, -6 over-determined initial active set.
 _DAQP_STATUS = {
-    1: QPStatus.OPTIMAL,
-    2: QPStatus.INACCURATE,
-    -1: QPStatus.INFEASIBLE,
-    -2: QPStatus.INACCURATE,
-    -4: QPStatus.INACCURATE,
+    1: Status.OPTIMAL,
+    2: Status.INACCURATE,
+    -1: Status.INFEASIBLE,
+    -2: Status.INACCURATE,
+    -4: Status.INACCURATE,
 }  # others (-3, -5, -6) -> SOLVER_ERROR
 
 _CLARABEL_STATUS = {
-    "Solved": QPStatus.OPTIMAL,
-    "AlmostSolved": QPStatus.INACCURATE,
-    "MaxIterations": QPStatus.INACCURATE,
-    "MaxTime": QPStatus.INACCURATE,
-    "InsufficientProgress": QPStatus.INACCURATE,
-    "PrimalInfeasible": QPStatus.INFEASIBLE,
-    "AlmostPrimalInfeasible": QPStatus.INFEASIBLE,
+    "Solved": Status.OPTIMAL,
+    "AlmostSolved": Status.INACCURATE,
+    "MaxIterations": Status.INACCURATE,
+    "MaxTime": Status.INACCURATE,
+    "InsufficientProgress": Status.INACCURATE,
+    "PrimalInfeasible": Status.INFEASIBLE,
+    "AlmostPrimalInfeasible": Status.INFEASIBLE,
 }  # others (DualInfeasible, NumericalError, ...) -> SOLVER_ERROR
 
 
 def _solve_daqp(
     H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
-) -> tuple[FloatArray, QPStatus, int]:
+) -> tuple[FloatArray, Status, int]:
     nu = g.shape[0]
     sense = np.zeros(nu, dtype=np.intc)  # 0: inequality; bounds only, so A has no rows
     u, _, exitflag, info = daqp.solve(H, g, np.zeros((0, nu)), ub, lb, sense)
-    return u, _DAQP_STATUS.get(exitflag, QPStatus.SOLVER_ERROR), int(info["iterations"])
+    return u, _DAQP_STATUS.get(exitflag, Status.SOLVER_ERROR), int(info["iterations"])
 
 
 def _upper_csc(H: FloatArray) -> sparse.csc_matrix:
@@ -171,15 +161,15 @@ def _clarabel_solver(
     return clarabel.DefaultSolver(_upper_csc(H), g, _box_rows(nu), b, cones, settings)
 
 
-def _clarabel_outcome(solver: clarabel.DefaultSolver) -> tuple[FloatArray, QPStatus, int]:
+def _clarabel_outcome(solver: clarabel.DefaultSolver) -> tuple[FloatArray, Status, int]:
     sol = solver.solve()
-    status = _CLARABEL_STATUS.get(str(sol.status), QPStatus.SOLVER_ERROR)
+    status = _CLARABEL_STATUS.get(str(sol.status), Status.SOLVER_ERROR)
     return np.asarray(sol.x), status, int(sol.iterations)
 
 
 def _solve_clarabel(
     H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
-) -> tuple[FloatArray, QPStatus, int]:
+) -> tuple[FloatArray, Status, int]:
     return _clarabel_outcome(_clarabel_solver(H, g, lb, ub, presolve=True))
 
 
@@ -193,18 +183,18 @@ def solve_box_qp(
 
     ``H`` (n, n) symmetric positive definite (DAQP reports a non-convex ``H`` as
     ``SOLVER_ERROR``; Clarabel does not check), ``g`` (n,), ``lb``/``ub`` scalar or (n,)
-    (+-inf for no bound). Never raises on solver failure; see :class:`QPStatus`.
+    (+-inf for no bound). Never raises on solver failure; see :class:`Status`.
     """
     t0 = time.perf_counter()
     if method not in _SOLVERS:
         raise ValueError(f"method must be one of {sorted(_SOLVERS)}, got {method!r}")
     H, g, lb, ub = _prepare(H, g, lb, ub)
     if not _data_finite(H, g, lb, ub):
-        return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+        return _result(H, g, lb, ub, None, Status.NON_FINITE, t0, 0)
     try:
         u, status, iterations = _SOLVERS[method](H, g, lb, ub)
     except Exception:  # any solver-side failure becomes a status, never an exception
-        return _result(H, g, lb, ub, None, QPStatus.SOLVER_ERROR, t0, 0)
+        return _result(H, g, lb, ub, None, Status.SOLVER_ERROR, t0, 0)
     return _result(H, g, lb, ub, u, status, t0, iterations)
 
 
@@ -225,7 +215,7 @@ class ClarabelBoxQP:
         t0 = time.perf_counter()
         H, g, lb, ub = _prepare(H, g, lb, ub)
         if not (_data_finite(H, g, lb, ub) and np.isfinite(lb).all() and np.isfinite(ub).all()):
-            return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+            return _result(H, g, lb, ub, None, Status.NON_FINITE, t0, 0)
         try:
             if self._solver is None or self._nu != g.shape[0]:
                 self._solver = _clarabel_solver(H, g, lb, ub, presolve=False)
@@ -235,28 +225,28 @@ class ClarabelBoxQP:
             u, status, iterations = _clarabel_outcome(self._solver)
         except Exception:  # any solver-side failure becomes a status, never an exception
             self._solver = None
-            return _result(H, g, lb, ub, None, QPStatus.SOLVER_ERROR, t0, 0)
+            return _result(H, g, lb, ub, None, Status.SOLVER_ERROR, t0, 0)
         return _result(H, g, lb, ub, u, status, t0, iterations)
 
 
 _CVXPY_STATUS = {
-    cp.OPTIMAL: QPStatus.OPTIMAL,
-    cp.OPTIMAL_INACCURATE: QPStatus.INACCURATE,
-    cp.USER_LIMIT: QPStatus.INACCURATE,
-    cp.INFEASIBLE: QPStatus.INFEASIBLE,
-    cp.INFEASIBLE_INACCURATE: QPStatus.INFEASIBLE,
+    cp.OPTIMAL: Status.OPTIMAL,
+    cp.OPTIMAL_INACCURATE: Status.INACCURATE,
+    cp.USER_LIMIT: Status.INACCURATE,
+    cp.INFEASIBLE: Status.INFEASIBLE,
+    cp.INFEASIBLE_INACCURATE: Status.INFEASIBLE,
 }  # others (unbounded, solver error) -> SOLVER_ERROR
 
 
 def _solve_cvxpy_problem(
     problem: cp.Problem, U: cp.Variable
-) -> tuple[FloatArray | None, QPStatus, int]:
+) -> tuple[FloatArray | None, Status, int]:
     """Solve with Clarabel through cvxpy; failures become statuses."""
     try:
         problem.solve(solver=cp.CLARABEL, **_CLARABEL_TOL)
     except Exception:  # cvxpy's SolverError and anything else: a status, never an exception
-        return None, QPStatus.SOLVER_ERROR, 0
-    status = _CVXPY_STATUS.get(problem.status, QPStatus.SOLVER_ERROR)
+        return None, Status.SOLVER_ERROR, 0
+    status = _CVXPY_STATUS.get(problem.status, Status.SOLVER_ERROR)
     iterations = problem.solver_stats.num_iters or 0
     return U.value, status, int(iterations)
 
@@ -266,7 +256,7 @@ def solve_box_qp_cvxpy(H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike)
     t0 = time.perf_counter()
     H, g, lb, ub = _prepare(H, g, lb, ub)
     if not _data_finite(H, g, lb, ub):
-        return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+        return _result(H, g, lb, ub, None, Status.NON_FINITE, t0, 0)
     U = cp.Variable(g.shape[0])
     lo, hi = np.flatnonzero(np.isfinite(lb)), np.flatnonzero(np.isfinite(ub))
     constraints = []
@@ -301,11 +291,11 @@ class CvxpyDppBoxQP:
         t0 = time.perf_counter()
         H, g, lb, ub = _prepare(H, g, lb, ub)
         if not (_data_finite(H, g, lb, ub) and np.isfinite(lb).all() and np.isfinite(ub).all()):
-            return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
+            return _result(H, g, lb, ub, None, Status.NON_FINITE, t0, 0)
         try:
             self.L.value = np.linalg.cholesky(H).T
         except np.linalg.LinAlgError:  # H not positive definite
-            return _result(H, g, lb, ub, None, QPStatus.SOLVER_ERROR, t0, 0)
+            return _result(H, g, lb, ub, None, Status.SOLVER_ERROR, t0, 0)
         self.g.value, self.lb.value, self.ub.value = g, lb, ub
         u, status, iterations = _solve_cvxpy_problem(self.problem, self.U)
         return _result(H, g, lb, ub, u, status, t0, iterations)

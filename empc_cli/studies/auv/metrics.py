@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from empc_cli.control.status import Status
 from empc_cli.core.trace import Trace
-from empc_cli.studies.auv.mpc import STATUS_FALLBACK
 
 CONVERGED_BAND_M = 1.5
 CONVERGED_WINDOW_S = 20.0
@@ -121,8 +121,8 @@ def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
             else float("nan")
         ),
         "time_theta_below_vertical_s": dt * int(np.count_nonzero(theta < -np.pi / 2)),
-        "fallback_steps": int(np.count_nonzero(ctl["status"] == STATUS_FALLBACK)),
-        "non_optimal_steps": int(np.count_nonzero(ctl["status"] != 0)),
+        "fallback_steps": int(np.count_nonzero(ctl["status"] == Status.FALLBACK)),
+        "non_optimal_steps": int(np.count_nonzero(ctl["status"] != Status.OPTIMAL)),
         "closed_loop_cost": closed_loop_cost(trace),
     }
 

@@ -44,7 +44,7 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
 - ``status``: 0 = the optimal QP solution was applied; 5 = fallback: the QP solve was not
   optimal and the shifted previous plan (3.35) was applied instead (its first move; that plan
   is then the "previous plan" of the next step). ``qp_status``: the solver's
-  :class:`~empc_cli.control.qp.QPStatus` (0 optimal, 1 inaccurate, 2 infeasible, 3 solver
+  :class:`~empc_cli.control.status.Status` (0 optimal, 1 inaccurate, 2 infeasible, 3 solver
   error, 4 non-finite data or solution). The applied input is always finite and in bounds.
 - ``cond_hessian``: 2-norm condition number of H (3.43) (NaN if H is not finite);
   ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
@@ -76,6 +76,7 @@ from empc_cli.control.condensed import (
     prediction_matrices,
 )
 from empc_cli.control.qp import solve_box_qp
+from empc_cli.control.status import Status, StepResult
 from empc_cli.studies.auv import model as auv
 
 Array = NDArray[np.float64]
@@ -89,8 +90,6 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "C6": ("ltv-lti", "state"),
 }
 QP_SOLVERS = ("daqp", "clarabel")
-STATUS_OPTIMAL = 0
-STATUS_FALLBACK = 5  # shifted previous plan applied (see module docstring)
 NONLINEAR_CONTROLLER = "C7"  # SQP nonlinear MPC, beyond the thesis (control/auv_nmpc.py)
 N_PRED = auv.N_STATES - 1  # prediction state [w, q, theta, kappa, x_f]
 
@@ -335,21 +334,19 @@ class AuvMpc:
         t4 = time.perf_counter()
         result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
         if result.ok:
-            self.plan, status = result.u, STATUS_OPTIMAL
-        else:
-            self.plan, status = shifted, STATUS_FALLBACK
-        cost = qp.cost(self.plan)
-        info: dict[str, float | int] = {
-            "status": status,
-            "qp_status": int(result.status),
-            "cond_hessian": cond,
-            "cost": cost,
-            "weight_R": R,
-            "iterations": result.iterations,
-            "linearise_time_s": t2 - t1,
-            "assemble_time_s": t3 - t2,
-            "cond_time_s": t4 - t3,
-            "solve_time_s": result.solve_time_s,
-        }
+            self.plan, status = result.u, Status.OPTIMAL
+        else:  # shifted previous plan applied (see module docstring)
+            self.plan, status = shifted, Status.FALLBACK
+        step = StepResult(
+            self.plan[:1].copy(), status, qp.cost(self.plan), result.solve_time_s, cond
+        )
+        info = step.record(
+            qp_status=int(result.status),
+            weight_R=R,
+            iterations=result.iterations,
+            linearise_time_s=t2 - t1,
+            assemble_time_s=t3 - t2,
+            cond_time_s=t4 - t3,
+        )
         info["step_time_s"] = time.perf_counter() - t0
-        return self.plan[:1].copy(), info
+        return step.u, info

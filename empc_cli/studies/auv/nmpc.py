@@ -41,18 +41,16 @@ from numpy.typing import ArrayLike
 
 from empc_cli.control.condensed import Prediction, cond_hessian, condense_prediction
 from empc_cli.control.qp import solve_box_qp
+from empc_cli.control.status import Status, StepResult
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv.mpc import (
     N_PRED,
-    STATUS_FALLBACK,
     Array,
     MpcSettings,
     stage_weight,
     terminal_weight,
 )
 
-STATUS_CONVERGED = 0
-STATUS_NOT_CONVERGED = 1
 ARMIJO_C1 = 1e-4
 MIN_STEP = 1.0 / 64  # smallest line-search step tried before giving up
 
@@ -127,7 +125,7 @@ class AuvNmpc:
         z0, bound = x_hat[1:], self.s.beta_max_rad
         U = np.append(self.plan[1:], 0.0)  # (3.35)
         J = self.cost(x_hat, U)
-        status, cond, qp_status, qp_iters, sqp_iters = STATUS_NOT_CONVERGED, np.nan, 0, 0, 0
+        status, cond, qp_status, qp_iters, sqp_iters = Status.INACCURATE, np.nan, 0, 0, 0
         lin_t = asm_t = solve_t = search_t = cond_t = 0.0
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
@@ -147,7 +145,7 @@ class AuvNmpc:
                 cond_t = time.perf_counter() - t_c
             if not result.ok:
                 if j == 0:
-                    status = STATUS_FALLBACK
+                    status = Status.FALLBACK
                 break
             sqp_iters += 1
             d = result.u - U
@@ -167,22 +165,19 @@ class AuvNmpc:
             U = U + step * d
             J = J_new if self.line_search else self.cost(x_hat, U)
             if step * float(np.max(np.abs(d))) <= self.sqp.step_tol_rad:
-                status = STATUS_CONVERGED
+                status = Status.OPTIMAL
                 break
         self.plan = np.clip(U, -bound, bound)  # guards round-off only: U is in the box
-        info: dict[str, float | int] = {
-            "status": status,
-            "qp_status": qp_status,
-            "cond_hessian": cond,
-            "cost": self.cost(x_hat, self.plan),
-            "weight_R": self.R,
-            "iterations": sqp_iters,
-            "qp_iterations": qp_iters,
-            "linearise_time_s": lin_t,
-            "assemble_time_s": asm_t,
-            "line_search_time_s": search_t,
-            "cond_time_s": cond_t,
-            "solve_time_s": solve_t,
-        }
+        step = StepResult(self.plan[:1].copy(), status, self.cost(x_hat, self.plan), solve_t, cond)
+        info = step.record(
+            qp_status=qp_status,
+            weight_R=self.R,
+            iterations=sqp_iters,
+            qp_iterations=qp_iters,
+            linearise_time_s=lin_t,
+            assemble_time_s=asm_t,
+            line_search_time_s=search_t,
+            cond_time_s=cond_t,
+        )
         info["step_time_s"] = time.perf_counter() - t0
-        return self.plan[:1].copy(), info
+        return step.u, info

@@ -37,6 +37,7 @@ from empc_cli.control.pe import (
     solve_pe_qp,
 )
 from empc_cli.control.qp import solve_box_qp
+from empc_cli.control.status import StepResult
 from empc_cli.estimation.rls import RLS
 
 FloatArray = NDArray[np.float64]
@@ -266,9 +267,9 @@ class AdaptivePEMPC:
                 "pe.fallback": int(fallback),
                 "pe.u_upper": u_up,
                 "pe.u_lower": u_lo,
-                "status": int(res.status),
-                "cost": res.obj + const,
-                "solve_time_s": time.perf_counter() - t0,
+                **StepResult(
+                    np.array([u0]), res.status, res.obj + const, time.perf_counter() - t0
+                ).record(),
                 "ad.theta_hat": self.rls.theta.copy(),
                 "ad.theta_model": self.theta_model.copy(),
                 "ad.model_update": int(updated),

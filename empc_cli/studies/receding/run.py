@@ -23,6 +23,7 @@ from scipy.linalg import expm
 
 from empc_cli.control.condensed import condense, lti_sequence
 from empc_cli.control.qp import solve_box_qp
+from empc_cli.control.status import StepResult
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
@@ -97,15 +98,10 @@ class RecedingMPC:
             raise EmpcError(f"receding: QP at step {k} not solved ({res.status.name})")
         u = res.u[:1]
         self.x_model = self.A @ self.x_model + self.B @ u
-        return u, {
-            "y_pred": qp.states(res.u)[:, 1] + d,
-            "u_plan": res.u,
-            "r_traj": r_traj,
-            "disturbance": d,
-            "cost": qp.cost(res.u),
-            "status": int(res.status),
-            "solve_time_s": res.solve_time_s,
-        }
+        step = StepResult(u, res.status, qp.cost(res.u), res.solve_time_s)
+        return u, step.record(
+            y_pred=qp.states(res.u)[:, 1] + d, u_plan=res.u, r_traj=r_traj, disturbance=d
+        )
 
 
 def setpoint(run_cfg: dict[str, Any]) -> FloatArray:
