@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import sys
@@ -9,14 +10,15 @@ import time
 from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from typer._click.exceptions import NoArgsIsHelpError
 
 from empc_cli import __version__
 from empc_cli.core.config import BASELINE_FILE, CLAIMS_FILE
 from empc_cli.core.files import check_folder, check_output_file
+from empc_cli.core.options import Option, plain_cases
 from empc_cli.core.runner import (
     EXPERIMENTS,
     RESULTS_DIR,
@@ -41,14 +43,27 @@ if TYPE_CHECKING:
     from empc_cli.core.engine import Engine
     from empc_cli.core.runner import Job
 
-app = typer.Typer(
-    no_args_is_help=True,
+
+def _help_without_command(ctx: typer.Context) -> None:
+    """A bare ``empc`` or ``empc run``: the group's help, exit 0."""
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
+
+
+def _group(help_text: str, **options: object) -> typer.Typer:
+    return typer.Typer(
+        invoke_without_command=True, callback=_help_without_command, help=help_text, **options
+    )
+
+
+app = _group(
+    "Reproduce Marafioti (NTNU 2010), Enhanced MPC, from closed-loop runs.",
     pretty_exceptions_enable=False,
-    help="Reproduce Marafioti (NTNU 2010), Enhanced MPC, from closed-loop runs.",
 )
-run_app = typer.Typer(no_args_is_help=True, help="Run one experiment case and write its trace.")
+run_app = _group("Run one experiment case and write its trace.")
 app.add_typer(run_app, name="run")
-bench_app = typer.Typer(no_args_is_help=True, help="Step-time benchmarks.")
+bench_app = _group("Step-time benchmarks.")
 app.add_typer(bench_app, name="bench")
 
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
@@ -116,32 +131,10 @@ Workers = Annotated[
         f"at most 4 per core, {MAX_WORKERS} here).",
     ),
 ]
-OFFSET_RANGE = (0.0, 1000.0)  # m, as run.offset_m in empc_cli.core.schema
-Offset = Annotated[
-    float | None,
-    typer.Option(
-        help="Initial height above the 10 m target altitude (m, in (0, 1000]).",
-        callback=_finite_range(*OFFSET_RANGE),
-    ),
-]
 Scheduler = Annotated[
     str | None,
     typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://HOST:8786."),
 ]
-
-
-class FilterName(StrEnum):
-    ekf = "ekf"
-    ukf = "ukf"
-    pf = "pf"
-
-
-AuvController = StrEnum("AuvController", {c: c for c in ("C1", "C2", "C3", "C4", "C5", "C6", "C7")})
-
-
-class AuvEstimator(StrEnum):
-    ekf = "ekf"
-    true = "true"
 
 
 def _report_outcome(outcome, quiet: bool) -> None:
@@ -197,171 +190,93 @@ def list_experiments() -> None:
             typer.echo(f"  {case:<16} -> {', '.join(exp.figures.get(case, ())) or '-'}")
 
 
-@run_app.command("unobservable")
-def run_unobservable(
-    filter: Annotated[FilterName, typer.Option("--filter", help="State estimator.")],
-    seed: Seed = None,
-    steps: Steps = None,
-    out: Out = None,
-    results: Results = RESULTS_DIR,
-    spec: SpecFile = None,
-    set_: SetItems = None,
-    print_config: PrintConfig = False,
-    force: Force = False,
-    quiet: Quiet = False,
-) -> None:
-    """Section 5.4: NMPC with an EKF, UKF or PF on x+ = x + (0.1x+1)u + w, y = x^3 + v."""
-    exp = experiment("unobservable")
-    overrides = {
-        "estimator.filter": filter.value,
-        "run.seed": seed,
-        "run.steps": steps,
-    }
-    config = _resolve(exp, overrides, spec, set_)
-    _run_one(exp, config, out, results, force, quiet, print_config)
+def _option(option: Option) -> inspect.Parameter:
+    """The Typer parameter of one declared option: choices become an enum (click's 'is not
+    one of' error), int ranges min/max, float ranges a finite (low, high] check."""
+    kind: object = option.kind
+    if option.choices is not None:
+        kind = StrEnum(f"{option.name}_choices", {c: c for c in option.choices})
+    extra: dict[str, object] = {}
+    if option.minimum is not None or option.maximum is not None:
+        extra = {"min": option.minimum, "max": option.maximum}
+    if option.within is not None:
+        extra = {"callback": _finite_range(*option.within)}
+    flag = option.flag or "--" + option.name.replace("_", "-")
+    default = False if option.kind is bool else None
+    if option.required:
+        default = inspect.Parameter.empty
+    elif option.kind is not bool:
+        kind = kind | None
+    return inspect.Parameter(
+        option.name,
+        inspect.Parameter.KEYWORD_ONLY,
+        default=default,
+        annotation=Annotated[kind, typer.Option(flag, help=option.help, **extra)],
+    )
 
 
-@run_app.command("auv")
-def run_auv(
-    controller: Annotated[
-        AuvController | None,
-        typer.Option(help="MPC C1-C6 (section 3.3); C7: SQP nonlinear MPC (beyond the thesis)."),
-    ] = None,
-    offset: Offset = None,
-    all_cases: Annotated[
-        bool,
-        typer.Option("--all", help="The 18 thesis runs C1-C6 and C7 x 20, 50, 100 m."),
-    ] = False,
-    seed: Seed = None,
-    estimator: Annotated[
-        AuvEstimator | None, typer.Option(help="EKF, or the true state (full state feedback).")
-    ] = None,
-    duration: Annotated[
-        float | None,
-        typer.Option(help="Run length (s, in (0, 100000]).", callback=_finite_range(0, 1e5)),
-    ] = None,
-    out: Out = None,
-    results: Results = RESULTS_DIR,
-    spec: SpecFile = None,
-    set_: SetItems = None,
-    print_config: PrintConfig = False,
-    force: Force = False,
-    quiet: Quiet = False,
-) -> None:
-    """Chapter 3: AUV bottom following with MPC C1-C6 and an EKF (one case, or --all)."""
-    exp = experiment("auv")
-    common = {
-        "run.seed": seed,
-        "run.estimator": estimator and estimator.value,
-        "run.duration_s": duration,
-    }
-    if all_cases:
-        if controller is not None or offset is not None or out is not None:
-            raise EmpcError(
-                "--all runs the 21 registered cases: drop --controller, --offset, --out"
-            )
-        cases = list(exp.cases.values())
-    elif controller is None or offset is None:
-        raise EmpcError("give --controller and --offset, or --all")
-    else:
-        cases = [{"mpc.controller": controller.value, "run.offset_m": offset}]
-    configs = [_resolve(exp, {**overrides, **common}, spec, set_) for overrides in cases]
-    if print_config:
-        for config in configs:
-            _print_config(config)
-        return
-    with progress_bar(quiet) as bar:
-        for config in configs:
-            path = out or trace_path(results, exp.name, exp.case_of(config))
-            _report_outcome(execute(exp, config, path, bar, force), quiet)
+COMMON_OPTIONS = {  # every 'empc run <study>' command has these after the study's own
+    "seed": (Seed, None),
+    "out": (Out, None),
+    "results": (Results, RESULTS_DIR),
+    "spec": (SpecFile, None),
+    "set_": (SetItems, None),
+    "print_config": (PrintConfig, False),
+    "force": (Force, False),
+    "quiet": (Quiet, False),
+}
 
 
-class PEModel(StrEnum):
-    fir = "fir"
-    ss = "ss"
+def _run_command(name: str, study: ModuleType) -> Callable[..., None]:
+    """``empc run <name>``: the study's declared options (``OPTIONS``, ``run_cases``) and
+    the common ones; each case is resolved, checked and run (or printed)."""
+
+    options: tuple[Option, ...] = getattr(study, "OPTIONS", ())
+
+    def command(**values: object) -> None:
+        values = {k: v.value if isinstance(v, StrEnum) else v for k, v in values.items()}
+        exp = experiment(name)
+        cases_of = getattr(study, "run_cases", None)
+        if cases_of is None:
+            cases = plain_cases(options, values)
+        else:
+            cases = cases_of(values, exp)
+        spec, sets = values["spec"], values["set_"]
+        configs = [
+            _resolve(exp, {**case, "run.seed": values["seed"]}, spec, sets) for case in cases
+        ]
+        if exp.prepare is not None:
+            configs = [exp.prepare(config) for config in configs]
+        if values["print_config"]:
+            for config in configs:
+                _print_config(config)
+            return
+        with progress_bar(values["quiet"]) as bar:
+            for config in configs:
+                path = values["out"] or trace_path(values["results"], name, exp.case_of(config))
+                _report_outcome(execute(exp, config, path, bar, values["force"]), values["quiet"])
+
+    params = [_option(o) for o in options]
+    params += [
+        inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=d, annotation=a)
+        for n, (a, d) in COMMON_OPTIONS.items()
+    ]
+    command.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
+    command.__doc__ = getattr(study, "HELP", study.TITLE)
+    command.__name__ = f"run_{name.replace('-', '_')}"
+    return command
 
 
-@run_app.command("pe-mpc")
-def run_pe_mpc(
-    model: Annotated[PEModel, typer.Option("--model", help="FIR (4.3) or state space (4.4).")],
-    scenario: Annotated[
-        str,
-        typer.Option(
-            "--scenario",
-            help="fir: regulation, setpoint, base, long-horizon, small-rho; "
-            "ss: full-state, kalman (-arma: PE on the RLS regressor).",
-        ),
-    ],
-    seed: Seed = None,
-    steps: Steps = None,
-    out: Out = None,
-    results: Results = RESULTS_DIR,
-    spec: SpecFile = None,
-    set_: SetItems = None,
-    print_config: PrintConfig = False,
-    force: Force = False,
-    quiet: Quiet = False,
-) -> None:
-    """Chapter 4: persistently exciting MPC with RLS adaptation (Figures 4.1-4.18)."""
-    from empc_cli.studies.pe_mpc.scenarios import SCENARIOS
-
-    exp = experiment("pe-mpc")
-    if scenario not in SCENARIOS[model.value]:
-        choices = ", ".join(SCENARIOS[model.value])
-        raise EmpcError(f"unknown scenario {scenario!r} for --model {model.value} ({choices})")
-    overrides = {
-        "run.model": model.value,
-        "run.scenario": scenario,
-        "run.seed": seed,
-        f"{model.value}.{scenario}.steps": steps,
-    }
-    config = _resolve(exp, overrides, spec, set_)
-    _run_one(exp, config, out, results, force, quiet, print_config)
+for _name in EXPERIMENTS:
+    _study = EXPERIMENTS.study(_name)
+    run_app.command(_name)(_run_command(_name, _study))
 
 
-class PbrMode(StrEnum):
-    batch = "batch"
-    continuous = "continuous"
-
-
-PbrFilter = StrEnum("PbrFilter", {f: f for f in ("ekf", "ukf", "ukf-param", "pf", "pf-param")})
-
-
-@run_app.command("pbr")
-def run_pbr(
-    mode: Annotated[PbrMode, typer.Option("--mode", help="Batch (Fig 5.2) or continuous.")],
-    filter: Annotated[
-        PbrFilter,
-        typer.Option("--filter", help="EKF, UKF, particle filter; -param: also mu_max."),
-    ],
-    seed: Seed = None,
-    data: Annotated[
-        Path | None, typer.Option(help="CSV of measured data (continuous; default: surrogate).")
-    ] = None,
-    out: Out = None,
-    results: Results = RESULTS_DIR,
-    spec: SpecFile = None,
-    set_: SetItems = None,
-    print_config: PrintConfig = False,
-    force: Force = False,
-    quiet: Quiet = False,
-) -> None:
-    """Section 5.3: photobioreactor biomass from TIC (Figs 5.2-5.5, Table 5.3)."""
-    exp = experiment("pbr")
-    if data is not None and mode is PbrMode.batch:
-        raise EmpcError("--data is for the continuous mode")
-    overrides = {
-        "run.mode": mode.value,
-        "estimator.filter": filter.value,
-        "run.seed": seed,
-        "run.data": data and str(data),
-    }
-    config = exp.prepare(_resolve(exp, overrides, spec, set_))
-    _run_one(exp, config, out, results, force, quiet, print_config)
-
-
-data_app = typer.Typer(no_args_is_help=True, help="Data sets of the experiments.")
+data_app = _group("Data sets of the experiments.")
 app.add_typer(data_app, name="data")
+
+
+DataMode = StrEnum("DataMode", {m: m for m in EXPERIMENTS.study("pbr").MODES})
 
 
 @data_app.command("export")
@@ -369,16 +284,18 @@ def data_export(
     name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="Only 'pbr'.")],
     out: Annotated[Path, typer.Option(help="CSV file to write.")],
     seed: Seed = None,
-    mode: Annotated[PbrMode, typer.Option(help="Data set of this mode.")] = PbrMode.continuous,
+    mode: Annotated[DataMode, typer.Option(help="Data set of this mode.")] = DataMode.continuous,  # type: ignore[attr-defined]
     spec: SpecFile = None,
 ) -> None:
     """Write the synthetic surrogate data set of a seed as CSV (the --data format)."""
-    from empc_cli.studies.pbr.data import surrogate, write_csv
-
-    if name != "pbr":
-        raise EmpcError(f"no data set to export for experiment {name!r} (only 'pbr')")
-    config = resolve_config("pbr", {"run.seed": seed, "run.mode": mode.value}, spec)
-    path = write_csv(surrogate(config, int(config["run"]["seed"])), out)
+    export = experiment(name).export_data
+    if export is None:
+        have = [n for n in EXPERIMENTS if EXPERIMENTS[n].export_data is not None]
+        raise EmpcError(
+            f"no data set to export for experiment {name!r} (only {', '.join(map(repr, have))})"
+        )
+    config = resolve_config(name, {"run.seed": seed, "run.mode": mode.value}, spec)
+    path = export(config, out)
     typer.echo(f"{path}: synthetic surrogate, seed {config['run']['seed']}, {mode.value} mode")
 
 
@@ -499,7 +416,7 @@ def sweep(
     else:
         points = default_points(name, seeds)  # the spec's sweep, its seeds unless --seeds
     for c in {p["mpc.controller"] for p in points if "mpc.controller" in p}:
-        if c not in AuvController.__members__:
+        if c not in EXPERIMENTS.study("auv").OPTIONS[0].choices:
             raise EmpcError(f"unknown controller {c!r} (choose from C1..C7)")
     if min((p["run.offset_m"] for p in points if "run.offset_m" in p), default=1.0) <= 0:
         raise EmpcError("offsets must be positive")
@@ -743,20 +660,14 @@ def bench_auv(
     spec: SpecFile = None,
 ) -> None:
     """Per-step median times of C1-C7 and the EKF (linearise, assemble, solve, whole step)."""
-    from empc_cli.studies.auv.run import benchmark
-
-    delta = resolve_config("auv", {}, spec)["mpc"]["sample_time_s"]
-    overrides = {"run.offset_m": offset, "run.duration_s": steps * delta}
-    typer.echo(benchmark(resolve_config("auv", overrides, spec)))
+    typer.echo(experiment("auv").benchmark({"run.offset_m": offset, "run.steps": steps}, spec))
 
 
 @bench_app.command("pbr")
 def bench_pbr(seed: Seed = None, spec: SpecFile = None) -> None:
     """Per-step median times of the PBR filters (EKF, UKF, UKF + mu_max, PF, PF + mu_max)."""
-    from empc_cli.core.bench_filters import PBR_FILTERS, filter_table
-
     overrides = {"run.mode": "continuous"} | ({} if seed is None else {"run.seed": seed})
-    typer.echo(filter_table("pbr", PBR_FILTERS, overrides, spec))
+    typer.echo(experiment("pbr").benchmark(overrides, spec))
 
 
 @bench_app.command("unobservable")
@@ -768,12 +679,10 @@ def bench_unobservable(
     spec: SpecFile = None,
 ) -> None:
     """Per-step median times of the section 5.4 filters (EKF, UKF, PF) in the NMPC loop."""
-    from empc_cli.core.bench_filters import UNOBSERVABLE_FILTERS, filter_table
-
     overrides: dict[str, object] = {"run.steps": steps}
     if seed is not None:
         overrides["run.seed"] = seed
-    typer.echo(filter_table("unobservable", UNOBSERVABLE_FILTERS, overrides, spec))
+    typer.echo(experiment("unobservable").benchmark(overrides, spec))
 
 
 @app.command()
@@ -805,9 +714,6 @@ def main() -> None:
     command = typer.main.get_command(app)
     try:
         code = command.main(prog_name="empc", standalone_mode=False)
-    except NoArgsIsHelpError as exc:  # bare ``empc`` or ``empc run``: show the help
-        typer.echo(exc.format_message())
-        code = 0
     except typer.Exit as exc:
         code = exc.exit_code
     except typer.TyperException as exc:  # usage errors: unknown option, bad choice, ...

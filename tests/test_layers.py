@@ -132,11 +132,6 @@ def cycles() -> list[list[str]]:
 # Back-edges not yet removed (issue 17, listed in docs/architecture.md): each must go, none
 # may be added. The test fails when one disappears too, so this list stays true.
 KNOWN_BREACHES = {
-    # study-specific commands of the CLI (bench auv, data export pbr, the pe-mpc scenarios)
-    "front imports a study (not through the registry): empc_cli.cli -> empc_cli.studies.auv.run",
-    "front imports a study (not through the registry): empc_cli.cli -> empc_cli.studies.pbr.data",
-    "front imports a study (not through the registry): "
-    "empc_cli.cli -> empc_cli.studies.pe_mpc.scenarios",
     # the robustness validity rules and derived values (AUV trim, PBR washout)
     "library imports a study (not through the registry): "
     "empc_cli.core.robustness -> empc_cli.studies.auv.model",

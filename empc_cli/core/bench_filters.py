@@ -15,9 +15,6 @@ import numpy as np
 
 from empc_cli.core.runner import experiment, resolve_config
 
-PBR_FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
-UNOBSERVABLE_FILTERS = ("ekf", "ukf", "pf")
-
 
 def filter_table(
     name: str,

@@ -71,6 +71,8 @@ class Experiment:
     sweep_points: Callable[[int | None], list[dict[str, Any]]] | None = None  # spec's sweep
     sweep_figure: str | None = None  # figure drawn from the rows of that sweep
     prepare: Callable[[dict[str, Any]], dict[str, Any]] | None = None  # after resolve
+    benchmark: Callable[[dict[str, Any], Path | None], str] | None = None  # 'empc bench'
+    export_data: Callable[[dict[str, Any], Path], Path] | None = None  # 'empc data export'
 
 
 STUDIES_PACKAGE = "empc_cli.studies"

@@ -7,7 +7,10 @@ cases, figures, tables, claims, sweep). Light to import.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from empc_cli.core.options import Option
+from empc_cli.errors import EmpcError
 
 if TYPE_CHECKING:
     from empc_cli.core.runner import Experiment, FigureSpec
@@ -16,6 +19,60 @@ NAME = "auv"
 TITLE = "AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)"
 ORDER = "3"
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
+# controller -> (prediction model, input weight) of section 3.3
+CONTROLLERS: dict[str, tuple[str, str]] = {
+    "C1": ("lti", "constant"),
+    "C2": ("lti", "state"),
+    "C3": ("ltv", "constant"),
+    "C4": ("ltv", "state"),
+    "C5": ("ltv-lti", "constant"),
+    "C6": ("ltv-lti", "state"),
+}
+NONLINEAR_CONTROLLER = "C7"  # SQP nonlinear MPC, beyond the thesis (nmpc.py)
+ESTIMATORS = ("ekf", "true")
+OFFSET_RANGE_M = (0.0, 1000.0)  # as run.offset_m in core/schema.py
+
+HELP = "Chapter 3: AUV bottom following with MPC C1-C6 and an EKF (one case, or --all)."
+OPTIONS = (  # of 'empc run auv'
+    Option(
+        "controller",
+        "MPC C1-C6 (section 3.3); C7: SQP nonlinear MPC (beyond the thesis).",
+        choices=(*CONTROLLERS, NONLINEAR_CONTROLLER),
+    ),
+    Option(
+        "offset",
+        "Initial height above the 10 m target altitude (m, in (0, 1000]).",
+        kind=float,
+        within=OFFSET_RANGE_M,
+    ),
+    Option(
+        "all_cases", "The 18 thesis runs C1-C6 and C7 x 20, 50, 100 m.", kind=bool, flag="--all"
+    ),
+    Option(
+        "estimator",
+        "EKF, or the true state (full state feedback).",
+        "run.estimator",
+        choices=ESTIMATORS,
+    ),
+    Option(
+        "duration", "Run length (s, in (0, 100000]).", "run.duration_s", kind=float, within=(0, 1e5)
+    ),
+)
+
+
+def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
+    """One case (--controller and --offset) or every registered case (--all)."""
+    common = {o.key: values[o.name] for o in OPTIONS if o.key is not None}
+    if values["all_cases"]:
+        if values["controller"] is not None or values["offset"] is not None or values["out"]:
+            raise EmpcError(
+                f"--all runs the {len(exp.cases)} registered cases: drop --controller, "
+                "--offset, --out"
+            )
+        return [{**case, **common} for case in exp.cases.values()]
+    if values["controller"] is None or values["offset"] is None:
+        raise EmpcError("give --controller and --offset, or --all")
+    return [{"mpc.controller": values["controller"], "run.offset_m": values["offset"], **common}]
 
 
 def experiment() -> Experiment:
@@ -36,7 +93,19 @@ def experiment() -> Experiment:
         claims=lambda: list(claims.CLAIMS),
         sweep_points=lambda seeds: with_seeds(auv_grid(), seeds or spec_seeds(NAME)),
         sweep_figure="figS3_1",
+        benchmark=lambda overrides, spec: _benchmark(overrides, spec),
     )
+
+
+def _benchmark(overrides: dict[str, Any], spec: Any) -> str:
+    """Per-step median times of C1-C7 and the EKF over ``run.steps`` steps from the offset."""
+    from empc_cli.core.runner import resolve_config
+    from empc_cli.studies.auv import run
+
+    delta = resolve_config(NAME, {}, spec)["mpc"]["sample_time_s"]
+    steps = overrides.pop("run.steps")
+    config = resolve_config(NAME, {**overrides, "run.duration_s": steps * delta}, spec)
+    return run.benchmark(config)
 
 
 def _figure_specs() -> dict[str, FigureSpec]:

@@ -77,20 +77,12 @@ from empc_cli.control.condensed import (
 )
 from empc_cli.control.qp import solve_box_qp
 from empc_cli.control.status import Status, StepResult
+from empc_cli.studies.auv import CONTROLLERS, NONLINEAR_CONTROLLER
 from empc_cli.studies.auv import model as auv
 
 Array = NDArray[np.float64]
 
-CONTROLLERS: dict[str, tuple[str, str]] = {
-    "C1": ("lti", "constant"),
-    "C2": ("lti", "state"),
-    "C3": ("ltv", "constant"),
-    "C4": ("ltv", "state"),
-    "C5": ("ltv-lti", "constant"),
-    "C6": ("ltv-lti", "state"),
-}
 QP_SOLVERS = ("daqp", "clarabel")
-NONLINEAR_CONTROLLER = "C7"  # SQP nonlinear MPC, beyond the thesis (control/auv_nmpc.py)
 N_PRED = auv.N_STATES - 1  # prediction state [w, q, theta, kappa, x_f]
 
 

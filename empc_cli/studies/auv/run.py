@@ -30,14 +30,14 @@ from empc_cli.core.loop import Recorder, StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation import ExtendedKalmanFilter
+from empc_cli.studies.auv import CONTROLLERS, ESTIMATORS, NONLINEAR_CONTROLLER
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv.metrics import auv_metrics
-from empc_cli.studies.auv.mpc import CONTROLLERS, NONLINEAR_CONTROLLER, AuvMpc, MpcSettings
+from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings
 from empc_cli.studies.auv.nmpc import AuvNmpc, SqpSettings
 
 Array = NDArray[np.float64]
 
-ESTIMATORS = ("ekf", "true")
 THESIS_OFFSETS_M = (20, 50, 100)
 STATE_UNITS = ["m/s", "m/s", "rad/s", "rad", "m", "rad/s"]
 POSITION_UNITS = ["m", "m", "rad"]

@@ -7,7 +7,11 @@ cases, figures, tables, claims, sweep). Light to import.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from empc_cli.core.options import Option, plain_cases
+from empc_cli.errors import EmpcError
 
 if TYPE_CHECKING:
     from empc_cli.core.runner import Experiment, FigureSpec
@@ -15,9 +19,30 @@ if TYPE_CHECKING:
 NAME = "pbr"
 TITLE = "Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)"
 ORDER = "5.3"
+FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
+MODES = ("batch", "continuous")
+HELP = "Section 5.3: photobioreactor biomass from TIC (Figs 5.2-5.5, Table 5.3)."
+OPTIONS = (  # of 'empc run pbr'
+    Option("mode", "Batch (Fig 5.2) or continuous.", "run.mode", choices=MODES, required=True),
+    Option(
+        "filter",
+        "EKF, UKF, particle filter; -param: also mu_max.",
+        "estimator.filter",
+        choices=FILTERS,
+        required=True,
+    ),
+    Option("data", "CSV of measured data (continuous; default: surrogate).", "run.data", kind=Path),
+)
+
+
+def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
+    if values["data"] is not None and values["mode"] == "batch":
+        raise EmpcError("--data is for the continuous mode")
+    return plain_cases(OPTIONS, values)
 
 
 def experiment() -> Experiment:
+    from empc_cli.core.bench_filters import filter_table
     from empc_cli.core.runner import Experiment
     from empc_cli.studies.pbr import claims, run, tables
 
@@ -35,7 +60,16 @@ def experiment() -> Experiment:
         sweep_points=run.pbr_grid,
         sweep_figure="figS5_1",
         prepare=run.with_data_hash,
+        benchmark=lambda overrides, spec: filter_table(NAME, FILTERS, overrides, spec),
+        export_data=_export,
     )
+
+
+def _export(config: dict[str, Any], out: Path) -> Path:
+    """Write the synthetic surrogate data set of the config's seed as CSV (--data format)."""
+    from empc_cli.studies.pbr.data import surrogate, write_csv
+
+    return write_csv(surrogate(config, int(config["run"]["seed"])), out)
 
 
 def _figure_specs() -> dict[str, FigureSpec]:

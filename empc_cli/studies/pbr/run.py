@@ -45,13 +45,12 @@ from empc_cli.estimation import (
     ExtendedKalmanFilter,
     ParticleFilter,
 )
+from empc_cli.studies.pbr import FILTERS, model
 from empc_cli.studies.pbr import data as pbr_data
-from empc_cli.studies.pbr import model
 from empc_cli.studies.pbr.data import PbrData
 from empc_cli.studies.pbr.metrics import pbr_metrics
 
 MODES = ("batch", "continuous")
-FILTERS = ("ekf", "ukf", "ukf-param", "pf", "pf-param")
 MEASUREMENTS = ("thesis", "zoh", "samples")  # run.measurement, see the module docstring
 PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
 Inner = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter

@@ -6,7 +6,12 @@ cases, figures, claims). Light to import.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from empc_cli.core.options import Option
+from empc_cli.core.schema import STEPS_MAX
+from empc_cli.errors import EmpcError
+from empc_cli.studies.pe_mpc.scenarios import SCENARIOS
 
 if TYPE_CHECKING:
     from empc_cli.core.runner import Experiment, FigureSpec
@@ -14,6 +19,30 @@ if TYPE_CHECKING:
 NAME = "pe-mpc"
 TITLE = "Persistently exciting MPC with RLS adaptation, FIR and state space (chapter 4)"
 ORDER = "4"
+HELP = "Chapter 4: persistently exciting MPC with RLS adaptation (Figures 4.1-4.18)."
+OPTIONS = (  # of 'empc run pe-mpc'
+    Option("model", "FIR (4.3) or state space (4.4).", choices=tuple(SCENARIOS), required=True),
+    Option(
+        "scenario",
+        "; ".join(f"{m}: {', '.join(s)}" for m, s in SCENARIOS.items())
+        + " (-arma: PE on the RLS regressor).",
+        required=True,
+    ),
+    Option(
+        "steps", f"Closed-loop steps (1 to {STEPS_MAX:,}).", kind=int, minimum=1, maximum=STEPS_MAX
+    ),
+)
+
+
+def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
+    """The scenario of the model, its step count from --steps."""
+    model, scenario = values["model"], values["scenario"]
+    if scenario not in SCENARIOS[model]:
+        choices = ", ".join(SCENARIOS[model])
+        raise EmpcError(f"unknown scenario {scenario!r} for --model {model} ({choices})")
+    return [
+        {"run.model": model, "run.scenario": scenario, f"{model}.{scenario}.steps": values["steps"]}
+    ]
 
 
 def experiment() -> Experiment:

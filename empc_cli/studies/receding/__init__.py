@@ -9,12 +9,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from empc_cli.core.options import Option
     from empc_cli.core.runner import Experiment
 
 NAME = "receding"
 TITLE = "Receding-horizon principle on a two-lag plant, condensed-QP MPC (Figure 2.1)"
 ORDER = "2"
-OPTIONS: dict[str, tuple[str, ...]] = {}
+HELP = "Figure 2.1: the receding-horizon principle, condensed-QP MPC on a two-lag plant."
+OPTIONS: tuple[Option, ...] = ()  # of 'empc run receding': the common ones only
 
 
 def experiment() -> Experiment:

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from empc_cli.core.options import Option
+from empc_cli.core.schema import STEPS_MAX
+
 if TYPE_CHECKING:
     from empc_cli.core.runner import Experiment
 
@@ -15,10 +18,22 @@ NAME = "unobservable"
 TITLE = "Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)"
 ORDER = "5.4"
 FILTERS = ("ekf", "ukf", "pf")
-OPTIONS = {"estimator.filter": FILTERS}  # spec key -> the choices of its CLI option
+HELP = "Section 5.4: NMPC with an EKF, UKF or PF on x+ = x + (0.1x+1)u + w, y = x^3 + v."
+OPTIONS = (  # of 'empc run unobservable'
+    Option("filter", "State estimator.", "estimator.filter", choices=FILTERS, required=True),
+    Option(
+        "steps",
+        f"Closed-loop steps (1 to {STEPS_MAX:,}).",
+        "run.steps",
+        kind=int,
+        minimum=1,
+        maximum=STEPS_MAX,
+    ),
+)
 
 
 def experiment() -> Experiment:
+    from empc_cli.core.bench_filters import filter_table
     from empc_cli.core.runner import Experiment, FigureSpec
     from empc_cli.studies.unobservable import claims, figures, run, tables
 
@@ -37,4 +52,5 @@ def experiment() -> Experiment:
         },
         tables=tables.write,
         claims=lambda: list(claims.CLAIMS),
+        benchmark=lambda overrides, spec: filter_table(NAME, FILTERS, overrides, spec),
     )

@@ -12,10 +12,9 @@ from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation import AugmentedUKF, ExtendedKalmanFilter, ParticleFilter
-from empc_cli.studies.unobservable import model
+from empc_cli.studies.unobservable import FILTERS, model
 from empc_cli.studies.unobservable.metrics import unobservable_metrics
 
-FILTERS = ("ekf", "ukf", "pf")
 Filter = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 
 
