@@ -47,10 +47,9 @@ baseline: $(STAMP)
 	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
 ## Regenerate the generated documents: docs/cli.md and the equation index of
-## docs/architecture.md from the code, docs/parameters.md from the spec schema.
+## docs/architecture.md from the code, docs/parameters.md from the spec schema (python -m empc_cli.docs).
 docs: $(STAMP)
 	$(BIN)/python -m empc_cli.docs
-	$(BIN)/python -m empc_cli.core.schema > docs/parameters.md
 
 clean:
 	rm -rf build results/traces results/figures results/tables results/index.html \

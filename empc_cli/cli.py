@@ -474,7 +474,7 @@ def report(
     """Draw figures (results/figures/), tables (results/tables/), the gallery index.html and
     the reproduction report REPORT.md."""
     from empc_cli.report.catalogue import draw_figures, write_tables
-    from empc_cli.report.records import write_documents
+    from empc_cli.report.documents import write_documents
 
     if not results.is_dir():  # a mistyped folder must not look like success
         raise EmpcError(f"results folder {results} does not exist; 'empc run all' fills it")
@@ -624,8 +624,8 @@ def all_cmd(
     Exit 1 when an expected claim fails (after everything is written).
     """
     from empc_cli.report.catalogue import draw_figures, write_tables
+    from empc_cli.report.documents import write_documents
     from empc_cli.report.ledger import claim_jobs, evaluate_claims, flat_jobs, write_claims
-    from empc_cli.report.records import write_documents
 
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:

@@ -23,7 +23,7 @@ def registered():
 
 def test_the_example_study_is_registered_run_drawn_and_checked(registered, tmp_path):
     assert "example" in EXPERIMENTS and list(EXPERIMENTS)[-1] == "example"
-    assert "figX_01" in figure_specs()
+    assert "figX_01" in figure_specs() and "figX_01" in registered.captions()
     config = resolve_config("example", registered.cases["step"])
     out = trace_path(tmp_path, "example", "step")
     assert not execute(registered, config, out).skipped

@@ -23,7 +23,10 @@ FRONT = {
     "empc_cli.cli",
     "empc_cli.api",
     "empc_cli.docs",
-    *(f"empc_cli.report.{m}" for m in ("catalogue", "records", "gallery", "markdown", "ledger")),
+    *(
+        f"empc_cli.report.{m}"
+        for m in ("catalogue", "records", "gallery", "markdown", "documents", "ledger")
+    ),
 }
 
 
@@ -137,16 +140,8 @@ KNOWN_BREACHES = {
     "empc_cli.core.robustness -> empc_cli.studies.auv.model",
     "library imports a study (not through the registry): "
     "empc_cli.core.robustness -> empc_cli.studies.pbr.model",
-    # the AUV figure captions of the report
-    "front imports a study (not through the registry): "
-    "empc_cli.report.records -> empc_cli.studies.auv.figures",
-    "front imports a study (not through the registry): "
-    "empc_cli.report.records -> empc_cli.studies.auv.run",
 }
-KNOWN_CYCLES = [
-    ["empc_cli.core.runner", "empc_cli.core.schema"],  # schema's parameter reference lists studies
-    ["empc_cli.report.gallery", "empc_cli.report.markdown", "empc_cli.report.records"],
-]
+KNOWN_CYCLES: list[list[str]] = []
 
 
 def test_the_import_contracts_hold():

@@ -11,6 +11,7 @@ import pytest
 from empc_cli.claims import ClaimResult
 from empc_cli.core.runner import claims
 from empc_cli.report.catalogue import figure_specs
+from empc_cli.report.documents import write_documents
 from empc_cli.report.ledger import CLAIMS_FILE, figure_ids, write_claims
 from empc_cli.report.markdown import chapter_anchors
 from empc_cli.report.records import (
@@ -21,7 +22,6 @@ from empc_cli.report.records import (
     collect,
     finding_text,
     slug,
-    write_documents,
 )
 
 CLAIMS = claims()

@@ -9,7 +9,8 @@ import pytest
 
 from empc_cli.core.config import config_sha256, spec_path
 from empc_cli.core.runner import EXPERIMENTS, resolve_config
-from empc_cli.core.schema import markdown, validate_config, validate_overrides
+from empc_cli.core.schema import validate_config, validate_overrides
+from empc_cli.docs import parameters_markdown
 from empc_cli.errors import EmpcError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -17,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_committed_parameter_reference_is_generated():
     committed = (ROOT / "docs" / "parameters.md").read_text()
-    assert committed == markdown() + "\n", "regenerate: python -m empc_cli.core.schema"
+    assert committed == parameters_markdown(), "regenerate: python -m empc_cli.docs"
 
 
 @pytest.mark.parametrize("name", list(EXPERIMENTS))

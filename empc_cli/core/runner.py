@@ -73,6 +73,7 @@ class Experiment:
     prepare: Callable[[dict[str, Any]], dict[str, Any]] | None = None  # after resolve
     benchmark: Callable[[dict[str, Any], Path | None], str] | None = None  # 'empc bench'
     export_data: Callable[[dict[str, Any], Path], Path] | None = None  # 'empc data export'
+    captions: Callable[[], dict[str, str]] = dict  # figure id -> caption made from its cases
 
 
 STUDIES_PACKAGE = "empc_cli.studies"

@@ -20,13 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from empc_cli.core.runner import trace_path
+from empc_cli.core.runner import EXPERIMENTS, trace_path
 from empc_cli.core.sweep import figure_rows, figure_table
 from empc_cli.core.trace import read_trace, stored_config_sha256
 from empc_cli.report.catalogue import FigureSpec, figure_specs
 from empc_cli.report.ledger import CLAIMS_FILE, read_claims
-from empc_cli.studies.auv.figures import CONTROLLERS
-from empc_cli.studies.auv.run import FIGURES as AUV_FIGURES
 
 # Figures per thesis chapter (tests/test_report_catalogue.py checks the count).
 CHAPTER_FIGURES = {1: 1, 2: 1, 3: 35, 4: 18, 5: 7}
@@ -56,72 +54,14 @@ TABLES = {
 }
 DEVIATIONS_DOC = Path(__file__).resolve().parents[2] / "docs" / "deviations.md"
 
-# What each figure shows, in our words: what is drawn, never what it is supposed to prove.
+# What each figure shows, in our words: what is drawn, never what it is supposed to prove
+# (each study's own in its captions.py).
 # Where a claim on a figure is a FINDING, findings() adds what the thesis says and what we
 # measure, from the ledger.
 CAPTIONS = {
     "fig1_01": "The parts of an MPC loop: an optimiser that uses a model, a cost function with "
     "constraints and the reference; a state estimator feeding it the state; a plant hit by "
     "a disturbance.",
-    "fig2_01": "The receding horizon on a real run: at time k the MPC predicts the output over "
-    "Np steps along a reference trajectory that approaches the set-point, applies only the "
-    "first planned move, and plans again at k + 1 from the new measurement.",
-    "fig3_01": "The AUV in the earth-fixed frame OXZ and its body-fixed frame Cxz, pitched by "
-    "theta_c; surge u along its axis, heave w across it.",
-    "fig3_34": "Condition number of the QP Hessian over time, C3 (constant input weight R_c) "
-    "against C4 (state-dependent weight), 100 m initial offset.",
-    "fig3_35": "The same comparison of Hessian condition numbers at 20 m initial offset.",
-    "fig4_01": "FIR plant regulated to zero by PE-MPC: input (bounds dotted) and output.",
-    "fig4_02": "Regulation: RLS estimates of the three FIR coefficients against the true values.",
-    "fig4_03": "Regulation: the input and the amplitude spectrum of its settled part (the "
-    "thesis reads the order of excitation from the number of peaks).",
-    "fig4_04": "Set-point changes at k = 75 and 200 and a plant change at k = 125: input and "
-    "output of PE-MPC, set-point dashed.",
-    "fig4_05": "Set-point run: RLS estimates against the true values before and after the "
-    "plant change and the covariance reset.",
-    "fig4_06": "Set-point run: amplitude spectrum of the input.",
-    "fig4_07": "A short interval of the set-point run: input bounds, the two PE roots and the "
-    "chosen input per step.",
-    "fig4_08": "Base case (rho_0 = 2.5, P = 3, plant change at k = 55): input and output.",
-    "fig4_09": "Base case: RLS estimates against the true values.",
-    "fig4_10": "Longer PE period P = 5: input and output.",
-    "fig4_11": "P = 5: RLS estimates against the true values (the base case is Fig 4.9).",
-    "fig4_12": "Lower excitation level rho_0 = 1.8: input and output.",
-    "fig4_13": "rho_0 = 1.8: RLS estimates against the true values (the base case is Fig 4.9).",
-    "fig4_14": "State-space plant, full state feedback, set-point change at k = 200: input and "
-    "output with the set-point; ARMA estimates against the true parameters.",
-    "fig4_15": "Same run: input bounds, the two PE roots and the chosen input; which QP gave "
-    "u_k at each step (one QP = PE inactive).",
-    "fig4_16": "Kalman filter in the loop, sinusoidal set-point from k = 200: input and output "
-    "with the set-point; ARMA estimates against the true parameters.",
-    "fig4_17": "Same run: input bounds, the two PE roots and the chosen input; which QP gave "
-    "u_k at each step (one QP = PE inactive).",
-    "fig4_18": "Same run: amplitude spectra of the input and the output; the state and its "
-    "Kalman estimate.",
-    "fig5_01": "The bubble-column photobioreactor: light, air and CO2 supply, feed and outflow, "
-    "the TIC measurement and the offline cell counts.",
-    "fig5_02": "Simulated batch culture: UKF biomass estimate against the true biomass, and "
-    "the filtered TIC against its noisy measurements.",
-    "fig5_03": "Continuous mode: dilution input and TIC measurements (a synthetic surrogate of "
-    "the laboratory data, which is not available).",
-    "fig5_04": "Biomass estimated by the EKF, the UKF and the UKF that also estimates mu_max, "
-    "against the offline counts; and their estimation errors.",
-    "fig5_05": "The mu_max estimate with its covariance, against the identified value.",
-    "fig5_06": "Weakly unobservable system under NMPC with an EKF: true state and estimate, "
-    "input, measurement and filter gain.",
-    "fig5_07": "The same system with a UKF: true state and estimate, input, measurement and "
-    "filter gain.",
-    "figS3_1": "Supplementary: AUV offset sweep (C1-C7 x 10-150 m x altimeter-noise seeds, "
-    "metrics only): share of seeds reaching the floor from each initial offset, with its "
-    "Wilson 95 % interval; closed-loop cost relative to C7.",
-    "figS3_2": "Supplementary (beyond the thesis): altitude error of C3, C4 and the SQP "
-    "nonlinear MPC C7 from 20, 50 and 100 m, and their controller step times.",
-    "figS5_1": "Supplementary: EKF/UKF biomass MSE ratio and share of seeds where the UKF "
-    "wins, over the initial guess X_hat0 and the sd of X in P0 (metrics-only sweep).",
-    "figS5_2": "Supplementary (beyond the thesis): the section 5.4 loop with an EKF, a UKF and "
-    "a bootstrap particle filter on the same plant noise; state, error, gain, filter step time.",
-    "figS5_3": "Supplementary (beyond the thesis): the photobioreactor with a bootstrap particle "
-    "filter without and with mu_max estimation against the two UKFs; biomass and mu_max.",
     **{
         fig_id: f"Supplementary (beyond the thesis): each {name} claim over the parameter sets "
         "drawn from the spec's priors (empc robustness): share of sets on which the thesis's "
@@ -129,13 +69,9 @@ CAPTIONS = {
         for fig_id, name in (("figS3_3", "AUV"), ("figS4_1", "PE-MPC"), ("figS5_4", "PBR"))
     },
 }
-for _case, _ids in AUV_FIGURES.items():  # Figs 3.2-3.33: one pair per thesis case
-    _ctl, _offset = _case.split("-offset")
-    _what = f"{_ctl} ({CONTROLLERS[_ctl]}), {_offset} m above the target altitude"
-    CAPTIONS.setdefault(_ids[0], f"{_what}: true state and EKF estimate.")
-    CAPTIONS.setdefault(
-        _ids[1], f"{_what}: rudder input and measured altitude; path in the earth frame."
-    )
+for _name in EXPERIMENTS:  # each study's captions (its captions.py)
+    for _fig_id, _caption in EXPERIMENTS[_name].captions().items():
+        CAPTIONS.setdefault(_fig_id, _caption)
 
 
 @dataclass(frozen=True)
@@ -400,13 +336,3 @@ def collect(results: Path, out: Path) -> Collected:
             )
         )
     return Collected(figures, tables, claims, ledger, results)
-
-
-def write_documents(results: Path, out: Path) -> tuple[Path, Path]:
-    """The gallery ``index.html`` and the report ``REPORT.md``, rendered from one
-    :func:`collect` of ``results`` (figures and tables in ``out``)."""
-    from empc_cli.report.gallery import write_gallery
-    from empc_cli.report.markdown import write_report
-
-    data = collect(results, out)
-    return write_gallery(results, out, data), write_report(results, out, data)

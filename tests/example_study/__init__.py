@@ -32,4 +32,5 @@ def experiment() -> Experiment:
         steps_of=lambda config: int(config["run"]["steps"]),
         figure_specs=lambda: {"figX_01": FigureSpec("figX_01", NAME, ("step",), study.draw)},
         claims=lambda: [study.CLAIM],
+        captions=lambda: {"figX_01": "First-order plant under P control: the state over time."},
     )

@@ -94,7 +94,23 @@ def experiment() -> Experiment:
         sweep_points=lambda seeds: with_seeds(auv_grid(), seeds or spec_seeds(NAME)),
         sweep_figure="figS3_1",
         benchmark=lambda overrides, spec: _benchmark(overrides, spec),
+        captions=_captions,
     )
+
+
+def _captions() -> dict[str, str]:
+    """Figs 3.2-3.33, one pair per thesis case: what each shows."""
+    from empc_cli.studies.auv import captions as static
+    from empc_cli.studies.auv import figures, run
+
+    captions = dict(static.CAPTIONS)
+    for case, ids in run.FIGURES.items():
+        controller, offset = case.split("-offset")
+        weight = figures.CONTROLLERS[controller]
+        what = f"{controller} ({weight}), {offset} m above the target altitude"
+        captions[ids[0]] = f"{what}: true state and EKF estimate."
+        captions[ids[1]] = f"{what}: rudder input and measured altitude; path in the earth frame."
+    return captions
 
 
 def _benchmark(overrides: dict[str, Any], spec: Any) -> str:

@@ -22,11 +22,12 @@ OPTIONS: tuple[Option, ...] = ()  # of 'empc run receding': the common ones only
 def experiment() -> Experiment:
     from empc_cli.core.runner import Experiment, FigureSpec
     from empc_cli.report import diagrams
-    from empc_cli.studies.receding import run
+    from empc_cli.studies.receding import captions, run
 
     return Experiment(
         name=NAME,
         title=TITLE,
+        captions=lambda: dict(captions.CAPTIONS),
         run=run.run,
         case_of=lambda c: "horizon",
         cases={"horizon": {}},

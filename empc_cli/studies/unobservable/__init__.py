@@ -35,11 +35,12 @@ OPTIONS = (  # of 'empc run unobservable'
 def experiment() -> Experiment:
     from empc_cli.core.bench_filters import filter_table
     from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.studies.unobservable import claims, figures, run, tables
+    from empc_cli.studies.unobservable import captions, claims, figures, run, tables
 
     return Experiment(
         name=NAME,
         title=TITLE,
+        captions=lambda: dict(captions.CAPTIONS),
         run=run.run,
         case_of=lambda c: c["estimator"]["filter"],
         cases={f: {"estimator.filter": f} for f in FILTERS},
