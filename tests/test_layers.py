@@ -132,15 +132,9 @@ def cycles() -> list[list[str]]:
     return out
 
 
-# Back-edges not yet removed (issue 17, listed in docs/architecture.md): each must go, none
-# may be added. The test fails when one disappears too, so this list stays true.
-KNOWN_BREACHES = {
-    # the robustness validity rules and derived values (AUV trim, PBR washout)
-    "library imports a study (not through the registry): "
-    "empc_cli.core.robustness -> empc_cli.studies.auv.model",
-    "library imports a study (not through the registry): "
-    "empc_cli.core.robustness -> empc_cli.studies.pbr.model",
-}
+# Back-edges not yet removed: none may be added, and the test fails when one disappears
+# too, so these lists stay true (both empty since issue 17).
+KNOWN_BREACHES: set[str] = set()
 KNOWN_CYCLES: list[list[str]] = []
 
 

@@ -19,6 +19,7 @@ from empc_cli.core.runner import resolve_config
 from empc_cli.core.sweep import _TableWriter
 from empc_cli.errors import EmpcError
 from empc_cli.studies.auv import model as auv
+from empc_cli.studies.auv import robustness as auv_rules
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("auv", "pbr", "pe-mpc")
@@ -90,7 +91,7 @@ def test_validity_rules_reject(name, point, reason):
 
 
 def test_auv_default_is_non_minimum_phase():
-    poles, zeros = rb.auv_poles_and_zeros(resolve_config("auv", {}))
+    poles, zeros = auv_rules.poles_and_zeros(resolve_config("auv", {}))
     assert np.all(poles.real < 0) and np.any(zeros.real > 0)
 
 

@@ -36,9 +36,8 @@ import json
 import math
 import re
 import time
-import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -186,144 +185,19 @@ def sample_config(name: str, point: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def derive(name: str, config: dict[str, Any]) -> dict[str, Any]:
-    """Values the spec derives from drawn ones, recomputed for the drawn set.
-
-    AUV: the propeller speed solves thrust = hull + fin drag at u0 (3.12) (its provenance),
-    the EKF's measurement variance is the altimeter variance, its x_f process variance is
-    B_f^2 delta. PE-MPC: the P = 5 and rho0 = 1.8 runs are "as the base example" (same new
-    plant and resets), the ARMA variants as their runs (same set-points).
-    """
-    if name == "auv":
-        from scipy.optimize import brentq
-
-        from empc_cli.studies.auv import model as auv
-
-        plant = config["plant"]
-        params = auv.AuvParams.from_spec(config)
-        x_trim, _ = auv.trim(params)
-
-        def surge(nu: float) -> float:
-            return float(auv.surge_force(x_trim, 0.0, replace(params, propeller_speed_rev_s=nu)))
-
-        try:
-            plant["propeller_speed_rev_s"] = float(brentq(surge, 0.1, 100.0, xtol=1e-12))
-        except ValueError:
-            pass  # no thrust balance: the validity rule rejects the set
-        ekf = config["ekf"]
-        ekf["measurement_noise_var"] = _round(float(config["noise"]["altimeter_sd_m"]) ** 2)
-        q = list(ekf["process_noise_var"])
-        q[4] = _round(float(config["floor"]["filter_b"]) ** 2 * config["mpc"]["sample_time_s"])
-        ekf["process_noise_var"] = q
-    elif name == "pe-mpc":
-        fir, ss = config["fir"], config["ss"]
-        for scenario in ("long-horizon", "small-rho"):
-            fir[scenario]["thetas"] = copy.deepcopy(fir["base"]["thetas"])
-            fir[scenario]["reset_on_update"] = fir["base"]["reset_on_update"]
-        ss["full-state-arma"]["setpoint_values"] = list(ss["full-state"]["setpoint_values"])
-        for key in ("sine_amplitude", "sine_period"):
-            ss["kalman-arma"][key] = ss["kalman"][key]
-    return config
-
-
-def _round(value: float) -> float:
-    """12 significant digits: the spec's own values (0.2^2 = 0.04) come out as written."""
-    return float(f"{value:.12g}")
-
-
-AUV_MIN_NMP_ZERO = 1e-6  # a zero of beta -> kappa with real part above this is non-minimum phase
+    """Values the spec derives from drawn ones, recomputed for the drawn set by the study
+    (``Experiment.derive``: the AUV's propeller speed and EKF variances, the PE-MPC runs
+    that are "as the base example"); unchanged for a study without such values."""
+    rule = experiment(name).derive
+    return rule(config) if rule is not None else config
 
 
 def invalid(name: str, config: dict[str, Any]) -> str:
-    """Why the set is not a plausible instance of the thesis's system ("" when it is).
-
-    AUV: the heave-pitch modes at trim are stable (eigenvalues of the (w, q) block of the
-    LTI model (3.21) in the open left half-plane), thrust balances drag at u0, and beta ->
-    kappa has a zero in the right half-plane (the non-minimum-phase behaviour of section
-    3.2). PBR: the surrogate's culture has a steady state at every dilution level (mu(X,
-    TIC) = D with X above X_floor at the TIC balance, no washout). PE-MPC: the sinusoidal
-    set-point's peak slope is within B u_max per step (as the spec's provenance requires),
-    the base example's new FIR plant has a positive DC gain (the loop's sign is unchanged)
-    and the state-space initial model has the plant's input sign.
-    """
-    if name == "auv":
-        return _auv_invalid(config)
-    if name == "pbr":
-        return _pbr_invalid(config)
-    if name == "pe-mpc":
-        return _pe_invalid(config)
-    return ""
-
-
-def auv_poles_and_zeros(config: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """Heave-pitch poles (w, q block) and the zeros of beta -> kappa of the LTI model."""
-    from scipy.signal import ss2zpk
-
-    from empc_cli.studies.auv import model as auv
-
-    a, b = auv.linearise_nominal(auv.AuvParams.from_spec(config))
-    idx = [auv.W, auv.Q, auv.THETA, auv.KAPPA]
-    sub_a, sub_b = a[np.ix_(idx, idx)], b[idx].reshape(-1, 1)
-    c = np.zeros((1, 4))
-    c[0, 3] = 1.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # BadCoefficients for tiny leading terms
-        zeros, _, _ = ss2zpk(sub_a, sub_b, c, np.zeros((1, 1)))
-    return np.linalg.eigvals(a[np.ix_(idx[:2], idx[:2])]), np.asarray(zeros)
-
-
-def _auv_invalid(config: dict[str, Any]) -> str:
-    from empc_cli.studies.auv import model as auv
-
-    params = auv.AuvParams.from_spec(config)
-    x_trim, _ = auv.trim(params)
-    if abs(float(auv.surge_force(x_trim, 0.0, params))) > 1e-6:
-        return "no thrust balance at u0"
-    poles, zeros = auv_poles_and_zeros(config)
-    if np.max(poles.real) >= 0.0:
-        return "unstable trim"
-    if not np.any(zeros.real > AUV_MIN_NMP_ZERO):
-        return "minimum phase"
-    return ""
-
-
-def _pbr_invalid(config: dict[str, Any]) -> str:
-    from scipy.optimize import brentq
-
-    from empc_cli.studies.pbr import model as pbr
-
-    p = pbr.PbrParams.from_config(config["model"])
-    cont = config["continuous"]
-    mu_true, pH, pco2, light = (cont[k] for k in ("mu_max_true", "pH", "PCO2", "I_in"))
-    cf = pbr.carbonate_factor(pH, p)
-    for F in cont["F_levels"]:
-        D = F / p.V
-
-        def tic_balance(tic: float, X: float, D: float = D) -> float:
-            mu = pbr.growth_rate(X, tic, mu_true, light, p)
-            return (
-                D * p.TIC_in - D * tic - mu * X / p.Y_XS - p.m * X + p.kLa * (pco2 / p.H - tic / cf)
-            )
-
-        growth = []
-        for X in np.geomspace(p.X_floor, 200.0, 120):
-            tic = brentq(tic_balance, 0.0, 10.0 * pbr.equilibrium_tic(pH, pco2, p), args=(X,))
-            growth.append(pbr.growth_rate(X, tic, mu_true, light, p) - D)
-        if max(growth) <= 0.0:
-            return "washout (no steady state)"
-    return ""
-
-
-def _pe_invalid(config: dict[str, Any]) -> str:
-    ss, fir = config["ss"], config["fir"]
-    kalman = ss["kalman"]
-    slope = 2 * math.pi * kalman["sine_amplitude"] / kalman["sine_period"]
-    if slope > abs(ss["B"]) * ss["u_max"]:
-        return "sinusoid faster than the input bound allows"
-    if sum(fir["base"]["thetas"][-1]) <= 0.0:
-        return "new FIR plant with reversed gain"
-    if ss["theta_model0"][1] * ss["B"] <= 0.0:
-        return "initial model with the wrong input sign"
-    return ""
+    """Why the set is not a plausible instance of the thesis's system ("" when it is), by
+    the study's validity rule (``Experiment.invalid``: AUV stable trim, thrust balance and a
+    non-minimum-phase zero; PBR no washout; PE-MPC set-points the input bound can follow)."""
+    rule = experiment(name).invalid
+    return rule(config) if rule is not None else ""
 
 
 # ---- design ----

@@ -74,6 +74,9 @@ class Experiment:
     benchmark: Callable[[dict[str, Any], Path | None], str] | None = None  # 'empc bench'
     export_data: Callable[[dict[str, Any], Path], Path] | None = None  # 'empc data export'
     captions: Callable[[], dict[str, str]] = dict  # figure id -> caption made from its cases
+    # 'empc robustness': values derived from drawn ones, and why a drawn set is implausible
+    derive: Callable[[dict[str, Any]], dict[str, Any]] | None = None
+    invalid: Callable[[dict[str, Any]], str] | None = None
 
 
 STUDIES_PACKAGE = "empc_cli.studies"

@@ -78,7 +78,7 @@ def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
 def experiment() -> Experiment:
     from empc_cli.core.runner import Experiment
     from empc_cli.core.sweep import auv_grid, spec_seeds, with_seeds
-    from empc_cli.studies.auv import claims, run, tables
+    from empc_cli.studies.auv import claims, robustness, run, tables
 
     return Experiment(
         name=NAME,
@@ -94,6 +94,8 @@ def experiment() -> Experiment:
         sweep_points=lambda seeds: with_seeds(auv_grid(), seeds or spec_seeds(NAME)),
         sweep_figure="figS3_1",
         benchmark=lambda overrides, spec: _benchmark(overrides, spec),
+        derive=robustness.derive,
+        invalid=robustness.invalid,
         captions=_captions,
     )
 

@@ -44,11 +44,12 @@ def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
 def experiment() -> Experiment:
     from empc_cli.core.bench_filters import filter_table
     from empc_cli.core.runner import Experiment
-    from empc_cli.studies.pbr import captions, claims, run, tables
+    from empc_cli.studies.pbr import captions, claims, robustness, run, tables
 
     return Experiment(
         name=NAME,
         title=TITLE,
+        invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
         run=run.run,
         case_of=run.case_of,

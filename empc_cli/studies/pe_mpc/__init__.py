@@ -47,11 +47,13 @@ def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
 
 def experiment() -> Experiment:
     from empc_cli.core.runner import Experiment
-    from empc_cli.studies.pe_mpc import captions, claims, run
+    from empc_cli.studies.pe_mpc import captions, claims, robustness, run
 
     return Experiment(
         name=NAME,
         title=TITLE,
+        derive=robustness.derive,
+        invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
         run=run.run,
         case_of=run.case_name,
