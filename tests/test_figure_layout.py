@@ -22,6 +22,7 @@ from empc_cli.core.sweep import figure_rows, figure_table, grid, run_metrics_swe
 from empc_cli.core.trace import Trace
 from empc_cli.report import style
 from empc_cli.report.catalogue import figure_specs
+from empc_cli.studies.pbr import run as pbr_run
 
 CLAIMS = claims()
 
@@ -50,7 +51,7 @@ SWEEPS = {  # a small real grid per sweep figure, run in this process
     ),
     "figS5_1": (
         "pbr",
-        [{**p, "continuous.duration_h": 20.0} for p in sweep.pbr_grid(2)],
+        [{**p, "continuous.duration_h": 20.0} for p in pbr_run.pbr_grid(2)],
     ),
 }
 SPECS = figure_specs()

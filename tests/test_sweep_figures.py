@@ -11,6 +11,7 @@ from empc_cli.core.sweep import figure_rows, figure_table, grid, run_metrics_swe
 from empc_cli.report.catalogue import draw_figures
 from empc_cli.studies.auv import figures as auv
 from empc_cli.studies.pbr import figures as pbr
+from empc_cli.studies.pbr import run as pbr_run
 
 AUV_AXES = {
     "mpc.controller": ["C1", "C4", "C7"],
@@ -74,7 +75,7 @@ def test_sweep_figure_is_drawn_and_kept(auv_rows, monkeypatch, tmp_path):
 def test_sensitivity_rows_pair_filters_by_seed(tmp_path, monkeypatch):
     points = [
         {**p, "continuous.duration_h": 40.0}
-        for p in sweep.pbr_grid(2)
+        for p in pbr_run.pbr_grid(2)
         if p["continuous.X_hat0"] == 0.9
         and p["continuous.sd_X0"] == 1.0
         and p["run.measurement"] == "thesis"
