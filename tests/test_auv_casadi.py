@@ -15,7 +15,7 @@ import pytest
 
 from empc_cli.control.auv_mpc import AuvMpc, MpcSettings, _reduce, affine_at, ltv_along_plan
 from empc_cli.control.auv_nmpc import AuvNmpc, SqpSettings, nonlinear_cost
-from empc_cli.control.condensed import prediction_matrices
+from empc_cli.control.condensed import condense, prediction_matrices
 from empc_cli.models import auv, auv_casadi
 from empc_cli.runs.auv import AuvEkf, EkfSettings
 
@@ -112,28 +112,53 @@ def test_c7_cost_matches_numpy_cost(spec: dict):
         assert nmpc.cost(x, plan) == pytest.approx(expected, rel=1e-12)
 
 
+def same_qp(qp, ref) -> bool:
+    return close(qp.H, ref.H) and close(qp.g, ref.g) and close(qp.const, ref.const)
+
+
 @pytest.mark.parametrize("controller", ["C3", "C4", "C5", "C6"])
-def test_compiled_prediction_is_the_numpy_prediction_model(spec: dict, controller: str):
+def test_compiled_qp_is_the_numpy_condensed_qp(spec: dict, controller: str):
+    """The QP from the compiled weighted rows (condense_rows) is condense of the numpy
+    prediction model, at states far from trim and a random previous plan."""
     p = auv.AuvParams.from_spec(spec)
     mpc = AuvMpc(p, MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": controller}}))
     rng = np.random.default_rng(6)
-    mpc.plan = rng.uniform(-0.5, 0.5, NP)
-    x, shifted = random_state(rng), np.append(mpc.plan[1:], 0.0)
-    model = mpc.prediction_model(x, shifted)
-    pred, ref = mpc.prediction(x, shifted), prediction_matrices(model.A, model.B, model.c)
-    assert close(pred.Phi, ref.Phi) and close(pred.Gamma, ref.Gamma) and close(pred.w, ref.w)
+    for _ in range(5):
+        mpc.plan = rng.uniform(-0.5, 0.5, NP)
+        x, shifted = random_state(rng), np.append(mpc.plan[1:], 0.0)
+        R = mpc.input_weight(x[auv.KAPPA])
+        model = mpc.prediction_model(x, shifted)
+        ref = condense(model.A, model.B, x[1:], mpc.Q, R, mpc.S, c=model.c)
+        assert same_qp(mpc.condensed_qp(x, R), ref)
 
 
-def test_ekf_fast_path_matches_separate_model_and_jacobian(spec: dict):
-    """AuvEkf's one-call compiled transition gives the filter of f and jac_f_x."""
+def test_c7_qp_is_the_numpy_condensed_qp(spec: dict):
+    p = auv.AuvParams.from_spec(spec)
+    s = MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": "C7"}})
+    nmpc = AuvNmpc(p, s, SqpSettings(**spec["nmpc"]))
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        x, plan = random_state(rng), rng.uniform(-0.5, 0.5, NP)
+        model = ltv_along_plan(x, plan, p, DT)[0]
+        ref = condense(model.A, model.B, x[1:], nmpc.Q, nmpc.R, nmpc.S, c=model.c)
+        assert same_qp(nmpc.condensed_qp(x, plan), ref)
+
+
+def test_compiled_ekf_matches_the_numpy_filter(spec: dict):
+    """AuvEkf's compiled update and predict give ExtendedKalmanFilter on the numpy f and
+    analytic jac_f_x, including a skipped update (missing measurement)."""
     p = auv.AuvParams.from_spec(spec)
     settings = EkfSettings.from_spec(spec)
-    fast, slow = AuvEkf(p, DT, settings), AuvEkf(p, DT, settings)
-    slow._ekf.transition = None  # the numpy f and analytic jac_f_x of (5.20)-(5.21)
+    fast, slow = AuvEkf(p, DT, settings), AuvEkf(p, DT, settings, compiled=False)
     rng = np.random.default_rng(7)
-    for _ in range(50):
+    for k in range(50):
         y, beta = rng.normal(20.0, 5.0, 1), rng.uniform(-0.5, 0.5, 1)
+        if k == 10:
+            y[0] = np.nan
         for ekf in (fast, slow):
             ekf.update(y)
+        assert close(fast.x_hat, slow.x_hat) and close(fast.P, slow.P)
+        assert close(fast.gain, slow.gain)
+        for ekf in (fast, slow):
             ekf.predict(beta)
         assert close(fast.x_hat, slow.x_hat) and close(fast.P, slow.P)

@@ -70,7 +70,8 @@ def test_condensed_qp_of_one_step_matches_cvxpy_oracle(spec, params, controller)
     beta, info = mpc.control(x_hat, 0)
     assert beta[0] == pytest.approx(oracle.u[0], abs=1e-6)
     assert info["cost"] == pytest.approx(direct.cost(oracle.u), rel=1e-6)
-    assert info["cond_hessian"] == pytest.approx(np.linalg.cond(direct.H, 2), rel=1e-8)
+    (cond,) = mpc.hessian_conditions()  # computed after the loop, one per control call
+    assert cond == pytest.approx(np.linalg.cond(direct.H, 2), rel=1e-8)
     assert info["status"] == auv_mpc.STATUS_OPTIMAL and info["weight_R"] == R
 
 
@@ -129,10 +130,10 @@ def test_ltv_lti_is_held_at_the_estimate_and_previous_move(spec, params) -> None
 
 def test_state_dependent_weight_lowers_the_condition_number(spec, params) -> None:
     x_hat = state(params, kappa=100.0)
-    _, constant = AuvMpc(params, settings(spec, "C3")).control(x_hat, 0)
-    _, dependent = AuvMpc(params, settings(spec, "C4")).control(x_hat, 0)
+    c3, c4 = AuvMpc(params, settings(spec, "C3")), AuvMpc(params, settings(spec, "C4"))
+    (_, constant), (_, dependent) = c3.control(x_hat, 0), c4.control(x_hat, 0)
     assert constant["weight_R"] == 150.0 and dependent["weight_R"] == 100.0**2 + 150.0
-    assert dependent["cond_hessian"] < 0.5 * constant["cond_hessian"]
+    assert c4.hessian_conditions()[0] < 0.5 * c3.hessian_conditions()[0]
 
 
 def test_failed_solve_applies_the_shifted_previous_plan(spec, params, monkeypatch) -> None:

@@ -46,14 +46,19 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
   is then the "previous plan" of the next step). ``qp_status``: the solver's
   :class:`~empc_cli.control.qp.QPStatus` (0 optimal, 1 inaccurate, 2 infeasible, 3 solver
   error, 4 non-finite data or solution). The applied input is always finite and in bounds.
-- ``cond_hessian``: 2-norm condition number of H (3.43) (NaN if H is not finite);
-  ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
+- ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
 - Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout, Jacobians and, for LTV
-  and LTV-LTI, the prediction matrices (3.42): one call of the CasADi model of
-  ``models/auv_casadi.py``), ``assemble_time_s`` (the rest of the condensed QP),
-  ``cond_time_s`` (condition number, a diagnostic the control does not need),
+  and LTV-LTI, the weighted prediction rows of (3.42)-(3.43): one call of the CasADi model
+  of ``models/auv_casadi.py``), ``assemble_time_s`` (the rest of the condensed QP),
   ``solve_time_s`` (the solver call), ``step_time_s`` (the whole ``control`` call).
+
+The condition number of H (3.43), a diagnostic the control does not need, is not computed
+in the step: the controller keeps each step's H (LTV, LTV-LTI) or R(k) (LTI) and
+:meth:`AuvMpc.hessian_conditions` gives cond(H) of every step after the loop, in one batched
+``eigvalsh`` (``condensed.cond_hessians``; NaN where H is not finite, inf where it is not
+positive definite). The run records it as ``controller/cond_hessian`` with the batch's time
+spread over the steps as ``controller/cond_time_s`` (runs/auv.py).
 """
 
 from __future__ import annotations
@@ -70,10 +75,11 @@ from scipy.linalg import solve_discrete_are
 from empc_cli.control.condensed import (
     CondensedQP,
     Prediction,
-    cond_hessian,
-    condense_prediction,
+    cond_hessians,
+    condense_rows,
     lti_sequence,
     prediction_matrices,
+    weight_root,
 )
 from empc_cli.control.qp import solve_box_qp
 from empc_cli.models import auv
@@ -276,18 +282,19 @@ class AuvMpc:
             else None
         )
         self.plan = np.zeros(s.horizon)  # previous optimal (or fallback) plan
+        self.lb = np.full(s.horizon, -s.beta_max_rad)
+        self.ub = np.full(s.horizon, s.beta_max_rad)
+        self._hessians: list[Array] = []  # H (LTV, LTV-LTI) or R(k) (LTI) of every step
         from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
 
-        self._unpack = auv_casadi.unpack_prediction
-        self._compiled = None  # CasADi prediction (models/auv_casadi.py) for LTV, LTV-LTI
-        if s.model == "ltv":
-            self._compiled = auv_casadi.Evaluator(
-                auv_casadi.ltv_prediction(p, s.sample_time_s, s.horizon)
-            )
-        elif s.model == "ltv-lti":
-            self._compiled = auv_casadi.Evaluator(
-                auv_casadi.held_prediction(p, s.sample_time_s, s.horizon)
-            )
+        # CasADi weighted prediction rows (models/auv_casadi.py) for LTV, LTV-LTI; the
+        # numpy ltv_along_plan / affine_at + condense are their test oracle.
+        self._compiled = None
+        roots = tuple(tuple(map(tuple, weight_root(W))) for W in (self.Q, self.S))
+        rows = {"ltv": auv_casadi.ltv_weighted_rows, "ltv-lti": auv_casadi.held_weighted_rows}
+        if s.model in rows:
+            function = rows[s.model](p, s.sample_time_s, s.horizon, roots)
+            self._compiled = auv_casadi.Evaluator(function)
 
     def input_weight(self, kappa_hat: float) -> float:
         """R(k): R_c, or a kappa_hat_k^2 + b (3.34)."""
@@ -296,57 +303,67 @@ class AuvMpc:
         return self.s.input_weight
 
     def prediction_model(self, x_hat: Array, shifted: Array) -> AffineModel:
-        """LTV or LTV-LTI prediction model for this step (numpy; the oracle of
-        :meth:`prediction`)."""
+        """LTV or LTV-LTI prediction model for this step (numpy; with ``condense`` the oracle
+        of :meth:`condensed_qp`)."""
         if self.s.model == "ltv":
             return ltv_along_plan(x_hat, shifted, self.p, self.s.sample_time_s)[0]
         return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
 
-    def prediction(self, x_hat: Array, shifted: Array) -> Prediction:
-        """Prediction matrices (3.42) of :meth:`prediction_model`, from the compiled model."""
-        assert self._compiled is not None, "LTI prediction is precomputed"
-        ltv = self.s.model == "ltv"
-        flat = self._compiled(x_hat, shifted if ltv else self.plan[0])
-        M = self._unpack(flat, self.s.horizon, ltv)[1]
-        return Prediction.from_matrix(M, N_PRED)
+    def weighted_rows(self, x_hat: Array) -> Array:
+        """The compiled weighted prediction rows of this step (``models.auv_casadi``): LTV
+        along the shifted plan (3.35), or LTV-LTI at (x_hat, beta_{k-1})."""
+        assert self._compiled is not None, "the LTI QP is precomputed"
+        if self.s.model == "ltv":
+            flat = self._compiled(x_hat, np.append(self.plan[1:], 0.0))  # (3.35)
+        else:
+            flat = self._compiled(x_hat, self.plan[0])
+        return flat.reshape(-1, self.s.horizon + 1)
+
+    def condensed_qp(self, x_hat: Array, R: float, rows: Array | None = None) -> CondensedQP:
+        """The condensed QP (3.42)-(3.48) of this step for LTV or LTV-LTI, from the weighted
+        rows (``condense`` of :meth:`prediction_model` is its oracle)."""
+        rows = self.weighted_rows(x_hat) if rows is None else rows
+        z0 = x_hat[1:]
+        return condense_rows(rows, z0, float(z0 @ self.Q @ z0), R, self.lb, self.ub)
+
+    def hessian_conditions(self) -> Array:
+        """cond(H) (3.40) of the QP of every ``control`` call so far, in call order."""
+        if self._lti is not None:
+            return np.array([self._lti.cond(R) for R in self._hessians])
+        if not self._hessians:
+            return np.zeros(0)
+        return cond_hessians(np.stack(self._hessians))
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
         t0 = time.perf_counter()
         x_hat = np.asarray(x_hat, dtype=float)
-        z0 = x_hat[1:]
         R = self.input_weight(float(x_hat[auv.KAPPA]))
-        shifted = np.append(self.plan[1:], 0.0)  # (3.35)
         t1 = time.perf_counter()
         if self._lti is not None:
             t2 = t1
-            qp = self._lti.qp(z0, R)
-            t3 = time.perf_counter()
-            cond = self._lti.cond(R)
+            qp = self._lti.qp(x_hat[1:], R)
+            self._hessians.append(R)
         else:
-            prediction = self.prediction(x_hat, shifted)
+            rows = self.weighted_rows(x_hat)
             t2 = time.perf_counter()
-            bound = self.s.beta_max_rad
-            qp = condense_prediction(prediction, z0, self.Q, R, self.S, u_min=-bound, u_max=bound)
-            t3 = time.perf_counter()
-            cond = cond_hessian(qp.H) if np.isfinite(qp.H).all() else float("nan")
-        t4 = time.perf_counter()
+            qp = self.condensed_qp(x_hat, R, rows)
+            self._hessians.append(qp.H)
+        t3 = time.perf_counter()
         result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
         if result.ok:
             self.plan, status = result.u, STATUS_OPTIMAL
         else:
-            self.plan, status = shifted, STATUS_FALLBACK
+            self.plan, status = np.append(self.plan[1:], 0.0), STATUS_FALLBACK  # (3.35)
         cost = qp.cost(self.plan)
         info: dict[str, float | int] = {
             "status": status,
             "qp_status": int(result.status),
-            "cond_hessian": cond,
             "cost": cost,
             "weight_R": R,
             "iterations": result.iterations,
             "linearise_time_s": t2 - t1,
             "assemble_time_s": t3 - t2,
-            "cond_time_s": t4 - t3,
             "solve_time_s": result.solve_time_s,
         }
         info["step_time_s"] = time.perf_counter() - t0

@@ -10,9 +10,9 @@ rolled out from the estimate, not from a linearisation. The NLP in U = (beta_0..
 
 is solved by a Gauss-Newton SQP of our own (no IPOPT: the NLP has box constraints only, so
 each SQP subproblem is exactly the C3 condensed box QP). The rollout, its Jacobians, the
-prediction matrices and J(U) are evaluated by the compiled model of ``models/auv_casadi.py``
-(the same expressions as ``models.auv``; ``nonlinear_cost`` and ``ltv_along_plan`` are the
-test oracles):
+weighted prediction rows of the condensed QP and J(U) are evaluated by the compiled model of
+``models/auv_casadi.py`` (the same expressions as ``models.auv``; ``nonlinear_cost`` and
+``ltv_along_plan`` with ``condense`` are the test oracles):
 
 1. iterate U^0 = the previous plan shifted by one with 0 appended (3.35), as C3;
 2. linearise the Euler model along the rollout of U^j (section 3.2.3, (3.36), (3.28)),
@@ -28,7 +28,8 @@ With ``max_iterations = 1`` and no line search the first iterate is the C3 plan 
 0 = converged; 1 = iteration limit, line-search failure or a later QP failure: the last
 accepted iterate (cost never above the warm start's) is applied; 5 = fallback as C1-C6: the
 first QP failed, the shifted previous plan is applied. Times as in ``auv_mpc``; ``iterations``
-counts SQP iterations, ``qp_iterations`` the solver's.
+counts SQP iterations, ``qp_iterations`` the solver's. cond(H) of each step's first QP (as
+C3's) is computed after the loop, as for C1-C6 (:meth:`AuvNmpc.hessian_conditions`).
 """
 
 from __future__ import annotations
@@ -40,14 +41,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from empc_cli.control.auv_mpc import (
-    N_PRED,
     STATUS_FALLBACK,
     Array,
     MpcSettings,
     stage_weight,
     terminal_weight,
 )
-from empc_cli.control.condensed import Prediction, cond_hessian, condense_prediction
+from empc_cli.control.condensed import CondensedQP, cond_hessians, condense_rows, weight_root
 from empc_cli.control.qp import solve_box_qp
 from empc_cli.models import auv
 
@@ -97,13 +97,17 @@ class AuvNmpc:
         self.S = terminal_weight(p, s)
         self.R = s.input_weight  # constant R_c, as C3
         self.plan = np.zeros(s.horizon)
+        self.lb = np.full(s.horizon, -s.beta_max_rad)
+        self.ub = np.full(s.horizon, s.beta_max_rad)
+        self._hessians: list[Array] = []  # H of the first QP of every step
         from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
 
-        self._unpack = auv_casadi.unpack_prediction
-        # Compiled model (models/auv_casadi.py): the LTV prediction along a plan and J(U);
-        # the numpy ltv_along_plan + condense and nonlinear_cost are their test oracles.
+        # Compiled model (models/auv_casadi.py): the weighted LTV prediction rows along a
+        # plan and J(U); the numpy ltv_along_plan + condense and nonlinear_cost are their
+        # test oracles.
         dt = s.sample_time_s
-        self._ltv = auv_casadi.Evaluator(auv_casadi.ltv_prediction(p, dt, s.horizon))
+        roots = tuple(tuple(map(tuple, weight_root(W))) for W in (self.Q, self.S))
+        self._rows = auv_casadi.Evaluator(auv_casadi.ltv_weighted_rows(p, dt, s.horizon, roots))
         weights = (tuple(map(tuple, self.Q)), tuple(map(tuple, self.S)))
         cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
         self._cost = auv_casadi.Evaluator(cost)
@@ -112,37 +116,41 @@ class AuvNmpc:
         """J(U) of :func:`nonlinear_cost`, by the compiled rollout."""
         return float(self._cost(x_hat, plan)[0])
 
-    def prediction(self, x_hat: Array, plan: Array) -> Prediction:
-        """Prediction matrices (3.42) of the LTV model along ``plan`` (3.36), (3.28)."""
-        flat = self._ltv(x_hat, plan)
-        M = self._unpack(flat, self.s.horizon, True)[1]
-        return Prediction.from_matrix(M, N_PRED)
+    def weighted_rows(self, x_hat: Array, plan: Array) -> Array:
+        """Weighted prediction rows of the LTV model along ``plan`` (3.36), (3.28), (3.42)."""
+        return self._rows(x_hat, plan).reshape(-1, self.s.horizon + 1)
+
+    def condensed_qp(self, x_hat: Array, plan: Array, rows: Array | None = None) -> CondensedQP:
+        """The SQP subproblem at ``plan``: C3's condensed QP (3.43)-(3.48) along it."""
+        rows = self.weighted_rows(x_hat, plan) if rows is None else rows
+        z0 = x_hat[1:]
+        return condense_rows(rows, z0, float(z0 @ self.Q @ z0), self.R, self.lb, self.ub)
+
+    def hessian_conditions(self) -> Array:
+        """cond(H) (3.40) of the first QP of every ``control`` call so far, in call order."""
+        return cond_hessians(np.stack(self._hessians)) if self._hessians else np.zeros(0)
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
         t0 = time.perf_counter()
         x_hat = np.asarray(x_hat, dtype=float)
-        z0, bound = x_hat[1:], self.s.beta_max_rad
+        bound = self.s.beta_max_rad
         U = np.append(self.plan[1:], 0.0)  # (3.35)
         J = self.cost(x_hat, U)
-        status, cond, qp_status, qp_iters, sqp_iters = STATUS_NOT_CONVERGED, np.nan, 0, 0, 0
-        lin_t = asm_t = solve_t = search_t = cond_t = 0.0
+        status, qp_status, qp_iters, sqp_iters = STATUS_NOT_CONVERGED, 0, 0, 0
+        lin_t = asm_t = solve_t = search_t = 0.0
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
-            prediction = self.prediction(x_hat, U)  # (3.36), (3.28), (3.42)
+            rows = self.weighted_rows(x_hat, U)  # (3.36), (3.28), (3.42)
             t2 = time.perf_counter()
-            qp = condense_prediction(
-                prediction, z0, self.Q, self.R, self.S, u_min=-bound, u_max=bound
-            )  # (3.43)-(3.48)
+            qp = self.condensed_qp(x_hat, U, rows)  # (3.43)-(3.48)
             t3 = time.perf_counter()
             result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
             lin_t, asm_t = lin_t + t2 - t1, asm_t + t3 - t2
             solve_t += result.solve_time_s
             qp_status, qp_iters = int(result.status), qp_iters + result.iterations
             if j == 0:  # diagnostic of the first QP, as C3's cond(H)
-                t_c = time.perf_counter()
-                cond = cond_hessian(qp.H) if np.isfinite(qp.H).all() else float("nan")
-                cond_t = time.perf_counter() - t_c
+                self._hessians.append(qp.H)
             if not result.ok:
                 if j == 0:
                     status = STATUS_FALLBACK
@@ -168,18 +176,18 @@ class AuvNmpc:
                 status = STATUS_CONVERGED
                 break
         self.plan = np.clip(U, -bound, bound)  # guards round-off only: U is in the box
+        if not np.array_equal(self.plan, U):
+            J = self.cost(x_hat, self.plan)
         info: dict[str, float | int] = {
             "status": status,
             "qp_status": qp_status,
-            "cond_hessian": cond,
-            "cost": self.cost(x_hat, self.plan),
+            "cost": J,
             "weight_R": self.R,
             "iterations": sqp_iters,
             "qp_iterations": qp_iters,
             "linearise_time_s": lin_t,
             "assemble_time_s": asm_t,
             "line_search_time_s": search_t,
-            "cond_time_s": cond_t,
             "solve_time_s": solve_t,
         }
         info["step_time_s"] = time.perf_counter() - t0

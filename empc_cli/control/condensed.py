@@ -84,7 +84,7 @@ class CondensedQP:
     lb: FloatArray  # (Np m,)
     ub: FloatArray  # (Np m,)
     x0: FloatArray  # (n,)
-    prediction: Prediction
+    prediction: Prediction | None  # None when built from weighted rows (condense_rows)
 
     def cost(self, U: ArrayLike) -> float:
         """MPC cost (3.30) of the input sequence ``U``, constant term included."""
@@ -93,6 +93,8 @@ class CondensedQP:
 
     def states(self, U: ArrayLike) -> FloatArray:
         """Predicted states ``x_1 ... x_Np`` under ``U`` as an (Np, n) array."""
+        if self.prediction is None:
+            raise ValueError("this QP was condensed from weighted rows: no prediction kept")
         return self.prediction.states(self.x0, U)
 
 
@@ -233,6 +235,31 @@ def condense_prediction(
     return CondensedQP(H=H, g=g, const=const, lb=lb, ub=ub, x0=x0, prediction=pred)
 
 
+def weight_root(W: ArrayLike, rel_tol: float = 1e-12) -> FloatArray:
+    """``L'`` (r, n) with ``L L' = W`` for a symmetric positive semidefinite ``W``: the rows
+    sqrt(l_k) v_k' of its eigenpairs with l_k > rel_tol max(l) (so r = rank W: Q = diag(0, 0,
+    Q_c, 1, 0) of (3.29) gives 2 rows)."""
+    eig, vec = np.linalg.eigh(np.asarray(W, dtype=float))
+    keep = eig > rel_tol * max(float(eig[-1]), 0.0)
+    return (np.sqrt(eig[keep])[:, None] * vec[:, keep].T) if keep.any() else np.zeros((0, eig.size))
+
+
+def condense_rows(
+    rows: FloatArray, x0: FloatArray, x0_cost: float, R: float, lb: FloatArray, ub: FloatArray
+) -> CondensedQP:
+    """The QP of :func:`condense_prediction` (zero references, scalar R, m = 1) from the
+    weighted rows ``[L_i' Gamma_i | L_i' e_i]`` stacked over i (``e = Phi x0 + w``, W_i =
+    L_i L_i', e.g. ``models.auv_casadi.ltv_weighted_rows``): with ``N`` = those rows,
+    ``sum_i |L_i' (e_i + Gamma_i U)|^2 = [U; 1]' N' N [U; 1]``, so one Gram product gives
+    H = 2 (N_U' N_U + R I), g = 2 N_U' N_e and const = N_e' N_e + x0' Q x0 (``x0_cost``)."""
+    nu = rows.shape[1] - 1
+    gram = rows.T @ rows
+    H = gram[:nu, :nu] + gram[:nu, :nu].T  # exactly symmetric
+    H.flat[:: nu + 1] += 2.0 * R
+    g = 2.0 * gram[:nu, nu]
+    return CondensedQP(H, g, float(gram[nu, nu] + x0_cost), lb, ub, x0, None)
+
+
 def _stacked_bound(bound: ArrayLike, Np: int, m: int) -> FloatArray:
     """A bound (scalar, (m,) or (Np, m)) on every input of U, as an (Np m,) array."""
     if np.ndim(bound) == 0:
@@ -244,7 +271,17 @@ def cond_hessian(H: ArrayLike) -> float:
     """2-norm condition number (3.40) of a symmetric ``H``: largest over smallest eigenvalue.
 
     Equal to ``np.linalg.cond(H, 2)`` for positive definite ``H`` but uses ``eigvalsh``
-    instead of an SVD; ``inf`` if ``H`` is not positive definite.
+    instead of an SVD; ``inf`` if ``H`` is not positive definite, NaN if it is not finite.
     """
-    eig = np.linalg.eigvalsh(np.asarray(H, dtype=float))
-    return float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf")
+    return float(cond_hessians(np.asarray(H, dtype=float)[None])[0])
+
+
+def cond_hessians(H: FloatArray) -> FloatArray:
+    """:func:`cond_hessian` of each matrix of a (K, n, n) stack, in one batched ``eigvalsh``
+    (~3x less per matrix than one call each for n = 30)."""
+    out = np.full(H.shape[0], np.nan)
+    finite = np.isfinite(H).all(axis=(1, 2))
+    eig = np.linalg.eigvalsh(H[finite])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out[finite] = np.where(eig[:, 0] > 0, eig[:, -1] / eig[:, 0], np.inf)
+    return out

@@ -1,8 +1,15 @@
-"""Extended Kalman filter, thesis section 5.2.1, eqs (5.18)-(5.26)."""
+"""Extended Kalman filter, thesis section 5.2.1, eqs (5.18)-(5.26).
+
+The update (5.23)-(5.26) and the covariance prediction (5.22) are the functions
+:func:`update_equations` and :func:`predicted_covariance`, written with ``@``, ``.T`` and
+``/`` only, so the same code runs on numpy arrays (:class:`ExtendedKalmanFilter`) and on
+CasADi SX symbols (the compiled AUV filter of ``models/auv_casadi.py``: one implementation).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,8 +19,28 @@ from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symme
 # f(x, u, w) -> x_next and its Jacobians; h(x, v) -> y and its Jacobians (5.18).
 TransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
 MeasurementFn = Callable[[FloatArray, FloatArray], ArrayLike]
-# (x, u) -> (f(x, u, 0), df/dx at (x, u, 0)) in one evaluation, e.g. a compiled model.
-TransitionWithJacobianFn = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+
+
+def kalman_gain(PC: Any, S: Any) -> Any:
+    """K = P C' S^-1 (5.24); one measurement: S is 1 x 1 and the solve a division."""
+    if S.shape == (1, 1):
+        return PC / S[0, 0]
+    return np.linalg.solve(S.T, PC.T).T
+
+
+def update_equations(
+    x: Any, P: Any, innovation: Any, C: Any, L: Any, R_v: Any, eye: Any
+) -> tuple[Any, Any, Any]:
+    """(5.23)-(5.26): x_hat_k|k, P_k|k and K_k from x_hat_k|k-1, P_k|k-1, the innovation
+    y_k - h(x_hat_k|k-1, 0) and C_k, L_k (``eye``: the n x n identity)."""
+    S = C @ P @ C.T + L @ R_v @ L.T
+    K = kalman_gain(P @ C.T, S)  # (5.24)
+    return x + K @ innovation, symmetrise((eye - K @ C) @ P), K  # (5.25), (5.26)
+
+
+def predicted_covariance(A: Any, P: Any, G: Any, Q_w: Any) -> Any:
+    """P_k+1|k = A P A' + G Q_w G' (5.22), symmetrised."""
+    return symmetrise(A @ P @ A.T + G @ Q_w @ G.T)
 
 
 def finite_difference_jacobian(
@@ -63,9 +90,6 @@ class ExtendedKalmanFilter:
         Process and measurement noise covariances (5.11).
     x0, P0 : array_like
         Prior mean and covariance (5.19).
-    transition : callable, optional
-        Fast path: ``(x, u) -> (f(x, u, 0), df/dx(x, u, 0))`` in one call; used by
-        ``predict`` instead of ``f`` and ``jac_f_x`` (which must agree with it).
     """
 
     def __init__(
@@ -80,9 +104,8 @@ class ExtendedKalmanFilter:
         R_v: ArrayLike,
         x0: ArrayLike,
         P0: ArrayLike,
-        transition: TransitionWithJacobianFn | None = None,
     ) -> None:
-        self.f, self.h, self.transition = f, h, transition
+        self.f, self.h = f, h
         self.jac_f_x, self.jac_f_w = jac_f_x, jac_f_w
         self.jac_h_x, self.jac_h_v = jac_h_x, jac_h_v
         self.Q_w = as_matrix(Q_w)
@@ -100,25 +123,18 @@ class ExtendedKalmanFilter:
         if measurement_missing(y):
             self.gain = np.zeros_like(self.gain)
             return
-        x, P, v0 = self.x_hat, self.P, self._v0
+        x, v0 = self.x_hat, self._v0
         C = as_matrix(self.jac_h_x(x, v0))  # (5.23)
         L = as_matrix(self.jac_h_v(x, v0))
-        S = C @ P @ C.T + L @ self.R_v @ L.T
-        PC = P @ C.T
-        # (5.24); one measurement: S is 1 x 1 and the solve a division
-        K = PC / S[0, 0] if S.shape == (1, 1) else np.linalg.solve(S.T, PC.T).T
-        self.x_hat = x + K @ (y - as_vector(self.h(x, v0)))  # (5.25)
-        self.P = symmetrise((self._eye - K @ C) @ P)  # (5.26)
-        self.gain = K
+        innovation = y - as_vector(self.h(x, v0))
+        self.x_hat, self.P, self.gain = update_equations(
+            x, self.P, innovation, C, L, self.R_v, self._eye
+        )
 
     def predict(self, u: ArrayLike) -> None:
         """Prediction step (5.20)-(5.22) with input `u`."""
         x, u, w0 = self.x_hat, as_vector(u), self._w0
         G = as_matrix(self.jac_f_w(x, u, w0))
-        if self.transition is not None:
-            x_next, A = self.transition(x, u)  # (5.21), (5.20)
-            self.x_hat, A = as_vector(x_next), as_matrix(A)
-        else:
-            A = as_matrix(self.jac_f_x(x, u, w0))  # (5.20)
-            self.x_hat = as_vector(self.f(x, u, w0))  # (5.21)
-        self.P = symmetrise(A @ self.P @ A.T + G @ self.Q_w @ G.T)  # (5.22)
+        A = as_matrix(self.jac_f_x(x, u, w0))  # (5.20)
+        self.x_hat = as_vector(self.f(x, u, w0))  # (5.21)
+        self.P = predicted_covariance(A, self.P, G, self.Q_w)  # (5.22)

@@ -17,7 +17,15 @@ Functions (inputs and outputs are flat float arrays; each call is one C++ evalua
   rollout (3.36), the reduced affine models at every point of it, condensed into the
   prediction matrices [Phi | Gamma | w] of (3.42).
 - :func:`held_prediction`: the same for the LTV-LTI model (one point, held).
+- :func:`ltv_weighted_rows`, :func:`held_weighted_rows`: what the controllers call per step,
+  the weighted rows [L_i' Gamma_i | L_i' e_i] of the condensed cost (3.43), with
+  e = Phi z0 + w and W_i = L_i L_i' (Q, or S for the last block; ``control.condensed.
+  weight_root``): only the rows the cost weights (2 per stage, 4 at the end, instead of 5)
+  and no Phi, so ``control.condensed.condense_rows`` needs one 62 x 31 Gram product. The
+  recursion is that of :func:`ltv_prediction` (its oracle with ``condense``).
 - :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost``.
+- :func:`ekf_update`, :func:`ekf_predict`: the AUV EKF's two steps (``runs.auv.AuvEkf``), the
+  equations of ``estimation.ekf`` (``update_equations``, ``predicted_covariance``) on SX.
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
+from empc_cli.estimation.ekf import predicted_covariance, update_equations
 from empc_cli.models import auv
 
 Array = np.ndarray
@@ -105,6 +114,26 @@ def _prediction_sx(models: list[tuple[ca.SX, ca.SX, ca.SX]]) -> ca.SX:
     return ca.vertcat(*rows)
 
 
+def _weighted_rows_sx(
+    models: list[tuple[ca.SX, ca.SX, ca.SX]], z0: ca.SX, roots: tuple[tuple, tuple]
+) -> ca.SX:
+    """[L_i' Gamma_i | L_i' e_i], i = 0..Np-1, with Gamma_i the row block i of Gamma (3.42),
+    e_i = row block i of Phi z0 + w (the prediction under U = 0), L_i' the weight root of
+    ``roots`` (stage, terminal): Gamma_i = A_i Gamma_(i-1) + [0 | B_i in column i | 0],
+    e_i = A_i e_(i-1) + c_i, e_(-1) = z0."""
+    horizon = len(models)
+    stage, terminal = (ca.DM(np.asarray(root, dtype=float)) for root in roots)
+    rows: list[ca.SX] = []
+    gamma, e = None, z0
+    for i, (a, b, c) in enumerate(models):
+        injection = ca.horzcat(ca.SX(NZ, i), b, ca.SX(NZ, horizon - i - 1))
+        gamma = injection if gamma is None else ca.mtimes(a, gamma) + injection
+        e = ca.mtimes(a, e) + c
+        root = terminal if i == horizon - 1 else stage
+        rows.append(ca.mtimes(root, ca.horzcat(gamma, e)))
+    return ca.vertcat(*rows)
+
+
 def _row_major(matrix: ca.SX) -> ca.SX:
     return ca.densify(ca.vec(matrix.T))
 
@@ -144,6 +173,34 @@ def held_prediction(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
     ]
     out = _row_major(ca.vertcat(*rows))
     return ca.Function("auv_held_prediction", [x, beta], [out])
+
+
+@functools.cache
+def ltv_weighted_rows(
+    p: auv.AuvParams, dt: float, horizon: int, roots: tuple[tuple, tuple]
+) -> ca.Function:
+    """LTV model along a plan (as :func:`ltv_prediction`): (x0 (6), plan (Np)) -> the
+    weighted rows of :func:`_weighted_rows_sx`, row-major ((rows, Np + 1))."""
+    x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
+    step = euler_affine(p, dt)
+    x, models = x0, []
+    for i in range(horizon):
+        x, a, b, c = split_affine(step(x, plan[i]))
+        models.append((a, b, c))
+    out = _row_major(_weighted_rows_sx(models, x0[1:], roots))
+    return ca.Function("auv_ltv_weighted_rows", [x0, plan], [out])
+
+
+@functools.cache
+def held_weighted_rows(
+    p: auv.AuvParams, dt: float, horizon: int, roots: tuple[tuple, tuple]
+) -> ca.Function:
+    """LTV-LTI model (as :func:`held_prediction`): (x (6), beta) -> the weighted rows of
+    :func:`_weighted_rows_sx` of the affine model at (x, beta) held, row-major."""
+    x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
+    _, a, b, c = _euler_affine_sx(x, beta, dt, p)
+    out = _row_major(_weighted_rows_sx([(a, b, c)] * horizon, x[1:], roots))
+    return ca.Function("auv_held_weighted_rows", [x, beta], [out])
 
 
 def unpack_prediction(flat: Array, horizon: int, rollout: bool) -> tuple[Array | None, Array]:
@@ -195,3 +252,32 @@ def rollout_cost(
         z = x[1:]
         total += ca.bilin(Sm if i == horizon - 1 else Qm, z, z)
     return ca.Function("auv_rollout_cost", [x0, plan], [total])
+
+
+@functools.cache
+def ekf_update(measurement_row: tuple, measurement_var: float) -> ca.Function:
+    """(z (5), vec P (25, column-major), y) -> [z+ (5); vec P+ (25); K (5)]: the update
+    (5.23)-(5.26) of the AUV EKF, y = C z + v, C = ``measurement_row``, Var v =
+    ``measurement_var``."""
+    z, P_vec, y = ca.SX.sym("z", NZ), ca.SX.sym("P", NZ * NZ), ca.SX.sym("y")
+    P = ca.reshape(P_vec, NZ, NZ)  # column-major
+    C = ca.DM(np.asarray(measurement_row, dtype=float)[None, :])
+    z_new, P_new, K = update_equations(
+        z, P, y - ca.mtimes(C, z), C, ca.DM.eye(1), ca.DM([[measurement_var]]), ca.DM.eye(NZ)
+    )
+    out = ca.densify(ca.vertcat(z_new, ca.vec(P_new), K))
+    return ca.Function("auv_ekf_update", [z, P_vec, y], [out])
+
+
+@functools.cache
+def ekf_predict(p: auv.AuvParams, dt: float, process_var: tuple) -> ca.Function:
+    """(z (5), vec P (25), beta) -> [z+ (5); vec P+ (25)]: the prediction (5.20)-(5.22) of the
+    AUV EKF, z+ = Euler step (3.27) of [u0, z] with the surge held, A its Jacobian in z
+    (:func:`euler_affine`), G = I, Q_w = diag(``process_var``)."""
+    z, P_vec, beta = ca.SX.sym("z", NZ), ca.SX.sym("P", NZ * NZ), ca.SX.sym("beta")
+    P = ca.reshape(P_vec, NZ, NZ)  # column-major
+    x = ca.vertcat(p.surge_speed_m_s, z)
+    x_next, a, _, _ = split_affine(euler_affine(p, dt)(x, beta))
+    P_next = predicted_covariance(a, P, ca.DM.eye(NZ), ca.DM(np.diag(process_var)))
+    out = ca.densify(ca.vertcat(x_next[1:], ca.vec(P_next)))
+    return ca.Function("auv_ekf_predict", [z, P_vec, beta], [out])

@@ -199,12 +199,14 @@ class AuvEkf:
 
     Model: Euler step (3.27) of (3.19a) with zero disturbance plus additive process noise,
     z+ = f_d([u0, z], beta)[1:] + w_k, w_k ~ N(0, Q_w); y = kappa + v, v ~ N(0, R_v).
-    Jacobian: I + delta A[1:, 1:] with the analytic A of ``models.auv.jac_x``; the filter's
-    prediction evaluates both in one call of the compiled model (``auv_casadi.euler_affine``,
-    CasADi's derivative of the same expression, tested against ``jac_x``).
+    Jacobian: I + delta A[1:, 1:] with the analytic A of ``models.auv.jac_x``. With
+    ``compiled`` (the default) each of update and predict is one call of a CasADi function
+    (``auv_casadi.ekf_update`` / ``ekf_predict``: the equations of ``estimation.ekf`` on the
+    compiled model, CasADi's derivative of the same expression); ``compiled=False`` runs
+    :class:`~empc_cli.estimation.ExtendedKalmanFilter` on the numpy model, its test oracle.
     """
 
-    def __init__(self, p: auv.AuvParams, dt: float, s: EkfSettings) -> None:
+    def __init__(self, p: auv.AuvParams, dt: float, s: EkfSettings, compiled: bool = True) -> None:
         self.u0 = p.surge_speed_m_s
         n = auv.N_STATES - 1
         c = auv.MEASUREMENT_MATRIX[None, 1:]
@@ -217,15 +219,6 @@ class AuvEkf:
 
         def jac_f_x(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n) + dt * auv.jac_x(full(z), u[0], p)[1:, 1:]
-
-        from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
-
-        euler_affine = auv_casadi.Evaluator(auv_casadi.euler_affine(p, dt))
-        split_affine = auv_casadi.split_affine
-
-        def transition(z: Array, u: Array) -> tuple[Array, Array]:
-            x_next, a, _, _ = split_affine(euler_affine(full(z), u[0]))
-            return x_next[1:], a
 
         def jac_f_w(z: Array, u: Array, w: Array) -> Array:
             return np.eye(n)
@@ -250,8 +243,15 @@ class AuvEkf:
             [[s.measurement_noise_var]],
             s.initial_estimate,
             np.diag(s.initial_covariance),
-            transition=transition,
         )
+        self._update = self._predict = None
+        if compiled:
+            from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
+
+            update = auv_casadi.ekf_update(tuple(c[0]), float(s.measurement_noise_var))
+            predict = auv_casadi.ekf_predict(p, dt, tuple(s.process_noise_var))
+            self._update = auv_casadi.Evaluator(update)
+            self._predict = auv_casadi.Evaluator(predict)
         self.step_time_s = 0.0  # predict(beta_{k-1}) + update(y_k)
 
     @property
@@ -270,12 +270,27 @@ class AuvEkf:
 
     def update(self, y: ArrayLike) -> None:
         t0 = time.perf_counter()
-        self._ekf.update(y)
+        ekf = self._ekf
+        if self._update is None:
+            ekf.update(y)
+        elif np.isnan(y).any():  # (5.23)-(5.26) skipped, gain zero, as ExtendedKalmanFilter
+            ekf.gain = np.zeros_like(ekf.gain)
+        else:
+            n = ekf.x_hat.size
+            out = self._update(ekf.x_hat, ekf.P.ravel(order="F"), y[0])
+            ekf.x_hat, ekf.gain = out[:n], out[n + n * n :, None]
+            ekf.P = out[n : n + n * n].reshape(n, n, order="F")
         self.step_time_s += time.perf_counter() - t0
 
     def predict(self, u: ArrayLike) -> None:
         t0 = time.perf_counter()
-        self._ekf.predict(u)
+        ekf = self._ekf
+        if self._predict is None:
+            ekf.predict(u)
+        else:
+            n = ekf.x_hat.size
+            out = self._predict(ekf.x_hat, ekf.P.ravel(order="F"), u[0])
+            ekf.x_hat, ekf.P = out[:n], out[n:].reshape(n, n, order="F")
         self.step_time_s = time.perf_counter() - t0
 
 
@@ -323,6 +338,11 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     res = simulate(plant, controller, x0, steps, rng, estimator, all_hooks)
     names = list(auv.STATE_NAMES)
     groups = {"controller": res.rec.group("controller")}
+    # cond(H) of every step, after the loop in one batch (a diagnostic the control does
+    # not need: control/auv_mpc.py); its time spread evenly over the steps.
+    t_cond = time.perf_counter()
+    groups["controller"]["cond_hessian"] = controller.hessian_conditions()
+    groups["controller"]["cond_time_s"] = np.full(steps, (time.perf_counter() - t_cond) / steps)
     if estimator is not None:
         groups["estimator"] = res.rec.group("estimator")
     trace = Trace(
