@@ -46,6 +46,8 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
   is then the "previous plan" of the next step). ``qp_status``: the solver's
   :class:`~empc_cli.control.qp.QPStatus` (0 optimal, 1 inaccurate, 2 infeasible, 3 solver
   error, 4 non-finite data or solution). The applied input is always finite and in bounds.
+- The solver (DAQP) starts from the previous step's optimal active bounds shifted by one, as
+  the plan (3.35) (``qp.solve_box_qp``'s warm start: same optimum, fewer iterations).
 - ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
 - Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout, Jacobians and, for LTV
@@ -285,6 +287,7 @@ class AuvMpc:
         self.lb = np.full(s.horizon, -s.beta_max_rad)
         self.ub = np.full(s.horizon, s.beta_max_rad)
         self._hessians: list[Array] = []  # H (LTV, LTV-LTI) or R(k) (LTI) of every step
+        self._active: np.ndarray | None = None  # optimal active bounds of the previous QP
         from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
 
         # CasADi weighted prediction rows (models/auv_casadi.py) for LTV, LTV-LTI; the
@@ -350,7 +353,9 @@ class AuvMpc:
             qp = self.condensed_qp(x_hat, R, rows)
             self._hessians.append(qp.H)
         t3 = time.perf_counter()
-        result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
+        warm = None if self._active is None else np.append(self._active[1:], 0)  # as (3.35)
+        result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver, active=warm)
+        self._active = result.active
         if result.ok:
             self.plan, status = result.u, STATUS_OPTIMAL
         else:

@@ -28,7 +28,9 @@ With ``max_iterations = 1`` and no line search the first iterate is the C3 plan 
 0 = converged; 1 = iteration limit, line-search failure or a later QP failure: the last
 accepted iterate (cost never above the warm start's) is applied; 5 = fallback as C1-C6: the
 first QP failed, the shifted previous plan is applied. Times as in ``auv_mpc``; ``iterations``
-counts SQP iterations, ``qp_iterations`` the solver's. cond(H) of each step's first QP (as
+counts SQP iterations, ``qp_iterations`` the solver's. Each QP is warm started (DAQP) from
+the optimal active bounds of the previous one (at the first iteration: the previous step's
+last, shifted by one as the plan). cond(H) of each step's first QP (as
 C3's) is computed after the loop, as for C1-C6 (:meth:`AuvNmpc.hessian_conditions`).
 """
 
@@ -100,6 +102,7 @@ class AuvNmpc:
         self.lb = np.full(s.horizon, -s.beta_max_rad)
         self.ub = np.full(s.horizon, s.beta_max_rad)
         self._hessians: list[Array] = []  # H of the first QP of every step
+        self._active: np.ndarray | None = None  # optimal active bounds of the last QP
         from empc_cli.models import auv_casadi  # imports CasADi (~1 s): only when used
 
         # Compiled model (models/auv_casadi.py): the weighted LTV prediction rows along a
@@ -139,13 +142,15 @@ class AuvNmpc:
         J = self.cost(x_hat, U)
         status, qp_status, qp_iters, sqp_iters = STATUS_NOT_CONVERGED, 0, 0, 0
         lin_t = asm_t = solve_t = search_t = 0.0
+        active = None if self._active is None else np.append(self._active[1:], 0)  # as (3.35)
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
             rows = self.weighted_rows(x_hat, U)  # (3.36), (3.28), (3.42)
             t2 = time.perf_counter()
             qp = self.condensed_qp(x_hat, U, rows)  # (3.43)-(3.48)
             t3 = time.perf_counter()
-            result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
+            result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, self.s.qp_solver, active)
+            active = result.active  # warm start of the next QP (None after a failure)
             lin_t, asm_t = lin_t + t2 - t1, asm_t + t3 - t2
             solve_t += result.solve_time_s
             qp_status, qp_iters = int(result.status), qp_iters + result.iterations
@@ -175,6 +180,7 @@ class AuvNmpc:
             if step * float(np.max(np.abs(d))) <= self.sqp.step_tol_rad:
                 status = STATUS_CONVERGED
                 break
+        self._active = active
         self.plan = np.clip(U, -bound, bound)  # guards round-off only: U is in the box
         if not np.array_equal(self.plan, U):
             J = self.cost(x_hat, self.plan)

@@ -10,6 +10,13 @@ the 30-variable AUV QP it takes ~27 us, ~18x less than Clarabel (~13x with ``upd
 agrees with them to ~1e-8 in ``u``. :func:`solve_box_qp_cvxpy` is the readable reference
 (the test oracle) and :class:`CvxpyDppBoxQP` the cvxpy problem built once with Parameters.
 
+Warm start (DAQP): ``solve_box_qp(..., active=...)`` starts DAQP's active-set iteration
+from a guessed set of active bounds (e.g. the previous MPC step's, shifted); the result's
+``active`` is the optimal set in the same coding (0 inactive, 1 at the upper bound, 3 at the
+lower bound: DAQP's ``sense`` flags). The QP is strictly convex, so the optimum does not
+depend on the start (it agrees with the cold start to round-off); a warm start that does not
+end optimal is retried cold, so it never changes a status.
+
 No function here raises on a solver failure or returns NaN as if it were a solution: the
 status says what happened, ``u`` and ``obj`` are NaN unless the status is ``OPTIMAL``, and the
 caller falls back (e.g. to the shifted previous plan). Shape errors in the inputs, being
@@ -33,6 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intc]
 Method = Literal["daqp", "clarabel"]
 
 
@@ -56,6 +64,7 @@ class QPResult:
     solve_time_s: float
     iterations: int
     obj: float  # 1/2 u'Hu + g'u, without the constant of the MPC cost
+    active: IntArray | None = None  # DAQP: the active bounds at the optimum (module docstring)
 
     @property
     def ok(self) -> bool:
@@ -92,6 +101,7 @@ def _result(
     status: QPStatus,
     t0: float,
     iterations: int,
+    active: IntArray | None = None,
 ) -> QPResult:
     """Final checks shared by all solvers: finite solution clipped into the box, objective."""
     if status == QPStatus.OPTIMAL and (u is None or not np.isfinite(u).all()):
@@ -101,8 +111,8 @@ def _result(
         obj = float(0.5 * u @ H @ u + g @ u)
     else:
         u = np.full(g.shape, np.nan)
-        obj = float("nan")
-    return QPResult(u, status, time.perf_counter() - t0, iterations, obj)
+        obj, active = float("nan"), None
+    return QPResult(u, status, time.perf_counter() - t0, iterations, obj, active)
 
 
 # DAQP exit flags (daqp constants.h): 1 optimal, 2 soft-constraint optimum (no soft
@@ -127,13 +137,20 @@ _CLARABEL_STATUS = {
 }  # others (DualInfeasible, NumericalError, ...) -> SOLVER_ERROR
 
 
+ACTIVE_UPPER, ACTIVE_LOWER = 1, 3  # DAQP sense flags: ACTIVE, ACTIVE | LOWER
+
+
 def _solve_daqp(
-    H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
-) -> tuple[FloatArray, QPStatus, int]:
+    H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, active: IntArray | None = None
+) -> tuple[FloatArray, QPStatus, int, IntArray]:
     nu = g.shape[0]
-    sense = np.zeros(nu, dtype=np.intc)  # 0: inequality; bounds only, so A has no rows
+    # sense 0: inequality (bounds only, so A has no rows); 1 / 3: start active (warm start)
+    sense = np.zeros(nu, dtype=np.intc) if active is None else np.array(active, dtype=np.intc)
     u, _, exitflag, info = daqp.solve(H, g, np.zeros((0, nu)), ub, lb, sense)
-    return u, _DAQP_STATUS.get(exitflag, QPStatus.SOLVER_ERROR), int(info["iterations"])
+    lam = info["lam"]
+    optimum = np.where(lam > 0, ACTIVE_UPPER, np.where(lam < 0, ACTIVE_LOWER, 0))
+    status = _DAQP_STATUS.get(exitflag, QPStatus.SOLVER_ERROR)
+    return u, status, int(info["iterations"]), optimum.astype(np.intc)
 
 
 def _upper_csc(H: FloatArray) -> sparse.csc_matrix:
@@ -183,17 +200,23 @@ def _solve_clarabel(
     return _clarabel_outcome(_clarabel_solver(H, g, lb, ub, presolve=True))
 
 
-_SOLVERS = {"daqp": _solve_daqp, "clarabel": _solve_clarabel}
+_SOLVERS = ("daqp", "clarabel")
 
 
 def solve_box_qp(
-    H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike, method: Method = "daqp"
+    H: ArrayLike,
+    g: ArrayLike,
+    lb: ArrayLike,
+    ub: ArrayLike,
+    method: Method = "daqp",
+    active: IntArray | None = None,
 ) -> QPResult:
     """Solve ``min 1/2 U'HU + g'U  s.t.  lb <= U <= ub`` with DAQP or Clarabel (QP (2.8)).
 
     ``H`` (n, n) symmetric positive definite (DAQP reports a non-convex ``H`` as
     ``SOLVER_ERROR``; Clarabel does not check), ``g`` (n,), ``lb``/``ub`` scalar or (n,)
-    (+-inf for no bound). Never raises on solver failure; see :class:`QPStatus`.
+    (+-inf for no bound); ``active`` (n,) a DAQP warm start (module docstring; ignored by
+    Clarabel). Never raises on solver failure; see :class:`QPStatus`.
     """
     t0 = time.perf_counter()
     if method not in _SOLVERS:
@@ -202,10 +225,16 @@ def solve_box_qp(
     if not _data_finite(H, g, lb, ub):
         return _result(H, g, lb, ub, None, QPStatus.NON_FINITE, t0, 0)
     try:
-        u, status, iterations = _SOLVERS[method](H, g, lb, ub)
+        if method == "clarabel":
+            u, status, iterations = _solve_clarabel(H, g, lb, ub)
+            return _result(H, g, lb, ub, u, status, t0, iterations)
+        u, status, iterations, optimum = _solve_daqp(H, g, lb, ub, active)
+        if status != QPStatus.OPTIMAL and active is not None:  # retry cold (docstring)
+            u, status, more, optimum = _solve_daqp(H, g, lb, ub)
+            iterations += more
     except Exception:  # any solver-side failure becomes a status, never an exception
         return _result(H, g, lb, ub, None, QPStatus.SOLVER_ERROR, t0, 0)
-    return _result(H, g, lb, ub, u, status, t0, iterations)
+    return _result(H, g, lb, ub, u, status, t0, iterations, optimum)
 
 
 class ClarabelBoxQP:

@@ -370,17 +370,18 @@ BENCH_FIELDS = ("linearise_time_s", "assemble_time_s", "cond_time_s", "solve_tim
 def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTROLLERS) -> str:
     """Per-step median times of closed loops of ``config`` (its offset, duration, estimator)
     for each controller, as a printable table: the parts of the controller step, the EKF
-    step (predict + update), the whole controller step (median and max), and the ratio
-    (whole step) / (solver call), with and without the condition-number diagnostic. For C7
-    the parts are summed over its SQP iterations (``line search`` = its cost evaluations)."""
+    step (predict + update), the whole controller step (median and max), the ratio
+    (whole step) / (solver call), and cond(H), computed after the loop in one batch (not
+    part of the step), per step. For C7 the parts are summed over its SQP iterations
+    (``search`` = its line-search cost evaluations)."""
     header = (
-        f"{'':<4}{'linearise':>10}{'assemble':>10}{'cond(H)':>9}{'solve':>9}{'search':>9}"
-        f"{'EKF':>8}{'step':>9}{'max step':>10}{'step/solve':>11}{'w/o cond':>9}"
+        f"{'':<4}{'linearise':>10}{'assemble':>10}{'solve':>9}{'search':>9}"
+        f"{'EKF':>8}{'step':>9}{'max step':>10}{'step/solve':>11}{'cond(H)':>9}"
     )
     lines = [
         f"median per step in microseconds over {steps_of(config)} steps from "
         f"{config['run']['offset_m']:g} m, estimator {config['run']['estimator']}, "
-        f"QP solver {config['mpc']['qp_solver']}",
+        f"QP solver {config['mpc']['qp_solver']}; cond(H): after the loop, per step",
         header,
     ]
     for controller in controllers:
@@ -391,13 +392,12 @@ def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTR
         search_us = float(np.median(search)) * 1e6 if search is not None else float("nan")
         step = float(np.median(ctl["step_time_s"])) * 1e6
         step_max = float(np.max(ctl["step_time_s"])) * 1e6
-        no_cond = float(np.median(ctl["step_time_s"] - ctl["cond_time_s"])) * 1e6
         ekf = trace.groups.get("estimator", {}).get("step_time_s")
         ekf_us = float(np.median(ekf)) * 1e6 if ekf is not None else float("nan")
         solve = med["solve_time_s"]
         lines.append(
             f"{controller:<4}{med['linearise_time_s']:>10.1f}{med['assemble_time_s']:>10.1f}"
-            f"{med['cond_time_s']:>9.1f}{solve:>9.1f}{search_us:>9.1f}{ekf_us:>8.1f}"
-            f"{step:>9.1f}{step_max:>10.1f}{step / solve:>11.2f}{no_cond / solve:>9.2f}"
+            f"{solve:>9.1f}{search_us:>9.1f}{ekf_us:>8.1f}"
+            f"{step:>9.1f}{step_max:>10.1f}{step / solve:>11.2f}{med['cond_time_s']:>9.1f}"
         )
     return "\n".join(lines)
