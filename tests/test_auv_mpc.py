@@ -143,7 +143,7 @@ def test_failed_solve_applies_the_shifted_previous_plan(spec, params, monkeypatc
     assert info["status"] == 0
     plan = mpc.plan.copy()
 
-    def failing(H, g, lb, ub, method="daqp"):
+    def failing(H, g, lb, ub, method="daqp", active=None):
         return QPResult(np.full(g.shape, np.nan), QPStatus.SOLVER_ERROR, 1e-6, 0, float("nan"))
 
     monkeypatch.setattr(auv_mpc, "solve_box_qp", failing)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from empc_cli.control.condensed import cond_hessian, condense, lti_sequence
+from empc_cli.control.condensed import cond_hessian, cond_hessians, condense, lti_sequence
 from empc_cli.control.qp import (
     ClarabelBoxQP,
     CvxpyDppBoxQP,
@@ -168,3 +168,27 @@ def test_infeasible_box_is_not_optimal(solve):
 def test_infeasible_box_reported_as_infeasible(method):
     res = solve_box_qp(np.eye(2), np.ones(2), [0.0, 1.0], [1.0, 0.0], method=method)
     assert res.status == QPStatus.INFEASIBLE
+
+
+def test_daqp_warm_start_same_optimum_fewer_iterations(ltv_qp):
+    """A warm start from the optimal active set ends at the cold optimum in fewer iterations;
+    a wrong start (every bound active at the wrong side) still ends at the optimum."""
+    _, qp = ltv_qp
+    cold = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    assert cold.ok and np.count_nonzero(cold.active) > 0  # the optimum hits the bounds
+    np.testing.assert_array_equal(cold.active == 1, cold.u >= qp.ub - 1e-12)
+    warm = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, active=cold.active)
+    assert warm.ok and warm.iterations < cold.iterations
+    np.testing.assert_allclose(warm.u, cold.u, atol=1e-12)
+    np.testing.assert_array_equal(warm.active, cold.active)
+    wrong = np.where(cold.active == 1, 3, 1).astype(np.intc)
+    res = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, active=wrong)
+    assert res.ok
+    np.testing.assert_allclose(res.u, cold.u, atol=1e-10)
+
+
+def test_cond_hessians_is_cond_hessian_per_matrix(ltv_qp):
+    _, qp = ltv_qp
+    stack = np.stack([qp.H, np.diag([1.0, -1.0] * (NP * M // 2)), np.full_like(qp.H, np.nan)])
+    batch = cond_hessians(stack)
+    assert batch[0] == cond_hessian(qp.H) and batch[1] == np.inf and np.isnan(batch[2])

@@ -72,7 +72,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import solve_discrete_are
+from scipy.linalg import block_diag, solve_discrete_are
 
 from empc_cli.control.condensed import (
     CondensedQP,
@@ -242,7 +242,7 @@ class _LtiData:
         weights[-1] = S
         Gamma = self.prediction.Gamma
         self.W_Gamma = (weights @ Gamma.reshape(Np, N_PRED, Np)).reshape(Np * N_PRED, Np)
-        self.weights = weights
+        self.W = block_diag(*weights)  # Qhat (3.45), last block S: one matvec per step
         H0 = Gamma.T @ self.W_Gamma
         self.H0 = H0 + H0.T  # 2 Gamma' Qhat Gamma of (3.43)
         eig = np.linalg.eigvalsh(self.H0)
@@ -255,9 +255,9 @@ class _LtiData:
         """The condensed QP of ``condense`` for initial state ``z0`` and weight R."""
         Np = self.lb.size
         e = self.prediction.Phi @ z0 + self.prediction.w
-        We = (self.weights @ e.reshape(Np, N_PRED, 1)).ravel()
-        H = self.H0 + 2.0 * R * np.eye(Np)
-        const = float(e @ We + z0 @ self.Q @ z0)
+        H = self.H0.copy()
+        H.flat[:: Np + 1] += 2.0 * R  # + 2 R I
+        const = float(e @ (self.W @ e) + z0 @ self.Q @ z0)
         g = 2.0 * (self.W_Gamma.T @ e)
         return CondensedQP(H, g, const, self.lb, self.ub, z0, self.prediction)
 
