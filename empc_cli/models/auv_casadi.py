@@ -199,7 +199,20 @@ def held_weighted_rows(
     :func:`_weighted_rows_sx` of the affine model at (x, beta) held, row-major."""
     x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
     _, a, b, c = _euler_affine_sx(x, beta, dt, p)
-    out = _row_major(_weighted_rows_sx([(a, b, c)] * horizon, x[1:], roots))
+    # Held model: Gamma_i = [A^i B, ..., A B, B, 0, ...], so L' A^k B is computed once per k
+    # and per root (as held_prediction's A^k B), not once per block.
+    stage, terminal = (ca.DM(np.asarray(root, dtype=float)) for root in roots)
+    responses, e, rows = [b], x[1:], []
+    for _ in range(1, horizon):
+        responses.append(ca.mtimes(a, responses[-1]))
+    weighted = {id(root): [ca.mtimes(root, r) for r in responses] for root in (stage, terminal)}
+    for i in range(horizon):
+        e = ca.mtimes(a, e) + c
+        root = terminal if i == horizon - 1 else stage
+        blocks = weighted[id(root)][i::-1]
+        zeros = ca.SX(root.size1(), horizon - i - 1)
+        rows.append(ca.horzcat(*blocks, zeros, ca.mtimes(root, e)))
+    out = _row_major(ca.vertcat(*rows))
     return ca.Function("auv_held_weighted_rows", [x, beta], [out])
 
 
