@@ -11,7 +11,12 @@ printed are the medians, their ratio, and the largest difference of the outputs:
   C7 per SQP iteration); numpy ``ltv_along_plan`` + ``prediction_matrices``.
 - held prediction: the same at one point (C5, C6); numpy ``affine_at`` + ``prediction_matrices``.
 - plant RK4 step with the pose, 4 substeps; numpy ``rk4_step_with_position``.
-- EKF transition: Euler step and its Jacobian; numpy ``euler_step`` + ``jac_x``.
+- LTV QP / held QP: what C3, C4 (C7 per SQP iteration) and C5, C6 build per step: H, g and
+  the constant of the condensed QP (3.43); numpy ``ltv_along_plan`` / ``affine_at`` +
+  ``condense``, against the compiled weighted rows + ``condense_rows``.
+- EKF step: update (5.23)-(5.26) + prediction (5.20)-(5.22) of the AUV EKF
+  (``runs.auv.AuvEkf``): ``ExtendedKalmanFilter`` on the numpy model against the two
+  compiled calls.
 - C7 cost J(U) along the rollout; numpy ``nonlinear_cost``.
 Also the time to build the CasADi functions (once per process).
 """
@@ -22,16 +27,27 @@ import time
 
 import numpy as np
 
-from empc_cli.control.auv_mpc import MpcSettings, affine_at, ltv_along_plan
+from empc_cli.control.auv_mpc import AuvMpc, MpcSettings, affine_at, ltv_along_plan
 from empc_cli.control.auv_nmpc import nonlinear_cost
-from empc_cli.control.condensed import prediction_matrices
+from empc_cli.control.condensed import condense, prediction_matrices
 from empc_cli.models import auv
 from empc_cli.runs import resolve_config
+from empc_cli.runs.auv import AuvEkf, EkfSettings
 
 
 def joined(model) -> np.ndarray:
     pred = prediction_matrices(model.A, model.B, model.c)
     return pred.matrix
+
+
+def qp_data(qp) -> np.ndarray:
+    return np.concatenate([qp.H.ravel(), qp.g, [qp.const]])
+
+
+def ekf_step(ekf: AuvEkf) -> np.ndarray:
+    ekf.update(np.array([20.0]))
+    ekf.predict(np.array([0.1]))
+    return np.concatenate([ekf.x_hat, ekf.P.ravel()])
 
 
 def main() -> None:
@@ -46,15 +62,25 @@ def main() -> None:
     ltv = ac.Evaluator(ac.ltv_prediction(p, dt, Np))
     held = ac.Evaluator(ac.held_prediction(p, dt, Np))
     plant = ac.Evaluator(ac.plant_step(p, dt, 4))
-    euler = ac.Evaluator(ac.euler_affine(p, dt))
     Q = np.diag([0.0, 0.0, s.theta_weight, s.kappa_weight, 0.0])
     S = 2.0 * Q  # any weights: only the evaluation is timed
     cost = ac.Evaluator(ac.rollout_cost(p, dt, Np, tuple(map(tuple, Q)), tuple(map(tuple, S)), 1.0))
+    ltv_mpc = AuvMpc(p, MpcSettings.from_spec({"mpc": {**config["mpc"], "controller": "C3"}}))
+    held_mpc = AuvMpc(p, MpcSettings.from_spec({"mpc": {**config["mpc"], "controller": "C5"}}))
+    ekf_compiled = AuvEkf(p, dt, EkfSettings.from_spec(config))
     t2 = time.perf_counter()
+    ekf_numpy = AuvEkf(p, dt, EkfSettings.from_spec(config), compiled=False)
+    R = s.input_weight
 
     rng = np.random.default_rng(0)
     x = np.array([1.2, 0.1, 0.02, 0.05, 30.0, 0.001])
     plan, pose = rng.uniform(-0.5, 0.5, Np), np.array([10.0, 2.0, 0.1])
+    shifted = np.append(plan[:-1], 0.0)  # the controllers' shifted plan (3.35) ...
+    ltv_mpc.plan = held_mpc.plan = np.append(0.1, plan[:-1])  # ... of this previous plan
+
+    def numpy_qp(model, mpc: AuvMpc) -> np.ndarray:
+        return qp_data(condense(model.A, model.B, x[1:], mpc.Q, R, mpc.S, c=model.c))
+
     cases = {
         "LTV prediction": (
             lambda: joined(ltv_along_plan(x, plan, p, dt)[0]),
@@ -68,24 +94,22 @@ def main() -> None:
             lambda: np.concatenate(auv.rk4_step_with_position(x, pose, 0.1, 0.3, dt, 4, p)),
             lambda: plant(x, pose, 0.1, 0.3),
         ),
-        "EKF transition": (
-            lambda: np.concatenate(
-                [
-                    auv.euler_step(x, 0.1, dt, p)[1:],
-                    (np.eye(5) + dt * auv.jac_x(x, 0.1, p)[1:, 1:]).ravel(),
-                ]
-            ),
-            lambda: np.concatenate(
-                [ac.split_affine(euler(x, 0.1))[0][1:], ac.split_affine(euler(x, 0.1))[1].ravel()]
-            ),
+        "LTV QP": (
+            lambda: numpy_qp(ltv_along_plan(x, shifted, p, dt)[0], ltv_mpc),
+            lambda: qp_data(ltv_mpc.condensed_qp(x, R)),
         ),
+        "held QP": (
+            lambda: numpy_qp(affine_at(x, 0.1, p, dt, Np), held_mpc),
+            lambda: qp_data(held_mpc.condensed_qp(x, R)),
+        ),
+        "EKF step": (lambda: ekf_step(ekf_numpy), lambda: ekf_step(ekf_compiled)),
         "C7 cost J(U)": (
             lambda: np.array([nonlinear_cost(x, plan, Q, S, 1.0, p, dt)]),
             lambda: cost(x, plan),
         ),
     }
     print(f"cores={os.cpu_count()}, numpy {np.__version__}, {repeats} interleaved calls each")
-    print(f"import casadi {t1 - t0:.2f} s, build the five functions {t2 - t1:.2f} s")
+    print(f"import casadi {t1 - t0:.2f} s, build the functions {t2 - t1:.2f} s")
     print(f"{'':<17}{'numpy us':>10}{'CasADi us':>11}{'ratio':>8}{'max |diff|':>12}")
     for name, (reference, compiled) in cases.items():
         times = np.empty((repeats, 2))
