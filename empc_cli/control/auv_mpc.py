@@ -232,19 +232,19 @@ def terminal_weight(p: auv.AuvParams, s: MpcSettings) -> Array:
 
 
 class _LtiData:
-    """Everything of the LTI condensed QP that does not change between steps."""
+    """Everything of the LTI condensed QP that does not change between steps: the weighted
+    rows ``L' [Gamma | Phi | w]`` of :func:`~empc_cli.control.condensed.condense_rows`
+    (W_i = L_i L_i', ``weight_root``) and the Hessian part 2 Gamma' Qhat Gamma (3.43)."""
 
     def __init__(self, model: AffineModel, Q: Array, S: Array, s: MpcSettings) -> None:
         Np = s.horizon
         self.prediction: Prediction = prediction_matrices(model.A, model.B, model.c)
-        weights = np.empty((Np, N_PRED, N_PRED))
-        weights[:] = Q
-        weights[-1] = S
-        Gamma = self.prediction.Gamma
-        self.W_Gamma = (weights @ Gamma.reshape(Np, N_PRED, Np)).reshape(Np * N_PRED, Np)
-        self.W = block_diag(*weights)  # Qhat (3.45), last block S: one matvec per step
-        H0 = Gamma.T @ self.W_Gamma
-        self.H0 = H0 + H0.T  # 2 Gamma' Qhat Gamma of (3.43)
+        roots = block_diag(*([weight_root(Q)] * (Np - 1)), weight_root(S))
+        self.rows_U = roots @ self.prediction.Gamma
+        self.rows_x0 = roots @ self.prediction.Phi
+        self.rows_w = roots @ self.prediction.w
+        H0 = self.rows_U.T @ self.rows_U
+        self.H0 = H0 + H0.T  # 2 Gamma' Qhat Gamma of (3.43), exactly symmetric
         eig = np.linalg.eigvalsh(self.H0)
         self.eig_min, self.eig_max = float(eig[0]), float(eig[-1])
         self.Q = Q
@@ -253,12 +253,11 @@ class _LtiData:
 
     def qp(self, z0: Array, R: float) -> CondensedQP:
         """The condensed QP of ``condense`` for initial state ``z0`` and weight R."""
-        Np = self.lb.size
-        e = self.prediction.Phi @ z0 + self.prediction.w
+        rows_e = self.rows_x0 @ z0 + self.rows_w  # L' e, e = Phi z0 + w
         H = self.H0.copy()
-        H.flat[:: Np + 1] += 2.0 * R  # + 2 R I
-        const = float(e @ (self.W @ e) + z0 @ self.Q @ z0)
-        g = 2.0 * (self.W_Gamma.T @ e)
+        H.flat[:: self.lb.size + 1] += 2.0 * R  # + 2 R I
+        g = 2.0 * (self.rows_U.T @ rows_e)
+        const = float(rows_e @ rows_e + z0 @ self.Q @ z0)
         return CondensedQP(H, g, const, self.lb, self.ub, z0, self.prediction)
 
     def cond(self, R: float) -> float:
