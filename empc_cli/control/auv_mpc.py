@@ -355,11 +355,11 @@ class AuvMpc:
         warm = None if self._active is None else np.append(self._active[1:], 0)  # as (3.35)
         result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver, active=warm)
         self._active = result.active
-        if result.ok:
-            self.plan, status = result.u, STATUS_OPTIMAL
+        if result.ok:  # the solver's objective of its u is qp.cost(u) without the constant
+            self.plan, status, cost = result.u, STATUS_OPTIMAL, result.obj + qp.const
         else:
             self.plan, status = np.append(self.plan[1:], 0.0), STATUS_FALLBACK  # (3.35)
-        cost = qp.cost(self.plan)
+            cost = qp.cost(self.plan)
         info: dict[str, float | int] = {
             "status": status,
             "qp_status": int(result.status),
