@@ -27,6 +27,7 @@ recomputed from it, so all solvers report the same quantity.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -107,7 +108,7 @@ def _result(
     active: IntArray | None = None,
 ) -> QPResult:
     """Final checks shared by all solvers: finite solution clipped into the box, objective."""
-    if status == QPStatus.OPTIMAL and (u is None or not np.isfinite(u).all()):
+    if status == QPStatus.OPTIMAL and (u is None or not math.isfinite(u.sum())):  # as above
         status = QPStatus.NON_FINITE
     if status == QPStatus.OPTIMAL:
         # remove bound violations within the solver tolerance (np.clip, ~4x faster)
@@ -144,13 +145,19 @@ _CLARABEL_STATUS = {
 ACTIVE_UPPER, ACTIVE_LOWER = 1, 3  # DAQP sense flags: ACTIVE, ACTIVE | LOWER
 
 
+@functools.cache
+def _no_rows(nu: int) -> FloatArray:
+    """The empty (0, nu) constraint matrix of a box QP (DAQP only reads it)."""
+    return np.zeros((0, nu))
+
+
 def _solve_daqp(
     H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, active: IntArray | None = None
 ) -> tuple[FloatArray, QPStatus, int, IntArray]:
     nu = g.shape[0]
     # sense 0: inequality (bounds only, so A has no rows); 1 / 3: start active (warm start)
     sense = np.zeros(nu, dtype=np.intc) if active is None else np.array(active, dtype=np.intc)
-    u, _, exitflag, info = daqp.solve(H, g, np.zeros((0, nu)), ub, lb, sense)
+    u, _, exitflag, info = daqp.solve(H, g, _no_rows(nu), ub, lb, sense)
     lam = info["lam"]
     optimum = (lam > 0).astype(np.intc)  # ACTIVE_UPPER where lam > 0
     optimum[lam < 0] = ACTIVE_LOWER
