@@ -30,8 +30,8 @@ accepted iterate (cost never above the warm start's) is applied; 5 = fallback as
 first QP failed, the shifted previous plan is applied. Times as in ``auv_mpc``; ``iterations``
 counts SQP iterations, ``qp_iterations`` the solver's. Each QP is warm started (DAQP) from
 the optimal active bounds of the previous one (at the first iteration: the previous step's
-last, shifted by one as the plan). cond(H) of each step's first QP (as
-C3's) is computed after the loop, as for C1-C6 (:meth:`AuvNmpc.hessian_conditions`).
+last, shifted by one as the plan). cond(H) of each step's first QP (as C3's) is computed
+after the loop, as for C1-C6 (:meth:`AuvNmpc.hessian_conditions`).
 """
 
 from __future__ import annotations
