@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -148,3 +149,28 @@ def test_full_disk_trace_export_and_table(full_disk):
         write_rows(str(full_disk / "sweeps" / "t.h5"), 0, 3)
     assert sorted(p.name for p in full_disk.iterdir()) == ["filler", "sweeps"]
     assert not any((full_disk / "sweeps").glob("*.h5"))
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {"x": np.ones(3), "cost": float("nan")},
+        {"P": np.array([[1.0, np.inf]])},
+        {"cost": np.int64(3), "x_hat": np.array([-np.inf])},
+        {"x": np.array([np.inf]), "u": np.array([-np.inf])},  # inf - inf: the sum is NaN
+        {"cost": [1.0, float("nan")]},
+    ],
+)
+def test_guard_finite_names_the_non_finite_value(values: dict[str, object]) -> None:
+    from empc_cli.core.loop import _guard_finite
+    from empc_cli.errors import RunFailed
+
+    with pytest.raises(RunFailed, match="non-finite"):
+        _guard_finite(7, **values)
+
+
+def test_guard_finite_passes_finite_values_whose_sum_overflows() -> None:
+    from empc_cli.core.loop import _guard_finite
+
+    with np.errstate(over="ignore"):
+        _guard_finite(7, x=np.full(3, 1e308), cost=2, u=[1.0])

@@ -14,6 +14,7 @@ preallocated on first use (no ``np.append`` per step).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -125,7 +126,19 @@ def _costs(info: dict[str, object]) -> dict[str, object]:
 
 
 def _guard_finite(k: int, **values: object) -> None:
-    """Stop the run when a state, estimate, input, covariance or cost is not finite."""
+    """Stop the run when a state, estimate, input, covariance or cost is not finite.
+
+    Fast path: one sum of all values is finite only when every value is; an overflowing sum
+    of finite values falls through to the exact per-value check, which then passes.
+    """
+    total = 0.0
+    try:
+        for value in values.values():
+            total += value.sum() if isinstance(value, np.ndarray) else float(value)  # type: ignore[arg-type]
+    except TypeError:  # a value that is not a number or an array: the exact check names it
+        total = math.nan
+    if math.isfinite(total):
+        return
     for name, value in values.items():
         arr = np.asarray(value, dtype=float)
         if not np.all(np.isfinite(arr)):
