@@ -3,7 +3,7 @@
     python benchmarks/bench_auv_model.py [REPEATS]
 
 Per function, the numpy code of ``models.auv`` / ``control`` (the test oracle) and the
-compiled CasADi function of ``models.auv_casadi`` that replaces it at run time are called
+compiled CasADi function of ``model_casadi`` that replaces it at run time are called
 in turn REPEATS times (default 2000) on the same inputs, so machine load hits both alike;
 printed are the medians, their ratio, and the largest difference of the outputs:
 

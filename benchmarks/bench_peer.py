@@ -3,7 +3,7 @@
     pip install -e '.[bench]'         # do-mpc (CasADi + IPOPT)
     python benchmarks/bench_peer.py [STATES]
 
-Same problem as C7 (control/auv_nmpc.py): the model is the Euler step (3.27) of the AUV
+Same problem as C7 (studies/auv/nmpc.py): the model is the Euler step (3.27) of the AUV
 (3.19a) built from the numpy model's own expressions (models/auv_casadi.rates_sx), the
 horizon Np, the stage cost z'Qz + R_c beta^2 on z = x[1:], the terminal cost z'Sz, and
 |beta| <= beta_max; do-mpc solves it with IPOPT (exact Hessian, warm started from its

@@ -3,7 +3,7 @@
 The update (5.23)-(5.26) and the covariance prediction (5.22) are the functions
 :func:`update_equations` and :func:`predicted_covariance`, written with ``@``, ``.T`` and
 ``/`` only, so the same code runs on numpy arrays (:class:`ExtendedKalmanFilter`) and on
-CasADi SX symbols (the compiled AUV filter of ``models/auv_casadi.py``: one implementation).
+CasADi SX symbols (the compiled AUV filter of ``studies/auv/model_casadi.py``: one implementation).
 """
 
 from __future__ import annotations

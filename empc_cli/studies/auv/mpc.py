@@ -34,7 +34,7 @@ Prediction models:
   over the horizon.
 
 The condensed QP (3.42)-(3.48) comes from :func:`empc_cli.control.condensed.condense_prediction`
-on the prediction matrices of the compiled model ``models/auv_casadi.py`` (the numpy
+on the prediction matrices of the compiled model ``studies/auv/model_casadi.py`` (the numpy
 :func:`ltv_along_plan`, :func:`affine_at` and ``condense`` are its test oracle), or from the
 precomputed LTI data and is solved by
 :func:`empc_cli.control.qp.solve_box_qp` (``qp_solver``, DAQP by default).
@@ -52,7 +52,7 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
 - Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout, Jacobians and, for LTV
   and LTV-LTI, the weighted prediction rows of (3.42)-(3.43): one call of the CasADi model
-  of ``models/auv_casadi.py``), ``assemble_time_s`` (the rest of the condensed QP),
+  of ``studies/auv/model_casadi.py``), ``assemble_time_s`` (the rest of the condensed QP),
   ``solve_time_s`` (the solver call), ``step_time_s`` (the whole ``control`` call).
 
 The condition number of H (3.43), a diagnostic the control does not need, is not computed
@@ -60,7 +60,7 @@ in the step: the controller keeps each step's H (LTV, LTV-LTI) or R(k) (LTI) and
 :meth:`AuvMpc.hessian_conditions` gives cond(H) of every step after the loop, in one batched
 ``eigvalsh`` (``condensed.cond_hessians``; NaN where H is not finite, inf where it is not
 positive definite). The run records it as ``controller/cond_hessian`` with the batch's time
-spread over the steps as ``controller/cond_time_s`` (runs/auv.py).
+spread over the steps as ``controller/cond_time_s`` (studies/auv/run.py).
 """
 
 from __future__ import annotations
@@ -282,7 +282,7 @@ class AuvMpc:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # CasADi weighted prediction rows (models/auv_casadi.py) for LTV, LTV-LTI; the
+        # CasADi weighted prediction rows (studies/auv/model_casadi.py) for LTV, LTV-LTI; the
         # numpy ltv_along_plan / affine_at + condense are their test oracle.
         self._compiled = None
         roots = tuple(tuple(map(tuple, weight_root(W))) for W in (self.Q, self.S))
@@ -305,7 +305,7 @@ class AuvMpc:
         return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
 
     def weighted_rows(self, x_hat: Array) -> Array:
-        """The compiled weighted prediction rows of this step (``models.auv_casadi``): LTV
+        """The compiled weighted prediction rows of this step (``model_casadi``): LTV
         along the shifted plan (3.35), or LTV-LTI at (x_hat, beta_{k-1})."""
         assert self._compiled is not None, "the LTI QP is precomputed"
         if self.s.model == "ltv":

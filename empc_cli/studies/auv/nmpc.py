@@ -11,7 +11,7 @@ rolled out from the estimate, not from a linearisation. The NLP in U = (beta_0..
 is solved by a Gauss-Newton SQP of our own (no IPOPT: the NLP has box constraints only, so
 each SQP subproblem is exactly the C3 condensed box QP). The rollout, its Jacobians, the
 weighted prediction rows of the condensed QP and J(U) are evaluated by the compiled model of
-``models/auv_casadi.py`` (the same expressions as ``models.auv``; ``nonlinear_cost`` and
+``studies/auv/model_casadi.py`` (the same expressions as ``models.auv``; ``nonlinear_cost`` and
 ``ltv_along_plan`` with ``condense`` are the test oracles):
 
 1. iterate U^0 = the previous plan shifted by one with 0 appended (3.35), as C3;
@@ -27,7 +27,7 @@ With ``max_iterations = 1`` and no line search the first iterate is the C3 plan 
 (tests/test_auv_nmpc.py). Status codes (recorded per step under ``controller/``):
 0 = converged; 1 = iteration limit, line-search failure or a later QP failure: the last
 accepted iterate (cost never above the warm start's) is applied; 5 = fallback as C1-C6: the
-first QP failed, the shifted previous plan is applied. Times as in ``auv_mpc``; ``iterations``
+first QP failed, the shifted previous plan is applied. Times as in ``mpc``; ``iterations``
 counts SQP iterations, ``qp_iterations`` the solver's. Each QP is warm started (DAQP) from
 the optimal active bounds of the previous one (at the first iteration: the previous step's
 last, shifted by one as the plan). cond(H) of each step's first QP (as C3's) is computed
@@ -105,7 +105,7 @@ class AuvNmpc:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # Compiled model (models/auv_casadi.py): the weighted LTV prediction rows along a
+        # Compiled model (studies/auv/model_casadi.py): the weighted LTV prediction rows along a
         # plan and J(U); the numpy ltv_along_plan + condense and nonlinear_cost are their
         # test oracles.
         dt = s.sample_time_s

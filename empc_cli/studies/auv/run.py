@@ -181,7 +181,7 @@ class AuvPlant:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # rk4_step_with_position compiled (models/auv_casadi.py; the numpy one is its oracle)
+        # rk4_step_with_position compiled (studies/auv/model_casadi.py; the numpy one is its oracle)
         self._rk4 = auv_casadi.Evaluator(auv_casadi.plant_step(p, dt, substeps))
 
     def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
@@ -343,7 +343,7 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     names = list(auv.STATE_NAMES)
     groups = {"controller": res.rec.group("controller")}
     # cond(H) of every step, after the loop in one batch (a diagnostic the control does
-    # not need: control/auv_mpc.py); its time spread evenly over the steps.
+    # not need: studies/auv/mpc.py); its time spread evenly over the steps.
     t_cond = time.perf_counter()
     groups["controller"]["cond_hessian"] = controller.hessian_conditions()
     groups["controller"]["cond_time_s"] = np.full(steps, (time.perf_counter() - t_cond) / steps)

@@ -12,7 +12,7 @@ SCENARIOS = {
     "ss": ("full-state", "kalman", "full-state-arma", "kalman-arma"),
 }
 REGRESSORS = ("inputs", "arma")
-PE_SIGNALS = ("input", "steady", "mean")  # readings of the excitation condition (fir_mpc.py)
+PE_SIGNALS = ("input", "steady", "mean")  # readings of the excitation condition (adaptive_mpc.py)
 
 
 def scenario_params(config: dict[str, Any]) -> dict[str, Any]:
