@@ -415,20 +415,28 @@ def _run_everything(
     """Every registered case and the ``extra`` runs (the claims' seeds in ``empc all``), then
     each sweep figure's metrics table; (runs and rows done, kept). A trace is counted once."""
     from empc_cli.runs import case_jobs
-    from empc_cli.runs.engine import run_jobs
-    from empc_cli.runs.sweep import FIGURE_SWEEPS, default_points, figure_table, run_metrics_sweep
+    from empc_cli.runs.engine import job_tasks
+    from empc_cli.runs.sweep import FIGURE_SWEEPS, MetricsSweep, default_points, figure_table
 
     jobs = [
         job
         for exp in EXPERIMENTS.values()
         for job in case_jobs(exp, tuple(exp.cases), results)[0].values()
     ]
-    outcomes = run_jobs([*jobs, *extra], engine, bar, "runs", force).values()
-    done = sum(not o.skipped for o in outcomes)
+    outcomes, tasks = job_tasks([*jobs, *extra], bar, "runs", force)
+    sweeps = [
+        MetricsSweep(name, default_points(name), figure_table(results, fig_id), bar)
+        for fig_id, name in FIGURE_SWEEPS.items()
+    ]
+    try:  # one stream, dearest first: no batch ends on a tail with a worker idle
+        engine.run([*tasks, *(t for s in sweeps for t in s.tasks)])
+    finally:
+        for s in sweeps:
+            s.writer.flush()
+    done = sum(not o.skipped for o in outcomes.values())
     kept = len(outcomes) - done
-    for fig_id, name in FIGURE_SWEEPS.items():
-        table = figure_table(results, fig_id)
-        ran, old, _ = run_metrics_sweep(name, default_points(name), table, engine, bar)
+    for s in sweeps:
+        ran, old, _ = s.counts()
         done, kept = done + ran, kept + old
     return done, kept
 
@@ -717,7 +725,8 @@ def all_cmd(
         claim_runs = flat_jobs(claim_jobs(results, seeds))
         done, kept = _run_everything(results, force, engine, bar, claim_runs)
         rows = evaluate_claims(results, seeds, engine, bar)
-    written, skipped, up_to_date = draw_figures(results, results)
+        # the figures on the same workers (measured break-even: docs/performance.md)
+        written, skipped, up_to_date = draw_figures(results, results, engine=engine)
     tables = write_tables(results, results)
     counts = _print_claims(rows, _robustness(results))
     write_claims(rows, results / CLAIMS_FILE)

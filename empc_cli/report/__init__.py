@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import pandas as pd
 from matplotlib.figure import Figure
@@ -29,6 +29,11 @@ from empc_cli.runs.auv import THESIS_OFFSETS_M, thesis_cases
 from empc_cli.runs.robustness import FIGURE_IDS as ROBUST_FIGURES
 from empc_cli.runs.robustness import TABLE_IDS as ROBUST_TABLES
 from empc_cli.runs.sweep import figure_rows, figure_table
+
+if TYPE_CHECKING:
+    from distributed import Future
+
+    from empc_cli.runs.engine import Engine
 
 CONDITION_FIGURES = {"fig3_34": 100, "fig3_35": 20}  # C3 vs C4 at this offset (m)
 # tableS5_3 (all five filters) and figS5_3 (UKFs and PFs) of the photobioreactor
@@ -117,15 +122,20 @@ def _report_code_sha256() -> str:
     return digest.hexdigest()
 
 
-def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Drawn:
+def draw_figures(
+    results: Path, out: Path, only: list[str] | None = None, engine: Engine | None = None
+) -> Drawn:
     """Draw every (or ``only`` the named) figure from the traces under ``results``.
 
     Without ``only``, a figure whose traces have not been run yet is skipped and its id
     returned; a figure named in ``only`` with a missing trace is an error, and so is a
     corrupt trace in any case. A figure whose PNG and PDF were drawn from the same traces
     (config hash and creation time) by the same drawing code is kept, not redrawn: the key
-    is stored next to it as ``.<fig_id>.key``.
+    is stored next to it as ``.<fig_id>.key``. With an ``engine`` the figures to draw are
+    tasks on it (each draws one figure in a worker); else they are drawn here.
     """
+    from empc_cli.runs.engine import Task
+
     specs = figure_specs()
     unknown = sorted(set(only or ()) - set(specs))
     if unknown:
@@ -133,6 +143,7 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
     drawn = Drawn([], [], [])
     code = _report_code_sha256()
     fig_dir = out / "figures"
+    todo: list[tuple[str, str, pd.DataFrame | None]] = []  # id, key, the rows of a table figure
     for fig_id, spec in specs.items():
         if only and fig_id not in only:
             continue
@@ -147,6 +158,7 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
             stat = source.stat()
             stamps: list[object] = [[len(rows), stat.st_size, stat.st_mtime_ns]]
         else:
+            rows = None
             paths = [trace_path(results, spec.experiment, c) for c in spec.cases]
             if not only and not all(p.exists() for p in paths):
                 drawn.skipped.append(fig_id)
@@ -158,13 +170,49 @@ def draw_figures(results: Path, out: Path, only: list[str] | None = None) -> Dra
         if key_file.exists() and key_file.read_text() == key and all(o.exists() for o in outputs):
             drawn.kept.append(fig_id)
             continue
-        if spec.table or spec.rows_of is not None:
-            figure = spec.draw(rows)
-        else:
-            figure = spec.draw(*[read_trace(p) for p in paths])
-        drawn.written.extend(style.save(figure, fig_dir, fig_id))
-        key_file.write_text(key)
+        todo.append((fig_id, key, rows))
+    if engine is None:
+        for fig_id, key, rows in todo:
+            drawn.written.extend(draw_one(results, out, fig_id, key, rows))
+        return drawn
+    written: dict[str, list[Path]] = {}
+
+    def done(fig_id: str, future: Future) -> None:
+        written[fig_id] = future.result()
+
+    here, there = results.absolute(), out.absolute()
+    engine.run(
+        [
+            Task(draw_one, (here, there, f, k, r), partial(done, f), DRAW_COST_S.get(f, 1.0))
+            for f, k, r in todo
+        ]
+    )
+    for fig_id, _, _ in todo:  # registry order, whatever order they completed in
+        drawn.written.extend(out / "figures" / p.name for p in written[fig_id])
     return drawn
+
+
+# Seconds to draw a figure, for the order of the drawing tasks only (dearest first); the
+# others count 1 s. provenance: benchmarks/bench_build.py (docs/performance.md).
+DRAW_COST_S: dict[str, float] = {}
+
+
+def draw_one(
+    results: Path, out: Path, fig_id: str, key: str, rows: pd.DataFrame | None = None
+) -> list[Path]:
+    """Draw figure ``fig_id`` from the traces under ``results`` (a table figure from its
+    ``rows``) into ``out/figures`` (PNG and PDF) and store its cache ``key`` beside it; the
+    files written."""
+    spec = figure_specs()[fig_id]
+    if rows is not None:
+        figure = spec.draw(rows)
+    else:
+        paths = [trace_path(results, spec.experiment, c) for c in spec.cases]
+        figure = spec.draw(*[read_trace(p) for p in paths])
+    fig_dir = out / "figures"
+    paths = style.save(figure, fig_dir, fig_id)
+    (fig_dir / f".{fig_id}.key").write_text(key)
+    return paths
 
 
 def write_tables(results: Path, out: Path) -> list[Path]:

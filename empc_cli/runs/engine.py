@@ -19,8 +19,9 @@ import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
+from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from empc_cli.errors import EmpcError
 from empc_cli.runs import Job, Outcome, execute, experiment, trace_is_current
@@ -60,15 +61,25 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
             yield client
 
 
+class Task(NamedTuple):
+    """One call ``fn(*args)`` for the engine; ``done(future)`` takes its result."""
+
+    fn: Callable[..., Any]
+    args: tuple[Any, ...]
+    done: Callable[[Future], None]
+    cost: float = 0.0  # expected seconds, for the order only (dearest first)
+
+
 def run_tasks(
     client: Client,
-    fn: Callable[..., Any],
+    fn: Callable[..., Any] | None,
     args: Sequence[tuple[Any, ...]],
     done: Callable[[int, Future], None],
     batch: int | None = None,
 ) -> None:
     """Submit ``fn(*a)`` for each ``a`` with at most ``batch`` in flight; ``done(i, future)``.
 
+    ``fn`` None: each ``a`` is ``(fn, *args)`` (a stream of different calls).
     ``batch`` defaults to twice the cluster's worker threads, so a sweep of 10^5 runs never
     holds more than a few futures; ``done`` is called as each task completes (any order).
     """
@@ -82,7 +93,8 @@ def run_tasks(
     def submit_next() -> None:
         item = next(todo, None)
         if item is not None:
-            future = client.submit(fn, *item[1], pure=False)
+            call = (fn, *item[1]) if fn is not None else item[1]
+            future = client.submit(*call, pure=False)
             index[future.key] = item[0]
             pending.add(future)
 
@@ -101,6 +113,34 @@ def run_tasks(
 # 1.2x at 8, 1.3x at 32 (no break-even on the shared machine); the idle figures of the README
 # (2-worker start-up 2.8 s, scaling 1.7-2.1x) put it near 6 runs of ~1 s.
 IN_PROCESS_BELOW = 8
+
+
+# Median seconds per closed-loop step of one run, by experiment and controller or filter,
+# for the ORDER of a command's tasks only (dearest first: the long runs must not be the last
+# ones, when one worker idles). provenance: the medians of benchmarks/bench_build.py
+# (`empc all --seeds 50`, docs/performance.md) divided by the runs' steps; a missing entry
+# counts as STEP_COST_S. Wrong values cost only a longer tail, never a result.
+STEP_COST_S = {
+    "auv": {"C7": 8e-3, "": 1e-3},
+    "unobservable": {"": 2e-2},
+    "pbr": {"pf": 2e-2, "pf-param": 2e-2, "": 1e-3},
+    "pe-mpc": {"": 1e-3},
+}
+DEFAULT_STEP_COST_S = 1e-3
+
+
+def run_cost(job: Job) -> float:
+    """Expected seconds of one run (order of the tasks only): steps x :data:`STEP_COST_S`."""
+    try:
+        exp = experiment(job.experiment)
+        steps = exp.steps_of(job.config)
+        kind = job.config.get("mpc", {}).get("controller") or job.config.get("estimator", {}).get(
+            "filter", ""
+        )
+    except Exception:  # a config the cost cannot read runs anyway, in the given order
+        return 0.0
+    costs = STEP_COST_S.get(job.experiment, {})
+    return steps * costs.get(str(kind), costs.get("", DEFAULT_STEP_COST_S))
 
 
 class Engine:
@@ -139,23 +179,70 @@ class Engine:
         done: Callable[[int, Future], None],
     ) -> None:
         """``fn(*a)`` for every ``a`` on the cluster, ``done(i, future)`` as each completes."""
-        if not args:
+        self.run([Task(fn, a, partial(done, i)) for i, a in enumerate(args)])
+
+    def run(self, tasks: Sequence[Task]) -> None:
+        """Every task in one stream on the cluster, dearest first (so no long run is left
+        to the end while the other worker idles); each ``task.done(future)`` as it completes.
+
+        One stream for all of a command's runs, sweep rows and figures keeps every worker
+        busy until the last task: separate batches each end on a tail with one worker idle.
+        """
+        if not tasks:
             return
-        small = self.workers is None and self._client is None and len(args) < IN_PROCESS_BELOW
+        order = sorted(range(len(tasks)), key=lambda i: -tasks[i].cost)  # stable for ties
+        small = self.workers is None and self._client is None and len(tasks) < IN_PROCESS_BELOW
         if self.scheduler is None and (self.workers == 0 or small):
-            for i, a in enumerate(args):
+            for i in order:
                 future: concurrent.futures.Future = concurrent.futures.Future()
                 try:
-                    future.set_result(fn(*a))
+                    future.set_result(tasks[i].fn(*tasks[i].args))
                 except Exception as exc:  # delivered through the future, as Dask does
                     future.set_exception(exc)
-                done(i, future)
+                tasks[i].done(future)
             return
-        run_tasks(self.client, fn, args, done)
+        calls = [(tasks[i].fn, *tasks[i].args) for i in order]
+        run_tasks(self.client, None, calls, lambda j, f: tasks[order[j]].done(f))
 
 
 def _execute(job: Job, force: bool) -> Outcome:
     return execute(experiment(job.experiment), job.config, job.path, force=force)
+
+
+def job_tasks(
+    jobs: Sequence[Job],
+    progress: Progress | None,
+    label: str,
+    force: bool = False,
+) -> tuple[dict[Path, Outcome], list[Task]]:
+    """The tasks of the jobs whose trace is missing or stale, and the outcome per trace path
+    (kept traces now, the others filled in as their tasks complete). Jobs with the same path
+    run once; one progress bar (``label``) counts completed runs."""
+    unique = {job.path: job for job in jobs}
+    outcomes = {
+        p: Outcome(p, True, 0.0)
+        for p, job in unique.items()
+        if not force and trace_is_current(p, job.config)
+    }
+    todo = [job for p, job in unique.items() if p not in outcomes]
+    bar = None if progress is None or not todo else progress.add_task(label, total=len(todo))
+
+    def done(job: Job, future: Future) -> None:
+        ran = future.result()
+        outcomes[job.path] = Outcome(job.path, ran.skipped, ran.seconds)
+        if progress is not None and bar is not None:
+            progress.advance(bar)
+
+    tasks = [
+        Task(
+            _execute,
+            (job._replace(path=job.path.absolute()), force),
+            partial(done, job),
+            run_cost(job),
+        )
+        for job in todo
+    ]
+    return outcomes, tasks
 
 
 def run_jobs(
@@ -170,21 +257,6 @@ def run_jobs(
     Jobs with the same path run once. One progress bar (``label``) counts completed runs.
     Returns the outcome per trace path (as given).
     """
-    unique = {job.path: job for job in jobs}
-    outcomes = {
-        p: Outcome(p, True, 0.0)
-        for p, job in unique.items()
-        if not force and trace_is_current(p, job.config)
-    }
-    todo = [job for p, job in unique.items() if p not in outcomes]
-    bar = None if progress is None or not todo else progress.add_task(label, total=len(todo))
-
-    def done(i: int, future: Future) -> None:
-        ran = future.result()
-        outcomes[todo[i].path] = Outcome(todo[i].path, ran.skipped, ran.seconds)
-        if progress is not None and bar is not None:
-            progress.advance(bar)
-
-    absolute = [(job._replace(path=job.path.absolute()), force) for job in todo]
-    engine.map(_execute, absolute, done)
+    outcomes, tasks = job_tasks(jobs, progress, label, force)
+    engine.run(tasks)
     return outcomes

@@ -13,6 +13,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,7 +27,7 @@ from empc_cli.core.files import atomic_write, locked
 from empc_cli.errors import EmpcError, note
 from empc_cli.overrides import dotted_key, flat_keys
 from empc_cli.runs import Job, Outcome, experiment, resolve_config
-from empc_cli.runs.engine import Engine, run_jobs
+from empc_cli.runs.engine import Engine, Task, run_cost, run_jobs
 from empc_cli.runs.pbr import pbr_grid
 from empc_cli.schema import validate_overrides
 
@@ -316,35 +317,61 @@ def run_metrics_sweep(
     that is more (each append rewrites the table, so a long sweep makes O(log n) appends).
     Returns (rows written and verified on disk, rows kept, failed rows written).
     """
-    experiment(name)
-    configs = [resolve_point(name, p) for p in points]
-    writer = _TableWriter(table, sorted({k for p in points for k in p}))
-    done = writer.finished()
-    todo = [
-        (p, c, sha)
-        for p, c in zip(points, configs, strict=True)
-        if (sha := config_sha256(c)) not in done
-    ]
-    bar = None if progress is None else progress.add_task(f"sweep {name}", total=len(todo))
-    failed = 0
+    sweep = MetricsSweep(name, points, table, progress, task, flush_every, resolve_point)
+    try:
+        engine.run(sweep.tasks)
+    finally:
+        sweep.writer.flush()
+    return sweep.counts()
 
-    def collect(i: int, future: Future) -> None:
-        nonlocal failed
+
+class MetricsSweep:
+    """The tasks of a metrics-only sweep (points without an ``ok`` row) and the table they
+    append to, so that a command can run them in one stream with its other runs
+    (:meth:`Engine.run`); call ``writer.flush()`` when the stream ends, then :meth:`counts`.
+    See :func:`run_metrics_sweep` for the rules."""
+
+    def __init__(
+        self,
+        name: str,
+        points: list[dict[str, Any]],
+        table: Path,
+        progress: Progress | None,
+        task: Callable[[str, dict[str, Any], dict[str, Any]], dict[str, Any]] = metric_row,
+        flush_every: int = 50,
+        resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
+    ) -> None:
+        experiment(name)
+        configs = [resolve_point(name, p) for p in points]
+        self.writer = _TableWriter(table, sorted({k for p in points for k in p}))
+        done = self.writer.finished()
+        todo = [
+            (p, c, sha)
+            for p, c in zip(points, configs, strict=True)
+            if (sha := config_sha256(c)) not in done
+        ]
+        self.kept = len(points) - len(todo)
+        self.failed = 0
+        self.progress, self.flush_every = progress, flush_every
+        self.bar = None if progress is None else progress.add_task(f"sweep {name}", total=len(todo))
+        self.tasks = [
+            Task(task, (name, p, c), partial(self._collect, p, sha), run_cost(Job(name, c, table)))
+            for p, c, sha in todo
+        ]
+
+    def _collect(self, point: dict[str, Any], sha: str, future: Future) -> None:
         try:
             row = future.result()
         except Exception as exc:  # the worker died (KilledWorker) or the task was lost
-            point, _, sha = todo[i]
             msg = f"{type(exc).__name__}: {exc}"[:ERROR_CHARS]
             row = {**point, "config_sha256": sha, "status": "failed", "error": msg, "wall_s": 0.0}
-        failed += row["status"] != "ok"
-        writer.add(row)
-        if len(writer.rows) >= max(flush_every, writer.on_disk // 10):
-            writer.flush()
-        if progress is not None and bar is not None:
-            progress.advance(bar)
+        self.failed += row["status"] != "ok"
+        self.writer.add(row)
+        if len(self.writer.rows) >= max(self.flush_every, self.writer.on_disk // 10):
+            self.writer.flush()
+        if self.progress is not None and self.bar is not None:
+            self.progress.advance(self.bar)
 
-    try:
-        engine.map(task, [(name, p, c) for p, c, _ in todo], collect)
-    finally:
-        writer.flush()
-    return writer.written, len(points) - len(todo), failed
+    def counts(self) -> tuple[int, int, int]:
+        """(rows written and verified on disk, rows kept, failed rows written)."""
+        return self.writer.written, self.kept, self.failed
