@@ -618,15 +618,22 @@ def check(
     """
     from empc_cli.claims.ledger import (
         TOLERANCE_TEXT,
+        baseline_jobs,
+        claim_jobs,
         compare,
         current_metrics,
         evaluate_claims,
+        flat_jobs,
         read_baseline,
         write_claims,
     )
+    from empc_cli.runs.engine import run_jobs
 
     reference = read_baseline(baseline_file) if baseline else None
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+        # the claim and baseline runs in one stream (no batch ends on a tail with a worker idle)
+        extra = list(baseline_jobs(results).values()) if reference is not None else []
+        run_jobs([*flat_jobs(claim_jobs(results, seeds)), *extra], engine, bar, "runs")
         rows = evaluate_claims(results, seeds, engine, bar)
         current = current_metrics(results, engine, bar) if reference is not None else None
     counts = _print_claims(rows, _robustness(results))

@@ -14,6 +14,7 @@ from distributed import Client
 
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
+from empc_cli.config import spec_path
 from empc_cli.runs import experiment, resolve_config
 from empc_cli.runs.engine import Engine
 from empc_cli.runs.sweep import (
@@ -314,3 +315,28 @@ def test_default_engine_runs_a_small_batch_in_process_without_a_cluster():
         )
         assert engine._client is None
     assert pids == [os.getpid()] * (engine_module.IN_PROCESS_BELOW - 1)
+
+
+def test_one_stream_runs_the_dearest_task_first():
+    # Engine.run: different calls in one stream, dearest first (stable for equal costs)
+    from empc_cli.runs.engine import Task
+
+    order: list[str] = []
+    tasks = [
+        Task(str, (name,), lambda f: order.append(f.result()), cost)
+        for name, cost in (("cheap", 1.0), ("dear", 9.0), ("tie-a", 5.0), ("tie-b", 5.0))
+    ]
+    with Engine(workers=0) as engine:
+        engine.run(tasks)
+    assert order == ["dear", "tie-a", "tie-b", "cheap"]
+
+
+def test_resolved_configs_are_copies_and_follow_an_edited_spec(tmp_path):
+    spec = tmp_path / "pbr.toml"
+    spec.write_text(spec_path("pbr").read_text())
+    first = resolve_config("pbr", {"run.seed": 3}, spec)
+    first["run"]["seed"] = 99  # a caller's edit must not reach the next caller
+    assert resolve_config("pbr", {"run.seed": 3}, spec)["run"]["seed"] == 3
+    spec.write_text(spec.read_text().replace("dt_h = ", "dt_h = 0.25 # was ", 1))
+    assert resolve_config("pbr", {"run.seed": 3}, spec)["run"]["dt_h"] == 0.25
+    assert resolve_config("pbr", {"run.seed": 3})["run"]["dt_h"] == 0.5

@@ -160,14 +160,19 @@ def registered_runs() -> list[tuple[str, str]]:
     return [(exp.name, case) for exp in EXPERIMENTS.values() for case in exp.cases]
 
 
+def baseline_jobs(results: Path) -> dict[str, Job]:
+    """The job of every registered run by ``experiment/case``, traces under ``results``."""
+    return {
+        f"{name}/{case}": case_jobs(EXPERIMENTS[name], (case,), results)[0][case]
+        for name, case in registered_runs()
+    }
+
+
 def current_metrics(
     results: Path, engine: Engine, progress: Progress | None
 ) -> dict[str, dict[str, Any]]:
     """Config hash and metrics (not wall-clock) of every registered run; missing ones run."""
-    jobs = {
-        f"{name}/{case}": case_jobs(EXPERIMENTS[name], (case,), results)[0][case]
-        for name, case in registered_runs()
-    }
+    jobs = baseline_jobs(results)
     run_jobs(list(jobs.values()), engine, progress, "baseline runs")
     runs: dict[str, dict[str, Any]] = {}
     for run, job in jobs.items():
