@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 from distributed import Client
 
+from empc_cli.config import spec_path
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
-from empc_cli.config import spec_path
 from empc_cli.runs import experiment, resolve_config
 from empc_cli.runs.engine import Engine
 from empc_cli.runs.sweep import (

@@ -115,16 +115,17 @@ def run_tasks(
 IN_PROCESS_BELOW = 8
 
 
-# Median seconds per closed-loop step of one run, by experiment and controller or filter,
-# for the ORDER of a command's tasks only (dearest first: the long runs must not be the last
-# ones, when one worker idles). provenance: the medians of benchmarks/bench_build.py
-# (`empc all --seeds 50`, docs/performance.md) divided by the runs' steps; a missing entry
-# counts as STEP_COST_S. Wrong values cost only a longer tail, never a result.
+# Seconds per closed-loop step of one run, by experiment and controller or filter, for the
+# ORDER of a command's tasks only (dearest first: a long run must not be among the last ones
+# while the other worker idles). provenance: medians of the controller + estimator step times
+# stored in the traces of `empc all --seeds 50` under load (docs/performance.md), divided by
+# the runs' steps; relative values matter, a missing entry counts DEFAULT_STEP_COST_S. A wrong
+# value costs only a longer tail, never a result.
 STEP_COST_S = {
-    "auv": {"C7": 8e-3, "": 1e-3},
-    "unobservable": {"": 2e-2},
-    "pbr": {"pf": 2e-2, "pf-param": 2e-2, "": 1e-3},
-    "pe-mpc": {"": 1e-3},
+    "auv": {"C7": 6e-3, "": 1.5e-3},
+    "unobservable": {"pf": 4e-2, "ukf": 2e-2, "": 3e-3},
+    "pbr": {"pf": 1.2e-2, "pf-param": 1.2e-2, "": 8e-4},
+    "pe-mpc": {"": 2e-3},
 }
 DEFAULT_STEP_COST_S = 1e-3
 
