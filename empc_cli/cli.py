@@ -329,21 +329,29 @@ def _run_everything(
 ) -> tuple[int, int]:
     """Every registered case and the ``extra`` runs (the claims' seeds in ``empc all``), then
     each sweep figure's metrics table; (runs and rows done, kept). A trace is counted once."""
-    from empc_cli.core.engine import run_jobs
+    from empc_cli.core.engine import job_tasks
     from empc_cli.core.runner import case_jobs
-    from empc_cli.core.sweep import default_points, figure_sweeps, figure_table, run_metrics_sweep
+    from empc_cli.core.sweep import MetricsSweep, default_points, figure_sweeps, figure_table
 
     jobs = [
         job
         for exp in EXPERIMENTS.values()
         for job in case_jobs(exp, tuple(exp.cases), results)[0].values()
     ]
-    outcomes = run_jobs([*jobs, *extra], engine, bar, "runs", force).values()
-    done = sum(not o.skipped for o in outcomes)
+    outcomes, tasks = job_tasks([*jobs, *extra], bar, "runs", force)
+    sweeps = [
+        MetricsSweep(name, default_points(name), figure_table(results, fig_id), bar)
+        for fig_id, name in figure_sweeps().items()
+    ]
+    try:  # one stream, dearest first: no batch ends on a tail with a worker idle
+        engine.run([*tasks, *(t for s in sweeps for t in s.tasks)])
+    finally:
+        for s in sweeps:
+            s.writer.flush()
+    done = sum(not o.skipped for o in outcomes.values())
     kept = len(outcomes) - done
-    for fig_id, name in figure_sweeps().items():
-        table = figure_table(results, fig_id)
-        ran, old, _ = run_metrics_sweep(name, default_points(name), table, engine, bar)
+    for s in sweeps:
+        ran, old, _ = s.counts()
         done, kept = done + ran, kept + old
     return done, kept
 
@@ -523,17 +531,24 @@ def check(
 
     With --baseline, exit 1 also when a run's config hash or a metric drifted.
     """
+    from empc_cli.core.engine import run_jobs
     from empc_cli.report.ledger import (
         TOLERANCE_TEXT,
+        baseline_jobs,
+        claim_jobs,
         compare,
         current_metrics,
         evaluate_claims,
+        flat_jobs,
         read_baseline,
         write_claims,
     )
 
     reference = read_baseline(baseline_file) if baseline else None
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+        # the claim and baseline runs in one stream (no batch ends on a tail with a worker idle)
+        extra = list(baseline_jobs(results).values()) if reference is not None else []
+        run_jobs([*flat_jobs(claim_jobs(results, seeds)), *extra], engine, bar, "runs")
         rows = evaluate_claims(results, seeds, engine, bar)
         current = current_metrics(results, engine, bar) if reference is not None else None
     counts = _print_claims(rows, _robustness(results))
@@ -632,7 +647,8 @@ def all_cmd(
         claim_runs = flat_jobs(claim_jobs(results, seeds))
         done, kept = _run_everything(results, force, engine, bar, claim_runs)
         rows = evaluate_claims(results, seeds, engine, bar)
-    written, skipped, up_to_date = draw_figures(results, results)
+        # the figures on the same workers (measured break-even: docs/performance.md)
+        written, skipped, up_to_date = draw_figures(results, results, engine=engine)
     tables = write_tables(results, results)
     counts = _print_claims(rows, _robustness(results))
     write_claims(rows, results / CLAIMS_FILE)
