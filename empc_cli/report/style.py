@@ -164,6 +164,9 @@ def save(fig: Figure, out_dir: Path, fig_id: str) -> list[Path]:
     paths = [out_dir / f"{fig_id}.{ext}" for ext in ("png", "pdf")]
     with plt.rc_context(RC):
         finish(fig)
+        # finish's last draw laid the figure out; keep that layout for both files instead of
+        # running the constrained layout twice more (measured: ~20 % of the save time)
+        fig.set_layout_engine("none")
         for p in paths:
             fig.savefig(p, dpi=DPI)
     plt.close(fig)
