@@ -13,12 +13,17 @@ SPEC = load_spec(spec_path("pbr"))
 P = m.PbrParams.from_config(SPEC["model"])
 
 
+def _rhs(X, TIC, mu_max, u):
+    """m.rhs with the carbonate factor of u's pH."""
+    return m.rhs(X, TIC, mu_max, u, m.carbonate_factor(u[2], P), P)
+
+
 def test_gas_equilibrium_by_hand():
     # pH 6.5: [H+] = 3.1623e-7; 1 + K1/H + K1 K2/H^2 = 1 + 3.2256 + 0.0085 = 4.2341 (5.46);
     # CO2* = 0.02 / 34.03 = 5.877e-4 mol/l (5.45); TIC = 4.2341 * 5.877e-4 = 2.488e-3 mol/l.
     tic = m.equilibrium_tic(6.5, 0.02, P)
     assert tic == pytest.approx(2.488e-3, rel=1e-3)
-    dX, dTIC = m.rhs(0.0, tic, 0.0337, (0.0, 120.0, 6.5, 0.02), P)
+    dX, dTIC = _rhs(0.0, tic, 0.0337, (0.0, 120.0, 6.5, 0.02))
     assert dX == 0.0 and abs(dTIC) < 1e-12
 
 
@@ -34,10 +39,10 @@ def test_chemostat_steady_state_by_hand():
     F, tic = 0.025, 4.4e-3
     X_ss = 6.0
     mu = m.growth_rate(X_ss, tic, 0.0337, 120.0, P)
-    dX, _ = m.rhs(X_ss, tic, 0.0337, (mu * P.V, 120.0, 6.8, 0.02), P)
+    dX, _ = _rhs(X_ss, tic, 0.0337, (mu * P.V, 120.0, 6.8, 0.02))
     assert abs(dX) < 1e-12
     # and a larger dilution washes biomass out at that state
-    assert m.rhs(X_ss, tic, 0.0337, (F + mu * P.V, 120.0, 6.8, 0.02), P)[0] < 0
+    assert _rhs(X_ss, tic, 0.0337, (F + mu * P.V, 120.0, 6.8, 0.02))[0] < 0
 
 
 def test_maintenance_is_small_against_growth_uptake():
@@ -54,7 +59,7 @@ def test_light_guard_keeps_growth_finite_and_nonnegative():
 
 def _reference(x0, u, hours):
     sol = solve_ivp(
-        lambda _, z: m.rhs(z[0], z[1], 0.0337, u, P),
+        lambda _, z: _rhs(z[0], z[1], 0.0337, u),
         (0.0, hours),
         x0,
         method="Radau",
@@ -95,43 +100,62 @@ def test_one_rk4_step_per_half_hour_is_unstable():
     assert not np.isfinite(x[1]) or abs(x[1]) > 1.0
 
 
-@pytest.mark.parametrize("per_particle_mu", [False, True])
-def test_batched_step_equals_the_scalar_step(per_particle_mu):
-    # the particle filter's step map: same numbers as the scalar one, including states
-    # below the light-model floor and negative TIC (guards of the module docstring)
-    rng = np.random.default_rng(11)
-    n = 64
-    X = np.concatenate([[-0.5, 0.0, 0.1, P.X_floor], rng.uniform(-0.5, 15.0, n - 4)])
-    TIC = np.concatenate([[-1e-3, 0.0, 4e-3, 5e-3], rng.uniform(-1e-3, 9e-3, n - 4)])
-    mu = rng.uniform(0.02, 0.045, n) if per_particle_mu else 0.0337
-    mus = mu if per_particle_mu else np.full(n, mu)
-    for u in ((0.025, 120.0, 6.8, 0.02), (0.0, 80.0, 6.5, 0.03)):
-        Xb, Tb = m.step_batch(X, TIC, mu, u, 0.5, 5, P)
-        ref = np.array([m.step(a, b, c, u, 0.5, 5, P) for a, b, c in zip(X, TIC, mus, strict=True)])
-        np.testing.assert_allclose(Xb, ref[:, 0], rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(Tb, ref[:, 1], rtol=1e-12, atol=1e-17)
-    assert X[0] == -0.5  # the inputs are not modified in place
-
-
-def test_compiled_points_step_equals_the_scalar_and_the_numpy_step():
-    # step_points is the numba compilation of the scalar reference step: the same numbers
-    # (to 1e-12) as step and as the numpy step_batch, guards of the light model included
-    rng = np.random.default_rng(12)
-    n = 40
-    Z = np.column_stack(
+def _states(seed, n):
+    """n states [X, TIC, mu_max], the first four at the guards of the light model."""
+    rng = np.random.default_rng(seed)
+    return np.column_stack(
         [
             np.concatenate([[-0.5, 0.0, 0.1, P.X_floor], rng.uniform(-0.5, 15.0, n - 4)]),
             np.concatenate([[-1e-3, 0.0, 4e-3, 5e-3], rng.uniform(-1e-3, 9e-3, n - 4)]),
             rng.uniform(0.02, 0.045, n),
         ]
     )
+
+
+@pytest.mark.parametrize("with_mu", [False, True])
+def test_compiled_transition_rows_equal_the_scalar_step(with_mu):
+    # the filters' transition (5.53a-b): step_rows (RK4 stage by stage over the rows,
+    # compiled) against the scalar reference step run as Python, guards included, in scaled
+    # coordinates with noise added; mu_max per row or the model's
+    scale = np.array([1.0, 1e-3, 0.01])
+    Z = _states(11, 64) / scale
+    W = np.random.default_rng(3).normal(size=Z.shape) * 1e-2
+    k = 3 if with_mu else 2
+    params = m.params_array(P)
     for u in ((0.025, 120.0, 6.8, 0.02), (0.0, 80.0, 6.5, 0.03)):
-        got = m.step_points(Z, u, 0.5, 5, P)
-        ref = np.array([m.step(*z, u, 0.5, 5, P) for z in Z])
-        batch = np.column_stack(m.step_batch(Z[:, 0], Z[:, 1], Z[:, 2], u, 0.5, 5, P))
-        for other in (ref, batch):
-            np.testing.assert_allclose(got[:, 0], other[:, 0], rtol=1e-12, atol=1e-14)
-            np.testing.assert_allclose(got[:, 1], other[:, 1], rtol=1e-12, atol=1e-17)
+        Zk, Wk = Z[:, :k].copy(), W[:, :k].copy()
+        got = m.transition_rows(Zk, Wk, np.array(u), 0.5, 5, scale[:k], 0.0337, params)
+        for z, w, row in zip(Zk, Wk, got, strict=True):
+            mu = z[2] * scale[2] if with_mu else 0.0337
+            X, TIC = m.step(z[0] * scale[0], z[1] * scale[1], mu, u, 0.5, 5, P)
+            want = [X / scale[0] + w[0], TIC / scale[1] + w[1], *([z[2] + w[2]] if with_mu else [])]
+            np.testing.assert_allclose(row, want, rtol=1e-12, atol=1e-14)
+        np.testing.assert_array_equal(Zk, Z[:, :k])  # the inputs are not modified in place
+
+
+def test_compiled_transition_jacobian_is_the_central_difference():
+    # the EKF's transition: f(z, u, 0) and the central differences of step 1e-6, as
+    # finite_difference_jacobian computes them from the Python step
+    from empc_cli.estimation import finite_difference_jacobian
+
+    scale = np.array([1.0, 1e-3, 0.01])
+    params = m.params_array(P)
+    u = (0.025, 120.0, 6.8, 0.02)
+    for z in _states(5, 8) / scale:
+        for k in (2, 3):
+
+            def f(x, k=k, z=z):
+                mu = x[2] * scale[2] if k == 3 else 0.0337
+                X, TIC = m.step(x[0] * scale[0], x[1] * scale[1], mu, u, 0.5, 5, P)
+                return np.array([X / scale[0], TIC / scale[1], *x[2:k]])
+
+            x_next, A = m.transition_jacobian(
+                z[:k].copy(), np.array(u), 0.5, 5, scale[:k], 0.0337, 1e-6, params
+            )
+            np.testing.assert_allclose(x_next, f(z[:k]), rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(
+                A, finite_difference_jacobian(f, z[:k], 1e-6), rtol=1e-9, atol=1e-9
+            )
 
 
 def test_compiled_trajectory_equals_the_scalar_steps():

@@ -6,6 +6,12 @@
 The gradient comes from the adjoint (backward) recursion, so L-BFGS-B needs one forward and
 one backward sweep per iteration. Each solve is warm-started from the previous solution
 shifted by one step, the last move repeated.
+
+:func:`cost_and_adjoint` (the cost and the backward sweep, plain loops) is the one
+implementation: :meth:`ShootingNMPC.cost_and_grad` runs it in Python on the model's
+callables; a model may pass ``cost_and_grad``, the same source compiled with numba along its
+own rollout (runs/unobservable.py), which takes the per-iteration cost from ~200 us of
+interpreter work to a few us.
 """
 
 from __future__ import annotations
@@ -14,18 +20,74 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from numba.extending import register_jitable
 from scipy.optimize import minimize
 
 Dynamics = Callable[[np.ndarray, np.ndarray], np.ndarray]
 Jacobian = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# (flat U, x0) -> (cost, gradient) of (2.16a), e.g. compiled for one model
+CostAndGrad = Callable[[np.ndarray, np.ndarray], tuple[float, np.ndarray]]
 
 STATUS_OPTIMAL = 0
 STATUS_NOT_CONVERGED = 1  # scipy reported failure; the returned iterate is still used
 STATUS_NONFINITE = 4  # non-finite cost or iterate; the shifted previous plan is applied
 
 
+@register_jitable
+def _quadratic(v: np.ndarray, M: np.ndarray) -> float:
+    """v' M v, summed in row order."""
+    total = 0.0
+    for i in range(v.size):
+        for k in range(v.size):
+            total += v[i] * M[i, k] * v[k]
+    return total
+
+
+@register_jitable
+def cost_and_adjoint(
+    X: np.ndarray,
+    U: np.ndarray,
+    A: np.ndarray,
+    B: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    S: np.ndarray,
+) -> tuple[float, np.ndarray]:
+    """Cost (2.16a) of the rollout X (Np + 1, n) under U (Np, m) and its gradient dJ/dU
+    (flat) by the adjoint recursion, A[j] = df/dx, B[j] = df/du at (x_j, u_j)."""
+    horizon, n, m = U.shape[0], X.shape[1], U.shape[1]
+    state_cost, input_cost = 0.0, 0.0
+    for j in range(horizon):
+        state_cost += _quadratic(X[j], Q)
+        input_cost += _quadratic(U[j], R)
+    cost = state_cost + input_cost + _quadratic(X[horizon], S)
+    lam = np.zeros(n)  # dJ/dx_Np = 2 S x_Np
+    for i in range(n):
+        for k in range(n):
+            lam[i] += 2.0 * S[i, k] * X[horizon, k]
+    grad = np.zeros((horizon, m))
+    for j in range(horizon - 1, -1, -1):
+        nxt = np.zeros(n)
+        for a in range(m):  # 2 R u_j + B_j' lam
+            for b in range(m):
+                grad[j, a] += 2.0 * R[a, b] * U[j, b]
+            for i in range(n):
+                grad[j, a] += B[j, i, a] * lam[i]
+        for a in range(n):  # 2 Q x_j + A_j' lam
+            for b in range(n):
+                nxt[a] += 2.0 * Q[a, b] * X[j, b]
+            for i in range(n):
+                nxt[a] += A[j, i, a] * lam[i]
+        lam = nxt
+    return cost, grad.ravel()
+
+
 class ShootingNMPC:
-    """NMPC (2.16) for a model ``f(x, u)`` with Jacobians ``jac_x``, ``jac_u``."""
+    """NMPC (2.16) for a model ``f(x, u)`` with Jacobians ``jac_x``, ``jac_u``.
+
+    ``cost_and_grad``, optional: the model's compiled evaluation of
+    :meth:`ShootingNMPC.cost_and_grad` (same numbers; used by :meth:`control`).
+    """
 
     def __init__(
         self,
@@ -39,6 +101,7 @@ class ShootingNMPC:
         u_min: float = -np.inf,
         u_max: float = np.inf,
         m: int = 1,
+        cost_and_grad: CostAndGrad | None = None,
     ) -> None:
         self.f, self.jac_x, self.jac_u = f, jac_x, jac_u
         self.Q, self.R, self.S = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, R, S))
@@ -47,32 +110,26 @@ class ShootingNMPC:
         hi = None if np.isposinf(u_max) else u_max
         self.bounds = [(lo, hi)] * (horizon * m)
         self.plan = np.zeros((horizon, m))
+        self._objective = self.cost_and_grad if cost_and_grad is None else cost_and_grad
 
     def cost_and_grad(self, flat_u: np.ndarray, x0: np.ndarray) -> tuple[float, np.ndarray]:
         """Cost of (2.16a) and its gradient w.r.t. the input sequence (adjoint method)."""
         U = flat_u.reshape(self.horizon, self.m)
         X = np.empty((self.horizon + 1, x0.size))
+        A = np.empty((self.horizon, x0.size, x0.size))
+        B = np.empty((self.horizon, x0.size, self.m))
         X[0] = x0
         for j in range(self.horizon):
             X[j + 1] = self.f(X[j], U[j])
-        Xs, Q, R = X[:-1], self.Q, self.R
-        cost = (
-            np.einsum("ji,ik,jk->", Xs, Q, Xs)
-            + np.einsum("ji,ik,jk->", U, R, U)
-            + X[-1] @ self.S @ X[-1]
-        )
-        grad = np.empty_like(U)
-        lam = 2.0 * self.S @ X[-1]  # dJ/dx_Np
-        for j in range(self.horizon - 1, -1, -1):
-            grad[j] = 2.0 * R @ U[j] + self.jac_u(X[j], U[j]).T @ lam
-            lam = 2.0 * Q @ X[j] + self.jac_x(X[j], U[j]).T @ lam
-        return float(cost), grad.ravel()
+            A[j], B[j] = self.jac_x(X[j], U[j]), self.jac_u(X[j], U[j])
+        cost, grad = cost_and_adjoint(X, U, A, B, self.Q, self.R, self.S)
+        return float(cost), grad
 
     def control(self, x_hat: np.ndarray, k: int) -> tuple[np.ndarray, dict[str, object]]:
         warm = np.vstack([self.plan[1:], self.plan[-1:]])  # shifted previous solution
         start = time.perf_counter()
         res = minimize(
-            self.cost_and_grad,
+            self._objective,
             warm.ravel(),
             args=(np.asarray(x_hat, float),),
             jac=True,

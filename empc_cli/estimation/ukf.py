@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import block_diag
+from scipy.linalg.lapack import dpotrf
 
 from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
 
@@ -51,21 +52,25 @@ def unscented_weights(
 
 
 def _cholesky(P: FloatArray, name: str) -> FloatArray:
-    """Lower Cholesky factor of `P`; on failure symmetrise and add jitter once."""
-    if not np.all(np.isfinite(P)):
+    """Lower Cholesky factor of `P`; on failure symmetrise and add jitter once.
+
+    LAPACK's dpotrf directly: numpy's ``linalg.cholesky`` wraps the same routine in ~10 us
+    of checks and error-state handling, about 9x the factorisation of a 7 x 7 matrix.
+    """
+    if not np.isfinite(P).all():
         raise SigmaPointError(f"{name}: covariance has non-finite entries")
-    try:
-        return np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        P_sym = symmetrise(P)
-        jitter = _JITTER * max(float(np.max(np.abs(np.diag(P_sym)))), np.finfo(float).tiny)
-        try:
-            return np.linalg.cholesky(P_sym + jitter * np.eye(P.shape[0]))
-        except np.linalg.LinAlgError as err:
-            raise SigmaPointError(
-                f"{name}: covariance is not positive definite (Cholesky failed after "
-                f"symmetrising and adding jitter {jitter:.1e})"
-            ) from err
+    factor, info = dpotrf(P, lower=1, clean=1)
+    if info == 0:
+        return factor
+    P_sym = symmetrise(P)
+    jitter = _JITTER * max(float(np.max(np.abs(np.diag(P_sym)))), np.finfo(float).tiny)
+    factor, info = dpotrf(P_sym + jitter * np.eye(P.shape[0]), lower=1, clean=1)
+    if info != 0:
+        raise SigmaPointError(
+            f"{name}: covariance is not positive definite (Cholesky failed after "
+            f"symmetrising and adding jitter {jitter:.1e})"
+        )
+    return factor
 
 
 def sigma_points(x: ArrayLike, P: ArrayLike, gamma: float, name: str = "UKF") -> FloatArray:
@@ -92,8 +97,20 @@ def sigma_points(x: ArrayLike, P: ArrayLike, gamma: float, name: str = "UKF") ->
         If P is not positive definite even after symmetrising and jitter.
     """
     x = as_vector(x)
-    S = gamma * _cholesky(as_matrix(P), name).T  # row i = gamma * column i of the factor
-    return np.vstack([x, x + S, x - S])
+    out = np.empty((2 * x.size + 1, x.size))
+    _sigma_points_into(out, x, as_matrix(P), gamma, name)
+    return out
+
+
+def _sigma_points_into(
+    out: FloatArray, x: FloatArray, P: FloatArray, gamma: float, name: str
+) -> None:
+    """:func:`sigma_points` written into ``out`` (2L + 1, L); x, P already float arrays."""
+    S = gamma * _cholesky(P, name).T  # row i = gamma * column i of the factor
+    L = x.size
+    out[0] = x
+    np.add(x, S, out=out[1 : L + 1])
+    np.subtract(x, S, out=out[L + 1 :])
 
 
 def _mean_cov(points: FloatArray, Wm: FloatArray, Wc: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -114,7 +131,8 @@ def _kalman_update(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Cross covariance (5.40), gain (5.41) and update (5.42)-(5.43)."""
     P_xy = (dX.T * Wc) @ dY  # (5.40)
-    K = np.linalg.solve(P_yy.T, P_xy.T).T  # (5.41)
+    # (5.41); one measurement: P_yy is 1 x 1 and the solve a division
+    K = P_xy / P_yy[0, 0] if P_yy.shape == (1, 1) else np.linalg.solve(P_yy.T, P_xy.T).T
     return x + K @ innovation, symmetrise(P - K @ P_yy @ K.T), K  # (5.42), (5.43)
 
 
@@ -168,6 +186,8 @@ class AugmentedUKF:
         n, n_w, n_v = self.x_hat.size, self.Q_w.shape[0], self.R_v.shape[0]
         self._slices = (slice(0, n), slice(n, n + n_w), slice(n + n_w, n + n_w + n_v))
         self._P_a = block_diag(self.P, self.Q_w, self.R_v)  # (5.31b); the P block per draw
+        self._x_a = np.zeros(n + n_w + n_v)  # (5.31a); the x block per draw
+        self._X_a = np.empty((2 * self._x_a.size + 1, self._x_a.size))  # the points, reused
         self.Wm, self.Wc, self.gamma = unscented_weights(n + n_w + n_v, alpha, beta, kappa)
         self.gain = np.zeros((n, n_v))
         # Prior points of x0, P0, used unpropagated by the first update(y_0).
@@ -176,9 +196,10 @@ class AugmentedUKF:
     def _draw(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Augmented sigma points (5.31)-(5.33), split into x, w, v rows."""
         s_x, s_w, s_v = self._slices
-        x_a = np.concatenate([self.x_hat, np.zeros(s_v.stop - s_x.stop)])  # (5.31a)
+        self._x_a[s_x] = self.x_hat  # (5.31a): [x_hat; 0; 0]
         self._P_a[s_x, s_x] = self.P  # (5.31b): blkdiag(P, Q_w, R_v)
-        X_a = sigma_points(x_a, self._P_a, self.gamma, self.name)  # (5.32)
+        X_a = self._X_a  # overwritten per draw: the rows kept are read before the next one
+        _sigma_points_into(X_a, self._x_a, self._P_a, self.gamma, self.name)  # (5.32)
         return X_a[:, s_x], X_a[:, s_w], X_a[:, s_v]  # (5.33)
 
     def update(self, y: ArrayLike) -> None:

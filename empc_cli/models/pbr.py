@@ -15,14 +15,15 @@ act on max(X, 0). The TIC mode is stiff (eigenvalue -4 to -10 1/h): one 0.5 h st
 integrated with classical RK4 over ``substeps`` sub-intervals (explicit Euler at 0.5 h is
 unstable).
 
-Three evaluations of one map, each measured (docs/performance.md): :func:`step` is the scalar
-reference (plain Python floats); :func:`step_points` compiles that same source with numba
-(``register_jitable``: one implementation, compiled once per machine, ``cache=True``) and
-loops it over a few points, as the EKF's difference quotients and the UKF's sigma points need
-(numba beats numpy for up to ~600 points); :func:`step_batch` is the map in numpy array
-arithmetic for the particle filter's 1000 particles (numpy's SIMD exp and power win there);
+Evaluations of one map, each measured (docs/performance.md): :func:`rhs` and :func:`step` are
+the scalar reference (plain Python floats, run as Python in the tests); numba compiles that
+same source (``register_jitable``; compiled once per machine, ``cache=True``):
+:func:`transition_rows` steps every row of a set of filter states (the EKF's difference
+quotients, the UKF's sigma points, the particle filter's 1000 particles) with
+:func:`step_rows`, the RK4 of :func:`step` taken stage by stage over all rows;
+:func:`transition_jacobian` is the EKF's step and central-difference Jacobian in one call;
 :func:`trajectory` is the compiled step along an input sequence (the surrogate's truth).
-Tests hold all of them to 1e-12.
+Tests hold them to the Python :func:`step` to 1e-12.
 """
 
 from __future__ import annotations
@@ -97,15 +98,21 @@ def growth_rate(X: float, TIC: float, mu_max: float, I_in: float, p: PbrParams) 
 
 @register_jitable
 def rhs(
-    X: float, TIC: float, mu_max: float, u: tuple[float, float, float, float], p: PbrParams
+    X: float,
+    TIC: float,
+    mu_max: float,
+    u: tuple[float, float, float, float],
+    cf: float,
+    p: PbrParams,
 ) -> tuple[float, float]:
-    """(dX/dt, dTIC/dt) of (5.44) with F_in = F_out (5.52; F = 0 is batch, 5.51)."""
-    F, I_in, pH, PCO2 = u
+    """(dX/dt, dTIC/dt) of (5.44) with F_in = F_out (5.52; F = 0 is batch, 5.51);
+    ``cf`` = :func:`carbonate_factor` of the step's pH (held over the step with u)."""
+    F, I_in, _, PCO2 = u
     D = F / p.V
     mu = growth_rate(X, TIC, mu_max, I_in, p)
     Xp = max(X, 0.0)
     co2_star = PCO2 / p.H  # (5.45)
-    co2 = TIC / carbonate_factor(pH, p)  # (5.46)
+    co2 = TIC / cf  # (5.46)
     dX = D * p.X_in + mu * Xp - D * X  # (5.44a)
     dTIC = D * p.TIC_in - D * TIC - mu * Xp / p.Y_XS - p.m * Xp + p.kLa * (co2_star - co2)
     return dX, dTIC
@@ -123,73 +130,135 @@ def step(
 ) -> tuple[float, float]:
     """State after ``dt`` hours with u held: RK4 over ``substeps`` sub-intervals (5.53a)."""
     h = dt / substeps
+    cf = carbonate_factor(u[2], p)  # pH held over the step
     for _ in range(substeps):
-        k1x, k1c = rhs(X, TIC, mu_max, u, p)
-        k2x, k2c = rhs(X + 0.5 * h * k1x, TIC + 0.5 * h * k1c, mu_max, u, p)
-        k3x, k3c = rhs(X + 0.5 * h * k2x, TIC + 0.5 * h * k2c, mu_max, u, p)
-        k4x, k4c = rhs(X + h * k3x, TIC + h * k3c, mu_max, u, p)
+        k1x, k1c = rhs(X, TIC, mu_max, u, cf, p)
+        k2x, k2c = rhs(X + 0.5 * h * k1x, TIC + 0.5 * h * k1c, mu_max, u, cf, p)
+        k3x, k3c = rhs(X + 0.5 * h * k2x, TIC + 0.5 * h * k2c, mu_max, u, cf, p)
+        k4x, k4c = rhs(X + h * k3x, TIC + h * k3c, mu_max, u, cf, p)
         X += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
         TIC += h / 6.0 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
     return X, TIC
 
 
-def _rhs_batch(
-    X: np.ndarray, TIC: np.ndarray, mu_max: np.ndarray | float, u: tuple, cf: float, p: PbrParams
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`rhs` on arrays; ``cf`` = :func:`carbonate_factor` of the step's pH."""
-    F, I_in, _, PCO2 = u
-    D = F / p.V
-    Xl = np.maximum(X, p.X_floor)
-    I_out = p.C1 * I_in * Xl**p.C2  # (5.49)
-    e = np.maximum((I_in - I_out) * p.A_r / (p.V * Xl), 0.0) / p.E_opt  # (5.48)
-    s = np.maximum(TIC, 0.0) / p.TIC_opt
-    mu = mu_max * e * np.exp(1.0 - e) * s * np.exp(1.0 - s)  # (5.50)
-    Xp = np.maximum(X, 0.0)
-    dX = D * p.X_in + mu * Xp - D * X  # (5.44a)
-    dTIC = (
-        D * p.TIC_in - D * TIC - mu * Xp / p.Y_XS - p.m * Xp + p.kLa * (PCO2 / p.H - TIC / cf)
-    )  # (5.44b) with (5.45)-(5.46)
-    return dX, dTIC
+@register_jitable
+def _params(a: np.ndarray) -> PbrParams:
+    """:class:`PbrParams` from :func:`params_array` (inside compiled code)."""
+    return PbrParams(
+        a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7],
+        a[8], a[9], a[10], a[11], a[12], a[13], a[14],
+    )  # fmt: skip
 
 
-def step_batch(
+def params_array(p: PbrParams) -> np.ndarray:
+    """The constants as a float array, the form the filter kernels take (numba types an
+    array argument in ~1 us, a 15-field named tuple in ~4 us: that is per call)."""
+    return np.array(p, dtype=float)
+
+
+@register_jitable
+def step_rows(
     X: np.ndarray,
     TIC: np.ndarray,
-    mu_max: np.ndarray | float,
+    mu_max: np.ndarray,
     u: tuple[float, float, float, float],
     dt: float,
     substeps: int,
     p: PbrParams,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`step` for arrays of states (one per particle), element by element (5.53a).
+) -> None:
+    """:func:`step` of every state (X[i], TIC[i], mu_max[i]), in place on X and TIC.
 
-    ``mu_max`` is one value or one per particle (the parameter-estimating filter).
+    The same RK4 arithmetic as :func:`step`, stage by stage over all states: each stage is
+    a loop of independent :func:`rhs` calls, which the compiler overlaps (one state's RK4 is
+    a serial chain of 20 pow/exp latencies; 1000 states one after the other took 2 ms, stage
+    by stage 0.6 ms).
     """
-    X, TIC = np.array(X, dtype=float), np.array(TIC, dtype=float)
-    cf = carbonate_factor(float(u[2]), p)
+    n = X.size
     h = dt / substeps
+    cf = carbonate_factor(u[2], p)  # pH held over the step
+    k1x, k1c = np.empty(n), np.empty(n)
+    k2x, k2c = np.empty(n), np.empty(n)
+    k3x, k3c = np.empty(n), np.empty(n)
+    k4x, k4c = np.empty(n), np.empty(n)
     for _ in range(substeps):
-        k1x, k1c = _rhs_batch(X, TIC, mu_max, u, cf, p)
-        k2x, k2c = _rhs_batch(X + 0.5 * h * k1x, TIC + 0.5 * h * k1c, mu_max, u, cf, p)
-        k3x, k3c = _rhs_batch(X + 0.5 * h * k2x, TIC + 0.5 * h * k2c, mu_max, u, cf, p)
-        k4x, k4c = _rhs_batch(X + h * k3x, TIC + h * k3c, mu_max, u, cf, p)
-        X = X + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        TIC = TIC + h / 6.0 * (k1c + 2.0 * k2c + 2.0 * k3c + k4c)
-    return X, TIC
+        for i in range(n):
+            k1x[i], k1c[i] = rhs(X[i], TIC[i], mu_max[i], u, cf, p)
+        for i in range(n):
+            k2x[i], k2c[i] = rhs(
+                X[i] + 0.5 * h * k1x[i], TIC[i] + 0.5 * h * k1c[i], mu_max[i], u, cf, p
+            )
+        for i in range(n):
+            k3x[i], k3c[i] = rhs(
+                X[i] + 0.5 * h * k2x[i], TIC[i] + 0.5 * h * k2c[i], mu_max[i], u, cf, p
+            )
+        for i in range(n):
+            k4x[i], k4c[i] = rhs(X[i] + h * k3x[i], TIC[i] + h * k3c[i], mu_max[i], u, cf, p)
+        for i in range(n):
+            X[i] += h / 6.0 * (k1x[i] + 2.0 * k2x[i] + 2.0 * k3x[i] + k4x[i])
+            TIC[i] += h / 6.0 * (k1c[i] + 2.0 * k2c[i] + 2.0 * k3c[i] + k4c[i])
 
 
 @njit(cache=True)
-def step_points(
-    Z: np.ndarray, u: tuple[float, float, float, float], dt: float, substeps: int, p: PbrParams
+def transition_rows(
+    Z: np.ndarray,
+    W: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    substeps: int,
+    scale: np.ndarray,
+    mu_max: float,
+    params: np.ndarray,
 ) -> np.ndarray:
-    """:func:`step` of every row [X, TIC, mu_max] of ``Z`` (compiled): rows [X, TIC] after dt.
+    """The filters' transition (5.53a-b) of every row of ``Z`` (compiled :func:`step_rows`).
 
-    For a few points (sigma points, difference quotients); ``u`` a tuple of 4 floats.
+    Rows are states in filter coordinates z = x / scale: [X, TIC] (mu_max the model's
+    ``mu_max``) or [X, TIC, mu_max] (mu_max estimated, a random walk). Row i becomes
+    step(z_i scale) / scale + w_i, with its mu_max column z_i + w_i; ``u`` the 4 inputs of
+    the step (held), ``params`` from :func:`params_array`.
     """
-    out = np.empty((Z.shape[0], 2))
-    for i in range(Z.shape[0]):
-        out[i, 0], out[i, 1] = step(Z[i, 0], Z[i, 1], Z[i, 2], u, dt, substeps, p)
+    p = _params(params)
+    n, k = Z.shape
+    X, TIC, mu = np.empty(n), np.empty(n), np.full(n, mu_max)
+    for i in range(n):
+        X[i], TIC[i] = Z[i, 0] * scale[0], Z[i, 1] * scale[1]
+        if k == 3:
+            mu[i] = Z[i, 2] * scale[2]
+    step_rows(X, TIC, mu, (u[0], u[1], u[2], u[3]), dt, substeps, p)
+    out = np.empty((n, k))
+    for i in range(n):
+        out[i, 0] = X[i] / scale[0] + W[i, 0]
+        out[i, 1] = TIC[i] / scale[1] + W[i, 1]
+        if k == 3:
+            out[i, 2] = Z[i, 2] + W[i, 2]
     return out
+
+
+@njit(cache=True)
+def transition_jacobian(
+    z: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    substeps: int,
+    scale: np.ndarray,
+    mu_max: float,
+    fd_step: float,
+    params: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`transition_rows` of one state ``z`` without noise and its Jacobian df/dz by
+    central differences of step ``fd_step`` (the EKF's (5.20)-(5.21)), in one call."""
+    n = z.size
+    Z = np.empty((2 * n + 1, n))
+    for i in range(2 * n + 1):
+        Z[i] = z
+    for j in range(n):
+        Z[j, j] = z[j] + fd_step
+        Z[n + j, j] = z[j] - fd_step
+    rows = transition_rows(Z, np.zeros((2 * n + 1, n)), u, dt, substeps, scale, mu_max, params)
+    A = np.empty((n, n))
+    for j in range(n):
+        for r in range(n):
+            A[r, j] = (rows[j, r] - rows[n + j, r]) / (2.0 * fd_step)
+    return rows[2 * n].copy(), A
 
 
 @njit(cache=True)

@@ -5,6 +5,9 @@ Continuous time (5.59): x' = (0.1 x + 1) u, y = x^3. Its observability matrix (5
 which is exactly where the controller wants it. Euler with a 1 s step gives (5.61):
 
     x_{k+1} = x_k + (0.1 x_k + 1) u_k + w_k,    y_k = x_k^3 + v_k.
+
+f and its Jacobians are ``register_jitable``: plain numpy when called from Python, and
+compiled from the same source inside the NMPC's compiled cost (runs/unobservable.py).
 """
 
 from __future__ import annotations
@@ -12,8 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba.extending import register_jitable
 
 
+@register_jitable
 def f(x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
     """State transition (5.61a)."""
     return x + (0.1 * x + 1.0) * u[0] + w
@@ -24,10 +29,12 @@ def h(x: np.ndarray, v: np.ndarray) -> np.ndarray:
     return x**3 + v
 
 
+@register_jitable
 def jac_f_x(x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.array([[1.0 + 0.1 * u[0]]])
 
 
+@register_jitable
 def jac_f_u(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.array([[0.1 * x[0] + 1.0]])
 

@@ -21,7 +21,7 @@ X >= X_floor (the model's light-model guard), so a filter never carries a negati
 ``pf`` and ``pf-param`` (beyond the thesis; section 5.5 leaves Monte-Carlo filters aside for
 their cost): a bootstrap particle filter with the UKFs' x0, P0, Q_w and R_v in the same
 scaled coordinates, the transition (5.53a-b) evaluated on all particles at once
-(:func:`empc_cli.models.pbr.step_batch`). Its floor acts on the particles, not on the mean:
+(:func:`empc_cli.models.pbr.transition_rows`). Its floor acts on the particles, not on the mean:
 every particle's X is projected onto X >= X_floor in the prior and after each propagation
 (each particle is one hypothesis of the state, and the UKF's projection of x_hat is the same
 operation on its one point); the weighted mean is then >= X_floor as well. The wall time of
@@ -180,24 +180,18 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     mu_model = float(config["model"]["mu_max"])
     s_x, s_tic, s_mu = (float(s) for s in est["scale"])
 
+    params = model.params_array(p)
+
     def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b)
-        """Points z as rows (compiled step, model.step_points), each plus its noise w."""
-        pts = np.empty((Z.shape[0], 3))
-        pts[:, 0], pts[:, 1] = Z[:, 0] * s_x, Z[:, 1] * s_tic
-        pts[:, 2] = Z[:, 2] * s_mu if with_mu else mu_model
-        xn = model.step_points(pts, tuple(u.tolist()), dt, substeps, p)
-        nxt = Z.copy()
-        nxt[:, 0], nxt[:, 1] = xn[:, 0] / s_x, xn[:, 1] / s_tic
-        return nxt + W
+        """Points z as rows (compiled step), each plus its noise w."""
+        return model.transition_rows(Z, W, u, dt, substeps, scale, mu_model, params)
 
     def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), points as rows
         return Z[..., 1:2] + V
 
-    def jac_x(z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Central differences (as finite_difference_jacobian), the 2n points in one call."""
-        steps = np.vstack([np.eye(n), -np.eye(n)]) * FD_STEP
-        rows = f(z + steps, u, np.zeros((2 * n, n)))
-        return ((rows[:n] - rows[n:]) / (2.0 * FD_STEP)).T
+    def transition(z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """f(z, u, 0) and df/dz by central differences, the 2n + 1 points in one call."""
+        return model.transition_jacobian(z, u, dt, substeps, scale, mu_model, FD_STEP, params)
 
     x0 = np.array([mode_cfg["X_hat0"], data.TIC_hat0, mu_model][:n]) / scale
     sd0 = np.array([mode_cfg["sd_X0"], est["sd_TIC0"] * 1e-3, est["sd_mu0"]][:n]) / scale
@@ -205,21 +199,23 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
     z_floor = float(config["model"]["X_floor"]) / s_x
-    model.step_points(np.zeros((1, 3)), (0.0,) * 4, dt, substeps, p)  # compile/load outside steps
+    transition(x0, np.zeros(4))  # compile or load the kernels outside the timed steps
     if kind in ("pf", "pf-param"):
-        return ScaledFilter(_particle_filter(config, p, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
+        return ScaledFilter(_particle_filter(config, f, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf":
+        G, C, L = np.eye(n), np.eye(1, n, 1), np.eye(1)  # df/dw, dh/dz, dh/dv: constant
         inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
-            lambda z, u, w: f(z[None], u, w[None])[0],
+            lambda z, u, w: transition(z, u)[0] + w,
             h,
-            jac_x,
-            lambda z, u, w: np.eye(n),
-            lambda z, v: np.eye(1, n, 1),
-            lambda z, v: np.eye(1),
+            lambda z, u, w: transition(z, u)[1],
+            lambda z, u, w: G,
+            lambda z, v: C,
+            lambda z, v: L,
             Q_w,
             R_v,
             x0,
             P0,
+            transition=transition,
         )
     else:  # L = n + dim w + dim v (5.31), w = [w_xi; w_eta] (5.56)
         inner = AugmentedUKF(
@@ -239,29 +235,16 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
 
 def _particle_filter(
     config: dict[str, Any],
-    p: model.PbrParams,
+    f: Any,
     Q_w: np.ndarray,
     R_v: np.ndarray,
     x0: np.ndarray,
     P0: np.ndarray,
     z_floor: float,
 ) -> ParticleFilter:
-    """Bootstrap PF in the scaled coordinates of :func:`make_filter`, particles as rows."""
+    """Bootstrap PF in the scaled coordinates of :func:`make_filter`, particles as rows,
+    with the filters' transition ``f`` (5.53a-b) on all particles at once."""
     est, run = config["estimator"], config["run"]
-    dt, substeps = float(run["dt_h"]), int(run["substeps"])
-    s_x, s_tic, s_mu = (float(s) for s in est["scale"])
-    mu_model = float(config["model"]["mu_max"])
-    with_mu = x0.size == 3
-
-    def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b), batched
-        mu = Z[:, 2] * s_mu if with_mu else mu_model
-        X, TIC = model.step_batch(
-            Z[:, 0] * s_x, Z[:, 1] * s_tic, mu, tuple(u.tolist()), dt, substeps, p
-        )
-        nxt = Z + W  # the random walk of mu_max (5.53b): Z[:, 2] + w
-        nxt[:, 0] = X / s_x + W[:, 0]
-        nxt[:, 1] = TIC / s_tic + W[:, 1]
-        return nxt
 
     def floor(Z: np.ndarray) -> np.ndarray:  # each particle: X >= X_floor (module docstring)
         Z[:, 0] = np.maximum(Z[:, 0], z_floor)

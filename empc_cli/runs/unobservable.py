@@ -1,4 +1,10 @@
-"""Run wiring of section 5.4: plant (5.61), EKF, UKF or particle filter, NMPC (2.16)."""
+"""Run wiring of section 5.4: plant (5.61), EKF, UKF or particle filter, NMPC (2.16).
+
+The NMPC evaluates its cost and adjoint gradient with :func:`nmpc_cost_and_grad`: the
+rollout of (5.61) without noise and :func:`empc_cli.control.nmpc.cost_and_adjoint`, compiled
+together (numba, cached); ``ShootingNMPC.cost_and_grad`` runs the same source in Python and is
+the reference (tests/test_unobservable.py).
+"""
 
 from __future__ import annotations
 
@@ -6,8 +12,9 @@ import time
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-from empc_cli.control.nmpc import ShootingNMPC
+from empc_cli.control.nmpc import ShootingNMPC, cost_and_adjoint
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
@@ -17,6 +24,24 @@ from empc_cli.models import unobservable as model
 
 FILTERS = ("ekf", "ukf", "pf")
 Filter = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
+
+
+@njit(cache=True)
+def nmpc_cost_and_grad(
+    flat_u: np.ndarray, x0: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """``ShootingNMPC.cost_and_grad`` of the noise-free (5.61) (m = 1), compiled."""
+    horizon, n = flat_u.size, x0.size
+    U = flat_u.reshape(horizon, 1)
+    zero_w = np.zeros(n)  # noise replaced by its zero mean (2.16b)
+    X = np.empty((horizon + 1, n))
+    A = np.empty((horizon, n, n))
+    B = np.empty((horizon, n, 1))
+    X[0] = x0
+    for j in range(horizon):
+        X[j + 1] = model.f(X[j], U[j], zero_w)
+        A[j], B[j] = model.jac_f_x(X[j], U[j], zero_w), model.jac_f_u(X[j], U[j])
+    return cost_and_adjoint(X, U, A, B, Q, R, S)
 
 
 class _TimedFilter:
@@ -107,7 +132,9 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
         horizon=int(ctl["horizon"]),
         u_min=ctl["u_min"],
         u_max=ctl["u_max"],
+        cost_and_grad=lambda flat_u, x0: nmpc_cost_and_grad(flat_u, x0, *weights),
     )
+    weights = (nmpc.Q, nmpc.R, nmpc.S)
     estimator = _TimedFilter(make_filter(config["estimator"], seed))
     rng = np.random.default_rng(seed)
     res = simulate(plant, nmpc, np.array([plant_cfg["x0"]]), steps, rng, estimator, hooks)
