@@ -769,7 +769,7 @@ def bench_unobservable(
     seed: Seed = None,
     spec: SpecFile = None,
 ) -> None:
-    """Per-step median times of the section 5.4 filters (EKF, UKF, PF) in the NMPC loop."""
+    """Per-step median times of the section 5.4 filters (EKF, UKF, PF) and of the NMPC."""
     from empc_cli.runs.bench_filters import UNOBSERVABLE_FILTERS, filter_table
 
     overrides: dict[str, object] = {"run.steps": steps}

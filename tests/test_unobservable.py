@@ -10,6 +10,7 @@ from empc_cli.control.nmpc import ShootingNMPC
 from empc_cli.estimation import finite_difference_jacobian
 from empc_cli.models import unobservable as m
 from empc_cli.runs import EXPERIMENTS, resolve_config
+from empc_cli.runs.unobservable import nmpc_cost_and_grad
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -39,6 +40,39 @@ def test_nmpc_gradient_is_the_adjoint_of_the_cost():
     nmpc = _nmpc()
     x0 = np.array([0.7])
     U = np.random.default_rng(1).normal(size=10)
+    err = check_grad(
+        lambda z: nmpc.cost_and_grad(z, x0)[0], lambda z: nmpc.cost_and_grad(z, x0)[1], U
+    )
+    assert err < 1e-5
+
+
+def test_compiled_nmpc_cost_and_gradient_equal_the_python_reference():
+    # the loop's compiled cost (rollout + cost_and_adjoint under numba) against the same
+    # source run in Python through ShootingNMPC.cost_and_grad
+    nmpc = _nmpc()
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        U, x0 = rng.normal(size=10) * 3.0, rng.normal(size=1)
+        cost, grad = nmpc.cost_and_grad(U, x0)
+        cost_c, grad_c = nmpc_cost_and_grad(U, x0, nmpc.Q, nmpc.R, nmpc.S)
+        assert cost_c == pytest.approx(cost, rel=1e-12)
+        np.testing.assert_allclose(grad_c, grad, rtol=1e-12, atol=1e-12)
+
+
+def test_nmpc_cost_and_adjoint_for_several_states_and_inputs():
+    # cost_and_adjoint's loops for n = 2, m = 2 (a linear model): the cost against the
+    # quadratic forms in matrix notation, the gradient against finite differences
+    rng = np.random.default_rng(5)
+    A, B = np.array([[1.0, 0.1], [-0.2, 0.9]]), rng.normal(size=(2, 2))
+    Q, R, S = np.diag([2.0, 0.5]), np.array([[1.0, 0.2], [0.2, 0.7]]), np.diag([3.0, 1.0])
+    nmpc = ShootingNMPC(lambda x, u: A @ x + B @ u, lambda x, u: A, lambda x, u: B, Q, R, S, 6, m=2)
+    x0, U = np.array([0.4, -1.1]), rng.normal(size=12)
+    X = [x0]
+    for u in U.reshape(6, 2):
+        X.append(A @ X[-1] + B @ u)
+    want = sum(x @ Q @ x for x in X[:-1]) + sum(u @ R @ u for u in U.reshape(6, 2))
+    want += X[-1] @ S @ X[-1]
+    assert nmpc.cost_and_grad(U, x0)[0] == pytest.approx(want, rel=1e-12)
     err = check_grad(
         lambda z: nmpc.cost_and_grad(z, x0)[0], lambda z: nmpc.cost_and_grad(z, x0)[1], U
     )

@@ -133,7 +133,9 @@ class ParticleFilter:
         dx, dy = self.particles - self.x_hat, Y - y_mean
         P_xy = (dx.T * self.weights) @ dy
         P_yy = (dy.T * self.weights) @ dy + self.R_v
-        self.gain = np.linalg.solve(P_yy.T, P_xy.T).T
+        # one measurement: P_yy is 1 x 1 and the solve a division
+        one = P_yy.shape == (1, 1)
+        self.gain = P_xy / P_yy[0, 0] if one else np.linalg.solve(P_yy.T, P_xy.T).T
         innov = y - Y
         log_lik = -0.5 * np.einsum("ij,jk,ik->i", innov, self._R_inv, innov)
         with np.errstate(divide="ignore"):  # a weight that underflowed to 0 stays 0

@@ -135,6 +135,7 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
         cost_and_grad=lambda flat_u, x0: nmpc_cost_and_grad(flat_u, x0, *weights),
     )
     weights = (nmpc.Q, nmpc.R, nmpc.S)
+    nmpc_cost_and_grad(nmpc.plan.ravel(), np.zeros(1), *weights)  # load outside timed steps
     estimator = _TimedFilter(make_filter(config["estimator"], seed))
     rng = np.random.default_rng(seed)
     res = simulate(plant, nmpc, np.array([plant_cfg["x0"]]), steps, rng, estimator, hooks)
