@@ -98,6 +98,22 @@ def test_ess_trigger():
     assert never.resample_count == 0 and never.ess > 1e-3 * 300
 
 
+def test_systematic_resample_is_the_searchsorted_of_the_positions():
+    # the compiled walk against its definition in numpy: the same indices and the same draw
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        w = rng.random(500) ** 4
+        w[rng.integers(0, 500, 50)] = 0.0  # zero weights: equal cumulative sums
+        w /= w.sum()
+        offset_rng = np.random.default_rng(seed + 100)
+        positions = (offset_rng.random() + np.arange(w.size)) / w.size
+        cumulative = np.cumsum(w)
+        cumulative[-1] = 1.0
+        want = np.searchsorted(cumulative, positions, side="right")
+        got = systematic_resample(w, np.random.default_rng(seed + 100))
+        np.testing.assert_array_equal(got, want)
+
+
 def test_systematic_resample_counts():
     """Each index appears floor or ceil of N w_i times."""
     w = np.array([0.5, 0.3, 0.15, 0.05])

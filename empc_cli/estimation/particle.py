@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
@@ -36,11 +37,29 @@ def systematic_resample(weights: FloatArray, rng: np.random.Generator) -> np.nda
     ndarray
         N particle indices; index i appears floor or ceil of N w_i times.
     """
+    return _systematic_indices(np.ascontiguousarray(weights, dtype=float), rng.random())
+
+
+@njit(cache=True)
+def _systematic_indices(weights: np.ndarray, offset: float) -> np.ndarray:
+    """For each position (offset + j) / N, the first i with cumsum(weights)[i] > position.
+
+    The same numbers as ``np.searchsorted(np.cumsum(weights), positions, side="right")``
+    (the reference, tests/test_particle_filter.py), by one walk along the sorted positions
+    (compiled: numpy's searchsorted and the fancy-indexing around it cost ~50 us per resample
+    of 1000 particles).
+    """
     n = weights.size
-    positions = (rng.random() + np.arange(n)) / n
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0  # guard against round-off leaving the last position uncovered
-    return np.searchsorted(cumulative, positions, side="right")
+    idx = np.empty(n, dtype=np.int64)
+    i = 0
+    for j in range(n):
+        position = (offset + j) / n  # < 1 = cumulative[-1]: the walk stops inside
+        while cumulative[i] <= position:
+            i += 1
+        idx[j] = i
+    return idx
 
 
 class ParticleFilter:
@@ -104,6 +123,7 @@ class ParticleFilter:
             rng.multivariate_normal(x0, as_matrix(P0), size=n_particles)
         )
         self.weights = np.full(n_particles, 1.0 / n_particles)
+        _systematic_indices(self.weights, 0.5)  # compile or load it before the first step
         self.resample_count = 0
         self.gain = np.zeros((x0.size, self.R_v.shape[0]))
         self._moments()
@@ -145,7 +165,7 @@ class ParticleFilter:
         self.weights = w / np.sum(w)
         if self.ess < self.resample_threshold * self.n_particles:
             idx = systematic_resample(self.weights, self.rng)
-            self.particles = self.particles[idx]
+            self.particles = np.take(self.particles, idx, axis=0)
             self.weights = np.full(self.n_particles, 1.0 / self.n_particles)
             self.resample_count += 1
         self._moments()
