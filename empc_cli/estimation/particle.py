@@ -55,8 +55,10 @@ def _systematic_indices(weights: np.ndarray, offset: float) -> np.ndarray:
     idx = np.empty(n, dtype=np.int64)
     i = 0
     for j in range(n):
-        position = (offset + j) / n  # < 1 = cumulative[-1]: the walk stops inside
-        while cumulative[i] <= position:
+        position = (offset + j) / n
+        # i < n - 1: a position rounded up to 1.0 takes the last particle (searchsorted
+        # would return the out-of-range index n)
+        while i < n - 1 and cumulative[i] <= position:
             i += 1
         idx[j] = i
     return idx
