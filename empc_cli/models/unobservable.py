@@ -25,8 +25,9 @@ def f(x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def h(x: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Measurement (5.61b)."""
-    return x**3 + v
+    """Measurement (5.61b); x^3 as sign(x) |x|^3: numpy's power of a negative base takes a
+    slow path (~90 against ~5 us for 1000 particles), the odd power is the same number."""
+    return np.copysign(np.abs(x) ** 3, x) + v
 
 
 @register_jitable

@@ -136,6 +136,7 @@ class ScaledFilter:
 
     def __init__(self, inner: Inner, scale: np.ndarray, z_floor: float) -> None:
         self.inner, self.scale, self.z_floor = inner, scale, z_floor
+        self._scale_outer = np.outer(scale, scale)
         self.step_time_s: list[float] = []
         self._t_update = 0.0
 
@@ -145,7 +146,7 @@ class ScaledFilter:
 
     @property
     def P(self) -> np.ndarray:
-        return self.inner.P * np.outer(self.scale, self.scale)
+        return self.inner.P * self._scale_outer
 
     @property
     def gain(self) -> np.ndarray:
