@@ -45,6 +45,7 @@ from empc_cli.estimation import (
     ExtendedKalmanFilter,
     ParticleFilter,
 )
+from empc_cli.estimation.particle import BatchTransitionFn
 from empc_cli.metrics.pbr import pbr_metrics
 from empc_cli.models import pbr as model
 from empc_cli.runs import pbr_data
@@ -179,8 +180,7 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     n = 3 if with_mu else 2
     scale = np.asarray(est["scale"], dtype=float)[:n]
     mu_model = float(config["model"]["mu_max"])
-    s_x, s_tic, s_mu = (float(s) for s in est["scale"])
-
+    s_x, s_tic = (float(s) for s in est["scale"][:2])
     params = model.params_array(p)
 
     def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b)
@@ -240,7 +240,7 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
 
 def _particle_filter(
     config: dict[str, Any],
-    f: Any,
+    f: BatchTransitionFn,
     Q_w: np.ndarray,
     R_v: np.ndarray,
     x0: np.ndarray,
