@@ -21,7 +21,7 @@ X >= X_floor (the model's light-model guard), so a filter never carries a negati
 ``pf`` and ``pf-param`` (beyond the thesis; section 5.5 leaves Monte-Carlo filters aside for
 their cost): a bootstrap particle filter with the UKFs' x0, P0, Q_w and R_v in the same
 scaled coordinates, the transition (5.53a-b) evaluated on all particles at once
-(:func:`empc_cli.models.pbr.step_batch`). Its floor acts on the particles, not on the mean:
+(:func:`empc_cli.models.pbr.transition_rows`). Its floor acts on the particles, not on the mean:
 every particle's X is projected onto X >= X_floor in the prior and after each propagation
 (each particle is one hypothesis of the state, and the UKF's projection of x_hat is the same
 operation on its one point); the weighted mean is then >= X_floor as well. The wall time of
@@ -45,6 +45,7 @@ from empc_cli.estimation import (
     ExtendedKalmanFilter,
     ParticleFilter,
 )
+from empc_cli.estimation.particle import BatchTransitionFn
 from empc_cli.metrics.pbr import pbr_metrics
 from empc_cli.models import pbr as model
 from empc_cli.runs import pbr_data
@@ -136,6 +137,7 @@ class ScaledFilter:
 
     def __init__(self, inner: Inner, scale: np.ndarray, z_floor: float) -> None:
         self.inner, self.scale, self.z_floor = inner, scale, z_floor
+        self._scale_outer = np.outer(scale, scale)
         self.step_time_s: list[float] = []
         self._t_update = 0.0
 
@@ -145,7 +147,7 @@ class ScaledFilter:
 
     @property
     def P(self) -> np.ndarray:
-        return self.inner.P * np.outer(self.scale, self.scale)
+        return self.inner.P * self._scale_outer
 
     @property
     def gain(self) -> np.ndarray:
@@ -163,6 +165,30 @@ class ScaledFilter:
         self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
+class _SharedTransition:
+    """The EKF's f and df/dz (5.20)-(5.21) from one compiled call per prediction.
+
+    The EKF's predict asks for df/dz at (x, u) and then for f at the same (x, u): ``jac_x``
+    evaluates both and keeps f for the next ``f`` call on the same arrays (by identity, used
+    once); any other ``f`` call evaluates afresh.
+    """
+
+    def __init__(self, transition: Any) -> None:
+        self.transition = transition
+        self._kept: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def jac_x(self, z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        x_next, A = self.transition(z, u)
+        self._kept = (z, u, x_next)
+        return A
+
+    def f(self, z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        kept, self._kept = self._kept, None
+        if kept is not None and kept[0] is z and kept[1] is u:
+            return kept[2] + w
+        return self.transition(z, u)[0] + w
+
+
 def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     """EKF (5.19-5.26), augmented UKF (5.27-5.43), UKF with mu_max (5.53b, 5.55-5.58), or a
     bootstrap particle filter without / with mu_max (``pf``, ``pf-param``; seeded from
@@ -178,26 +204,19 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     n = 3 if with_mu else 2
     scale = np.asarray(est["scale"], dtype=float)[:n]
     mu_model = float(config["model"]["mu_max"])
-    s_x, s_tic, s_mu = (float(s) for s in est["scale"])
+    s_x, s_tic = (float(s) for s in est["scale"][:2])
+    params = model.params_array(p)
 
     def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b)
-        """Points z as rows (compiled step, model.step_points), each plus its noise w."""
-        pts = np.empty((Z.shape[0], 3))
-        pts[:, 0], pts[:, 1] = Z[:, 0] * s_x, Z[:, 1] * s_tic
-        pts[:, 2] = Z[:, 2] * s_mu if with_mu else mu_model
-        xn = model.step_points(pts, tuple(u.tolist()), dt, substeps, p)
-        nxt = Z.copy()
-        nxt[:, 0], nxt[:, 1] = xn[:, 0] / s_x, xn[:, 1] / s_tic
-        return nxt + W
+        """Points z as rows (compiled step), each plus its noise w."""
+        return model.transition_rows(Z, W, u, dt, substeps, scale, mu_model, params)
 
     def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), points as rows
         return Z[..., 1:2] + V
 
-    def jac_x(z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Central differences (as finite_difference_jacobian), the 2n points in one call."""
-        steps = np.vstack([np.eye(n), -np.eye(n)]) * FD_STEP
-        rows = f(z + steps, u, np.zeros((2 * n, n)))
-        return ((rows[:n] - rows[n:]) / (2.0 * FD_STEP)).T
+    def transition(z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """f(z, u, 0) and df/dz by central differences, the 2n + 1 points in one call."""
+        return model.transition_jacobian(z, u, dt, substeps, scale, mu_model, FD_STEP, params)
 
     x0 = np.array([mode_cfg["X_hat0"], data.TIC_hat0, mu_model][:n]) / scale
     sd0 = np.array([mode_cfg["sd_X0"], est["sd_TIC0"] * 1e-3, est["sd_mu0"]][:n]) / scale
@@ -205,17 +224,23 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
     z_floor = float(config["model"]["X_floor"]) / s_x
-    model.step_points(np.zeros((1, 3)), (0.0,) * 4, dt, substeps, p)  # compile/load outside steps
+    # compile or load the kernels outside the timed steps: the EKF's, and the rows kernel for
+    # contiguous rows (particles) and for column slices (the UKF's sigma-point blocks)
+    transition(x0, np.zeros(4))
+    for rows in (np.zeros((2, n)), np.zeros((2, 2 * n))[:, :n]):
+        f(rows, np.zeros(4), rows)
     if kind in ("pf", "pf-param"):
-        return ScaledFilter(_particle_filter(config, p, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
+        return ScaledFilter(_particle_filter(config, f, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf":
+        G, C, L = np.eye(n), np.eye(1, n, 1), np.eye(1)  # df/dw, dh/dz, dh/dv: constant
+        shared = _SharedTransition(transition)
         inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
-            lambda z, u, w: f(z[None], u, w[None])[0],
+            shared.f,
             h,
-            jac_x,
-            lambda z, u, w: np.eye(n),
-            lambda z, v: np.eye(1, n, 1),
-            lambda z, v: np.eye(1),
+            shared.jac_x,
+            lambda z, u, w: G,
+            lambda z, v: C,
+            lambda z, v: L,
             Q_w,
             R_v,
             x0,
@@ -239,29 +264,16 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
 
 def _particle_filter(
     config: dict[str, Any],
-    p: model.PbrParams,
+    f: BatchTransitionFn,
     Q_w: np.ndarray,
     R_v: np.ndarray,
     x0: np.ndarray,
     P0: np.ndarray,
     z_floor: float,
 ) -> ParticleFilter:
-    """Bootstrap PF in the scaled coordinates of :func:`make_filter`, particles as rows."""
+    """Bootstrap PF in the scaled coordinates of :func:`make_filter`, particles as rows,
+    with the filters' transition ``f`` (5.53a-b) on all particles at once."""
     est, run = config["estimator"], config["run"]
-    dt, substeps = float(run["dt_h"]), int(run["substeps"])
-    s_x, s_tic, s_mu = (float(s) for s in est["scale"])
-    mu_model = float(config["model"]["mu_max"])
-    with_mu = x0.size == 3
-
-    def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b), batched
-        mu = Z[:, 2] * s_mu if with_mu else mu_model
-        X, TIC = model.step_batch(
-            Z[:, 0] * s_x, Z[:, 1] * s_tic, mu, tuple(u.tolist()), dt, substeps, p
-        )
-        nxt = Z + W  # the random walk of mu_max (5.53b): Z[:, 2] + w
-        nxt[:, 0] = X / s_x + W[:, 0]
-        nxt[:, 1] = TIC / s_tic + W[:, 1]
-        return nxt
 
     def floor(Z: np.ndarray) -> np.ndarray:  # each particle: X >= X_floor (module docstring)
         Z[:, 0] = np.maximum(Z[:, 0], z_floor)
