@@ -621,7 +621,7 @@ def check(
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         rows = evaluate_claims(results, seeds, engine, bar)
         current = current_metrics(results, engine, bar) if reference is not None else None
-    counts = _print_claims(rows, _robustness(results))
+    counts = _print_claims(rows, _robustness(results), results)
     if json_out:
         typer.echo(f"ledger: {write_claims(rows, results / CLAIMS_FILE)}")
     failing = counts["fail"] > 0
@@ -646,7 +646,9 @@ def _robustness(results: Path) -> dict[str, dict[str, object]]:
 
 
 def _print_claims(
-    rows: list[ClaimResult], robust: dict[str, dict[str, object]] | None = None
+    rows: list[ClaimResult],
+    robust: dict[str, dict[str, object]] | None = None,
+    results: Path | None = None,
 ) -> dict[str, int]:
     """One line per claim and the totals line; returns the counts by verdict. A FINDING with
     a robustness result (``empc robustness``) carries its label and share of sets."""
@@ -659,6 +661,11 @@ def _print_claims(
             f"{rule}  {c.statement} [{c.statistic}]" + _robust_note(r, robust or {})
         )
     counts = {v: sum(r.verdict == v.upper() for r in rows) for v in ("pass", "fail", "finding")}
+    if results is not None:
+        from empc_cli.runs.robustness import study_lines
+
+        for line in study_lines(results):
+            typer.echo(line)
     typer.echo(
         f"claims: {counts['pass']} pass, {counts['fail']} fail, {counts['finding']} findings"
     )
@@ -666,11 +673,21 @@ def _print_claims(
 
 
 def _robust_note(result: ClaimResult, robust: dict[str, dict[str, object]]) -> str:
-    found = robust.get(result.claim.id)
-    if found is None or result.verdict != "FINDING":
+    """The robustness label of a FINDING: label, share of parameter sets on which the
+    thesis's statement holds with its Wilson interval, or why it has none."""
+    from empc_cli.runs.robustness import not_studied
+
+    if result.verdict != "FINDING":
         return ""
-    share, sets = found["share"], found["sets"]
-    return f" [robustness: {found['label']}, thesis holds on {share:.0%} of {sets} sets]"
+    found = robust.get(result.claim.id)
+    if found is None:
+        why = not_studied(result.claim) or "its study has not run ('make robustness')"
+        return f" [robustness: not studied, {why}]"
+    share, sets, (lo, hi) = found["share"], found["sets"], found["ci95"]
+    return (
+        f" [robustness: {found['label']}, thesis holds on {share:.0%} "
+        f"({lo:.0%}-{hi:.0%}) of {sets} sets]"
+    )
 
 
 @app.command("baseline")
@@ -719,7 +736,7 @@ def all_cmd(
         rows = evaluate_claims(results, seeds, engine, bar)
     written, skipped, up_to_date = draw_figures(results, results)
     tables = write_tables(results, results)
-    counts = _print_claims(rows, _robustness(results))
+    counts = _print_claims(rows, _robustness(results), results)
     write_claims(rows, results / CLAIMS_FILE)
     gallery, report = write_documents(results, results)
     typer.echo(

@@ -120,8 +120,8 @@ def test_summary_finds_a_planted_dependence(tmp_path):
         row["holds:pe-base-converges"] = float(point[key] > cut)
         writer.add(row)
     writer.flush()
-    meta = {"samples": samples, "seeds": seeds, "drawn": des.drawn, "rejected": {}}
-    rb.meta_path(tmp_path, "pe-mpc").write_text(json.dumps(meta))
+    rb.export(tmp_path, "pe-mpc", des, seeds, {"test": True})
+    assert rb.study_status(tmp_path, "pe-mpc") == rb.Status(samples, 0, samples, seeds)
     frame = rb.summarise(tmp_path, "pe-mpc").set_index("claim")
     base = frame.loc["pe-base-converges"]
     assert base["share"] == 0.5 and base["label"] == "calibration-dependent"
@@ -171,6 +171,67 @@ def test_ledger_and_check_carry_the_label(tmp_path):
         claim.id: {"label": "structural finding", "share": 0.05, "ci95": [0, 0.2], "sets": 20}
     }
     assert _robust_note(result, robust).startswith(" [robustness: structural finding, thesis")
-    assert _robust_note(result, {}) == ""
+    assert "not studied, its study has not run" in _robust_note(result, {})
+    passing = ClaimResult(claim, True, 0.9, 0.5, 10)
+    assert _robust_note(passing, robust) == ""  # the label goes with FINDINGs
     (record,) = read_claims(write_claims([result], tmp_path / "claims.json"))
     assert record["robustness"] is None  # no study under tmp_path
+
+
+def _planted_study(tmp_path: Path, samples: int = 4, seeds: int = 2) -> rb.Design:
+    """A pe-mpc study of hand-written rows (every claim holds), exported as ``empc
+    robustness`` exports one."""
+    des = rb.design("pe-mpc", samples)
+    writer = _TableWriter(rb.table_path(tmp_path, "pe-mpc"), sorted(des.points(seeds)[0]))
+    for point in des.points(seeds):
+        config = rb.sample_config("pe-mpc", point)
+        row = {**point, "config_sha256": config_sha256(config), "status": "ok", "error": ""}
+        row |= {"wall_s": 1.0, "cpu_s": 0.5}
+        row |= {f"holds:{c.id}": 1.0 for c in rb.experiment_claims("pe-mpc")}
+        writer.add(row)
+    writer.flush()
+    rb.export(tmp_path, "pe-mpc", des, seeds, {"test": True})
+    return des
+
+
+def test_export_records_the_command_and_reads_back(tmp_path):
+    """The exported study names its command, commit and date and is read from the CSV alone
+    (the working table may be gone: a fresh clone has only the committed files)."""
+    _planted_study(tmp_path)
+    meta = json.loads(rb.meta_path(tmp_path, "pe-mpc").read_text())
+    assert meta["command"] == "empc robustness pe-mpc --samples 4 --seeds 2"
+    assert meta["commit"] and meta["date"].endswith("Z") and meta["rows_ok"] == 8
+    rb.table_path(tmp_path, "pe-mpc").unlink()
+    frame = rb.summarise(tmp_path, "pe-mpc")
+    assert (frame["sets"] == 4).all() and (frame["label"] == "holds robustly").all()
+
+
+def test_stale_rows_are_named_and_left_out(tmp_path):
+    """A row whose config hash the current spec and priors no longer give (here: its hash
+    edited, and the record's fingerprint from another spec) is stale: its set is left out
+    and counted, and the check line says so."""
+    _planted_study(tmp_path)
+    rows = rb.rows_path(tmp_path, "pe-mpc")
+    text = rows.read_text().splitlines()
+    first = text[1].split(",")
+    sha_column = text[0].split(",").index("config_sha256")
+    first[sha_column] = "0" * 64
+    rows.write_text("\n".join([text[0], ",".join(first), *text[2:]]) + "\n")
+    meta_file = rb.meta_path(tmp_path, "pe-mpc")
+    meta = json.loads(meta_file.read_text())
+    meta_file.write_text(json.dumps(meta | {"fingerprint": "of another spec"}))
+    status = rb.study_status(tmp_path, "pe-mpc")
+    assert status == rb.Status(3, 1, 4, 2)
+    assert "1 sets STALE" in rb.study_lines(tmp_path)[0]
+    assert (rb.summarise(tmp_path, "pe-mpc")["sets"] == 3).all()
+
+
+def test_a_study_resumes_from_its_exported_rows(tmp_path):
+    """Without the working table (a fresh clone), the committed rows seed it: nothing reruns."""
+    _planted_study(tmp_path)
+    rb.table_path(tmp_path, "pe-mpc").unlink()
+    from empc_cli.runs.engine import Engine
+
+    with Engine(workers=0) as engine:
+        _, (ran, kept, failed) = rb.run_robustness("pe-mpc", 4, 2, tmp_path, engine, None)
+    assert (ran, kept, failed) == (0, 8, 0)

@@ -98,7 +98,7 @@ def figure_specs() -> dict[str, FigureSpec]:
                 (),
                 partial(robustness.draw, fig_id=fig_id, experiment=EXPERIMENTS[name].name),
                 rows_of=partial(robust_runs.summarise, name=name),
-                source=partial(robust_runs.table_path, name=name),
+                source=partial(robust_runs.rows_path, name=name),
             )
     return dict(sorted(specs.items()))
 
@@ -188,11 +188,13 @@ def _robust_tables(results: Path, out: Path) -> list[Path]:
         if frame is None:
             continue
         meta = robust_runs.read_meta(results, name) or {}
+        status = robust_runs.study_status(results, name)
         rejected = ", ".join(f"{n} {why}" for why, n in meta.get("rejected", {}).items())
         note = (
             f"{table_id} (beyond the thesis): each {name} claim over parameter sets drawn from "
             f"the spec's [priors] (scrambled Halton, {meta.get('drawn')} draws, rejected by the "
-            f"validity rules: {rejected or 'none'}; {meta.get('seeds')} seeds per set). share = "
+            f"validity rules: {rejected or 'none'}; {status.text(name) if status else ''}; "
+            f"'{meta.get('command')}' at commit {meta.get('commit')}, {meta.get('date')}). share = "
             "sets on which the thesis's statement holds by the claim's own rule, Wilson 95 % "
             "interval; label: holds robustly >= 90 %, structural finding <= 10 %, else "
             "calibration-dependent; deciding parameters = largest Spearman rank correlation "

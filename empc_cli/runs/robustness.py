@@ -35,6 +35,8 @@ import functools
 import json
 import math
 import re
+import signal
+import threading
 import time
 import warnings
 from collections.abc import Mapping
@@ -50,7 +52,7 @@ from empc_cli.config import config_sha256, load_priors, resolve
 from empc_cli.errors import EmpcError
 from empc_cli.runs import experiment, resolve_config
 from empc_cli.runs.engine import Engine
-from empc_cli.runs.sweep import ERROR_CHARS, read_table, run_metrics_sweep
+from empc_cli.runs.sweep import ERROR_CHARS, _TableWriter, read_table, run_metrics_sweep
 
 DESIGN_SEED = 20101  # seed of the scrambled Halton sequence (fixed: same sets on every machine)
 MAX_DRAWS_PER_SET = 16  # give up when fewer than 1 in 16 draws is valid
@@ -395,7 +397,7 @@ def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[
     ``value:<claim>``. A run that raises makes the row ``failed``."""
     exp = experiment(name)
     row: dict[str, Any] = {**point, "config_sha256": config_sha256(config)}
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     try:
         traces = {
             case: exp.run(resolve(config, exp.cases[case]), None) for case in ROBUST_CASES[name]
@@ -403,7 +405,7 @@ def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[
         row.update(status="ok", error="")
     except Exception as exc:  # a failed set is a row, the study goes on
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:ERROR_CHARS])
-        row["wall_s"] = time.perf_counter() - start
+        row["wall_s"], row["cpu_s"] = time.perf_counter() - start, time.process_time() - cpu
         return row
     for claim in experiment_claims(name):
         try:
@@ -411,68 +413,222 @@ def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[
             row[f"holds:{claim.id}"], row[f"value:{claim.id}"] = float(holds), float(value)
         except Exception:  # noqa: BLE001 - a predicate that cannot be evaluated on this set
             row[f"holds:{claim.id}"], row[f"value:{claim.id}"] = math.nan, math.nan
-    row["wall_s"] = time.perf_counter() - start
+    # cpu_s: this process's CPU time, ~ the row's wall time on an idle core (one BLAS thread)
+    row["wall_s"], row["cpu_s"] = time.perf_counter() - start, time.process_time() - cpu
     return row
 
 
 # ---- files ----
+#
+# <results>/robustness/<name>.h5 is the working table (resumable, never committed);
+# <name>.csv (its rows of the current design, one per (set, seed)) and <name>.json (the
+# study: design, rejections, command, commit, date, wall times) are the study's output,
+# written by every ``empc robustness`` call (also an interrupted one). results/robustness/
+# is committed: a plain build (``empc all``, ``report``, ``check``) reads it, never reruns
+# the study (``make robustness`` does).
 
 
 def table_path(results: Path, name: str) -> Path:
     return results / "robustness" / f"{name.replace('-', '_')}.h5"
 
 
+def rows_path(results: Path, name: str) -> Path:
+    return results / "robustness" / f"{name.replace('-', '_')}.csv"
+
+
 def meta_path(results: Path, name: str) -> Path:
     return results / "robustness" / f"{name.replace('-', '_')}.json"
 
 
-def run_robustness(
-    name: str, samples: int, seeds: int, results: Path, engine: Engine, progress: Any
-) -> tuple[Design, tuple[int, int, int]]:
-    """Draw the design, record it (``<name>.json``) and run its missing rows."""
-    if name not in ROBUST_CASES:
-        raise EmpcError(f"no robustness study for {name!r} (choose from {', '.join(ROBUST_CASES)})")
-    if seeds < 1:
-        raise EmpcError(f"--seeds must be at least 1, got {seeds}")
-    des = design(name, samples)
+def fingerprint(name: str, samples: int, seeds: int) -> str:
+    """SHA-256 of what decides the study's config hashes: the spec's resolved config, the
+    priors, the design constants and the code that draws, derives and rejects. Equal
+    fingerprints: the recorded rows are current without recomputing every set's hash."""
+    import hashlib
+    import inspect
+
+    code = [derive, invalid, _auv_invalid, _pbr_invalid, _pe_invalid, auv_poles_and_zeros]
+    text = json.dumps(
+        {
+            "config": config_sha256(resolve_config(name, {})),
+            "priors": load_priors(name),
+            "design": [DESIGN_SEED, MAX_DRAWS_PER_SET, samples, seeds],
+            "code": [inspect.getsource(f) for f in (*code, design, Prior.draw, _round)],
+        },
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _commit() -> str:
+    """The git commit of the working tree ("-dirty" with uncommitted changes), or "unknown"."""
+    import subprocess
+
+    try:
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=40"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            cwd=Path(__file__).parent,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
+
+
+def export(results: Path, name: str, des: Design, seeds: int, invocation: dict[str, Any]) -> Path:
+    """Write the study's rows (``<name>.csv``, the design's (set, seed) rows of the working
+    table, in design order) and its record (``<name>.json``, with this call appended to
+    ``invocations``)."""
+    points = des.points(seeds)
+    hashes = [config_sha256(sample_config(name, p)) for p in points]
+    table = table_path(results, name)
+    frame = read_table(table) if table.exists() else pd.DataFrame({"config_sha256": []})
+    frame = frame.set_index("config_sha256")
+    keep = [i for i, h in enumerate(hashes) if h in frame.index]
+    rows = frame.loc[[hashes[i] for i in keep]].reset_index()
+    rows.insert(0, "set", [i // seeds for i in keep])
+    if "cpu_s" not in rows:
+        rows["cpu_s"] = np.nan
+    value_columns = [c for c in rows.columns if c.startswith(("holds:", "value:"))]
+    fixed = ["set", "run.seed", *(p.key for p in des.priors), *FIXED]
+    rows = rows.reindex(columns=fixed + sorted(value_columns))
+    rows["run.seed"] = [points[i]["run.seed"] for i in keep]
+    rows_path(results, name).write_text(rows.to_csv(index=False))
+    old = read_meta(results, name) or {}
+    ok = rows[rows["status"] == "ok"]
     meta = {
         "experiment": name,
-        "samples": samples,
+        "command": f"empc robustness {name} --samples {len(des.sets)} --seeds {seeds}",
+        "samples": len(des.sets),
         "seeds": seeds,
+        "fingerprint": fingerprint(name, len(des.sets), seeds),
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "commit": _commit(),
+        "rows_ok": len(ok),
+        "rows_failed": int((rows["status"] != "ok").sum()),
+        "row_wall_s": {
+            "sum": float(ok["wall_s"].sum()),
+            "median": float(ok["wall_s"].median()) if len(ok) else None,
+            "max": float(ok["wall_s"].max()) if len(ok) else None,
+        },
         "design": "scrambled Halton (scipy.stats.qmc)",
         "design_seed": DESIGN_SEED,
         "drawn": des.drawn,
         "rejected": des.rejected,
         "priors": [p.__dict__ | {"options": list(p.options)} for p in des.priors],
         "cases": list(ROBUST_CASES[name]),
+        "invocations": [*old.get("invocations", []), invocation],
     }
     path = meta_path(results, name)
-    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(meta, indent=1) + "\n")
-    counts = run_metrics_sweep(
-        name,
-        des.points(seeds),
-        table_path(results, name),
-        engine,
-        progress,
-        task=claim_row,
-        flush_every=1,
-        resolve_point=sample_config,
-    )
+    return path
+
+
+FIXED = ("config_sha256", "status", "error", "wall_s", "cpu_s")
+
+
+def run_robustness(
+    name: str, samples: int, seeds: int, results: Path, engine: Engine, progress: Any
+) -> tuple[Design, tuple[int, int, int]]:
+    """Draw the design, run its missing rows into the working table, then export the study
+    (also when interrupted: the rows finished so far)."""
+    if name not in ROBUST_CASES:
+        raise EmpcError(f"no robustness study for {name!r} (choose from {', '.join(ROBUST_CASES)})")
+    if seeds < 1:
+        raise EmpcError(f"--seeds must be at least 1, got {seeds}")
+    des = design(name, samples)
+    table_path(results, name).parent.mkdir(parents=True, exist_ok=True)
+    _seed_table(results, name)
+    start, counts = time.perf_counter(), (0, 0, 0)
+    previous = _stop_on_sigterm()
+    try:
+        counts = run_metrics_sweep(
+            name,
+            des.points(seeds),
+            table_path(results, name),
+            engine,
+            progress,
+            task=claim_row,
+            flush_every=1,
+            resolve_point=sample_config,
+        )
+    finally:
+        invocation = {
+            "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "commit": _commit(),
+            "wall_s": round(time.perf_counter() - start, 1),
+            "rows_written": counts[0],  # 0 when interrupted: see rows_ok of the study
+            "scheduler": engine.scheduler or f"local, workers {engine.workers}",
+        }
+        export(results, name, des, seeds, invocation)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return des, counts
+
+
+def _seed_table(results: Path, name: str) -> None:
+    """Without a working table but with exported rows (a fresh clone of the committed
+    study), start the table from those rows: the study resumes instead of rerunning."""
+    table, rows = table_path(results, name), rows_path(results, name)
+    if table.exists() or not rows.is_file():
+        return
+    frame = _read_rows(rows).drop(columns="set")
+    frame["error"] = frame["error"].fillna("")
+    writer = _TableWriter(table, [c for c in frame.columns if c not in FIXED])
+    for row in frame.to_dict("records"):
+        writer.add(row)
+    writer.flush()
+
+
+def _stop_on_sigterm() -> Any:
+    """Make SIGTERM stop a study like Ctrl-C (finished rows flushed, the study exported):
+    a long study is often stopped by ``kill``, and a background job ignores SIGINT. Returns
+    the previous handler (None off the main thread, where handlers cannot be set)."""
+
+    def stop(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, stop)
 
 
 # ---- analysis ----
 
 
 def read_meta(results: Path, name: str) -> dict[str, Any] | None:
+    """The study's record, None when the study (record and rows) is not there."""
     path = meta_path(results, name)
-    if not path.is_file() or not table_path(results, name).is_file():
+    if not path.is_file() or not rows_path(results, name).is_file():
         return None
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise EmpcError(f"robustness record {path} is not JSON: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Status:
+    """How much of a recorded study the analysis uses: sets of the design finished (every
+    seed ``ok`` and current), sets whose rows are stale (config hash no longer what the
+    current spec, priors and code give), and the design's size."""
+
+    finished: int
+    stale: int
+    samples: int
+    seeds: int
+
+    def text(self, name: str) -> str:
+        stale = (
+            f"; {self.stale} sets STALE (config hash differs from the current spec/priors: "
+            f"left out, rerun 'empc robustness {name}')"
+            if self.stale
+            else ""
+        )
+        return f"{self.finished} of {self.samples} sets x {self.seeds} seeds finished{stale}"
 
 
 def label(share: float) -> str:
@@ -483,46 +639,84 @@ def label(share: float) -> str:
     return LABELS[1]
 
 
+@functools.lru_cache(maxsize=16)
+def _design_hashes(name: str, samples: int, seeds: int) -> tuple[str, ...]:
+    return tuple(config_sha256(sample_config(name, p)) for p in design(name, samples).points(seeds))
+
+
+def _read_rows(path: Path) -> pd.DataFrame:
+    try:
+        return pd.read_csv(path, dtype={"config_sha256": str, "status": str, "error": str})
+    except (OSError, ValueError) as exc:
+        raise EmpcError(f"robustness rows {path} are not readable: {exc}") from None
+
+
+@functools.lru_cache(maxsize=16)
+def _outcomes(
+    results: Path, name: str, stamp: tuple[int, int]
+) -> tuple[Design, pd.DataFrame | None, Status] | None:
+    meta = read_meta(results, name)
+    if meta is None:
+        return None
+    samples, seeds = int(meta["samples"]), int(meta["seeds"])
+    des = design(name, samples)
+    frame = _read_rows(rows_path(results, name))
+    current = meta.get("fingerprint") == fingerprint(name, samples, seeds)
+    stale = 0
+    if not current:  # the spec, priors or design code changed: check every row's hash
+        where = {h: i // seeds for i, h in enumerate(_design_hashes(name, samples, seeds))}
+        is_fresh = frame["config_sha256"].isin(where)
+        stale = int(frame.loc[~is_fresh, "set"].nunique())
+        frame = frame[is_fresh].copy()
+        frame["set"] = frame["config_sha256"].map(where)  # its index in the current design
+    ok = frame[frame["status"] == "ok"].sort_values(["set", "run.seed"])
+    complete = ok.groupby("set")["run.seed"].nunique()
+    sets = sorted(int(i) for i in complete[complete == seeds].index)
+    status = Status(len(sets), stale, samples, seeds)
+    records = []
+    claims = [c for c in experiment_claims(name) if f"holds:{c.id}" in ok]
+    for index, mine in ok[ok["set"].isin(sets)].groupby("set"):
+        for claim in claims:
+            holds = mine[f"holds:{claim.id}"].to_numpy(dtype=float)
+            holds = holds if claim.seeded else holds[:1]
+            if np.isnan(holds).any():
+                continue  # the predicate could not be evaluated on this set
+            fraction = float(holds.mean())
+            passed = fraction >= claim.min_fraction if claim.seeded else bool(holds[0])
+            records.append(
+                {"set": int(index), "claim": claim.id, "fraction": fraction, "passed": passed}
+            )
+    return des, (pd.DataFrame(records) if records else None), status
+
+
+def study_status(results: Path, name: str) -> Status | None:
+    """How much of the recorded study is used (None: no study recorded)."""
+    found = _outcomes_of(results, name)
+    return None if found is None else found[2]
+
+
+def _outcomes_of(results: Path, name: str) -> tuple[Design, pd.DataFrame | None, Status] | None:
+    path = rows_path(results, name)
+    if not path.is_file():
+        return None
+    stat = path.stat()
+    return _outcomes(results, name, (stat.st_size, stat.st_mtime_ns))
+
+
 def outcomes(results: Path, name: str) -> tuple[Design, pd.DataFrame] | None:
     """Per (finished set, claim): ``set`` (index in the design), ``claim``, ``fraction`` (share
     of seeds where the predicate holds; an unseeded claim: seed 0, as ``empc check``) and
     ``passed`` (the claim's own rule); None until the study has a finished set.
 
-    Only the sets of the recorded design whose every seed has an ``ok`` row count (a partial
-    table gives the sets finished so far); a claim whose predicate could not be evaluated on
-    a set leaves that set out for that claim."""
-    meta = read_meta(results, name)
-    if meta is None:
+    The rows are the study's CSV (``rows_path``). Only the sets of the design whose every
+    seed has a current ``ok`` row count (a partial study gives the sets finished so far);
+    rows whose config hash the current spec and priors no longer give are stale and left out
+    (:func:`study_status` counts them); a claim whose predicate could not be evaluated on a
+    set leaves that set out for that claim."""
+    found = _outcomes_of(results, name)
+    if found is None or found[1] is None:
         return None
-    seeds = int(meta["seeds"])
-    des = design(name, int(meta["samples"]))
-    frame = read_table(table_path(results, name))
-    frame = frame[frame["status"] == "ok"].set_index("config_sha256")
-    records = []
-    claims = experiment_claims(name)
-    for index, values in enumerate(des.sets):
-        hashes = [
-            config_sha256(sample_config(name, {**values, "run.seed": k})) for k in range(seeds)
-        ]
-        if not all(h in frame.index for h in hashes):
-            continue
-        rows_k = frame.loc[hashes]
-        for claim in claims:
-            column = f"holds:{claim.id}"
-            if column not in rows_k:
-                continue
-            holds = rows_k[column].to_numpy(dtype=float)
-            holds = holds if claim.seeded else holds[:1]
-            if np.isnan(holds).any():
-                continue
-            fraction = float(holds.mean())
-            passed = fraction >= claim.min_fraction if claim.seeded else bool(holds[0])
-            records.append(
-                {"set": index, "claim": claim.id, "fraction": fraction, "passed": passed}
-            )
-    if not records:
-        return None
-    return des, pd.DataFrame(records)
+    return found[0], found[1]
 
 
 def summarise(results: Path, name: str) -> pd.DataFrame | None:
@@ -615,6 +809,25 @@ def robustness_labels(results: Path) -> dict[str, dict[str, Any]]:
                 "sets": int(r["sets"]),
             }
     return out
+
+
+def not_studied(claim: Claim) -> str:
+    """Why a claim has no robustness result ("" when a study evaluates it)."""
+    if claim.experiment not in ROBUST_CASES:
+        return f"no priors for {claim.experiment}"
+    if not set(claim.cases) <= set(ROBUST_CASES[claim.experiment]):
+        return "its cases are outside the study (a timing or beyond-the-thesis comparison)"
+    return ""
+
+
+def study_lines(results: Path) -> list[str]:
+    """One line per recorded study: how much of it the labels rest on (stale sets named)."""
+    lines = []
+    for name in ROBUST_CASES:
+        status = study_status(results, name)
+        if status is not None:
+            lines.append(f"robustness {name}: {status.text(name)} ({rows_path(results, name)})")
+    return lines
 
 
 def describe(des: Design, seeds: int) -> str:
