@@ -10,7 +10,7 @@ SEEDS ?= 50
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
 CI_SEEDS ?= 20
 
-.PHONY: all-figures test lint check-ci baseline docs venv clean
+.PHONY: all-figures test lint check-ci baseline docs robustness venv clean
 
 venv: $(STAMP)
 
@@ -45,8 +45,21 @@ baseline: $(STAMP)
 	rm -rf build/baseline-runs
 	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
+## The robustness studies (issue 15, docs/robustness.md): hours on 2 cores, so not part of
+## all-figures. Resumes from the committed results/robustness/*.csv (a finished study reruns
+## nothing), rewrites them, reruns each chapter's thesis figures on its most thesis-like set
+## (results/thesis-like/) and regenerates the README/docs blocks drawn from the studies.
+ROBUST_SAMPLES ?= 64
+ROBUST_SEEDS ?= 10
+robustness: $(STAMP)
+	$(BIN)/empc robustness auv --samples $(ROBUST_SAMPLES) --thesis-like
+	$(BIN)/empc robustness pbr --samples $(ROBUST_SAMPLES) --seeds $(ROBUST_SEEDS) --thesis-like
+	$(BIN)/empc robustness pe-mpc --samples $(ROBUST_SAMPLES) --seeds $(ROBUST_SEEDS) --thesis-like
+	$(MAKE) --no-print-directory docs
+
 ## Regenerate the generated documents: docs/cli.md and the equation index of
-## docs/architecture.md from the code, docs/parameters.md from the spec schema.
+## docs/architecture.md from the code, docs/parameters.md from the spec schema, the
+## robustness blocks of README.md, docs/robustness.md, docs/deviations.md from the studies.
 docs: $(STAMP)
 	$(BIN)/python -m empc_cli.docs
 	$(BIN)/python -m empc_cli.schema > docs/parameters.md

@@ -527,6 +527,14 @@ def robustness(
     seeds: Annotated[
         int, typer.Option(min=1, help="Seeds 0..K-1 per parameter set (run.seed).")
     ] = 1,
+    thesis_like: Annotated[
+        bool,
+        typer.Option(
+            "--thesis-like",
+            help="Then rerun the chapter's thesis figures on the most thesis-like set "
+            "(<results>/thesis-like/<experiment>/README.md).",
+        ),
+    ] = False,
     workers: Workers = None,
     scheduler: Scheduler = None,
     results: Results = RESULTS_DIR,
@@ -535,7 +543,9 @@ def robustness(
     """Every claim of EXPERIMENT over parameter sets drawn from its spec's [priors] (Halton).
 
     One metrics-only row per (set, seed) in <results>/robustness/<experiment>.h5 (resumes);
-    the shares, labels and deciding parameters go to the tables by 'empc report'.
+    every call (also one stopped by Ctrl-C or kill) exports the study to
+    <results>/robustness/<experiment>.csv and .json, which 'empc report', 'check' and 'all'
+    read (the tables, labels and deciding parameters).
     """
     from empc_cli.runs.robustness import TABLE_IDS, describe, run_robustness
 
@@ -543,10 +553,15 @@ def robustness(
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         des, (ran, kept, failed) = run_robustness(name, samples, seeds, results, engine, bar)
+        page = None
+        if thesis_like:
+            from empc_cli.report.robustness import draw_thesis_like
+
+            page = draw_thesis_like(results, name, engine, bar)
     typer.echo(
         f"robustness {name}: {describe(des, seeds)}; {ran} rows written ({failed} failed), "
         f"{kept} kept, {time.perf_counter() - start:.1f} s; 'empc report' writes "
-        f"{TABLE_IDS[name]}"
+        f"{TABLE_IDS[name]}" + (f"; thesis-like figures: {page}" if page else "")
     )
 
 

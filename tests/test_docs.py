@@ -169,3 +169,22 @@ def test_equation_index_finds_citations_in_their_function(tmp_path):
     sites = docs.equation_sites(package)
     expected = {"2.8": ["pkg/m.py:(module)"], "3.42": ["pkg/m.py:A.f"], "4.28b": ["pkg/m.py:g"]}
     assert sites == expected
+
+
+def test_robustness_blocks_are_generated_from_the_studies():
+    """README's count of structural FINDINGs, docs/robustness.md's results and the
+    alternative calibrations of docs/deviations.md are the text generated from the
+    committed studies (results/robustness/), never typed."""
+    for path, text in docs.robustness_blocks().items():
+        assert path.read_text() == text, (
+            f"the robustness block of {path.relative_to(ROOT)} is stale: run `make docs`"
+        )
+
+
+def test_a_robustness_block_needs_its_markers():
+    start, end = docs._markers("robustness summary")
+    assert docs.with_block(f"a {start} old {end} b", "robustness summary", "new") == (
+        f"a {start}\n\nnew\n\n{end} b"
+    )
+    with pytest.raises(ValueError, match="markers"):
+        docs.with_block("no markers", "robustness summary", "new")

@@ -4,6 +4,9 @@ per claim, the share of plausible parameter sets on which the thesis's statement
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 import pandas as pd
 from matplotlib.figure import Figure
 
@@ -52,3 +55,198 @@ def draw(frame: pd.DataFrame, fig_id: str, experiment: str) -> Figure:
 
 def table_rows(frame: pd.DataFrame) -> list[dict[str, object]]:
     return frame.to_dict("records")
+
+
+# ---- generated blocks of README.md, docs/robustness.md and docs/deviations.md (make docs) ----
+
+
+def _markdown(rows: list[dict[str, object]]) -> list[str]:
+    if not rows:
+        return []
+    header = list(rows[0])
+    cells = [[_cell(r[h]) for h in header] for r in rows]
+    return [
+        f"| {' | '.join(header)} |",
+        f"|{'---|' * len(header)}",
+        *(f"| {' | '.join(c)} |" for c in cells),
+    ]
+
+
+def _cell(value: object) -> str:
+    text = f"{value:.3g}" if isinstance(value, float) else str(value)
+    return text.replace("|", "\\|")
+
+
+def front_page(results: Path) -> str:
+    """README's statement: how many FINDINGs are structural, from the recorded studies."""
+    from empc_cli.claims.registry import CLAIMS
+    from empc_cli.runs.robustness import ROBUST_CASES, robustness_labels, study_status
+
+    labels = robustness_labels(results)
+    findings = [c for c in CLAIMS if not c.expected]
+    found = [labels.get(c.id, {}).get("label") for c in findings]
+    counts = {lbl: found.count(lbl) for lbl in LABELS}
+    studied = sum(counts.values())
+    statuses = {n: study_status(results, n) for n in ROBUST_CASES}
+    sizes = ", ".join(
+        f"{n}: {s.finished} sets x {s.seeds} seeds" + (f", {s.stale} sets STALE" if s.stale else "")
+        if s
+        else f"{n}: not run"
+        for n, s in statuses.items()
+    )
+    if not studied:
+        return f"No robustness study is recorded yet (`make robustness`); {len(findings)} FINDINGs."
+    return (
+        f"Of the {len(findings)} claims recorded as FINDINGs, **{counts[LABELS[2]]} are "
+        f"structural** (the thesis's statement holds on at most 10 % of the plausible parameter "
+        f"sets), **{counts[LABELS[1]]} calibration-dependent** and {counts[LABELS[0]]} hold "
+        f"robustly on the plausible sets (a finding of our calibration only); "
+        f"{len(findings) - studied} are outside the studies (timing, particle filters, section "
+        f"5.4). Studies ({sizes}): [docs/robustness.md](docs/robustness.md#results)."
+    )
+
+
+def results_section(results: Path) -> str:
+    """docs/robustness.md's results: the study sizes and times, and per claim the label."""
+    from empc_cli.runs.robustness import (
+        ROBUST_CASES,
+        TABLE_IDS,
+        read_meta,
+        study_status,
+        summarise,
+    )
+
+    lines = [
+        "Generated from the committed studies `results/robustness/<experiment>.{csv,json}` "
+        "(written by `empc robustness`, never by hand). Time: `row wall` is the sum of the "
+        "rows' wall times on this (shared) machine; `CPU` the sum of their process CPU "
+        "times, which is about what the rows take on idle cores, so `2-core idle` = CPU / 2.",
+        "",
+    ]
+    studies = []
+    for name in ROBUST_CASES:
+        meta, status = read_meta(results, name), study_status(results, name)
+        if meta is None or status is None:
+            studies.append({"study": name, "sets": "not run"})
+            continue
+        cpu = _cpu_hours(results, name)
+        studies.append(
+            {
+                "study": name,
+                "command": f"`{meta['command']}`",
+                "sets": status.text(name),
+                "rows ok": meta["rows_ok"],
+                "rows failed": meta["rows_failed"],
+                "row wall [h]": round(meta["row_wall_s"]["sum"] / 3600, 2),
+                "median row [s]": round(meta["row_wall_s"]["median"] or 0.0, 1),
+                "CPU [h]": round(cpu, 2),
+                "2-core idle [h]": round(cpu / 2, 2),
+                "date, commit": f"{meta['date']}, {meta['commit'][:12]}",
+            }
+        )
+    lines += _markdown([{k: s.get(k, "") for k in studies[0]} for s in studies] if studies else [])
+    for name in ROBUST_CASES:
+        frame = summarise(results, name)
+        if frame is None:
+            continue
+        lines += ["", f"### {TABLE_IDS[name]}: {name}", ""]
+        rows = []
+        for r in frame.to_dict("records"):
+            rows.append(
+                {
+                    "claim": r["claim"],
+                    "on the spec": r["default verdict"],
+                    "label": r["label"],
+                    "share [95 % CI]": f"{r['share']:.0%} [{r['ci95_low']:.0%}, "
+                    f"{r['ci95_high']:.0%}] of {r['sets']}",
+                    "deciding parameters": r["deciding parameters"] or "-",
+                }
+            )
+        lines += _markdown(rows)
+    return "\n".join(lines)
+
+
+def _cpu_hours(results: Path, name: str) -> float:
+    """CPU hours of the study's ok rows (a row without cpu_s counts its wall time)."""
+    from empc_cli.runs.robustness import rows_path
+
+    frame = pd.read_csv(rows_path(results, name), usecols=["status", "wall_s", "cpu_s"])
+    ok = frame[frame["status"] == "ok"]
+    return float(ok["cpu_s"].fillna(ok["wall_s"]).sum()) / 3600
+
+
+def calibrations(results: Path) -> str:
+    """docs/deviations.md's alternative calibrations: per experiment the most thesis-like
+    finished set of its study against the spec (an alternative, never the default)."""
+    from empc_cli.runs.robustness import ROBUST_CASES, THESIS_LIKE_IDS, thesis_like
+
+    lines = [
+        "Generated from the committed robustness studies (`make docs`): per experiment the "
+        "finished parameter set on which the most thesis statements hold (ties: the first in "
+        "sequence order), as an alternative calibration next to the spec's, which stays the "
+        "default. `empc robustness EXPERIMENT --thesis-like` reruns the chapter's thesis "
+        "figures on it (`<results>/thesis-like/<experiment>/`, see docs/robustness.md).",
+    ]
+    for name in ROBUST_CASES:
+        found = thesis_like(results, name)
+        if found is None:
+            lines += ["", f"- {name}: no study recorded."]
+            continue
+        frame, text = found
+        lines += ["", f"{THESIS_LIKE_IDS[name]}, {name}: {text}.", ""]
+        lines += _markdown(frame.to_dict("records"))
+    return "\n".join(lines)
+
+
+# ---- the chapter's thesis figures on the most thesis-like set (--thesis-like) ----
+
+
+def thesis_like_folder(results: Path, name: str) -> Path:
+    return results / "thesis-like" / name.replace("-", "_")
+
+
+def draw_thesis_like(results: Path, name: str, engine: Any, progress: Any) -> Path:
+    """Rerun the cases of the experiment's thesis figures on its most thesis-like set
+    (traces under ``<results>/thesis-like/<experiment>/``), draw those figures there with the
+    default drawing code, and write the section ``README.md`` beside them: the set against
+    the spec, and each figure with its caption. The default figures are not touched."""
+    from empc_cli.config import resolve
+    from empc_cli.errors import EmpcError
+    from empc_cli.report import draw_figures, figure_specs
+    from empc_cli.report.records import CAPTIONS
+    from empc_cli.runs import Job, experiment, trace_path
+    from empc_cli.runs.engine import run_jobs
+    from empc_cli.runs.robustness import thesis_like, thesis_like_config
+
+    found, table = thesis_like_config(results, name), thesis_like(results, name)
+    if found is None or table is None:
+        raise EmpcError(f"no finished robustness set of {name} yet: run the study first")
+    _, config = found
+    exp, out = experiment(name), thesis_like_folder(results, name)
+    specs = {
+        fig_id: spec
+        for fig_id, spec in figure_specs().items()
+        if spec.experiment == name and spec.cases and not fig_id.startswith("figS")
+    }
+    cases = sorted({c for spec in specs.values() for c in spec.cases})
+    jobs = [Job(name, resolve(config, exp.cases[c]), trace_path(out, name, c)) for c in cases]
+    run_jobs(jobs, engine, progress, f"thesis-like {name}")
+    draw_figures(out, out, only=sorted(specs))
+    frame, text = table
+    lines = [
+        f"# {exp.name}: the thesis figures on the most thesis-like parameter set",
+        "",
+        "An alternative calibration, not the default: the finished set of `empc robustness "
+        f"{name}` on which the most thesis statements hold ({text}). Every figure below is "
+        "the default figure's code run on this set (traces in `traces/`); the default "
+        "figures, on the spec's calibration, are those of the report.",
+        "",
+        *_markdown(frame.to_dict("records")),
+        "",
+    ]
+    for fig_id in sorted(specs):
+        lines += [f"## {fig_id}", "", f"![{fig_id}](figures/{fig_id}.png)", ""]
+        lines += [CAPTIONS.get(fig_id, ""), ""]
+    page = out / "README.md"
+    page.write_text("\n".join(lines).rstrip() + "\n")
+    return page

@@ -775,7 +775,7 @@ def thesis_like(results: Path, name: str) -> tuple[pd.DataFrame, str] | None:
         return None
     des, long = found
     counts = long.groupby("set")["passed"].agg(["sum", "count"])
-    best = int(counts["sum"].idxmax())  # idxmax: the first maximum, i.e. sequence order
+    best = thesis_like_index(long)
     base = resolve_config(name, {})
     rows = [
         {
@@ -792,6 +792,24 @@ def thesis_like(results: Path, name: str) -> tuple[pd.DataFrame, str] | None:
         f"({', '.join(holds)})"
     )
     return pd.DataFrame(rows), text
+
+
+def thesis_like_index(long: pd.DataFrame) -> int:
+    """The set (of ``outcomes``' rows) on which the most claims pass; the first in sequence
+    order on a tie."""
+    counts = long.groupby("set")["passed"].sum()
+    return int(counts.idxmax())  # idxmax: the first maximum, i.e. sequence order
+
+
+def thesis_like_config(results: Path, name: str) -> tuple[int, dict[str, Any]] | None:
+    """The most thesis-like finished set (its index) and its resolved config (derived
+    values recomputed; the spec's run seed), None until the study has rows."""
+    found = outcomes(results, name)
+    if found is None:
+        return None
+    des, long = found
+    best = thesis_like_index(long)
+    return best, sample_config(name, des.sets[best])
 
 
 def robustness_labels(results: Path) -> dict[str, dict[str, Any]]:
