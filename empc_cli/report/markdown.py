@@ -222,12 +222,30 @@ def render_report(data: Collected, out: Path) -> str:
             lines += _figure(record, out)
         lines += [f'<a id="tables-{n}"></a>', "", f"Tables of chapter {n}:", ""]
         lines += [line for t in tables for line in _table(t, out)] or ["None.", ""]
+    lines += _thesis_like_sections(out)
     placed = {i for r in [*data.figures, *data.tables] for i in [r.item_id]}
     stray = [c for c in data.claims if not set(c["figures"]) <= placed]
     if stray:
         lines += ["## Claims on no registered figure or table", ""]
         lines += _claims_table(stray, chapter=False)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _thesis_like_sections(out: Path) -> list[str]:
+    """Links to the thesis figures rerun on each most thesis-like set (``empc robustness
+    --thesis-like``), when drawn: alternative calibrations beside the default figures."""
+    pages = sorted((out / "thesis-like").glob("*/README.md"))
+    if not pages:
+        return []
+    lines = ["## On the most thesis-like vehicle, surrogate and setting", ""]
+    lines += [
+        "The thesis figures of a chapter rerun on the parameter set of its robustness study on "
+        "which the most thesis statements hold (an alternative calibration; the figures above "
+        "stay the default):",
+        "",
+    ]
+    lines += [f"- [{p.parent.name}]({p.relative_to(out).as_posix()})" for p in pages]
+    return [*lines, ""]
 
 
 def write_report(results: Path, out: Path, collected: Collected | None = None) -> Path:
