@@ -535,6 +535,14 @@ def robustness(
     seeds: Annotated[
         int, typer.Option(min=1, help="Seeds 0..K-1 per parameter set (run.seed).")
     ] = 1,
+    thesis_like: Annotated[
+        bool,
+        typer.Option(
+            "--thesis-like",
+            help="Then rerun the chapter's thesis figures on the most thesis-like set "
+            "(<results>/thesis-like/<experiment>/README.md).",
+        ),
+    ] = False,
     workers: Workers = None,
     scheduler: Scheduler = None,
     results: Results = RESULTS_DIR,
@@ -543,7 +551,9 @@ def robustness(
     """Every claim of EXPERIMENT over parameter sets drawn from its spec's [priors] (Halton).
 
     One metrics-only row per (set, seed) in <results>/robustness/<experiment>.h5 (resumes);
-    the shares, labels and deciding parameters go to the tables by 'empc report'.
+    every call (also one stopped by Ctrl-C or kill) exports the study to
+    <results>/robustness/<experiment>.csv and .json, which 'empc report', 'check' and 'all'
+    read (the tables, labels and deciding parameters).
     """
     from empc_cli.runs.robustness import TABLE_IDS, describe, run_robustness
 
@@ -551,10 +561,15 @@ def robustness(
     start = time.perf_counter()
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         des, (ran, kept, failed) = run_robustness(name, samples, seeds, results, engine, bar)
+        page = None
+        if thesis_like:
+            from empc_cli.report.robustness import draw_thesis_like
+
+            page = draw_thesis_like(results, name, engine, bar)
     typer.echo(
         f"robustness {name}: {describe(des, seeds)}; {ran} rows written ({failed} failed), "
         f"{kept} kept, {time.perf_counter() - start:.1f} s; 'empc report' writes "
-        f"{TABLE_IDS[name]}"
+        f"{TABLE_IDS[name]}" + (f"; thesis-like figures: {page}" if page else "")
     )
 
 
@@ -636,7 +651,7 @@ def check(
         run_jobs([*flat_jobs(claim_jobs(results, seeds)), *extra], engine, bar, "runs")
         rows = evaluate_claims(results, seeds, engine, bar)
         current = current_metrics(results, engine, bar) if reference is not None else None
-    counts = _print_claims(rows, _robustness(results))
+    counts = _print_claims(rows, _robustness(results), results)
     if json_out:
         typer.echo(f"ledger: {write_claims(rows, results / CLAIMS_FILE)}")
     failing = counts["fail"] > 0
@@ -661,7 +676,9 @@ def _robustness(results: Path) -> dict[str, dict[str, object]]:
 
 
 def _print_claims(
-    rows: list[ClaimResult], robust: dict[str, dict[str, object]] | None = None
+    rows: list[ClaimResult],
+    robust: dict[str, dict[str, object]] | None = None,
+    results: Path | None = None,
 ) -> dict[str, int]:
     """One line per claim and the totals line; returns the counts by verdict. A FINDING with
     a robustness result (``empc robustness``) carries its label and share of sets."""
@@ -674,6 +691,11 @@ def _print_claims(
             f"{rule}  {c.statement} [{c.statistic}]" + _robust_note(r, robust or {})
         )
     counts = {v: sum(r.verdict == v.upper() for r in rows) for v in ("pass", "fail", "finding")}
+    if results is not None:
+        from empc_cli.runs.robustness import study_lines
+
+        for line in study_lines(results):
+            typer.echo(line)
     typer.echo(
         f"claims: {counts['pass']} pass, {counts['fail']} fail, {counts['finding']} findings"
     )
@@ -681,11 +703,21 @@ def _print_claims(
 
 
 def _robust_note(result: ClaimResult, robust: dict[str, dict[str, object]]) -> str:
-    found = robust.get(result.claim.id)
-    if found is None or result.verdict != "FINDING":
+    """The robustness label of a FINDING: label, share of parameter sets on which the
+    thesis's statement holds with its Wilson interval, or why it has none."""
+    from empc_cli.runs.robustness import not_studied
+
+    if result.verdict != "FINDING":
         return ""
-    share, sets = found["share"], found["sets"]
-    return f" [robustness: {found['label']}, thesis holds on {share:.0%} of {sets} sets]"
+    found = robust.get(result.claim.id)
+    if found is None:
+        why = not_studied(result.claim) or "its study has not run ('make robustness')"
+        return f" [robustness: not studied, {why}]"
+    share, sets, (lo, hi) = found["share"], found["sets"], found["ci95"]
+    return (
+        f" [robustness: {found['label']}, thesis holds on {share:.0%} "
+        f"({lo:.0%}-{hi:.0%}) of {sets} sets]"
+    )
 
 
 @app.command("baseline")
@@ -735,7 +767,7 @@ def all_cmd(
         # the figures on the same workers (measured break-even: docs/performance.md)
         written, skipped, up_to_date = draw_figures(results, results, engine=engine)
     tables = write_tables(results, results)
-    counts = _print_claims(rows, _robustness(results))
+    counts = _print_claims(rows, _robustness(results), results)
     write_claims(rows, results / CLAIMS_FILE)
     gallery, report = write_documents(results, results)
     typer.echo(
