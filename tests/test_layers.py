@@ -25,7 +25,15 @@ FRONT = {
     "empc_cli.docs",
     *(
         f"empc_cli.report.{m}"
-        for m in ("catalogue", "records", "gallery", "markdown", "documents", "ledger")
+        for m in (
+            "catalogue",
+            "records",
+            "gallery",
+            "markdown",
+            "documents",
+            "ledger",
+            "thesis_like",
+        )
     ),
 }
 
