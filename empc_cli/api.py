@@ -149,7 +149,7 @@ def sweep(
     >>> folder = pathlib.Path(tempfile.mkdtemp())
     >>> rows = sweep("unobservable", {"estimator.filter": ["ekf", "ukf"], "run.steps": [10]},
     ...              table=folder / "t.h5")
-    >>> rows[["estimator.filter", "status"]].values.tolist()
+    >>> rows.sort_values("estimator.filter")[["estimator.filter", "status"]].values.tolist()
     [['ekf', 'ok'], ['ukf', 'ok']]
     """
     from empc_cli.core.engine import Engine
