@@ -68,8 +68,10 @@ def backward_drift(x_c: np.ndarray) -> float:
 
 def error_over_spread(estimate: np.ndarray, truth: np.ndarray) -> float:
     """rms(estimate - truth) / sd(truth); NaN if the truth does not vary."""
+    if truth.size == 0:
+        return float("nan")
     spread = float(np.std(truth))
-    if truth.size == 0 or spread == 0.0:
+    if spread == 0.0:
         return float("nan")
     return float(np.sqrt(np.mean((estimate - truth) ** 2))) / spread
 
