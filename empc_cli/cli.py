@@ -463,7 +463,7 @@ def robustness(
     results: Results = RESULTS_DIR,
     quiet: Quiet = False,
 ) -> None:
-    """Every claim of EXPERIMENT over parameter sets drawn from the priors table of its spec (Halton).
+    """Every claim of EXPERIMENT over parameter sets drawn from its spec's priors (Halton).
 
     One metrics-only row per (set, seed) in <results>/robustness/<experiment>.h5 (resumes);
     every call (also one stopped by Ctrl-C or kill) exports the study to
