@@ -10,7 +10,7 @@ SEEDS ?= 50
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
 CI_SEEDS ?= 20
 
-.PHONY: all-figures test lint check-ci baseline docs robustness venv clean
+.PHONY: all-figures test lint check-ci wheel-check baseline docs robustness venv clean
 
 venv: $(STAMP)
 
@@ -27,10 +27,16 @@ $(STAMP): pyproject.toml
 all-figures: $(STAMP)
 	$(BIN)/empc all --seeds $(SEEDS) $(if $(FORCE),--force)
 
-## Lint, unit tests, then a reduced claim check on short runs in a scratch folder.
+## Lint, unit tests, a reduced claim check on short runs in a scratch folder, the wheel check.
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q
 	$(MAKE) --no-print-directory check-ci
+	$(MAKE) --no-print-directory wheel-check
+
+## The non-editable wheel, installed outside the checkout, runs from another directory with
+## the specs it ships (dependencies reused from .venv; ~25 s).
+wheel-check: $(STAMP)
+	.ci/wheel-check $(BIN)/python
 
 lint: $(STAMP)
 	$(BIN)/ruff check empc_cli tests benchmarks examples
