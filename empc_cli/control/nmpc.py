@@ -10,7 +10,7 @@ shifted by one step, the last move repeated.
 :func:`cost_and_adjoint` (the cost and the backward sweep, plain loops) is the one
 implementation: :meth:`ShootingNMPC.cost_and_grad` runs it in Python on the model's
 callables; a model may pass ``cost_and_grad``, the same source compiled with numba along its
-own rollout (runs/unobservable.py), which takes the per-iteration cost from ~200 us of
+own rollout (studies/unobservable/run.py), which takes the per-iteration cost from ~200 us of
 interpreter work to a few us.
 """
 

@@ -290,7 +290,7 @@ def _particle_filter(
         P0,
         n_particles=int(est["pf_particles"]),
         resample_threshold=float(est["pf_resample_threshold"]),
-        # its own stream, as in runs/unobservable.py: same seed, same particles
+        # its own stream, as in studies/unobservable/run.py: same seed, same particles
         rng=np.random.default_rng([int(run["seed"]), int(est["pf_stream"])]),
         constrain=floor,
     )

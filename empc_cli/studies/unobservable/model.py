@@ -7,7 +7,7 @@ which is exactly where the controller wants it. Euler with a 1 s step gives (5.6
     x_{k+1} = x_k + (0.1 x_k + 1) u_k + w_k,    y_k = x_k^3 + v_k.
 
 f and its Jacobians are ``register_jitable``: plain numpy when called from Python, and
-compiled from the same source inside the NMPC's compiled cost (runs/unobservable.py).
+compiled from the same source inside the NMPC's compiled cost (studies/unobservable/run.py).
 """
 
 from __future__ import annotations
