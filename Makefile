@@ -52,7 +52,7 @@ baseline: $(STAMP)
 	rm -rf build/baseline-runs
 	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
-## The robustness studies (issue 15, docs/robustness.md): hours on 2 cores, so not part of
+## The robustness studies (issue 15, docs/robustness.md): far beyond the build's budget, so not part of
 ## all-figures. Resumes from the committed results/robustness/*.csv (a finished study reruns
 ## nothing), rewrites them, reruns each chapter's thesis figures on its most thesis-like set
 ## (results/thesis-like/) and regenerates the README/docs blocks drawn from the studies.
