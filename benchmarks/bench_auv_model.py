@@ -7,9 +7,6 @@ compiled CasADi function of ``model_casadi`` that replaces it at run time are ca
 in turn REPEATS times (default 2000) on the same inputs, so machine load hits both alike;
 printed are the medians, their ratio, and the largest difference of the outputs:
 
-- LTV prediction: Euler rollout along a plan, Jacobians, prediction matrices (3.42) (C3, C4,
-  C7 per SQP iteration); numpy ``ltv_along_plan`` + ``prediction_matrices``.
-- held prediction: the same at one point (C5, C6); numpy ``affine_at`` + ``prediction_matrices``.
 - plant RK4 step with the pose, 4 substeps; numpy ``rk4_step_with_position``.
 - LTV QP / held QP: what C3, C4 (C7 per SQP iteration) and C5, C6 build per step: H, g and
   the constant of the condensed QP (3.43); numpy ``ltv_along_plan`` / ``affine_at`` +
@@ -27,17 +24,12 @@ import time
 
 import numpy as np
 
-from empc_cli.control.condensed import condense, prediction_matrices
+from empc_cli.control.condensed import condense
 from empc_cli.core.runner import resolve_config
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, affine_at, ltv_along_plan
 from empc_cli.studies.auv.nmpc import nonlinear_cost
 from empc_cli.studies.auv.run import AuvEkf, EkfSettings
-
-
-def joined(model) -> np.ndarray:
-    pred = prediction_matrices(model.A, model.B, model.c)
-    return pred.matrix
 
 
 def qp_data(qp) -> np.ndarray:
@@ -59,8 +51,6 @@ def main() -> None:
     from empc_cli.studies.auv import model_casadi as ac  # imports CasADi
 
     t1 = time.perf_counter()
-    ltv = ac.Evaluator(ac.ltv_prediction(p, dt, Np))
-    held = ac.Evaluator(ac.held_prediction(p, dt, Np))
     plant = ac.Evaluator(ac.plant_step(p, dt, 4))
     Q = np.diag([0.0, 0.0, s.theta_weight, s.kappa_weight, 0.0])
     S = 2.0 * Q  # any weights: only the evaluation is timed
@@ -82,14 +72,6 @@ def main() -> None:
         return qp_data(condense(model.A, model.B, x[1:], mpc.Q, R, mpc.S, c=model.c))
 
     cases = {
-        "LTV prediction": (
-            lambda: joined(ltv_along_plan(x, plan, p, dt)[0]),
-            lambda: ac.unpack_prediction(ltv(x, plan), Np, True)[1],
-        ),
-        "held prediction": (
-            lambda: joined(affine_at(x, 0.1, p, dt, Np)),
-            lambda: ac.unpack_prediction(held(x, 0.1), Np, False)[1],
-        ),
         "plant RK4 step": (
             lambda: np.concatenate(auv.rk4_step_with_position(x, pose, 0.1, 0.3, dt, 4, p)),
             lambda: plant(x, pose, 0.1, 0.3),

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from empc_cli.control.condensed import condense, prediction_matrices
+from empc_cli.control.condensed import condense
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv import model_casadi as auv_casadi
-from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, _reduce, affine_at, ltv_along_plan
+from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, _reduce, ltv_along_plan
 from empc_cli.studies.auv.nmpc import AuvNmpc, SqpSettings, nonlinear_cost
 from empc_cli.studies.auv.run import AuvEkf, EkfSettings
 
@@ -62,34 +62,6 @@ def test_euler_affine_matches_the_analytic_jacobians(spec: dict, surge: str, cro
 
 
 @pytest.mark.parametrize(("surge", "crossflow"), MODES)
-def test_ltv_prediction_matches_rollout_and_condensing(spec: dict, surge: str, crossflow: str):
-    p = params_of(spec, surge, crossflow)
-    evaluate = auv_casadi.Evaluator(auv_casadi.ltv_prediction(p, DT, NP))
-    rng = np.random.default_rng(2)
-    for _ in range(5):
-        x, plan = random_state(rng), rng.uniform(-0.5, 0.5, NP)
-        rollout, M = auv_casadi.unpack_prediction(evaluate(x, plan), NP, rollout=True)
-        model, rollout_ref = ltv_along_plan(x, plan, p, DT)
-        pred = prediction_matrices(model.A, model.B, model.c)
-        assert close(rollout, rollout_ref)
-        assert close(M[:, :5], pred.Phi) and close(M[:, 5:-1], pred.Gamma)
-        assert close(M[:, -1], pred.w)
-
-
-def test_held_prediction_matches_affine_at(spec: dict):
-    p = params_of(spec, "held", "abs")
-    evaluate = auv_casadi.Evaluator(auv_casadi.held_prediction(p, DT, NP))
-    rng = np.random.default_rng(3)
-    for _ in range(5):
-        x, beta = random_state(rng), rng.uniform(-0.5, 0.5)
-        _, M = auv_casadi.unpack_prediction(evaluate(x, beta), NP, rollout=False)
-        model = affine_at(x, beta, p, DT, NP)
-        pred = prediction_matrices(model.A, model.B, model.c)
-        assert close(M[:, :5], pred.Phi) and close(M[:, 5:-1], pred.Gamma)
-        assert close(M[:, -1], pred.w)
-
-
-@pytest.mark.parametrize(("surge", "crossflow"), MODES)
 def test_plant_step_matches_numpy_rk4(spec: dict, surge: str, crossflow: str):
     p = params_of(spec, surge, crossflow)
     evaluate = auv_casadi.Evaluator(auv_casadi.plant_step(p, DT, 4))
@@ -117,11 +89,15 @@ def same_qp(qp, ref) -> bool:
     return close(qp.H, ref.H) and close(qp.g, ref.g) and close(qp.const, ref.const)
 
 
+@pytest.mark.parametrize(("surge", "crossflow"), MODES)
 @pytest.mark.parametrize("controller", ["C3", "C4", "C5", "C6"])
-def test_compiled_qp_is_the_numpy_condensed_qp(spec: dict, controller: str):
+def test_compiled_qp_is_the_numpy_condensed_qp(
+    spec: dict, controller: str, surge: str, crossflow: str
+):
     """The QP from the compiled weighted rows (condense_rows) is condense of the numpy
-    prediction model, at states far from trim and a random previous plan."""
-    p = auv.AuvParams.from_spec(spec)
+    prediction model, in every plant mode, at states far from trim and a random previous
+    plan."""
+    p = params_of(spec, surge, crossflow)
     mpc = AuvMpc(p, MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": controller}}))
     rng = np.random.default_rng(6)
     for _ in range(5):

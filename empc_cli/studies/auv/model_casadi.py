@@ -13,16 +13,14 @@ Functions (inputs and outputs are flat float arrays; each call is one C++ evalua
 - :func:`plant_step`: the RK4 plant step with the earth-fixed pose (``rk4_step_with_position``).
 - :func:`euler_affine`: Euler step (3.27) and its affine model (3.28) at one point, reduced to
   the prediction state z = x[1:] with the surge held (its column goes into the affine term).
-- :func:`ltv_prediction`: the LTV model of section 3.2.3 along a whole plan in one call: Euler
-  rollout (3.36), the reduced affine models at every point of it, condensed into the
-  prediction matrices [Phi | Gamma | w] of (3.42).
-- :func:`held_prediction`: the same for the LTV-LTI model (one point, held).
-- :func:`ltv_weighted_rows`, :func:`held_weighted_rows`: what the controllers call per step,
-  the weighted rows [L_i' Gamma_i | L_i' e_i] of the condensed cost (3.43), with
+- :func:`ltv_weighted_rows`: the LTV model of section 3.2.3 along a whole plan in one call
+  (Euler rollout (3.36), the reduced affine models at every point of it), condensed into
+  the weighted rows [L_i' Gamma_i | L_i' e_i] of the cost (3.43), with Gamma of (3.42),
   e = Phi z0 + w and W_i = L_i L_i' (Q, or S for the last block; ``control.condensed.
   weight_root``): only the rows the cost weights (2 per stage, 4 at the end, instead of 5)
-  and no Phi, so ``control.condensed.condense_rows`` needs one 62 x 31 Gram product. The
-  recursion is that of :func:`ltv_prediction` (its oracle with ``condense``).
+  and no Phi, so ``control.condensed.condense_rows`` needs one 62 x 31 Gram product
+  (its oracle: ``condense`` of the numpy prediction model, tests/test_auv_casadi.py).
+- :func:`held_weighted_rows`: the same for the LTV-LTI model (one point, held).
 - :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost``.
 - :func:`ekf_update`, :func:`ekf_predict`: the AUV EKF's two steps (``runs.auv.AuvEkf``), the
   equations of ``estimation.ekf`` (``update_equations``, ``predicted_covariance``) on SX.
@@ -100,20 +98,6 @@ def split_affine(out: Array | ca.SX) -> tuple:
     return out[:N], a, out[N + NZ * NZ : N + NZ * NZ + NZ], out[N + NZ * NZ + NZ :]
 
 
-def _prediction_sx(models: list[tuple[ca.SX, ca.SX, ca.SX]]) -> ca.SX:
-    """[Phi | Gamma | w] of (3.42) for affine models (A_i, B_i, c_i), i = 0..Np-1, as an
-    (Np n, n + Np + 1) SX: row block i = A_i (row block i - 1) + [0 | B_i in column i | c_i],
-    the recursion of ``control.condensed.prediction_matrices`` (its test oracle); SX keeps
-    the structural zeros of A_i and of the block-triangular Gamma out of the arithmetic."""
-    horizon = len(models)
-    rows: list[ca.SX] = []
-    for i, (a, b, c) in enumerate(models):
-        injection = ca.horzcat(ca.SX(NZ, NZ + i), b, ca.SX(NZ, horizon - i - 1), c)
-        start = ca.horzcat(a, ca.SX(NZ, horizon + 1)) if i == 0 else ca.mtimes(a, rows[-1])
-        rows.append(start + injection)
-    return ca.vertcat(*rows)
-
-
 def _weighted_rows_sx(
     models: list[tuple[ca.SX, ca.SX, ca.SX]], z0: ca.SX, roots: tuple[tuple, tuple]
 ) -> ca.SX:
@@ -139,48 +123,12 @@ def _row_major(matrix: ca.SX) -> ca.SX:
 
 
 @functools.cache
-def ltv_prediction(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
-    """LTV model of section 3.2.3 along a plan, condensed: (x0 (6), plan (Np)) -> one flat
-    vector, the Euler rollout (3.36) (Np + 1, 6), then [Phi | Gamma | w] (3.42) of the
-    reduced affine models (3.28) along it, both row-major. See :func:`unpack_prediction`."""
-    x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
-    step = euler_affine(p, dt)  # called on SX: inlined, its Jacobians taken at the symbols
-    xs, models = [x0], []
-    for i in range(horizon):
-        x_next, a, b, c = split_affine(step(xs[-1], plan[i]))
-        xs.append(x_next)
-        models.append((a, b, c))
-    rollout = ca.horzcat(*xs).T
-    out = ca.vertcat(_row_major(rollout), _row_major(_prediction_sx(models)))
-    return ca.Function("auv_ltv_prediction", [x0, plan], [out])
-
-
-@functools.cache
-def held_prediction(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
-    """LTV-LTI model: (x (6), beta) -> [Phi | Gamma | w] (3.42), row-major, of the reduced
-    affine model (3.28) at (x, beta) held over the horizon."""
-    x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
-    _, a, b, c = _euler_affine_sx(x, beta, dt, p)
-    # Held model: block (i, j) of Gamma is A^(i-j) B, so only the Np blocks A^k B are computed.
-    powers, responses, drift = [a], [b], [c]  # A^(k+1), A^k B, w_k
-    for _ in range(1, horizon):
-        powers.append(ca.mtimes(a, powers[-1]))
-        responses.append(ca.mtimes(a, responses[-1]))
-        drift.append(ca.mtimes(a, drift[-1]) + c)
-    rows = [
-        ca.horzcat(powers[i], *responses[i::-1], ca.SX(NZ, horizon - i - 1), drift[i])
-        for i in range(horizon)
-    ]
-    out = _row_major(ca.vertcat(*rows))
-    return ca.Function("auv_held_prediction", [x, beta], [out])
-
-
-@functools.cache
 def ltv_weighted_rows(
     p: auv.AuvParams, dt: float, horizon: int, roots: tuple[tuple, tuple]
 ) -> ca.Function:
-    """LTV model along a plan (as :func:`ltv_prediction`): (x0 (6), plan (Np)) -> the
-    weighted rows of :func:`_weighted_rows_sx`, row-major ((rows, Np + 1))."""
+    """LTV model along a plan: (x0 (6), plan (Np)) -> the weighted rows of
+    :func:`_weighted_rows_sx` of the reduced affine models (3.28) along the Euler rollout
+    (3.36), row-major ((rows, Np + 1))."""
     x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
     step = euler_affine(p, dt)
     x, models = x0, []
@@ -195,12 +143,12 @@ def ltv_weighted_rows(
 def held_weighted_rows(
     p: auv.AuvParams, dt: float, horizon: int, roots: tuple[tuple, tuple]
 ) -> ca.Function:
-    """LTV-LTI model (as :func:`held_prediction`): (x (6), beta) -> the weighted rows of
+    """LTV-LTI model: (x (6), beta) -> the weighted rows of
     :func:`_weighted_rows_sx` of the affine model at (x, beta) held, row-major."""
     x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
     _, a, b, c = _euler_affine_sx(x, beta, dt, p)
     # Held model: Gamma_i = [A^i B, ..., A B, B, 0, ...], so L' A^k B is computed once per k
-    # and per root (as held_prediction's A^k B), not once per block.
+    # and per root, not once per block.
     stage, terminal = (ca.DM(np.asarray(root, dtype=float)) for root in roots)
     responses, e, rows = [b], x[1:], []
     for _ in range(1, horizon):
@@ -214,15 +162,6 @@ def held_weighted_rows(
         rows.append(ca.horzcat(*blocks, zeros, ca.mtimes(root, e)))
     out = _row_major(ca.vertcat(*rows))
     return ca.Function("auv_held_weighted_rows", [x, beta], [out])
-
-
-def unpack_prediction(flat: Array, horizon: int, rollout: bool) -> tuple[Array | None, Array]:
-    """Split an output of :func:`ltv_prediction` (``rollout=True``) or
-    :func:`held_prediction`: the rollout (Np + 1, 6) or None, and [Phi | Gamma | w]
-    (Np 5, 5 + Np + 1)."""
-    cut = (horizon + 1) * N if rollout else 0
-    states = flat[:cut].reshape(horizon + 1, N) if rollout else None
-    return states, flat[cut:].reshape(horizon * NZ, NZ + horizon + 1)
 
 
 class Evaluator:
