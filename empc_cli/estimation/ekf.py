@@ -19,6 +19,8 @@ from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symme
 # f(x, u, w) -> x_next and its Jacobians; h(x, v) -> y and its Jacobians (5.18).
 TransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
 MeasurementFn = Callable[[FloatArray, FloatArray], ArrayLike]
+# (x, u) -> (f(x, u, 0), df/dx(x, u, 0)) in one call
+TransitionWithJacobianFn = Callable[[FloatArray, FloatArray], tuple[ArrayLike, ArrayLike]]
 
 
 def kalman_gain(PC: Any, S: Any) -> Any:
@@ -90,6 +92,10 @@ class ExtendedKalmanFilter:
         Process and measurement noise covariances (5.11).
     x0, P0 : array_like
         Prior mean and covariance (5.19).
+    transition : callable, optional
+        ``(x, u) -> (f(x, u, 0), df/dx(x, u, 0))`` in one call (a compiled model evaluates
+        both at once); ``predict`` uses it instead of ``f`` and ``jac_f_x``, which must
+        agree with it.
     """
 
     def __init__(
@@ -104,8 +110,9 @@ class ExtendedKalmanFilter:
         R_v: ArrayLike,
         x0: ArrayLike,
         P0: ArrayLike,
+        transition: TransitionWithJacobianFn | None = None,
     ) -> None:
-        self.f, self.h = f, h
+        self.f, self.h, self.transition = f, h, transition
         self.jac_f_x, self.jac_f_w = jac_f_x, jac_f_w
         self.jac_h_x, self.jac_h_v = jac_h_x, jac_h_v
         self.Q_w = as_matrix(Q_w)
@@ -135,6 +142,10 @@ class ExtendedKalmanFilter:
         """Prediction step (5.20)-(5.22) with input `u`."""
         x, u, w0 = self.x_hat, as_vector(u), self._w0
         G = as_matrix(self.jac_f_w(x, u, w0))
-        A = as_matrix(self.jac_f_x(x, u, w0))  # (5.20)
-        self.x_hat = as_vector(self.f(x, u, w0))  # (5.21)
-        self.P = predicted_covariance(A, self.P, G, self.Q_w)  # (5.22)
+        if self.transition is not None:
+            x_next, A = self.transition(x, u)  # (5.21), (5.20) in one call
+        else:
+            A = self.jac_f_x(x, u, w0)  # (5.20)
+            x_next = self.f(x, u, w0)  # (5.21)
+        self.x_hat = as_vector(x_next)
+        self.P = predicted_covariance(as_matrix(A), self.P, G, self.Q_w)  # (5.22)

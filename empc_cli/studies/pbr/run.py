@@ -164,30 +164,6 @@ class ScaledFilter:
         self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
-class _SharedTransition:
-    """The EKF's f and df/dz (5.20)-(5.21) from one compiled call per prediction.
-
-    The EKF's predict asks for df/dz at (x, u) and then for f at the same (x, u): ``jac_x``
-    evaluates both and keeps f for the next ``f`` call on the same arrays (by identity, used
-    once); any other ``f`` call evaluates afresh.
-    """
-
-    def __init__(self, transition: Any) -> None:
-        self.transition = transition
-        self._kept: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-
-    def jac_x(self, z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        x_next, A = self.transition(z, u)
-        self._kept = (z, u, x_next)
-        return A
-
-    def f(self, z: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        kept, self._kept = self._kept, None
-        if kept is not None and kept[0] is z and kept[1] is u:
-            return kept[2] + w
-        return self.transition(z, u)[0] + w
-
-
 def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     """EKF (5.19-5.26), augmented UKF (5.27-5.43), UKF with mu_max (5.53b, 5.55-5.58), or a
     bootstrap particle filter without / with mu_max (``pf``, ``pf-param``; seeded from
@@ -232,11 +208,10 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
         return ScaledFilter(_particle_filter(config, f, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf":
         G, C, L = np.eye(n), np.eye(1, n, 1), np.eye(1)  # df/dw, dh/dz, dh/dv: constant
-        shared = _SharedTransition(transition)
         inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
-            shared.f,
+            lambda z, u, w: transition(z, u)[0] + w,
             h,
-            shared.jac_x,
+            lambda z, u, w: transition(z, u)[1],
             lambda z, u, w: G,
             lambda z, v: C,
             lambda z, v: L,
@@ -244,6 +219,7 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
             R_v,
             x0,
             P0,
+            transition=transition,  # f and df/dz from one compiled call per prediction
         )
     else:  # L = n + dim w + dim v (5.31), w = [w_xi; w_eta] (5.56)
         inner = AugmentedUKF(
