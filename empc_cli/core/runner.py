@@ -7,6 +7,7 @@ exists with the same config hash, so an interrupted ``empc run all`` resumes.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import itertools
@@ -170,14 +171,14 @@ def resolve_config(
     hash); the priors' keys and ranges are validated.
     """
     path = spec_file or spec_path(name)
-    try:  # the key holds the spec's text: an edited spec is parsed and validated again
-        text = path.read_bytes()
+    try:  # the key holds the spec text's digest: an edited spec is parsed and validated again
+        digest: bytes | None = hashlib.sha256(path.read_bytes()).digest()
     except OSError:  # load_spec says why
-        text = None
-    key = None if text is None else (name, str(path), text, repr(list(overrides.items())))
+        digest = None
+    key = None if digest is None else (name, str(path), digest, repr(list(overrides.items())))
     if key is not None and key in _RESOLVED:
         return pickle.loads(_RESOLVED[key])
-    spec = _parsed_spec(name, path, text)
+    spec = _parsed_spec(name, path, digest)
     validate_overrides(name, overrides)
     config = resolve(spec, overrides)
     validate_config(name, config, f"spec {path}")
@@ -188,19 +189,20 @@ def resolve_config(
     return config
 
 
-# Resolved configs of this process by (experiment, spec file, spec text, overrides), and the
-# parsed specs by text: parsing and validating the TOML spec took ~5 ms per call, and `empc
-# all --seeds 50` resolves ~4,600 claim runs (1,300 distinct) and ~1,000 sweep points several
-# times (claim_jobs alone took 82 s under load before; docs/performance.md). Stored pickled:
-# each caller gets its own copy (pickle.loads is far faster than copy.deepcopy here).
+# Resolved configs of this process by (experiment, spec file, sha256 of the spec text,
+# overrides), and the parsed specs by that digest (a key holds 32 bytes, not the ~11 kB
+# text): parsing and validating the TOML spec took ~5 ms per call, and `empc all --seeds 50`
+# resolves ~4,600 claim runs (1,300 distinct) and ~1,000 sweep points several times
+# (claim_jobs alone took 82 s under load before; docs/performance.md). Stored pickled: each
+# caller gets its own copy (pickle.loads is far faster than copy.deepcopy here).
 _RESOLVED: dict[tuple[str, str, bytes, str], bytes] = {}
 _RESOLVED_MAX = 20_000
 _SPECS: dict[tuple[str, str, bytes], bytes] = {}
 
 
-def _parsed_spec(name: str, path: Path, text: bytes | None) -> dict[str, Any]:
+def _parsed_spec(name: str, path: Path, digest: bytes | None) -> dict[str, Any]:
     """The spec at ``path`` without its [sweep] and [priors] tables (the priors validated)."""
-    key = None if text is None else (name, str(path), text)
+    key = None if digest is None else (name, str(path), digest)
     if key is not None and key in _SPECS:
         return pickle.loads(_SPECS[key])
     spec = load_spec(path)
