@@ -12,7 +12,6 @@ from empc_cli.control.qp import QPResult, solve_box_qp, solve_box_qp_cvxpy
 from empc_cli.control.status import Status
 from empc_cli.core.config import load_spec, spec_path
 from empc_cli.studies.auv import model as auv
-from empc_cli.studies.auv import mpc as auv_mpc
 from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, affine_at, ltv_along_plan
 
 
@@ -144,10 +143,10 @@ def test_failed_solve_applies_the_shifted_previous_plan(spec, params, monkeypatc
     assert info["status"] == 0
     plan = mpc.plan.copy()
 
-    def failing(H, g, lb, ub, method="daqp", active=None):
-        return QPResult(np.full(g.shape, np.nan), Status.SOLVER_ERROR, 1e-6, 0, float("nan"))
+    def failing(qp, active):
+        return QPResult(np.full(qp.g.shape, np.nan), Status.SOLVER_ERROR, 1e-6, 0, float("nan"))
 
-    monkeypatch.setattr(auv_mpc, "solve_box_qp", failing)
+    monkeypatch.setattr(mpc, "solve_qp", failing)
     beta, info = mpc.control(x_hat, 1)
     assert info["status"] == Status.FALLBACK == 5
     assert info["qp_status"] == int(Status.SOLVER_ERROR)

@@ -11,7 +11,6 @@ from empc_cli.control.qp import QPResult
 from empc_cli.control.status import Status
 from empc_cli.core.config import load_spec, spec_path
 from empc_cli.studies.auv import model as auv
-from empc_cli.studies.auv import nmpc as auv_nmpc
 from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, ltv_along_plan
 from empc_cli.studies.auv.nmpc import (
     AuvNmpc,
@@ -105,7 +104,7 @@ def test_failed_first_qp_applies_the_shifted_previous_plan(spec, params, monkeyp
     nmpc = AuvNmpc(params, s, SqpSettings(5, 1e-6))
     nmpc.plan = np.linspace(0.1, 0.3, s.horizon)
     failed = QPResult(np.full(s.horizon, np.nan), Status.SOLVER_ERROR, 0.0, 0, np.nan)
-    monkeypatch.setattr(auv_nmpc, "solve_box_qp", lambda *a, **kw: failed)
+    monkeypatch.setattr(nmpc, "solve_qp", lambda *a, **kw: failed)
     u, info = nmpc.control(state(params, kappa=20.0), 0)
     assert info["status"] == Status.FALLBACK and info["qp_status"] == int(Status.SOLVER_ERROR)
     assert u[0] == pytest.approx(np.linspace(0.1, 0.3, s.horizon)[1])

@@ -8,6 +8,7 @@ from scipy.linalg import solve_discrete_are
 from empc_cli.control.condensed import cond_hessian, cond_hessians, condense, lti_sequence
 from empc_cli.control.qp import (
     ClarabelBoxQP,
+    DaqpBoxQP,
     CvxpyDppBoxQP,
     Status,
     solve_box_qp,
@@ -144,8 +145,9 @@ SOLVES = [
     solve_box_qp_cvxpy,
     lambda H, g, lb, ub: CvxpyDppBoxQP(g.size).solve(H, g, lb, ub),
     lambda H, g, lb, ub: ClarabelBoxQP().solve(H, g, lb, ub),
+    lambda H, g, lb, ub: DaqpBoxQP(lb, ub).solve(H, g),
 ]
-SOLVE_IDS = ["daqp", "clarabel", "cvxpy", "cvxpy-dpp", "clarabel-update"]
+SOLVE_IDS = ["daqp", "clarabel", "cvxpy", "cvxpy-dpp", "clarabel-update", "daqp-workspace"]
 
 
 @pytest.mark.parametrize("solve", SOLVES, ids=SOLVE_IDS)
@@ -192,3 +194,45 @@ def test_cond_hessians_is_cond_hessian_per_matrix(ltv_qp):
     stack = np.stack([qp.H, np.diag([1.0, -1.0] * (NP * M // 2)), np.full_like(qp.H, np.nan)])
     batch = cond_hessians(stack)
     assert batch[0] == cond_hessian(qp.H) and batch[1] == np.inf and np.isnan(batch[2])
+
+
+def test_daqp_box_qp_agrees_with_solve_box_qp(ltv_qp):
+    """A new H: bitwise solve_box_qp's result; the same H again (the daqp.Model workspace,
+    factorised once): the same optimum to round-off, warm started or cold, with new g."""
+    _, qp = ltv_qp
+    solver = DaqpBoxQP(qp.lb, qp.ub)
+    first = solver.solve(qp.H, qp.g)
+    reference = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    np.testing.assert_array_equal(first.u, reference.u)
+    assert first.obj == reference.obj and first.iterations == reference.iterations
+    for scale, active in ((0.5, None), (1.0, first.active), (0.7, first.active)):
+        res = solver.solve(qp.H.copy(), scale * qp.g, active)  # equal by value: workspace
+        oracle = solve_box_qp(qp.H, scale * qp.g, qp.lb, qp.ub, active=active)
+        assert res.ok and oracle.ok
+        np.testing.assert_allclose(res.u, oracle.u, rtol=0, atol=1e-12)
+        assert res.obj == pytest.approx(oracle.obj, rel=1e-12)
+        np.testing.assert_array_equal(res.active, oracle.active)
+    H2 = qp.H + np.eye(qp.g.size)  # a new H again: daqp.solve, bitwise
+    np.testing.assert_array_equal(
+        solver.solve(H2, qp.g).u, solve_box_qp(H2, qp.g, qp.lb, qp.ub).u
+    )
+
+
+def test_daqp_box_qp_recovers_after_a_failure(ltv_qp):
+    """A non-convex H is a SOLVER_ERROR, twice (the workspace path too); NaN data is
+    NON_FINITE; the next good QP is solved as by a fresh solver."""
+    _, qp = ltv_qp
+    solver = DaqpBoxQP(qp.lb, qp.ub)
+    bad = -np.eye(qp.g.size)
+    for _ in range(2):
+        res = solver.solve(bad, qp.g)
+        assert res.status == Status.SOLVER_ERROR and np.isnan(res.u).all()
+    nan_g = qp.g.copy()
+    nan_g[3] = np.nan
+    assert solver.solve(qp.H, nan_g).status == Status.NON_FINITE
+    for _ in range(2):
+        res = solver.solve(qp.H, qp.g)
+        assert res.ok
+        np.testing.assert_allclose(res.u, solve_box_qp(qp.H, qp.g, qp.lb, qp.ub).u, atol=1e-12)
+    with pytest.raises(ValueError, match="need H"):
+        solver.solve(qp.H[:2, :2], qp.g[:2])

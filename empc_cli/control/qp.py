@@ -239,6 +239,79 @@ def solve_box_qp(
     return _result(H, g, lb, ub, u, status, t0, iterations, optimum)
 
 
+class DaqpBoxQP:
+    """DAQP for a sequence of box QPs with the same bounds ``[lb, ub]`` (an MPC's input box).
+
+    Same problem, statuses, warm start (``active``) and cold retry as
+    ``solve_box_qp(..., method="daqp")``, with the per-call work of that function done once:
+    the bounds are checked and copied at construction, and the data are not copied or
+    checked again beyond what DAQP needs. ``H`` is compared with the previous call's by value:
+
+    - a new ``H`` goes to ``daqp.solve`` (which factorises it), exactly as ``solve_box_qp``
+      does, so the result is bitwise the same;
+    - an ``H`` equal to the previous one (the LTI MPC with a constant input weight) is solved
+      in a ``daqp.Model`` workspace set up once for it, so DAQP factorises it once and each
+      call only passes ``g`` and the warm start (DAQP's update path: agrees with
+      ``daqp.solve`` to round-off, ~1e-14 in ``u``; tests/test_condensed_qp.py).
+
+    ``H`` (n, n) and ``g`` (n,) must be float arrays; ``H`` is copied when it changed.
+    """
+
+    def __init__(self, lb: ArrayLike, ub: ArrayLike) -> None:
+        bounds = np.array([lb, ub], dtype=float)  # own, writable, C-contiguous copies
+        if bounds.ndim != 2:
+            raise ValueError(f"need lb and ub of shape (n,), got {np.shape(lb)}, {np.shape(ub)}")
+        self.lb, self.ub = bounds[0], bounds[1]
+        self._bounds_nan = bool(np.isnan(bounds).any())
+        self._H: FloatArray | None = None  # the previous call's H
+        self._model: daqp.Model | None = None  # a workspace set up for that H
+
+    def solve(self, H: FloatArray, g: FloatArray, active: IntArray | None = None) -> QPResult:
+        """Solve ``min 1/2 U'HU + g'U  s.t.  lb <= U <= ub`` (QP (2.8)); never raises on
+        solver failure (see :class:`Status`)."""
+        t0 = time.perf_counter()
+        lb, ub, nu = self.lb, self.ub, self.lb.size
+        if H.shape != (nu, nu) or g.shape != (nu,):
+            raise ValueError(f"need H ({nu}, {nu}) and g ({nu},), got {H.shape} and {g.shape}")
+        same = self._H is not None and H[0, 0] == self._H[0, 0] and np.array_equal(H, self._H)
+        finite = math.isfinite(g.sum()) and not self._bounds_nan  # as _data_finite
+        if not (finite and (same or math.isfinite(H.sum()))):
+            return _result(H, g, lb, ub, None, Status.NON_FINITE, t0, 0)
+        try:
+            if not same:
+                self._H, self._model = np.array(H, dtype=float, order="C"), None
+            u, status, iterations, optimum = self._solve(g, active, same)
+            if status != Status.OPTIMAL and active is not None:  # retry cold, as solve_box_qp
+                u, status, more, optimum = self._solve(g, None, same)
+                iterations += more
+        except Exception:  # any solver-side failure becomes a status, never an exception
+            self._H = self._model = None
+            return _result(H, g, lb, ub, None, Status.SOLVER_ERROR, t0, 0)
+        return _result(H, g, lb, ub, u, status, t0, iterations, optimum)
+
+    def _solve(
+        self, g: FloatArray, active: IntArray | None, same: bool
+    ) -> tuple[FloatArray | None, Status, int, IntArray | None]:
+        nu = self.lb.size
+        sense = np.zeros(nu, dtype=np.intc) if active is None else np.array(active, np.intc)
+        if not same:
+            u, _, exitflag, info = daqp.solve(self._H, g, _no_rows(nu), self.ub, self.lb, sense)
+        else:
+            if self._model is None:
+                self._model = daqp.Model()
+                flag, _ = self._model.setup(self._H, g, _no_rows(nu), self.ub, self.lb, sense)
+            else:
+                flag = self._model.update(f=g, sense=sense)
+            if flag < 0:  # setup or update failed: no workspace kept
+                self._model = None
+                return None, _DAQP_STATUS.get(flag, Status.SOLVER_ERROR), 0, None
+            u, _, exitflag, info = self._model.solve()
+        lam = info["lam"]
+        optimum = (lam > 0).astype(np.intc)  # ACTIVE_UPPER where lam > 0
+        optimum[lam < 0] = ACTIVE_LOWER
+        return u, _DAQP_STATUS.get(exitflag, Status.SOLVER_ERROR), int(info["iterations"]), optimum
+
+
 class ClarabelBoxQP:
     """One Clarabel solver kept between calls, new data through ``DefaultSolver.update``.
 

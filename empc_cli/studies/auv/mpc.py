@@ -83,7 +83,7 @@ from empc_cli.control.condensed import (
     prediction_matrices,
     weight_root,
 )
-from empc_cli.control.qp import solve_box_qp
+from empc_cli.control.qp import DaqpBoxQP, QPResult, solve_box_qp
 from empc_cli.control.status import Status, StepResult
 from empc_cli.studies.auv import CONTROLLERS, NONLINEAR_CONTROLLER
 from empc_cli.studies.auv import model as auv
@@ -222,6 +222,14 @@ def terminal_weight(p: auv.AuvParams, s: MpcSettings) -> Array:
     return S
 
 
+def shifted(values: np.ndarray) -> np.ndarray:
+    """``values`` shifted by one with 0 appended, as the plan (3.35) (np.append's result,
+    without its overhead): the warm start of the next step (plan, or DAQP's active bounds)."""
+    out = np.empty_like(values)
+    out[:-1], out[-1] = values[1:], 0
+    return out
+
+
 class _LtiData:
     """Everything of the LTI condensed QP that does not change between steps: the weighted
     rows ``L' [Gamma | Phi | w]`` of :func:`~empc_cli.control.condensed.condense_rows`
@@ -241,12 +249,17 @@ class _LtiData:
         self.Q = Q
         self.lb = np.full(Np, -s.beta_max_rad)
         self.ub = np.full(Np, s.beta_max_rad)
+        self._R, self._H = float("nan"), self.H0  # the last H and its R
 
     def qp(self, z0: Array, R: float) -> CondensedQP:
-        """The condensed QP of ``condense`` for initial state ``z0`` and weight R."""
+        """The condensed QP of ``condense`` for initial state ``z0`` and weight R (H is
+        formed again only when R changed: C1's is the same array at every step)."""
         rows_e = self.rows_x0 @ z0 + self.rows_w  # L' e, e = Phi z0 + w
-        H = self.H0.copy()
-        H.flat[:: self.lb.size + 1] += 2.0 * R  # + 2 R I
+        if R != self._R:
+            self._H = self.H0.copy()
+            self._H.flat[:: self.lb.size + 1] += 2.0 * R  # + 2 R I
+            self._R = R
+        H = self._H
         g = 2.0 * (self.rows_U.T @ rows_e)
         const = float(rows_e @ rows_e + z0 @ self.Q @ z0)
         return CondensedQP(H, g, const, self.lb, self.ub, z0, self.prediction)
@@ -278,6 +291,7 @@ class AuvMpc:
         self.ub = np.full(s.horizon, s.beta_max_rad)
         self._hessians: list[Array] = []  # H (LTV, LTV-LTI) or R(k) (LTI) of every step
         self._active: np.ndarray | None = None  # optimal active bounds of the previous QP
+        self._daqp = DaqpBoxQP(self.lb, self.ub) if s.qp_solver == "daqp" else None
         from empc_cli.studies.auv import (
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
@@ -297,11 +311,11 @@ class AuvMpc:
             return self.s.weight_a * kappa_hat * kappa_hat + self.s.weight_b
         return self.s.input_weight
 
-    def prediction_model(self, x_hat: Array, shifted: Array) -> AffineModel:
+    def prediction_model(self, x_hat: Array, plan: Array) -> AffineModel:
         """LTV or LTV-LTI prediction model for this step (numpy; with ``condense`` the oracle
         of :meth:`condensed_qp`)."""
         if self.s.model == "ltv":
-            return ltv_along_plan(x_hat, shifted, self.p, self.s.sample_time_s)[0]
+            return ltv_along_plan(x_hat, plan, self.p, self.s.sample_time_s)[0]
         return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
 
     def weighted_rows(self, x_hat: Array) -> Array:
@@ -309,7 +323,7 @@ class AuvMpc:
         along the shifted plan (3.35), or LTV-LTI at (x_hat, beta_{k-1})."""
         assert self._compiled is not None, "the LTI QP is precomputed"
         if self.s.model == "ltv":
-            flat = self._compiled(x_hat, np.append(self.plan[1:], 0.0))  # (3.35)
+            flat = self._compiled(x_hat, shifted(self.plan))  # (3.35)
         else:
             flat = self._compiled(x_hat, self.plan[0])
         return flat.reshape(-1, self.s.horizon + 1)
@@ -320,6 +334,13 @@ class AuvMpc:
         rows = self.weighted_rows(x_hat) if rows is None else rows
         z0 = x_hat[1:]
         return condense_rows(rows, z0, float(z0 @ self.Q @ z0), R, self.lb, self.ub)
+
+    def solve_qp(self, qp: CondensedQP, active: np.ndarray | None) -> QPResult:
+        """The configured solver on ``qp`` (DAQP: one :class:`DaqpBoxQP` for the run, warm
+        started from ``active``; Clarabel: ``solve_box_qp``)."""
+        if self._daqp is not None:
+            return self._daqp.solve(qp.H, qp.g, active)
+        return solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
 
     def hessian_conditions(self) -> Array:
         """cond(H) (3.40) of the QP of every ``control`` call so far, in call order."""
@@ -345,13 +366,13 @@ class AuvMpc:
             qp = self.condensed_qp(x_hat, R, rows)
             self._hessians.append(qp.H)
         t3 = time.perf_counter()
-        warm = None if self._active is None else np.append(self._active[1:], 0)  # as (3.35)
-        result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver, active=warm)
+        warm = None if self._active is None else shifted(self._active)  # as (3.35)
+        result = self.solve_qp(qp, warm)
         self._active = result.active
         if result.ok:  # the solver's objective of its u is qp.cost(u) without the constant
             self.plan, status, cost = result.u, Status.OPTIMAL, result.obj + qp.const
         else:  # shifted previous plan applied (see module docstring)
-            self.plan, status = np.append(self.plan[1:], 0.0), Status.FALLBACK  # (3.35)
+            self.plan, status = shifted(self.plan), Status.FALLBACK  # (3.35)
             cost = qp.cost(self.plan)
         outcome = StepResult(self.plan[:1].copy(), status, cost, result.solve_time_s)
         info = outcome.record(

@@ -43,12 +43,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from empc_cli.control.condensed import CondensedQP, cond_hessians, condense_rows, weight_root
-from empc_cli.control.qp import solve_box_qp
+from empc_cli.control.qp import DaqpBoxQP, QPResult, solve_box_qp
 from empc_cli.control.status import Status, StepResult
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv.mpc import (
     Array,
     MpcSettings,
+    shifted,
     stage_weight,
     terminal_weight,
 )
@@ -101,6 +102,7 @@ class AuvNmpc:
         self.ub = np.full(s.horizon, s.beta_max_rad)
         self._hessians: list[Array] = []  # H of the first QP of every step
         self._active: np.ndarray | None = None  # optimal active bounds of the last QP
+        self._daqp = DaqpBoxQP(self.lb, self.ub) if s.qp_solver == "daqp" else None
         from empc_cli.studies.auv import (
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
@@ -129,6 +131,12 @@ class AuvNmpc:
         z0 = x_hat[1:]
         return condense_rows(rows, z0, float(z0 @ self.Q @ z0), self.R, self.lb, self.ub)
 
+    def solve_qp(self, qp: CondensedQP, active: np.ndarray | None) -> QPResult:
+        """The configured solver on ``qp``, as :meth:`AuvMpc.solve_qp`."""
+        if self._daqp is not None:
+            return self._daqp.solve(qp.H, qp.g, active)
+        return solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
+
     def hessian_conditions(self) -> Array:
         """cond(H) (3.40) of the first QP of every ``control`` call so far, in call order."""
         return cond_hessians(np.stack(self._hessians)) if self._hessians else np.zeros(0)
@@ -138,18 +146,18 @@ class AuvNmpc:
         t0 = time.perf_counter()
         x_hat = np.asarray(x_hat, dtype=float)
         bound = self.s.beta_max_rad
-        U = np.append(self.plan[1:], 0.0)  # (3.35)
+        U = shifted(self.plan)  # (3.35)
         J = self.cost(x_hat, U)
         status, qp_status, qp_iters, sqp_iters = Status.INACCURATE, 0, 0, 0
         lin_t = asm_t = solve_t = search_t = 0.0
-        active = None if self._active is None else np.append(self._active[1:], 0)  # as (3.35)
+        active = None if self._active is None else shifted(self._active)  # as (3.35)
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
             rows = self.weighted_rows(x_hat, U)  # (3.36), (3.28), (3.42)
             t2 = time.perf_counter()
             qp = self.condensed_qp(x_hat, U, rows)  # (3.43)-(3.48)
             t3 = time.perf_counter()
-            result = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, self.s.qp_solver, active)
+            result = self.solve_qp(qp, active)
             active = result.active  # warm start of the next QP (None after a failure)
             lin_t, asm_t = lin_t + t2 - t1, asm_t + t3 - t2
             solve_t += result.solve_time_s
