@@ -213,9 +213,7 @@ def test_daqp_box_qp_agrees_with_solve_box_qp(ltv_qp):
         assert res.obj == pytest.approx(oracle.obj, rel=1e-12)
         np.testing.assert_array_equal(res.active, oracle.active)
     H2 = qp.H + np.eye(qp.g.size)  # a new H again: daqp.solve, bitwise
-    np.testing.assert_array_equal(
-        solver.solve(H2, qp.g).u, solve_box_qp(H2, qp.g, qp.lb, qp.ub).u
-    )
+    np.testing.assert_array_equal(solver.solve(H2, qp.g).u, solve_box_qp(H2, qp.g, qp.lb, qp.ub).u)
 
 
 def test_daqp_box_qp_recovers_after_a_failure(ltv_qp):

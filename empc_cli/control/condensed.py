@@ -255,7 +255,7 @@ def condense_rows(
     nu = rows.shape[1] - 1
     gram = rows.T @ rows
     H = gram[:nu, :nu] + gram[:nu, :nu].T  # exactly symmetric
-    H.flat[:: nu + 1] += 2.0 * R
+    H.ravel()[:: nu + 1] += 2.0 * R  # the diagonal (a view: H is contiguous), + 2 R I
     g = 2.0 * gram[:nu, nu]
     return CondensedQP(H, g, float(gram[nu, nu] + x0_cost), lb, ub, x0, None)
 

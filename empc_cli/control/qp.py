@@ -293,7 +293,7 @@ class DaqpBoxQP:
         self, g: FloatArray, active: IntArray | None, same: bool
     ) -> tuple[FloatArray | None, Status, int, IntArray | None]:
         nu = self.lb.size
-        sense = np.zeros(nu, dtype=np.intc) if active is None else np.array(active, np.intc)
+        sense = np.zeros(nu, dtype=np.intc) if active is None else np.asarray(active, np.intc)
         if not same:
             u, _, exitflag, info = daqp.solve(self._H, g, _no_rows(nu), self.ub, self.lb, sense)
         else:
