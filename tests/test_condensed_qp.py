@@ -8,8 +8,8 @@ from scipy.linalg import solve_discrete_are
 from empc_cli.control.condensed import cond_hessian, cond_hessians, condense, lti_sequence
 from empc_cli.control.qp import (
     ClarabelBoxQP,
-    DaqpBoxQP,
     CvxpyDppBoxQP,
+    DaqpBoxQP,
     Status,
     solve_box_qp,
     solve_box_qp_cvxpy,
