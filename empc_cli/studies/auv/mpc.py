@@ -36,8 +36,9 @@ Prediction models:
 The condensed QP (3.42)-(3.48) comes from :func:`empc_cli.control.condensed.condense_prediction`
 on the prediction matrices of the compiled model ``studies/auv/model_casadi.py`` (the numpy
 :func:`ltv_along_plan`, :func:`affine_at` and ``condense`` are its test oracle), or from the
-precomputed LTI data and is solved by
-:func:`empc_cli.control.qp.solve_box_qp` (``qp_solver``, DAQP by default).
+precomputed LTI data and is solved by the ``qp_solver``: DAQP (the default) through one
+:class:`empc_cli.control.qp.DaqpBoxQP` per controller (the input box set once), Clarabel
+through :func:`empc_cli.control.qp.solve_box_qp`.
 
 Per-step ``info`` (recorded by the closed loop under ``controller/``):
 
@@ -47,7 +48,7 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
   :class:`~empc_cli.control.status.Status` (0 optimal, 1 inaccurate, 2 infeasible, 3 solver
   error, 4 non-finite data or solution). The applied input is always finite and in bounds.
 - The solver (DAQP) starts from the previous step's optimal active bounds shifted by one, as
-  the plan (3.35) (``qp.solve_box_qp``'s warm start: same optimum, fewer iterations).
+  the plan (3.35) (``DaqpBoxQP``'s warm start: same optimum, fewer iterations).
 - ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
 - Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout, Jacobians and, for LTV

@@ -16,7 +16,7 @@ weighted prediction rows of the condensed QP and J(U) are evaluated by the compi
 
 1. iterate U^0 = the previous plan shifted by one with 0 appended (3.35), as C3;
 2. linearise the Euler model along the rollout of U^j (section 3.2.3, (3.36), (3.28)),
-   condense (3.42)-(3.48), solve the box QP with ``solve_box_qp`` -> U_qp;
+   condense (3.42)-(3.48), solve the box QP (as C3: ``DaqpBoxQP``) -> U_qp;
 3. direction d = U_qp - U^j (feasible: the box is convex); backtracking line search
    t = 1, 1/2, ... on the true J with the Armijo condition
    J(U^j + t d) <= J(U^j) + c_1 t grad q(U^j)' d, where grad q = H U^j + g of the QP, which
