@@ -8,7 +8,9 @@ states span small to large offsets so that some optima have active bounds.
 
 Reports median times to build the prediction matrices (3.42), condense (3.43), compute the
 condition number, and to solve the QP with DAQP, Clarabel (new solver each call, and one
-solver re-used through its ``update`` method), cvxpy built once with Parameters (DPP) and
+solver re-used through its ``update`` method), DAQP through one ``DaqpBoxQP`` for the box
+(the AUV controllers' solver: every instance has a new H here, so this is its daqp.solve
+path without the per-call copies and checks of ``solve_box_qp``), cvxpy built once with Parameters (DPP) and
 cvxpy rebuilt every call, their agreement with DAQP, and the ratios. Times are whatever the
 machine gives (2 cores here, shared); OPENBLAS_CORETYPE, if set, is printed since it can
 slow numpy down, and the benchmark runs as is.
@@ -25,6 +27,7 @@ from empc_cli.control.condensed import CondensedQP, cond_hessian, condense, pred
 from empc_cli.control.qp import (
     ClarabelBoxQP,
     CvxpyDppBoxQP,
+    DaqpBoxQP,
     QPResult,
     solve_box_qp,
     solve_box_qp_cvxpy,
@@ -95,8 +98,12 @@ def main() -> None:
     t0 = time.perf_counter()
     dpp.solve(qps[0].H, qps[0].g, qps[0].lb, qps[0].ub)
     t_dpp_first = time.perf_counter() - t0
+    box = DaqpBoxQP(-U_MAX * np.ones(qps[0].g.size), U_MAX * np.ones(qps[0].g.size))
     methods: dict[str, Callable[..., QPResult]] = {
         "daqp (daqp.solve)": lambda *a: solve_box_qp(*a, method="daqp"),
+        "daqp, one DaqpBoxQP for the box (the AUV controllers')": lambda H, g, lb, ub: box.solve(
+            H, g
+        ),
         "clarabel direct, new solver": lambda *a: solve_box_qp(*a, method="clarabel"),
         "clarabel direct, update() (ClarabelBoxQP)": ClarabelBoxQP().solve,
         "cvxpy DPP + clarabel": dpp.solve,
