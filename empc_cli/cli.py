@@ -11,7 +11,7 @@ from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -678,10 +678,18 @@ def all_cmd(
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         claim_runs = flat_jobs(claim_jobs(results, seeds))
         done, kept = _run_everything(results, force, engine, bar, claim_runs)
-        rows = evaluate_claims(results, seeds, engine, bar)
-        # the figures on the same workers (measured break-even: docs/performance.md)
-        written, skipped, up_to_date = draw_figures(results, results, engine=engine)
-    tables = write_tables(results, results)
+        # every claim run was in that stream: the claims (reading the traces) and the tables
+        # are worked out here while the workers draw the figures (docs/performance.md)
+        side: dict[str, Any] = {}
+
+        def claims_and_tables() -> None:
+            side["rows"] = evaluate_claims(results, seeds, engine, bar)
+            side["tables"] = write_tables(results, results)
+
+        written, skipped, up_to_date = draw_figures(
+            results, results, engine=engine, meanwhile=claims_and_tables
+        )
+        rows, tables = side["rows"], side["tables"]
     counts = _print_claims(rows, _robustness(results), results)
     write_claims(rows, results / CLAIMS_FILE)
     gallery, report = write_documents(results, results)

@@ -105,8 +105,11 @@ def receding_trace(d: Path, drop: str | None = None) -> None:
     path = trace_path(d / "res", "receding", "horizon")
     execute(exp, resolve_config("receding", {}), path)
     if drop:
+        from tests.test_trace import reseal
+
         with h5py.File(path, "a") as h5:
             del h5[drop]
+        reseal(path)  # a complete trace without that dataset, not a torn one
 
 
 RUN_UNO = ("run", "unobservable", "--filter", "ekf", "--steps", "3", "--out", "{d}/o.h5")

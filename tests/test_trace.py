@@ -12,8 +12,27 @@ import numpy as np
 import pytest
 
 from empc_cli.core.config import config_sha256
-from empc_cli.core.trace import SCHEMA, read_trace, write_trace
+from empc_cli.core.trace import (
+    CHECKSUM_TAG,
+    SCHEMA,
+    USERBLOCK,
+    checksum_ok,
+    read_trace,
+    stored_config_sha256,
+    write_trace,
+)
 from empc_cli.errors import EmpcError
+
+
+def reseal(path):
+    """Recompute the checksum of a trace edited in place (to test the checks behind it)."""
+    import hashlib
+
+    data = bytearray(path.read_bytes())
+    digest = hashlib.sha256(memoryview(data)[USERBLOCK:]).hexdigest().encode()
+    header = CHECKSUM_TAG + digest + b"\n"
+    data[: len(header)] = header
+    path.write_bytes(bytes(data))
 
 
 def test_round_trip(tmp_path, short_unobservable_trace):
@@ -38,8 +57,47 @@ def test_truncated_file_is_a_clear_error(tmp_path, short_unobservable_trace):
     path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 3])
+    with pytest.raises(EmpcError, match="does not match its checksum"):
+        read_trace(path)
+    assert stored_config_sha256(path) is None  # the skip check runs it again
+    reseal(path)  # a truncated file that somehow matched its checksum: HDF5 refuses it
     with pytest.raises(EmpcError, match="not a readable HDF5 file"):
         read_trace(path)
+
+
+@pytest.mark.parametrize("where", ["zeros", "flip", "empty"])
+def test_torn_trace_is_detected(tmp_path, short_unobservable_trace, where):
+    """What a power cut can leave after the rename when the data never reached the disk (the
+    engine writes traces without fsync): zeroed blocks, a changed byte, an empty file."""
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace, sync=False)
+    assert checksum_ok(path)
+    assert stored_config_sha256(path) == short_unobservable_trace.config_sha256
+    data = bytearray(path.read_bytes())
+    if where == "zeros":  # one 4 kB page of the data lost, the HDF5 metadata intact
+        data[-8192:-4096] = bytes(4096)
+    elif where == "flip":
+        data[len(data) // 2] ^= 1
+    else:
+        data = bytearray()
+    path.write_bytes(bytes(data))
+    assert not checksum_ok(path)
+    assert stored_config_sha256(path) is None
+    with pytest.raises(EmpcError, match="does not match its checksum"):
+        read_trace(path)
+
+
+def test_trace_without_checksum_is_read(tmp_path, short_unobservable_trace):
+    """A trace written before the checksum (no user block; it was fsynced) is still read."""
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
+    legacy = tmp_path / "legacy.h5"
+    with h5py.File(path) as src, h5py.File(legacy, "w") as dst:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        for name in src:
+            src.copy(src[name], dst, name)
+    assert legacy.read_bytes().startswith(b"\x89HDF")
+    assert checksum_ok(legacy)
+    assert read_trace(legacy).metrics == pytest.approx(short_unobservable_trace.metrics)
 
 
 def test_foreign_hdf5_names_the_missing_item(tmp_path):
@@ -54,10 +112,14 @@ def test_unknown_schema_and_tampered_config(tmp_path, short_unobservable_trace):
     path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
     with h5py.File(path, "r+") as h5:
         h5.attrs["config"] = h5.attrs["config"].replace('"steps":30', '"steps":31')
+    with pytest.raises(EmpcError, match="does not match its checksum"):
+        read_trace(path)
+    reseal(path)
     with pytest.raises(EmpcError, match="config_sha256 does not match"):
         read_trace(path)
     with h5py.File(path, "r+") as h5:
         h5.attrs["schema"] = "empc-trace/99"
+    reseal(path)
     with pytest.raises(EmpcError, match="unknown schema"):
         read_trace(path)
 
@@ -70,11 +132,11 @@ def test_missing_file(tmp_path):
 def _slow_write(path, trace):
     import empc_cli.core.files as mod
 
-    def stalling_fsync(fd):  # stalls inside the write of the temporary file, before the rename
+    def stalling_replace(src, dst):  # stalls after the temporary file, before the rename
         time.sleep(60)
 
-    mod.os.fsync = stalling_fsync
-    write_trace(path, trace)
+    mod.os.replace = stalling_replace
+    write_trace(path, trace, sync=False)
 
 
 def test_killed_write_leaves_no_complete_looking_file(tmp_path, short_unobservable_trace):

@@ -191,9 +191,26 @@ class Engine:
         """
         if not tasks:
             return
+        try:
+            self._run(tasks)
+        finally:  # the traces the tasks wrote without fsync reach the disk now
+            self._sync()
+
+    def _sync(self) -> None:
+        """Flush every written file to disk: this machine's (``os.sync``; a local cluster
+        shares its page cache) and, with a remote scheduler, every worker's machine."""
+        if self.scheduler is not None and self._client is not None:
+            self._client.run(os.sync)
+        os.sync()
+
+    def on_workers(self, count: int) -> bool:
+        """``count`` tasks would run on the cluster's workers (not in this process)."""
+        small = self.workers is None and self._client is None and count < IN_PROCESS_BELOW
+        return count > 0 and not (self.scheduler is None and (self.workers == 0 or small))
+
+    def _run(self, tasks: Sequence[Task]) -> None:
         order = sorted(range(len(tasks)), key=lambda i: -tasks[i].cost)  # stable for ties
-        small = self.workers is None and self._client is None and len(tasks) < IN_PROCESS_BELOW
-        if self.scheduler is None and (self.workers == 0 or small):
+        if not self.on_workers(len(tasks)):
             for i in order:
                 future: concurrent.futures.Future = concurrent.futures.Future()
                 try:
@@ -207,7 +224,9 @@ class Engine:
 
 
 def _execute(job: Job, force: bool) -> Outcome:
-    return execute(experiment(job.experiment), job.config, job.path, force=force)
+    # no fsync per trace (~10-25 ms each, measured): its checksum detects a torn one and
+    # Engine.run syncs the file system once when the batch ends (docs/reliability.md)
+    return execute(experiment(job.experiment), job.config, job.path, force=force, sync=False)
 
 
 def job_tasks(

@@ -2,10 +2,15 @@
 
 Every file empc writes for a run (trace, sweep table, data CSV) is built in memory and
 written by :func:`atomic_write` with ordinary I/O to ``.NAME.PID.tmp<suffix>`` in the target
-folder, fsynced and renamed over the target: the target is the old file or the new one, never
-a partial one. An ``OSError`` (disk full, read-only file system) becomes one line naming the
-path and the free space. Temporary files left by a killed run (its PID no longer alive) are
-removed on the next write of the same file.
+folder and renamed over the target: the target is the old file or the new one, never a
+partial one, whenever the process dies. Sweep tables, data CSVs and single-run traces are
+also fsynced before the rename (and the folder after it), so they survive a power cut too;
+the traces of the engine's batches are not (~10-25 ms per trace): each trace carries a
+checksum of its bytes, so one torn by a power cut is detected and run again
+(``empc_cli.core.trace``), and the engine syncs the file system when a batch ends. An
+``OSError`` (disk full, read-only file system) becomes one line naming the path and the free
+space. Temporary files left by a killed run (its PID no longer alive) are removed on the
+next write of the same file.
 """
 
 from __future__ import annotations
@@ -97,8 +102,10 @@ def remove_stale_tmp(path: Path) -> list[Path]:
     return removed
 
 
-def atomic_write(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path``: temporary file, fsync, rename; never a partial target."""
+def atomic_write(path: Path, data: bytes, sync: bool = True) -> Path:
+    """Write ``data`` to ``path``: temporary file, fsync (``sync``), rename; never a partial
+    target while the machine runs. With ``sync`` the file and the rename are on disk when
+    this returns; without, the caller must detect a file torn by a power cut (a checksum)."""
     path = check_output_file(Path(path))
     tmp = tmp_path(path)
     try:
@@ -106,14 +113,16 @@ def atomic_write(path: Path, data: bytes) -> Path:
         remove_stale_tmp(path)
         with open(tmp, "wb") as fh:
             fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if sync:
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
-        folder = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(folder)  # the rename itself survives a power cut
-        finally:
-            os.close(folder)
+        if sync:
+            folder = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(folder)  # the rename itself survives a power cut
+            finally:
+                os.close(folder)
     except OSError as exc:
         raise write_error(path, exc) from None
     finally:

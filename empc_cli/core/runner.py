@@ -267,8 +267,10 @@ def execute(
     out: Path,
     progress: Progress | None = None,
     force: bool = False,
+    sync: bool = True,
 ) -> Outcome:
-    """Run one case and write its trace, unless a trace with the same config hash exists."""
+    """Run one case and write its trace, unless a trace with the same config hash exists.
+    ``sync`` False: the trace is not fsynced (the engine syncs once after its batch)."""
     from empc_cli.core.trace import stored_config_sha256, write_trace
 
     if not force and trace_is_current(out, config):
@@ -283,7 +285,7 @@ def execute(
         hooks.append(lambda k, rec: progress.update(task, completed=k + 1))
     start = time.perf_counter()
     trace = exp.run(config, hooks)
-    write_trace(out, trace)
+    write_trace(out, trace, sync=sync)
     return Outcome(out, False, time.perf_counter() - start)
 
 

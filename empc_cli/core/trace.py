@@ -2,13 +2,17 @@
 
 One closed-loop run is one HDF5 file of plain datasets and attributes. The file is built in
 memory and written to a temporary file in the same folder that is renamed into place only
-when complete, so a killed run or a full disk never leaves a file that looks finished. The
-reader is strict: a foreign, truncated or inconsistent file (or one without a dataset its
-experiment always writes) raises :class:`EmpcError` naming the file and the item.
+when complete, so a killed run or a full disk never leaves a file that looks finished. Its
+first 512 bytes (an HDF5 user block) hold the SHA-256 of the rest of the file, so a trace
+torn by a power cut (renamed, but its data never reached the disk) is detected: the skip
+check treats it as missing (the run is done again) and the reader refuses it. The reader is
+strict: a foreign, truncated or inconsistent file (or one without a dataset its experiment
+always writes) raises :class:`EmpcError` naming the file and the item.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 from dataclasses import dataclass, field
@@ -38,6 +42,12 @@ ROOT_ATTRS = (
     "empc_version",
     "created_utc",
 )
+# The user block: b"empc-trace sha256 " + the hex SHA-256 of bytes USERBLOCK: + b"\n", then
+# zeros. A file that begins with the HDF5 signature has none (written before the checksum,
+# with an fsync before its rename, so never torn) and is accepted as it is.
+USERBLOCK = 512
+CHECKSUM_TAG = b"empc-trace sha256 "
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 GROUPS = ("controller", "estimator", "adaptation", "pe", "data")
 # datasets every trace of an experiment has besides t, u, y (a PBR run on data has no true x)
 REQUIRED = {
@@ -146,13 +156,14 @@ def _write_signal(h5: h5py.File, name: str, sig: Signal) -> None:
     ds.attrs["units"] = sig.units
 
 
-def write_trace(path: Path, trace: Trace) -> Path:
-    """Write ``trace`` to ``path`` atomically: the HDF5 file is built in memory and written
-    by :func:`empc_cli.core.files.atomic_write` (temporary file, fsync, rename)."""
+def write_trace(path: Path, trace: Trace, sync: bool = True) -> Path:
+    """Write ``trace`` to ``path`` atomically: the HDF5 file is built in memory, its checksum
+    put in its user block, and written by :func:`empc_cli.core.files.atomic_write`
+    (temporary file, fsync unless ``sync`` is False, rename)."""
     path = Path(path)
     T = trace.steps
     image = io.BytesIO()
-    with h5py.File(image, "w") as h5:
+    with h5py.File(image, "w", userblock_size=USERBLOCK) as h5:
         h5.attrs["schema"] = SCHEMA
         h5.attrs["experiment"] = trace.experiment
         h5.attrs["case"] = trace.case
@@ -181,9 +192,30 @@ def write_trace(path: Path, trace: Trace) -> Path:
         metrics = h5.create_group("metrics")
         for key, value in trace.metrics.items():
             metrics.attrs[key] = value
-    atomic_write(path, image.getvalue())
+    data = image.getbuffer()
+    header = CHECKSUM_TAG + hashlib.sha256(data[USERBLOCK:]).hexdigest().encode() + b"\n"
+    data[: len(header)] = header
+    atomic_write(path, bytes(data), sync=sync)
     trace.path = path
     return path
+
+
+def checksum_ok(path: Path) -> bool:
+    """The file's bytes are those written: its user block's SHA-256 matches the rest of the
+    file (False for a torn, truncated or altered trace), or it has no user block (a trace
+    written before the checksum, fsynced before its rename)."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return False
+    if data.startswith(HDF5_SIGNATURE):
+        return True
+    if not data.startswith(CHECKSUM_TAG):
+        return False
+    end = len(CHECKSUM_TAG) + 64
+    stored = data[len(CHECKSUM_TAG) : end]
+    view = memoryview(data)[USERBLOCK:]
+    return data[end : end + 1] == b"\n" and hashlib.sha256(view).hexdigest().encode() == stored
 
 
 def _read_signal(h5: h5py.File, name: str, path: Path) -> Signal:
@@ -209,6 +241,11 @@ def read_trace(path: Path) -> Trace:
         raise EmpcError(f"trace {path} is a directory, not a trace file")
     if not path.is_file():
         raise EmpcError(f"trace {path} does not exist")
+    if not checksum_ok(path):
+        raise EmpcError(
+            f"trace {path} does not match its checksum (torn by a power cut, truncated or "
+            "altered): run it again"
+        )
     try:
         h5 = h5py.File(path, "r")
     except OSError:
@@ -285,7 +322,10 @@ def trace_stamp(path: Path) -> str | None:
 
 
 def stored_config_sha256(path: Path) -> str | None:
-    """The config hash of an existing, readable trace, or None (used to skip finished runs)."""
+    """The config hash of an existing, readable trace whose checksum matches, or None (used to
+    skip finished runs: a torn trace runs again)."""
+    if not checksum_ok(path):
+        return None
     try:
         with h5py.File(path, "r") as h5:
             if _attr(h5.attrs.get("schema")) != SCHEMA:

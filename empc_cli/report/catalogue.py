@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
@@ -69,7 +71,11 @@ def _report_code_sha256() -> str:
 
 
 def draw_figures(
-    results: Path, out: Path, only: list[str] | None = None, engine: Engine | None = None
+    results: Path,
+    out: Path,
+    only: list[str] | None = None,
+    engine: Engine | None = None,
+    meanwhile: Callable[[], object] | None = None,
 ) -> Drawn:
     """Draw every (or ``only`` the named) figure from the traces under ``results``.
 
@@ -79,6 +85,10 @@ def draw_figures(
     (config hash and creation time) by the same drawing code is kept, not redrawn: the key
     is stored next to it as ``.<fig_id>.key``. With an ``engine`` the figures to draw are
     tasks on it (each draws one figure in a worker); else they are drawn here.
+
+    ``meanwhile`` is called once: in a thread of this process while the workers draw (after
+    the figures to draw were found, so its HDF5 reads never overlap this thread's: HDF5 is
+    not thread-safe), else after the figures were drawn here.
     """
     from empc_cli.core.engine import Task
 
@@ -117,9 +127,11 @@ def draw_figures(
             drawn.kept.append(fig_id)
             continue
         todo.append((fig_id, key, rows))
-    if engine is None:
+    if engine is None or not engine.on_workers(len(todo)):
         for fig_id, key, rows in todo:
             drawn.written.extend(draw_one(results, out, fig_id, key, rows))
+        if meanwhile is not None:
+            meanwhile()
         return drawn
     written: dict[str, list[Path]] = {}
 
@@ -127,12 +139,16 @@ def draw_figures(
         written[fig_id] = future.result()
 
     here, there = results.absolute(), out.absolute()
-    engine.run(
-        [
-            Task(draw_one, (here, there, f, k, r), partial(done, f), DRAW_COST_S.get(f, 1.0))
-            for f, k, r in todo
-        ]
-    )
+    with ThreadPoolExecutor(1) as thread:
+        side = thread.submit(meanwhile) if meanwhile is not None else None
+        engine.run(
+            [
+                Task(draw_one, (here, there, f, k, r), partial(done, f), DRAW_COST_S.get(f, 1.0))
+                for f, k, r in todo
+            ]
+        )
+        if side is not None:
+            side.result()
     for fig_id, _, _ in todo:  # registry order, whatever order they completed in
         drawn.written.extend(out / "figures" / p.name for p in written[fig_id])
     return drawn
