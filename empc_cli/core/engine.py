@@ -23,7 +23,9 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from empc_cli.core.runner import Job, Outcome, execute, experiment, trace_is_current
+from empc_cli.core.config import config_sha256
+from empc_cli.core.files import atomic_write
+from empc_cli.core.runner import Job, Outcome, execute, experiment
 from empc_cli.errors import EmpcError
 
 if TYPE_CHECKING:
@@ -237,32 +239,58 @@ def job_tasks(
 ) -> tuple[dict[Path, Outcome], list[Task]]:
     """The tasks of the jobs whose trace is missing or stale, and the outcome per trace path
     (kept traces now, the others filled in as their tasks complete). Jobs with the same path
-    run once; one progress bar (``label``) counts completed runs."""
-    unique = {job.path: job for job in jobs}
-    outcomes = {
-        p: Outcome(p, True, 0.0)
-        for p, job in unique.items()
-        if not force and trace_is_current(p, job.config)
-    }
-    todo = [job for p, job in unique.items() if p not in outcomes]
-    bar = None if progress is None or not todo else progress.add_task(label, total=len(todo))
+    run once; so do jobs with the same experiment and config under different paths (a
+    figure run and the claims' seed run with the spec's own seed: 26 of the 1,343 traces of
+    `empc all`): the trace is the same, so it is copied to the other paths (or copied at once
+    from a current one). One progress bar (``label``) counts completed runs."""
+    from empc_cli.core.trace import stored_config_sha256
 
-    def done(job: Job, future: Future) -> None:
+    unique = {job.path: job for job in jobs}
+    outcomes: dict[Path, Outcome] = {}
+    groups: dict[tuple[str, str], list[Job]] = {}  # same run, several paths
+    for job in unique.values():
+        groups.setdefault((job.experiment, config_sha256(job.config)), []).append(job)
+    todo: list[list[Job]] = []
+    for (_, sha), group in groups.items():
+        current = [] if force else [j for j in group if stored_config_sha256(j.path) == sha]
+        for job in current:
+            outcomes[job.path] = Outcome(job.path, True, 0.0)
+        missing = [j for j in group if j.path not in outcomes]
+        if current and missing:  # the same run's trace exists under another path
+            for job in missing:
+                copy_trace(current[0].path, job.path)
+                outcomes[job.path] = Outcome(job.path, False, 0.0)
+        elif missing:
+            todo.append(missing)
+    count = sum(len(group) for group in todo)
+    bar = None if progress is None or not count else progress.add_task(label, total=count)
+
+    def done(group: list[Job], future: Future) -> None:
         ran = future.result()
-        outcomes[job.path] = Outcome(job.path, ran.skipped, ran.seconds)
+        first, *others = group
+        outcomes[first.path] = Outcome(first.path, ran.skipped, ran.seconds)
+        for job in others:
+            copy_trace(first.path, job.path)
+            outcomes[job.path] = Outcome(job.path, False, 0.0)
         if progress is not None and bar is not None:
-            progress.advance(bar)
+            progress.advance(bar, len(group))
 
     tasks = [
         Task(
             _execute,
-            (job._replace(path=job.path.absolute()), force),
-            partial(done, job),
-            run_cost(job),
+            (group[0]._replace(path=group[0].path.absolute()), force),
+            partial(done, group),
+            run_cost(group[0]),
         )
-        for job in todo
+        for group in todo
     ]
     return outcomes, tasks
+
+
+def copy_trace(source: Path, target: Path) -> None:
+    """The trace at ``source`` also at ``target`` (same run: same config, same bytes),
+    written like a trace of the engine (atomic, no fsync: Engine.run syncs)."""
+    atomic_write(target, Path(source).read_bytes(), sync=False)
 
 
 def run_jobs(
