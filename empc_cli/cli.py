@@ -329,6 +329,7 @@ def _run_everything(
 ) -> tuple[int, int]:
     """Every registered case and the ``extra`` runs (the claims' seeds in ``empc all``), then
     each sweep figure's metrics table; (runs and rows done, kept). A trace is counted once."""
+    from empc_cli.core.config import config_sha256
     from empc_cli.core.engine import job_tasks
     from empc_cli.core.runner import case_jobs
     from empc_cli.core.sweep import MetricsSweep, default_points, figure_sweeps, figure_table
@@ -339,12 +340,20 @@ def _run_everything(
         for job in case_jobs(exp, tuple(exp.cases), results)[0].values()
     ]
     outcomes, tasks = job_tasks([*jobs, *extra], bar, "runs", force)
+    running: dict[str, dict[str, Path]] = {}  # experiment -> config hash -> trace run now
+    for job in [*jobs, *extra]:
+        if job.path not in outcomes:
+            running.setdefault(job.experiment, {}).setdefault(config_sha256(job.config), job.path)
     sweeps = [
         MetricsSweep(name, default_points(name), figure_table(results, fig_id), bar)
         for fig_id, name in figure_sweeps().items()
     ]
+    for s in sweeps:  # a sweep row that is also a trace run here is made from that trace
+        s.reuse(running.get(s.name, {}))
     try:  # one stream, dearest first: no batch ends on a tail with a worker idle
         engine.run([*tasks, *(t for s in sweeps for t in s.tasks)])
+        for s in sweeps:
+            s.fill(lambda path: outcomes[path].seconds)
     finally:
         for s in sweeps:
             s.writer.flush()

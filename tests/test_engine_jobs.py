@@ -45,3 +45,34 @@ def test_same_config_runs_once_and_is_copied(tmp_path, monkeypatch):
     with Engine(workers=0) as engine:  # force: one run again, copied
         run_jobs(jobs, engine, None, "runs", force=True)
     assert len(calls) == 1 and jobs[0].path.read_bytes() == jobs[1].path.read_bytes()
+
+
+def test_sweep_row_made_from_the_same_trace_run(tmp_path):
+    """A metrics-only sweep point that is also a trace run of the command: its row comes from
+    that trace and equals the row its own run makes (wall-clock metrics aside)."""
+    import pandas as pd
+
+    from empc_cli.core.config import config_sha256
+    from empc_cli.core.engine import job_tasks
+    from empc_cli.core.sweep import MetricsSweep, metric_row
+    from empc_cli.report.ledger import WALLCLOCK_SUFFIXES
+
+    points = [{"estimator.filter": f, "run.steps": 5} for f in ("ekf", "ukf")]
+    job = Job("unobservable", resolve_config("unobservable", points[0]), tmp_path / "ekf.h5")
+    outcomes, tasks = job_tasks([job], None, "runs")
+    sweep = MetricsSweep("unobservable", points, tmp_path / "t.h5", None)
+    sweep.reuse({config_sha256(job.config): job.path})
+    assert len(sweep.tasks) == 1  # only the ukf point runs as a sweep task
+    with Engine(workers=0) as engine:
+        engine.run([*tasks, *sweep.tasks])
+    sweep.fill(lambda path: outcomes[path].seconds)
+    sweep.writer.flush()
+    rows = pd.read_hdf(tmp_path / "t.h5").set_index("estimator.filter")
+    own = metric_row("unobservable", points[0], job.config)
+    assert rows.loc["ekf", "wall_s"] == outcomes[job.path].seconds > 0
+    assert list(own)[: len(points[0]) + 3] == [*points[0], "config_sha256", "status", "error"]
+    for key, value in own.items():
+        if key in ("wall_s", "estimator.filter") or key.endswith(WALLCLOCK_SUFFIXES):
+            continue
+        assert rows.loc["ekf", key] == value or (pd.isna(value) and pd.isna(rows.loc["ekf", key]))
+    assert rows.loc["ukf", "status"] == "ok"

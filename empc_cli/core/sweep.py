@@ -347,6 +347,7 @@ class MetricsSweep:
         resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
     ) -> None:
         experiment(name)
+        self.name = name
         configs = [resolve_point(name, p) for p in points]
         self.writer = _TableWriter(table, sorted({k for p in points for k in p}))
         done = self.writer.finished()
@@ -359,10 +360,36 @@ class MetricsSweep:
         self.failed = 0
         self.progress, self.flush_every = progress, flush_every
         self.bar = None if progress is None else progress.add_task(f"sweep {name}", total=len(todo))
+        self._todo = todo
         self.tasks = [
             Task(task, (name, p, c), partial(self._collect, p, sha), run_cost(Job(name, c, table)))
             for p, c, sha in todo
         ]
+        self.from_traces: list[tuple[dict[str, Any], str, Path]] = []
+
+    def reuse(self, runs: dict[str, Path]) -> None:
+        """Points whose run is also a trace run of the same command (``runs``: config hash ->
+        trace path, for :data:`metric_row` rows only): no task; :meth:`fill` makes their
+        rows from those traces when the stream has ended (the same run gives the same
+        metrics; ``empc all``: 31 of the 315 AUV rows equal a figure or claim run)."""
+        keep = [i for i, (_, _, sha) in enumerate(self._todo) if sha not in runs]
+        self.from_traces = [(p, sha, runs[sha]) for p, _, sha in self._todo if sha in runs]
+        self.tasks = [self.tasks[i] for i in keep]
+
+    def fill(self, seconds: Callable[[Path], float]) -> None:
+        """The rows of :meth:`reuse`, as :func:`metric_row` makes them, from the traces'
+        metrics; ``wall_s`` = ``seconds(trace)``, the run's time in its worker."""
+        from empc_cli.core.trace import read_trace
+
+        for point, sha, path in self.from_traces:
+            row: dict[str, Any] = {**point, "config_sha256": sha, "status": "ok", "error": ""}
+            row["wall_s"] = seconds(path)
+            for key, value in read_trace(path).metrics.items():
+                row[key] = value if isinstance(value, str) else float(value)
+            self.writer.add(row)
+            if self.progress is not None and self.bar is not None:
+                self.progress.advance(self.bar)
+        self.from_traces = []
 
     def _collect(self, point: dict[str, Any], sha: str, future: Future) -> None:
         try:
