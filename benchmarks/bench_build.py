@@ -5,7 +5,8 @@ results folder (default build/bench-build, emptied first unless ``--keep``) with
 wrapped around its phases, and prints:
 
 - the wall time of each phase (runs, sweeps, claim evaluation, figures, tables, ledger,
-  report);
+  report); the claim evaluation and the tables run in a thread while the workers draw the
+  figures, so "figures" includes them and the phases add up to more than the wall time;
 - per experiment and case family (the seed dropped from the case): runs, total and median
   seconds of one run (measured inside the worker: the run and its trace write), and the
   metrics-only sweep rows (their ``wall_s``);
