@@ -154,9 +154,17 @@ def draw_figures(
     return drawn
 
 
-# Seconds to draw a figure, for the order of the drawing tasks only (dearest first); the
-# others count 1 s. provenance: benchmarks/bench_build.py (docs/performance.md).
-DRAW_COST_S: dict[str, float] = {}
+# Seconds to draw a figure, for the order of the drawing tasks only (dearest first, so the
+# dearest is not left to the end with the other worker idle); the others count 1 s.
+# provenance: the dearest figures of `benchmarks/bench_draw.py` in-process under load
+# (docs/performance.md, "After"); the AUV state/io figures took ~12 s, the rest less.
+DRAW_COST_S: dict[str, float] = {
+    "figS3_2": 33.0,
+    "figS5_2": 18.0,
+    "fig3_12": 16.0,
+    "figS5_3": 14.0,
+    "fig5_07": 14.0,
+}
 
 
 def draw_one(
