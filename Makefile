@@ -10,7 +10,7 @@ SEEDS ?= 50
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
 CI_SEEDS ?= 20
 
-.PHONY: all-figures test lint check-ci wheel-check baseline docs robustness venv clean
+.PHONY: all-figures test unit-tests lint check-ci wheel-check baseline docs robustness venv clean
 
 venv: $(STAMP)
 
@@ -27,11 +27,16 @@ $(STAMP): pyproject.toml
 all-figures: $(STAMP)
 	$(BIN)/empc all --seeds $(SEEDS) $(if $(FORCE),--force)
 
-## Lint, unit tests, a reduced claim check on short runs in a scratch folder, the wheel check.
+## Lint, then side by side the unit tests, a reduced claim check on short runs in a scratch
+## folder and the wheel check; each one's output is printed when it ends, the exit status
+## is nonzero if any fails. Side by side, not one after another: the unit tests are mostly
+## one process on one core, check-ci keeps two Dask workers busy, so sequentially a core
+## idles through the unit tests (docs/performance.md). make unit-tests: the pytest part alone.
 test: $(STAMP) lint
+	$(MAKE) --no-print-directory -j3 --output-sync=target unit-tests check-ci wheel-check
+
+unit-tests: $(STAMP)
 	$(BIN)/python -m pytest -q
-	$(MAKE) --no-print-directory check-ci
-	$(MAKE) --no-print-directory wheel-check
 
 ## The non-editable wheel, installed outside the checkout, runs from another directory with
 ## the specs it ships (dependencies reused from .venv; ~25 s).

@@ -12,8 +12,8 @@ import empc_cli as empc
 from empc_cli.core.config import config_sha256
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
-from tests.test_cli import ROOT
-from tests.test_cli import empc as cli
+from tests.helpers import ROOT
+from tests.helpers import empc as cli
 
 SHORT = ("--duration", "4")  # 20 controller steps
 

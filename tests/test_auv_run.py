@@ -12,7 +12,7 @@ from empc_cli.errors import EmpcError
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv import run as auv_run
 from empc_cli.studies.auv.metrics import auv_metrics, reversals, settling_time
-from tests.test_cli import empc
+from tests.helpers import empc
 
 SHORT = {"run.duration_s": 20.0, "run.offset_m": 20.0}
 

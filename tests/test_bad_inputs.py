@@ -3,16 +3,14 @@
 of the one-line message; every row must end without a traceback.
 
 The rows run in this process through ``empc_cli.cli.main`` (the console entry point, so the
-exit code and stderr are the user's), not in a subprocess: an exception that escapes
-``main`` fails the row. ``benchmarks/bad_inputs_survey.py`` runs the same table in
-subprocesses and counts clean / traceback / silent outcomes by category.
+exit code and stderr are the user's; tests/helpers.py), not in a subprocess: an exception
+that escapes ``main`` is exit 1 with its traceback on stderr and fails the row.
+``benchmarks/bad_inputs_survey.py`` runs the same table in subprocesses and counts clean /
+traceback / silent outcomes by category.
 """
 
 from __future__ import annotations
 
-import contextlib
-import io
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from empc_cli.core.config import spec_path
+from tests.helpers import empc
 
 Setup = Callable[[Path], None]
 
@@ -225,21 +224,9 @@ CASES = [
 
 
 def run_cli(argv: list[str]) -> tuple[int, str, str]:
-    """``empc ARGV`` in this process: (exit code, stdout, stderr)."""
-    from empc_cli.cli import main
-
-    out, err = io.StringIO(), io.StringIO()
-    old = sys.argv
-    sys.argv = ["empc", *argv]
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            main()
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    finally:
-        sys.argv = old
-    return code, out.getvalue(), err.getvalue()
+    """``empc ARGV`` in this process (tests/helpers.py): (exit code, stdout, stderr)."""
+    res = empc(*argv, cwd=Path.cwd())
+    return res.returncode, res.stdout, res.stderr
 
 
 def test_table_has_60_rows_and_unique_ids():

@@ -12,7 +12,7 @@ from empc_cli.core.runner import trace_path
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
 from empc_cli.report import ledger
-from tests.test_cli import empc
+from tests.helpers import empc
 
 
 @pytest.fixture

@@ -1,48 +1,61 @@
-"""The command line: errors are one line with exit code 2; runs are written and kept."""
+"""The command line: errors are one line with exit code 2; runs are written and kept.
+
+Most tests call the entry point in this process (tests/helpers.py); the ones about the
+process itself (the exit code and stderr a shell sees, what a fresh process imports) start
+a real ``python -m empc_cli``.
+"""
 
 from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from empc_cli.core.trace import read_trace
+from tests.helpers import ROOT, empc, empc_process
 
-ROOT = Path(__file__).resolve().parents[1]
+BAD_INPUTS = [
+    (["run", "nosuch"], "No such command"),
+    (["run", "unobservable", "--filter", "xyz"], "'xyz' is not one of"),
+    (["run", "unobservable", "--filter", "ekf", "--steps", "-5"], "--steps"),
+    (
+        ["run", "unobservable", "--filter", "ekf", "--spec", "/nonexistent.toml"],
+        "cannot read spec",
+    ),
+    (["check", "--seeds", "0"], "--seeds"),
+    (["report", "--only", "fig9_99"], "unknown figure 'fig9_99'"),
+]
 
 
-def empc(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "empc_cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
+def _one_line_exit_2(res: subprocess.CompletedProcess, fragment: str) -> None:
+    assert res.returncode == 2, res.stderr
+    assert fragment in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("args, fragment", BAD_INPUTS)
+def test_bad_input_is_one_line_exit_2(args, fragment, tmp_path):
+    res = empc(*args, "--results", str(tmp_path)) if args[0] == "report" else empc(*args)
+    _one_line_exit_2(res, fragment)
 
 
 @pytest.mark.parametrize(
     "args, fragment",
     [
-        (["run", "nosuch"], "No such command"),
-        (["run", "unobservable", "--filter", "xyz"], "'xyz' is not one of"),
-        (["run", "unobservable", "--filter", "ekf", "--steps", "-5"], "--steps"),
-        (
-            ["run", "unobservable", "--filter", "ekf", "--spec", "/nonexistent.toml"],
-            "cannot read spec",
-        ),
-        (["check", "--seeds", "0"], "--seeds"),
-        (["report", "--only", "fig9_99"], "unknown figure 'fig9_99'"),
+        BAD_INPUTS[0],
+        BAD_INPUTS[3],
+        (["run", "unobservable", "--filter", "ekf", "--spec", "{bad}"], "malformed spec"),
     ],
+    ids=["usage-error", "empc-error", "malformed-spec"],
 )
-def test_bad_input_is_one_line_exit_2(args, fragment, tmp_path):
-    res = empc(*args, "--results", str(tmp_path)) if args[0] == "report" else empc(*args)
-    assert res.returncode == 2, res.stderr
-    assert fragment in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1
-    assert "Traceback" not in res.stderr
+def test_bad_input_in_a_real_process(args, fragment, tmp_path):
+    """The shell's view: exit status 2 and one line from a fresh interpreter (a usage error
+    of click, an EmpcError raised before any run, a spec that does not parse)."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant\nvar_w = 1\n")
+    _one_line_exit_2(empc_process(*(a.replace("{bad}", str(bad)) for a in args)), fragment)
 
 
 def test_malformed_spec(tmp_path):
@@ -119,3 +132,20 @@ def test_running_a_command_imports_what_it_uses():
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
     )
     assert out.stdout.split() == ["True", "True"], out.stderr
+
+
+def test_in_process_runner_shows_an_escaped_exception(monkeypatch):
+    # the in-process empc() of the tests can fail: an exception escaping main is exit 1 with
+    # its traceback on stderr (as the interpreter prints it), not a silent pass
+    import empc_cli.cli
+
+    class Broken:
+        def __str__(self) -> str:
+            raise RuntimeError("broken version")
+
+    monkeypatch.setattr(empc_cli.cli, "__version__", Broken())
+    res = empc("version")
+    assert res.returncode == 1 and "Traceback" in res.stderr
+    assert "RuntimeError: broken version" in res.stderr
+    with pytest.raises(AssertionError):
+        _one_line_exit_2(res, "version")

@@ -16,7 +16,7 @@ from empc_cli.report.catalogue import draw_figures
 from empc_cli.report.gallery import THESIS_FIGURES, order_key, write_gallery
 from empc_cli.report.ledger import CLAIMS_FILE, write_claims
 from empc_cli.report.records import TABLES
-from tests.test_cli import empc
+from tests.helpers import empc
 
 CHROMIUM_FLAGS = [
     "--headless",

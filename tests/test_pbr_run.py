@@ -12,7 +12,7 @@ from empc_cli.errors import EmpcError
 from empc_cli.studies.pbr import data as pbr_data
 from empc_cli.studies.pbr import figures as report_pbr
 from empc_cli.studies.pbr import run as pbr
-from tests.test_cli import empc
+from tests.helpers import empc
 
 
 def _config(**overrides):

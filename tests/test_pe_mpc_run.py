@@ -12,7 +12,7 @@ from empc_cli.core.runner import EXPERIMENTS, resolve_config
 from empc_cli.core.trace import read_trace, write_trace
 from empc_cli.studies.pe_mpc.adaptive_mpc import OutputMPC, fir_model
 from empc_cli.studies.pe_mpc.run import run
-from tests.test_cli import empc
+from tests.helpers import empc
 
 
 def _config(case: str, **overrides):

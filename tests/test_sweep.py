@@ -30,7 +30,7 @@ from empc_cli.core.sweep import (
 )
 from empc_cli.core.trace import read_trace
 from empc_cli.errors import EmpcError
-from tests.test_cli import empc
+from tests.helpers import empc
 
 
 def test_parse_values():
@@ -152,11 +152,12 @@ def test_metrics_table_failed_rows_and_resume(tmp_path, cluster):
     assert len(read_table(table)) == 6
 
 
-def test_killed_worker_is_a_failed_row(tmp_path):
+def test_killed_worker_is_a_failed_row(tmp_path, cluster):
+    # a worker of the shared cluster dies (its nanny starts a new one; the tests above that
+    # compare metrics have run, and a later one would get the restarted worker)
     table = tmp_path / "auv.h5"
     points = _short(["C1", "C5"], seeds=1)
-    with Engine(2) as engine:  # its own cluster: a worker of it dies
-        ran, kept, failed = run_metrics_sweep("auv", points, table, engine, None, task=_dies_on_c5)
+    ran, kept, failed = run_metrics_sweep("auv", points, table, cluster, None, task=_dies_on_c5)
     rows = read_table(table).set_index("mpc.controller")
     assert (ran, kept) == (2, 0) and failed >= 1
     assert rows.loc["C5", "status"] == "failed" and "Killed" in rows.loc["C5", "error"]
