@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import subprocess
+import runpy
 import sys
 
 import numpy as np
@@ -112,18 +112,16 @@ def test_api_rejects_bad_overrides(overrides, fragment):
         empc.resolved_config("auv", "C4-offset21")
 
 
-def test_the_worked_example_runs(tmp_path):
-    """docs/api.md's example, short: C3 and C4 from 50 m, default and faster vehicle."""
+def test_the_worked_example_runs(tmp_path, monkeypatch, capsys):
+    """docs/api.md's example, short: C3 and C4 from 50 m, default and faster vehicle (run as
+    its ``__main__`` in this process, from another folder)."""
     script = ROOT / "examples" / "faster_vehicle.py"
-    res = subprocess.run(
-        [sys.executable, str(script), "--out", str(tmp_path), "--duration", "6"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        timeout=300,
-    )
-    assert res.returncode == 0, res.stderr
-    assert "C3, 50 m" in res.stdout and "closed_loop_cost" in res.stdout
+    argv = [str(script), "--out", str(tmp_path), "--duration", "6"]
+    monkeypatch.setattr(sys, "argv", argv)
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(script), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "C3, 50 m" in out and "closed_loop_cost" in out
     assert (tmp_path / "faster_vehicle.png").stat().st_size > 10_000
 
 
