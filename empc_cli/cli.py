@@ -11,7 +11,7 @@ from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -329,6 +329,7 @@ def _run_everything(
 ) -> tuple[int, int]:
     """Every registered case and the ``extra`` runs (the claims' seeds in ``empc all``), then
     each sweep figure's metrics table; (runs and rows done, kept). A trace is counted once."""
+    from empc_cli.core.config import config_sha256
     from empc_cli.core.engine import job_tasks
     from empc_cli.core.runner import case_jobs
     from empc_cli.core.sweep import MetricsSweep, default_points, figure_sweeps, figure_table
@@ -339,12 +340,20 @@ def _run_everything(
         for job in case_jobs(exp, tuple(exp.cases), results)[0].values()
     ]
     outcomes, tasks = job_tasks([*jobs, *extra], bar, "runs", force)
+    running: dict[str, dict[str, Path]] = {}  # experiment -> config hash -> trace run now
+    for job in [*jobs, *extra]:
+        if job.path not in outcomes:
+            running.setdefault(job.experiment, {}).setdefault(config_sha256(job.config), job.path)
     sweeps = [
         MetricsSweep(name, default_points(name), figure_table(results, fig_id), bar)
         for fig_id, name in figure_sweeps().items()
     ]
+    for s in sweeps:  # a sweep row that is also a trace run here is made from that trace
+        s.reuse(running.get(s.name, {}))
     try:  # one stream, dearest first: no batch ends on a tail with a worker idle
         engine.run([*tasks, *(t for s in sweeps for t in s.tasks)])
+        for s in sweeps:
+            s.fill(lambda path: outcomes[path].seconds)
     finally:
         for s in sweeps:
             s.writer.flush()
@@ -678,10 +687,18 @@ def all_cmd(
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         claim_runs = flat_jobs(claim_jobs(results, seeds))
         done, kept = _run_everything(results, force, engine, bar, claim_runs)
-        rows = evaluate_claims(results, seeds, engine, bar)
-        # the figures on the same workers (measured break-even: docs/performance.md)
-        written, skipped, up_to_date = draw_figures(results, results, engine=engine)
-    tables = write_tables(results, results)
+        # every claim run was in that stream: the claims (reading the traces) and the tables
+        # are worked out here while the workers draw the figures (docs/performance.md)
+        side: dict[str, Any] = {}
+
+        def claims_and_tables() -> None:
+            side["rows"] = evaluate_claims(results, seeds, engine, bar)
+            side["tables"] = write_tables(results, results)
+
+        written, skipped, up_to_date = draw_figures(
+            results, results, engine=engine, meanwhile=claims_and_tables
+        )
+        rows, tables = side["rows"], side["tables"]
     counts = _print_claims(rows, _robustness(results), results)
     write_claims(rows, results / CLAIMS_FILE)
     gallery, report = write_documents(results, results)

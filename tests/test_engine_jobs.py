@@ -1,0 +1,78 @@
+"""The engine's job list: a run shared by several trace paths runs once (its trace copied)."""
+
+from __future__ import annotations
+
+import empc_cli.core.engine as engine_mod
+from empc_cli.core.engine import Engine, run_jobs
+from empc_cli.core.runner import Job, resolve_config
+from empc_cli.core.trace import read_trace
+
+
+def _jobs(tmp_path):
+    config = resolve_config("unobservable", {"estimator.filter": "ekf", "run.steps": 5})
+    return [
+        Job("unobservable", config, tmp_path / "ekf.h5"),
+        Job("unobservable", config, tmp_path / "seeds" / "ekf-seed1.h5"),
+    ]
+
+
+def test_same_config_runs_once_and_is_copied(tmp_path, monkeypatch):
+    calls = []
+    original = engine_mod._execute
+
+    def counting(job, force):
+        calls.append(job.path)
+        return original(job, force)
+
+    monkeypatch.setattr(engine_mod, "_execute", counting)
+    jobs = _jobs(tmp_path)
+    with Engine(workers=0) as engine:
+        outcomes = run_jobs(jobs, engine, None, "runs")
+    assert len(calls) == 1
+    assert all(not outcomes[j.path].skipped for j in jobs)
+    first, second = (j.path.read_bytes() for j in jobs)
+    assert first == second  # the same run: the same trace, checksum included
+    assert read_trace(jobs[1].path).config == jobs[0].config
+    calls.clear()
+    jobs[1].path.unlink()  # one path lost: copied from the other, nothing runs
+    with Engine(workers=0) as engine:
+        outcomes = run_jobs(jobs, engine, None, "runs")
+    assert calls == [] and outcomes[jobs[0].path].skipped and not outcomes[jobs[1].path].skipped
+    assert jobs[1].path.read_bytes() == first
+    with Engine(workers=0) as engine:  # both current: kept
+        outcomes = run_jobs(jobs, engine, None, "runs")
+    assert calls == [] and all(o.skipped for o in outcomes.values())
+    with Engine(workers=0) as engine:  # force: one run again, copied
+        run_jobs(jobs, engine, None, "runs", force=True)
+    assert len(calls) == 1 and jobs[0].path.read_bytes() == jobs[1].path.read_bytes()
+
+
+def test_sweep_row_made_from_the_same_trace_run(tmp_path):
+    """A metrics-only sweep point that is also a trace run of the command: its row comes from
+    that trace and equals the row its own run makes (wall-clock metrics aside)."""
+    import pandas as pd
+
+    from empc_cli.core.config import config_sha256
+    from empc_cli.core.engine import job_tasks
+    from empc_cli.core.sweep import MetricsSweep, metric_row
+    from empc_cli.report.ledger import WALLCLOCK_SUFFIXES
+
+    points = [{"estimator.filter": f, "run.steps": 5} for f in ("ekf", "ukf")]
+    job = Job("unobservable", resolve_config("unobservable", points[0]), tmp_path / "ekf.h5")
+    outcomes, tasks = job_tasks([job], None, "runs")
+    sweep = MetricsSweep("unobservable", points, tmp_path / "t.h5", None)
+    sweep.reuse({config_sha256(job.config): job.path})
+    assert len(sweep.tasks) == 1  # only the ukf point runs as a sweep task
+    with Engine(workers=0) as engine:
+        engine.run([*tasks, *sweep.tasks])
+    sweep.fill(lambda path: outcomes[path].seconds)
+    sweep.writer.flush()
+    rows = pd.read_hdf(tmp_path / "t.h5").set_index("estimator.filter")
+    own = metric_row("unobservable", points[0], job.config)
+    assert rows.loc["ekf", "wall_s"] == outcomes[job.path].seconds > 0
+    assert list(own)[: len(points[0]) + 3] == [*points[0], "config_sha256", "status", "error"]
+    for key, value in own.items():
+        if key in ("wall_s", "estimator.filter") or key.endswith(WALLCLOCK_SUFFIXES):
+            continue
+        assert rows.loc["ekf", key] == value or (pd.isna(value) and pd.isna(rows.loc["ekf", key]))
+    assert rows.loc["ukf", "status"] == "ok"
