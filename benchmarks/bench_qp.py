@@ -10,10 +10,10 @@ Reports median times to build the prediction matrices (3.42), condense (3.43), c
 condition number, and to solve the QP with DAQP, Clarabel (new solver each call, and one
 solver re-used through its ``update`` method), DAQP through one ``DaqpBoxQP`` for the box
 (the AUV controllers' solver: every instance has a new H here, so this is its daqp.solve
-path without the per-call copies and checks of ``solve_box_qp``), cvxpy built once with Parameters (DPP) and
-cvxpy rebuilt every call, their agreement with DAQP, and the ratios. Times are whatever the
-machine gives (2 cores here, shared); OPENBLAS_CORETYPE, if set, is printed since it can
-slow numpy down, and the benchmark runs as is.
+path without the per-call copies and checks of ``solve_box_qp``), cvxpy built once with
+Parameters (DPP) and cvxpy rebuilt every call, their agreement with DAQP, and the ratios.
+Times are whatever the machine gives (2 cores here, shared); OPENBLAS_CORETYPE, if set, is
+printed since it can slow numpy down, and the benchmark runs as is.
 """
 
 import os
