@@ -1,11 +1,28 @@
 """The package list of pyproject.toml plus the specs: experiments/ ships inside the wheel as
 the data-only package ``empc_cli.specs`` (read with importlib.resources when no checkout is
-around); the checkout's experiments/ stays the file a user edits."""
+around); the checkout's experiments/ stays the file a user edits.
 
-from setuptools import find_packages, setup
+One optional C extension, ``empc_cli.studies.pbr._rk4_simd``: the photobioreactor's RK4 map
+for the particle filters, vectorised with glibc's libmvec (docs/performance.md, docs/
+dependencies.md). ``optional=True``: without a C compiler or libmvec the build warns and goes
+on, and ``studies/pbr/model.py`` falls back to its numba kernel (same results to rounding).
+"""
+
+from setuptools import Extension, find_packages, setup
+
+rk4_simd = Extension(
+    "empc_cli.studies.pbr._rk4_simd",
+    sources=["empc_cli/studies/pbr/_rk4_simd.c"],
+    # vectorise the '#pragma omp simd' loops (libmvec's exp and pow) without reassociating:
+    # no -ffast-math and no fused multiply-add, so each operation rounds as in the reference
+    extra_compile_args=["-O3", "-fno-math-errno", "-ffp-contract=off", "-fopenmp-simd"],
+    libraries=["mvec", "m"],
+    optional=True,
+)
 
 setup(
     packages=[*find_packages(include=["empc_cli*"]), "empc_cli.specs"],
     package_dir={"empc_cli.specs": "experiments"},
     package_data={"empc_cli.specs": ["*.toml"]},
+    ext_modules=[rk4_simd],
 )

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import shutil
+import sysconfig
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -112,19 +116,36 @@ def _states(seed, n):
     )
 
 
+def test_the_c_kernel_is_built_where_gcc_is():
+    # setup.py builds _rk4_simd.c where a C compiler and libmvec are (optional=True: a failed
+    # build falls back to numba silently, so this test is what notices it)
+    headers = Path(sysconfig.get_paths()["include"], "Python.h")
+    if shutil.which("gcc") is None or not headers.exists():
+        pytest.skip("no gcc or no Python headers: the numba fallback is expected")
+    assert m.ROWS_KERNEL == "C + libmvec", "the C kernel was not built (pip install -e . again)"
+
+
+@pytest.mark.parametrize("kernel", ["numba", "simd"])
 @pytest.mark.parametrize("with_mu", [False, True])
-def test_compiled_transition_rows_equal_the_scalar_step(with_mu):
+def test_compiled_transition_rows_equal_the_scalar_step(with_mu, kernel):
     # the filters' transition (5.53a-b): step_rows (RK4 stage by stage over the rows,
-    # compiled) against the scalar reference step run as Python, guards included, in scaled
-    # coordinates with noise added; mu_max per row or the model's
+    # compiled by numba) and the C kernel (libmvec's vector exp and pow; numba where it was
+    # not built) against the scalar reference step run as Python, guards included, in scaled
+    # coordinates with noise added; mu_max per row or the model's; 300 rows (the C kernel
+    # works in blocks of 256)
     scale = np.array([1.0, 1e-3, 0.01])
-    Z = _states(11, 64) / scale
+    Z = _states(11, 300) / scale
     W = np.random.default_rng(3).normal(size=Z.shape) * 1e-2
     k = 3 if with_mu else 2
     params = m.params_array(P)
+    rows = m.transition_rows if kernel == "numba" else m.transition_rows_simd
     for u in ((0.025, 120.0, 6.8, 0.02), (0.0, 80.0, 6.5, 0.03)):
         Zk, Wk = Z[:, :k].copy(), W[:, :k].copy()
-        got = m.transition_rows(Zk, Wk, np.array(u), 0.5, 5, scale[:k], 0.0337, params)
+        got = rows(Zk, Wk, np.array(u), 0.5, 5, scale[:k], 0.0337, params)
+        if kernel == "simd":  # column slices (the UKF's sigma-point blocks) give the same
+            np.testing.assert_array_equal(
+                rows(Z[:, :k], W[:, :k], np.array(u), 0.5, 5, scale[:k], 0.0337, params), got
+            )
         for z, w, row in zip(Zk, Wk, got, strict=True):
             mu = z[2] * scale[2] if with_mu else 0.0337
             X, TIC = m.step(z[0] * scale[0], z[1] * scale[1], mu, u, 0.5, 5, P)

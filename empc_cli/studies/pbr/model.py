@@ -36,6 +36,12 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
+try:  # the C kernel of the particle filters' map (setup.py builds it where gcc and libmvec are)
+    from empc_cli.studies.pbr import _rk4_simd
+except ImportError:  # not built: transition_rows_simd falls back to the numba kernel
+    _rk4_simd = None
+ROWS_KERNEL = "numba" if _rk4_simd is None else "C + libmvec"  # printed by empc bench pbr
+
 
 class PbrParams(NamedTuple):
     """Model constants in the units of the module docstring (a named tuple, so compiled
@@ -93,7 +99,9 @@ def growth_rate(X: float, TIC: float, mu_max: float, I_in: float, p: PbrParams) 
     I_out = p.C1 * I_in * Xl**p.C2  # (5.49)
     e = max((I_in - I_out) * p.A_r / (p.V * Xl), 0.0) / p.E_opt  # (5.48), E / E_opt
     s = max(TIC, 0.0) / p.TIC_opt
-    return mu_max * e * math.exp(1.0 - e) * s * math.exp(1.0 - s)  # (5.50)
+    # (5.50), mu_max e exp(1 - e) s exp(1 - s) with the two exponentials as one (one exp
+    # less in each of the 20 evaluations of a step; the same number to a few ulp)
+    return mu_max * e * s * math.exp(2.0 - e - s)
 
 
 @register_jitable
@@ -230,6 +238,29 @@ def transition_rows(
         out[i, 1] = TIC[i] / scale[1] + W[i, 1]
         if k == 3:
             out[i, 2] = Z[i, 2] + W[i, 2]
+    return out
+
+
+def transition_rows_simd(
+    Z: np.ndarray,
+    W: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    substeps: int,
+    scale: np.ndarray,
+    mu_max: float,
+    params: np.ndarray,
+) -> np.ndarray:
+    """:func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the same arithmetic with
+    libmvec's vector exp and pow; built by setup.py), or by :func:`transition_rows` itself
+    where that extension was not built (:data:`ROWS_KERNEL` says which)."""
+    if _rk4_simd is None:
+        return transition_rows(Z, W, u, dt, substeps, scale, mu_max, params)
+    Z, W = np.ascontiguousarray(Z, dtype=float), np.ascontiguousarray(W, dtype=float)
+    u = np.ascontiguousarray(u, dtype=float)
+    out = np.empty(Z.shape)
+    n, k = Z.shape
+    _rk4_simd.transition_rows(Z, W, u, dt, substeps, scale, mu_max, params, out, n, k)
     return out
 
 

@@ -21,11 +21,12 @@ X >= X_floor (the model's light-model guard), so a filter never carries a negati
 ``pf`` and ``pf-param`` (beyond the thesis; section 5.5 leaves Monte-Carlo filters aside for
 their cost): a bootstrap particle filter with the UKFs' x0, P0, Q_w and R_v in the same
 scaled coordinates, the transition (5.53a-b) evaluated on all particles at once
-(:func:`empc_cli.studies.pbr.model.transition_rows`). Its floor acts on the particles, not on
-the mean: every particle's X is projected onto X >= X_floor in the prior and after each propagation
-(each particle is one hypothesis of the state, and the UKF's projection of x_hat is the same
-operation on its one point); the weighted mean is then >= X_floor as well. The wall time of
-each filter's update + predict is recorded as ``estimator/step_time_s``.
+(:func:`empc_cli.studies.pbr.model.transition_rows_simd`, as for the UKFs' sigma points).
+Its floor acts on the particles, not on the mean: every particle's X is projected onto
+X >= X_floor in the prior and after each propagation (each particle is one hypothesis of the
+state, and the UKF's projection of x_hat is the same operation on its one point); the
+weighted mean is then >= X_floor as well. The wall time of each filter's update + predict is
+recorded as ``estimator/step_time_s``.
 """
 
 from __future__ import annotations
@@ -183,8 +184,8 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     params = model.params_array(p)
 
     def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b)
-        """Points z as rows (compiled step), each plus its noise w."""
-        return model.transition_rows(Z, W, u, dt, substeps, scale, mu_model, params)
+        """Points z as rows (the C kernel, or numba where it was not built), each plus w."""
+        return model.transition_rows_simd(Z, W, u, dt, substeps, scale, mu_model, params)
 
     def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), points as rows
         return Z[..., 1:2] + V
@@ -199,11 +200,10 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
     z_floor = float(config["model"]["X_floor"]) / s_x
-    # compile or load the kernels outside the timed steps: the EKF's, and the rows kernel for
-    # contiguous rows (particles) and for column slices (the UKF's sigma-point blocks)
+    # compile or load the kernels outside the timed steps: the EKF's, and the numba rows
+    # kernel where the C one was not built
     transition(x0, np.zeros(4))
-    for rows in (np.zeros((2, n)), np.zeros((2, 2 * n))[:, :n]):
-        f(rows, np.zeros(4), rows)
+    f(np.zeros((2, n)), np.zeros(4), np.zeros((2, n)))
     if kind in ("pf", "pf-param"):
         return ScaledFilter(_particle_filter(config, f, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf":
