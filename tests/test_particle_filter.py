@@ -143,3 +143,31 @@ def test_constraint_applies_to_prior_and_propagation_only():
         pf.update(ys[k])
         pf.predict(u[k])
         assert pf.particles[:, 0].min() >= 0.4
+
+
+@pytest.mark.parametrize("n_y", [1, 2])
+def test_compiled_reweight_and_moments_equal_their_numpy_source(n_y):
+    # reweight and weighted_moments are numba-compiled from numpy lines; .py_func runs those
+    # lines as numpy (the reference): equal to 1e-12, a weight that underflowed to 0 included
+    from empc_cli.estimation.particle import reweight, weighted_moments
+
+    rng = np.random.default_rng(8)
+    n = 500
+    particles = rng.normal(size=(n, 3))
+    weights = rng.random(n)
+    weights[:3] = 0.0
+    weights /= weights.sum()
+    Y = np.ascontiguousarray(particles[:, :n_y] ** 2 + 0.1 * rng.normal(size=(n, n_y)))
+    y = rng.normal(size=n_y)
+    R_v = np.diag(rng.uniform(0.05, 0.2, n_y))
+    R_inv = np.linalg.inv(R_v)
+    x_hat, P = weighted_moments(weights, particles)
+    x_ref, P_ref = weighted_moments.py_func(weights, particles)
+    np.testing.assert_allclose(x_hat, x_ref, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-12, atol=1e-15)
+    w, gain = reweight(particles, weights, x_hat, Y, y, R_v, R_inv)
+    with np.errstate(divide="ignore"):
+        w_ref, gain_ref = reweight.py_func(particles, weights, x_ref, Y, y, R_v, R_inv)
+    np.testing.assert_allclose(w, w_ref, rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(gain, gain_ref, rtol=1e-12, atol=1e-15)
+    assert np.all(w[:3] == 0.0) and abs(w.sum() - 1.0) < 1e-12 and w.max() > 2.0 / n

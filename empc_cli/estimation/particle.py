@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
+from .kalman import FloatArray, as_matrix, as_vector, measurement_missing
 
 # f(X, u, W) -> X_next and h(X, V) -> Y on particles stacked as rows, shape (N, n).
 BatchTransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
@@ -62,6 +62,50 @@ def _systematic_indices(weights: np.ndarray, offset: float) -> np.ndarray:
             i += 1
         idx[j] = i
     return idx
+
+
+@njit(cache=True)
+def reweight(
+    particles: np.ndarray,
+    weights: np.ndarray,
+    x_hat: np.ndarray,
+    Y: np.ndarray,
+    y: np.ndarray,
+    R_v: np.ndarray,
+    R_inv: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The measurement update's numbers: (new normalised weights, reported gain).
+
+    Weights times the Gaussian likelihood of ``y`` given the particles' predicted
+    measurements ``Y`` (rows), shifted by the largest log weight before exp (a weight that
+    underflowed to 0 stays 0); the gain is cov(x, y) cov(y)^-1 of the prior particles (one
+    measurement: cov(y) is 1 x 1 and the solve a division). Compiled (numba, cached) from
+    these numpy lines; ``reweight.py_func`` runs them as numpy, the tests' reference.
+    """
+    y_mean = weights @ Y
+    dx, dy = particles - x_hat, Y - y_mean
+    P_xy = (dx.T * weights) @ dy
+    P_yy = (dy.T * weights) @ dy + R_v
+    if P_yy.shape == (1, 1):
+        gain = P_xy / P_yy[0, 0]
+    else:
+        gain = np.linalg.solve(P_yy.T, P_xy.T).T
+    innov = y - Y
+    log_lik = -0.5 * np.sum((innov @ R_inv) * innov, axis=1)
+    log_w = np.log(weights) + log_lik
+    log_w -= np.max(log_w)
+    w = np.exp(log_w)
+    return w / np.sum(w), gain
+
+
+@njit(cache=True)
+def weighted_moments(weights: np.ndarray, particles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean and covariance (symmetrised) of the particle rows; compiled, and
+    ``weighted_moments.py_func`` the numpy reference."""
+    x_hat = weights @ particles
+    dev = particles - x_hat
+    P = (dev.T * weights) @ dev
+    return x_hat, 0.5 * (P + P.T)  # kalman.symmetrise
 
 
 class ParticleFilter:
@@ -125,7 +169,11 @@ class ParticleFilter:
             rng.multivariate_normal(x0, as_matrix(P0), size=n_particles)
         )
         self.weights = np.full(n_particles, 1.0 / n_particles)
-        _systematic_indices(self.weights, 0.5)  # compile or load it before the first step
+        # compile or load the kernels before the first step
+        _systematic_indices(self.weights, 0.5)
+        y0 = np.zeros(self.R_v.shape[0])
+        reweight(self.particles, self.weights, x0, np.zeros((n_particles, y0.size)), y0,
+                 self.R_v, self._R_inv)  # fmt: skip
         self.resample_count = 0
         self.gain = np.zeros((x0.size, self.R_v.shape[0]))
         self._moments()
@@ -134,9 +182,7 @@ class ParticleFilter:
         return X if self.constrain is None else np.asarray(self.constrain(X), dtype=float)
 
     def _moments(self) -> None:
-        self.x_hat = self.weights @ self.particles
-        dev = self.particles - self.x_hat
-        self.P = symmetrise((dev.T * self.weights) @ dev)
+        self.x_hat, self.P = weighted_moments(self.weights, self.particles)
 
     @property
     def ess(self) -> float:
@@ -150,21 +196,10 @@ class ParticleFilter:
             self.gain = np.zeros_like(self.gain)
             return
         Y = np.atleast_2d(np.asarray(self.h(self.particles, np.zeros((1, y.size))), dtype=float))
-        Y = Y.reshape(self.n_particles, y.size)
-        y_mean = self.weights @ Y
-        dx, dy = self.particles - self.x_hat, Y - y_mean
-        P_xy = (dx.T * self.weights) @ dy
-        P_yy = (dy.T * self.weights) @ dy + self.R_v
-        # one measurement: P_yy is 1 x 1 and the solve a division
-        one = P_yy.shape == (1, 1)
-        self.gain = P_xy / P_yy[0, 0] if one else np.linalg.solve(P_yy.T, P_xy.T).T
-        innov = y - Y
-        log_lik = -0.5 * np.einsum("ij,jk,ik->i", innov, self._R_inv, innov)
-        with np.errstate(divide="ignore"):  # a weight that underflowed to 0 stays 0
-            log_w = np.log(self.weights) + log_lik
-        log_w -= np.max(log_w)  # shift before exp: the largest weight is exp(0) = 1
-        w = np.exp(log_w)
-        self.weights = w / np.sum(w)
+        Y = np.ascontiguousarray(Y.reshape(self.n_particles, y.size))
+        self.weights, self.gain = reweight(
+            self.particles, self.weights, self.x_hat, Y, y, self.R_v, self._R_inv
+        )
         if self.ess < self.resample_threshold * self.n_particles:
             idx = systematic_resample(self.weights, self.rng)
             self.particles = np.take(self.particles, idx, axis=0)
