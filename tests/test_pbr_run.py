@@ -256,3 +256,26 @@ def test_cli_runs_the_parameter_particle_filter(tmp_path):
     assert res.returncode == 0, res.stderr
     trace = read_trace(out)
     assert trace.case == "continuous-pf-param" and trace.x_hat.names[-1] == "mu_max"
+
+
+@pytest.mark.parametrize("mode", ["continuous", "batch"])
+def test_compiled_ekf_equals_the_generic_ekf(mode):
+    # model.ekf_update / ekf_predict (one compiled call each) against ExtendedKalmanFilter on
+    # the same model, every step of a run (sample instants and NaN between): 1e-12
+    cfg = _config(**{"estimator.filter": "ekf", "run.mode": mode})
+    data = pbr.load_data(cfg)
+    fast, ref = pbr.make_filter(cfg, data), pbr.make_filter(cfg, data, compiled_ekf=False)
+    assert type(fast.inner).__name__ == "CompiledEkf"
+    replay = pbr.Replay(data, hold=pbr.holds_samples(cfg))
+    updates = 0
+    for k in range(data.t.size):
+        y = replay.measure(np.zeros(2), k, np.random.default_rng(0))
+        updates += bool(np.isfinite(y[0]))
+        for est in (fast, ref):
+            est.update(y)
+            est.predict(data.u[k])
+        for name in ("x_hat", "P", "gain"):
+            want = getattr(ref, name)
+            atol = 1e-12 * abs(want).max()
+            np.testing.assert_allclose(getattr(fast, name), want, rtol=1e-12, atol=atol)
+    assert 0 < updates < data.t.size or mode == "batch"

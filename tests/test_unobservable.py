@@ -124,3 +124,23 @@ def test_pf_loop_deterministic_for_a_seed():
     np.testing.assert_array_equal(a.x_hat.values, b.x_hat.values)
     cfg2 = resolve_config("unobservable", {"estimator.filter": "pf", "run.steps": 8, "run.seed": 2})
     assert not np.array_equal(exp.run(cfg2, None).x_hat.values, a.x_hat.values)
+
+
+def test_compiled_ekf_equals_the_generic_ekf():
+    # ekf_update / ekf_predict (one compiled call each) against ExtendedKalmanFilter on the
+    # same model, along states and inputs of both signs and a missing measurement: 1e-12
+    from empc_cli.studies.unobservable.run import make_filter
+
+    est = resolve_config("unobservable", {"estimator.filter": "ekf"})["estimator"]
+    fast, ref = make_filter(est), make_filter(est, compiled_ekf=False)
+    assert type(fast).__name__ == "CompiledEkf"
+    rng = np.random.default_rng(4)
+    for k in range(60):
+        y = np.array([np.nan]) if k % 7 == 3 else rng.normal(0.0, 2.0, 1)
+        u = rng.uniform(-1.0, 1.0, 1)
+        for f in (fast, ref):
+            f.update(y)
+            f.predict(u)
+        for name in ("x_hat", "P", "gain"):
+            want = getattr(ref, name)
+            np.testing.assert_allclose(getattr(fast, name), want, rtol=1e-12, atol=1e-14)

@@ -4,7 +4,7 @@ Per step k the closed loop calls ``est.update(y_k)`` (skipped if y_k has a NaN),
 ``est.x_hat``, ``est.P``, ``est.gain``, then calls ``est.predict(u_k)``.
 """
 
-from .ekf import ExtendedKalmanFilter, finite_difference_jacobian
+from .ekf import CompiledEkf, ExtendedKalmanFilter, finite_difference_jacobian
 from .kalman import KalmanFilter
 from .particle import ParticleFilter
 from .ukf import AdditiveUKF, AugmentedUKF, SigmaPointError, sigma_points, unscented_weights
@@ -12,6 +12,7 @@ from .ukf import AdditiveUKF, AugmentedUKF, SigmaPointError, sigma_points, unsce
 __all__ = [
     "AdditiveUKF",
     "AugmentedUKF",
+    "CompiledEkf",
     "ExtendedKalmanFilter",
     "KalmanFilter",
     "ParticleFilter",

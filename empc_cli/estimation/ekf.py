@@ -2,8 +2,9 @@
 
 The update (5.23)-(5.26) and the covariance prediction (5.22) are the functions
 :func:`update_equations` and :func:`predicted_covariance`, written with ``@``, ``.T`` and
-``/`` only, so the same code runs on numpy arrays (:class:`ExtendedKalmanFilter`) and on
-CasADi SX symbols (the compiled AUV filter of ``studies/auv/model_casadi.py``: one implementation).
+``/`` only, so the same code runs on numpy arrays (:class:`ExtendedKalmanFilter`), on
+CasADi SX symbols (the compiled AUV filter of ``studies/auv/model_casadi.py``) and inside numba
+kernels (``register_jitable``: the chapter 5 filters' :class:`CompiledEkf`): one implementation.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import ArrayLike
 
 from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
@@ -23,6 +25,7 @@ MeasurementFn = Callable[[FloatArray, FloatArray], ArrayLike]
 TransitionWithJacobianFn = Callable[[FloatArray, FloatArray], tuple[ArrayLike, ArrayLike]]
 
 
+@register_jitable
 def kalman_gain(PC: Any, S: Any) -> Any:
     """K = P C' S^-1 (5.24); one measurement: S is 1 x 1 and the solve a division."""
     if S.shape == (1, 1):
@@ -30,6 +33,7 @@ def kalman_gain(PC: Any, S: Any) -> Any:
     return np.linalg.solve(S.T, PC.T).T
 
 
+@register_jitable
 def update_equations(
     x: Any, P: Any, innovation: Any, C: Any, L: Any, R_v: Any, eye: Any
 ) -> tuple[Any, Any, Any]:
@@ -40,6 +44,7 @@ def update_equations(
     return x + K @ innovation, symmetrise((eye - K @ C) @ P), K  # (5.25), (5.26)
 
 
+@register_jitable
 def predicted_covariance(A: Any, P: Any, G: Any, Q_w: Any) -> Any:
     """P_k+1|k = A P A' + G Q_w G' (5.22), symmetrised."""
     return symmetrise(A @ P @ A.T + G @ Q_w @ G.T)
@@ -149,3 +154,45 @@ class ExtendedKalmanFilter:
             x_next = self.f(x, u, w0)  # (5.21)
         self.x_hat = as_vector(x_next)
         self.P = predicted_covariance(as_matrix(A), self.P, G, self.Q_w)  # (5.22)
+
+
+# (x, P, y) -> (x_k|k, P_k|k, K_k) and (x, P, u) -> (x_k+1|k, P_k+1|k), each one compiled call
+CompiledUpdateFn = Callable[[FloatArray, FloatArray, FloatArray], tuple[Any, Any, Any]]
+CompiledPredictFn = Callable[[FloatArray, FloatArray, FloatArray], tuple[Any, Any]]
+
+
+class CompiledEkf:
+    """The EKF (5.19)-(5.26) of :class:`ExtendedKalmanFilter` with its update and predict each
+    one call of a compiled function (a numba kernel of the model with :func:`update_equations`
+    and :func:`predicted_covariance` inside: the same equations), same interface.
+
+    ``update(x, P, y)`` returns x_hat_k|k, P_k|k and K_k (5.23)-(5.26); ``predict(x, P, u)``
+    returns x_hat_k+1|k and P_k+1|k (5.20)-(5.22); a measurement with a NaN skips the update
+    (gain zero), as in :class:`ExtendedKalmanFilter`, which is the test reference.
+    """
+
+    def __init__(
+        self,
+        update: CompiledUpdateFn,
+        predict: CompiledPredictFn,
+        x0: ArrayLike,
+        P0: ArrayLike,
+        n_y: int,
+    ) -> None:
+        self._update, self._predict = update, predict
+        self.x_hat = as_vector(x0).copy()
+        self.P = as_matrix(P0).copy()
+        self.gain = np.zeros((self.x_hat.size, n_y))
+        self._no_gain = self.gain
+
+    def update(self, y: ArrayLike) -> None:
+        """Filtering step (5.23)-(5.26); skipped (gain zero) if `y` has a NaN."""
+        y = as_vector(y)
+        if measurement_missing(y):
+            self.gain = self._no_gain
+            return
+        self.x_hat, self.P, self.gain = self._update(self.x_hat, self.P, y)
+
+    def predict(self, u: ArrayLike) -> None:
+        """Prediction step (5.20)-(5.22) with input `u`."""
+        self.x_hat, self.P = self._predict(self.x_hat, self.P, as_vector(u))

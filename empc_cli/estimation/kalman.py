@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solve_discrete_are
 
 FloatArray = NDArray[np.float64]
 
 
+@register_jitable  # also compiled inside numba kernels (the chapter 5 EKFs)
 def symmetrise(P: FloatArray) -> FloatArray:
     """Return the symmetric part (P + P') / 2 of a square matrix."""
     return 0.5 * (P + P.T)

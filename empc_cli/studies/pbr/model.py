@@ -36,6 +36,8 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
+from empc_cli.estimation.ekf import predicted_covariance, update_equations
+
 try:  # the C kernel of the particle filters' map (setup.py builds it where gcc and libmvec are)
     from empc_cli.studies.pbr import _rk4_simd
 except ImportError:  # not built: transition_rows_simd falls back to the numba kernel
@@ -290,6 +292,37 @@ def transition_jacobian(
         for r in range(n):
             A[r, j] = (rows[j, r] - rows[n + j, r]) / (2.0 * fd_step)
     return rows[2 * n].copy(), A
+
+
+@njit(cache=True)
+def ekf_predict(
+    z: np.ndarray,
+    P: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    substeps: int,
+    scale: np.ndarray,
+    mu_max: float,
+    fd_step: float,
+    params: np.ndarray,
+    Q_w: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The EKF's prediction (5.20)-(5.22) in one call: :func:`transition_jacobian` and
+    ``estimation.ekf.predicted_covariance`` with G = df/dw = I (additive noise)."""
+    z_next, A = transition_jacobian(z, u, dt, substeps, scale, mu_max, fd_step, params)
+    return z_next, predicted_covariance(A, P, np.eye(z.size), Q_w)
+
+
+@njit(cache=True)
+def ekf_update(
+    z: np.ndarray, P: np.ndarray, y: np.ndarray, R_v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The EKF's update (5.23)-(5.26) in one call, ``estimation.ekf.update_equations`` for
+    y = TIC + v (5.53c): C = dh/dz picks TIC, L = dh/dv = 1."""
+    n = z.size
+    C = np.zeros((1, n))
+    C[0, 1] = 1.0
+    return update_equations(z, P, y - z[1:2], C, np.eye(1), R_v, np.eye(n))
 
 
 @njit(cache=True)

@@ -43,6 +43,7 @@ from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation import (
     AugmentedUKF,
+    CompiledEkf,
     ExtendedKalmanFilter,
     ParticleFilter,
 )
@@ -55,7 +56,7 @@ from empc_cli.studies.pbr.metrics import pbr_metrics
 MODES = ("batch", "continuous")
 MEASUREMENTS = ("thesis", "zoh", "samples")  # run.measurement, see the module docstring
 PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
-Inner = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
+Inner = CompiledEkf | ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 CASES: dict[str, dict[str, Any]] = {
     "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
     **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
@@ -165,10 +166,12 @@ class ScaledFilter:
         self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
-def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
+def make_filter(config: dict[str, Any], data: PbrData, compiled_ekf: bool = True) -> ScaledFilter:
     """EKF (5.19-5.26), augmented UKF (5.27-5.43), UKF with mu_max (5.53b, 5.55-5.58), or a
     bootstrap particle filter without / with mu_max (``pf``, ``pf-param``; seeded from
-    ``run.seed`` and ``estimator.pf_stream``)."""
+    ``run.seed`` and ``estimator.pf_stream``). The EKF's update and predict are each one
+    compiled call (``model.ekf_update`` / ``ekf_predict``); ``compiled_ekf=False`` runs the
+    generic :class:`ExtendedKalmanFilter` on the same model, their test reference."""
     est, run = config["estimator"], config["run"]
     mode_cfg = config[run["mode"]]
     p = model.PbrParams.from_config(config["model"])
@@ -206,9 +209,20 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     f(np.zeros((2, n)), np.zeros(4), np.zeros((2, n)))
     if kind in ("pf", "pf-param"):
         return ScaledFilter(_particle_filter(config, f, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
-    if kind == "ekf":
+    if kind == "ekf" and compiled_ekf:
+
+        def ekf_update(z: np.ndarray, P: np.ndarray, y: np.ndarray) -> Any:  # (5.23)-(5.26)
+            return model.ekf_update(z, P, y, R_v)
+
+        def ekf_predict(z: np.ndarray, P: np.ndarray, u: np.ndarray) -> Any:  # (5.20)-(5.22)
+            return model.ekf_predict(z, P, u, dt, substeps, scale, mu_model, FD_STEP, params, Q_w)
+
+        ekf_update(x0, P0, np.ones(1))  # compile or load both outside the timed steps
+        ekf_predict(x0, P0, np.zeros(4))
+        inner: Inner = CompiledEkf(ekf_update, ekf_predict, x0, P0, n_y=1)
+    elif kind == "ekf":
         G, C, L = np.eye(n), np.eye(1, n, 1), np.eye(1)  # df/dw, dh/dz, dh/dv: constant
-        inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
+        inner = ExtendedKalmanFilter(
             lambda z, u, w: transition(z, u)[0] + w,
             h,
             lambda z, u, w: transition(z, u)[1],

@@ -6,8 +6,9 @@ which is exactly where the controller wants it. Euler with a 1 s step gives (5.6
 
     x_{k+1} = x_k + (0.1 x_k + 1) u_k + w_k,    y_k = x_k^3 + v_k.
 
-f and its Jacobians are ``register_jitable``: plain numpy when called from Python, and
-compiled from the same source inside the NMPC's compiled cost (studies/unobservable/run.py).
+f, h and their Jacobians are ``register_jitable``: plain numpy when called from Python, and
+compiled from the same source inside the NMPC's compiled cost and the compiled EKF
+(studies/unobservable/run.py).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ def f(x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
     return x + (0.1 * x + 1.0) * u[0] + w
 
 
+@register_jitable
 def h(x: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Measurement (5.61b); x^3 as sign(x) |x|^3: numpy's power of a negative base takes a
     slow path (~90 against ~5 us for 1000 particles), the odd power is the same number."""
@@ -40,15 +42,18 @@ def jac_f_u(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.array([[0.1 * x[0] + 1.0]])
 
 
+@register_jitable
 def jac_f_w(x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.eye(1)
 
 
+@register_jitable
 def jac_h_x(x: np.ndarray, v: np.ndarray) -> np.ndarray:
     """dh/dx = 3 x^2: the observability matrix (5.60); zero at the origin."""
     return np.array([[3.0 * x[0] ** 2]])
 
 
+@register_jitable
 def jac_h_v(x: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.eye(1)
 

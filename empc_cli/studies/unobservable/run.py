@@ -18,11 +18,12 @@ from empc_cli.control.nmpc import ShootingNMPC, cost_and_adjoint
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
-from empc_cli.estimation import AugmentedUKF, ExtendedKalmanFilter, ParticleFilter
+from empc_cli.estimation import AugmentedUKF, CompiledEkf, ExtendedKalmanFilter, ParticleFilter
+from empc_cli.estimation.ekf import predicted_covariance, update_equations
 from empc_cli.studies.unobservable import FILTERS, model
 from empc_cli.studies.unobservable.metrics import unobservable_metrics
 
-Filter = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
+Filter = CompiledEkf | ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 
 
 @njit(cache=True)
@@ -41,6 +42,28 @@ def nmpc_cost_and_grad(
         X[j + 1] = model.f(X[j], U[j], zero_w)
         A[j], B[j] = model.jac_f_x(X[j], U[j], zero_w), model.jac_f_u(X[j], U[j])
     return cost_and_adjoint(X, U, A, B, Q, R, S)
+
+
+@njit(cache=True)
+def ekf_update(
+    x: np.ndarray, P: np.ndarray, y: np.ndarray, R_v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The EKF's update (5.23)-(5.26) of (5.61b) in one compiled call: ``update_equations``
+    with the Jacobians of ``model`` (the generic :class:`ExtendedKalmanFilter`'s numbers)."""
+    v0 = np.zeros(1)
+    innovation = y - model.h(x, v0)
+    C, L = model.jac_h_x(x, v0), model.jac_h_v(x, v0)
+    return update_equations(x, P, innovation, C, L, R_v, np.eye(x.size))
+
+
+@njit(cache=True)
+def ekf_predict(
+    x: np.ndarray, P: np.ndarray, u: np.ndarray, Q_w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The EKF's prediction (5.20)-(5.22) of (5.61a) in one compiled call."""
+    w0 = np.zeros(x.size)
+    A, G = model.jac_f_x(x, u, w0), model.jac_f_w(x, u, w0)
+    return model.f(x, u, w0), predicted_covariance(A, P, G, Q_w)
 
 
 class _TimedFilter:
@@ -65,12 +88,25 @@ class _TimedFilter:
         self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
-def make_filter(est: dict[str, Any], seed: int = 0) -> Filter:
-    """The configured filter; `seed` (run.seed) seeds the particle filter's own stream."""
+def make_filter(est: dict[str, Any], seed: int = 0, compiled_ekf: bool = True) -> Filter:
+    """The configured filter; `seed` (run.seed) seeds the particle filter's own stream. The
+    EKF's update and predict are each one compiled call (:func:`ekf_update`,
+    :func:`ekf_predict`); ``compiled_ekf=False``: the generic :class:`ExtendedKalmanFilter`
+    on the same model, their test reference."""
     x0 = np.array([est["x_hat0"]])
     P0 = np.array([[est["P0"]]])
     Q_w, R_v = np.array([[est["Q_w"]]]), np.array([[est["R_v"]]])
-    if est["filter"] == "ekf":  # eqs (5.19)-(5.26)
+    if est["filter"] == "ekf" and compiled_ekf:  # eqs (5.19)-(5.26)
+        ekf_update(x0, P0, np.zeros(1), R_v)  # compile or load outside the timed steps
+        ekf_predict(x0, P0, np.zeros(1), Q_w)
+        return CompiledEkf(
+            lambda x, P, y: ekf_update(x, P, y, R_v),
+            lambda x, P, u: ekf_predict(x, P, u, Q_w),
+            x0,
+            P0,
+            n_y=1,
+        )
+    if est["filter"] == "ekf":
         return ExtendedKalmanFilter(
             model.f,
             model.h,
