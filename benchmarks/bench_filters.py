@@ -46,6 +46,9 @@ def main() -> None:
         use_cpu_time()
     clock = "thread CPU" if cpu else "wall"
     print(f"cores={os.cpu_count()}, numpy {np.__version__}; median/p90/max us per step ({clock})")
+    from empc_cli.studies.pbr import model  # the PBR rows kernel (older checkouts: numba only)
+
+    print(f"PBR rows kernel: {getattr(model, 'ROWS_KERNEL', 'numba')}")
     for name, filters in CASES.items():
         for kind in filters:
             overrides = {"estimator.filter": kind}

@@ -62,7 +62,10 @@ def experiment() -> Experiment:
         sweep_points=run.pbr_grid,
         sweep_figure="figS5_1",
         prepare=run.with_data_hash,
-        benchmark=lambda overrides, spec: filter_table(NAME, FILTERS, overrides, spec),
+        benchmark=lambda overrides, spec: (
+            filter_table(NAME, FILTERS, overrides, spec)
+            + f"\nRK4 map of the UKFs' sigma points and the particles: {run.model.ROWS_KERNEL}"
+        ),
         export_data=_export,
     )
 
