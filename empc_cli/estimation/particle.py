@@ -187,7 +187,7 @@ class ParticleFilter:
     @property
     def ess(self) -> float:
         """Effective sample size 1 / sum w_i^2 of the current weights."""
-        return float(1.0 / np.sum(self.weights**2))
+        return float(1.0 / (self.weights**2).sum())  # the method: same sum, no wrapper
 
     def update(self, y: ArrayLike) -> None:
         """Reweight by p(y | x_i), resample if the ESS is low; skipped if `y` has a NaN."""
