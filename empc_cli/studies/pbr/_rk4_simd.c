@@ -39,7 +39,7 @@ static inline double growth_rate(double X, double TIC, double mu_max, double I_i
     double I_out = p->C1 * I_in * pow(Xl, p->C2);                                /* (5.49) */
     double e = max2((I_in - I_out) * p->A_r / (p->V * Xl), 0.0) / p->E_opt;      /* (5.48) */
     double s = max2(TIC, 0.0) / p->TIC_opt;
-    return mu_max * e * s * exp(2.0 - e - s);                                    /* (5.50) */
+    return mu_max * e * exp(1.0 - e) * s * exp(1.0 - s);                         /* (5.50) */
 }
 
 /* model.rhs, (5.44) with F_in = F_out */

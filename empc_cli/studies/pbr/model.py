@@ -101,9 +101,7 @@ def growth_rate(X: float, TIC: float, mu_max: float, I_in: float, p: PbrParams) 
     I_out = p.C1 * I_in * Xl**p.C2  # (5.49)
     e = max((I_in - I_out) * p.A_r / (p.V * Xl), 0.0) / p.E_opt  # (5.48), E / E_opt
     s = max(TIC, 0.0) / p.TIC_opt
-    # (5.50), mu_max e exp(1 - e) s exp(1 - s) with the two exponentials as one (one exp
-    # less in each of the 20 evaluations of a step; the same number to a few ulp)
-    return mu_max * e * s * math.exp(2.0 - e - s)
+    return mu_max * e * math.exp(1.0 - e) * s * math.exp(1.0 - s)  # (5.50)
 
 
 @register_jitable
