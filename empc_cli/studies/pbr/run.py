@@ -203,10 +203,12 @@ def make_filter(config: dict[str, Any], data: PbrData, compiled_ekf: bool = True
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
     z_floor = float(config["model"]["X_floor"]) / s_x
-    # compile or load the kernels outside the timed steps: the EKF's, and the numba rows
-    # kernel where the C one was not built
+    # compile or load the kernels outside the timed steps: the EKF's, and (where the C kernel
+    # was not built) the numba rows kernel for contiguous rows (particles) and for column
+    # slices (the UKF's sigma-point blocks)
     transition(x0, np.zeros(4))
-    f(np.zeros((2, n)), np.zeros(4), np.zeros((2, n)))
+    for rows in (np.zeros((2, n)), np.zeros((2, 2 * n))[:, :n]):
+        f(rows, np.zeros(4), rows)
     if kind in ("pf", "pf-param"):
         return ScaledFilter(_particle_filter(config, f, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
     if kind == "ekf" and compiled_ekf:
