@@ -22,7 +22,10 @@ same source (``register_jitable``; compiled once per machine, ``cache=True``):
 quotients, the UKF's sigma points, the particle filter's 1000 particles) with
 :func:`step_rows`, the RK4 of :func:`step` taken stage by stage over all rows;
 :func:`transition_jacobian` is the EKF's step and central-difference Jacobian in one call;
-:func:`trajectory` is the compiled step along an input sequence (the surrogate's truth).
+:func:`trajectory` is the compiled step along an input sequence (the surrogate's truth);
+:func:`ekf_update` / :func:`ekf_predict` are the EKF's two steps, each one compiled call.
+:func:`transition_rows_simd` is :func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the
+same operations, libmvec's vector exp and pow; built by setup.py, numba where it was not).
 Tests hold them to the Python :func:`step` to 1e-12.
 """
 
