@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solve_discrete_are
 
 FloatArray = NDArray[np.float64]
 
 
+@register_jitable  # also compiled inside numba kernels (the chapter 5 EKFs)
 def symmetrise(P: FloatArray) -> FloatArray:
     """Return the symmetric part (P + P') / 2 of a square matrix."""
     return 0.5 * (P + P.T)
@@ -25,8 +27,9 @@ def as_matrix(a: ArrayLike) -> FloatArray:
 
 
 def measurement_missing(y: FloatArray) -> bool:
-    """True if any entry of `y` is NaN: the measurement update is skipped."""
-    return bool(np.any(np.isnan(y)))
+    """True if any entry of `y` is NaN: the measurement update is skipped (the array method:
+    ``np.any``'s Python wrapper cost more than the test, ~3 us a call)."""
+    return bool(np.isnan(y).any())
 
 
 class KalmanFilter:

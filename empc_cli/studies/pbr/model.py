@@ -22,7 +22,10 @@ same source (``register_jitable``; compiled once per machine, ``cache=True``):
 quotients, the UKF's sigma points, the particle filter's 1000 particles) with
 :func:`step_rows`, the RK4 of :func:`step` taken stage by stage over all rows;
 :func:`transition_jacobian` is the EKF's step and central-difference Jacobian in one call;
-:func:`trajectory` is the compiled step along an input sequence (the surrogate's truth).
+:func:`trajectory` is the compiled step along an input sequence (the surrogate's truth);
+:func:`ekf_update` / :func:`ekf_predict` are the EKF's two steps, each one compiled call.
+:func:`transition_rows_simd` is :func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the
+same operations, libmvec's vector exp and pow; built by setup.py, numba where it was not).
 Tests hold them to the Python :func:`step` to 1e-12.
 """
 
@@ -35,6 +38,14 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 from numba.extending import register_jitable
+
+from empc_cli.estimation.ekf import predicted_covariance, update_equations
+
+try:  # the C kernel of the particle filters' map (setup.py builds it where gcc and libmvec are)
+    from empc_cli.studies.pbr import _rk4_simd
+except ImportError:  # not built: transition_rows_simd falls back to the numba kernel
+    _rk4_simd = None
+ROWS_KERNEL = "numba" if _rk4_simd is None else "C + libmvec"  # printed by empc bench pbr
 
 
 class PbrParams(NamedTuple):
@@ -233,6 +244,29 @@ def transition_rows(
     return out
 
 
+def transition_rows_simd(
+    Z: np.ndarray,
+    W: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    substeps: int,
+    scale: np.ndarray,
+    mu_max: float,
+    params: np.ndarray,
+) -> np.ndarray:
+    """:func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the same arithmetic with
+    libmvec's vector exp and pow; built by setup.py), or by :func:`transition_rows` itself
+    where that extension was not built (:data:`ROWS_KERNEL` says which)."""
+    if _rk4_simd is None:
+        return transition_rows(Z, W, u, dt, substeps, scale, mu_max, params)
+    Z, W = np.ascontiguousarray(Z, dtype=float), np.ascontiguousarray(W, dtype=float)
+    u = np.ascontiguousarray(u, dtype=float)
+    out = np.empty(Z.shape)
+    n, k = Z.shape
+    _rk4_simd.transition_rows(Z, W, u, dt, substeps, scale, mu_max, params, out, n, k)
+    return out
+
+
 @njit(cache=True)
 def transition_jacobian(
     z: np.ndarray,
@@ -259,6 +293,37 @@ def transition_jacobian(
         for r in range(n):
             A[r, j] = (rows[j, r] - rows[n + j, r]) / (2.0 * fd_step)
     return rows[2 * n].copy(), A
+
+
+@njit(cache=True)
+def ekf_predict(
+    z: np.ndarray,
+    P: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    substeps: int,
+    scale: np.ndarray,
+    mu_max: float,
+    fd_step: float,
+    params: np.ndarray,
+    Q_w: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The EKF's prediction (5.20)-(5.22) in one call: :func:`transition_jacobian` and
+    ``estimation.ekf.predicted_covariance`` with G = df/dw = I (additive noise)."""
+    z_next, A = transition_jacobian(z, u, dt, substeps, scale, mu_max, fd_step, params)
+    return z_next, predicted_covariance(A, P, np.eye(z.size), Q_w)
+
+
+@njit(cache=True)
+def ekf_update(
+    z: np.ndarray, P: np.ndarray, y: np.ndarray, R_v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The EKF's update (5.23)-(5.26) in one call, ``estimation.ekf.update_equations`` for
+    y = TIC + v (5.53c): C = dh/dz picks TIC, L = dh/dv = 1."""
+    n = z.size
+    C = np.zeros((1, n))
+    C[0, 1] = 1.0
+    return update_equations(z, P, y - z[1:2], C, np.eye(1), R_v, np.eye(n))
 
 
 @njit(cache=True)

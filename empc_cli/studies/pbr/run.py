@@ -21,11 +21,12 @@ X >= X_floor (the model's light-model guard), so a filter never carries a negati
 ``pf`` and ``pf-param`` (beyond the thesis; section 5.5 leaves Monte-Carlo filters aside for
 their cost): a bootstrap particle filter with the UKFs' x0, P0, Q_w and R_v in the same
 scaled coordinates, the transition (5.53a-b) evaluated on all particles at once
-(:func:`empc_cli.studies.pbr.model.transition_rows`). Its floor acts on the particles, not on
-the mean: every particle's X is projected onto X >= X_floor in the prior and after each propagation
-(each particle is one hypothesis of the state, and the UKF's projection of x_hat is the same
-operation on its one point); the weighted mean is then >= X_floor as well. The wall time of
-each filter's update + predict is recorded as ``estimator/step_time_s``.
+(:func:`empc_cli.studies.pbr.model.transition_rows_simd`, as for the UKFs' sigma points).
+Its floor acts on the particles, not on the mean: every particle's X is projected onto
+X >= X_floor in the prior and after each propagation (each particle is one hypothesis of the
+state, and the UKF's projection of x_hat is the same operation on its one point); the
+weighted mean is then >= X_floor as well. The wall time of each filter's update + predict is
+recorded as ``estimator/step_time_s``.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation import (
     AugmentedUKF,
+    CompiledEkf,
     ExtendedKalmanFilter,
     ParticleFilter,
 )
@@ -54,7 +56,7 @@ from empc_cli.studies.pbr.metrics import pbr_metrics
 MODES = ("batch", "continuous")
 MEASUREMENTS = ("thesis", "zoh", "samples")  # run.measurement, see the module docstring
 PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
-Inner = ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
+Inner = CompiledEkf | ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
 CASES: dict[str, dict[str, Any]] = {
     "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
     **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
@@ -164,10 +166,12 @@ class ScaledFilter:
         self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
-def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
+def make_filter(config: dict[str, Any], data: PbrData, compiled_ekf: bool = True) -> ScaledFilter:
     """EKF (5.19-5.26), augmented UKF (5.27-5.43), UKF with mu_max (5.53b, 5.55-5.58), or a
     bootstrap particle filter without / with mu_max (``pf``, ``pf-param``; seeded from
-    ``run.seed`` and ``estimator.pf_stream``)."""
+    ``run.seed`` and ``estimator.pf_stream``). The EKF's update and predict are each one
+    compiled call (``model.ekf_update`` / ``ekf_predict``); ``compiled_ekf=False`` runs the
+    generic :class:`ExtendedKalmanFilter` on the same model, their test reference."""
     est, run = config["estimator"], config["run"]
     mode_cfg = config[run["mode"]]
     p = model.PbrParams.from_config(config["model"])
@@ -183,8 +187,8 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     params = model.params_array(p)
 
     def f(Z: np.ndarray, u: np.ndarray, W: np.ndarray) -> np.ndarray:  # (5.53a-b)
-        """Points z as rows (compiled step), each plus its noise w."""
-        return model.transition_rows(Z, W, u, dt, substeps, scale, mu_model, params)
+        """Points z as rows (the C kernel, or numba where it was not built), each plus w."""
+        return model.transition_rows_simd(Z, W, u, dt, substeps, scale, mu_model, params)
 
     def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), points as rows
         return Z[..., 1:2] + V
@@ -199,16 +203,28 @@ def make_filter(config: dict[str, Any], data: PbrData) -> ScaledFilter:
     P0, Q_w = np.diag(sd0**2), np.diag(qd**2)  # (5.58): P0 block-diagonal
     R_v = np.array([[(float(mode_cfg["tic_sd"]) / s_tic) ** 2]])
     z_floor = float(config["model"]["X_floor"]) / s_x
-    # compile or load the kernels outside the timed steps: the EKF's, and the rows kernel for
-    # contiguous rows (particles) and for column slices (the UKF's sigma-point blocks)
+    # compile or load the kernels outside the timed steps: the EKF's, and (where the C kernel
+    # was not built) the numba rows kernel for contiguous rows (particles) and for column
+    # slices (the UKF's sigma-point blocks)
     transition(x0, np.zeros(4))
     for rows in (np.zeros((2, n)), np.zeros((2, 2 * n))[:, :n]):
         f(rows, np.zeros(4), rows)
     if kind in ("pf", "pf-param"):
         return ScaledFilter(_particle_filter(config, f, Q_w, R_v, x0, P0, z_floor), scale, z_floor)
-    if kind == "ekf":
+    if kind == "ekf" and compiled_ekf:
+
+        def ekf_update(z: np.ndarray, P: np.ndarray, y: np.ndarray) -> Any:  # (5.23)-(5.26)
+            return model.ekf_update(z, P, y, R_v)
+
+        def ekf_predict(z: np.ndarray, P: np.ndarray, u: np.ndarray) -> Any:  # (5.20)-(5.22)
+            return model.ekf_predict(z, P, u, dt, substeps, scale, mu_model, FD_STEP, params, Q_w)
+
+        ekf_update(x0, P0, np.ones(1))  # compile or load both outside the timed steps
+        ekf_predict(x0, P0, np.zeros(4))
+        inner: Inner = CompiledEkf(ekf_update, ekf_predict, x0, P0, n_y=1)
+    elif kind == "ekf":
         G, C, L = np.eye(n), np.eye(1, n, 1), np.eye(1)  # df/dw, dh/dz, dh/dv: constant
-        inner: ExtendedKalmanFilter | AugmentedUKF = ExtendedKalmanFilter(
+        inner = ExtendedKalmanFilter(
             lambda z, u, w: transition(z, u)[0] + w,
             h,
             lambda z, u, w: transition(z, u)[1],
