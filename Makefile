@@ -62,6 +62,7 @@ robustness: $(STAMP)
 	$(BIN)/empc robustness auv --samples $(ROBUST_SAMPLES) --thesis-like
 	$(BIN)/empc robustness pbr --samples $(ROBUST_SAMPLES) --seeds $(ROBUST_SEEDS) --thesis-like
 	$(BIN)/empc robustness pe-mpc --samples $(ROBUST_SAMPLES) --seeds $(ROBUST_SEEDS) --thesis-like
+	$(BIN)/empc robustness unobservable --samples $(ROBUST_SAMPLES) --seeds $(ROBUST_SEEDS) --thesis-like
 	$(MAKE) --no-print-directory docs
 
 ## Regenerate the generated documents: docs/cli.md and the equation index of

@@ -443,7 +443,9 @@ def sweep(
 
 @app.command()
 def robustness(
-    name: Annotated[str, typer.Argument(metavar="EXPERIMENT", help="auv, pbr or pe-mpc.")],
+    name: Annotated[
+        str, typer.Argument(metavar="EXPERIMENT", help="auv, pbr, pe-mpc or unobservable.")
+    ],
     samples: Annotated[
         int, typer.Option(min=1, help="Accepted parameter sets drawn from the priors.")
     ],

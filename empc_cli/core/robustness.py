@@ -58,17 +58,24 @@ MAX_DRAWS_PER_SET = 16  # give up when fewer than 1 in 16 draws is valid
 HOLDS_ROBUSTLY, STRUCTURAL = 0.9, 0.1  # label thresholds on the share of sets
 LABELS = ("holds robustly", "calibration-dependent", "structural finding")
 TOP_PARAMETERS = 2  # parameters named per claim
-# Experiments with priors, and the cases their robustness runs make. Cases left out: the
-# particle filters (PBR) and C7 from 20 m (AUV), whose claims are a machine-dependent
-# timing (C7 vs C4, PF vs UKF) or beyond the thesis; C7 from 50 and 100 m decides the
-# section-3.5 finding (auv-c4-most-of-nlp-benefit) and runs.
+# Experiments with priors, and the cases their robustness runs make. Left out: C7 from 20 m
+# (AUV), whose only claim is a machine-dependent timing (C7 vs C4); C7 from 50 and 100 m
+# decides the section-3.5 finding (auv-c4-most-of-nlp-benefit) and runs. The PBR particle
+# filters run: three FINDINGs compare them (the PF-vs-UKF timing claim stays outside).
 ROBUST_CASES: dict[str, tuple[str, ...]] = {
     "auv": (
         *(f"{c}-offset{o}" for c in ("C1", "C2", "C3", "C4", "C5", "C6") for o in (20, 50, 100)),
         "C7-offset50",
         "C7-offset100",
     ),
-    "pbr": ("batch-ukf", "continuous-ekf", "continuous-ukf", "continuous-ukf-param"),
+    "pbr": (
+        "batch-ukf",
+        "continuous-ekf",
+        "continuous-ukf",
+        "continuous-ukf-param",
+        "continuous-pf",
+        "continuous-pf-param",
+    ),
     "pe-mpc": (
         "fir-regulation",
         "fir-setpoint",
@@ -80,10 +87,24 @@ ROBUST_CASES: dict[str, tuple[str, ...]] = {
         "ss-full-state-arma",
         "ss-kalman-arma",
     ),
+    "unobservable": ("ekf", "ukf", "pf"),
 }
-TABLE_IDS = {"auv": "tableS3_3", "pe-mpc": "tableS4_1", "pbr": "tableS5_4"}
-FIGURE_IDS = {"auv": "figS3_3", "pe-mpc": "figS4_1", "pbr": "figS5_4"}
-THESIS_LIKE_IDS = {"auv": "tableS3_4", "pe-mpc": "tableS4_2", "pbr": "tableS5_5"}
+# Claims on the study's cases that it leaves out: a machine-dependent timing (rows run on
+# shared cores, in parallel).
+TIMING_CLAIMS = frozenset({"pbr-pf-costlier-than-ukf"})
+TABLE_IDS = {
+    "auv": "tableS3_3",
+    "pe-mpc": "tableS4_1",
+    "pbr": "tableS5_4",
+    "unobservable": "tableS5_6",
+}
+FIGURE_IDS = {"auv": "figS3_3", "pe-mpc": "figS4_1", "pbr": "figS5_4", "unobservable": "figS5_5"}
+THESIS_LIKE_IDS = {
+    "auv": "tableS3_4",
+    "pe-mpc": "tableS4_2",
+    "pbr": "tableS5_5",
+    "unobservable": "tableS5_7",
+}
 _KEY = re.compile(r"^([A-Za-z_][\w.\-]*?)((?:\[\d+\])*)$")
 
 
@@ -263,7 +284,11 @@ def experiment_claims(name: str) -> list[Claim]:
 
     CLAIMS = runner.claims()
     cases = set(ROBUST_CASES[name])
-    return [c for c in CLAIMS if c.experiment == name and set(c.cases) <= cases]
+    return [
+        c
+        for c in CLAIMS
+        if c.experiment == name and set(c.cases) <= cases and c.id not in TIMING_CLAIMS
+    ]
 
 
 def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[str, Any]:
@@ -271,7 +296,11 @@ def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[
     row of the point's values, ``holds:<claim>`` (1/0, NaN when the predicate raised) and
     ``value:<claim>``. A run that raises makes the row ``failed``."""
     exp = experiment(name)
-    row: dict[str, Any] = {**point, "config_sha256": config_sha256(config)}
+    row: dict[str, Any] = {
+        **point,
+        "config_sha256": config_sha256(config),
+        "cases": cases_digest(name),
+    }
     start, cpu = time.perf_counter(), time.process_time()
     try:
         traces = {
@@ -291,6 +320,50 @@ def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[
     # cpu_s: this process's CPU time, ~ the row's wall time on an idle core (one BLAS thread)
     row["wall_s"], row["cpu_s"] = time.perf_counter() - start, time.process_time() - cpu
     return row
+
+
+def cases_digest(name: str) -> str:
+    """The first 16 hex digits of the SHA-256 of the study's cases: a row's ``cases`` column,
+    so that a row evaluated on other cases (the study gained a case) is rerun, not kept."""
+    import hashlib
+
+    return hashlib.sha256(" ".join(ROBUST_CASES[name]).encode()).hexdigest()[:16]
+
+
+def on_current_cases(frame: pd.DataFrame, name: str) -> pd.Series:
+    """Per row: it evaluated the study's current cases. Its ``cases`` is the current digest;
+    a row written before rows carried one (blank ``cases``) counts when it has a value for
+    every claim of the study (the cases were the same)."""
+    digest = frame["cases"].fillna("") if "cases" in frame else pd.Series("", index=frame.index)
+    columns = [f"holds:{c.id}" for c in experiment_claims(name)]
+    complete = (
+        frame[columns].notna().all(axis=1)
+        if set(columns) <= set(frame.columns)
+        else pd.Series(False, index=frame.index)
+    )
+    return (digest == cases_digest(name)) | ((digest == "") & complete)
+
+
+def _retire_outdated(results: Path, name: str) -> int:
+    """Append a ``failed`` row (the last row of a hash wins) for every ``ok`` row of the
+    working table not evaluated on the current cases, so the sweep reruns it; returns how
+    many."""
+    table = table_path(results, name)
+    if not table.exists():
+        return 0
+    frame = read_table(table)
+    old = frame[(frame["status"] == "ok") & ~on_current_cases(frame, name)]
+    if old.empty:
+        return 0
+    measured = [c for c in frame.columns if c.startswith(("holds:", "value:"))]
+    writer = _TableWriter(table, [c for c in frame.columns if c not in (*FIXED, *measured)])
+    for row in old.to_dict("records"):
+        writer.add(
+            {**row, **dict.fromkeys(measured, math.nan)}
+            | {"status": "failed", "error": "outdated: evaluated on other cases", "cases": ""}
+        )
+    writer.flush()
+    return len(old)
 
 
 # ---- files ----
@@ -404,7 +477,7 @@ def export(results: Path, name: str, des: Design, seeds: int, invocation: dict[s
     return path
 
 
-FIXED = ("config_sha256", "status", "error", "wall_s", "cpu_s")
+FIXED = ("config_sha256", "cases", "status", "error", "wall_s", "cpu_s")
 
 
 def run_robustness(
@@ -419,6 +492,7 @@ def run_robustness(
     des = design(name, samples)
     table_path(results, name).parent.mkdir(parents=True, exist_ok=True)
     _seed_table(results, name)
+    _retire_outdated(results, name)
     start, counts = time.perf_counter(), (0, 0, 0)
     previous = _stop_on_sigterm()
     try:
@@ -546,6 +620,9 @@ def _outcomes(
         stale = int(frame.loc[~is_fresh, "set"].nunique())
         frame = frame[is_fresh].copy()
         frame["set"] = frame["config_sha256"].map(where)  # its index in the current design
+    outdated = (frame["status"] == "ok") & ~on_current_cases(frame, name)
+    stale += int(frame.loc[outdated, "set"].nunique())
+    frame = frame[~outdated]
     ok = frame[frame["status"] == "ok"].sort_values(["set", "run.seed"])
     complete = ok.groupby("set")["run.seed"].nunique()
     sets = sorted(int(i) for i in complete[complete == seeds].index)
@@ -710,6 +787,8 @@ def not_studied(claim: Claim) -> str:
     """Why a claim has no robustness result ("" when a study evaluates it)."""
     if claim.experiment not in ROBUST_CASES:
         return f"no priors for {claim.experiment}"
+    if claim.id in TIMING_CLAIMS:
+        return "a machine-dependent timing"
     if not set(claim.cases) <= set(ROBUST_CASES[claim.experiment]):
         return "its cases are outside the study (a timing or beyond-the-thesis comparison)"
     return ""

@@ -237,7 +237,7 @@ def _thesis_like_sections(out: Path) -> list[str]:
     pages = sorted((out / "thesis-like").glob("*/README.md"))
     if not pages:
         return []
-    lines = ["## On the most thesis-like vehicle, surrogate and setting", ""]
+    lines = ["## On the most thesis-like vehicle, surrogate, setting and example", ""]
     lines += [
         "The thesis figures of a chapter rerun on the parameter set of its robustness study on "
         "which the most thesis statements hold (an alternative calibration; the figures above "

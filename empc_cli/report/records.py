@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from empc_cli.core.robustness import FIGURE_IDS as ROBUST_FIGURES
 from empc_cli.core.runner import EXPERIMENTS, trace_path
 from empc_cli.core.sweep import figure_rows, figure_table
 from empc_cli.core.trace import read_trace, stored_config_sha256
@@ -54,6 +55,7 @@ TABLES = {
 }
 DEVIATIONS_DOC = Path(__file__).resolve().parents[2] / "docs" / "deviations.md"
 
+STUDY_NAMES = {"auv": "AUV", "pe-mpc": "PE-MPC", "pbr": "PBR", "unobservable": "section-5.4"}
 # What each figure shows, in our words: what is drawn, never what it is supposed to prove
 # (each study's own in its captions.py).
 # Where a claim on a figure is a FINDING, findings() adds what the thesis says and what we
@@ -63,10 +65,10 @@ CAPTIONS = {
     "constraints and the reference; a state estimator feeding it the state; a plant hit by "
     "a disturbance.",
     **{
-        fig_id: f"Supplementary (beyond the thesis): each {name} claim over the parameter sets "
-        "drawn from the spec's priors (empc robustness): share of sets on which the thesis's "
-        "statement holds, with its Wilson 95 % interval and label."
-        for fig_id, name in (("figS3_3", "AUV"), ("figS4_1", "PE-MPC"), ("figS5_4", "PBR"))
+        fig_id: f"Supplementary (beyond the thesis): each {STUDY_NAMES[name]} claim over the "
+        "parameter sets drawn from the spec's priors (empc robustness): share of sets on "
+        "which the thesis's statement holds, with its Wilson 95 % interval and label."
+        for name, fig_id in ROBUST_FIGURES.items()
     },
 }
 for _name in EXPERIMENTS:  # each study's captions (its captions.py)

@@ -35,11 +35,13 @@ OPTIONS = (  # of 'empc run unobservable'
 def experiment() -> Experiment:
     from empc_cli.core.bench_filters import filter_table
     from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.studies.unobservable import captions, claims, figures, run, tables
+    from empc_cli.studies.unobservable import captions, claims, figures, robustness, run, tables
 
     return Experiment(
         name=NAME,
         title=TITLE,
+        derive=robustness.derive,
+        invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
         run=run.run,
         case_of=lambda c: c["estimator"]["filter"],
