@@ -22,7 +22,7 @@ from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv import robustness as auv_rules
 
 ROOT = Path(__file__).resolve().parents[1]
-STUDIES = ("auv", "pbr", "pe-mpc")
+STUDIES = ("auv", "pbr", "pe-mpc", "unobservable")
 
 
 @pytest.mark.parametrize("name", STUDIES)
@@ -83,11 +83,40 @@ def test_design_is_seeded_and_prefix_stable():
             "sinusoid faster than the input bound allows",
         ),
         ("pe-mpc", {"fir.base.thetas[1]": [-0.5, -0.2, -0.3]}, "new FIR plant with reversed gain"),
+        # x_hat0 = 0: the EKF would start on the unobservable point, its gain 0 from step one
+        ("unobservable", {"estimator.x_hat0": 0.0}, "initial estimate outside 2 sd of P0"),
+        ("unobservable", {"estimator.x_hat0": 0.79}, "initial estimate outside 2 sd of P0"),
     ],
 )
 def test_validity_rules_reject(name, point, reason):
     assert rb.invalid(name, rb.sample_config(name, {})) == ""
     assert rb.invalid(name, rb.sample_config(name, point)) == reason
+
+
+def test_unobservable_rule_edge_and_symmetric_bound():
+    """The 2-sd edge of the x_hat0 rule (sqrt(0.02) = 0.1414), computed here, not read from
+    the rule; the drawn input bound gives u_min = -u_max."""
+    edge = 2 * math.sqrt(0.02)
+    inside = rb.sample_config("unobservable", {"estimator.x_hat0": 0.5 - 0.99 * edge})
+    outside = rb.sample_config("unobservable", {"estimator.x_hat0": 0.5 + 1.01 * edge})
+    assert rb.invalid("unobservable", inside) == ""
+    assert rb.invalid("unobservable", outside) != ""
+    config = rb.sample_config("unobservable", {"controller.u_max": 3.5})
+    assert config["controller"]["u_min"] == -3.5
+
+
+def test_the_study_claims_are_those_its_cases_decide():
+    """The PBR study runs the particle filters (three FINDINGs read them) but leaves out the
+    PF-vs-UKF timing; section 5.4's study evaluates every claim of the experiment."""
+    from empc_cli.core.runner import claims
+
+    pbr = {c.id for c in rb.experiment_claims("pbr")}
+    assert {"pbr-pfpar-mse-below-ekf", "pbr-pf-mse-near-ukf", "pbr-pfpar-mu-toward-true"} <= pbr
+    assert "pbr-pf-costlier-than-ukf" not in pbr
+    unobs = {c.id for c in claims() if c.experiment == "unobservable"}
+    assert {c.id for c in rb.experiment_claims("unobservable")} == unobs
+    finding = [c for c in claims() if not c.expected and c.experiment in rb.ROBUST_CASES]
+    assert all(rb.not_studied(c) == "" for c in finding)
 
 
 def test_auv_default_is_non_minimum_phase():
@@ -142,9 +171,9 @@ def test_summary_finds_a_planted_dependence(tmp_path):
 
 def test_unknown_study_and_no_priors():
     with pytest.raises(EmpcError, match="no robustness study"):
-        rb.run_robustness("unobservable", 2, 1, Path("unused"), None, None)  # type: ignore[arg-type]
+        rb.run_robustness("receding", 2, 1, Path("unused"), None, None)  # type: ignore[arg-type]
     with pytest.raises(EmpcError, match="no \\[priors\\]"):
-        rb.priors("unobservable")
+        rb.priors("receding")
 
 
 def test_cli_bad_samples_is_one_line_exit_2():
@@ -225,6 +254,29 @@ def test_stale_rows_are_named_and_left_out(tmp_path):
     assert status == rb.Status(3, 1, 4, 2)
     assert "1 sets STALE" in rb.study_lines(tmp_path)[0]
     assert (rb.summarise(tmp_path, "pe-mpc")["sets"] == 3).all()
+
+
+def test_rows_on_other_cases_are_rerun_not_kept(tmp_path):
+    """A row evaluated on other cases (another ``cases`` digest, or a row without one that
+    lacks a claim of the study: the study gained a case) is outdated: its set is left out and
+    counted, and the next run reruns it (the working table marks it failed); rows on the
+    current cases are kept."""
+    _planted_study(tmp_path)
+    table = rb.table_path(tmp_path, "pe-mpc")
+    assert rb._retire_outdated(tmp_path, "pe-mpc") == 0  # every claim present: current
+    frame = rb._read_rows(rb.rows_path(tmp_path, "pe-mpc"))
+    claim = rb.experiment_claims("pe-mpc")[0].id
+    frame["cases"] = frame["cases"].astype(object)  # blank: rows written without a digest
+    frame.loc[frame["set"] == 0, "cases"] = "0" * 16  # set 0: another case list
+    frame.loc[frame["set"] == 1, f"holds:{claim}"] = math.nan  # set 1: no value, no digest
+    frame.loc[frame["set"] == 2, "cases"] = rb.cases_digest("pe-mpc")
+    frame.loc[frame["set"] == 2, f"holds:{claim}"] = math.nan  # a predicate that raised
+    frame.to_csv(rb.rows_path(tmp_path, "pe-mpc"), index=False)
+    assert rb.study_status(tmp_path, "pe-mpc") == rb.Status(2, 2, 4, 2)
+    table.unlink()
+    rb._seed_table(tmp_path, "pe-mpc")
+    assert rb._retire_outdated(tmp_path, "pe-mpc") == 4  # sets 0 and 1, two seeds each
+    assert len(_TableWriter(table, []).finished()) == 4
 
 
 def test_a_study_resumes_from_its_exported_rows(tmp_path):

@@ -334,7 +334,11 @@ def on_current_cases(frame: pd.DataFrame, name: str) -> pd.Series:
     """Per row: it evaluated the study's current cases. Its ``cases`` is the current digest;
     a row written before rows carried one (blank ``cases``) counts when it has a value for
     every claim of the study (the cases were the same)."""
-    digest = frame["cases"].fillna("") if "cases" in frame else pd.Series("", index=frame.index)
+    digest = (
+        frame["cases"].astype(object).fillna("")
+        if "cases" in frame
+        else pd.Series("", index=frame.index)
+    )
     columns = [f"holds:{c.id}" for c in experiment_claims(name)]
     complete = (
         frame[columns].notna().all(axis=1)
