@@ -163,13 +163,13 @@ def draw_one(
 
 def write_tables(results: Path, out: Path) -> list[Path]:
     """Each study's tables (table3_1, table5_3, ... when their runs exist) and the
-    robustness tables (tableS3_3, tableS4_1, tableS5_4)."""
+    robustness tables (tableS3_3, tableS4_1, tableS5_4, tableS5_6)."""
     written = [path for exp in EXPERIMENTS.values() for path in exp.tables(results, out)]
     return written + _robust_tables(results, out)
 
 
 def _robust_tables(results: Path, out: Path) -> list[Path]:
-    """tableS3_3, tableS4_1, tableS5_4: each claim over the parameter sets of ``empc
+    """tableS3_3, tableS4_1, tableS5_4, tableS5_6: each claim over the parameter sets of ``empc
     robustness`` (written when its table has rows)."""
     written: list[Path] = []
     for name, table_id in ROBUST_TABLES.items():

@@ -1,6 +1,6 @@
-"""Robustness figures (figS3_3, figS4_1, figS5_4) and tables (tableS3_3, tableS4_1, tableS5_4):
-per claim, the share of plausible parameter sets on which the thesis's statement holds
-(``empc robustness``; rows from ``runs.robustness.summarise``)."""
+"""Robustness figures (figS3_3, figS4_1, figS5_4, figS5_5) and tables (tableS3_3, tableS4_1,
+tableS5_4, tableS5_6): per claim, the share of plausible parameter sets on which the thesis's
+statement holds (``empc robustness``; rows from ``runs.robustness.summarise``)."""
 
 from __future__ import annotations
 
