@@ -256,14 +256,13 @@ def test_stale_rows_are_named_and_left_out(tmp_path):
     assert (rb.summarise(tmp_path, "pe-mpc")["sets"] == 3).all()
 
 
-def test_rows_on_other_cases_are_rerun_not_kept(tmp_path):
-    """A row evaluated on other cases (another ``cases`` digest, or a row without one that
-    lacks a claim of the study: the study gained a case) is outdated: its set is left out and
-    counted, and the next run reruns it (the working table marks it failed); rows on the
-    current cases are kept."""
+def test_rows_on_other_cases_are_rerun_and_serve_their_claims(tmp_path):
+    """A row run on other cases (another ``cases`` digest, or a row without one that lacks a
+    claim of the study: the study gained a case) is rerun by the next study; until then a
+    set counts for a claim only where every seed has its value. A row on the current cases
+    whose predicate raised (NaN) is not rerun."""
     _planted_study(tmp_path)
-    table = rb.table_path(tmp_path, "pe-mpc")
-    assert rb._retire_outdated(tmp_path, "pe-mpc") == 0  # every claim present: current
+    assert rb._outdated(tmp_path, "pe-mpc") == frozenset()  # every claim present: current
     frame = rb._read_rows(rb.rows_path(tmp_path, "pe-mpc"))
     claim = rb.experiment_claims("pe-mpc")[0].id
     frame["cases"] = frame["cases"].astype(object)  # blank: rows written without a digest
@@ -272,11 +271,13 @@ def test_rows_on_other_cases_are_rerun_not_kept(tmp_path):
     frame.loc[frame["set"] == 2, "cases"] = rb.cases_digest("pe-mpc")
     frame.loc[frame["set"] == 2, f"holds:{claim}"] = math.nan  # a predicate that raised
     frame.to_csv(rb.rows_path(tmp_path, "pe-mpc"), index=False)
-    assert rb.study_status(tmp_path, "pe-mpc") == rb.Status(2, 2, 4, 2)
-    table.unlink()
+    assert rb.study_status(tmp_path, "pe-mpc") == rb.Status(4, 0, 4, 2, 2)
+    summary = rb.summarise(tmp_path, "pe-mpc").set_index("claim")["sets"]
+    assert summary[claim] == 2 and (summary.drop(claim) == 4).all()
+    rb.table_path(tmp_path, "pe-mpc").unlink()
     rb._seed_table(tmp_path, "pe-mpc")
-    assert rb._retire_outdated(tmp_path, "pe-mpc") == 4  # sets 0 and 1, two seeds each
-    assert len(_TableWriter(table, []).finished()) == 4
+    hashes = rb._read_rows(rb.rows_path(tmp_path, "pe-mpc")).set_index("set")["config_sha256"]
+    assert rb._outdated(tmp_path, "pe-mpc") == frozenset(hashes.loc[[0, 1]])
 
 
 def test_a_study_resumes_from_its_exported_rows(tmp_path):

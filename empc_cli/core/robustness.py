@@ -348,26 +348,17 @@ def on_current_cases(frame: pd.DataFrame, name: str) -> pd.Series:
     return (digest == cases_digest(name)) | ((digest == "") & complete)
 
 
-def _retire_outdated(results: Path, name: str) -> int:
-    """Append a ``failed`` row (the last row of a hash wins) for every ``ok`` row of the
-    working table not evaluated on the current cases, so the sweep reruns it; returns how
-    many."""
+def _outdated(results: Path, name: str) -> frozenset[str]:
+    """Config hashes of the working table's ``ok`` rows not run on the current cases: the
+    sweep reruns them. Until then their values serve the claims they have (the runs of a
+    case are the same for the same config), and a set counts for a claim only where every
+    seed has a value for it (:func:`outcomes`)."""
     table = table_path(results, name)
     if not table.exists():
-        return 0
+        return frozenset()
     frame = read_table(table)
     old = frame[(frame["status"] == "ok") & ~on_current_cases(frame, name)]
-    if old.empty:
-        return 0
-    measured = [c for c in frame.columns if c.startswith(("holds:", "value:"))]
-    writer = _TableWriter(table, [c for c in frame.columns if c not in (*FIXED, *measured)])
-    for row in old.to_dict("records"):
-        writer.add(
-            {**row, **dict.fromkeys(measured, math.nan)}
-            | {"status": "failed", "error": "outdated: evaluated on other cases", "cases": ""}
-        )
-    writer.flush()
-    return len(old)
+    return frozenset(old["config_sha256"])
 
 
 # ---- files ----
@@ -496,7 +487,7 @@ def run_robustness(
     des = design(name, samples)
     table_path(results, name).parent.mkdir(parents=True, exist_ok=True)
     _seed_table(results, name)
-    _retire_outdated(results, name)
+    redo = _outdated(results, name)
     start, counts = time.perf_counter(), (0, 0, 0)
     previous = _stop_on_sigterm()
     try:
@@ -509,6 +500,7 @@ def run_robustness(
             task=claim_row,
             flush_every=1,
             resolve_point=sample_config,
+            redo=redo,
         )
     finally:
         invocation = {
@@ -569,12 +561,14 @@ def read_meta(results: Path, name: str) -> dict[str, Any] | None:
 class Status:
     """How much of a recorded study the analysis uses: sets of the design finished (every
     seed ``ok`` and current), sets whose rows are stale (config hash no longer what the
-    current spec, priors and code give), and the design's size."""
+    current spec, priors and code give), the design's size, and finished sets with rows run
+    on earlier cases (they count for the claims those rows evaluated)."""
 
     finished: int
     stale: int
     samples: int
     seeds: int
+    earlier_cases: int = 0
 
     def text(self, name: str) -> str:
         stale = (
@@ -583,7 +577,15 @@ class Status:
             if self.stale
             else ""
         )
-        return f"{self.finished} of {self.samples} sets x {self.seeds} seeds finished{stale}"
+        earlier = (
+            f"; {self.earlier_cases} of them with rows run on earlier cases (counted for "
+            f"the claims those rows evaluated; 'empc robustness {name}' reruns them)"
+            if self.earlier_cases
+            else ""
+        )
+        return (
+            f"{self.finished} of {self.samples} sets x {self.seeds} seeds finished{earlier}{stale}"
+        )
 
 
 def label(share: float) -> str:
@@ -624,13 +626,11 @@ def _outcomes(
         stale = int(frame.loc[~is_fresh, "set"].nunique())
         frame = frame[is_fresh].copy()
         frame["set"] = frame["config_sha256"].map(where)  # its index in the current design
-    outdated = (frame["status"] == "ok") & ~on_current_cases(frame, name)
-    stale += int(frame.loc[outdated, "set"].nunique())
-    frame = frame[~outdated]
     ok = frame[frame["status"] == "ok"].sort_values(["set", "run.seed"])
     complete = ok.groupby("set")["run.seed"].nunique()
     sets = sorted(int(i) for i in complete[complete == seeds].index)
-    status = Status(len(sets), stale, samples, seeds)
+    earlier = ok.loc[ok["set"].isin(sets) & ~on_current_cases(ok, name), "set"].nunique()
+    status = Status(len(sets), stale, samples, seeds, int(earlier))
     records = []
     claims = [c for c in experiment_claims(name) if f"holds:{c.id}" in ok]
     for index, mine in ok[ok["set"].isin(sets)].groupby("set"):

@@ -311,8 +311,10 @@ def run_metrics_sweep(
     task: Callable[[str, dict[str, Any], dict[str, Any]], dict[str, Any]] = metric_row,
     flush_every: int = 50,
     resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
+    redo: frozenset[str] = frozenset(),
 ) -> tuple[int, int, int]:
-    """One row per point appended to ``table``; points with an ``ok`` row are not rerun.
+    """One row per point appended to ``table``; points with an ``ok`` row are not rerun
+    (except the config hashes in ``redo``: their new row replaces the old one).
 
     ``resolve_point(name, point)`` makes a point's config (default: the spec with the
     point's dotted-key overrides).
@@ -322,7 +324,7 @@ def run_metrics_sweep(
     that is more (each append rewrites the table, so a long sweep makes O(log n) appends).
     Returns (rows written and verified on disk, rows kept, failed rows written).
     """
-    sweep = MetricsSweep(name, points, table, progress, task, flush_every, resolve_point)
+    sweep = MetricsSweep(name, points, table, progress, task, flush_every, resolve_point, redo)
     try:
         engine.run(sweep.tasks)
     finally:
@@ -345,11 +347,12 @@ class MetricsSweep:
         task: Callable[[str, dict[str, Any], dict[str, Any]], dict[str, Any]] = metric_row,
         flush_every: int = 50,
         resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
+        redo: frozenset[str] = frozenset(),
     ) -> None:
         experiment(name)
         configs = [resolve_point(name, p) for p in points]
         self.writer = _TableWriter(table, sorted({k for p in points for k in p}))
-        done = self.writer.finished()
+        done = self.writer.finished() - redo
         todo = [
             (p, c, sha)
             for p, c in zip(points, configs, strict=True)
