@@ -88,10 +88,18 @@ def front_page(results: Path) -> str:
     studied = sum(counts.values())
     statuses = {n: study_status(results, n) for n in ROBUST_CASES}
     sizes = ", ".join(
-        f"{n}: {s.finished} sets x {s.seeds} seeds" + (f", {s.stale} sets STALE" if s.stale else "")
+        f"{n}: {s.finished} sets x {s.seeds} seeds"
+        + (f" ({s.earlier_cases} of them on earlier cases)" if s.earlier_cases else "")
+        + (f", {s.stale} sets STALE" if s.stale else "")
         if s
         else f"{n}: not run"
         for n, s in statuses.items()
+    )
+    outside = [c.id for c, lbl in zip(findings, found, strict=True) if lbl is None]
+    rest = (
+        f"{len(outside)} are outside the studies ({', '.join(outside)})"
+        if outside
+        else "every one is evaluated by a study"
     )
     if not studied:
         return f"No robustness study is recorded yet (`make robustness`); {len(findings)} FINDINGs."
@@ -99,9 +107,8 @@ def front_page(results: Path) -> str:
         f"Of the {len(findings)} claims recorded as FINDINGs, **{counts[LABELS[2]]} are "
         f"structural** (the thesis's statement holds on at most 10 % of the plausible parameter "
         f"sets), **{counts[LABELS[1]]} calibration-dependent** and {counts[LABELS[0]]} hold "
-        f"robustly on the plausible sets (a finding of our calibration only); "
-        f"{len(findings) - studied} are outside the studies (timing, particle filters, section "
-        f"5.4). Studies ({sizes}): [docs/robustness.md](docs/robustness.md#results)."
+        f"robustly on the plausible sets (a finding of our calibration only); {rest}. "
+        f"Studies ({sizes}): [docs/robustness.md](docs/robustness.md#results)."
     )
 
 
