@@ -49,8 +49,11 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check empc_cli tests benchmarks examples
 	$(BIN)/python tests/test_layers.py
 
+## The committed robustness studies are copied in, so each FINDING carries its label and share.
 check-ci: $(STAMP)
 	rm -rf build/ci-results
+	mkdir -p build/ci-results/robustness
+	cp results/robustness/*.csv results/robustness/*.json build/ci-results/robustness/
 	$(BIN)/empc check --seeds $(CI_SEEDS) --results build/ci-results --quiet --json --baseline
 
 ## Regenerate the committed metric baseline from fresh runs (never edit it by hand).

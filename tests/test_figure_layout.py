@@ -10,6 +10,7 @@ from __future__ import annotations
 from functools import cache
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
@@ -153,6 +154,7 @@ def test_figure_layout(fig_id: str, scratch: Path) -> None:
     problems = layout_problems(fig)
     assert not problems, problems
     title = fig._suptitle.get_text() if fig._suptitle is not None else ""
+    plt.close(fig)  # 70 figures: pyplot would keep every one open
     assert title.startswith(f"Figure {style.figure_number(fig_id)}: "), title
 
 
