@@ -174,3 +174,27 @@ def test_guard_finite_passes_finite_values_whose_sum_overflows() -> None:
 
     with np.errstate(over="ignore"):
         _guard_finite(7, x=np.full(3, 1e308), cost=2, u=[1.0])
+
+
+def test_a_diverging_run_stops_with_the_guard_and_no_numpy_warning() -> None:
+    import warnings
+
+    from empc_cli.core.loop import simulate
+    from empc_cli.errors import RunFailed
+
+    class CubingPlant:  # x^3 overflows to inf from 1e200 on the first step
+        def measure(self, x, k, rng):
+            return x
+
+        def step(self, x, u, k, rng):
+            return x**3
+
+    class ZeroInput:
+        def control(self, x_hat, k):
+            return np.zeros(1), {}
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(RunFailed, match="non-finite x at step 1"):
+            simulate(CubingPlant(), ZeroInput(), np.array([1e200]), 5, np.random.default_rng(0))
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]

@@ -89,7 +89,24 @@ def simulate(
     estimator: Estimator | None = None,
     hooks: list[StepHook] | None = None,
 ) -> LoopResult:
-    """Run ``steps`` closed-loop steps from ``x0``; ``hooks`` run after each step."""
+    """Run ``steps`` closed-loop steps from ``x0``; ``hooks`` run after each step.
+
+    numpy's overflow / invalid / divide warnings are off inside the loop: a diverging run is
+    stopped at its first non-finite value by ``_guard_finite``, whose one-line message names
+    it, instead of numpy's two-line warning printed beside that message."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _simulate(plant, controller, x0, steps, rng, estimator, hooks)
+
+
+def _simulate(
+    plant: Plant,
+    controller: Controller,
+    x0: np.ndarray,
+    steps: int,
+    rng: np.random.Generator,
+    estimator: Estimator | None,
+    hooks: list[StepHook] | None,
+) -> LoopResult:
     rec = Recorder(steps)
     x = np.array(x0, dtype=float)
     known_x = bool(np.all(np.isfinite(x)))  # a data replay has no true state (x is NaN)
