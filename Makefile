@@ -83,4 +83,4 @@ docs: $(STAMP)
 
 clean:
 	rm -rf build results/traces results/figures results/tables results/index.html \
-		results/REPORT.md results/claims.json
+		results/REPORT.md results/claims.json results/sweeps results/thesis-like
