@@ -32,6 +32,7 @@ from typing import Any
 PHASES: dict[str, float] = defaultdict(float)
 RUNS: list[tuple[Path, float]] = []
 FIGURES: dict[str, float] = defaultdict(float)
+STREAMS: list[dict[Path, Any]] = []  # the outcomes of each run stream (empc all)
 
 
 def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -61,6 +62,14 @@ def instrument() -> None:
         return outcomes
 
     engine.run_jobs = run_jobs
+    original_job_tasks = engine.job_tasks
+
+    def job_tasks(*args: Any, **kwargs: Any) -> Any:  # empc all's runs: one engine stream
+        outcomes, tasks = original_job_tasks(*args, **kwargs)
+        STREAMS.append(outcomes)  # filled in place as the stream's tasks finish
+        return outcomes, tasks
+
+    engine.job_tasks = job_tasks
     ledger.run_jobs = timed("claims: trace check / runs", run_jobs)
     sweep.run_jobs = run_jobs
     sweep.run_metrics_sweep = timed("sweeps (metrics-only tables)", sweep.run_metrics_sweep)
@@ -152,17 +161,22 @@ def main() -> None:
     for name, seconds in PHASES.items():
         print(f"{name} | {seconds:.1f}")
     per: dict[str, list[float]] = defaultdict(list)
-    for path, seconds in RUNS:
+    streamed = [(o.path, o.seconds) for outs in STREAMS for o in outs.values() if not o.skipped]
+    for path, seconds in [*RUNS, *streamed]:
         per[family(path)].append(seconds)
     runs_total = sum(sum(v) for v in per.values())
-    print(f"\ntraces run: {len(RUNS)}, {runs_total:.1f} s of run time (summed over workers)")
+    n_runs = len(RUNS) + len(streamed)
+    print(f"\ntraces run: {n_runs}, {runs_total:.1f} s of run time (summed over workers)")
     print("\nexperiment/case | runs | total s | median s")
     for name, secs in sorted(per.items(), key=lambda kv: -sum(kv[1])):
         print(f"{name} | {len(secs)} | {sum(secs):.1f} | {statistics.median(secs):.2f}")
     print("\nsweep table rows | rows | total s | median s")
     for name, n, tot, med in sweep_rows(args.results):
         print(f"{name} | {n} | {tot:.1f} | {med:.2f}")
-    print(f"\nfigures drawn: {len(FIGURES)}, {sum(FIGURES.values()):.1f} s; slowest:")
+    print(
+        f"\nfigures drawn in this process: {len(FIGURES)}, {sum(FIGURES.values()):.1f} s "
+        "(figures drawn by the workers are not timed here; --workers 0 draws them here); slowest:"
+    )
     for fig_id, seconds in sorted(FIGURES.items(), key=lambda kv: -kv[1])[:12]:
         print(f"{fig_id} | {seconds:.2f}")
     sys.stdout.flush()
