@@ -141,18 +141,26 @@ def _no_rows(nu: int) -> FloatArray:
     return np.zeros((0, nu))
 
 
+def _daqp_sense(nu: int, active: IntArray | None) -> IntArray:
+    """DAQP's ``sense`` of the nu bounds: 0 inequality (bounds only, so A has no rows), or
+    the warm start's 1 / 3 (start active at the upper / lower bound). DAQP copies it."""
+    return np.zeros(nu, dtype=np.intc) if active is None else np.asarray(active, dtype=np.intc)
+
+
+def _daqp_outcome(exitflag: int, info: dict) -> tuple[Status, int, IntArray]:
+    """Status, iterations and the optimal active bounds (module docstring) of a DAQP solve."""
+    lam = info["lam"]
+    optimum = (lam > 0).astype(np.intc)  # ACTIVE_UPPER where lam > 0
+    optimum[lam < 0] = ACTIVE_LOWER
+    return _DAQP_STATUS.get(exitflag, Status.SOLVER_ERROR), int(info["iterations"]), optimum
+
+
 def _solve_daqp(
     H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, active: IntArray | None = None
 ) -> tuple[FloatArray, Status, int, IntArray]:
     nu = g.shape[0]
-    # sense 0: inequality (bounds only, so A has no rows); 1 / 3: start active (warm start)
-    sense = np.zeros(nu, dtype=np.intc) if active is None else np.array(active, dtype=np.intc)
-    u, _, exitflag, info = daqp.solve(H, g, _no_rows(nu), ub, lb, sense)
-    lam = info["lam"]
-    optimum = (lam > 0).astype(np.intc)  # ACTIVE_UPPER where lam > 0
-    optimum[lam < 0] = ACTIVE_LOWER
-    status = _DAQP_STATUS.get(exitflag, Status.SOLVER_ERROR)
-    return u, status, int(info["iterations"]), optimum
+    u, _, exitflag, info = daqp.solve(H, g, _no_rows(nu), ub, lb, _daqp_sense(nu, active))
+    return (u, *_daqp_outcome(exitflag, info))
 
 
 def _upper_csc(H: FloatArray) -> sparse.csc_matrix:
@@ -293,7 +301,7 @@ class DaqpBoxQP:
         self, g: FloatArray, active: IntArray | None, same: bool
     ) -> tuple[FloatArray | None, Status, int, IntArray | None]:
         nu = self.lb.size
-        sense = np.zeros(nu, dtype=np.intc) if active is None else np.asarray(active, np.intc)
+        sense = _daqp_sense(nu, active)
         if not same:
             u, _, exitflag, info = daqp.solve(self._H, g, _no_rows(nu), self.ub, self.lb, sense)
         else:
@@ -306,10 +314,7 @@ class DaqpBoxQP:
                 self._model = None
                 return None, _DAQP_STATUS.get(flag, Status.SOLVER_ERROR), 0, None
             u, _, exitflag, info = self._model.solve()
-        lam = info["lam"]
-        optimum = (lam > 0).astype(np.intc)  # ACTIVE_UPPER where lam > 0
-        optimum[lam < 0] = ACTIVE_LOWER
-        return u, _DAQP_STATUS.get(exitflag, Status.SOLVER_ERROR), int(info["iterations"]), optimum
+        return (u, *_daqp_outcome(exitflag, info))
 
 
 class ClarabelBoxQP:

@@ -203,9 +203,12 @@ def metric_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict
         metrics = {}
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:ERROR_CHARS])
     row["wall_s"] = time.perf_counter() - start
-    for key, value in metrics.items():
-        row[key] = value if isinstance(value, str) else float(value)
-    return row
+    return row | metric_columns(metrics)
+
+
+def metric_columns(metrics: dict[str, Any]) -> dict[str, Any]:
+    """A run's metrics as table columns: strings as they are, every other value a float."""
+    return {k: v if isinstance(v, str) else float(v) for k, v in metrics.items()}
 
 
 def _read_rows(path: Path) -> pd.DataFrame:
@@ -387,9 +390,7 @@ class MetricsSweep:
         for point, sha, path in self.from_traces:
             row: dict[str, Any] = {**point, "config_sha256": sha, "status": "ok", "error": ""}
             row["wall_s"] = seconds(path)
-            for key, value in read_trace(path).metrics.items():
-                row[key] = value if isinstance(value, str) else float(value)
-            self.writer.add(row)
+            self.writer.add(row | metric_columns(read_trace(path).metrics))
             if self.progress is not None and self.bar is not None:
                 self.progress.advance(self.bar)
         self.from_traces = []
