@@ -15,7 +15,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from .kalman import FloatArray, as_matrix, as_vector, measurement_missing
+from .ekf import kalman_gain
+from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
 
 # f(X, u, W) -> X_next and h(X, V) -> Y on particles stacked as rows, shape (N, n).
 BatchTransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]
@@ -79,17 +80,15 @@ def reweight(
     Weights times the Gaussian likelihood of ``y`` given the particles' predicted
     measurements ``Y`` (rows), shifted by the largest log weight before exp (a weight that
     underflowed to 0 stays 0); the gain is cov(x, y) cov(y)^-1 of the prior particles (one
-    measurement: cov(y) is 1 x 1 and the solve a division). Compiled (numba, cached) from
-    these numpy lines; ``reweight.py_func`` runs them as numpy, the tests' reference.
+    measurement: cov(y) is 1 x 1 and the solve a division, :func:`kalman_gain`). Compiled
+    (numba, cached) from these numpy lines; ``reweight.py_func`` runs them as numpy, the
+    tests' reference.
     """
     y_mean = weights @ Y
     dx, dy = particles - x_hat, Y - y_mean
     P_xy = (dx.T * weights) @ dy
     P_yy = (dy.T * weights) @ dy + R_v
-    if P_yy.shape == (1, 1):
-        gain = P_xy / P_yy[0, 0]
-    else:
-        gain = np.linalg.solve(P_yy.T, P_xy.T).T
+    gain = kalman_gain(P_xy, P_yy)
     innov = y - Y
     log_lik = -0.5 * np.sum((innov @ R_inv) * innov, axis=1)
     log_w = np.log(weights) + log_lik
@@ -105,7 +104,7 @@ def weighted_moments(weights: np.ndarray, particles: np.ndarray) -> tuple[np.nda
     x_hat = weights @ particles
     dev = particles - x_hat
     P = (dev.T * weights) @ dev
-    return x_hat, 0.5 * (P + P.T)  # kalman.symmetrise
+    return x_hat, symmetrise(P)
 
 
 class ParticleFilter:
