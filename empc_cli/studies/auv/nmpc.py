@@ -43,11 +43,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from empc_cli.control.condensed import CondensedQP, cond_hessians, condense_rows, weight_root
-from empc_cli.control.qp import DaqpBoxQP, QPResult, solve_box_qp
+from empc_cli.control.qp import DaqpBoxQP
 from empc_cli.control.status import Status, StepResult
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv.mpc import (
     Array,
+    AuvMpc,
     MpcSettings,
     shifted,
     stage_weight,
@@ -131,11 +132,8 @@ class AuvNmpc:
         z0 = x_hat[1:]
         return condense_rows(rows, z0, float(z0 @ self.Q @ z0), self.R, self.lb, self.ub)
 
-    def solve_qp(self, qp: CondensedQP, active: np.ndarray | None) -> QPResult:
-        """The configured solver on ``qp``, as :meth:`AuvMpc.solve_qp`."""
-        if self._daqp is not None:
-            return self._daqp.solve(qp.H, qp.g, active)
-        return solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
+    # the configured solver on a QP (DAQP: one DaqpBoxQP for the run, warm started), as C3's
+    solve_qp = AuvMpc.solve_qp
 
     def hessian_conditions(self) -> Array:
         """cond(H) (3.40) of the first QP of every ``control`` call so far, in call order."""
