@@ -58,6 +58,9 @@ RC = {
 }
 
 
+_NO_LAYOUT = {"figure.autolayout": False, "figure.constrained_layout.use": False}
+
+
 def new_figure(nrows: int, ncols: int = 1, height_in: float | None = None) -> tuple[Figure, list]:
     """A figure of thesis text width (6.3 in) with ``nrows x ncols`` axes, flattened."""
     with plt.rc_context(RC):
@@ -121,9 +124,10 @@ def legend_covers_data(ax: Axes) -> bool:
 def finish(fig: Figure) -> Figure:
     """Apply the layout rules of the module docstring to a drawn figure.
 
-    Titles are wrapped first (that changes the layout), then legends are checked on the final
+    Titles are wrapped first (that changes the layout; :func:`_wrap_to` draws after each
+    change, so the figure is laid out for its final texts), then legends are checked on that
     layout; a legend placed by ``loc="best"`` is placed anew at every draw, so the check is
-    repeated until nothing moves.
+    repeated after each move until nothing moves.
     """
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
@@ -133,8 +137,9 @@ def finish(fig: Figure) -> Figure:
         for t in (ax.title, ax._left_title, ax._right_title):
             if t.get_text():
                 _wrap_to(t, ax.bbox.width, renderer, fig)
-    for _ in range(3):
-        fig.draw_without_rendering()
+    for attempt in range(3):
+        if attempt:  # the layout after a move (the first check sees the last draw above)
+            fig.draw_without_rendering()
         covering = [ax for ax in fig.axes if legend_covers_data(ax)]
         if not covering:
             break
@@ -164,9 +169,11 @@ def save(fig: Figure, out_dir: Path, fig_id: str) -> list[Path]:
     paths = [out_dir / f"{fig_id}.{ext}" for ext in ("png", "pdf")]
     with plt.rc_context(RC):
         finish(fig)
-        # finish's last draw laid the figure out; keep that layout for both files instead of
-        # running the constrained layout twice more (measured: ~20 % of the save time)
-        fig.set_layout_engine("none")
+    # finish's last draw laid the figure out; keep that layout for both files. No layout
+    # engine at all (not "none", whose placeholder engine makes savefig draw the figure once
+    # more before printing it): each file is one draw (docs/performance.md, "Figures").
+    with plt.rc_context({**RC, **_NO_LAYOUT}):
+        fig.set_layout_engine(None)
         for p in paths:
             fig.savefig(p, dpi=DPI)
     plt.close(fig)
