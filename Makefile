@@ -19,6 +19,7 @@ $(STAMP): pyproject.toml setup.py empc_cli/studies/pbr/_rk4_simd.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/empc warm --quiet  # numba's kernel cache and matplotlib's font cache, once
 	touch $(STAMP)
 
 ## Every run (finished ones kept), every figure and table, the claim ledger, the report

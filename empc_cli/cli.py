@@ -771,6 +771,28 @@ def diff(
 
 
 @app.command()
+def warm(quiet: Quiet = False) -> None:
+    """Fill the once-per-machine caches: compile the numba kernels (cache=True) by running
+    once every figure case of the studies that have such kernels (traces discarded), and
+    build matplotlib's font cache. make venv runs it, so a first build does not pay them
+    (docs/performance.md)."""
+    from empc_cli.api import run
+    from empc_cli.report import style  # noqa: F401  (imports matplotlib: its font cache)
+
+    start = time.perf_counter()
+    studies = [exp for exp in EXPERIMENTS.values() if exp.numba_kernels]
+    jobs = [(exp.name, case) for exp in studies for case in exp.cases]
+    with progress_bar(quiet) as bar:
+        task = bar.add_task("warm: compiled kernels", total=len(jobs)) if bar else None
+        for name, case in jobs:
+            run(name, case)
+            if bar is not None and task is not None:
+                bar.advance(task)
+    if not quiet:
+        typer.echo(f"warm: {len(jobs)} runs, {time.perf_counter() - start:.1f} s")
+
+
+@app.command()
 def version() -> None:
     """Print the empc version."""
     typer.echo(__version__)

@@ -99,6 +99,22 @@ def test_list_names_figures():
     assert res.returncode == 0 and "fig5_06" in res.stdout and "fig5_07" in res.stdout
 
 
+def test_warm_runs_the_figure_cases_of_the_studies_with_numba_kernels(monkeypatch, tmp_path):
+    # make venv runs `empc warm` to fill numba's kernel cache; it runs each figure case of
+    # the studies that declare numba kernels, and writes no trace
+    import empc_cli.api
+    from empc_cli.core.runner import EXPERIMENTS
+
+    calls: list[tuple[str, str]] = []
+    monkeypatch.setattr(empc_cli.api, "run", lambda name, case: calls.append((name, case)))
+    res = empc("warm", "--quiet", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    expected = [(e.name, c) for e in EXPERIMENTS.values() if e.numba_kernels for c in e.cases]
+    assert calls == expected
+    assert {name for name, _ in calls} == {"pbr", "unobservable"}
+    assert not any(tmp_path.iterdir())
+
+
 HEAVY_MODULES = ("cvxpy", "matplotlib", "dask", "distributed", "pandas", "numba", "h5py")
 
 

@@ -79,6 +79,8 @@ class Experiment:
     # 'empc robustness': values derived from drawn ones, and why a drawn set is implausible
     derive: Callable[[dict[str, Any]], dict[str, Any]] | None = None
     invalid: Callable[[dict[str, Any]], str] | None = None
+    # its runs compile numba kernels into their on-disk cache: 'empc warm' runs its figure cases
+    numba_kernels: bool = False
 
 
 STUDIES_PACKAGE = "empc_cli.studies"

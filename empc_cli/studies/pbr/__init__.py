@@ -49,6 +49,7 @@ def experiment() -> Experiment:
     return Experiment(
         name=NAME,
         title=TITLE,
+        numba_kernels=True,
         invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
         run=run.run,

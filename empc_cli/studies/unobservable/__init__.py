@@ -40,6 +40,7 @@ def experiment() -> Experiment:
     return Experiment(
         name=NAME,
         title=TITLE,
+        numba_kernels=True,
         derive=robustness.derive,
         invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
