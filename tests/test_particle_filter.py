@@ -149,7 +149,7 @@ def test_constraint_applies_to_prior_and_propagation_only():
 def test_compiled_reweight_and_moments_equal_their_numpy_source(n_y):
     # reweight and weighted_moments are numba-compiled from numpy lines; .py_func runs those
     # lines as numpy (the reference): equal to 1e-12, a weight that underflowed to 0 included
-    from empc_cli.estimation.particle import reweight, weighted_moments
+    from empc_cli.estimation.particle import measurement_update, reweight, weighted_moments
 
     rng = np.random.default_rng(8)
     n = 500
@@ -171,3 +171,36 @@ def test_compiled_reweight_and_moments_equal_their_numpy_source(n_y):
     np.testing.assert_allclose(w, w_ref, rtol=1e-12, atol=1e-300)
     np.testing.assert_allclose(gain, gain_ref, rtol=1e-12, atol=1e-15)
     assert np.all(w[:3] == 0.0) and abs(w.sum() - 1.0) < 1e-12 and w.max() > 2.0 / n
+    # the one-call update: its parts' numbers (bitwise), and its numpy source to 1e-12
+    w2, gain2, ess, x2, P2 = measurement_update(particles, weights, Y, y, R_v, R_inv)
+    x_post, P_post = weighted_moments(w, particles)
+    for got, part in ((w2, w), (gain2, gain), (x2, x_post), (P2, P_post)):
+        np.testing.assert_array_equal(got, part)
+    assert ess == pytest.approx(1.0 / np.sum(w**2), rel=1e-14)  # numba's sum, not numpy's
+    with np.errstate(divide="ignore"):
+        ref = measurement_update.py_func(particles, weights, Y, y, R_v, R_inv)
+    for got, want in zip((w2, gain2, ess, x2, P2), ref, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-300)
+
+
+def test_diagonal_noise_factor_scales_the_draws_to_the_same_numbers():
+    # Q_W is diagonal: predict multiplies the draws by the standard deviations; the matmul with
+    # the Cholesky factor (the general path) gives the same particles, bit for bit
+    scaled, product = _pf(2000, 4), _pf(2000, 4)
+    assert scaled._Q_sd is not None
+    product._Q_sd = None
+    for k, u in enumerate(_record()[0]):
+        for pf in (scaled, product):
+            pf.predict(u)
+        np.testing.assert_array_equal(scaled.particles, product.particles, err_msg=f"step {k}")
+
+
+def test_moments_after_predict_are_those_of_the_propagated_cloud():
+    from empc_cli.estimation.particle import weighted_moments
+
+    pf = _pf(500, 2)
+    pf.update(np.array([0.3]))
+    pf.predict(np.array([1.0]))
+    x_hat, P = weighted_moments(pf.weights, pf.particles)
+    np.testing.assert_array_equal(pf.x_hat, x_hat)
+    np.testing.assert_array_equal(pf.P, P)

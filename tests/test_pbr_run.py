@@ -230,6 +230,18 @@ def test_particle_filter_run_is_deterministic_for_a_seed():
     np.testing.assert_array_equal(a.y.values, other.y.values)  # same data set
 
 
+def test_particle_floor_is_numpys_maximum_on_the_first_column():
+    # the compiled floor of the PF's particles against its numpy form, a NaN and ties included
+    Z = np.random.default_rng(1).normal(0.3, 0.5, size=(400, 3))
+    Z[[0, 5], 0], Z[7, 0], Z[9, 1] = np.nan, 0.2, -5.0
+    want = Z.copy()
+    want[:, 0] = np.maximum(want[:, 0], 0.2)
+    got = pbr._floor_first_column(Z, 0.2)
+    assert got is Z  # in place
+    np.testing.assert_array_equal(got, want)
+    assert np.isnan(got[0, 0]) and got[9, 1] == -5.0
+
+
 def test_particle_filters_are_finite_positive_and_learn_mu_max():
     # X_hat0 = 0.3 with sd 1: a third of the prior lies below the floor before projection
     pf = _pf_run("pf", **{"continuous.X_hat0": 0.3})

@@ -107,6 +107,29 @@ def weighted_moments(weights: np.ndarray, particles: np.ndarray) -> tuple[np.nda
     return x_hat, symmetrise(P)
 
 
+@njit(cache=True)
+def measurement_update(
+    particles: np.ndarray,
+    weights: np.ndarray,
+    Y: np.ndarray,
+    y: np.ndarray,
+    R_v: np.ndarray,
+    R_inv: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
+    """One compiled call per update: the prior mean, :func:`reweight`, the effective sample
+    size 1 / sum w_i^2 and the posterior moments (new weights, gain, ESS, x_hat, P).
+
+    The prior's covariance is not needed (:func:`reweight` takes its mean only); the
+    posterior moments are those of the reweighted cloud, recomputed by the caller when it
+    resamples. ``measurement_update.py_func``: the same lines as numpy, the tests' reference.
+    """
+    x_prior = weights @ particles  # the mean of weighted_moments, the same product
+    w, gain = reweight(particles, weights, x_prior, Y, y, R_v, R_inv)
+    ess = 1.0 / np.sum(w * w)
+    x_hat, P = weighted_moments(w, particles)
+    return w, gain, ess, x_hat, P
+
+
 class ParticleFilter:
     """Bootstrap particle filter with the KF/EKF/UKF interface.
 
@@ -162,8 +185,13 @@ class ParticleFilter:
         self.n_particles, self.resample_threshold, self.rng = n_particles, resample_threshold, rng
         self._R_inv = np.linalg.inv(self.R_v)
         self._Q_chol = np.linalg.cholesky(self.Q_w)
+        # a diagonal Q_w: the draws times the standard deviations, the same numbers as the
+        # product with the diagonal factor (its zeros add exact zeros), without the matmul
+        diagonal = not np.any(self._Q_chol - np.diag(np.diag(self._Q_chol)))
+        self._Q_sd = np.diag(self._Q_chol).copy() if diagonal else None
         self.constrain = constrain
         x0 = as_vector(x0)
+        self._V0 = np.zeros((1, self.R_v.shape[0]))  # h's noise argument, zero
         self.particles = self._constrained(
             rng.multivariate_normal(x0, as_matrix(P0), size=n_particles)
         )
@@ -171,17 +199,33 @@ class ParticleFilter:
         # compile or load the kernels before the first step
         _systematic_indices(self.weights, 0.5)
         y0 = np.zeros(self.R_v.shape[0])
-        reweight(self.particles, self.weights, x0, np.zeros((n_particles, y0.size)), y0,
-                 self.R_v, self._R_inv)  # fmt: skip
+        measurement_update(self.particles, self.weights, np.zeros((n_particles, y0.size)), y0,
+                           self.R_v, self._R_inv)  # fmt: skip
         self.resample_count = 0
         self.gain = np.zeros((x0.size, self.R_v.shape[0]))
-        self._moments()
+        self._x_hat: FloatArray | None = None  # moments of the cloud, computed when first read
+        self._P: FloatArray | None = None
 
     def _constrained(self, X: FloatArray) -> FloatArray:
         return X if self.constrain is None else np.asarray(self.constrain(X), dtype=float)
 
     def _moments(self) -> None:
-        self.x_hat, self.P = weighted_moments(self.weights, self.particles)
+        self._x_hat, self._P = weighted_moments(self.weights, self.particles)
+
+    @property
+    def x_hat(self) -> FloatArray:
+        """Weighted mean of the particles (the stored array: a caller's projection of it,
+        as the PBR loop's, holds until the next update or prediction)."""
+        if self._x_hat is None:
+            self._moments()
+        return self._x_hat  # type: ignore[return-value]
+
+    @property
+    def P(self) -> FloatArray:
+        """Weighted covariance of the particles."""
+        if self._P is None:
+            self._moments()
+        return self._P  # type: ignore[return-value]
 
     @property
     def ess(self) -> float:
@@ -194,21 +238,25 @@ class ParticleFilter:
         if measurement_missing(y):
             self.gain = np.zeros_like(self.gain)
             return
-        Y = np.atleast_2d(np.asarray(self.h(self.particles, np.zeros((1, y.size))), dtype=float))
-        Y = np.ascontiguousarray(Y.reshape(self.n_particles, y.size))
-        self.weights, self.gain = reweight(
-            self.particles, self.weights, self.x_hat, Y, y, self.R_v, self._R_inv
-        )
-        if self.ess < self.resample_threshold * self.n_particles:
+        Y = np.reshape(self.h(self.particles, self._V0), (self.n_particles, y.size))
+        self.weights, self.gain, ess, self._x_hat, self._P = measurement_update(
+            self.particles, self.weights, np.ascontiguousarray(Y, dtype=float), y, self.R_v,
+            self._R_inv,
+        )  # fmt: skip
+        if ess < self.resample_threshold * self.n_particles:
             idx = systematic_resample(self.weights, self.rng)
-            self.particles = np.take(self.particles, idx, axis=0)
+            self.particles = self.particles[idx]
             self.weights = np.full(self.n_particles, 1.0 / self.n_particles)
             self.resample_count += 1
-        self._moments()
+            self._moments()
 
     def predict(self, u: ArrayLike) -> None:
         """Propagate each particle through f with its own draw w_i ~ N(0, Q_w)."""
-        W = self.rng.standard_normal((self.n_particles, self.Q_w.shape[0])) @ self._Q_chol.T
+        W = self.rng.standard_normal((self.n_particles, self.Q_w.shape[0]))
+        if self._Q_sd is None:
+            W = W @ self._Q_chol.T
+        else:
+            W *= self._Q_sd
         X = np.asarray(self.f(self.particles, as_vector(u), W), dtype=float)
         self.particles = self._constrained(X.reshape(self.n_particles, -1))
-        self._moments()
+        self._x_hat = self._P = None  # the next update takes the prior's mean itself

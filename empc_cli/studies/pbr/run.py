@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
@@ -267,8 +268,7 @@ def _particle_filter(
     est, run = config["estimator"], config["run"]
 
     def floor(Z: np.ndarray) -> np.ndarray:  # each particle: X >= X_floor (module docstring)
-        Z[:, 0] = np.maximum(Z[:, 0], z_floor)
-        return Z
+        return _floor_first_column(Z, z_floor)
 
     def h(Z: np.ndarray, V: np.ndarray) -> np.ndarray:  # (5.53c), V broadcast over rows
         return Z[:, 1:2] + V
@@ -286,6 +286,16 @@ def _particle_filter(
         rng=np.random.default_rng([int(run["seed"]), int(est["pf_stream"])]),
         constrain=floor,
     )
+
+
+@njit(cache=True)
+def _floor_first_column(Z: np.ndarray, z_floor: float) -> np.ndarray:
+    """Z[:, 0] = max(Z[:, 0], z_floor) in place, as ``np.maximum`` (a NaN stays NaN), in one
+    compiled call (numpy's column slice and maximum cost ~3.5 us a step)."""
+    for i in range(Z.shape[0]):
+        if Z[i, 0] < z_floor:
+            Z[i, 0] = z_floor
+    return Z
 
 
 def load_data(config: dict[str, Any]) -> PbrData:
