@@ -1,17 +1,20 @@
 /* The filters' transition (5.53a-b) of the photobioreactor on many rows at once, in C with
  * glibc's vector math library (libmvec): the particle filter's map (docs/performance.md).
  *
- * The arithmetic is that of the Python reference in model.py, operation for operation and in
- * the same order: growth_rate (5.48)-(5.50), rhs (5.44)-(5.46), step_rows (RK4 stage by stage)
- * and transition_rows (scaling, noise); tests/test_pbr_model.py holds this kernel to the
- * Python step to 1e-12. Built by setup.py with -O3 -fno-math-errno -ffp-contract=off
- * -fopenmp-simd: the loops over rows are vectorised by `#pragma omp simd` without
- * reassociating anything (no -ffast-math, no fused multiply-add), and exp and pow, declared
- * below as SIMD functions, become libmvec's vector exp and pow (at most 4 ulp, against glibc's
- * scalar ones at < 1 ulp: the only difference from the reference). target_clones compiles
- * the kernel for AVX-512, AVX2 and the x86-64 baseline and picks one when the module loads.
- * If the build fails (no compiler, no libmvec), the module is absent and model.py uses the
- * numba kernel.
+ * The arithmetic is that of the Python reference in model.py, in the same order: growth_rate
+ * (5.48)-(5.50), rhs (5.44)-(5.46), step_rows (RK4 stage by stage) and transition_rows
+ * (scaling, noise), with three rewritings that round differently (last ulps): X^C2 of (5.49)
+ * as exp(C2 log X) (X >= X_floor > 0; libmvec's vector pow costs ~1.5x its log + exp), and the
+ * divisions by the constants E_opt, TIC_opt, Y_XS and the carbonate factor as products by
+ * their reciprocals (hoisted out of the loops; a vector division costs ~8 products).
+ * tests/test_pbr_model.py holds this kernel to the Python step to 1e-12. Built by setup.py
+ * with -O3 -fno-math-errno -ffp-contract=off -fopenmp-simd: the loops over rows are
+ * vectorised by `#pragma omp simd` without reassociating anything (no -ffast-math, no fused
+ * multiply-add), and exp and log, declared below as SIMD functions, become libmvec's
+ * vector functions (at most 4 ulp, against glibc's scalar ones at < 1 ulp). target_clones
+ * compiles the kernel for AVX-512, AVX2 and the x86-64 baseline and picks one when the module
+ * loads. If the build fails (no compiler, no libmvec), the module is absent and model.py uses
+ * the numba kernel.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -20,7 +23,8 @@
 #pragma omp declare simd notinbranch
 extern double exp(double);
 #pragma omp declare simd notinbranch
-extern double pow(double, double);
+extern double log(double);
+extern double pow(double, double); /* scalar: once per call, the carbonate factor */
 
 /* the fields of model.PbrParams, in that order (model.params_array) */
 typedef struct {
@@ -36,9 +40,9 @@ static inline double max2(double a, double b) { return b > a ? b : a; }
 static inline double growth_rate(double X, double TIC, double mu_max, double I_in,
                                  const PbrParams *p) {
     double Xl = max2(X, p->X_floor);
-    double I_out = p->C1 * I_in * pow(Xl, p->C2);                                /* (5.49) */
-    double e = max2((I_in - I_out) * p->A_r / (p->V * Xl), 0.0) / p->E_opt;      /* (5.48) */
-    double s = max2(TIC, 0.0) / p->TIC_opt;
+    double I_out = p->C1 * I_in * exp(p->C2 * log(Xl));                       /* (5.49) */
+    double e = max2((I_in - I_out) * p->A_r / (p->V * Xl), 0.0) * (1.0 / p->E_opt); /* (5.48) */
+    double s = max2(TIC, 0.0) * (1.0 / p->TIC_opt);
     return mu_max * e * exp(1.0 - e) * s * exp(1.0 - s);                         /* (5.50) */
 }
 
@@ -49,9 +53,9 @@ static inline void rhs(double X, double TIC, double mu_max, double F, double I_i
     double mu = growth_rate(X, TIC, mu_max, I_in, p);
     double Xp = max2(X, 0.0);
     double co2_star = PCO2 / p->H; /* (5.45) */
-    double co2 = TIC / cf;         /* (5.46) */
+    double co2 = TIC * (1.0 / cf); /* (5.46) */
     *dX = D * p->X_in + mu * Xp - D * X;
-    *dTIC = D * p->TIC_in - D * TIC - mu * Xp / p->Y_XS - p->m * Xp + p->kLa * (co2_star - co2);
+    *dTIC = D * p->TIC_in - D * TIC - mu * Xp * (1.0 / p->Y_XS) - p->m * Xp + p->kLa * (co2_star - co2);
 }
 
 /* model.step_rows on rows [0, n) of X, TIC, mu (n <= BLOCK), in place */
