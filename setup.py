@@ -13,7 +13,7 @@ from setuptools import Extension, find_packages, setup
 rk4_simd = Extension(
     "empc_cli.studies.pbr._rk4_simd",
     sources=["empc_cli/studies/pbr/_rk4_simd.c"],
-    # vectorise the '#pragma omp simd' loops (libmvec's exp and pow) without reassociating:
+    # vectorise the '#pragma omp simd' loops (libmvec's exp and log) without reassociating:
     # no -ffast-math and no fused multiply-add, so each operation rounds as in the reference
     extra_compile_args=["-O3", "-fno-math-errno", "-ffp-contract=off", "-fopenmp-simd"],
     libraries=["mvec", "m"],

@@ -3,10 +3,13 @@
  *
  * The arithmetic is that of the Python reference in model.py, in the same order: growth_rate
  * (5.48)-(5.50), rhs (5.44)-(5.46), step_rows (RK4 stage by stage) and transition_rows
- * (scaling, noise), with three rewritings that round differently (last ulps): X^C2 of (5.49)
- * as exp(C2 log X) (X >= X_floor > 0; libmvec's vector pow costs ~1.5x its log + exp), and the
- * divisions by the constants E_opt, TIC_opt, Y_XS and the carbonate factor as products by
- * their reciprocals (hoisted out of the loops; a vector division costs ~8 products).
+ * (scaling, noise), with rewritings that round differently (last ulps; the numba kernel, which
+ * the EKF's finite-difference Jacobian uses, keeps the reference's form): X^C2 of (5.49) as
+ * exp(C2 log X) (X >= X_floor > 0; libmvec's vector pow costs ~1.5x its log + exp), the two
+ * exponentials of (5.50) as one, exp((1 - e) + (1 - s)), and the divisions by the constants
+ * E_opt, TIC_opt, Y_XS and the carbonate factor as products by their reciprocals (hoisted out
+ * of the loops; a vector division costs several products). Each took 12-17 % of the map's
+ * time (docs/performance.md).
  * tests/test_pbr_model.py holds this kernel to the Python step to 1e-12. Built by setup.py
  * with -O3 -fno-math-errno -ffp-contract=off -fopenmp-simd: the loops over rows are
  * vectorised by `#pragma omp simd` without reassociating anything (no -ffast-math, no fused
@@ -43,7 +46,7 @@ static inline double growth_rate(double X, double TIC, double mu_max, double I_i
     double I_out = p->C1 * I_in * exp(p->C2 * log(Xl));                       /* (5.49) */
     double e = max2((I_in - I_out) * p->A_r / (p->V * Xl), 0.0) * (1.0 / p->E_opt); /* (5.48) */
     double s = max2(TIC, 0.0) * (1.0 / p->TIC_opt);
-    return mu_max * e * exp(1.0 - e) * s * exp(1.0 - s);                         /* (5.50) */
+    return mu_max * e * s * exp((1.0 - e) + (1.0 - s));                         /* (5.50) */
 }
 
 /* model.rhs, (5.44) with F_in = F_out */
@@ -146,7 +149,7 @@ done:
 
 static PyMethodDef methods[] = {
     {"transition_rows", transition_rows, METH_VARARGS,
-     "model.transition_rows into a preallocated output (vector exp and pow)."},
+     "model.transition_rows into a preallocated output (vector exp and log)."},
     {NULL, NULL, 0, NULL},
 };
 

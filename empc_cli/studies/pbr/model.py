@@ -25,7 +25,8 @@ quotients, the UKF's sigma points, the particle filter's 1000 particles) with
 :func:`trajectory` is the compiled step along an input sequence (the surrogate's truth);
 :func:`ekf_update` / :func:`ekf_predict` are the EKF's two steps, each one compiled call.
 :func:`transition_rows_simd` is :func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the
-same operations, libmvec's vector exp and pow; built by setup.py, numba where it was not).
+same operations but for three last-ulp rewritings listed in its header, libmvec's vector exp
+and log; built by setup.py, numba where it was not).
 Tests hold them to the Python :func:`step` to 1e-12.
 """
 
@@ -254,8 +255,9 @@ def transition_rows_simd(
     mu_max: float,
     params: np.ndarray,
 ) -> np.ndarray:
-    """:func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the same arithmetic with
-    libmvec's vector exp and pow; built by setup.py), or by :func:`transition_rows` itself
+    """:func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the same arithmetic, but for
+    three last-ulp rewritings listed in its header, with libmvec's vector exp and log; built by
+    setup.py), or by :func:`transition_rows` itself
     where that extension was not built (:data:`ROWS_KERNEL` says which)."""
     if _rk4_simd is None:
         return transition_rows(Z, W, u, dt, substeps, scale, mu_max, params)
