@@ -7,6 +7,7 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from empc_cli.control.pe import (
+    VERTEX_ALPHA,
     PECoefficients,
     Side,
     SignCase,
@@ -154,6 +155,54 @@ def test_boundary_interval_from_the_vertex_form_is_exact():
     lam = [np.linalg.eigvalsh(_full_matrix(u, r, N, P, rho0))[0] for r in fs.roots]
     assert max(abs(x) for x in lam) < 1e-12  # both roots on Omega_9 = rho0 I
     assert np.linalg.eigvalsh(_full_matrix(u, c.vertex, N, P, rho0))[0] > 1e-10
+
+
+def _reference_coefficients(z, past, rho0: float) -> PECoefficients:
+    """(4.25)-(4.28) with numpy's general calls (np.outer, cholesky, solve, eigh), vertex form
+    always computed: the form schur_coefficients had before its 1x1 scalars."""
+    z, past = np.asarray(z, dtype=float), np.asarray(past, dtype=float)
+    a, b = past[:, 0], past[:, 1:]
+    s, c = float(a @ a), b.T @ a
+    D = np.outer(z, z) + b.T @ b - rho0 * np.eye(z.size)
+    try:
+        L = np.linalg.cholesky(D)
+    except np.linalg.LinAlgError:
+        return PECoefficients(np.nan, np.nan, np.nan, False)
+    wz, wc = np.linalg.solve(L, z), np.linalg.solve(L, c)
+    alpha, beta, gamma = 1.0 - wz @ wz, -(wz @ wc), s - rho0 - wc @ wc
+    lam, V = np.linalg.eigh(D)
+    zeta, kappa = V.T @ z, V.T @ c
+    u_star = (zeta @ (kappa / lam)) / (1.0 - zeta @ (zeta / lam))
+    w = zeta * u_star + kappa
+    q_star = u_star * u_star + s - rho0 - w @ (w / lam)
+    return PECoefficients(alpha, beta, gamma, True, u_star, q_star)
+
+
+@pytest.mark.parametrize("n_lags", [2, 3, 4])
+def test_coefficients_match_the_general_numpy_form(n_lags: int):
+    """The scalar 1x1 path (N = 2) and the cheaper D of schur_coefficients give the general
+    form's alpha, beta, gamma; the vertex form where alpha < VERTEX_ALPHA, NaN elsewhere;
+    D not positive definite reported alike. Random histories, some near rho0 I."""
+    rng = np.random.default_rng(13)
+    counts = {"not_pd": 0, "vertex": 0, "plain": 0}
+    for _ in range(800):
+        P = int(rng.integers(2, 19))
+        z, past = lag_regressors(rng.normal(size=P + n_lags), n_lags, P)
+        rho0 = float(rng.uniform(0.05, 1.0) * np.linalg.eigvalsh(omega_minus_rho(past, 0.0))[-1])
+        new, ref = schur_coefficients(z, past, rho0), _reference_coefficients(z, past, rho0)
+        assert new.d_positive == ref.d_positive
+        if not ref.d_positive:
+            counts["not_pd"] += 1
+            continue
+        for key in ("alpha", "beta", "gamma"):
+            assert getattr(new, key) == pytest.approx(getattr(ref, key), rel=1e-14, abs=1e-300)
+        if ref.alpha < VERTEX_ALPHA:
+            counts["vertex"] += 1
+            assert (new.vertex, new.q_vertex) == pytest.approx((ref.vertex, ref.q_vertex), 1e-14)
+        else:
+            counts["plain"] += 1
+            assert np.isnan(new.vertex) and np.isnan(new.q_vertex)
+    assert min(counts.values()) >= 5, counts  # every branch exercised
 
 
 def test_set_empty_only_by_rounding_is_rescued_at_the_vertex():

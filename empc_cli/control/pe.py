@@ -31,6 +31,7 @@ to it, and keeps the best (:func:`solve_pe_qp`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -68,14 +69,25 @@ class PECoefficients:
     gamma: float
     d_positive: bool  # trailing block D > 0 (4.25); without it no u makes Omega PD
     # Vertex u* = -beta / alpha and q(u*) = gamma - beta^2 / alpha, evaluated in the
-    # eigenbasis of D (no cancellation; see feasible_set). NaN when not computed.
+    # eigenbasis of D (no cancellation; see feasible_set). NaN when not computed (alpha >=
+    # VERTEX_ALPHA, or D singular to rounding).
     vertex: float = float("nan")
     q_vertex: float = float("nan")
 
 
+# feasible_set reads the vertex form only when alpha < VERTEX_ALPHA (D ill conditioned
+# along z); schur_coefficients computes it only then.
+VERTEX_ALPHA = -1.0
+
+
 def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoefficients:
     """alpha, beta, gamma of (4.27)-(4.28) from the known part ``z`` (n-1,) of the newest
-    regressor and the ``P - 1`` older regressors ``past`` (P-1, n), decision slot first."""
+    regressor and the ``P - 1`` older regressors ``past`` (P-1, n), decision slot first.
+
+    The vertex form is computed only when ``alpha < VERTEX_ALPHA`` (NaN otherwise). For a
+    1x1 ``D`` the Cholesky factor and the solves are the scalars ``sqrt(D)`` and ``z /
+    sqrt(D)``, as LAPACK computes them (same numbers, without numpy's per-call overhead).
+    """
     z = np.asarray(z, dtype=float).ravel()
     past = np.asarray(past, dtype=float).reshape(-1, z.size + 1)
     a, b = past[:, 0], past[:, 1:]
@@ -83,14 +95,26 @@ def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoeffici
     if z.size == 0:  # one lag: the constraint is u^2 + s - rho0 >= 0
         return PECoefficients(1.0, 0.0, s - rho0, True)
     c = b.T @ a
-    D = np.outer(z, z) + b.T @ b - rho0 * np.eye(z.size)  # (4.25)
-    try:
-        L = np.linalg.cholesky(D)
-    except np.linalg.LinAlgError:
-        return PECoefficients(float("nan"), float("nan"), float("nan"), False)
-    wz = np.linalg.solve(L, z)
-    wc = np.linalg.solve(L, c)
-    alpha, beta, gamma = 1.0 - wz @ wz, -(wz @ wc), s - rho0 - wc @ wc
+    D = z[:, None] * z + b.T @ b  # (4.25): z z' + sum b_j b_j' - rho0 I
+    D.flat[:: z.size + 1] -= rho0
+    nan = float("nan")
+    if z.size == 1:
+        d = float(D[0, 0])
+        if not d > 0.0:  # (LAPACK's Cholesky also fails on NaN)
+            return PECoefficients(nan, nan, nan, False)
+        sqrt_d = math.sqrt(d)
+        wz, wc = float(z[0]) / sqrt_d, float(c[0]) / sqrt_d
+        alpha, beta, gamma = 1.0 - wz * wz, -(wz * wc), s - rho0 - wc * wc
+    else:
+        try:
+            L = np.linalg.cholesky(D)
+        except np.linalg.LinAlgError:
+            return PECoefficients(nan, nan, nan, False)
+        wz = np.linalg.solve(L, z)
+        wc = np.linalg.solve(L, c)
+        alpha, beta, gamma = 1.0 - wz @ wz, -(wz @ wc), s - rho0 - wc @ wc
+    if not alpha < VERTEX_ALPHA:
+        return PECoefficients(alpha, beta, gamma, True)
     # The same quadratic in the eigenbasis of D = V diag(lam) V': q(u) = u^2 + s - rho0
     # - sum_i (zeta_i u + kappa_i)^2 / lam_i. Near the boundary lam_1 ~ 1e-9 and the
     # 1/lam_1 parts of beta^2 and alpha gamma cancel, but at the vertex the lam_1 term
@@ -158,7 +182,7 @@ def feasible_set(c: PECoefficients, u_min: float, u_max: float) -> FeasibleSet:
     nan = float("nan")
     disc = beta * beta - alpha * gamma
     pieces: list[tuple[float, float, Side]]
-    if alpha < -1.0 and np.isfinite(c.q_vertex):
+    if alpha < VERTEX_ALPHA and np.isfinite(c.q_vertex):
         # z' D^-1 z > 2: D is ill conditioned along z (the boundary Omega_{k-1} ~ rho0 I),
         # alpha, beta, gamma ~ 1/lambda_min(D) and beta^2 - alpha gamma cancels (seen: 0.0
         # computed, O(1) exact; the roots of a 1e-9-wide interval off by ~1e-9, so the
