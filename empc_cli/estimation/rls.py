@@ -35,7 +35,7 @@ class RLS:
         Pphi = self.P @ phi
         K = Pphi / (1.0 + phi @ Pphi)
         self.theta = self.theta + K * (float(y) - phi @ self.theta)
-        self.P = self.P - np.outer(K, Pphi)
+        self.P = self.P - K[:, None] * Pphi  # np.outer(K, Pphi), without its wrapper
         self.P = 0.5 * (self.P + self.P.T)
 
     def reset_covariance(self) -> None:

@@ -74,6 +74,7 @@ class OutputMPC:
             if not delta_u_first:
                 M[0] = 0.0  # (4.32) read from j = 1: no term on u_k - u_{k-1}
         self.M = M
+        self._RMt = self.R * M.T  # R M' of g, fixed by the settings
         self.H = np.zeros((self.Np, self.Np))
         self.Phi = np.zeros((self.Np, 1))
 
@@ -91,7 +92,8 @@ class OutputMPC:
         self.Gamma = np.array(
             [[markov[i - j] if j <= i else 0.0 for j in range(Np)] for i in range(Np)]
         )
-        self.H = self.Q * self.Gamma.T @ self.Gamma + self.R * self.M.T @ self.M
+        self._QGt = self.Q * self.Gamma.T  # Q Gamma' of g, fixed until the next model
+        self.H = self._QGt @ self.Gamma + self._RMt @ self.M
 
     def linear_term(self, x0: ArrayLike, y_s: float, u_prev: float) -> tuple[FloatArray, float]:
         """``g`` and the constant of the cost for state ``x0``, set-point and last input."""
@@ -99,7 +101,7 @@ class OutputMPC:
         d = np.zeros(self.Np)
         if self.delta_u and self.delta_u_first:
             d[0] = u_prev
-        g = self.Q * self.Gamma.T @ e - self.R * self.M.T @ d
+        g = self._QGt @ e - self._RMt @ d  # (Q Gamma') e - (R M') d
         return g, 0.5 * (self.Q * e @ e + self.R * d @ d)
 
 
@@ -156,6 +158,7 @@ class AdaptivePEMPC:
         self.y_hist: list[float] = []
         self._y = float("nan")
         self._lags = 0
+        self._lb, self._ub = np.full(mpc.Np, self.u_min), np.full(mpc.Np, self.u_max)
         mpc.set_model(*model_of(self.theta_model))
 
     def observe(self, y: ArrayLike) -> None:
@@ -190,16 +193,12 @@ class AdaptivePEMPC:
         """Regressors ``phi_{k-j}``, j = 0..P-1, decision slot first, first ``n`` entries;
         input entries minus ``offset``."""
         P, u, y = self.pe.P, self.u_hist, self.y_hist
-        k = len(u)  # u_hist holds u_0 .. u_{k-1}
-        rows = np.zeros((P, n))
-        for j in range(P):
-            i = k - j  # phi_i, with u_k the decision (0 placeholder)
-            if self.pe.regressor == "inputs":
-                entries = [0.0 if j == lag == 0 else u[i - lag] - offset for lag in range(n)]
-            else:  # [u_i, y_i]
-                entries = [0.0 if j == 0 else u[i] - offset, y[i]][:n]
-            rows[j] = entries
-        return rows
+        k = len(u)  # u_hist holds u_0 .. u_{k-1}; phi_k has u_k, the decision, as 0
+        if self.pe.regressor == "inputs":  # phi_i = [u_i, ..., u_{i-n+1}] (4.24)
+            rev = [ui - offset for ui in reversed(u[k - (P + n - 2) :])]  # rev[m] = u_{k-1-m}
+            return np.array([[0.0, *rev[: n - 1]], *(rev[j - 1 : j - 1 + n] for j in range(1, P))])
+        rows = [[0.0 if j == 0 else u[k - j] - offset, y[k - j]][:n] for j in range(P)]
+        return np.array(rows)  # [u_i, y_i]
 
     def _pe_set(self, k: int):
         pe = self.pe
@@ -221,9 +220,9 @@ class AdaptivePEMPC:
         t0 = time.perf_counter()
         updated = self._adapt(k)
         u_prev = self.u_hist[-1] if self.u_hist else 0.0
-        g, const = self.mpc.linear_term(x_hat, self.setpoint(k), u_prev)
-        Np = self.mpc.Np
-        lb, ub = np.full(Np, self.u_min), np.full(Np, self.u_max)
+        y_s = self.setpoint(k)
+        g, const = self.mpc.linear_term(x_hat, y_s, u_prev)
+        lb, ub = self._lb, self._ub  # the solvers copy them
         c, fs, lags = self._pe_set(k)
         nan = float("nan")
         info: dict[str, object] = {
@@ -273,7 +272,7 @@ class AdaptivePEMPC:
                 "ad.theta_hat": self.rls.theta.copy(),
                 "ad.theta_model": self.theta_model.copy(),
                 "ad.model_update": int(updated),
-                "setpoint": self.setpoint(k),
+                "setpoint": y_s,
             }
         )
         return np.array([u0]), info
