@@ -11,6 +11,9 @@ from empc_cli.control.pe import (
     PECoefficients,
     Side,
     SignCase,
+    _cholesky,
+    _eigh,
+    _solve,
     feasible_set,
     lag_regressors,
     omega_minus_rho,
@@ -203,6 +206,31 @@ def test_coefficients_match_the_general_numpy_form(n_lags: int):
             counts["plain"] += 1
             assert np.isnan(new.vertex) and np.isnan(new.q_vertex)
     assert min(counts.values()) >= 5, counts  # every branch exercised
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 5])
+def test_linalg_gufuncs_give_numpy_linalgs_numbers(size: int):
+    """_cholesky, _solve, _eigh are np.linalg.cholesky, solve, eigh without the wrapper:
+    bitwise the same results, None where np.linalg.cholesky raises."""
+    rng = np.random.default_rng(size)
+    failed = 0
+    for _ in range(200):
+        A = rng.normal(size=(size, size))
+        D = A @ A.T - rng.uniform(0.0, 1.0) * np.eye(size)  # some not positive definite
+        b = rng.normal(size=size)
+        try:
+            L_ref = np.linalg.cholesky(D)
+        except np.linalg.LinAlgError:
+            failed += 1
+            assert _cholesky(D) is None
+            continue
+        L = _cholesky(D)
+        assert np.array_equal(L, L_ref)
+        assert np.array_equal(_solve(L, b), np.linalg.solve(L, b))
+        lam, V = _eigh(D)
+        lam_ref, V_ref = np.linalg.eigh(D)
+        assert np.array_equal(lam, lam_ref) and np.array_equal(V, V_ref)
+    assert 10 < failed < 190
 
 
 def test_set_empty_only_by_rounding_is_rescued_at_the_vertex():

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+from numpy.linalg import _umath_linalg  # the LAPACK gufuncs behind numpy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from empc_cli.control.qp import QPResult, solve_box_qp
@@ -106,12 +107,10 @@ def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoeffici
         wz, wc = float(z[0]) / sqrt_d, float(c[0]) / sqrt_d
         alpha, beta, gamma = 1.0 - wz * wz, -(wz * wc), s - rho0 - wc * wc
     else:
-        try:
-            L = np.linalg.cholesky(D)
-        except np.linalg.LinAlgError:
+        L = _cholesky(D)
+        if L is None:
             return PECoefficients(nan, nan, nan, False)
-        wz = np.linalg.solve(L, z)
-        wc = np.linalg.solve(L, c)
+        wz, wc = _solve(L, z), _solve(L, c)
         alpha, beta, gamma = 1.0 - wz @ wz, -(wz @ wc), s - rho0 - wc @ wc
     if not alpha < VERTEX_ALPHA:
         return PECoefficients(alpha, beta, gamma, True)
@@ -119,7 +118,7 @@ def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoeffici
     # - sum_i (zeta_i u + kappa_i)^2 / lam_i. Near the boundary lam_1 ~ 1e-9 and the
     # 1/lam_1 parts of beta^2 and alpha gamma cancel, but at the vertex the lam_1 term
     # zeta_1 u* + kappa_1 is itself O(lam_1) and is formed before dividing: accurate.
-    lam, V = np.linalg.eigh(D)
+    lam, V = _eigh(D)
     if lam[0] <= 0.0:  # Cholesky passed, eigh rounds to singular: no vertex form
         return PECoefficients(alpha, beta, gamma, True)
     zeta, kappa = V.T @ z, V.T @ c
@@ -130,6 +129,30 @@ def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoeffici
     w = zeta * u_star + kappa
     q_star = u_star * u_star + s - rho0 - w @ (w / lam)
     return PECoefficients(alpha, beta, gamma, True, float(u_star), float(q_star))
+
+
+# np.linalg.cholesky, solve and eigh of a float64 matrix through the gufuncs they call,
+# without their per-call type, shape and error-state handling (~5-8 us of the 7-10 us each
+# at 2x2): the same LAPACK calls, so the same numbers (tests/test_pe.py checks bitwise).
+
+
+def _cholesky(D: FloatArray) -> FloatArray | None:
+    """Lower Cholesky factor of ``D``; None when ``D`` is not positive definite (or NaN)."""
+    with np.errstate(all="ignore"):  # a failed factor comes back NaN and flags invalid
+        L = _umath_linalg.cholesky_lo(D, signature="d->d")
+    return None if math.isnan(L[-1, -1]) else L
+
+
+def _solve(A: FloatArray, b: FloatArray) -> FloatArray:
+    """``A^-1 b`` for a nonsingular ``A`` (LAPACK gesv, as np.linalg.solve)."""
+    with np.errstate(all="ignore"):
+        return _umath_linalg.solve1(A, b, signature="dd->d")
+
+
+def _eigh(D: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Ascending eigenvalues and eigenvectors of the symmetric ``D`` (as np.linalg.eigh)."""
+    with np.errstate(all="ignore"):
+        return _umath_linalg.eigh_lo(D, signature="d->dd")
 
 
 def lag_regressors(u_past: ArrayLike, n: int, P: int) -> tuple[FloatArray, FloatArray]:
