@@ -402,6 +402,9 @@ def test_steady_state_gain_scalar_analytic():
     kf = KalmanFilter([[1.0]], [[0.0]], [[1.0]], [[q]], [[r]], [0.0], [[1.0]])
     P = (q + np.sqrt(q**2 + 4 * q * r)) / 2
     np.testing.assert_allclose(kf.steady_state_gain(), [[P / (P + r)]], rtol=1e-12)
+    gain, prior = kf.steady_state()  # the same gain with the a-priori P it came from
+    np.testing.assert_allclose(prior, [[P]], rtol=1e-12)
+    assert np.array_equal(gain, kf.steady_state_gain())
 
 
 def test_vectorised_augmented_ukf_equals_the_point_by_point_one():

@@ -99,7 +99,11 @@ class KalmanFilter:
         current ``A``, ``C``, ``G``; this is the filter gain, not python-control's
         ``dlqe`` predictor gain A K.
         """
+        return self.steady_state()[0]
+
+    def steady_state(self) -> tuple[FloatArray, FloatArray]:
+        """:meth:`steady_state_gain` and the a-priori DARE solution P it is computed from."""
         C = self.C
         P = solve_discrete_are(self.A.T, C.T, self.G @ self.Q_w @ self.G.T, self.R_v)
         S = C @ P @ C.T + self.R_v
-        return np.linalg.solve(S.T, (P @ C.T).T).T
+        return np.linalg.solve(S.T, (P @ C.T).T).T, P

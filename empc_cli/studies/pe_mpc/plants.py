@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -23,8 +25,7 @@ class FIRPlant:
         self.sd_v = float(np.sqrt(var_v))
 
     def theta(self, k: int) -> FloatArray:
-        i = int(np.searchsorted(self.change_steps, k, side="right")) - 1
-        return self.thetas[i]
+        return self.thetas[bisect.bisect_right(self.change_steps, k) - 1]
 
     def measure(self, x: FloatArray, k: int, rng: np.random.Generator) -> FloatArray:
         return np.array([self.theta(k) @ x + self.sd_v * rng.standard_normal()])

@@ -29,11 +29,11 @@ solve_time_s (wall time of the whole PE-MPC step: RLS, coefficients, all QPs);
 
 from __future__ import annotations
 
+import bisect
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import solve_discrete_are
 
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
@@ -73,13 +73,13 @@ def steps_of(config: dict[str, Any]) -> int:
 
 def setpoint_schedule(p: dict[str, Any]):
     """Piecewise-constant set-point plus an optional sinusoid from ``sine_start``."""
-    times = np.asarray(p["setpoint_times"], dtype=int)
+    times = [int(t) for t in p["setpoint_times"]]  # sorted (bisect: np.searchsorted, right)
     values = np.asarray(p["setpoint_values"], dtype=float)
     start = int(p.get("sine_start", -1))
     amp, period = float(p.get("sine_amplitude", 0.0)), float(p.get("sine_period", 1.0))
 
     def y_s(k: int) -> float:
-        base = values[int(np.searchsorted(times, k, side="right")) - 1]
+        base = values[bisect.bisect_right(times, k) - 1]
         if 0 <= start <= k:
             return float(base + amp * np.sin(2 * np.pi * (k - start) / period))
         return float(base)
@@ -114,8 +114,7 @@ class SteadyStateKF:
 
     def _refresh(self) -> None:
         kf = self.kf
-        self.gain = kf.steady_state_gain()
-        prior = solve_discrete_are(kf.A.T, kf.C.T, kf.G @ kf.Q_w @ kf.G.T, kf.R_v)
+        self.gain, prior = kf.steady_state()  # one DARE for the gain and P
         self.P = (np.eye(prior.shape[0]) - self.gain @ kf.C) @ prior
 
     @property
