@@ -123,3 +123,34 @@ def test_with_p_equal_n_the_excitation_condition_forces_a_mean_input():
         seq = np.tile(period, 3)
         phis = np.array([seq[j + N : j + 2 * N][::-1] for j in range(P)])
         np.testing.assert_allclose(phis.T @ phis @ np.ones(N), period.sum() ** 2 * np.ones(N))
+
+
+@pytest.mark.parametrize("regressor", ["inputs", "arma"])
+@pytest.mark.parametrize("offset", [0.0, 0.37])
+def test_regressor_rows_are_the_lag_vectors_of_the_definition(regressor: str, offset: float):
+    """AdaptivePEMPC._rows against phi_i written out: inputs [u_i, ..., u_{i-n+1}] (4.24)
+    (lag_regressors for the past rows), arma [u_i, y_i]; input entries minus the offset,
+    u_k (the decision) as 0."""
+    from empc_cli.estimation.rls import RLS
+    from empc_cli.studies.pe_mpc.adaptive_mpc import AdaptivePEMPC, PESettings
+
+    rng = np.random.default_rng(4)
+    P, n_max = 5, 3 if regressor == "inputs" else 2
+    pe = PESettings(P, n_max, 1.0, regressor)
+    ctl = AdaptivePEMPC(
+        OutputMPC(4, 1.0, 0.1, False), fir_model, RLS(np.zeros(3), np.eye(3)), lambda u, y: None,
+        np.array([1.0, 0.5, 0.2]), 10, False, lambda k: 0.0, -1.0, 1.0, pe,
+    )  # fmt: skip
+    k = 9
+    ctl.u_hist, ctl.y_hist = list(rng.normal(size=k)), list(rng.normal(size=k + 1))
+    u, y = ctl.u_hist, ctl.y_hist
+    for n in range(1, n_max + 1):
+        rows = ctl._rows(n, offset)
+        if regressor == "inputs":
+            expected = [[0.0 if j == lag == 0 else u[k - j - lag] - offset for lag in range(n)]
+                        for j in range(P)]  # fmt: skip
+            z, past = lag_regressors(np.array(u) - offset, n, P)
+            assert np.array_equal(rows[0, 1:], z) and np.array_equal(rows[1:], past)
+        else:
+            expected = [[0.0 if j == 0 else u[k - j] - offset, y[k - j]][:n] for j in range(P)]
+        assert rows.shape == (P, n) and np.array_equal(rows, np.array(expected))

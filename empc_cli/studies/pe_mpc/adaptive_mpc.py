@@ -195,10 +195,15 @@ class AdaptivePEMPC:
         P, u, y = self.pe.P, self.u_hist, self.y_hist
         k = len(u)  # u_hist holds u_0 .. u_{k-1}; phi_k has u_k, the decision, as 0
         if self.pe.regressor == "inputs":  # phi_i = [u_i, ..., u_{i-n+1}] (4.24)
-            rev = [ui - offset for ui in reversed(u[k - (P + n - 2) :])]  # rev[m] = u_{k-1-m}
-            return np.array([[0.0, *rev[: n - 1]], *(rev[j - 1 : j - 1 + n] for j in range(1, P))])
-        rows = [[0.0 if j == 0 else u[k - j] - offset, y[k - j]][:n] for j in range(P)]
-        return np.array(rows)  # [u_i, y_i]
+            ext = np.zeros(P + n - 1)  # ext[m] = u_{k-m} - offset, ext[0] = 0 (u_k)
+            ext[1:] = u[k - (P + n - 2) :][::-1]
+            ext[1:] -= offset
+            return ext[np.add.outer(np.arange(P), np.arange(n))]  # rows[j, lag] = ext[j + lag]
+        rows = np.zeros((P, 2))  # phi_i = [u_i, y_i], i = k, k-1, ..., k-P+1
+        rows[1:, 0] = u[k - P + 1 :][::-1]
+        rows[1:, 0] -= offset
+        rows[:, 1] = y[k - P + 1 :][::-1]  # y_hist holds y_0 .. y_k
+        return rows[:, :n]
 
     def _pe_set(self, k: int):
         pe = self.pe
