@@ -194,7 +194,7 @@ class FeasibleSet:
 
 def _roots(alpha: float, beta: float, gamma: float, disc: float) -> tuple[float, float]:
     """Real roots of alpha u^2 + 2 beta u + gamma (disc > 0), sorted, without cancellation."""
-    q = -(beta + np.copysign(np.sqrt(disc), beta))  # q != 0 since disc > 0
+    q = -(beta + math.copysign(math.sqrt(disc), beta))  # q != 0 since disc > 0
     r1, r2 = q / alpha, gamma / q
     return (min(r1, r2), max(r1, r2))
 
@@ -205,7 +205,7 @@ def feasible_set(c: PECoefficients, u_min: float, u_max: float) -> FeasibleSet:
     nan = float("nan")
     disc = beta * beta - alpha * gamma
     pieces: list[tuple[float, float, Side]]
-    if alpha < VERTEX_ALPHA and np.isfinite(c.q_vertex):
+    if alpha < VERTEX_ALPHA and math.isfinite(c.q_vertex):
         # z' D^-1 z > 2: D is ill conditioned along z (the boundary Omega_{k-1} ~ rho0 I),
         # alpha, beta, gamma ~ 1/lambda_min(D) and beta^2 - alpha gamma cancels (seen: 0.0
         # computed, O(1) exact; the roots of a 1e-9-wide interval off by ~1e-9, so the
@@ -214,7 +214,7 @@ def feasible_set(c: PECoefficients, u_min: float, u_max: float) -> FeasibleSet:
         if c.q_vertex < 0.0:
             case, roots, pieces = SignCase.EMPTY, (nan, nan), []
         else:
-            half = float(np.sqrt(c.q_vertex / -alpha))
+            half = math.sqrt(c.q_vertex / -alpha)
             lo, hi = roots = (c.vertex - half, c.vertex + half)
             case = SignCase.INTERVAL
             pieces = [(max(lo, u_min), min(hi, u_max), Side.NONE)]
@@ -312,7 +312,7 @@ def _chosen_side(u0: float, side: Side, fs: FeasibleSet) -> Side:
 
 def _on_root(u0: float, roots: tuple[float, float]) -> bool:
     tol = 1e-7 * (1.0 + abs(u0))
-    return any(np.isfinite(r) and abs(u0 - r) <= tol for r in roots)
+    return any(math.isfinite(r) and abs(u0 - r) <= tol for r in roots)
 
 
 def solve_pe_qp(
