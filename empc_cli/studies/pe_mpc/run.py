@@ -137,7 +137,7 @@ class SteadyStateKF:
 
 def _fir_regressor(n: int):
     def phi(u: list[float], y: list[float]) -> FloatArray:  # [u_{k-1}, ..., u_{k-N}]
-        past = u[::-1][:n]
+        past = u[: -n - 1 : -1]  # the last n inputs, newest first (no copy of the history)
         return np.array(past + [0.0] * (n - len(past)))
 
     return phi
