@@ -154,3 +154,4 @@ def test_regressor_rows_are_the_lag_vectors_of_the_definition(regressor: str, of
         else:
             expected = [[0.0 if j == 0 else u[k - j] - offset, y[k - j]][:n] for j in range(P)]
         assert rows.shape == (P, n) and np.array_equal(rows, np.array(expected))
+        assert rows.flags.c_contiguous  # as np.array(expected): the same BLAS sums

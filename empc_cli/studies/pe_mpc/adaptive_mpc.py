@@ -203,7 +203,9 @@ class AdaptivePEMPC:
         rows[1:, 0] = u[k - P + 1 :][::-1]
         rows[1:, 0] -= offset
         rows[:, 1] = y[k - P + 1 :][::-1]  # y_hist holds y_0 .. y_k
-        return rows[:, :n]
+        # C-contiguous as the other branch: BLAS sums a strided column in another order,
+        # and schur_coefficients' dot products would differ in their last bits
+        return np.ascontiguousarray(rows[:, :n])
 
     def _pe_set(self, k: int):
         pe = self.pe
