@@ -232,14 +232,6 @@ class AdaptivePEMPC:
         lb, ub = self._lb, self._ub  # the solvers copy them
         c, fs, lags = self._pe_set(k)
         nan = float("nan")
-        info: dict[str, object] = {
-            "pe.alpha": nan,
-            "pe.beta": nan,
-            "pe.gamma": nan,
-            "pe.roots": np.array([nan, nan]),
-            "pe.case_code": int(SignCase.WARMUP),
-            "pe.lags": lags,
-        }
         if fs is None or fs.full_box:
             res = solve_box_qp(self.mpc.H, g, lb, ub, method=self.qp_method)
             active, binding, n_qp, st_up, st_lo, fallback = Side.NONE, False, 1, -1, -1, False
@@ -251,35 +243,28 @@ class AdaptivePEMPC:
             res, active, binding, n_qp = sol.result, sol.active, sol.binding, sol.n_qp
             st_up, st_lo, fallback = sol.status_upper, sol.status_lower, sol.fallback
             u_up, u_lo = sol.u_upper, sol.u_lower
-        if c is not None:
-            info.update(
-                {
-                    "pe.alpha": c.alpha,
-                    "pe.beta": c.beta,
-                    "pe.gamma": c.gamma,
-                    "pe.roots": np.array(fs.roots),
-                    "pe.case_code": int(fs.case),
-                }
-            )
         u0 = float(res.u[0]) if res.ok else float(np.clip(u_prev, self.u_min, self.u_max))
         self.u_hist.append(u0)
-        info.update(
-            {
-                "pe.active": int(active),
-                "pe.binding": int(binding),
-                "pe.n_qp": n_qp,
-                "pe.status_upper": st_up,
-                "pe.status_lower": st_lo,
-                "pe.fallback": int(fallback),
-                "pe.u_upper": u_up,
-                "pe.u_lower": u_lo,
-                **StepResult(
-                    np.array([u0]), res.status, res.obj + const, time.perf_counter() - t0
-                ).record(),
-                "ad.theta_hat": self.rls.theta.copy(),
-                "ad.theta_model": self.theta_model.copy(),
-                "ad.model_update": int(updated),
-                "setpoint": y_s,
-            }
-        )
-        return np.array([u0]), info
+        u = np.array([u0])
+        info: dict[str, object] = {
+            "pe.alpha": nan if c is None else c.alpha,
+            "pe.beta": nan if c is None else c.beta,
+            "pe.gamma": nan if c is None else c.gamma,
+            "pe.roots": np.array([nan, nan] if c is None else fs.roots),
+            "pe.case_code": int(SignCase.WARMUP if c is None else fs.case),
+            "pe.lags": lags,
+            "pe.active": int(active),
+            "pe.binding": int(binding),
+            "pe.n_qp": n_qp,
+            "pe.status_upper": st_up,
+            "pe.status_lower": st_lo,
+            "pe.fallback": int(fallback),
+            "pe.u_upper": u_up,
+            "pe.u_lower": u_lo,
+            **StepResult(u, res.status, res.obj + const, time.perf_counter() - t0).record(),
+            "ad.theta_hat": self.rls.theta.copy(),
+            "ad.theta_model": self.theta_model.copy(),
+            "ad.model_update": int(updated),
+            "setpoint": y_s,
+        }
+        return u, info
