@@ -94,9 +94,9 @@ def same_qp(qp, ref) -> bool:
 def test_compiled_qp_is_the_numpy_condensed_qp(
     spec: dict, controller: str, surge: str, crossflow: str
 ):
-    """The QP from the compiled weighted rows (condense_rows) is condense of the numpy
-    prediction model, in every plant mode, at states far from trim and a random previous
-    plan."""
+    """The compiled condensed QP (rollout, affine models and the backward condensing
+    recursion in one call) is condense of the numpy prediction model, in every plant mode, at
+    states far from trim and a random previous plan."""
     p = params_of(spec, surge, crossflow)
     mpc = AuvMpc(p, MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": controller}}))
     rng = np.random.default_rng(6)
@@ -107,6 +107,54 @@ def test_compiled_qp_is_the_numpy_condensed_qp(
         model = mpc.prediction_model(x, shifted)
         ref = condense(model.A, model.B, x[1:], mpc.Q, R, mpc.S, c=model.c)
         assert same_qp(mpc.condensed_qp(x, R), ref)
+
+
+def random_weight(rng: np.random.Generator, n: int, rank: int) -> np.ndarray:
+    factor = rng.normal(size=(n, rank))
+    return factor @ factor.T
+
+
+@pytest.mark.parametrize("held", [False, True])
+def test_backward_condensing_is_condense_on_random_models(held: bool):
+    """The backward recursion of _condensed_sx against condense (the Gamma of (3.42)) on
+    random dense, non-symmetric A_i (a different one per step unless held), dense B_i, c_i and
+    dense weights Q, S of full and of low rank: H, g and const to 1e-12, H exactly
+    symmetric."""
+    import casadi as ca
+
+    n, horizon = 5, 12
+    rng = np.random.default_rng(9)
+    count = 1 if held else horizon
+    a_sym = [ca.SX.sym(f"a{i}", n, n) for i in range(count)]
+    b_sym = [ca.SX.sym(f"b{i}", n) for i in range(count)]
+    c_sym = [ca.SX.sym(f"c{i}", n) for i in range(count)]
+    z0, R = ca.SX.sym("z0", n), ca.SX.sym("R")
+    models = list(zip(a_sym, b_sym, c_sym, strict=True)) * (horizon if held else 1)
+    for Q, S in [
+        (random_weight(rng, n, n), random_weight(rng, n, n)),
+        (random_weight(rng, n, 2), random_weight(rng, n, 4)),
+    ]:
+        out = auv_casadi._condensed_sx(models, z0, (Q, S), R, held=held)
+        function = ca.Function("qp", [*a_sym, *b_sym, *c_sym, z0, R], [out])
+        for _ in range(3):
+            A = rng.normal(0.0, 0.5, (count, n, n)) + np.eye(n)
+            B, c = rng.normal(size=(count, n)), rng.normal(size=(count, n))
+            x0, weight = rng.normal(size=n), rng.uniform(0.1, 2.0)
+            flat = np.asarray(function(*A, *B, *c, x0, weight)).ravel()
+            H = flat[: horizon**2].reshape(horizon, horizon)
+            reps = horizon if held else 1
+            ref = condense(
+                np.repeat(A, reps, 0),
+                np.repeat(B, reps, 0)[:, :, None],
+                x0,
+                Q,
+                weight,
+                S,
+                c=np.repeat(c, reps, 0),
+            )
+            assert np.array_equal(H, H.T)
+            assert close(H, ref.H) and close(flat[horizon**2 : -1], ref.g)
+            assert close(flat[-1], ref.const)
 
 
 def test_c7_qp_is_the_numpy_condensed_qp(spec: dict):

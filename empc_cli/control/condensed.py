@@ -84,7 +84,7 @@ class CondensedQP:
     lb: FloatArray  # (Np m,)
     ub: FloatArray  # (Np m,)
     x0: FloatArray  # (n,)
-    prediction: Prediction | None  # None when built from weighted rows (condense_rows)
+    prediction: Prediction | None  # None when condensed by a compiled model
 
     def cost(self, U: ArrayLike) -> float:
         """MPC cost (3.30) of the input sequence ``U``, constant term included."""
@@ -94,7 +94,7 @@ class CondensedQP:
     def states(self, U: ArrayLike) -> FloatArray:
         """Predicted states ``x_1 ... x_Np`` under ``U`` as an (Np, n) array."""
         if self.prediction is None:
-            raise ValueError("this QP was condensed from weighted rows: no prediction kept")
+            raise ValueError("this QP was condensed by a compiled model: no prediction kept")
         return self.prediction.states(self.x0, U)
 
 
@@ -244,20 +244,15 @@ def weight_root(W: ArrayLike, rel_tol: float = 1e-12) -> FloatArray:
     return (np.sqrt(eig[keep])[:, None] * vec[:, keep].T) if keep.any() else np.zeros((0, eig.size))
 
 
-def condense_rows(
-    rows: FloatArray, x0: FloatArray, x0_cost: float, R: float, lb: FloatArray, ub: FloatArray
+def condensed_from_flat(
+    flat: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray
 ) -> CondensedQP:
-    """The QP of :func:`condense_prediction` (zero references, scalar R, m = 1) from the
-    weighted rows ``[L_i' Gamma_i | L_i' e_i]`` stacked over i (``e = Phi x0 + w``, W_i =
-    L_i L_i', e.g. ``models.auv_casadi.ltv_weighted_rows``): with ``N`` = those rows,
-    ``sum_i |L_i' (e_i + Gamma_i U)|^2 = [U; 1]' N' N [U; 1]``, so one Gram product gives
-    H = 2 (N_U' N_U + R I), g = 2 N_U' N_e and const = N_e' N_e + x0' Q x0 (``x0_cost``)."""
-    nu = rows.shape[1] - 1
-    gram = rows.T @ rows
-    H = gram[:nu, :nu] + gram[:nu, :nu].T  # exactly symmetric
-    H.ravel()[:: nu + 1] += 2.0 * R  # the diagonal (a view: H is contiguous), + 2 R I
-    g = 2.0 * gram[:nu, nu]
-    return CondensedQP(H, g, float(gram[nu, nu] + x0_cost), lb, ub, x0, None)
+    """The QP of :func:`condense_prediction` from one flat array ``[vec H (row-major); g;
+    const]`` (e.g. the compiled ``studies.auv.model_casadi.ltv_condensed_qp``), nu = lb.size
+    inputs; H and g are views into ``flat``."""
+    nu = lb.size
+    H = flat[: nu * nu].reshape(nu, nu)
+    return CondensedQP(H, flat[nu * nu : nu * nu + nu], float(flat[-1]), lb, ub, x0, None)
 
 
 def _stacked_bound(bound: ArrayLike, Np: int, m: int) -> FloatArray:

@@ -12,15 +12,15 @@ Functions (inputs and outputs are flat float arrays; each call is one C++ evalua
 
 - :func:`plant_step`: the RK4 plant step with the earth-fixed pose (``rk4_step_with_position``).
 - :func:`euler_affine`: Euler step (3.27) and its affine model (3.28) at one point, reduced to
-  the prediction state z = x[1:] with the surge held (its column goes into the affine term).
-- :func:`ltv_weighted_rows`: the LTV model of section 3.2.3 along a whole plan in one call
-  (Euler rollout (3.36), the reduced affine models at every point of it), condensed into
-  the weighted rows [L_i' Gamma_i | L_i' e_i] of the cost (3.43), with Gamma of (3.42),
-  e = Phi z0 + w and W_i = L_i L_i' (Q, or S for the last block; ``control.condensed.
-  weight_root``): only the rows the cost weights (2 per stage, 4 at the end, instead of 5)
-  and no Phi, so ``control.condensed.condense_rows`` needs one 62 x 31 Gram product
-  (its oracle: ``condense`` of the numpy prediction model, tests/test_auv_casadi.py).
-- :func:`held_weighted_rows`: the same for the LTV-LTI model (one point, held).
+  the prediction state z = x[1:] with the surge held (the Taylor model in z alone: the surge
+  column of (3.28) times u is part of the affine term).
+- :func:`ltv_condensed_qp`: the LTV model of section 3.2.3 along a whole plan and its
+  condensed QP in one call: the Euler rollout (3.36), the reduced affine models at every
+  point of it, and H, g and the constant of (3.43)-(3.48) by a backward recursion over the
+  horizon (:func:`_condensed_sx`: no Gamma (3.42) is formed, H comes out whole, R included,
+  exactly symmetric); its oracle is ``condense`` of the numpy prediction model
+  (tests/test_auv_casadi.py).
+- :func:`held_condensed_qp`: the same for the LTV-LTI model (one point, held).
 - :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost``.
 - :func:`ekf_update`, :func:`ekf_predict`: the AUV EKF's two steps (``runs.auv.AuvEkf``), the
   equations of ``estimation.ekf`` (``update_equations``, ``predicted_covariance``) on SX.
@@ -58,13 +58,16 @@ def rates_sx(x: ca.SX, beta: ca.SX, xi: ca.SX | float, p: auv.AuvParams) -> ca.S
 
 
 def _euler_affine_sx(x: ca.SX, beta: ca.SX, dt: float, p: auv.AuvParams) -> tuple[ca.SX, ...]:
-    """Euler step (3.27) and the reduced affine model (3.28): x+, A (5, 5), B (5,), c (5,)."""
+    """Euler step (3.27) and the reduced affine model (3.28): x+, A (5, 5), B (5,), c (5,).
+
+    The surge is held, so the reduced model is the Taylor model in z = x[1:] alone:
+    c = z+ - A z - B beta (equal to (3.28)'s c_d with the surge column of the Jacobian
+    times u folded in; no derivative in u is formed)."""
     x_next = x + dt * rates_sx(x, beta, 0.0, p)
-    a_d = ca.jacobian(x_next, x)
-    b_d = ca.jacobian(x_next, beta)
-    c_d = x_next - ca.mtimes(a_d, x) - b_d * beta
-    c = c_d[1:] + a_d[1:, auv.U] * x[auv.U]  # held surge joins the affine term
-    return x_next, a_d[1:, 1:], b_d[1:], c
+    z, z_next = x[1:], x_next[1:]
+    a = ca.jacobian(z_next, z)
+    b = ca.jacobian(z_next, beta)
+    return x_next, a, b, z_next - ca.mtimes(a, z) - b * beta
 
 
 @functools.cache
@@ -98,70 +101,107 @@ def split_affine(out: Array | ca.SX) -> tuple:
     return out[:N], a, out[N + NZ * NZ : N + NZ * NZ + NZ], out[N + NZ * NZ + NZ :]
 
 
-def _weighted_rows_sx(
-    models: list[tuple[ca.SX, ca.SX, ca.SX]], z0: ca.SX, roots: tuple[tuple, tuple]
+def _congruence(a: ca.SX, M: ca.SX) -> ca.SX:
+    """a' M a for a symmetric M: its upper triangle, mirrored (exactly symmetric; the lower
+    triangle's operations are never evaluated, the function keeps only what its output uses)."""
+    full = ca.mtimes(a.T, ca.mtimes(M, a))
+    return ca.triu(full) + ca.triu(full, False).T
+
+
+def _condensed_sx(
+    models: list[tuple[ca.SX, ca.SX, ca.SX]],
+    z0: ca.SX,
+    weights: tuple[Array, Array],
+    R: ca.SX,
+    held: bool = False,
 ) -> ca.SX:
-    """[L_i' Gamma_i | L_i' e_i], i = 0..Np-1, with Gamma_i the row block i of Gamma (3.42),
-    e_i = row block i of Phi z0 + w (the prediction under U = 0), L_i' the weight root of
-    ``roots`` (stage, terminal): Gamma_i = A_i Gamma_(i-1) + [0 | B_i in column i | 0],
-    e_i = A_i e_(i-1) + c_i, e_(-1) = z0."""
+    """[vec H; g; const] of the condensed QP (3.43)-(3.48) (``control.condensed.condense``:
+    zero references, one input, R the same at every step) of the affine models
+    z_(i+1) = A_i z_i + B_i beta_i + c_i, i = 0..Np-1, from z_0 = ``z0``, with stage weight Q
+    on z_0..z_(Np-1) and S on z_Np (``weights``), by the backward recursion (no Gamma):
+
+        e_i = A_i e_(i-1) + c_i, e_(-1) = z0          (the prediction (3.42) under U = 0)
+        M_j = W_j + A_(j+1)' M_(j+1) A_(j+1),  lambda_j = W_j e_j + A_(j+1)' lambda_(j+1)
+        H_jj = 2 (B_j' M_j B_j + R),  H_jk = 2 B_j' M_j A_j ... A_(k+1) B_k = H_kj (k < j)
+        g_j = 2 B_j' lambda_j,  const = z0' Q z0 + sum_j e_j' W_j e_j
+
+    with W_j = Q (j < Np - 1), S (j = Np - 1), the weights of z_(j+1): H_jk is 2 (Gamma'
+    Qhat Gamma)_jk + 2 R [j = k] with Gamma_jk = A_j ... A_(k+1) B_k of (3.42), formed without
+    Gamma (O(Np^2 n^2) operations instead of O(Np^3 n)). ``held`` (one model for every step,
+    LTV-LTI): H_jk = 2 B' M_j A^(j-k) B with the A^d B formed once. The zeros of A_i, B_i, Q
+    and S cost nothing (constant zeros and sparse weights). H is row-major and exactly
+    symmetric (each H_jk = H_kj is one expression, M_j is mirrored)."""
     horizon = len(models)
-    stage, terminal = (ca.DM(np.asarray(root, dtype=float)) for root in roots)
-    rows: list[ca.SX] = []
-    gamma, e = None, z0
-    for i, (a, b, c) in enumerate(models):
-        injection = ca.horzcat(ca.SX(NZ, i), b, ca.SX(NZ, horizon - i - 1))
-        gamma = injection if gamma is None else ca.mtimes(a, gamma) + injection
+    Q, S = (ca.sparsify(ca.DM(np.asarray(W, dtype=float))) for W in weights)
+    e, predictions = z0, []
+    for a, _, c in models:
         e = ca.mtimes(a, e) + c
-        root = terminal if i == horizon - 1 else stage
-        rows.append(ca.mtimes(root, ca.horzcat(gamma, e)))
-    return ca.vertcat(*rows)
-
-
-def _row_major(matrix: ca.SX) -> ca.SX:
-    return ca.densify(ca.vec(matrix.T))
+        predictions.append(e)
+    if held:
+        a, b, _ = models[0]
+        responses = [b]  # A^d B, d = 0..Np-1
+        for _ in range(1, horizon):
+            responses.append(ca.mtimes(a, responses[-1]))
+    H: list[list] = [[None] * horizon for _ in range(horizon)]
+    g: list = [None] * horizon
+    rows: list = [None] * horizon  # the rows 2 B_j' M_j
+    const = ca.bilin(Q, z0, z0)
+    M = lam = None
+    for j in range(horizon - 1, -1, -1):
+        W, (_, b, _) = (S if j == horizon - 1 else Q), models[j]
+        if M is None:
+            M, lam = W, ca.mtimes(2 * W, predictions[j])  # lam = 2 lambda_j
+        else:
+            a_next = models[j + 1][0]
+            M = W + _congruence(a_next, M)
+            lam = ca.mtimes(2 * W, predictions[j]) + ca.mtimes(a_next.T, lam)
+        const += ca.bilin(W, predictions[j], predictions[j])
+        rows[j] = ca.mtimes(2 * b.T, M)
+        g[j] = ca.mtimes(b.T, lam)
+        H[j][j] = ca.mtimes(rows[j], b) + 2 * R
+    # Lag d = j - k >= 1 for all j at once: block-diagonal products, one CasADi call per lag
+    # (the same scalar operations as one call per (j, k), a fraction of the build time).
+    n = z0.numel()
+    A_seq, B_seq = [model[0] for model in models], [model[1] for model in models]
+    v = ca.horzcat(*rows)  # [v_0, ..., v_(Np-1)], then v_j = 2 B_j' M_j A_j ... A_(j-d+1)
+    for d in range(1, horizon):
+        if held:  # H_(j, j-d) = v_j A^d B
+            h = ca.mtimes(v[:, d * n :], ca.diagcat(*[responses[d]] * (horizon - d)))
+        else:  # v_j <- v_j A_(j-d+1), H_(j, j-d) = v_j B_(j-d), j = d..Np-1
+            v = ca.mtimes(v[:, n:], ca.diagcat(*A_seq[1 : horizon - d + 1]))
+            h = ca.mtimes(v, ca.diagcat(*B_seq[: horizon - d]))
+        for k, entry in enumerate(ca.horzsplit(h)):
+            H[k + d][k] = H[k][k + d] = entry
+    return ca.densify(ca.vertcat(*(entry for row in H for entry in row), *g, const))
 
 
 @functools.cache
-def ltv_weighted_rows(
-    p: auv.AuvParams, dt: float, horizon: int, roots: tuple[tuple, tuple]
+def ltv_condensed_qp(
+    p: auv.AuvParams, dt: float, horizon: int, weights: tuple[tuple, tuple]
 ) -> ca.Function:
-    """LTV model along a plan: (x0 (6), plan (Np)) -> the weighted rows of
-    :func:`_weighted_rows_sx` of the reduced affine models (3.28) along the Euler rollout
-    (3.36), row-major ((rows, Np + 1))."""
-    x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
+    """LTV QP along a plan: (x0 (6), plan (Np), R) -> [vec H (Np^2); g (Np); const] of
+    :func:`_condensed_sx` for the reduced affine models (3.28) along the Euler rollout
+    (3.36) of ``plan`` from x0, z0 = x0[1:]; ``weights`` = (Q, S) as nested tuples."""
+    x0, plan, R = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon), ca.SX.sym("R")
     step = euler_affine(p, dt)
     x, models = x0, []
     for i in range(horizon):
         x, a, b, c = split_affine(step(x, plan[i]))
         models.append((a, b, c))
-    out = _row_major(_weighted_rows_sx(models, x0[1:], roots))
-    return ca.Function("auv_ltv_weighted_rows", [x0, plan], [out])
+    out = _condensed_sx(models, x0[1:], weights, R)
+    return ca.Function("auv_ltv_condensed_qp", [x0, plan, R], [out])
 
 
 @functools.cache
-def held_weighted_rows(
-    p: auv.AuvParams, dt: float, horizon: int, roots: tuple[tuple, tuple]
+def held_condensed_qp(
+    p: auv.AuvParams, dt: float, horizon: int, weights: tuple[tuple, tuple]
 ) -> ca.Function:
-    """LTV-LTI model: (x (6), beta) -> the weighted rows of
-    :func:`_weighted_rows_sx` of the affine model at (x, beta) held, row-major."""
-    x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
+    """LTV-LTI QP: (x (6), beta, R) -> [vec H; g; const] of :func:`_condensed_sx` for the
+    affine model (3.28) at (x, beta) held over the horizon, z0 = x[1:]."""
+    x, beta, R = ca.SX.sym("x", N), ca.SX.sym("beta"), ca.SX.sym("R")
     _, a, b, c = _euler_affine_sx(x, beta, dt, p)
-    # Held model: Gamma_i = [A^i B, ..., A B, B, 0, ...], so L' A^k B is computed once per k
-    # and per root, not once per block.
-    stage, terminal = (ca.DM(np.asarray(root, dtype=float)) for root in roots)
-    responses, e, rows = [b], x[1:], []
-    for _ in range(1, horizon):
-        responses.append(ca.mtimes(a, responses[-1]))
-    weighted = {id(root): [ca.mtimes(root, r) for r in responses] for root in (stage, terminal)}
-    for i in range(horizon):
-        e = ca.mtimes(a, e) + c
-        root = terminal if i == horizon - 1 else stage
-        blocks = weighted[id(root)][i::-1]
-        zeros = ca.SX(root.size1(), horizon - i - 1)
-        rows.append(ca.horzcat(*blocks, zeros, ca.mtimes(root, e)))
-    out = _row_major(ca.vertcat(*rows))
-    return ca.Function("auv_held_weighted_rows", [x, beta], [out])
+    out = _condensed_sx([(a, b, c)] * horizon, x[1:], weights, R, held=True)
+    return ca.Function("auv_held_condensed_qp", [x, beta, R], [out])
 
 
 class Evaluator:

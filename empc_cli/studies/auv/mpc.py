@@ -79,7 +79,7 @@ from empc_cli.control.condensed import (
     CondensedQP,
     Prediction,
     cond_hessians,
-    condense_rows,
+    condensed_from_flat,
     lti_sequence,
     prediction_matrices,
     weight_root,
@@ -297,13 +297,13 @@ class AuvMpc:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # CasADi weighted prediction rows (studies/auv/model_casadi.py) for LTV, LTV-LTI; the
-        # numpy ltv_along_plan / affine_at + condense are their test oracle.
+        # CasADi condensed QP (studies/auv/model_casadi.py) for LTV, LTV-LTI; the numpy
+        # ltv_along_plan / affine_at + condense are its test oracle.
         self._compiled = None
-        roots = tuple(tuple(map(tuple, weight_root(W))) for W in (self.Q, self.S))
-        rows = {"ltv": auv_casadi.ltv_weighted_rows, "ltv-lti": auv_casadi.held_weighted_rows}
-        if s.model in rows:
-            function = rows[s.model](p, s.sample_time_s, s.horizon, roots)
+        weights = tuple(tuple(map(tuple, W)) for W in (self.Q, self.S))
+        qps = {"ltv": auv_casadi.ltv_condensed_qp, "ltv-lti": auv_casadi.held_condensed_qp}
+        if s.model in qps:
+            function = qps[s.model](p, s.sample_time_s, s.horizon, weights)
             self._compiled = auv_casadi.Evaluator(function)
 
     def input_weight(self, kappa_hat: float) -> float:
@@ -319,22 +319,20 @@ class AuvMpc:
             return ltv_along_plan(x_hat, plan, self.p, self.s.sample_time_s)[0]
         return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
 
-    def weighted_rows(self, x_hat: Array) -> Array:
-        """The compiled weighted prediction rows of this step (``model_casadi``): LTV
-        along the shifted plan (3.35), or LTV-LTI at (x_hat, beta_{k-1})."""
+    def compiled_qp(self, x_hat: Array, R: float) -> Array:
+        """[vec H; g; const] of this step's condensed QP, one call of the compiled model
+        (``model_casadi``): LTV along the shifted plan (3.35), or LTV-LTI at (x_hat,
+        beta_{k-1})."""
         assert self._compiled is not None, "the LTI QP is precomputed"
         if self.s.model == "ltv":
-            flat = self._compiled(x_hat, shifted(self.plan))  # (3.35)
-        else:
-            flat = self._compiled(x_hat, self.plan[0])
-        return flat.reshape(-1, self.s.horizon + 1)
+            return self._compiled(x_hat, shifted(self.plan), R)  # (3.35)
+        return self._compiled(x_hat, self.plan[0], R)
 
-    def condensed_qp(self, x_hat: Array, R: float, rows: Array | None = None) -> CondensedQP:
-        """The condensed QP (3.42)-(3.48) of this step for LTV or LTV-LTI, from the weighted
-        rows (``condense`` of :meth:`prediction_model` is its oracle)."""
-        rows = self.weighted_rows(x_hat) if rows is None else rows
-        z0 = x_hat[1:]
-        return condense_rows(rows, z0, float(z0 @ self.Q @ z0), R, self.lb, self.ub)
+    def condensed_qp(self, x_hat: Array, R: float, flat: Array | None = None) -> CondensedQP:
+        """The condensed QP (3.42)-(3.48) of this step for LTV or LTV-LTI, from
+        :meth:`compiled_qp` (``condense`` of :meth:`prediction_model` is its oracle)."""
+        flat = self.compiled_qp(x_hat, R) if flat is None else flat
+        return condensed_from_flat(flat, self.lb, self.ub, x_hat[1:])
 
     def solve_qp(self, qp: CondensedQP, active: np.ndarray | None) -> QPResult:
         """The configured solver on ``qp`` (DAQP: one :class:`DaqpBoxQP` for the run, warm
@@ -362,9 +360,9 @@ class AuvMpc:
             qp = self._lti.qp(x_hat[1:], R)
             self._hessians.append(R)
         else:
-            rows = self.weighted_rows(x_hat)
+            flat = self.compiled_qp(x_hat, R)
             t2 = time.perf_counter()
-            qp = self.condensed_qp(x_hat, R, rows)
+            qp = self.condensed_qp(x_hat, R, flat)
             self._hessians.append(qp.H)
         t3 = time.perf_counter()
         warm = None if self._active is None else shifted(self._active)  # as (3.35)

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from empc_cli.control.condensed import CondensedQP, cond_hessians, condense_rows, weight_root
+from empc_cli.control.condensed import CondensedQP, cond_hessians, condensed_from_flat
 from empc_cli.control.qp import DaqpBoxQP
 from empc_cli.control.status import Status, StepResult
 from empc_cli.studies.auv import model as auv
@@ -108,13 +108,11 @@ class AuvNmpc:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # Compiled model (studies/auv/model_casadi.py): the weighted LTV prediction rows along a
-        # plan and J(U); the numpy ltv_along_plan + condense and nonlinear_cost are their
-        # test oracles.
+        # Compiled model (studies/auv/model_casadi.py): the condensed LTV QP along a plan and
+        # J(U); the numpy ltv_along_plan + condense and nonlinear_cost are their test oracles.
         dt = s.sample_time_s
-        roots = tuple(tuple(map(tuple, weight_root(W))) for W in (self.Q, self.S))
-        self._rows = auv_casadi.Evaluator(auv_casadi.ltv_weighted_rows(p, dt, s.horizon, roots))
         weights = (tuple(map(tuple, self.Q)), tuple(map(tuple, self.S)))
+        self._qp = auv_casadi.Evaluator(auv_casadi.ltv_condensed_qp(p, dt, s.horizon, weights))
         cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
         self._cost = auv_casadi.Evaluator(cost)
 
@@ -122,15 +120,14 @@ class AuvNmpc:
         """J(U) of :func:`nonlinear_cost`, by the compiled rollout."""
         return float(self._cost(x_hat, plan)[0])
 
-    def weighted_rows(self, x_hat: Array, plan: Array) -> Array:
-        """Weighted prediction rows of the LTV model along ``plan`` (3.36), (3.28), (3.42)."""
-        return self._rows(x_hat, plan).reshape(-1, self.s.horizon + 1)
+    def compiled_qp(self, x_hat: Array, plan: Array) -> Array:
+        """[vec H; g; const] of the condensed LTV QP along ``plan`` (3.36), (3.28), (3.42)."""
+        return self._qp(x_hat, plan, self.R)
 
-    def condensed_qp(self, x_hat: Array, plan: Array, rows: Array | None = None) -> CondensedQP:
+    def condensed_qp(self, x_hat: Array, plan: Array, flat: Array | None = None) -> CondensedQP:
         """The SQP subproblem at ``plan``: C3's condensed QP (3.43)-(3.48) along it."""
-        rows = self.weighted_rows(x_hat, plan) if rows is None else rows
-        z0 = x_hat[1:]
-        return condense_rows(rows, z0, float(z0 @ self.Q @ z0), self.R, self.lb, self.ub)
+        flat = self.compiled_qp(x_hat, plan) if flat is None else flat
+        return condensed_from_flat(flat, self.lb, self.ub, x_hat[1:])
 
     # the configured solver on a QP (DAQP: one DaqpBoxQP for the run, warm started), as C3's
     solve_qp = AuvMpc.solve_qp
@@ -151,9 +148,9 @@ class AuvNmpc:
         active = None if self._active is None else shifted(self._active)  # as (3.35)
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
-            rows = self.weighted_rows(x_hat, U)  # (3.36), (3.28), (3.42)
+            flat = self.compiled_qp(x_hat, U)  # (3.36), (3.28), (3.42)-(3.48)
             t2 = time.perf_counter()
-            qp = self.condensed_qp(x_hat, U, rows)  # (3.43)-(3.48)
+            qp = self.condensed_qp(x_hat, U, flat)
             t3 = time.perf_counter()
             result = self.solve_qp(qp, active)
             active = result.active  # warm start of the next QP (None after a failure)
