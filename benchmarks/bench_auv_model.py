@@ -10,7 +10,7 @@ printed are the medians, their ratio, and the largest difference of the outputs:
 - plant RK4 step with the pose, 4 substeps; numpy ``rk4_step_with_position``.
 - LTV QP / held QP: what C3, C4 (C7 per SQP iteration) and C5, C6 build per step: H, g and
   the constant of the condensed QP (3.43); numpy ``ltv_along_plan`` / ``affine_at`` +
-  ``condense``, against the compiled weighted rows + ``condense_rows``.
+  ``condense``, against the one compiled call (``AuvMpc.condensed_qp``).
 - EKF step: update (5.23)-(5.26) + prediction (5.20)-(5.22) of the AUV EKF
   (``runs.auv.AuvEkf``): ``ExtendedKalmanFilter`` on the numpy model against the two
   compiled calls.

@@ -33,10 +33,11 @@ Prediction models:
 - LTV-LTI: Euler Jacobians with affine term at (x_hat_k, beta_{k-1}) (beta_{-1} = 0), held
   over the horizon.
 
-The condensed QP (3.42)-(3.48) comes from :func:`empc_cli.control.condensed.condense_prediction`
-on the prediction matrices of the compiled model ``studies/auv/model_casadi.py`` (the numpy
-:func:`ltv_along_plan`, :func:`affine_at` and ``condense`` are its test oracle), or from the
-precomputed LTI data and is solved by the ``qp_solver``: DAQP (the default) through one
+The condensed QP (3.42)-(3.48) of LTV and LTV-LTI comes whole (H, g, constant) from one call
+of the compiled model ``studies/auv/model_casadi.py`` (rollout, affine models and a backward
+condensing recursion; the numpy :func:`ltv_along_plan`, :func:`affine_at` and
+:func:`empc_cli.control.condensed.condense` are its test oracle), that of LTI from the
+precomputed LTI data; it is solved by the ``qp_solver``: DAQP (the default) through one
 :class:`empc_cli.control.qp.DaqpBoxQP` per controller (the input box set once), Clarabel
 through :func:`empc_cli.control.qp.solve_box_qp`.
 
@@ -51,9 +52,10 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
   the plan (3.35) (``DaqpBoxQP``'s warm start: same optimum, fewer iterations).
 - ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
-- Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout, Jacobians and, for LTV
-  and LTV-LTI, the weighted prediction rows of (3.42)-(3.43): one call of the CasADi model
-  of ``studies/auv/model_casadi.py``), ``assemble_time_s`` (the rest of the condensed QP),
+- Times (s, ``time.perf_counter``): ``linearise_time_s`` (for LTV and LTV-LTI: rollout,
+  Jacobians and the whole condensed QP (3.42)-(3.48), H, g and the constant, in one call of
+  the CasADi model of ``studies/auv/model_casadi.py``; 0 for LTI), ``assemble_time_s`` (the
+  rest: the QP object from that call's output; for LTI the QP from its precomputed data),
   ``solve_time_s`` (the solver call), ``step_time_s`` (the whole ``control`` call).
 
 The condition number of H (3.43), a diagnostic the control does not need, is not computed
@@ -233,8 +235,9 @@ def shifted(values: np.ndarray) -> np.ndarray:
 
 class _LtiData:
     """Everything of the LTI condensed QP that does not change between steps: the weighted
-    rows ``L' [Gamma | Phi | w]`` of :func:`~empc_cli.control.condensed.condense_rows`
-    (W_i = L_i L_i', ``weight_root``) and the Hessian part 2 Gamma' Qhat Gamma (3.43)."""
+    rows ``L' [Gamma | Phi | w]`` (W_i = L_i L_i', ``weight_root``), so that the cost is
+    |L' (e + Gamma U)|^2 + z0' Q z0 with e = Phi z0 + w, and the Hessian part
+    2 Gamma' Qhat Gamma (3.43)."""
 
     def __init__(self, model: AffineModel, Q: Array, S: Array, s: MpcSettings) -> None:
         Np = s.horizon

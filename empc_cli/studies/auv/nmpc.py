@@ -10,7 +10,7 @@ rolled out from the estimate, not from a linearisation. The NLP in U = (beta_0..
 
 is solved by a Gauss-Newton SQP of our own (no IPOPT: the NLP has box constraints only, so
 each SQP subproblem is exactly the C3 condensed box QP). The rollout, its Jacobians, the
-weighted prediction rows of the condensed QP and J(U) are evaluated by the compiled model of
+condensed QP (H, g, const) along it and J(U) are evaluated by the compiled model of
 ``studies/auv/model_casadi.py`` (the same expressions as ``models.auv``; ``nonlinear_cost`` and
 ``ltv_along_plan`` with ``condense`` are the test oracles):
 
