@@ -91,7 +91,9 @@ def euler_affine(p: auv.AuvParams, dt: float) -> ca.Function:
     x, beta = ca.SX.sym("x", N), ca.SX.sym("beta")
     x_next, a, b, c = _euler_affine_sx(x, beta, dt, p)
     out = ca.densify(ca.vertcat(x_next, ca.vec(a), b, c))
-    return ca.Function("auv_euler_affine", [x, beta], [out])
+    # cse: repeated subexpressions of the Jacobian evaluated once (the same values; 295
+    # instead of 310 VM instructions, inlined 30 times in ltv_condensed_qp)
+    return ca.Function("auv_euler_affine", [x, beta], [out], {"cse": True})
 
 
 def split_affine(out: Array | ca.SX) -> tuple:
