@@ -74,7 +74,7 @@ class Prediction:
         return (X + self.w).reshape(-1, n)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: a frozen __init__ costs ~1.5 us more per step
 class CondensedQP:
     """Box-constrained QP ``min 1/2 U'HU + g'U + const  s.t.  lb <= U <= ub`` ((2.8), (3.43))."""
 

@@ -25,7 +25,7 @@ class Status(IntEnum):
     FALLBACK = 5  # the solve was not usable: the shifted previous plan (3.35) was applied
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: a frozen __init__ costs ~1.5 us more per step
 class StepResult:
     """One controller step: the applied input, its status, the cost of the applied plan,
     the solver's wall time and cond(H) (3.43) where the controller computes it."""
