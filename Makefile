@@ -14,8 +14,8 @@ CI_SEEDS ?= 20
 
 venv: $(STAMP)
 
-# setup.py and the C kernel too: an edited kernel is rebuilt by the next make venv
-$(STAMP): pyproject.toml setup.py empc_cli/studies/pbr/_rk4_simd.c
+# setup.py and the C kernels too: an edited kernel is rebuilt by the next make venv
+$(STAMP): pyproject.toml setup.py empc_cli/studies/pbr/_rk4_simd.c empc_cli/control/_condense.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

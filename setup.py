@@ -2,10 +2,15 @@
 the data-only package ``empc_cli.specs`` (read with importlib.resources when no checkout is
 around); the checkout's experiments/ stays the file a user edits.
 
-One optional C extension, ``empc_cli.studies.pbr._rk4_simd``: the photobioreactor's RK4 map
-for the particle filters, vectorised with glibc's libmvec (docs/performance.md, docs/
-dependencies.md). ``optional=True``: without a C compiler or libmvec the build warns and goes
-on, and ``studies/pbr/model.py`` falls back to its numba kernel (same results to rounding).
+Two optional C extensions (docs/performance.md, docs/dependencies.md), ``optional=True``:
+without a C compiler (or libmvec) the build warns and goes on, and the callers fall back
+(same results to rounding):
+
+- ``empc_cli.studies.pbr._rk4_simd``: the photobioreactor's RK4 map for the particle filters,
+  vectorised with glibc's libmvec; fallback: ``studies/pbr/model.py``'s numba kernel.
+- ``empc_cli.control._condense``: the condensed QP of affine models with one input by the
+  backward recursion (the AUV's C3-C7); fallback: the all-CasADi condensed QP of
+  ``studies/auv/model_casadi.py``.
 """
 
 from setuptools import Extension, find_packages, setup
@@ -20,9 +25,17 @@ rk4_simd = Extension(
     optional=True,
 )
 
+condense = Extension(
+    "empc_cli.control._condense",
+    sources=["empc_cli/control/_condense.c"],
+    # no reassociation and no fused multiply-add: each sum rounds in the order written
+    extra_compile_args=["-O3", "-fno-math-errno", "-ffp-contract=off"],
+    optional=True,
+)
+
 setup(
     packages=[*find_packages(include=["empc_cli*"]), "empc_cli.specs"],
     package_dir={"empc_cli.specs": "experiments"},
     package_data={"empc_cli.specs": ["*.toml"]},
-    ext_modules=[rk4_simd],
+    ext_modules=[rk4_simd, condense],
 )

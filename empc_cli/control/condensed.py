@@ -45,6 +45,12 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
+try:  # the optional C kernel of condense_backward (setup.py); absent when not built
+    from empc_cli.control import _condense
+except ImportError:
+    _condense = None
+BACKWARD_KERNEL_BUILT = _condense is not None
+
 
 @dataclass(frozen=True)
 class Prediction:
@@ -253,6 +259,28 @@ def condensed_from_flat(
     nu = lb.size
     H = flat[: nu * nu].reshape(nu, nu)
     return CondensedQP(H, flat[nu * nu : nu * nu + nu], float(flat[-1]), lb, ub, x0, None)
+
+
+def condense_backward(
+    A: FloatArray,
+    B: FloatArray,
+    c: FloatArray,
+    z0: FloatArray,
+    Q: FloatArray,
+    S: FloatArray,
+    R: float,
+    out: FloatArray,
+) -> FloatArray:
+    """``[H (row-major); g; const]`` of :func:`condense` (one input, zero references, the same
+    scalar R at every step) into ``out`` (Np^2 + Np + 1,) by the C kernel ``_condense.c``: the
+    backward recursion M_j = W_j + A_(j+1)' M_(j+1) A_(j+1) without Gamma (3.42), H exactly
+    symmetric. ``A`` (Np, n, n), ``B`` (Np, n), ``c`` (Np, n), or one model (n, n), (n,), (n,)
+    held over the horizon; ``z0`` (n,), ``Q``, ``S`` (n, n) symmetric; all C-contiguous
+    float64. Only where the extension was built (:data:`BACKWARD_KERNEL_BUILT`)."""
+    if _condense is None:
+        raise RuntimeError("the C extension empc_cli.control._condense is not built")
+    _condense.condense(A, B, c, z0, Q, S, R, out)
+    return out
 
 
 def _stacked_bound(bound: ArrayLike, Np: int, m: int) -> FloatArray:

@@ -21,6 +21,11 @@ Functions (inputs and outputs are flat float arrays; each call is one C++ evalua
   exactly symmetric); its oracle is ``condense`` of the numpy prediction model
   (tests/test_auv_casadi.py).
 - :func:`held_condensed_qp`: the same for the LTV-LTI model (one point, held).
+- :func:`ltv_qp`, :func:`held_qp`: the evaluators C3-C7 use. With the C extension
+  ``control._condense`` built: :func:`affine_models` (the rollout and the models only, no
+  condensing) and the C kernel ``condensed.condense_backward`` (the same recursion, ~8k VM
+  instructions less per call; :data:`QP_KERNEL` says which); without it, the two all-CasADi
+  functions above (also the kernel's cross-check in tests/test_auv_casadi.py).
 - :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost``.
 - :func:`ekf_update`, :func:`ekf_predict`: the AUV EKF's two steps (``runs.auv.AuvEkf``), the
   equations of ``estimation.ekf`` (``update_equations``, ``predicted_covariance``) on SX.
@@ -34,6 +39,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
+from empc_cli.control import condensed
 from empc_cli.estimation.ekf import predicted_covariance, update_equations
 from empc_cli.studies.auv import model as auv
 
@@ -206,6 +212,83 @@ def held_condensed_qp(
     return ca.Function("auv_held_condensed_qp", [x, beta, R], [out])
 
 
+@functools.cache
+def affine_models(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
+    """(x0 (6), plan (Np)) -> [A_0 ... A_(Np-1) (Np 25, each row-major); B (Np 5); c (Np 5)]:
+    the reduced affine models (3.28) along the Euler rollout (3.36) of ``plan`` from x0, the
+    models of :func:`ltv_condensed_qp` without its condensing; ``horizon`` = 0: (x, beta) ->
+    the one model (3.28) at (x, beta) (LTV-LTI)."""
+    x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", max(horizon, 1))
+    step = euler_affine(p, dt)
+    if horizon == 0:
+        models = [_euler_affine_sx(x0, plan[0], dt, p)[1:]]
+    else:
+        x, models = x0, []
+        for i in range(horizon):
+            x, a, b, c = split_affine(step(x, plan[i]))
+            models.append((a, b, c))
+    out = ca.vertcat(
+        *(ca.vec(a.T) for a, _, _ in models), *(b for _, b, _ in models), *(c for *_, c in models)
+    )
+    return ca.Function("auv_affine_models", [x0, plan], [ca.densify(out)])
+
+
+class KernelQp:
+    """(x0 (6), plan (Np) or beta, R) -> [vec H; g; const] of :func:`ltv_condensed_qp` (or
+    :func:`held_condensed_qp`): the models by :func:`affine_models`, condensed by the C kernel
+    ``condensed.condense_backward``. Not thread safe: one per controller."""
+
+    def __init__(self, models: ca.Function, horizon: int, weights: tuple[tuple, tuple]) -> None:
+        self._models = Evaluator(models)
+        flat = self._models.output
+        held = models.nnz_in(1) == 1
+        count = 1 if held else horizon  # models in the output
+        A = flat[: count * NZ * NZ]
+        B = flat[count * NZ * NZ : count * NZ * (NZ + 1)]
+        c = flat[count * NZ * (NZ + 1) :]
+        self._A, self._B, self._c = (
+            (A, B, c)
+            if held
+            else (A.reshape(count, NZ, NZ), B.reshape(count, NZ), c.reshape(count, NZ))
+        )
+        self._z0 = self._models.inputs[0][1:]
+        self._Q, self._S = (np.ascontiguousarray(W, dtype=float) for W in weights)
+        self._size = horizon * horizon + horizon + 1
+
+    def __call__(self, x0: Array, plan: Array | float, R: float) -> Array:
+        """The flat QP for these inputs (a fresh array)."""
+        self._models.evaluate(x0, plan)
+        out = np.empty(self._size)
+        condensed.condense_backward(self._A, self._B, self._c, self._z0, self._Q, self._S, R, out)
+        return out
+
+
+QP_KERNEL = (  # printed by empc bench auv
+    "CasADi affine models + the C kernel control/_condense.c"
+    if condensed.BACKWARD_KERNEL_BUILT
+    else "all CasADi (the C kernel control/_condense.c is not built)"
+)
+
+
+def ltv_qp(
+    p: auv.AuvParams, dt: float, horizon: int, weights: tuple[tuple, tuple]
+) -> Evaluator | KernelQp:
+    """The LTV QP of :func:`ltv_condensed_qp` as a callable (x0, plan, R) -> flat: by the C
+    kernel where it is built (:data:`QP_KERNEL`), else by that CasADi function."""
+    if condensed.BACKWARD_KERNEL_BUILT:
+        return KernelQp(affine_models(p, dt, horizon), horizon, weights)
+    return Evaluator(ltv_condensed_qp(p, dt, horizon, weights))
+
+
+def held_qp(
+    p: auv.AuvParams, dt: float, horizon: int, weights: tuple[tuple, tuple]
+) -> Evaluator | KernelQp:
+    """The LTV-LTI QP of :func:`held_condensed_qp` as (x, beta, R) -> flat, as :func:`ltv_qp`."""
+    if condensed.BACKWARD_KERNEL_BUILT:
+        return KernelQp(affine_models(p, dt, 0), horizon, weights)
+    return Evaluator(held_condensed_qp(p, dt, horizon, weights))
+
+
 class Evaluator:
     """A CasADi Function with one dense output, evaluated into preallocated numpy buffers
     (CasADi's buffer interface: no DM conversion, ~1 us of call overhead instead of ~10 us
@@ -221,12 +304,26 @@ class Evaluator:
             self._buffer.set_arg(i, memoryview(arg))
         self._buffer.set_res(0, memoryview(self._out))
 
-    def __call__(self, *args: object) -> Array:
-        """The output for these inputs (a fresh array)."""
+    @property
+    def inputs(self) -> list[Array]:
+        """The input buffers (the last call's inputs)."""
+        return self._args
+
+    @property
+    def output(self) -> Array:
+        """The output buffer (overwritten by every call)."""
+        return self._out
+
+    def evaluate(self, *args: object) -> Array:
+        """The output for these inputs, in the output buffer (not a copy)."""
         for buffer, value in zip(self._args, args, strict=True):
             buffer[:] = value
         self._evaluate()
-        return self._out.copy()
+        return self._out
+
+    def __call__(self, *args: object) -> Array:
+        """The output for these inputs (a fresh array)."""
+        return self.evaluate(*args).copy()
 
 
 @functools.cache

@@ -300,14 +300,14 @@ class AuvMpc:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # CasADi condensed QP (studies/auv/model_casadi.py) for LTV, LTV-LTI; the numpy
-        # ltv_along_plan / affine_at + condense are its test oracle.
+        # Compiled condensed QP (studies/auv/model_casadi.py: CasADi models + the C kernel,
+        # or all CasADi) for LTV, LTV-LTI; the numpy ltv_along_plan / affine_at + condense
+        # are its test oracle.
         self._compiled = None
         weights = tuple(tuple(map(tuple, W)) for W in (self.Q, self.S))
-        qps = {"ltv": auv_casadi.ltv_condensed_qp, "ltv-lti": auv_casadi.held_condensed_qp}
+        qps = {"ltv": auv_casadi.ltv_qp, "ltv-lti": auv_casadi.held_qp}
         if s.model in qps:
-            function = qps[s.model](p, s.sample_time_s, s.horizon, weights)
-            self._compiled = auv_casadi.Evaluator(function)
+            self._compiled = qps[s.model](p, s.sample_time_s, s.horizon, weights)
 
     def input_weight(self, kappa_hat: float) -> float:
         """R(k): R_c, or a kappa_hat_k^2 + b (3.34)."""

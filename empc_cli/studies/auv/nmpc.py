@@ -112,7 +112,7 @@ class AuvNmpc:
         # J(U); the numpy ltv_along_plan + condense and nonlinear_cost are their test oracles.
         dt = s.sample_time_s
         weights = (tuple(map(tuple, self.Q)), tuple(map(tuple, self.S)))
-        self._qp = auv_casadi.Evaluator(auv_casadi.ltv_condensed_qp(p, dt, s.horizon, weights))
+        self._qp = auv_casadi.ltv_qp(p, dt, s.horizon, weights)
         cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
         self._cost = auv_casadi.Evaluator(cost)
 

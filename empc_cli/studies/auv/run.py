@@ -404,4 +404,7 @@ def benchmark(config: dict[str, Any], controllers: tuple[str, ...] = BENCH_CONTR
             f"{solve:>9.1f}{search_us:>9.1f}{ekf_us:>8.1f}"
             f"{step:>9.1f}{step_max:>10.1f}{step / solve:>11.2f}{med['cond_time_s']:>9.1f}"
         )
+    from empc_cli.studies.auv.model_casadi import QP_KERNEL  # CasADi: imported by the runs
+
+    lines.append(f"condensed QP of C3-C7: {QP_KERNEL}")
     return "\n".join(lines)
