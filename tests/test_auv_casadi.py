@@ -109,6 +109,34 @@ def test_compiled_qp_is_the_numpy_condensed_qp(
         assert same_qp(mpc.condensed_qp(x, R), ref)
 
 
+@pytest.mark.skipif(
+    not auv_casadi.condensed.BACKWARD_KERNEL_BUILT, reason="control._condense is not built"
+)
+@pytest.mark.parametrize(("surge", "crossflow"), MODES)
+@pytest.mark.parametrize("held", [False, True])
+def test_kernel_qp_is_the_casadi_qp(spec: dict, held: bool, surge: str, crossflow: str):
+    """The affine models + C kernel (what C3-C7 run where it is built) against the all-CasADi
+    condensed QP (the fallback) on the AUV's models: to 1e-12, H exactly symmetric."""
+    p = params_of(spec, surge, crossflow)
+    s = MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": "C3"}})
+    mpc = AuvMpc(p, s)
+    weights = tuple(tuple(map(tuple, W)) for W in (mpc.Q, mpc.S))
+    factory = auv_casadi.held_qp if held else auv_casadi.ltv_qp
+    compiled = (auv_casadi.held_condensed_qp if held else auv_casadi.ltv_condensed_qp)(
+        p, DT, NP, weights
+    )
+    kernel, casadi = factory(p, DT, NP, weights), auv_casadi.Evaluator(compiled)
+    assert isinstance(kernel, auv_casadi.KernelQp)
+    rng = np.random.default_rng(12)
+    for _ in range(5):
+        x, R = random_state(rng), rng.uniform(0.01, 2.0)
+        plan = rng.uniform(-0.5, 0.5) if held else rng.uniform(-0.5, 0.5, NP)
+        flat, ref = kernel(x, plan, R), casadi(x, plan, R)
+        H = flat[: NP * NP].reshape(NP, NP)
+        assert np.array_equal(H, H.T)
+        assert close(flat, ref)
+
+
 def random_weight(rng: np.random.Generator, n: int, rank: int) -> np.ndarray:
     factor = rng.normal(size=(n, rank))
     return factor @ factor.T

@@ -6,7 +6,8 @@
  *     H_jj = 2 (B_j' M_j B_j + R),  H_jk = 2 B_j' M_j A_j ... A_(k+1) B_k = H_kj (k < j)
  *     g_j = 2 B_j' lambda_j,  const = z0' Q z0 + sum_j e_j' W_j e_j
  *
- * with W_j = Q (j < Np - 1), S (j = Np - 1). Pure dense linear algebra, no model: A (Np, n, n)
+ * with W_j = Q (j < Np - 1), S (j = Np - 1); held (one model): H_jk = 2 B' M_j A^(j-k) B with
+ * the A^d B formed once, as _condensed_sx. Pure dense linear algebra, no model: A (Np, n, n)
  * row-major, B (Np, n), c (Np, n), or one model (n x n, n, n) held over the horizon; the
  * output is [H (Np x Np, row-major); g (Np); const], the layout of
  * control.condensed.condensed_from_flat. H is exactly symmetric (each H_jk = H_kj is one
@@ -53,6 +54,23 @@ static inline __attribute__((always_inline)) double quadratic(const double *rest
         s += x[r] * t;
     }
     return s;
+}
+
+/* v <- v a (each sum over m in order), then v b */
+static inline __attribute__((always_inline)) double advance(double *restrict v,
+                                                           const double *restrict a,
+                                                           const double *restrict b, int n) {
+    double w[MAX_N], h = 0.0;
+    for (int col = 0; col < n; col++)
+        w[col] = v[0] * a[col];
+    for (int m = 1; m < n; m++)
+        for (int col = 0; col < n; col++)
+            w[col] += v[m] * a[m * n + col];
+    for (int m = 0; m < n; m++) {
+        v[m] = w[m];
+        h += w[m] * b[m];
+    }
+    return h;
 }
 
 /* the recursion; sa, sv: the step between the models' A and their B, c (0: one model held).
@@ -119,24 +137,41 @@ condense_n(const double *restrict A, const double *restrict B, const double *res
         H[j * Np + j] = hjj + 2.0 * R;
         g[j] = gj;
     }
-    /* H_jk, k < j: v_j <- v_j A_(k+1), H_jk = v_j B_k, for k = j-1 down to 0 */
-    for (Py_ssize_t j = 1; j < Np; j++) {
-        double *v = rows + j * n;
-        for (Py_ssize_t k = j - 1; k >= 0; k--) {
-            const double *a = A + (k + 1) * sa, *b = B + k * sv;
-            double w[MAX_N], h = 0.0;
-            for (int col = 0; col < n; col++) /* w = v a, each sum over m in order */
-                w[col] = v[0] * a[col];
-            for (int m = 1; m < n; m++)
-                for (int col = 0; col < n; col++)
-                    w[col] += v[m] * a[m * n + col];
-            for (int m = 0; m < n; m++) {
-                v[m] = w[m];
-                h += w[m] * b[m];
+    if (sa == 0) { /* held: H_jk = v_j A^(j-k) B, the A^d B formed once (into e) */
+        double *r = e;
+        for (int m = 0; m < n; m++)
+            r[m] = B[m];
+        for (Py_ssize_t d = 1; d < Np; d++)
+            for (int row = 0; row < n; row++) {
+                double s = 0.0;
+                for (int m = 0; m < n; m++)
+                    s += A[row * n + m] * r[(d - 1) * n + m];
+                r[d * n + row] = s;
             }
-            H[j * Np + k] = H[k * Np + j] = h;
+        for (Py_ssize_t j = 1; j < Np; j++)
+            for (Py_ssize_t k = 0; k < j; k++) {
+                double h = 0.0;
+                for (int m = 0; m < n; m++)
+                    h += rows[j * n + m] * r[(j - k) * n + m];
+                H[j * Np + k] = H[k * Np + j] = h;
+            }
+        out[Np * Np + Np] = constant;
+        return;
+    }
+    /* H_jk, k < j: v_j <- v_j A_(k+1), H_jk = v_j B_k, for k = j-1 down to 0; two rows at
+     * a time (j and j-1 from k = j-2 on: two independent chains of dependent sums) */
+    Py_ssize_t j = Np - 1;
+    for (; j >= 2; j -= 2) {
+        double *v = rows + j * n, *u = rows + (j - 1) * n;
+        H[j * Np + j - 1] = H[(j - 1) * Np + j] = advance(v, A + j * sa, B + (j - 1) * sv, n);
+        for (Py_ssize_t k = j - 2; k >= 0; k--) {
+            const double *a = A + (k + 1) * sa, *b = B + k * sv;
+            H[j * Np + k] = H[k * Np + j] = advance(v, a, b, n);
+            H[(j - 1) * Np + k] = H[k * Np + j - 1] = advance(u, a, b, n);
         }
     }
+    if (j == 1)
+        H[Np] = H[1] = advance(rows + n, A + sa, B, n);
     out[Np * Np + Np] = constant;
 }
 
