@@ -218,8 +218,7 @@ def checksum_ok(path: Path) -> bool:
     return data[end : end + 1] == b"\n" and hashlib.sha256(view).hexdigest().encode() == stored
 
 
-def _read_signal(h5: h5py.File, name: str, path: Path) -> Signal:
-    ds = h5[name]
+def _read_signal(ds: h5py.Dataset, name: str, path: Path) -> Signal:
     for attr in ("names", "units"):
         if attr not in ds.attrs:
             raise EmpcError(f"trace {path}: dataset {name} lacks attribute {attr!r}")
@@ -274,18 +273,14 @@ def read_trace(path: Path) -> Trace:
                     raise EmpcError(f"trace {path}: missing dataset {name!r}")
             t = h5["t"][()]
             T = t.shape[0]
-            signals = {}
-            for name in h5:
-                obj = h5[name]
+            signals, groups = {}, {}
+            for name, obj in h5.items():  # each object looked up once (~40 us each)
                 if isinstance(obj, h5py.Dataset) and name != "t":
-                    signals[name] = _read_signal(h5, name, path)
+                    signals[name] = _read_signal(obj, name, path)
                     if signals[name].values.shape[0] != T:
                         raise EmpcError(f"trace {path}: dataset {name} does not have {T} rows")
-            groups = {
-                g: {d: h5[g][d][()] for d in h5[g]}
-                for g in h5
-                if isinstance(h5[g], h5py.Group) and g != "metrics"
-            }
+                elif isinstance(obj, h5py.Group) and name != "metrics":
+                    groups[name] = {d: ds[()] for d, ds in obj.items()}
             metrics = (
                 {k: _attr(v) for k, v in h5["metrics"].attrs.items()} if "metrics" in h5 else {}
             )
