@@ -3,15 +3,28 @@
 
 from __future__ import annotations
 
+import shutil
+import sysconfig
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from empc_cli.control import condensed
 from empc_cli.control.condensed import condense, condense_backward
 
-pytestmark = pytest.mark.skipif(
+needs_kernel = pytest.mark.skipif(
     not condensed.BACKWARD_KERNEL_BUILT, reason="the C extension control._condense is not built"
 )
+
+
+def test_the_c_kernel_is_built_where_gcc_is():
+    """Without gcc or the Python headers the all-CasADi fallback is expected; with them, a
+    missing extension is a broken install."""
+    headers = Path(sysconfig.get_paths()["include"], "Python.h")
+    if shutil.which("gcc") is None or not headers.exists():
+        pytest.skip("no gcc or no Python headers: the all-CasADi fallback is expected")
+    assert condensed.BACKWARD_KERNEL_BUILT, "control._condense was not built (make venv again)"
 
 
 def random_weight(rng: np.random.Generator, n: int, rank: int) -> np.ndarray:
@@ -24,6 +37,7 @@ def close(actual: np.ndarray, expected: np.ndarray, rel: float = 1e-12) -> bool:
     return bool(np.max(np.abs(np.asarray(actual) - expected)) <= rel * scale)
 
 
+@needs_kernel
 @pytest.mark.parametrize("held", [False, True])
 @pytest.mark.parametrize(("n", "horizon"), [(5, 30), (5, 12), (3, 7), (7, 4), (5, 1), (1, 6)])
 def test_kernel_is_condense_on_random_models(held: bool, n: int, horizon: int):
@@ -59,6 +73,7 @@ def test_kernel_is_condense_on_random_models(held: bool, n: int, horizon: int):
             assert close(out[-1], ref.const)
 
 
+@needs_kernel
 def test_kernel_rejects_wrong_sizes():
     n, horizon = 5, 4
     A, B, c = np.zeros((horizon, n, n)), np.zeros((horizon, n)), np.zeros((horizon, n))
