@@ -56,23 +56,6 @@ static inline __attribute__((always_inline)) double quadratic(const double *rest
     return s;
 }
 
-/* v <- v a (each sum over m in order), then v b */
-static inline __attribute__((always_inline)) double advance(double *restrict v,
-                                                           const double *restrict a,
-                                                           const double *restrict b, int n) {
-    double w[MAX_N], h = 0.0;
-    for (int col = 0; col < n; col++)
-        w[col] = v[0] * a[col];
-    for (int m = 1; m < n; m++)
-        for (int col = 0; col < n; col++)
-            w[col] += v[m] * a[m * n + col];
-    for (int m = 0; m < n; m++) {
-        v[m] = w[m];
-        h += w[m] * b[m];
-    }
-    return h;
-}
-
 /* the recursion; sa, sv: the step between the models' A and their B, c (0: one model held).
  * scratch: 2 Np n + 3 n^2 + 2 n doubles */
 static inline __attribute__((always_inline)) void
@@ -158,20 +141,25 @@ condense_n(const double *restrict A, const double *restrict B, const double *res
         out[Np * Np + Np] = constant;
         return;
     }
-    /* H_jk, k < j: v_j <- v_j A_(k+1), H_jk = v_j B_k, for k = j-1 down to 0; two rows at
-     * a time (j and j-1 from k = j-2 on: two independent chains of dependent sums) */
-    Py_ssize_t j = Np - 1;
-    for (; j >= 2; j -= 2) {
-        double *v = rows + j * n, *u = rows + (j - 1) * n;
-        H[j * Np + j - 1] = H[(j - 1) * Np + j] = advance(v, A + j * sa, B + (j - 1) * sv, n);
-        for (Py_ssize_t k = j - 2; k >= 0; k--) {
+    /* H_jk, k < j: v_j <- v_j A_(k+1), H_jk = v_j B_k, for k = j-1 down to 0 */
+    for (Py_ssize_t j = 1; j < Np; j++) {
+        double *v = rows + j * n;
+        for (Py_ssize_t k = j - 1; k >= 0; k--) {
             const double *a = A + (k + 1) * sa, *b = B + k * sv;
-            H[j * Np + k] = H[k * Np + j] = advance(v, a, b, n);
-            H[(j - 1) * Np + k] = H[k * Np + j - 1] = advance(u, a, b, n);
+            double w[MAX_N], h = 0.0;
+            for (int col = 0; col < n; col++) { /* each sum over m in order */
+                double s = 0.0;
+                for (int m = 0; m < n; m++)
+                    s += v[m] * a[m * n + col];
+                w[col] = s;
+            }
+            for (int m = 0; m < n; m++) {
+                v[m] = w[m];
+                h += w[m] * b[m];
+            }
+            H[j * Np + k] = H[k * Np + j] = h;
         }
     }
-    if (j == 1)
-        H[Np] = H[1] = advance(rows + n, A + sa, B, n);
     out[Np * Np + Np] = constant;
 }
 
