@@ -89,16 +89,22 @@ def same_qp(qp, ref) -> bool:
     return close(qp.H, ref.H) and close(qp.g, ref.g) and close(qp.const, ref.const)
 
 
+@pytest.mark.parametrize("kernel", [True, False])
 @pytest.mark.parametrize(("surge", "crossflow"), MODES)
 @pytest.mark.parametrize("controller", ["C3", "C4", "C5", "C6"])
 def test_compiled_qp_is_the_numpy_condensed_qp(
-    spec: dict, controller: str, surge: str, crossflow: str
+    spec: dict, controller: str, surge: str, crossflow: str, kernel: bool, monkeypatch
 ):
-    """The compiled condensed QP (rollout, affine models and the backward condensing
-    recursion in one call) is condense of the numpy prediction model, in every plant mode, at
-    states far from trim and a random previous plan."""
+    """The compiled condensed QP (the affine models and the C kernel, or the all-CasADi
+    fallback: rollout, models and the backward recursion in one call) is condense of the
+    numpy prediction model, in every plant mode, at states far from trim and a random
+    previous plan."""
+    if kernel and not auv_casadi.condensed.BACKWARD_KERNEL_BUILT:
+        pytest.skip("control._condense is not built")
+    monkeypatch.setattr(auv_casadi.condensed, "BACKWARD_KERNEL_BUILT", kernel)
     p = params_of(spec, surge, crossflow)
     mpc = AuvMpc(p, MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": controller}}))
+    assert isinstance(mpc._compiled, auv_casadi.KernelQp) == kernel
     rng = np.random.default_rng(6)
     for _ in range(5):
         mpc.plan = rng.uniform(-0.5, 0.5, NP)
