@@ -23,8 +23,9 @@ Functions (inputs and outputs are flat float arrays; each call is one C++ evalua
 - :func:`held_condensed_qp`: the same for the LTV-LTI model (one point, held).
 - :func:`ltv_qp`, :func:`held_qp`: the evaluators C3-C7 use. With the C extension
   ``control._condense`` built: :func:`affine_models` (the rollout and the models only, no
-  condensing) and the C kernel ``condensed.condense_backward`` (the same recursion, ~8k VM
-  instructions less per call; :data:`QP_KERNEL` says which); without it, the two all-CasADi
+  condensing: 6,363 VM instructions against 16,934) and the C kernel
+  ``condensed.condense_backward`` (the same recursion; :data:`QP_KERNEL` says which
+  ran); without it, the two all-CasADi
   functions above (also the kernel's cross-check in tests/test_auv_casadi.py).
 - :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost``.
 - :func:`ekf_update`, :func:`ekf_predict`: the AUV EKF's two steps (``runs.auv.AuvEkf``), the
