@@ -45,6 +45,12 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
+try:  # the optional C kernel of condense_backward (setup.py); absent when not built
+    from empc_cli.control import _condense
+except ImportError:
+    _condense = None
+BACKWARD_KERNEL_BUILT = _condense is not None
+
 
 @dataclass(frozen=True)
 class Prediction:
@@ -74,7 +80,7 @@ class Prediction:
         return (X + self.w).reshape(-1, n)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: a frozen __init__ costs ~1.5 us more per step
 class CondensedQP:
     """Box-constrained QP ``min 1/2 U'HU + g'U + const  s.t.  lb <= U <= ub`` ((2.8), (3.43))."""
 
@@ -84,7 +90,7 @@ class CondensedQP:
     lb: FloatArray  # (Np m,)
     ub: FloatArray  # (Np m,)
     x0: FloatArray  # (n,)
-    prediction: Prediction | None  # None when built from weighted rows (condense_rows)
+    prediction: Prediction | None  # None when condensed by a compiled model
 
     def cost(self, U: ArrayLike) -> float:
         """MPC cost (3.30) of the input sequence ``U``, constant term included."""
@@ -94,7 +100,7 @@ class CondensedQP:
     def states(self, U: ArrayLike) -> FloatArray:
         """Predicted states ``x_1 ... x_Np`` under ``U`` as an (Np, n) array."""
         if self.prediction is None:
-            raise ValueError("this QP was condensed from weighted rows: no prediction kept")
+            raise ValueError("this QP was condensed by a compiled model: no prediction kept")
         return self.prediction.states(self.x0, U)
 
 
@@ -244,20 +250,37 @@ def weight_root(W: ArrayLike, rel_tol: float = 1e-12) -> FloatArray:
     return (np.sqrt(eig[keep])[:, None] * vec[:, keep].T) if keep.any() else np.zeros((0, eig.size))
 
 
-def condense_rows(
-    rows: FloatArray, x0: FloatArray, x0_cost: float, R: float, lb: FloatArray, ub: FloatArray
+def condensed_from_flat(
+    flat: FloatArray, lb: FloatArray, ub: FloatArray, x0: FloatArray
 ) -> CondensedQP:
-    """The QP of :func:`condense_prediction` (zero references, scalar R, m = 1) from the
-    weighted rows ``[L_i' Gamma_i | L_i' e_i]`` stacked over i (``e = Phi x0 + w``, W_i =
-    L_i L_i', e.g. ``models.auv_casadi.ltv_weighted_rows``): with ``N`` = those rows,
-    ``sum_i |L_i' (e_i + Gamma_i U)|^2 = [U; 1]' N' N [U; 1]``, so one Gram product gives
-    H = 2 (N_U' N_U + R I), g = 2 N_U' N_e and const = N_e' N_e + x0' Q x0 (``x0_cost``)."""
-    nu = rows.shape[1] - 1
-    gram = rows.T @ rows
-    H = gram[:nu, :nu] + gram[:nu, :nu].T  # exactly symmetric
-    H.ravel()[:: nu + 1] += 2.0 * R  # the diagonal (a view: H is contiguous), + 2 R I
-    g = 2.0 * gram[:nu, nu]
-    return CondensedQP(H, g, float(gram[nu, nu] + x0_cost), lb, ub, x0, None)
+    """The QP of :func:`condense_prediction` from one flat array ``[vec H (row-major); g;
+    const]`` (e.g. the compiled ``studies.auv.model_casadi.ltv_condensed_qp``), nu = lb.size
+    inputs; H and g are views into ``flat``."""
+    nu = lb.size
+    H = flat[: nu * nu].reshape(nu, nu)
+    return CondensedQP(H, flat[nu * nu : nu * nu + nu], float(flat[-1]), lb, ub, x0, None)
+
+
+def condense_backward(
+    A: FloatArray,
+    B: FloatArray,
+    c: FloatArray,
+    z0: FloatArray,
+    Q: FloatArray,
+    S: FloatArray,
+    R: float,
+    out: FloatArray,
+) -> FloatArray:
+    """``[H (row-major); g; const]`` of :func:`condense` (one input, zero references, the same
+    scalar R at every step) into ``out`` (Np^2 + Np + 1,) by the C kernel ``_condense.c``: the
+    backward recursion M_j = W_j + A_(j+1)' M_(j+1) A_(j+1) without Gamma (3.42), H exactly
+    symmetric. ``A`` (Np, n, n), ``B`` (Np, n), ``c`` (Np, n), or one model (n, n), (n,), (n,)
+    held over the horizon; ``z0`` (n,), ``Q``, ``S`` (n, n) symmetric; all C-contiguous
+    float64. Only where the extension was built (:data:`BACKWARD_KERNEL_BUILT`)."""
+    if _condense is None:
+        raise RuntimeError("the C extension empc_cli.control._condense is not built")
+    _condense.condense(A, B, c, z0, Q, S, R, out)
+    return out
 
 
 def _stacked_bound(bound: ArrayLike, Np: int, m: int) -> FloatArray:

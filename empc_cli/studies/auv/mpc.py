@@ -33,10 +33,11 @@ Prediction models:
 - LTV-LTI: Euler Jacobians with affine term at (x_hat_k, beta_{k-1}) (beta_{-1} = 0), held
   over the horizon.
 
-The condensed QP (3.42)-(3.48) comes from :func:`empc_cli.control.condensed.condense_prediction`
-on the prediction matrices of the compiled model ``studies/auv/model_casadi.py`` (the numpy
-:func:`ltv_along_plan`, :func:`affine_at` and ``condense`` are its test oracle), or from the
-precomputed LTI data and is solved by the ``qp_solver``: DAQP (the default) through one
+The condensed QP (3.42)-(3.48) of LTV and LTV-LTI comes whole (H, g, constant) from one call
+of the compiled model ``studies/auv/model_casadi.py`` (rollout, affine models and a backward
+condensing recursion; the numpy :func:`ltv_along_plan`, :func:`affine_at` and
+:func:`empc_cli.control.condensed.condense` are its test oracle), that of LTI from the
+precomputed LTI data; it is solved by the ``qp_solver``: DAQP (the default) through one
 :class:`empc_cli.control.qp.DaqpBoxQP` per controller (the input box set once), Clarabel
 through :func:`empc_cli.control.qp.solve_box_qp`.
 
@@ -51,9 +52,10 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
   the plan (3.35) (``DaqpBoxQP``'s warm start: same optimum, fewer iterations).
 - ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
-- Times (s, ``time.perf_counter``): ``linearise_time_s`` (rollout, Jacobians and, for LTV
-  and LTV-LTI, the weighted prediction rows of (3.42)-(3.43): one call of the CasADi model
-  of ``studies/auv/model_casadi.py``), ``assemble_time_s`` (the rest of the condensed QP),
+- Times (s, ``time.perf_counter``): ``linearise_time_s`` (for LTV and LTV-LTI: rollout,
+  Jacobians and the whole condensed QP (3.42)-(3.48), H, g and the constant, in one call of
+  the CasADi model of ``studies/auv/model_casadi.py``; 0 for LTI), ``assemble_time_s`` (the
+  rest: the QP object from that call's output; for LTI the QP from its precomputed data),
   ``solve_time_s`` (the solver call), ``step_time_s`` (the whole ``control`` call).
 
 The condition number of H (3.43), a diagnostic the control does not need, is not computed
@@ -79,7 +81,7 @@ from empc_cli.control.condensed import (
     CondensedQP,
     Prediction,
     cond_hessians,
-    condense_rows,
+    condensed_from_flat,
     lti_sequence,
     prediction_matrices,
     weight_root,
@@ -233,8 +235,9 @@ def shifted(values: np.ndarray) -> np.ndarray:
 
 class _LtiData:
     """Everything of the LTI condensed QP that does not change between steps: the weighted
-    rows ``L' [Gamma | Phi | w]`` of :func:`~empc_cli.control.condensed.condense_rows`
-    (W_i = L_i L_i', ``weight_root``) and the Hessian part 2 Gamma' Qhat Gamma (3.43)."""
+    rows ``L' [Gamma | Phi | w]`` (W_i = L_i L_i', ``weight_root``), so that the cost is
+    |L' (e + Gamma U)|^2 + z0' Q z0 with e = Phi z0 + w, and the Hessian part
+    2 Gamma' Qhat Gamma (3.43)."""
 
     def __init__(self, model: AffineModel, Q: Array, S: Array, s: MpcSettings) -> None:
         Np = s.horizon
@@ -297,14 +300,14 @@ class AuvMpc:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # CasADi weighted prediction rows (studies/auv/model_casadi.py) for LTV, LTV-LTI; the
-        # numpy ltv_along_plan / affine_at + condense are their test oracle.
+        # Compiled condensed QP (studies/auv/model_casadi.py: CasADi models + the C kernel,
+        # or all CasADi) for LTV, LTV-LTI; the numpy ltv_along_plan / affine_at + condense
+        # are its test oracle.
         self._compiled = None
-        roots = tuple(tuple(map(tuple, weight_root(W))) for W in (self.Q, self.S))
-        rows = {"ltv": auv_casadi.ltv_weighted_rows, "ltv-lti": auv_casadi.held_weighted_rows}
-        if s.model in rows:
-            function = rows[s.model](p, s.sample_time_s, s.horizon, roots)
-            self._compiled = auv_casadi.Evaluator(function)
+        weights = tuple(tuple(map(tuple, W)) for W in (self.Q, self.S))
+        qps = {"ltv": auv_casadi.ltv_qp, "ltv-lti": auv_casadi.held_qp}
+        if s.model in qps:
+            self._compiled = qps[s.model](p, s.sample_time_s, s.horizon, weights)
 
     def input_weight(self, kappa_hat: float) -> float:
         """R(k): R_c, or a kappa_hat_k^2 + b (3.34)."""
@@ -319,22 +322,20 @@ class AuvMpc:
             return ltv_along_plan(x_hat, plan, self.p, self.s.sample_time_s)[0]
         return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
 
-    def weighted_rows(self, x_hat: Array) -> Array:
-        """The compiled weighted prediction rows of this step (``model_casadi``): LTV
-        along the shifted plan (3.35), or LTV-LTI at (x_hat, beta_{k-1})."""
+    def compiled_qp(self, x_hat: Array, R: float) -> Array:
+        """[vec H; g; const] of this step's condensed QP, one call of the compiled model
+        (``model_casadi``): LTV along the shifted plan (3.35), or LTV-LTI at (x_hat,
+        beta_{k-1})."""
         assert self._compiled is not None, "the LTI QP is precomputed"
         if self.s.model == "ltv":
-            flat = self._compiled(x_hat, shifted(self.plan))  # (3.35)
-        else:
-            flat = self._compiled(x_hat, self.plan[0])
-        return flat.reshape(-1, self.s.horizon + 1)
+            return self._compiled(x_hat, shifted(self.plan), R)  # (3.35)
+        return self._compiled(x_hat, self.plan[0], R)
 
-    def condensed_qp(self, x_hat: Array, R: float, rows: Array | None = None) -> CondensedQP:
-        """The condensed QP (3.42)-(3.48) of this step for LTV or LTV-LTI, from the weighted
-        rows (``condense`` of :meth:`prediction_model` is its oracle)."""
-        rows = self.weighted_rows(x_hat) if rows is None else rows
-        z0 = x_hat[1:]
-        return condense_rows(rows, z0, float(z0 @ self.Q @ z0), R, self.lb, self.ub)
+    def condensed_qp(self, x_hat: Array, R: float, flat: Array | None = None) -> CondensedQP:
+        """The condensed QP (3.42)-(3.48) of this step for LTV or LTV-LTI, from
+        :meth:`compiled_qp` (``condense`` of :meth:`prediction_model` is its oracle)."""
+        flat = self.compiled_qp(x_hat, R) if flat is None else flat
+        return condensed_from_flat(flat, self.lb, self.ub, x_hat[1:])
 
     def solve_qp(self, qp: CondensedQP, active: np.ndarray | None) -> QPResult:
         """The configured solver on ``qp`` (DAQP: one :class:`DaqpBoxQP` for the run, warm
@@ -362,9 +363,9 @@ class AuvMpc:
             qp = self._lti.qp(x_hat[1:], R)
             self._hessians.append(R)
         else:
-            rows = self.weighted_rows(x_hat)
+            flat = self.compiled_qp(x_hat, R)
             t2 = time.perf_counter()
-            qp = self.condensed_qp(x_hat, R, rows)
+            qp = self.condensed_qp(x_hat, R, flat)
             self._hessians.append(qp.H)
         t3 = time.perf_counter()
         warm = None if self._active is None else shifted(self._active)  # as (3.35)
