@@ -9,7 +9,8 @@ process time is printed (one JSON line per process with ``--json``).
 (default 5), each started from a temporary folder outside both checkouts with the checkout
 on ``PYTHONPATH`` (``python -m`` and a script's folder would otherwise put the current
 checkout first on ``sys.path``). Prints per case the median times and the median of the
-per-round ratios old / new, then the median of those over the cases.
+per-round ratios old / new, and the fastest process time over the rounds of each (the least
+disturbed on a shared machine) with its ratio; then the median of each ratio over the cases.
 """
 
 from __future__ import annotations
@@ -62,21 +63,24 @@ def compare(old: Path, rounds: int, seed: int) -> None:
                     raise SystemExit(f"{tag}: imported empc from elsewhere than {root}")
                 runs[tag].append(result)
     print(f"seed {seed}, {rounds} rounds; ms = median of the fastest of {REPEAT} per round")
-    head = ("old ms", "new ms", "wall x", "cpu ms", "cpu x")
-    print(f"{'case':20s} {head[0]:>8s} {head[1]:>8s} {head[2]:>7s} {head[3]:>13s} {head[4]:>6s}")
-    wall_x, cpu_x = [], []
+    print("wall: median over the rounds; cpu: process time, median and fastest over the rounds")
+    head = ("old ms", "new ms", "x", "cpu old->new", "x", "fastest", "x")
+    print(f"{'case':20s} {head[0]:>7s} {head[1]:>7s} {head[2]:>5s} {head[3]:>13s} {head[4]:>5s}"
+          f" {head[5]:>13s} {head[6]:>5s}")  # fmt: skip
+    ratios: list[tuple[float, float, float]] = []
     for case in runs["old"][0]:
         o = [r[case] for r in runs["old"]]
         n = [r[case] for r in runs["new"]]
         rw = statistics.median(a[0] / b[0] for a, b in zip(o, n, strict=True))
         rc = statistics.median(a[1] / b[1] for a, b in zip(o, n, strict=True))
-        wall_x.append(rw)
-        cpu_x.append(rc)
+        fast = [1e3 * min(x[1] for x in v) for v in (o, n)]  # least disturbed round
+        ratios.append((rw, rc, fast[0] / fast[1]))
         med = [1e3 * statistics.median(x[i] for x in v) for v in (o, n) for i in (0, 1)]
-        cpu = f"{med[1]:.1f}->{med[3]:.1f}"
-        print(f"{case:20s} {med[0]:8.1f} {med[2]:8.1f} {rw:7.2f} {cpu:>13s} {rc:6.2f}")
-    wall, cpu = statistics.median(wall_x), statistics.median(cpu_x)
-    print(f"median over the cases: wall {wall:.2f}x, process time {cpu:.2f}x")
+        cpu, best = f"{med[1]:.1f}->{med[3]:.1f}", f"{fast[0]:.1f}->{fast[1]:.1f}"
+        print(f"{case:20s} {med[0]:7.1f} {med[2]:7.1f} {rw:5.2f} {cpu:>13s} {rc:5.2f}"
+              f" {best:>13s} {fast[0] / fast[1]:5.2f}")  # fmt: skip
+    wall, cpu, best = (statistics.median(r[i] for r in ratios) for i in range(3))
+    print(f"median over the cases: wall {wall:.2f}x, process time {cpu:.2f}x, fastest {best:.2f}x")
 
 
 def main() -> None:
