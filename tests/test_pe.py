@@ -208,10 +208,17 @@ def test_coefficients_match_the_general_numpy_form(n_lags: int):
     assert min(counts.values()) >= 5, counts  # every branch exercised
 
 
+@pytest.mark.parametrize("gufuncs", [True, False])
 @pytest.mark.parametrize("size", [1, 2, 3, 5])
-def test_linalg_gufuncs_give_numpy_linalgs_numbers(size: int):
+def test_linalg_gufuncs_give_numpy_linalgs_numbers(size: int, gufuncs: bool, monkeypatch):
     """_cholesky, _solve, _eigh are np.linalg.cholesky, solve, eigh without the wrapper:
-    bitwise the same results, None where np.linalg.cholesky raises."""
+    bitwise the same results, None where np.linalg.cholesky raises; likewise on the public
+    functions, the fallback where numpy lacks its private gufuncs."""
+    import empc_cli.control.pe as pe
+
+    if not gufuncs:
+        for name in ("cholesky_lo", "eigh_lo", "solve1"):
+            monkeypatch.setattr(pe, name, None)
     rng = np.random.default_rng(size)
     failed = 0
     for _ in range(200):

@@ -36,7 +36,6 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-from numpy.linalg import _umath_linalg  # the LAPACK gufuncs behind numpy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from empc_cli.control.qp import QPResult, solve_box_qp
@@ -134,25 +133,40 @@ def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoeffici
 # np.linalg.cholesky, solve and eigh of a float64 matrix through the gufuncs they call,
 # without their per-call type, shape and error-state handling (~5-8 us of the 7-10 us each
 # at 2x2): the same LAPACK calls, so the same numbers (tests/test_pe.py checks bitwise).
+# numpy.linalg._umath_linalg is private: where a numpy lacks it, the public functions.
+try:
+    from numpy.linalg._umath_linalg import cholesky_lo, eigh_lo, solve1
+except ImportError:  # pragma: no cover - numpy 1.26 and 2.x have them
+    cholesky_lo = eigh_lo = solve1 = None
 
 
 def _cholesky(D: FloatArray) -> FloatArray | None:
     """Lower Cholesky factor of ``D``; None when ``D`` is not positive definite (or NaN)."""
-    with np.errstate(all="ignore"):  # a failed factor comes back NaN and flags invalid
-        L = _umath_linalg.cholesky_lo(D, signature="d->d")
+    if cholesky_lo is None:
+        try:
+            L = np.linalg.cholesky(D)
+        except np.linalg.LinAlgError:
+            return None
+    else:
+        with np.errstate(all="ignore"):  # a failed factor comes back NaN and flags invalid
+            L = cholesky_lo(D, signature="d->d")
     return None if math.isnan(L[-1, -1]) else L
 
 
 def _solve(A: FloatArray, b: FloatArray) -> FloatArray:
     """``A^-1 b`` for a nonsingular ``A`` (LAPACK gesv, as np.linalg.solve)."""
+    if solve1 is None:
+        return np.linalg.solve(A, b)
     with np.errstate(all="ignore"):
-        return _umath_linalg.solve1(A, b, signature="dd->d")
+        return solve1(A, b, signature="dd->d")
 
 
 def _eigh(D: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Ascending eigenvalues and eigenvectors of the symmetric ``D`` (as np.linalg.eigh)."""
+    if eigh_lo is None:
+        return tuple(np.linalg.eigh(D))
     with np.errstate(all="ignore"):
-        return _umath_linalg.eigh_lo(D, signature="d->dd")
+        return eigh_lo(D, signature="d->dd")
 
 
 def lag_regressors(u_past: ArrayLike, n: int, P: int) -> tuple[FloatArray, FloatArray]:
