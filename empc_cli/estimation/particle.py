@@ -208,6 +208,7 @@ class ParticleFilter:
         self.gain = np.zeros((x0.size, self.R_v.shape[0]))
         self._x_hat: FloatArray | None = None  # moments of the cloud, computed when first read
         self._P: FloatArray | None = None
+        self._moments()  # the prior's; and weighted_moments compiled or loaded before step 1
 
     def _constrained(self, X: FloatArray) -> FloatArray:
         return X if self.constrain is None else np.asarray(self.constrain(X), dtype=float)
