@@ -171,7 +171,7 @@ def save(fig: Figure, out_dir: Path, fig_id: str) -> list[Path]:
         finish(fig)
     # finish's last draw laid the figure out; keep that layout for both files. No layout
     # engine at all (not "none", whose placeholder engine makes savefig draw the figure once
-    # more before printing it): each file is one draw (docs/performance.md, "Figures").
+    # more before printing it): each file is one draw (docs/performance.md, fifth pass).
     with plt.rc_context({**RC, **_NO_LAYOUT}):
         fig.set_layout_engine(None)
         for p in paths:
