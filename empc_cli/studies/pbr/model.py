@@ -257,8 +257,8 @@ def transition_rows_simd(
 ) -> np.ndarray:
     """:func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the same arithmetic, but for
     three last-ulp rewritings listed in its header, with libmvec's vector exp and log; built by
-    setup.py), or by :func:`transition_rows` itself
-    where that extension was not built (:data:`ROWS_KERNEL` says which)."""
+    setup.py), or by :func:`transition_rows` itself where that extension was not built
+    (:data:`ROWS_KERNEL` says which)."""
     if _rk4_simd is None:
         return transition_rows(Z, W, u, dt, substeps, scale, mu_max, params)
     Z, W = np.ascontiguousarray(Z, dtype=float), np.ascontiguousarray(W, dtype=float)
