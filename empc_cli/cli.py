@@ -786,7 +786,7 @@ def warm(quiet: Quiet = False) -> None:
         task = bar.add_task("warm: compiled kernels", total=len(jobs)) if bar else None
         for name, case in jobs:
             run(name, case)
-            if bar is not None and task is not None:
+            if bar is not None:
                 bar.advance(task)
     if not quiet:
         typer.echo(f"warm: {len(jobs)} runs, {time.perf_counter() - start:.1f} s")

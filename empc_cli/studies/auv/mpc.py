@@ -33,10 +33,12 @@ Prediction models:
 - LTV-LTI: Euler Jacobians with affine term at (x_hat_k, beta_{k-1}) (beta_{-1} = 0), held
   over the horizon.
 
-The condensed QP (3.42)-(3.48) of LTV and LTV-LTI comes whole (H, g, constant) from one call
-of the compiled model ``studies/auv/model_casadi.py`` (rollout, affine models and a backward
-condensing recursion; the numpy :func:`ltv_along_plan`, :func:`affine_at` and
-:func:`empc_cli.control.condensed.condense` are its test oracle), that of LTI from the
+The condensed QP (3.42)-(3.48) of LTV and LTV-LTI comes whole (H, g, constant) from the
+compiled model ``studies/auv/model_casadi.py`` (``ltv_qp`` / ``held_qp``: rollout and affine
+models by CasADi, condensed by the backward recursion of the C kernel ``control/_condense.c``,
+or all by CasADi where that kernel is not built; the numpy :func:`ltv_along_plan`,
+:func:`affine_at` and :func:`empc_cli.control.condensed.condense` are its test oracle), that
+of LTI from the
 precomputed LTI data; it is solved by the ``qp_solver``: DAQP (the default) through one
 :class:`empc_cli.control.qp.DaqpBoxQP` per controller (the input box set once), Clarabel
 through :func:`empc_cli.control.qp.solve_box_qp`.
@@ -53,8 +55,8 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
 - ``cost``: (3.30) of the applied plan under this step's QP, constant included (the optimal
   cost unless status is 5); ``weight_R``: R(k); ``iterations``: solver iterations.
 - Times (s, ``time.perf_counter``): ``linearise_time_s`` (for LTV and LTV-LTI: rollout,
-  Jacobians and the whole condensed QP (3.42)-(3.48), H, g and the constant, in one call of
-  the CasADi model of ``studies/auv/model_casadi.py``; 0 for LTI), ``assemble_time_s`` (the
+  Jacobians and the whole condensed QP (3.42)-(3.48), H, g and the constant, by the compiled
+  model of ``studies/auv/model_casadi.py``; 0 for LTI), ``assemble_time_s`` (the
   rest: the QP object from that call's output; for LTI the QP from its precomputed data),
   ``solve_time_s`` (the solver call), ``step_time_s`` (the whole ``control`` call).
 
@@ -323,9 +325,9 @@ class AuvMpc:
         return affine_at(x_hat, self.plan[0], self.p, self.s.sample_time_s, self.s.horizon)
 
     def compiled_qp(self, x_hat: Array, R: float) -> Array:
-        """[vec H; g; const] of this step's condensed QP, one call of the compiled model
-        (``model_casadi``): LTV along the shifted plan (3.35), or LTV-LTI at (x_hat,
-        beta_{k-1})."""
+        """[vec H; g; const] of this step's condensed QP by the compiled model
+        (``model_casadi.ltv_qp`` / ``held_qp``): LTV along the shifted plan (3.35), or
+        LTV-LTI at (x_hat, beta_{k-1})."""
         assert self._compiled is not None, "the LTI QP is precomputed"
         if self.s.model == "ltv":
             return self._compiled(x_hat, shifted(self.plan), R)  # (3.35)
