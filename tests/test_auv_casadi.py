@@ -203,6 +203,36 @@ def test_c7_qp_is_the_numpy_condensed_qp(spec: dict):
         assert same_qp(nmpc.condensed_qp(x, plan), ref)
 
 
+@pytest.mark.parametrize("kernel", [True, False])
+@pytest.mark.parametrize(("surge", "crossflow"), MODES)
+def test_c7_iterate_cost_and_qp_are_the_numpy_ones(
+    spec: dict, surge: str, crossflow: str, kernel: bool, monkeypatch
+):
+    """C7's one call at an SQP iterate (affine_models_cost + the C kernel, or the two
+    all-CasADi functions): J(U) is nonlinear_cost and the cost-only rollout_cost, the QP is
+    condense of the numpy ltv_along_plan at the same plan, to 1e-12, in every plant mode; a
+    cost at another plan moves the QP's point with it."""
+    if kernel and not auv_casadi.condensed.BACKWARD_KERNEL_BUILT:
+        pytest.skip("control._condense is not built")
+    monkeypatch.setattr(auv_casadi.condensed, "BACKWARD_KERNEL_BUILT", kernel)
+    p = params_of(spec, surge, crossflow)
+    s = MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": "C7"}})
+    nmpc = AuvNmpc(p, s, SqpSettings(**spec["nmpc"]))
+    iterate = nmpc._iterate
+    assert (iterate._kernel is not None) == kernel
+    rng = np.random.default_rng(13)
+    for _ in range(5):
+        x, plan = random_state(rng), rng.uniform(-0.5, 0.5, NP)
+        J = iterate.cost(x, plan)
+        assert J == pytest.approx(nonlinear_cost(x, plan, nmpc.Q, nmpc.S, nmpc.R, p, DT), rel=1e-12)
+        assert J == pytest.approx(nmpc.cost(x, plan), rel=1e-12)
+        model = ltv_along_plan(x, plan, p, DT)[0]
+        ref = condense(model.A, model.B, x[1:], nmpc.Q, nmpc.R, nmpc.S, c=model.c)
+        flat = iterate.qp()
+        assert same_qp(nmpc.condensed_qp(x, plan, flat), ref)
+        assert ref.cost(plan) == pytest.approx(J, rel=1e-10)  # the QP matches J at U
+
+
 def test_compiled_ekf_matches_the_numpy_filter(spec: dict):
     """AuvEkf's compiled update and predict give ExtendedKalmanFilter on the numpy f and
     analytic jac_f_x, including a skipped update (missing measurement)."""

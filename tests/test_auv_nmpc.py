@@ -7,12 +7,14 @@ import pytest
 from scipy.optimize import minimize
 
 from empc_cli.control.condensed import condense
-from empc_cli.control.qp import QPResult
+from empc_cli.control.qp import QPResult, solve_box_qp
 from empc_cli.control.status import Status
 from empc_cli.core.config import load_spec, spec_path
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, ltv_along_plan
 from empc_cli.studies.auv.nmpc import (
+    ARMIJO_C1,
+    MIN_STEP,
     AuvNmpc,
     SqpSettings,
     nonlinear_cost,
@@ -115,6 +117,54 @@ def test_converges_near_the_target(spec, params) -> None:
     nmpc = AuvNmpc(params, settings(spec), SqpSettings(10, 1e-6))
     _, info = nmpc.control(state(params, kappa=1.0), 0)
     assert info["status"] == Status.OPTIMAL
+
+
+def reference_sqp(nmpc: AuvNmpc, x_hat: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, int]:
+    """The SQP of the nmpc module docstring in plain numpy (ltv_along_plan + condense, cold
+    DAQP, nonlinear_cost at every point): the plan and the SQP iterations."""
+    p, s, sqp = nmpc.p, nmpc.s, nmpc.sqp
+
+    def J(plan: np.ndarray) -> float:
+        return nonlinear_cost(x_hat, plan, nmpc.Q, nmpc.S, nmpc.R, p, s.sample_time_s)
+
+    iterations = 0
+    for _ in range(sqp.max_iterations):
+        model = ltv_along_plan(x_hat, U, p, s.sample_time_s)[0]
+        qp = condense(model.A, model.B, x_hat[1:], nmpc.Q, nmpc.R, nmpc.S, c=model.c)
+        result = solve_box_qp(qp.H, qp.g, nmpc.lb, nmpc.ub)
+        assert result.ok
+        iterations += 1
+        d, step, slope = result.u - U, 1.0, float((qp.H @ U + qp.g) @ (result.u - U))
+        while step >= MIN_STEP and J(U + step * d) > J(U) + ARMIJO_C1 * step * slope:
+            step *= 0.5
+        if step < MIN_STEP:
+            break
+        U = U + step * d
+        if step * np.max(np.abs(d)) <= sqp.step_tol_rad:
+            break
+    return U, iterations
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_sqp_is_the_plain_numpy_sqp(spec, params, kernel, monkeypatch) -> None:
+    """C7's SQP (one compiled call per iterate, the line search's full step reused as the
+    next QP's models, warm-started DAQP) against the same algorithm in plain numpy from the
+    same warm start, along a descent: the same iterations and plan to 1e-8."""
+    from empc_cli.studies.auv import model_casadi
+
+    if kernel and not model_casadi.condensed.BACKWARD_KERNEL_BUILT:
+        pytest.skip("control._condense is not built")
+    monkeypatch.setattr(model_casadi.condensed, "BACKWARD_KERNEL_BUILT", kernel)
+    nmpc = AuvNmpc(params, settings(spec), SqpSettings(10, 1e-4))
+    # a hard start: the iteration limit, shorter steps (backtracking) and convergence
+    x_hat = state(params, w=0.3, q=-0.1, theta=0.4, kappa=-30.0)
+    for k in range(6):
+        warm = np.append(nmpc.plan[1:], 0.0)
+        _, info = nmpc.control(x_hat, k)
+        plan, iterations = reference_sqp(nmpc, x_hat, warm)
+        assert info["iterations"] == iterations
+        np.testing.assert_allclose(nmpc.plan, plan, rtol=0, atol=1e-8)
+        x_hat = auv.euler_step(x_hat, nmpc.plan[0], 0.2, params)
 
 
 def test_bad_sqp_settings() -> None:

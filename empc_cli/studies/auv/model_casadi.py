@@ -27,7 +27,11 @@ Functions (inputs and outputs are flat float arrays; each call is one C++ evalua
   ``condensed.condense_backward`` (the same recursion; :data:`QP_KERNEL` says which
   ran); without it, the two all-CasADi
   functions above (also the kernel's cross-check in tests/test_auv_casadi.py).
-- :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost``.
+- :func:`rollout_cost`: the C7 cost J(U) of ``control.auv_nmpc.nonlinear_cost`` (the line
+  search's trial points); :func:`affine_models_cost`: the models of :func:`affine_models` and
+  J(U) in one call, and :class:`IterateQp`: J(U) and the condensed QP at an SQP iterate from
+  it (C7: the line search's full step t = 1 is evaluated by it, so an accepted full step has
+  its next QP's models already).
 - :func:`ekf_update`, :func:`ekf_predict`: the AUV EKF's two steps (``runs.auv.AuvEkf``), the
   equations of ``estimation.ekf`` (``update_equations``, ``predicted_covariance``) on SX.
 """
@@ -213,6 +217,37 @@ def held_condensed_qp(
     return ca.Function("auv_held_condensed_qp", [x, beta, R], [out])
 
 
+def _rollout_models(x0: ca.SX, plan: ca.SX, horizon: int, p: auv.AuvParams, dt: float) -> tuple:
+    """The Euler rollout (3.36) of ``plan`` from x0 by :func:`euler_affine` and the reduced
+    affine models (3.28) along it: the states x_1..x_Np and the models (A_i, B_i, c_i)."""
+    step = euler_affine(p, dt)
+    x, states, models = x0, [], []
+    for i in range(horizon):
+        x, a, b, c = split_affine(step(x, plan[i]))
+        states.append(x)
+        models.append((a, b, c))
+    return states, models
+
+
+def _flat_models(models: list[tuple]) -> ca.SX:
+    """[A_0 ... (each row-major); B ...; c ...] of a list of affine models."""
+    return ca.vertcat(
+        *(ca.vec(a.T) for a, _, _ in models), *(b for _, b, _ in models), *(c for *_, c in models)
+    )
+
+
+def _cost_sx(x0: ca.SX, plan: ca.SX, states: list, Q: tuple, S: tuple, R: float) -> ca.SX:
+    """J(U) of ``control.auv_nmpc.nonlinear_cost`` along the rollout ``states`` (x_1..x_Np),
+    summed in the order of :func:`rollout_cost`."""
+    Qm, Sm = ca.DM(np.asarray(Q)), ca.DM(np.asarray(S))
+    z = x0[1:]
+    total = ca.bilin(Qm, z, z) + R * ca.dot(plan, plan)
+    for i, x in enumerate(states):
+        z = x[1:]
+        total += ca.bilin(Sm if i == len(states) - 1 else Qm, z, z)
+    return total
+
+
 @functools.cache
 def affine_models(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
     """(x0 (6), plan (Np)) -> [A_0 ... A_(Np-1) (Np 25, each row-major); B (Np 5); c (Np 5)]:
@@ -220,24 +255,31 @@ def affine_models(p: auv.AuvParams, dt: float, horizon: int) -> ca.Function:
     models of :func:`ltv_condensed_qp` without its condensing; ``horizon`` = 0: (x, beta) ->
     the one model (3.28) at (x, beta) (LTV-LTI)."""
     x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", max(horizon, 1))
-    step = euler_affine(p, dt)
     if horizon == 0:
         models = [_euler_affine_sx(x0, plan[0], dt, p)[1:]]
     else:
-        x, models = x0, []
-        for i in range(horizon):
-            x, a, b, c = split_affine(step(x, plan[i]))
-            models.append((a, b, c))
-    out = ca.vertcat(
-        *(ca.vec(a.T) for a, _, _ in models), *(b for _, b, _ in models), *(c for *_, c in models)
-    )
-    return ca.Function("auv_affine_models", [x0, plan], [ca.densify(out)])
+        models = _rollout_models(x0, plan, horizon, p, dt)[1]
+    return ca.Function("auv_affine_models", [x0, plan], [ca.densify(_flat_models(models))])
+
+
+@functools.cache
+def affine_models_cost(
+    p: auv.AuvParams, dt: float, horizon: int, Q: tuple, S: tuple, R: float
+) -> ca.Function:
+    """(x0 (6), plan (Np)) -> [the output of :func:`affine_models`; J(U)]: C7's evaluation at
+    an SQP iterate in one call, the models along the rollout and the cost
+    (:func:`rollout_cost`, the same operations on the same rollout) of that rollout."""
+    x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
+    states, models = _rollout_models(x0, plan, horizon, p, dt)
+    out = ca.vertcat(_flat_models(models), _cost_sx(x0, plan, states, Q, S, R))
+    return ca.Function("auv_affine_models_cost", [x0, plan], [ca.densify(out)])
 
 
 class KernelQp:
     """(x0 (6), plan (Np) or beta, R) -> [vec H; g; const] of :func:`ltv_condensed_qp` (or
-    :func:`held_condensed_qp`): the models by :func:`affine_models`, condensed by the C kernel
-    ``condensed.condense_backward``. Not thread safe: one per controller."""
+    :func:`held_condensed_qp`): the models by :func:`affine_models` (or
+    :func:`affine_models_cost`, whose last output J(U) :meth:`evaluate` returns), condensed by
+    the C kernel ``condensed.condense_backward``. Not thread safe: one per controller."""
 
     def __init__(self, models: ca.Function, horizon: int, weights: tuple[tuple, tuple]) -> None:
         self._models = Evaluator(models)
@@ -246,7 +288,7 @@ class KernelQp:
         count = 1 if held else horizon  # models in the output
         A = flat[: count * NZ * NZ]
         B = flat[count * NZ * NZ : count * NZ * (NZ + 1)]
-        c = flat[count * NZ * (NZ + 1) :]
+        c = flat[count * NZ * (NZ + 1) : count * NZ * (NZ + 2)]
         self._A, self._B, self._c = (
             (A, B, c)
             if held
@@ -256,12 +298,56 @@ class KernelQp:
         self._Q, self._S = (np.ascontiguousarray(W, dtype=float) for W in weights)
         self._size = horizon * horizon + horizon + 1
 
-    def __call__(self, x0: Array, plan: Array | float, R: float) -> Array:
-        """The flat QP for these inputs (a fresh array)."""
-        self._models.evaluate(x0, plan)
+    def evaluate(self, x0: Array, plan: Array | float) -> Array:
+        """The models at these inputs, kept for :meth:`condense`: the models function's
+        output buffer (overwritten by every call)."""
+        return self._models.evaluate(x0, plan)
+
+    def condense(self, R: float) -> Array:
+        """The flat QP of the last :meth:`evaluate`'s models (a fresh array)."""
         out = np.empty(self._size)
         condensed.condense_backward(self._A, self._B, self._c, self._z0, self._Q, self._S, R, out)
         return out
+
+    def __call__(self, x0: Array, plan: Array | float, R: float) -> Array:
+        """The flat QP for these inputs (a fresh array)."""
+        self.evaluate(x0, plan)
+        return self.condense(R)
+
+
+class IterateQp:
+    """C7's evaluations at an SQP iterate U: :meth:`cost` J(U) (:func:`rollout_cost`) and
+    :meth:`qp` the condensed LTV QP along the same U (:func:`ltv_condensed_qp`). With the C
+    kernel, one CasADi call (:func:`affine_models_cost`) gives J(U) and the models, which
+    :meth:`qp` condenses; without it, the two all-CasADi functions. Not thread safe."""
+
+    def __init__(
+        self, p: auv.AuvParams, dt: float, horizon: int, weights: tuple[tuple, tuple], R: float
+    ) -> None:
+        self._R = R
+        if condensed.BACKWARD_KERNEL_BUILT:
+            models = affine_models_cost(p, dt, horizon, *weights, R)
+            self._kernel: KernelQp | None = KernelQp(models, horizon, weights)
+        else:
+            self._kernel = None
+            self._cost = Evaluator(rollout_cost(p, dt, horizon, *weights, R))
+            self._qp = Evaluator(ltv_condensed_qp(p, dt, horizon, weights))
+            self._point: tuple[Array, Array] | None = None
+
+    def cost(self, x0: Array, plan: Array) -> float:
+        """J(U) at ``plan``, which becomes the point of :meth:`qp`."""
+        if self._kernel is not None:
+            return float(self._kernel.evaluate(x0, plan)[-1])
+        self._point = (np.array(x0, dtype=float), np.array(plan, dtype=float))
+        return float(self._cost.evaluate(x0, plan)[0])
+
+    def qp(self) -> Array:
+        """[vec H; g; const] along the last :meth:`cost`'s plan (a fresh array)."""
+        if self._kernel is not None:
+            return self._kernel.condense(self._R)
+        if self._point is None:
+            raise RuntimeError("IterateQp.qp before any cost")
+        return self._qp(*self._point, self._R)
 
 
 QP_KERNEL = (  # printed by empc bench auv
@@ -334,15 +420,12 @@ def rollout_cost(
     """(x0 (6), plan (Np)) -> J(U) of ``control.auv_nmpc.nonlinear_cost`` (Q, S as nested
     tuples, so the function can be cached)."""
     x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
-    Qm, Sm = ca.DM(np.asarray(Q)), ca.DM(np.asarray(S))
     step = ca.Function("auv_euler", [x0, plan[0]], [x0 + dt * rates_sx(x0, plan[0], 0.0, p)])
-    z = x0[1:]
-    total = ca.bilin(Qm, z, z) + R * ca.dot(plan, plan)
-    x = x0
+    x, states = x0, []
     for i in range(horizon):
         x = step(x, plan[i])
-        z = x[1:]
-        total += ca.bilin(Sm if i == horizon - 1 else Qm, z, z)
+        states.append(x)
+    total = _cost_sx(x0, plan, states, Q, S, R)
     return ca.Function("auv_rollout_cost", [x0, plan], [total])
 
 

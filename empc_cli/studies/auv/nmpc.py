@@ -112,7 +112,9 @@ class AuvNmpc:
         # J(U); the numpy ltv_along_plan + condense and nonlinear_cost are their test oracles.
         dt = s.sample_time_s
         weights = (tuple(map(tuple, self.Q)), tuple(map(tuple, self.S)))
-        self._qp = auv_casadi.ltv_qp(p, dt, s.horizon, weights)
+        # The iterate's J(U) and QP from one call (IterateQp); the cheaper cost-only function
+        # for the line search's shorter steps.
+        self._iterate = auv_casadi.IterateQp(p, dt, s.horizon, weights, self.R)
         cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
         self._cost = auv_casadi.Evaluator(cost)
 
@@ -122,7 +124,8 @@ class AuvNmpc:
 
     def compiled_qp(self, x_hat: Array, plan: Array) -> Array:
         """[vec H; g; const] of the condensed LTV QP along ``plan`` (3.36), (3.28), (3.42)."""
-        return self._qp(x_hat, plan, self.R)
+        self._iterate.cost(x_hat, plan)
+        return self._iterate.qp()
 
     def condensed_qp(self, x_hat: Array, plan: Array, flat: Array | None = None) -> CondensedQP:
         """The SQP subproblem at ``plan``: C3's condensed QP (3.43)-(3.48) along it."""
@@ -142,13 +145,18 @@ class AuvNmpc:
         x_hat = np.asarray(x_hat, dtype=float)
         bound = self.s.beta_max_rad
         U = shifted(self.plan)  # (3.35)
-        J = self.cost(x_hat, U)
+        t1 = time.perf_counter()
+        J = self._iterate.cost(x_hat, U)  # J(U) and the models along U: one call
+        lin_t = time.perf_counter() - t1
+        at_U = True  # the iterate's models are U's
         status, qp_status, qp_iters, sqp_iters = Status.INACCURATE, 0, 0, 0
-        lin_t = asm_t = solve_t = search_t = 0.0
+        asm_t = solve_t = search_t = 0.0
         active = None if self._active is None else shifted(self._active)  # as (3.35)
         for j in range(self.sqp.max_iterations):
             t1 = time.perf_counter()
-            flat = self.compiled_qp(x_hat, U)  # (3.36), (3.28), (3.42)-(3.48)
+            if not at_U:
+                self._iterate.cost(x_hat, U)
+            flat = self._iterate.qp()  # (3.36), (3.28), (3.42)-(3.48)
             t2 = time.perf_counter()
             qp = self.condensed_qp(x_hat, U, flat)
             t3 = time.perf_counter()
@@ -167,10 +175,16 @@ class AuvNmpc:
             d = result.u - U
             t4 = time.perf_counter()
             step, accepted = 1.0, not self.line_search
+            trial = U + d
+            # the full step by the iterate's call (its models serve the next QP if accepted),
+            # shorter ones by the cost alone
+            J_new = self._iterate.cost(x_hat, trial)
             if self.line_search:
                 slope = float((qp.H @ U + qp.g) @ d)  # = grad J(U)' d
                 while step >= MIN_STEP:
-                    J_new = self.cost(x_hat, U + step * d)
+                    if step < 1.0:
+                        trial = U + step * d
+                        J_new = self.cost(x_hat, trial)
                     if J_new <= J + ARMIJO_C1 * step * slope:
                         accepted = True
                         break
@@ -178,8 +192,7 @@ class AuvNmpc:
             search_t += time.perf_counter() - t4
             if not accepted:
                 break  # no decrease along the QP direction: keep U
-            U = U + step * d
-            J = J_new if self.line_search else self.cost(x_hat, U)
+            U, J, at_U = trial, J_new, step == 1.0
             if step * float(np.max(np.abs(d))) <= self.sqp.step_tol_rad:
                 status = Status.OPTIMAL
                 break
