@@ -143,7 +143,6 @@ class AuvNmpc:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
         t0 = time.perf_counter()
         x_hat = np.asarray(x_hat, dtype=float)
-        bound = self.s.beta_max_rad
         U = shifted(self.plan)  # (3.35)
         t1 = time.perf_counter()
         J = self._iterate.cost(x_hat, U)  # J(U) and the models along U: one call
@@ -158,7 +157,7 @@ class AuvNmpc:
                 self._iterate.cost(x_hat, U)
             flat = self._iterate.qp()  # (3.36), (3.28), (3.42)-(3.48)
             t2 = time.perf_counter()
-            qp = self.condensed_qp(x_hat, U, flat)
+            qp = condensed_from_flat(flat, self.lb, self.ub, x_hat[1:])
             t3 = time.perf_counter()
             result = self.solve_qp(qp, active)
             active = result.active  # warm start of the next QP (None after a failure)
@@ -193,12 +192,13 @@ class AuvNmpc:
             if not accepted:
                 break  # no decrease along the QP direction: keep U
             U, J, at_U = trial, J_new, step == 1.0
-            if step * float(np.max(np.abs(d))) <= self.sqp.step_tol_rad:
+            if step * float(np.abs(d).max()) <= self.sqp.step_tol_rad:
                 status = Status.OPTIMAL
                 break
         self._active = active
-        self.plan = np.clip(U, -bound, bound)  # guards round-off only: U is in the box
-        if not np.array_equal(self.plan, U):
+        # guards round-off only: U is in the box (np.clip's values, ~4x faster)
+        self.plan = np.minimum(np.maximum(U, self.lb), self.ub)
+        if (self.plan != U).any():
             J = self.cost(x_hat, self.plan)
         outcome = StepResult(self.plan[:1].copy(), status, J, solve_t)
         info = outcome.record(
