@@ -272,7 +272,9 @@ def affine_models_cost(
     x0, plan = ca.SX.sym("x0", N), ca.SX.sym("plan", horizon)
     states, models = _rollout_models(x0, plan, horizon, p, dt)
     out = ca.vertcat(_flat_models(models), _cost_sx(x0, plan, states, Q, S, R))
-    return ca.Function("auv_affine_models_cost", [x0, plan], [ca.densify(out)])
+    # cse: the cost's stage terms are the models' (the same values): 6,372 VM instructions
+    # instead of 6,633 (affine_models alone: 6,363)
+    return ca.Function("auv_affine_models_cost", [x0, plan], [ca.densify(out)], {"cse": True})
 
 
 class KernelQp:
