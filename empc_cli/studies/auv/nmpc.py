@@ -23,11 +23,22 @@ condensed QP (H, g, const) along it and J(U) are evaluated by the compiled model
    equals grad J at U^j (the QP matches J to first order there);
 4. stop when max |t d| <= ``step_tol_rad`` (converged) or after ``max_iterations``.
 
+Evaluations (``model_casadi.IterateQp``): one compiled call at an iterate gives J and the
+affine models along its rollout (which the C kernel condenses into the QP); J(U^0) and the
+full step's J(U^j + d) come from that call, so an accepted full step (about two thirds of
+the iterations in a descent from 100 m) has its next QP's models already; the shorter steps
+t < 1 use the cheaper cost-only rollout, and the point accepted after them is evaluated
+again for its models (the same values). The iterates are the plain SQP's
+(tests/test_auv_nmpc.py: a numpy SQP as the oracle, to 1e-8; closed loops bitwise those of
+the separate model and cost calls before, docs/performance.md).
+
 With ``max_iterations = 1`` and no line search the first iterate is the C3 plan exactly
 (tests/test_auv_nmpc.py). Status codes (recorded per step under ``controller/``):
 0 = converged; 1 = iteration limit, line-search failure or a later QP failure: the last
 accepted iterate (cost never above the warm start's) is applied; 5 = fallback as C1-C6: the
-first QP failed, the shifted previous plan is applied. Times as in ``mpc``; ``iterations``
+first QP failed, the shifted previous plan is applied. Times as in ``mpc``
+(``line_search_time_s`` includes the full step's call, which also gives the next QP's models;
+``linearise_time_s`` the other model calls and the condensing); ``iterations``
 counts SQP iterations, ``qp_iterations`` the solver's. Each QP is warm started (DAQP) from
 the optimal active bounds of the previous one (at the first iteration: the previous step's
 last, shifted by one as the plan). cond(H) of each step's first QP (as C3's) is computed
