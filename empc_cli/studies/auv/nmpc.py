@@ -24,13 +24,14 @@ condensed QP (H, g, const) along it and J(U) are evaluated by the compiled model
 4. stop when max |t d| <= ``step_tol_rad`` (converged) or after ``max_iterations``.
 
 Evaluations (``model_casadi.IterateQp``): one compiled call at an iterate gives J and the
-affine models along its rollout (which the C kernel condenses into the QP); J(U^0) and the
+affine models along its rollout (which the C kernel condenses into the QP). J(U^0) and the
 full step's J(U^j + d) come from that call, so an accepted full step (about two thirds of
-the iterations in a descent from 100 m) has its next QP's models already; the shorter steps
-t < 1 use the cheaper cost-only rollout, and the point accepted after them is evaluated
-again for its models (the same values). The iterates are the plain SQP's
-(tests/test_auv_nmpc.py: a numpy SQP as the oracle, to 1e-8; closed loops bitwise those of
-the separate model and cost calls before, docs/performance.md).
+the iterations in a descent from 100 m) has its next QP's models already. The shorter steps
+t < 1, and a full step no QP can follow (the last iteration, or max |d| <= ``step_tol_rad``),
+use the cheaper cost-only rollout; a point accepted at t < 1 is evaluated again for its
+models (the same values). The iterates are the plain SQP's (tests/test_auv_nmpc.py: a numpy
+SQP as the oracle, to 1e-8; closed loops bitwise those of the separate model and cost calls
+before, docs/performance.md).
 
 With ``max_iterations = 1`` and no line search the first iterate is the C3 plan exactly
 (tests/test_auv_nmpc.py). Status codes (recorded per step under ``controller/``):
@@ -183,12 +184,15 @@ class AuvNmpc:
                 break
             sqp_iters += 1
             d = result.u - U
+            d_max = float(np.abs(d).max())
             t4 = time.perf_counter()
             step, accepted = 1.0, not self.line_search
             trial = U + d
             # the full step by the iterate's call (its models serve the next QP if accepted),
-            # shorter ones by the cost alone
-            J_new = self._iterate.cost(x_hat, trial)
+            # unless no QP follows it (the last iteration, or the step stops the SQP however
+            # short it is); shorter steps by the cost alone
+            last = j + 1 == self.sqp.max_iterations or d_max <= self.sqp.step_tol_rad
+            J_new = self.cost(x_hat, trial) if last else self._iterate.cost(x_hat, trial)
             if self.line_search:
                 slope = float((qp.H @ U + qp.g) @ d)  # = grad J(U)' d
                 while step >= MIN_STEP:
@@ -202,8 +206,8 @@ class AuvNmpc:
             search_t += time.perf_counter() - t4
             if not accepted:
                 break  # no decrease along the QP direction: keep U
-            U, J, at_U = trial, J_new, step == 1.0
-            if step * float(np.abs(d).max()) <= self.sqp.step_tol_rad:
+            U, J, at_U = trial, J_new, step == 1.0 and not last
+            if step * d_max <= self.sqp.step_tol_rad:
                 status = Status.OPTIMAL
                 break
         self._active = active
