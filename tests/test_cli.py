@@ -150,6 +150,26 @@ def test_running_a_command_imports_what_it_uses():
     assert out.stdout.split() == ["True", "True"], out.stderr
 
 
+def test_runs_and_claims_do_not_import_the_reference_solver():
+    # cvxpy (1.1-1.8 s to import) is the QP's test oracle only: loading every experiment with
+    # its run module and claims (what a worker or the claim evaluation does) leaves it out;
+    # the oracle itself imports it (so the check can fail)
+    code = (
+        "import sys\n"
+        "from empc_cli.core.runner import EXPERIMENTS, claims\n"
+        "[EXPERIMENTS[name].run for name in EXPERIMENTS]\n"
+        "claims()\n"
+        "print('cvxpy' in sys.modules)\n"
+        "from empc_cli.control.qp import solve_box_qp_cvxpy\n"
+        "solve_box_qp_cvxpy([[1.0]], [1.0], [-1.0], [1.0])\n"
+        "print('cvxpy' in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert out.stdout.split() == ["False", "True"], out.stderr
+
+
 def test_in_process_runner_shows_an_escaped_exception(monkeypatch):
     # the in-process empc() of the tests can fail: an exception escaping main is exit 1 with
     # its traceback on stderr (as the interpreter prints it), not a silent pass

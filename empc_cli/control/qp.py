@@ -31,16 +31,18 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import clarabel
-import cvxpy as cp
 import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
 from empc_cli.control.status import Status
+
+if TYPE_CHECKING:  # cvxpy (~1.1-1.8 s to import) only for the reference formulation
+    import cvxpy as cp
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intc]
@@ -349,18 +351,20 @@ class ClarabelBoxQP:
 
 
 _CVXPY_STATUS = {
-    cp.OPTIMAL: Status.OPTIMAL,
-    cp.OPTIMAL_INACCURATE: Status.INACCURATE,
-    cp.USER_LIMIT: Status.INACCURATE,
-    cp.INFEASIBLE: Status.INFEASIBLE,
-    cp.INFEASIBLE_INACCURATE: Status.INFEASIBLE,
-}  # others (unbounded, solver error) -> SOLVER_ERROR
+    "optimal": Status.OPTIMAL,
+    "optimal_inaccurate": Status.INACCURATE,
+    "user_limit": Status.INACCURATE,
+    "infeasible": Status.INFEASIBLE,
+    "infeasible_inaccurate": Status.INFEASIBLE,
+}  # cvxpy's status strings; others (unbounded, solver error) -> SOLVER_ERROR
 
 
 def _solve_cvxpy_problem(
     problem: cp.Problem, U: cp.Variable
 ) -> tuple[FloatArray | None, Status, int]:
     """Solve with Clarabel through cvxpy; failures become statuses."""
+    import cvxpy as cp
+
     try:
         problem.solve(solver=cp.CLARABEL, **_CLARABEL_TOL)
     except Exception:  # cvxpy's SolverError and anything else: a status, never an exception
@@ -372,6 +376,8 @@ def _solve_cvxpy_problem(
 
 def solve_box_qp_cvxpy(H: ArrayLike, g: ArrayLike, lb: ArrayLike, ub: ArrayLike) -> QPResult:
     """Reference formulation of the box QP (2.8) in cvxpy (solved by Clarabel): the test oracle."""
+    import cvxpy as cp
+
     t0 = time.perf_counter()
     H, g, lb, ub = _prepare(H, g, lb, ub)
     if not _data_finite(H, g, lb, ub):
@@ -396,6 +402,8 @@ class CvxpyDppBoxQP:
     """
 
     def __init__(self, nu: int) -> None:
+        import cvxpy as cp
+
         self.U = cp.Variable(nu)
         self.L = cp.Parameter((nu, nu))
         self.g = cp.Parameter(nu)
