@@ -5,6 +5,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+WARM := $(VENV)/.warm
+NUMBA_SOURCES := $(shell grep -rlE --include='*.py' 'njit|register_jitable' empc_cli)
 SEEDS ?= 50
 # 20, not fewer: with 8 seeds a claim that needs 90 % of seeds fails on a single miss (7/8),
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
@@ -12,21 +14,29 @@ CI_SEEDS ?= 20
 
 .PHONY: all-figures test unit-tests lint check-ci wheel-check baseline docs robustness venv clean
 
-venv: $(STAMP)
+venv: $(STAMP) $(WARM)
 
 # setup.py and the C kernels too: an edited kernel is rebuilt by the next make venv
 $(STAMP): pyproject.toml setup.py empc_cli/studies/pbr/_rk4_simd.c empc_cli/control/_condense.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
-	$(BIN)/empc warm --quiet  # numba's kernel cache and matplotlib's font cache, once
 	touch $(STAMP)
+
+# numba's kernel cache (and matplotlib's font cache), filled once here rather than by the
+# first build, test or Dask worker, and refilled after an edit of any file with numba code:
+# numba's cache=True checks only the kernel's own file, not the register_jitable helpers it
+# inlines from other files, so the old kernels are removed first (docs/performance.md)
+$(WARM): $(STAMP) $(NUMBA_SOURCES)
+	find empc_cli \( -name '*.nbi' -o -name '*.nbc' \) -delete
+	$(BIN)/empc warm --quiet
+	touch $(WARM)
 
 ## Every run (finished ones kept), every figure and table, the claim ledger, the report
 ## results/REPORT.md, the gallery results/index.html and one summary line; exit 1 if an
 ## expected claim fails.
 ## make all-figures FORCE=1 reruns every run.
-all-figures: $(STAMP)
+all-figures: $(WARM)
 	$(BIN)/empc all --seeds $(SEEDS) $(if $(FORCE),--force)
 
 ## Lint, then side by side the unit tests, a reduced claim check on short runs in a scratch
@@ -34,10 +44,10 @@ all-figures: $(STAMP)
 ## is nonzero if any fails. Side by side, not one after another: the unit tests are mostly
 ## one process on one core, check-ci keeps two Dask workers busy, so sequentially a core
 ## idles through the unit tests (docs/performance.md). make unit-tests: the pytest part alone.
-test: $(STAMP) lint
+test: $(WARM) lint
 	$(MAKE) --no-print-directory -j3 --output-sync=target unit-tests check-ci wheel-check
 
-unit-tests: $(STAMP)
+unit-tests: $(WARM)
 	$(BIN)/python -m pytest -q
 
 ## The non-editable wheel, installed outside the checkout, runs from another directory with
@@ -51,14 +61,14 @@ lint: $(STAMP)
 	$(BIN)/python tests/test_layers.py
 
 ## The committed robustness studies are copied in, so each FINDING carries its label and share.
-check-ci: $(STAMP)
+check-ci: $(WARM)
 	rm -rf build/ci-results
 	mkdir -p build/ci-results/robustness
 	cp results/robustness/*.csv results/robustness/*.json build/ci-results/robustness/
 	$(BIN)/empc check --seeds $(CI_SEEDS) --results build/ci-results --quiet --json --baseline
 
 ## Regenerate the committed metric baseline from fresh runs (never edit it by hand).
-baseline: $(STAMP)
+baseline: $(WARM)
 	rm -rf build/baseline-runs
 	$(BIN)/empc baseline --results build/baseline-runs --quiet
 
@@ -68,7 +78,7 @@ baseline: $(STAMP)
 ## (results/thesis-like/) and regenerates the README/docs blocks drawn from the studies.
 ROBUST_SAMPLES ?= 64
 ROBUST_SEEDS ?= 10
-robustness: $(STAMP)
+robustness: $(WARM)
 	$(BIN)/empc robustness auv --samples $(ROBUST_SAMPLES) --thesis-like
 	$(BIN)/empc robustness pbr --samples $(ROBUST_SAMPLES) --seeds $(ROBUST_SEEDS) --thesis-like
 	$(BIN)/empc robustness pe-mpc --samples $(ROBUST_SAMPLES) --seeds $(ROBUST_SEEDS) --thesis-like

@@ -115,6 +115,30 @@ def test_warm_runs_the_figure_cases_of_the_studies_with_numba_kernels(monkeypatc
     assert not any(tmp_path.iterdir())
 
 
+def test_make_rewarms_after_an_edit_of_any_file_with_numba_code():
+    # the Makefile's warm stamp depends on the files its grep pattern finds; numba's cache
+    # misses edits of register_jitable helpers in other files, so every file that imports
+    # numba must be among them
+    import re
+
+    makefile = (ROOT / "Makefile").read_text()
+    pattern = re.search(
+        r"NUMBA_SOURCES := \$\(shell grep -rlE --include='\*.py' '([^']+)'", makefile
+    )
+    assert pattern, "the Makefile lists no numba sources"
+    uses_numba = {
+        p
+        for p in (ROOT / "empc_cli").rglob("*.py")
+        if re.search(r"^\s*(from|import) numba", p.read_text(), re.M)
+    }
+    assert len(uses_numba) >= 5
+    missed = sorted(str(p) for p in uses_numba if not re.search(pattern[1], p.read_text()))
+    assert not missed
+    assert re.search(
+        r"^\$\(WARM\): \$\(STAMP\) \$\(NUMBA_SOURCES\)\n\tfind empc_cli .*-delete$", makefile, re.M
+    )
+
+
 HEAVY_MODULES = ("cvxpy", "matplotlib", "dask", "distributed", "pandas", "numba", "h5py")
 
 
