@@ -219,10 +219,11 @@ def checksum_ok(path: Path) -> bool:
 
 
 def _read_signal(ds: h5py.Dataset, name: str, path: Path) -> Signal:
+    attrs = dict(ds.attrs.items())  # each attribute read once (h5py: ~50 us an access)
     for attr in ("names", "units"):
-        if attr not in ds.attrs:
+        if attr not in attrs:
             raise EmpcError(f"trace {path}: dataset {name} lacks attribute {attr!r}")
-    return Signal(ds[()], [str(s) for s in ds.attrs["names"]], [str(s) for s in ds.attrs["units"]])
+    return Signal(ds[()], [str(s) for s in attrs["names"]], [str(s) for s in attrs["units"]])
 
 
 def _attr(value: Any) -> Any:
@@ -252,45 +253,50 @@ def read_trace(path: Path) -> Trace:
             f"trace {path} is not a readable HDF5 file (truncated or foreign)"
         ) from None
     try:
-        with h5:
+        with h5:  # each object and attribute read once (h5py: ~40-50 us an access)
+            root = {k: _attr(v) for k, v in h5.attrs.items()}
             for attr in ROOT_ATTRS:
-                if attr not in h5.attrs:
+                if attr not in root:
                     raise EmpcError(f"trace {path}: missing root attribute {attr!r}")
-            schema = _attr(h5.attrs["schema"])
+            schema = root["schema"]
             if schema != SCHEMA:
                 raise EmpcError(f"trace {path}: unknown schema {schema!r} (want {SCHEMA!r})")
-            config_text = _attr(h5.attrs["config"])
             try:
-                config = json.loads(config_text)
+                config = json.loads(root["config"])
             except json.JSONDecodeError:
                 raise EmpcError(f"trace {path}: attribute 'config' is not JSON") from None
-            sha = _attr(h5.attrs["config_sha256"])
+            sha = root["config_sha256"]
             if sha != config_sha256(config):
                 raise EmpcError(f"trace {path}: config_sha256 does not match its config")
-            experiment = _attr(h5.attrs["experiment"])
+            experiment = root["experiment"]
+            objects = dict(h5.items())
             for name in ("t", "u", "y", *REQUIRED.get(experiment, ())):
-                if name not in h5:
+                if not isinstance(objects.get(name), h5py.Dataset):
                     raise EmpcError(f"trace {path}: missing dataset {name!r}")
-            t = h5["t"][()]
+            t_ds = objects.pop("t")
+            t = t_ds[()]
             T = t.shape[0]
+            metrics_group = objects.pop("metrics", None)
             signals, groups = {}, {}
-            for name, obj in h5.items():  # each object looked up once (~40 us each)
-                if isinstance(obj, h5py.Dataset) and name != "t":
+            for name, obj in objects.items():
+                if isinstance(obj, h5py.Dataset):
                     signals[name] = _read_signal(obj, name, path)
                     if signals[name].values.shape[0] != T:
                         raise EmpcError(f"trace {path}: dataset {name} does not have {T} rows")
-                elif isinstance(obj, h5py.Group) and name != "metrics":
+                elif isinstance(obj, h5py.Group):
                     groups[name] = {d: ds[()] for d, ds in obj.items()}
             metrics = (
-                {k: _attr(v) for k, v in h5["metrics"].attrs.items()} if "metrics" in h5 else {}
+                {k: _attr(v) for k, v in metrics_group.attrs.items()}
+                if isinstance(metrics_group, h5py.Group)
+                else {}
             )
             return Trace(
                 experiment=experiment,
-                case=_attr(h5.attrs["case"]),
+                case=root["case"],
                 config=config,
-                seed=int(_attr(h5.attrs["seed"])),
+                seed=int(root["seed"]),
                 t=t,
-                t_units=str(_attr(h5["t"].attrs.get("units", ""))),
+                t_units=str(_attr(t_ds.attrs.get("units", ""))),
                 u=signals.pop("u"),
                 y=signals.pop("y"),
                 x=signals.pop("x", None),
@@ -299,8 +305,8 @@ def read_trace(path: Path) -> Trace:
                 groups=groups,
                 metrics=metrics,
                 config_sha256=sha,
-                empc_version=_attr(h5.attrs["empc_version"]),
-                created_utc=_attr(h5.attrs["created_utc"]),
+                empc_version=root["empc_version"],
+                created_utc=root["created_utc"],
                 path=path,
             )
     except (KeyError, OSError, ValueError, RuntimeError) as exc:
