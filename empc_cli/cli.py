@@ -773,8 +773,9 @@ def diff(
 @app.command()
 def warm(quiet: Quiet = False) -> None:
     """Fill the once-per-machine caches: compile the numba kernels (cache=True) by running
-    once every figure case of the studies that have such kernels (traces discarded), and
-    build matplotlib's font cache. make venv runs it, so a first build does not pay them
+    once every figure case of the studies that have such kernels (traces discarded), the
+    studies' own caches (AUV: C7's CasADi functions as compiled C), and build matplotlib's
+    font cache. make venv runs it, so a first build does not pay them
     (docs/performance.md)."""
     from empc_cli.api import run
     from empc_cli.report import style  # noqa: F401  (imports matplotlib: its font cache)
@@ -788,6 +789,9 @@ def warm(quiet: Quiet = False) -> None:
             run(name, case)
             if bar is not None:
                 bar.advance(task)
+    for exp in EXPERIMENTS.values():
+        if exp.warm is not None:
+            exp.warm()
     if not quiet:
         typer.echo(f"warm: {len(jobs)} runs, {time.perf_counter() - start:.1f} s")
 

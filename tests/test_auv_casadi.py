@@ -7,6 +7,8 @@ Every compiled function must agree with the numpy code it replaces at run time t
 from __future__ import annotations
 
 import dataclasses
+import shutil
+import sysconfig
 import tomllib
 from pathlib import Path
 
@@ -231,6 +233,56 @@ def test_c7_iterate_cost_and_qp_are_the_numpy_ones(
         flat = iterate.qp()
         assert same_qp(nmpc.condensed_qp(x, plan, flat), ref)
         assert ref.cost(plan) == pytest.approx(J, rel=1e-10)  # the QP matches J at U
+
+
+def c7_functions(spec: dict) -> list:
+    p = auv.AuvParams.from_spec(spec)
+    s = MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": "C7"}})
+    nmpc = AuvNmpc(p, s, SqpSettings(**spec["nmpc"]))
+    weights = tuple(tuple(map(tuple, W)) for W in (nmpc.Q, nmpc.S))
+    return [
+        auv_casadi.affine_models_cost(p, DT, NP, *weights, nmpc.R),
+        auv_casadi.rollout_cost(p, DT, NP, *weights, nmpc.R),
+    ]
+
+
+@pytest.mark.skipif(
+    shutil.which((sysconfig.get_config_var("CC") or "cc").split()[0]) is None,
+    reason="no C compiler",
+)
+def test_native_c7_functions_are_bitwise_the_virtual_machine(spec: dict, tmp_path, monkeypatch):
+    """C7's functions compiled to C (model_casadi.native) give bitwise the values of
+    CasADi's virtual machine at states far from trim, and a second process-level lookup
+    loads the cached library instead of compiling again."""
+    monkeypatch.setattr(auv_casadi, "NATIVE_CACHE", tmp_path)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", True)
+    rng = np.random.default_rng(14)
+    for function in c7_functions(spec):
+        compiled = auv_casadi.native(function)
+        assert auv_casadi.is_native(compiled) and not auv_casadi.is_native(function)
+        vm, fast = auv_casadi.Evaluator(function), auv_casadi.Evaluator(compiled)
+        for _ in range(20):
+            x, plan = random_state(rng), rng.uniform(-0.5, 0.5, NP)
+            assert np.array_equal(fast(x, plan), vm(x, plan))
+    assert len(list(tmp_path.glob("*.so"))) == 2
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    monkeypatch.setattr(auv_casadi, "_compile", lambda *a: pytest.fail("compiled again"))
+    assert all(auv_casadi.is_native(auv_casadi.native(f)) for f in c7_functions(spec))
+
+
+def test_native_falls_back_to_the_virtual_machine(spec: dict, tmp_path, monkeypatch):
+    """Without a cached library (and no compiling asked for), or when the compiler fails,
+    native gives the CasADi function itself."""
+    monkeypatch.setattr(auv_casadi, "NATIVE_CACHE", tmp_path)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    function = c7_functions(spec)[1]
+    assert auv_casadi.native(function) is function
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", True)
+    monkeypatch.setattr(auv_casadi, "NATIVE_FLAGS", ("--no-such-flag",))
+    assert auv_casadi.native(function) is function
+    assert not list(tmp_path.glob("*.so"))
 
 
 def test_compiled_ekf_matches_the_numpy_filter(spec: dict):

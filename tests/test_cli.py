@@ -135,8 +135,19 @@ def test_make_rewarms_after_an_edit_of_any_file_with_numba_code():
     missed = sorted(str(p) for p in uses_numba if not re.search(pattern[1], p.read_text()))
     assert not missed
     assert re.search(
-        r"^\$\(WARM\): \$\(STAMP\) \$\(NUMBA_SOURCES\)\n\tfind empc_cli .*-delete$", makefile, re.M
+        r"^\$\(WARM\): \$\(STAMP\) \$\(NUMBA_SOURCES\) \$\(NATIVE_SOURCES\)\n"
+        r"\tfind empc_cli .*-delete\n\trm -rf empc_cli/studies/auv/__pycache__/casadi$",
+        makefile,
+        re.M,
     )
+    # and C7's compiled CasADi functions (model_casadi.native) are rebuilt after an edit of
+    # the model, its CasADi form or the spec their constants come from
+    native = re.search(r"^NATIVE_SOURCES := (.+)$", makefile, re.M)
+    assert native and set(native[1].split()) >= {
+        "empc_cli/studies/auv/model.py",
+        "empc_cli/studies/auv/model_casadi.py",
+        "experiments/auv.toml",
+    }
 
 
 HEAVY_MODULES = ("cvxpy", "matplotlib", "dask", "distributed", "pandas", "numba", "h5py")

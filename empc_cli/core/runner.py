@@ -81,6 +81,8 @@ class Experiment:
     invalid: Callable[[dict[str, Any]], str] | None = None
     # its runs compile numba kernels into their on-disk cache: 'empc warm' runs its figure cases
     numba_kernels: bool = False
+    # 'empc warm': fills the study's other once-per-machine caches (AUV: C7's compiled C)
+    warm: Callable[[], None] | None = None
 
 
 STUDIES_PACKAGE = "empc_cli.studies"

@@ -97,7 +97,23 @@ def experiment() -> Experiment:
         derive=robustness.derive,
         invalid=robustness.invalid,
         captions=_captions,
+        warm=_warm,
     )
+
+
+def _warm() -> None:
+    """``empc warm``: C7's CasADi functions compiled to C for the spec's parameters
+    (``model_casadi.native``), by one short C7 run; runs with other parameters (the
+    robustness draws) use CasADi's virtual machine, with the same values."""
+    from empc_cli.core.runner import resolve_config
+    from empc_cli.studies.auv import model_casadi, run
+
+    case = next(iter(run.nmpc_cases().values()))
+    model_casadi.COMPILE_MISSING = True
+    try:
+        run.run(resolve_config(NAME, {**case, "run.duration_s": 0.4}), None)
+    finally:
+        model_casadi.COMPILE_MISSING = False
 
 
 def _captions() -> dict[str, str]:

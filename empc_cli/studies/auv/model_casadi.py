@@ -39,7 +39,13 @@ Functions (inputs and outputs are flat float arrays; each call is one C++ evalua
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
+import subprocess
+import sysconfig
+import tempfile
 import warnings
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -328,11 +334,11 @@ class IterateQp:
     ) -> None:
         self._R = R
         if condensed.BACKWARD_KERNEL_BUILT:
-            models = affine_models_cost(p, dt, horizon, *weights, R)
+            models = native(affine_models_cost(p, dt, horizon, *weights, R))
             self._kernel: KernelQp | None = KernelQp(models, horizon, weights)
         else:
             self._kernel = None
-            self._cost = Evaluator(rollout_cost(p, dt, horizon, *weights, R))
+            self._cost = Evaluator(native(rollout_cost(p, dt, horizon, *weights, R)))
             self._qp = Evaluator(ltv_condensed_qp(p, dt, horizon, weights))
             self._point: tuple[Array, Array] | None = None
 
@@ -376,6 +382,67 @@ def held_qp(
     if condensed.BACKWARD_KERNEL_BUILT:
         return KernelQp(affine_models(p, dt, 0), horizon, weights)
     return Evaluator(held_condensed_qp(p, dt, horizon, weights))
+
+
+# Compiled C of CasADi functions (C7's two: the SQP's evaluations; docs/performance.md,
+# docs/dependencies.md): CasADi's C code of a function, compiled once per machine by
+# `empc warm` into this cache, keyed by the hash of the code and the flags. The same
+# operations in the same order as CasADi's virtual machine, no fused multiply-add, no
+# -ffast-math: bitwise the VM's values (tests/test_auv_casadi.py), ~3-4x faster.
+NATIVE_CACHE = Path(__file__).resolve().parent / "__pycache__" / "casadi"
+NATIVE_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
+COMPILE_MISSING = False  # True (empc warm): compile a function missing from the cache
+_native: dict[int, tuple[ca.Function, ca.Function]] = {}  # id(VM function) -> (it, native)
+
+
+def native_library(function: ca.Function) -> Path:
+    """The cache file of ``function``'s compiled C (it may not exist)."""
+    generator = ca.CodeGenerator(f"{function.name()}.c")
+    generator.add(function)
+    key = "\0".join((generator.dump(), *NATIVE_FLAGS, ca.__version__))
+    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+    return NATIVE_CACHE / f"{function.name()}_{digest}.so"
+
+
+def _compile(function: ca.Function, library: Path) -> None:
+    """CasADi's C code of ``function`` compiled into ``library`` (written atomically: Dask
+    workers may compile the same function at once)."""
+    library.parent.mkdir(parents=True, exist_ok=True)
+    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+        source, shared = Path(tmp) / f"{function.name()}.c", Path(tmp) / library.name
+        generator = ca.CodeGenerator(source.name)
+        generator.add(function)
+        source.write_text(generator.dump())
+        command = [compiler, *NATIVE_FLAGS, str(source), "-o", str(shared)]
+        subprocess.run(command, check=True, capture_output=True)
+        os.replace(shared, library)
+
+
+def native(function: ca.Function) -> ca.Function:
+    """``function`` as compiled C where its library is in the cache (or, with
+    :data:`COMPILE_MISSING`, compiled now); else ``function`` itself (CasADi's virtual
+    machine), also when the compiler or the cache directory fails: the values are the same
+    either way."""
+    known = _native.get(id(function))
+    if known is not None and known[0] is function:
+        return known[1]
+    result = function
+    try:
+        library = native_library(function)
+        if not library.is_file() and COMPILE_MISSING:
+            _compile(function, library)
+        if library.is_file():
+            result = ca.external(function.name(), str(library))
+    except (OSError, RuntimeError, subprocess.CalledProcessError):
+        result = function
+    _native[id(function)] = (function, result)
+    return result
+
+
+def is_native(function: ca.Function) -> bool:
+    """True for a function :func:`native` loaded from compiled C."""
+    return function.class_name() == "External"
 
 
 class Evaluator:

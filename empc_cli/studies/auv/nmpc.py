@@ -128,7 +128,7 @@ class AuvNmpc:
         # for the line search's shorter steps.
         self._iterate = auv_casadi.IterateQp(p, dt, s.horizon, weights, self.R)
         cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
-        self._cost = auv_casadi.Evaluator(cost)
+        self._cost = auv_casadi.Evaluator(auv_casadi.native(cost))
 
     def cost(self, x_hat: Array, plan: Array) -> float:
         """J(U) of :func:`nonlinear_cost`, by the compiled rollout."""
