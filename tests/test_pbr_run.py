@@ -100,10 +100,10 @@ def test_csv_without_optional_columns_uses_the_spec(surrogate_csv, tmp_path):
     assert data.t_offline.size == 0
 
 
-def _prediction(kind, x0, P0, u):
+def _prediction(kind, x0, P0, u, **options):
     """One filter prediction from (x0, P0), in filter coordinates; and the filter."""
     cfg = _config(**{"estimator.filter": kind})
-    inner = pbr.make_filter(cfg, pbr_data.surrogate(cfg, 0)).inner
+    inner = pbr.make_filter(cfg, pbr_data.surrogate(cfg, 0), **options).inner
     inner.x_hat, inner.P = x0.copy(), P0.copy()
     inner.predict(u)
     return inner
@@ -114,11 +114,12 @@ def test_one_step_prediction_moments_match_monte_carlo():
     x0, P0 = np.array([6.0, 4.4]), np.diag([0.8**2, 0.3**2])
     u = np.array([0.025, 120.0, 6.8, 0.02])
     ukf, ekf = _prediction("ukf", x0, P0, u), _prediction("ekf", x0, P0, u)
+    f = _prediction("ukf", x0, P0, u, compiled_ukf=False).f  # the UKF's f: points as rows
     rng = np.random.default_rng(7)
     n = 8000
     Z = rng.multivariate_normal(x0, P0, n)
     W = rng.multivariate_normal(np.zeros(2), ukf.Q_w, n)
-    F = ukf.f(Z, u, W)  # the UKF's f takes points as rows
+    F = f(Z, u, W)
     mc_m, mc_P = F.mean(axis=0), np.cov(F.T)
     se = np.sqrt(np.diag(mc_P) / n)
     assert np.all(np.abs(ukf.x_hat - mc_m) < 4 * se)

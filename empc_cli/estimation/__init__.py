@@ -7,12 +7,20 @@ Per step k the closed loop calls ``est.update(y_k)`` (skipped if y_k has a NaN),
 from .ekf import CompiledEkf, ExtendedKalmanFilter, finite_difference_jacobian
 from .kalman import KalmanFilter
 from .particle import ParticleFilter
-from .ukf import AdditiveUKF, AugmentedUKF, SigmaPointError, sigma_points, unscented_weights
+from .ukf import (
+    AdditiveUKF,
+    AugmentedUKF,
+    CompiledUkf,
+    SigmaPointError,
+    sigma_points,
+    unscented_weights,
+)
 
 __all__ = [
     "AdditiveUKF",
     "AugmentedUKF",
     "CompiledEkf",
+    "CompiledUkf",
     "ExtendedKalmanFilter",
     "KalmanFilter",
     "ParticleFilter",

@@ -23,7 +23,8 @@ quotients, the UKF's sigma points, the particle filter's 1000 particles) with
 :func:`step_rows`, the RK4 of :func:`step` taken stage by stage over all rows;
 :func:`transition_jacobian` is the EKF's step and central-difference Jacobian in one call;
 :func:`trajectory` is the compiled step along an input sequence (the surrogate's truth);
-:func:`ekf_update` / :func:`ekf_predict` are the EKF's two steps, each one compiled call.
+:func:`ekf_update` / :func:`ekf_predict` are the EKF's two steps, each one compiled call, and
+:func:`ukf_update` / :func:`ukf_predict` the UKF's (with the numba :func:`transition_rows`).
 :func:`transition_rows_simd` is :func:`transition_rows` by the C kernel ``_rk4_simd.c`` (the
 same operations but for three last-ulp rewritings listed in its header, libmvec's vector exp
 and log; built by setup.py, numba where it was not).
@@ -41,6 +42,13 @@ from numba import njit
 from numba.extending import register_jitable
 
 from empc_cli.estimation.ekf import predicted_covariance, update_equations
+from empc_cli.estimation.kalman import symmetrise
+from empc_cli.estimation.ukf import (
+    augmented_sigma_points,
+    point_blocks,
+    unscented_update,
+    weighted_mean_cov,
+)
 
 try:  # the C kernel of the particle filters' map (setup.py builds it where gcc and libmvec are)
     from empc_cli.studies.pbr import _rk4_simd
@@ -326,6 +334,48 @@ def ekf_update(
     C = np.zeros((1, n))
     C[0, 1] = 1.0
     return update_equations(z, P, y - z[1:2], C, np.eye(1), R_v, np.eye(n))
+
+
+@njit(cache=True)
+def ukf_predict(
+    z: np.ndarray,
+    P: np.ndarray,
+    u: np.ndarray,
+    Q_w: np.ndarray,
+    R_v: np.ndarray,
+    Wm: np.ndarray,
+    Wc: np.ndarray,
+    gamma: float,
+    dt: float,
+    substeps: int,
+    scale: np.ndarray,
+    mu_max: float,
+    params: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, float]:
+    """The UKF's prediction (5.31)-(5.36) in one call (``estimation.ukf.CompiledUkf``): the
+    augmented points, :func:`transition_rows` of their x and w blocks (5.53a-b), the mean and
+    the symmetrised covariance; with the propagated x rows and the v rows, kept for the
+    update, and the draw's status (``estimation.ukf.augmented_sigma_points``)."""
+    X_a, status, jitter = augmented_sigma_points(z, P, Q_w, R_v, gamma)  # (5.31)-(5.32)
+    Z, W, V = point_blocks(X_a, z.size, Q_w.shape[0])  # (5.33)
+    Z_next = transition_rows(Z, W, u, dt, substeps, scale, mu_max, params)  # (5.34)
+    mean, cov = weighted_mean_cov(Z_next, Wm, Wc)  # (5.35), (5.36)
+    return mean, symmetrise(cov), Z_next, V, status, jitter
+
+
+@njit(cache=True)
+def ukf_update(
+    z: np.ndarray,
+    P: np.ndarray,
+    Z: np.ndarray,
+    V: np.ndarray,
+    y: np.ndarray,
+    Wm: np.ndarray,
+    Wc: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The UKF's update (5.37)-(5.43) in one call: y = TIC + v (5.53c) of the kept points, then
+    ``estimation.ukf.unscented_update``."""
+    return unscented_update(z, P, Z, Z[:, 1:2] + V, y, Wm, Wc)  # (5.37): h(X^x, X^v)
 
 
 @njit(cache=True)

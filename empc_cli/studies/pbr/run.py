@@ -45,6 +45,7 @@ from empc_cli.errors import EmpcError
 from empc_cli.estimation import (
     AugmentedUKF,
     CompiledEkf,
+    CompiledUkf,
     ExtendedKalmanFilter,
     ParticleFilter,
 )
@@ -57,7 +58,7 @@ from empc_cli.studies.pbr.metrics import pbr_metrics
 MODES = ("batch", "continuous")
 MEASUREMENTS = ("thesis", "zoh", "samples")  # run.measurement, see the module docstring
 PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
-Inner = CompiledEkf | ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
+Inner = CompiledEkf | ExtendedKalmanFilter | CompiledUkf | AugmentedUKF | ParticleFilter
 CASES: dict[str, dict[str, Any]] = {
     "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
     **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
@@ -167,12 +168,20 @@ class ScaledFilter:
         self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
-def make_filter(config: dict[str, Any], data: PbrData, compiled_ekf: bool = True) -> ScaledFilter:
+def make_filter(
+    config: dict[str, Any],
+    data: PbrData,
+    compiled_ekf: bool = True,
+    compiled_ukf: bool = True,
+) -> ScaledFilter:
     """EKF (5.19-5.26), augmented UKF (5.27-5.43), UKF with mu_max (5.53b, 5.55-5.58), or a
     bootstrap particle filter without / with mu_max (``pf``, ``pf-param``; seeded from
-    ``run.seed`` and ``estimator.pf_stream``). The EKF's update and predict are each one
-    compiled call (``model.ekf_update`` / ``ekf_predict``); ``compiled_ekf=False`` runs the
-    generic :class:`ExtendedKalmanFilter` on the same model, their test reference."""
+    ``run.seed`` and ``estimator.pf_stream``). The EKF's and the UKFs' update and predict are
+    each one compiled call (``model.ekf_update`` / ``ekf_predict``, ``model.ukf_update`` /
+    ``ukf_predict``, the latter with the numba ``transition_rows``); ``compiled_ekf=False``
+    runs the generic :class:`ExtendedKalmanFilter` on the same model, ``compiled_ukf=False``
+    the numpy :class:`AugmentedUKF` with ``f`` (the C kernel where built), their test
+    references."""
     est, run = config["estimator"], config["run"]
     mode_cfg = config[run["mode"]]
     p = model.PbrParams.from_config(config["model"])
@@ -238,6 +247,20 @@ def make_filter(config: dict[str, Any], data: PbrData, compiled_ekf: bool = True
             P0,
             transition=transition,  # f and df/dz from one compiled call per prediction
         )
+    elif compiled_ukf:  # L = n + dim w + dim v (5.31), w = [w_xi; w_eta] (5.56)
+        weights = (est["ukf_alpha"], est["ukf_beta"], est["ukf_kappa"])
+        ukf = CompiledUkf(
+            model.ukf_update,
+            model.ukf_predict,
+            Q_w,
+            R_v,
+            x0,
+            P0,
+            *weights,
+            predict_args=(dt, substeps, scale, mu_model, params),
+        )
+        ukf.load(np.zeros(4))  # compile or load both outside the timed steps
+        inner = ukf
     else:  # L = n + dim w + dim v (5.31), w = [w_xi; w_eta] (5.56)
         inner = AugmentedUKF(
             f,

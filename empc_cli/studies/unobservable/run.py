@@ -18,12 +18,25 @@ from empc_cli.control.nmpc import ShootingNMPC, cost_and_adjoint
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
-from empc_cli.estimation import AugmentedUKF, CompiledEkf, ExtendedKalmanFilter, ParticleFilter
+from empc_cli.estimation import (
+    AugmentedUKF,
+    CompiledEkf,
+    CompiledUkf,
+    ExtendedKalmanFilter,
+    ParticleFilter,
+)
 from empc_cli.estimation.ekf import predicted_covariance, update_equations
+from empc_cli.estimation.kalman import symmetrise
+from empc_cli.estimation.ukf import (
+    augmented_sigma_points,
+    point_blocks,
+    unscented_update,
+    weighted_mean_cov,
+)
 from empc_cli.studies.unobservable import FILTERS, model
 from empc_cli.studies.unobservable.metrics import unobservable_metrics
 
-Filter = CompiledEkf | ExtendedKalmanFilter | AugmentedUKF | ParticleFilter
+Filter = CompiledEkf | ExtendedKalmanFilter | CompiledUkf | AugmentedUKF | ParticleFilter
 
 
 @njit(cache=True)
@@ -66,6 +79,43 @@ def ekf_predict(
     return model.f(x, u, w0), predicted_covariance(A, P, G, Q_w)
 
 
+@njit(cache=True)
+def ukf_update(
+    x: np.ndarray,
+    P: np.ndarray,
+    X_x: np.ndarray,
+    X_v: np.ndarray,
+    y: np.ndarray,
+    Wm: np.ndarray,
+    Wc: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The UKF's update (5.37)-(5.43) of (5.61b) in one compiled call (:class:`CompiledUkf`):
+    h of the kept points, then ``unscented_update``."""
+    return unscented_update(x, P, X_x, model.h(X_x, X_v), y, Wm, Wc)  # (5.37): h(X^x, X^v)
+
+
+@njit(cache=True)
+def ukf_predict(
+    x: np.ndarray,
+    P: np.ndarray,
+    u: np.ndarray,
+    Q_w: np.ndarray,
+    R_v: np.ndarray,
+    Wm: np.ndarray,
+    Wc: np.ndarray,
+    gamma: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, float]:
+    """The UKF's prediction (5.31)-(5.36) of (5.61a) in one compiled call: the augmented
+    points, f of their x and w blocks (all rows at once: (5.61) is elementwise), the mean and
+    the symmetrised covariance; with the propagated x rows and the v rows, kept for the
+    update, and the draw's status (``estimation.ukf.augmented_sigma_points``)."""
+    X_a, status, jitter = augmented_sigma_points(x, P, Q_w, R_v, gamma)  # (5.31)-(5.32)
+    X_x, X_w, X_v = point_blocks(X_a, x.size, Q_w.shape[0])  # (5.33)
+    X_next = model.f(X_x, u, X_w)  # (5.34)
+    mean, cov = weighted_mean_cov(X_next, Wm, Wc)  # (5.35), (5.36)
+    return mean, symmetrise(cov), X_next, X_v, status, jitter
+
+
 class _TimedFilter:
     """Delegates to a filter and records the wall time of each update + predict pair."""
 
@@ -88,11 +138,14 @@ class _TimedFilter:
         self.step_time_s.append(self._t_update + time.perf_counter() - t0)
 
 
-def make_filter(est: dict[str, Any], seed: int = 0, compiled_ekf: bool = True) -> Filter:
+def make_filter(
+    est: dict[str, Any], seed: int = 0, compiled_ekf: bool = True, compiled_ukf: bool = True
+) -> Filter:
     """The configured filter; `seed` (run.seed) seeds the particle filter's own stream. The
-    EKF's update and predict are each one compiled call (:func:`ekf_update`,
-    :func:`ekf_predict`); ``compiled_ekf=False``: the generic :class:`ExtendedKalmanFilter`
-    on the same model, their test reference."""
+    EKF's and the UKF's update and predict are each one compiled call (:func:`ekf_update`,
+    :func:`ekf_predict`, :func:`ukf_update`, :func:`ukf_predict`); ``compiled_ekf=False``:
+    the generic :class:`ExtendedKalmanFilter` on the same model, ``compiled_ukf=False``: the
+    numpy :class:`AugmentedUKF`, their test references."""
     x0 = np.array([est["x_hat0"]])
     P0 = np.array([[est["P0"]]])
     Q_w, R_v = np.array([[est["Q_w"]]]), np.array([[est["R_v"]]])
@@ -119,6 +172,11 @@ def make_filter(est: dict[str, Any], seed: int = 0, compiled_ekf: bool = True) -
             x0,
             P0,
         )
+    ukf_weights = {"alpha": est["ukf_alpha"], "beta": est["ukf_beta"], "kappa": est["ukf_kappa"]}
+    if est["filter"] == "ukf" and compiled_ukf:  # eqs (5.27)-(5.43), L = 3
+        ukf = CompiledUkf(ukf_update, ukf_predict, Q_w, R_v, x0, P0, **ukf_weights)
+        ukf.load(np.zeros(1))  # compile or load outside the timed steps
+        return ukf
     if est["filter"] == "ukf":  # eqs (5.27)-(5.43), L = n + dim w + dim v = 3
         return AugmentedUKF(
             model.f,
@@ -127,9 +185,7 @@ def make_filter(est: dict[str, Any], seed: int = 0, compiled_ekf: bool = True) -
             R_v,
             x0,
             P0,
-            alpha=est["ukf_alpha"],
-            beta=est["ukf_beta"],
-            kappa=est["ukf_kappa"],
+            **ukf_weights,
             vectorised=True,  # (5.61) is elementwise: all sigma points in one call
         )
     if est["filter"] == "pf":  # bootstrap PF, beyond the thesis (section 5.5 left it aside)
