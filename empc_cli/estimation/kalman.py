@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
@@ -27,9 +29,10 @@ def as_matrix(a: ArrayLike) -> FloatArray:
 
 
 def measurement_missing(y: FloatArray) -> bool:
-    """True if any entry of `y` is NaN: the measurement update is skipped (the array method:
-    ``np.any``'s Python wrapper cost more than the test, ~3 us a call)."""
-    return bool(np.isnan(y).any())
+    """True if any entry of the 1-D `y` is NaN: the measurement update is skipped (by
+    ``math.isnan`` of its few floats: 0.2 us a call, against 1.5 us for ``np.isnan(y).any()``
+    and ~3 us for ``np.any``)."""
+    return any(map(math.isnan, y.tolist()))
 
 
 class KalmanFilter:

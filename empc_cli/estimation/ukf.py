@@ -385,6 +385,34 @@ def point_blocks(X_a: Any, n: int, n_w: int) -> tuple[Any, Any, Any]:
     )
 
 
+@register_jitable
+def distinct_rows(n: int, n_w: int, n_v: int) -> Any:
+    """The sigma points whose x and w blocks are not point 0's: 0, then x^a +- gamma S_j for
+    the columns j < n + n_w. Along a v column the lower Cholesky factor of blkdiag(P, Q_w, R_v)
+    is zero in the x and w rows, so those 2 n_v points carry point 0's x and w exactly, and
+    f (5.34), which takes a point's x and w only, gives them point 0's value: it is evaluated
+    once for them (:func:`spread_rows`)."""
+    k, L = n + n_w, n + n_w + n_v
+    rows = np.empty(1 + 2 * k, np.int64)
+    rows[0] = 0
+    for j in range(k):
+        rows[1 + j] = 1 + j
+        rows[1 + k + j] = 1 + L + j
+    return rows
+
+
+@register_jitable
+def spread_rows(F: Any, rows: Any, N: int) -> Any:
+    """All N propagated points from f of the :func:`distinct_rows` ``rows``: row ``rows[i]``
+    is ``F[i]``, every other row (the v points) point 0's ``F[0]``."""
+    out = np.empty((N, F.shape[1]))
+    for i in range(N):
+        out[i] = F[0]
+    for i in range(rows.size):
+        out[rows[i]] = F[i]
+    return out
+
+
 @njit(cache=True)
 def prior_points(
     x: FloatArray, P: FloatArray, Q_w: FloatArray, R_v: FloatArray, gamma: float

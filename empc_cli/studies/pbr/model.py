@@ -45,7 +45,9 @@ from empc_cli.estimation.ekf import predicted_covariance, update_equations
 from empc_cli.estimation.kalman import symmetrise
 from empc_cli.estimation.ukf import (
     augmented_sigma_points,
+    distinct_rows,
     point_blocks,
+    spread_rows,
     unscented_update,
     weighted_mean_cov,
 )
@@ -358,7 +360,9 @@ def ukf_predict(
     update, and the draw's status (``estimation.ukf.augmented_sigma_points``)."""
     X_a, status, jitter = augmented_sigma_points(z, P, Q_w, R_v, gamma)  # (5.31)-(5.32)
     Z, W, V = point_blocks(X_a, z.size, Q_w.shape[0])  # (5.33)
-    Z_next = transition_rows(Z, W, u, dt, substeps, scale, mu_max, params)  # (5.34)
+    rows = distinct_rows(z.size, Q_w.shape[0], R_v.shape[0])  # f once for the v points
+    F = transition_rows(Z[rows], W[rows], u, dt, substeps, scale, mu_max, params)  # (5.34)
+    Z_next = spread_rows(F, rows, X_a.shape[0])
     mean, cov = weighted_mean_cov(Z_next, Wm, Wc)  # (5.35), (5.36)
     return mean, symmetrise(cov), Z_next, V, status, jitter
 

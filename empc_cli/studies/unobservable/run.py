@@ -29,7 +29,9 @@ from empc_cli.estimation.ekf import predicted_covariance, update_equations
 from empc_cli.estimation.kalman import symmetrise
 from empc_cli.estimation.ukf import (
     augmented_sigma_points,
+    distinct_rows,
     point_blocks,
+    spread_rows,
     unscented_update,
     weighted_mean_cov,
 )
@@ -111,7 +113,8 @@ def ukf_predict(
     update, and the draw's status (``estimation.ukf.augmented_sigma_points``)."""
     X_a, status, jitter = augmented_sigma_points(x, P, Q_w, R_v, gamma)  # (5.31)-(5.32)
     X_x, X_w, X_v = point_blocks(X_a, x.size, Q_w.shape[0])  # (5.33)
-    X_next = model.f(X_x, u, X_w)  # (5.34)
+    rows = distinct_rows(x.size, Q_w.shape[0], R_v.shape[0])
+    X_next = spread_rows(model.f(X_x[rows], u, X_w[rows]), rows, X_a.shape[0])  # (5.34)
     mean, cov = weighted_mean_cov(X_next, Wm, Wc)  # (5.35), (5.36)
     return mean, symmetrise(cov), X_next, X_v, status, jitter
 
