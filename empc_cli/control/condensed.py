@@ -38,6 +38,7 @@ number that chapter 3 reports.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -301,7 +302,13 @@ def cond_hessian(H: ArrayLike) -> float:
 
 def cond_hessians(H: FloatArray) -> FloatArray:
     """:func:`cond_hessian` of each matrix of a (K, n, n) stack, in one batched ``eigvalsh``
-    (~3x less per matrix than one call each for n = 30)."""
+    (~3x less per matrix than one call each for n = 30). When the stack's sum is finite
+    (every entry is), the stack goes to ``eigvalsh`` as it is, without the copy of its finite
+    matrices."""
+    if math.isfinite(H.sum()):
+        eig = np.linalg.eigvalsh(H)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(eig[:, 0] > 0, eig[:, -1] / eig[:, 0], np.inf)
     out = np.full(H.shape[0], np.nan)
     finite = np.isfinite(H).all(axis=(1, 2))
     eig = np.linalg.eigvalsh(H[finite])

@@ -110,12 +110,15 @@ def _simulate(
     rec = Recorder(steps)
     x = np.array(x0, dtype=float)
     known_x = bool(np.all(np.isfinite(x)))  # a data replay has no true state (x is NaN)
+    info_names: dict[str, str] = {}  # info key -> its recorded name, "controller/<key>"
     for k in range(steps):
         y = np.atleast_1d(plant.measure(x, k, rng))
+        P: object = 0.0
         if estimator is not None:
             estimator.update(y)
             x_hat = np.array(estimator.x_hat, dtype=float)
-            rec.put("estimator/P", k, estimator.P)
+            P = estimator.P  # read once: the recorder copies it, the guard reads it
+            rec.put("estimator/P", k, P)
             rec.put("estimator/gain", k, estimator.gain)
         else:
             x_hat = x.copy()
@@ -126,9 +129,12 @@ def _simulate(
         rec.put("y", k, y)
         rec.put("x_hat", k, x_hat)
         for name, value in info.items():
-            rec.put(f"controller/{name}", k, value)
+            full = info_names.get(name)
+            if full is None:
+                full = info_names[name] = f"controller/{name}"
+            rec.put(full, k, value)
         state = {"x": x} if known_x else {}
-        _guard_finite(k, **state, x_hat=x_hat, u=u, P=getattr(estimator, "P", 0.0), **_costs(info))
+        _guard_finite(k, **state, x_hat=x_hat, u=u, P=P, **_costs(info))
         for hook in hooks or ():
             hook(k, rec)
         x = np.asarray(plant.step(x, u, k, rng), dtype=float)

@@ -486,8 +486,9 @@ def floor_noise(rng: np.random.Generator, steps: int, dt: float) -> Array:
     return rng.normal(0.0, 1.0 / math.sqrt(dt), size=steps)
 
 
-def altimeter_noise(rng: np.random.Generator, steps: int, p: AuvParams) -> Array:
-    """Altimeter noise eta of (3.17), one sample per step, N(0, altimeter_sd_m^2)."""
+def altimeter_noise(rng: np.random.Generator, steps: int | None, p: AuvParams) -> Any:
+    """Altimeter noise eta of (3.17), one sample per step, N(0, altimeter_sd_m^2); ``steps``
+    None: one sample as a float (the same number as ``steps`` = 1 gives, without the array)."""
     return rng.normal(0.0, p.altimeter_sd_m, size=steps)
 
 

@@ -295,7 +295,10 @@ class AuvMpc:
         self.plan = np.zeros(s.horizon)  # previous optimal (or fallback) plan
         self.lb = np.full(s.horizon, -s.beta_max_rad)
         self.ub = np.full(s.horizon, s.beta_max_rad)
-        self._hessians: list[Array] = []  # H (LTV, LTV-LTI) or R(k) (LTI) of every step
+        self._weights: list[float] = []  # R(k) of every step (LTI: cond(H) from it)
+        # H of every step (LTV, LTV-LTI), stacked as it comes (cond_hessians reads the stack
+        # as it is: no np.stack of 1,000 arrays after the loop); rows beyond the count unused
+        self._hessians, self._hessian_count = np.empty((0, s.horizon, s.horizon)), 0
         self._active: np.ndarray | None = None  # optimal active bounds of the previous QP
         self._daqp = DaqpBoxQP(self.lb, self.ub) if s.qp_solver == "daqp" else None
         from empc_cli.studies.auv import (
@@ -349,10 +352,18 @@ class AuvMpc:
     def hessian_conditions(self) -> Array:
         """cond(H) (3.40) of the QP of every ``control`` call so far, in call order."""
         if self._lti is not None:
-            return np.array([self._lti.cond(R) for R in self._hessians])
-        if not self._hessians:
-            return np.zeros(0)
-        return cond_hessians(np.stack(self._hessians))
+            return np.array([self._lti.cond(R) for R in self._weights])
+        return cond_hessians(self._hessians[: self._hessian_count])
+
+    def _keep_hessian(self, H: Array) -> None:
+        """Append ``H`` to the stack of every step's H (grown by doubling)."""
+        count = self._hessian_count
+        if count == self._hessians.shape[0]:
+            grown = np.empty((max(2 * count, 256), *H.shape))
+            grown[:count] = self._hessians[:count]
+            self._hessians = grown
+        self._hessians[count] = H
+        self._hessian_count = count + 1
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
@@ -363,12 +374,12 @@ class AuvMpc:
         if self._lti is not None:
             t2 = t1
             qp = self._lti.qp(x_hat[1:], R)
-            self._hessians.append(R)
+            self._weights.append(R)
         else:
             flat = self.compiled_qp(x_hat, R)
             t2 = time.perf_counter()
             qp = self.condensed_qp(x_hat, R, flat)
-            self._hessians.append(qp.H)
+            self._keep_hessian(qp.H)
         t3 = time.perf_counter()
         warm = None if self._active is None else shifted(self._active)  # as (3.35)
         result = self.solve_qp(qp, warm)

@@ -186,7 +186,7 @@ class AuvPlant:
 
     def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
         """y_k = kappa_k + eta_k (3.17)."""
-        return np.atleast_1d(auv.measure(x, auv.altimeter_noise(rng, 1, self.p)[0]))
+        return np.array([auv.measure(x, auv.altimeter_noise(rng, None, self.p))])
 
     def step(self, x: Array, u: Array, k: int, rng: np.random.Generator) -> Array:
         """x_{k+1}: beta_k and xi_k held over the step; logs the pose at step k first."""
@@ -270,7 +270,9 @@ class AuvEkf:
 
     @property
     def gain(self) -> Array:
-        return np.vstack((np.zeros((1, 1)), self._ekf.gain))
+        gain = np.zeros((auv.N_STATES, 1))  # zero u row (np.vstack's result, ~3x faster)
+        gain[1:] = self._ekf.gain
+        return gain
 
     def update(self, y: ArrayLike) -> None:
         t0 = time.perf_counter()
