@@ -1,5 +1,7 @@
-"""The C kernel of the backward condensing (empc_cli/control/_condense.c) against condense
-(the Gamma of (3.42)) on random models: H, g and const to 1e-12, H exactly symmetric."""
+"""The C kernels of empc_cli/control/_condense.c: the backward condensing against condense
+(the Gamma of (3.42)) on random models (H, g and const to 1e-12, H exactly symmetric), and
+cond(H) against numpy's SVD (np.linalg.cond) and eigvalsh on random symmetric matrices, well
+and ill conditioned, clustered, indefinite and not finite."""
 
 from __future__ import annotations
 
@@ -84,3 +86,63 @@ def test_kernel_rejects_wrong_sizes():
         condense_backward(A[:3], B, c, z0, Q, Q, 1.0, np.zeros(horizon * horizon + horizon + 1))
     with pytest.raises(ValueError, match="wrong buffer sizes"):
         condense_backward(A, B, c, z0, np.eye(4), Q, 1.0, np.zeros(horizon * horizon + horizon + 1))
+
+
+def matrix_with_eigenvalues(rng: np.random.Generator, eigenvalues: np.ndarray) -> np.ndarray:
+    """A random orthogonal similarity of diag(eigenvalues), exactly symmetric."""
+    Q, _ = np.linalg.qr(rng.normal(size=(eigenvalues.size, eigenvalues.size)))
+    H = (Q * eigenvalues) @ Q.T
+    return (H + H.T) / 2
+
+
+@needs_kernel
+@pytest.mark.parametrize("n", [1, 2, 7, 30, 45])
+@pytest.mark.parametrize("condition", [1.0, 10.0, 1e3, 1e6, 1e10])
+def test_kernel_cond_is_numpy_cond_on_random_spd(n: int, condition: float):
+    """cond(H) of random SPD matrices with a known spectrum (log-spaced, or all but the
+    extremes in one cluster, as the AUV's H) against the SVD's cond and the designed value:
+    to ~n eps cond(H) relative, the accuracy of any backward-stable eigenvalue method."""
+    rng = np.random.default_rng(int(condition) + n)
+    spread = np.geomspace(1.0, condition, n)  # n = 1: [1.0], cond 1
+    near_one = 1.0 + 1e-7 * (condition - 1.0)
+    cluster = np.r_[1.0, np.full(max(n - 2, 0), near_one), condition][-n:] if n > 1 else spread
+    designed = condition if n > 1 else 1.0
+    stack = np.stack(
+        [matrix_with_eigenvalues(rng, e * rng.uniform(0.1, 10.0)) for e in [spread, cluster] * 4]
+    )
+    cond = condensed.cond_hessians(stack)
+    tol = 50 * n * np.finfo(float).eps * condition
+    np.testing.assert_allclose(cond, np.linalg.cond(stack), rtol=tol, atol=0)
+    np.testing.assert_allclose(cond, condensed.cond_hessians_eigvalsh(stack), rtol=tol, atol=0)
+    np.testing.assert_allclose(cond, designed, rtol=tol + 1e-12, atol=0)
+
+
+@needs_kernel
+def test_kernel_cond_special_matrices():
+    """Diagonal and tridiagonal input (no reflection needed), identity, indefinite,
+    singular, not finite, an empty stack; the kernel's answers are the oracle's."""
+    rng = np.random.default_rng(11)
+    tri = np.diag(rng.uniform(1, 5, 6)) + np.diag(np.full(5, 0.5), 1) + np.diag(np.full(5, 0.5), -1)
+    indefinite = matrix_with_eigenvalues(rng, np.array([-1.0, 2.0, 3.0, 4.0, 5.0, 6.0]))
+    singular = np.zeros((6, 6))
+    singular[0, 0] = 1.0
+    not_finite = np.eye(6)
+    not_finite[2, 3] = np.nan
+    infinite = np.eye(6)
+    infinite[4, 4] = np.inf
+    stack = np.stack(
+        [np.diag(np.arange(1.0, 7.0)), tri, np.eye(6), indefinite, singular, not_finite, infinite]
+    )
+    cond = condensed.cond_hessians(stack)
+    assert cond[0] == pytest.approx(6.0, rel=1e-14) and cond[2] == 1.0
+    assert cond[1] == pytest.approx(np.linalg.cond(tri), rel=1e-13)
+    assert cond[3] == np.inf and cond[4] == np.inf
+    assert np.isnan(cond[5]) and np.isnan(cond[6])
+    np.testing.assert_array_equal(np.isnan(condensed.cond_hessians_eigvalsh(stack)), np.isnan(cond))
+    assert condensed.cond_hessians(np.empty((0, 30, 30))).shape == (0,)
+
+
+@needs_kernel
+def test_kernel_cond_rejects_wrong_sizes():
+    with pytest.raises(ValueError, match="square matrices"):
+        condensed._condense.conditions(np.zeros(10), np.empty(2))

@@ -20,6 +20,8 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <float.h>
+#include <math.h>
 
 #define MAX_N 16 /* the largest state dimension */
 
@@ -208,9 +210,176 @@ done:
     return result;
 }
 
+
+/* ---- cond(H) (3.40) of a stack of symmetric matrices: largest over smallest eigenvalue ----
+ * Each n x n matrix (row-major, symmetric) is reduced by Householder reflections to a
+ * tridiagonal T with the same eigenvalues (Golub and Van Loan, algorithm 8.3.1; LAPACK's
+ * dsytd2), then only the smallest and the largest eigenvalue of T are found, each by
+ * Laguerre's iteration on det(T - x I) from its Gershgorin bound, safeguarded by the Sturm
+ * count (LAPACK's dstebz: the number of negative pivots of T - x I is the number of
+ * eigenvalues below x), to ~eps ||T||, the accuracy of dsyevd (numpy's eigvalsh). NaN for a
+ * matrix with a non-finite entry, inf when the smallest eigenvalue is not positive.
+ * control.condensed.cond_hessians_eigvalsh is the fallback and the test oracle
+ * (tests/test_condense_kernel.py). */
+
+/* the diagonal d and the squared off-diagonal e2 of T from the symmetric a (overwritten);
+ * v, w: n doubles of scratch */
+static inline __attribute__((always_inline)) void
+tridiagonalize(double *restrict a, int n, double *restrict d, double *restrict e2,
+               double *restrict v, double *restrict w) {
+    for (int k = 0; k < n - 1; k++) {
+        double alpha = a[(k + 1) * n + k], xnorm2 = 0.0;
+        for (int i = k + 2; i < n; i++)
+            xnorm2 += a[i * n + k] * a[i * n + k];
+        d[k] = a[k * n + k];
+        if (xnorm2 == 0.0) { /* this column is already tridiagonal */
+            e2[k] = alpha * alpha;
+            continue;
+        }
+        double beta = -copysign(sqrt(alpha * alpha + xnorm2), alpha);
+        double tau = (beta - alpha) / beta, scale = 1.0 / (alpha - beta);
+        e2[k] = beta * beta;
+        v[k + 1] = 1.0; /* the reflector I - tau v v' on rows and columns k+1..n-1 */
+        for (int i = k + 2; i < n; i++)
+            v[i] = a[i * n + k] * scale;
+        double wv = 0.0;
+        for (int i = k + 1; i < n; i++) { /* w = tau A22 v */
+            double s = 0.0;
+            for (int j = k + 1; j < n; j++)
+                s += a[i * n + j] * v[j];
+            w[i] = tau * s;
+            wv += w[i] * v[i];
+        }
+        for (int i = k + 1; i < n; i++) /* w <- w - (tau / 2)(w'v) v */
+            w[i] -= 0.5 * tau * wv * v[i];
+        for (int i = k + 1; i < n; i++) /* A22 <- A22 - v w' - w v' */
+            for (int j = k + 1; j < n; j++)
+                a[i * n + j] -= v[i] * w[j] + w[i] * v[j];
+    }
+    d[n - 1] = a[(n - 1) * n + n - 1];
+}
+
+/* One extreme eigenvalue of T (d, e2): ``which`` = 1 the smallest, n the largest, from x0 (a
+ * Gershgorin bound on its side). Laguerre's iteration on p(x) = det(T - x I) = prod q_i(x),
+ * the pivots q_i = d_i - x - e2_(i-1) / q_(i-1) of the Sturm count: from outside the spectrum
+ * of a symmetric T it moves monotonically to the extreme eigenvalue, cubically near it.
+ * G = p'/p = sum q_i'/q_i and p''/p come from the pivots' derivatives. The iterate is kept
+ * in a bracket [a, b] updated by the Sturm count at every evaluation (the number of negative
+ * pivots: eigenvalues below x); an iterate outside it is replaced by its midpoint. */
+static inline __attribute__((always_inline)) double
+extreme_eigenvalue(const double *restrict d, const double *restrict e2, int n, int which,
+                   double a, double b, double pivmin, double tol) {
+    double x = which == 1 ? a : b;
+    for (int it = 0; it < 128; it++) {
+        int below = 0;
+        double q = 1.0, dq = 0.0, ddq = 0.0, g = 0.0, h = 0.0;
+        for (int i = 0; i < n; i++) {
+            double c = i > 0 ? e2[i - 1] : 0.0, r = 1.0 / q;
+            double t = c * r * r; /* e2_(i-1) / q_(i-1)^2 */
+            double ddq_new = t * (ddq - 2.0 * dq * dq * r);
+            dq = -1.0 + t * dq;
+            ddq = ddq_new;
+            q = d[i] - x - c * r;
+            if (fabs(q) < pivmin)
+                q = -pivmin;
+            below += q < 0.0;
+            double ri = 1.0 / q, gi = dq * ri;
+            g += gi;               /* (log |p|)' */
+            h += gi * gi - ddq * ri; /* -(log |p|)'' */
+        }
+        if (below >= which)
+            b = x;
+        else
+            a = x;
+        double root = sqrt(fmax((n - 1) * (n * h - g * g), 0.0));
+        double denominator = g >= 0.0 ? g + root : g - root;
+        double next = x - n / denominator;
+        if (fabs(next - x) <= tol && next >= a && next <= b)
+            return next; /* converged: the step is below the eigenvalue's accuracy */
+        if (!(next > a && next < b)) /* outside the bracket (or NaN): bisect */
+            next = 0.5 * (a + b);
+        if (b - a <= tol)
+            return next;
+        x = next;
+    }
+    return x;
+}
+
+/* the smallest (lo) and the largest (hi) eigenvalue of T (d, e2) */
+static inline __attribute__((always_inline)) void
+extreme_eigenvalues(const double *restrict d, const double *restrict e2, int n, double *lo,
+                    double *hi) {
+    double left = d[0], right = d[0], e2max = 0.0;
+    for (int i = 0; i < n; i++) { /* Gershgorin interval */
+        double r = (i > 0 ? sqrt(e2[i - 1]) : 0.0) + (i < n - 1 ? sqrt(e2[i]) : 0.0);
+        left = fmin(left, d[i] - r);
+        right = fmax(right, d[i] + r);
+        if (i < n - 1)
+            e2max = fmax(e2max, e2[i]);
+    }
+    const double pivmin = DBL_MIN * fmax(1.0, e2max);
+    const double pad = 2.0 * DBL_EPSILON * n * fmax(fabs(left), fabs(right)) + 2.0 * pivmin;
+    left -= pad;
+    right += pad;
+    /* the accuracy of any eigenvalue of T (that of the Sturm count, and of dsyevd) */
+    const double tol = 2.0 * DBL_EPSILON * fmax(fabs(left), fabs(right)) + pivmin;
+    *lo = extreme_eigenvalue(d, e2, n, 1, left, right, pivmin, tol);
+    *hi = extreme_eigenvalue(d, e2, n, n, left, right, pivmin, tol);
+}
+
+static inline __attribute__((always_inline)) double condition_n(const double *restrict m, int n,
+                                                                double *restrict work) {
+    double *a = work, *d = a + n * n, *e2 = d + n, *v = e2 + n, *w = v + n;
+    double total = 0.0;
+    for (int i = 0; i < n * n; i++) {
+        a[i] = m[i];
+        total += 0.0 * m[i]; /* NaN when an entry is not finite */
+    }
+    if (total != 0.0)
+        return NAN;
+    double lo, hi;
+    tridiagonalize(a, n, d, e2, v, w);
+    extreme_eigenvalues(d, e2, n, &lo, &hi);
+    return lo > 0.0 ? hi / lo : INFINITY;
+}
+
+/* conditions(H, out): cond(H_k) of each matrix of the stack H (K n n doubles), K = out's size */
+static PyObject *conditions(PyObject *self, PyObject *args) {
+    Py_buffer H, out;
+    if (!PyArg_ParseTuple(args, "y*w*", &H, &out))
+        return NULL;
+    PyObject *result = NULL;
+    const Py_ssize_t size = (Py_ssize_t)sizeof(double), K = out.len / size;
+    Py_ssize_t n = 0;
+    while (K > 0 && (n + 1) * (n + 1) * K * size <= H.len)
+        n++;
+    if (K > 0 && (n < 1 || n * n * K * size != H.len)) {
+        PyErr_SetString(PyExc_ValueError, "conditions: H must hold K square matrices, K = out's size");
+        goto done;
+    }
+    double *work = PyMem_Malloc((size_t)(n * n + 4 * n + 1) * sizeof(double));
+    if (work == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *stack = H.buf;
+    double *cond = out.buf;
+    for (Py_ssize_t k = 0; k < K; k++) /* n = 30: the AUV's horizon, loops unrolled */
+        cond[k] = n == 30 ? condition_n(stack + k * n * n, 30, work)
+                          : condition_n(stack + k * n * n, (int)n, work);
+    PyMem_Free(work);
+    result = Py_NewRef(Py_None);
+done:
+    PyBuffer_Release(&H);
+    PyBuffer_Release(&out);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"condense", condense, METH_VARARGS,
      "The condensed QP [H; g; const] of affine models with one input, into out."},
+    {"conditions", conditions, METH_VARARGS,
+     "cond(H) of each symmetric matrix of a stack H (K, n, n), into out (K,)."},
     {NULL, NULL, 0, NULL},
 };
 

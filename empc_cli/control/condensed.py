@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
-try:  # the optional C kernel of condense_backward (setup.py); absent when not built
+try:  # the optional C kernels of condense_backward and cond_hessians (setup.py), if built
     from empc_cli.control import _condense
 except ImportError:
     _condense = None
@@ -294,17 +294,31 @@ def _stacked_bound(bound: ArrayLike, Np: int, m: int) -> FloatArray:
 def cond_hessian(H: ArrayLike) -> float:
     """2-norm condition number (3.40) of a symmetric ``H``: largest over smallest eigenvalue.
 
-    Equal to ``np.linalg.cond(H, 2)`` for positive definite ``H`` but uses ``eigvalsh``
-    instead of an SVD; ``inf`` if ``H`` is not positive definite, NaN if it is not finite.
+    Equal to ``np.linalg.cond(H, 2)`` for positive definite ``H`` but from the two extreme
+    eigenvalues instead of an SVD; ``inf`` if ``H`` is not positive definite, NaN if it is
+    not finite.
     """
     return float(cond_hessians(np.asarray(H, dtype=float)[None])[0])
 
 
 def cond_hessians(H: FloatArray) -> FloatArray:
-    """:func:`cond_hessian` of each matrix of a (K, n, n) stack, in one batched ``eigvalsh``
-    (~3x less per matrix than one call each for n = 30). When the stack's sum is finite
-    (every entry is), the stack goes to ``eigvalsh`` as it is, without the copy of its finite
-    matrices."""
+    """:func:`cond_hessian` of each matrix of a (K, n, n) stack: by the C kernel of
+    ``_condense.c`` where it is built (:data:`BACKWARD_KERNEL_BUILT`; Householder
+    tridiagonalisation, then only the two extreme eigenvalues: ~14 us per 30 x 30 matrix
+    against ~33 us for ``eigvalsh``, the same values to ~eps cond(H) relative, as two
+    LAPACK builds differ), else :func:`cond_hessians_eigvalsh`."""
+    if _condense is None:
+        return cond_hessians_eigvalsh(H)
+    out = np.empty(H.shape[0])
+    _condense.conditions(np.ascontiguousarray(H, dtype=float), out)
+    return out
+
+
+def cond_hessians_eigvalsh(H: FloatArray) -> FloatArray:
+    """:func:`cond_hessians` by one batched ``eigvalsh`` (numpy's LAPACK dsyevd; ~3x less per
+    matrix than one call each for n = 30): the fallback without the C kernel and its test
+    oracle. When the stack's sum is finite (every entry is), the stack goes to ``eigvalsh`` as
+    it is, without the copy of its finite matrices."""
     if math.isfinite(H.sum()):
         eig = np.linalg.eigvalsh(H)
         with np.errstate(divide="ignore", invalid="ignore"):
