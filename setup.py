@@ -10,7 +10,8 @@ without a C compiler (or libmvec) the build warns and goes on, and the callers f
   vectorised with glibc's libmvec; fallback: ``studies/pbr/model.py``'s numba kernel.
 - ``empc_cli.control._condense``: the condensed QP of affine models with one input by the
   backward recursion (the AUV's C3-C7); fallback: the all-CasADi condensed QP of
-  ``studies/auv/model_casadi.py``.
+  ``studies/auv/model_casadi.py``. Also cond(H) of a stack of symmetric matrices (the two
+  extreme eigenvalues only); fallback: numpy's batched ``eigvalsh``.
 """
 
 from setuptools import Extension, find_packages, setup

@@ -143,6 +143,23 @@ def test_kernel_cond_special_matrices():
 
 
 @needs_kernel
-def test_kernel_cond_rejects_wrong_sizes():
-    with pytest.raises(ValueError, match="square matrices"):
-        condensed._condense.conditions(np.zeros(10), np.empty(2))
+def test_kernel_cond_takes_a_list_as_its_stack():
+    """A list of (n, n) arrays (the MPC's H of every step, views into other arrays) gives
+    the stack's values; matrices of two sizes, a non-square one, a wrong dtype or a wrong
+    output size are refused."""
+    rng = np.random.default_rng(5)
+    flats = [rng.normal(size=(30 * 30 + 31)) for _ in range(4)]
+    views = [(f[:900].reshape(30, 30) + f[:900].reshape(30, 30).T) / 2 for f in flats]
+    np.testing.assert_array_equal(
+        condensed.cond_hessians(views), condensed.cond_hessians(np.stack(views))
+    )
+    wrong = (
+        [np.eye(3), np.eye(4)],
+        [np.zeros((3, 4))],
+        [np.eye(3, dtype=np.float32)],
+    )
+    for matrices in wrong:
+        with pytest.raises(ValueError, match="square float64"):
+            condensed._condense.conditions(matrices, np.empty(len(matrices)))
+    with pytest.raises(ValueError, match="one float64 per matrix"):
+        condensed._condense.conditions([np.eye(3)], np.empty(2))

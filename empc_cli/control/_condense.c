@@ -22,6 +22,7 @@
 #include <Python.h>
 #include <float.h>
 #include <math.h>
+#include <string.h>
 
 #define MAX_N 16 /* the largest state dimension */
 
@@ -343,34 +344,54 @@ static inline __attribute__((always_inline)) double condition_n(const double *re
     return lo > 0.0 ? hi / lo : INFINITY;
 }
 
-/* conditions(H, out): cond(H_k) of each matrix of the stack H (K n n doubles), K = out's size */
+/* conditions(matrices, out): cond of each matrix of a sequence of K C-contiguous n x n float64
+ * arrays (e.g. the views of one stack, or the H of every MPC step as they came), into out (K) */
 static PyObject *conditions(PyObject *self, PyObject *args) {
-    Py_buffer H, out;
-    if (!PyArg_ParseTuple(args, "y*w*", &H, &out))
+    PyObject *sequence;
+    Py_buffer out;
+    if (!PyArg_ParseTuple(args, "Ow*", &sequence, &out))
         return NULL;
-    PyObject *result = NULL;
-    const Py_ssize_t size = (Py_ssize_t)sizeof(double), K = out.len / size;
-    Py_ssize_t n = 0;
-    while (K > 0 && (n + 1) * (n + 1) * K * size <= H.len)
-        n++;
-    if (K > 0 && (n < 1 || n * n * K * size != H.len)) {
-        PyErr_SetString(PyExc_ValueError, "conditions: H must hold K square matrices, K = out's size");
+    PyObject *result = NULL, *items = PySequence_Fast(sequence, "conditions: need a sequence");
+    double *work = NULL;
+    if (items == NULL)
+        goto done;
+    const Py_ssize_t K = PySequence_Fast_GET_SIZE(items);
+    if (out.len != K * (Py_ssize_t)sizeof(double)) {
+        PyErr_SetString(PyExc_ValueError, "conditions: out must hold one float64 per matrix");
         goto done;
     }
-    double *work = PyMem_Malloc((size_t)(n * n + 4 * n + 1) * sizeof(double));
-    if (work == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
-    const double *stack = H.buf;
     double *cond = out.buf;
-    for (Py_ssize_t k = 0; k < K; k++) /* n = 30: the AUV's horizon, loops unrolled */
-        cond[k] = n == 30 ? condition_n(stack + k * n * n, 30, work)
-                          : condition_n(stack + k * n * n, (int)n, work);
-    PyMem_Free(work);
+    Py_ssize_t n = -1;
+    for (Py_ssize_t k = 0; k < K; k++) {
+        Py_buffer m;
+        if (PyObject_GetBuffer(PySequence_Fast_GET_ITEM(items, k), &m,
+                               PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+            goto done;
+        int ok = m.ndim == 2 && m.shape[0] == m.shape[1] && m.shape[0] >= 1 &&
+                 m.format != NULL && strcmp(m.format, "d") == 0 && (n < 0 || m.shape[0] == n);
+        if (ok && n < 0) {
+            n = m.shape[0];
+            work = PyMem_Malloc((size_t)(n * n + 4 * n) * sizeof(double));
+            if (work == NULL) {
+                PyBuffer_Release(&m);
+                PyErr_NoMemory();
+                goto done;
+            }
+        }
+        if (!ok) {
+            PyBuffer_Release(&m);
+            PyErr_SetString(PyExc_ValueError,
+                            "conditions: need square float64 matrices, all of one size");
+            goto done;
+        }
+        /* n = 30: the AUV's horizon, loops unrolled */
+        cond[k] = n == 30 ? condition_n(m.buf, 30, work) : condition_n(m.buf, (int)n, work);
+        PyBuffer_Release(&m);
+    }
     result = Py_NewRef(Py_None);
 done:
-    PyBuffer_Release(&H);
+    PyMem_Free(work);
+    Py_XDECREF(items);
     PyBuffer_Release(&out);
     return result;
 }
@@ -379,7 +400,7 @@ static PyMethodDef methods[] = {
     {"condense", condense, METH_VARARGS,
      "The condensed QP [H; g; const] of affine models with one input, into out."},
     {"conditions", conditions, METH_VARARGS,
-     "cond(H) of each symmetric matrix of a stack H (K, n, n), into out (K,)."},
+     "cond(H) of each symmetric matrix of a sequence of K (n, n) arrays, into out (K,)."},
     {NULL, NULL, 0, NULL},
 };
 

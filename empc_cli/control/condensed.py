@@ -39,6 +39,7 @@ number that chapter 3 reports.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -301,16 +302,21 @@ def cond_hessian(H: ArrayLike) -> float:
     return float(cond_hessians(np.asarray(H, dtype=float)[None])[0])
 
 
-def cond_hessians(H: FloatArray) -> FloatArray:
-    """:func:`cond_hessian` of each matrix of a (K, n, n) stack: by the C kernel of
-    ``_condense.c`` where it is built (:data:`BACKWARD_KERNEL_BUILT`; Householder
-    tridiagonalisation, then only the two extreme eigenvalues: ~14 us per 30 x 30 matrix
-    against ~33 us for ``eigvalsh``, the same values to ~eps cond(H) relative, as two
-    LAPACK builds differ), else :func:`cond_hessians_eigvalsh`."""
+def cond_hessians(H: FloatArray | Sequence[FloatArray]) -> FloatArray:
+    """:func:`cond_hessian` of each matrix of a (K, n, n) stack or a sequence of K (n, n)
+    float arrays (e.g. the H of every MPC step as they came: no stack is formed): by the C
+    kernel of ``_condense.c`` where it is built (:data:`BACKWARD_KERNEL_BUILT`; Householder
+    tridiagonalisation, then only the two extreme eigenvalues: ~17 us per AUV H against ~27
+    us for ``eigvalsh``, the same values to ~n eps cond(H) relative, the accuracy of either),
+    else :func:`cond_hessians_eigvalsh`."""
+    if len(H) == 0:
+        return np.zeros(0)
     if _condense is None:
-        return cond_hessians_eigvalsh(H)
-    out = np.empty(H.shape[0])
-    _condense.conditions(np.ascontiguousarray(H, dtype=float), out)
+        return cond_hessians_eigvalsh(np.asarray(H, dtype=float))
+    if isinstance(H, np.ndarray):
+        H = np.ascontiguousarray(H, dtype=float)
+    out = np.empty(len(H))
+    _condense.conditions(H, out)
     return out
 
 

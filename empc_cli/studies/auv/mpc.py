@@ -62,9 +62,10 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
 
 The condition number of H (3.43), a diagnostic the control does not need, is not computed
 in the step: the controller keeps each step's H (LTV, LTV-LTI) or R(k) (LTI) and
-:meth:`AuvMpc.hessian_conditions` gives cond(H) of every step after the loop, in one batched
-``eigvalsh`` (``condensed.cond_hessians``; NaN where H is not finite, inf where it is not
-positive definite). The run records it as ``controller/cond_hessian`` with the batch's time
+:meth:`AuvMpc.hessian_conditions` gives cond(H) of every step after the loop, in one batch
+(``condensed.cond_hessians``: the C kernel's two extreme eigenvalues, or a batched
+``eigvalsh``; NaN where H is not finite, inf where it is not positive definite). The run
+records it as ``controller/cond_hessian`` with the batch's time
 spread over the steps as ``controller/cond_time_s`` (studies/auv/run.py).
 """
 
@@ -296,9 +297,7 @@ class AuvMpc:
         self.lb = np.full(s.horizon, -s.beta_max_rad)
         self.ub = np.full(s.horizon, s.beta_max_rad)
         self._weights: list[float] = []  # R(k) of every step (LTI: cond(H) from it)
-        # H of every step (LTV, LTV-LTI), stacked as it comes (cond_hessians reads the stack
-        # as it is: no np.stack of 1,000 arrays after the loop); rows beyond the count unused
-        self._hessians, self._hessian_count = np.empty((0, s.horizon, s.horizon)), 0
+        self._hessians: list[Array] = []  # H of every step (LTV, LTV-LTI), views, no copies
         self._active: np.ndarray | None = None  # optimal active bounds of the previous QP
         self._daqp = DaqpBoxQP(self.lb, self.ub) if s.qp_solver == "daqp" else None
         from empc_cli.studies.auv import (
@@ -353,17 +352,7 @@ class AuvMpc:
         """cond(H) (3.40) of the QP of every ``control`` call so far, in call order."""
         if self._lti is not None:
             return np.array([self._lti.cond(R) for R in self._weights])
-        return cond_hessians(self._hessians[: self._hessian_count])
-
-    def _keep_hessian(self, H: Array) -> None:
-        """Append ``H`` to the stack of every step's H (grown by doubling)."""
-        count = self._hessian_count
-        if count == self._hessians.shape[0]:
-            grown = np.empty((max(2 * count, 256), *H.shape))
-            grown[:count] = self._hessians[:count]
-            self._hessians = grown
-        self._hessians[count] = H
-        self._hessian_count = count + 1
+        return cond_hessians(self._hessians)  # the list itself: no stack is formed
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
@@ -379,7 +368,7 @@ class AuvMpc:
             flat = self.compiled_qp(x_hat, R)
             t2 = time.perf_counter()
             qp = self.condensed_qp(x_hat, R, flat)
-            self._keep_hessian(qp.H)
+            self._hessians.append(qp.H)
         t3 = time.perf_counter()
         warm = None if self._active is None else shifted(self._active)  # as (3.35)
         result = self.solve_qp(qp, warm)
