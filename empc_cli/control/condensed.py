@@ -38,6 +38,8 @@ number that chapter 3 reports.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
-try:  # the optional C kernel of condense_backward (setup.py); absent when not built
+try:  # the optional C kernels of condense_backward and cond_hessians (setup.py), if built
     from empc_cli.control import _condense
 except ImportError:
     _condense = None
@@ -293,15 +295,40 @@ def _stacked_bound(bound: ArrayLike, Np: int, m: int) -> FloatArray:
 def cond_hessian(H: ArrayLike) -> float:
     """2-norm condition number (3.40) of a symmetric ``H``: largest over smallest eigenvalue.
 
-    Equal to ``np.linalg.cond(H, 2)`` for positive definite ``H`` but uses ``eigvalsh``
-    instead of an SVD; ``inf`` if ``H`` is not positive definite, NaN if it is not finite.
+    Equal to ``np.linalg.cond(H, 2)`` for positive definite ``H`` but from the two extreme
+    eigenvalues instead of an SVD; ``inf`` if ``H`` is not positive definite, NaN if it is
+    not finite.
     """
     return float(cond_hessians(np.asarray(H, dtype=float)[None])[0])
 
 
-def cond_hessians(H: FloatArray) -> FloatArray:
-    """:func:`cond_hessian` of each matrix of a (K, n, n) stack, in one batched ``eigvalsh``
-    (~3x less per matrix than one call each for n = 30)."""
+def cond_hessians(H: FloatArray | Sequence[FloatArray]) -> FloatArray:
+    """:func:`cond_hessian` of each matrix of a (K, n, n) stack or a sequence of K (n, n)
+    float arrays (e.g. the H of every MPC step as they came: no stack is formed): by the C
+    kernel of ``_condense.c`` where it is built (:data:`BACKWARD_KERNEL_BUILT`; Householder
+    tridiagonalisation, then only the two extreme eigenvalues: ~17 us per AUV H against ~27
+    us for ``eigvalsh``, the same values to ~n eps cond(H) relative, the accuracy of either),
+    else :func:`cond_hessians_eigvalsh`."""
+    if len(H) == 0:
+        return np.zeros(0)
+    if _condense is None:
+        return cond_hessians_eigvalsh(np.asarray(H, dtype=float))
+    if isinstance(H, np.ndarray):
+        H = np.ascontiguousarray(H, dtype=float)
+    out = np.empty(len(H))
+    _condense.conditions(H, out)
+    return out
+
+
+def cond_hessians_eigvalsh(H: FloatArray) -> FloatArray:
+    """:func:`cond_hessians` by one batched ``eigvalsh`` (numpy's LAPACK dsyevd; ~3x less per
+    matrix than one call each for n = 30): the fallback without the C kernel and its test
+    oracle. When the stack's sum is finite (every entry is), the stack goes to ``eigvalsh`` as
+    it is, without the copy of its finite matrices."""
+    if math.isfinite(H.sum()):
+        eig = np.linalg.eigvalsh(H)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(eig[:, 0] > 0, eig[:, -1] / eig[:, 0], np.inf)
     out = np.full(H.shape[0], np.nan)
     finite = np.isfinite(H).all(axis=(1, 2))
     eig = np.linalg.eigvalsh(H[finite])

@@ -62,9 +62,10 @@ Per-step ``info`` (recorded by the closed loop under ``controller/``):
 
 The condition number of H (3.43), a diagnostic the control does not need, is not computed
 in the step: the controller keeps each step's H (LTV, LTV-LTI) or R(k) (LTI) and
-:meth:`AuvMpc.hessian_conditions` gives cond(H) of every step after the loop, in one batched
-``eigvalsh`` (``condensed.cond_hessians``; NaN where H is not finite, inf where it is not
-positive definite). The run records it as ``controller/cond_hessian`` with the batch's time
+:meth:`AuvMpc.hessian_conditions` gives cond(H) of every step after the loop, in one batch
+(``condensed.cond_hessians``: the C kernel's two extreme eigenvalues, or a batched
+``eigvalsh``; NaN where H is not finite, inf where it is not positive definite). The run
+records it as ``controller/cond_hessian`` with the batch's time
 spread over the steps as ``controller/cond_time_s`` (studies/auv/run.py).
 """
 
@@ -295,7 +296,8 @@ class AuvMpc:
         self.plan = np.zeros(s.horizon)  # previous optimal (or fallback) plan
         self.lb = np.full(s.horizon, -s.beta_max_rad)
         self.ub = np.full(s.horizon, s.beta_max_rad)
-        self._hessians: list[Array] = []  # H (LTV, LTV-LTI) or R(k) (LTI) of every step
+        self._weights: list[float] = []  # R(k) of every step (LTI: cond(H) from it)
+        self._hessians: list[Array] = []  # H of every step (LTV, LTV-LTI), views, no copies
         self._active: np.ndarray | None = None  # optimal active bounds of the previous QP
         self._daqp = DaqpBoxQP(self.lb, self.ub) if s.qp_solver == "daqp" else None
         from empc_cli.studies.auv import (
@@ -349,10 +351,8 @@ class AuvMpc:
     def hessian_conditions(self) -> Array:
         """cond(H) (3.40) of the QP of every ``control`` call so far, in call order."""
         if self._lti is not None:
-            return np.array([self._lti.cond(R) for R in self._hessians])
-        if not self._hessians:
-            return np.zeros(0)
-        return cond_hessians(np.stack(self._hessians))
+            return np.array([self._lti.cond(R) for R in self._weights])
+        return cond_hessians(self._hessians)  # the list itself: no stack is formed
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
@@ -363,7 +363,7 @@ class AuvMpc:
         if self._lti is not None:
             t2 = t1
             qp = self._lti.qp(x_hat[1:], R)
-            self._hessians.append(R)
+            self._weights.append(R)
         else:
             flat = self.compiled_qp(x_hat, R)
             t2 = time.perf_counter()
