@@ -53,7 +53,8 @@ class Recorder:
         self.steps = steps
         self.data: dict[str, np.ndarray] = {}
 
-    def put(self, name: str, k: int, value: object) -> None:
+    def put(self, name: str, k: int, value: object) -> np.ndarray:
+        """Record ``value`` at step ``k``; returns the array of ``name``."""
         arr = self.data.get(name)
         if arr is None:
             v = np.asarray(value)
@@ -61,6 +62,7 @@ class Recorder:
             fill = -1 if v.dtype.kind in "iu" else (False if v.dtype.kind == "b" else np.nan)
             arr = self.data[name] = np.full((self.steps, *v.shape), fill, dtype=dtype)
         arr[k] = value
+        return arr
 
     def group(self, prefix: str) -> dict[str, np.ndarray]:
         """The recorded arrays whose names start with ``prefix/``, prefix stripped."""
@@ -110,37 +112,81 @@ def _simulate(
     rec = Recorder(steps)
     x = np.array(x0, dtype=float)
     known_x = bool(np.all(np.isfinite(x)))  # a data replay has no true state (x is NaN)
-    info_names: dict[str, str] = {}  # info key -> its recorded name, "controller/<key>"
+    # After its first put (step 0) each recorded array is written in place, ``arr[k] = value``
+    # as ``Recorder.put`` does for a known name, without the call and its lookup: the loop
+    # runs ~3 million steps per build (docs/performance.md).
+    rec_x = rec_u = rec_y = rec_x_hat = rec_P = rec_gain = np.empty(0)  # set at step 0
+    info_slots: dict[str, np.ndarray] = {}  # info key -> the array of "controller/<key>"
     for k in range(steps):
-        y = np.atleast_1d(plant.measure(x, k, rng))
+        y = plant.measure(x, k, rng)
+        if type(y) is not np.ndarray or not y.ndim:
+            y = np.atleast_1d(y)
         P: object = 0.0
         if estimator is not None:
             estimator.update(y)
-            x_hat = np.array(estimator.x_hat, dtype=float)
+            x_hat = _float_copy(estimator.x_hat)
             P = estimator.P  # read once: the recorder copies it, the guard reads it
-            rec.put("estimator/P", k, P)
-            rec.put("estimator/gain", k, estimator.gain)
+            if k:
+                rec_P[k] = P
+                rec_gain[k] = estimator.gain
+            else:
+                rec_P = rec.put("estimator/P", k, P)
+                rec_gain = rec.put("estimator/gain", k, estimator.gain)
         else:
             x_hat = x.copy()
         u, info = controller.control(x_hat, k)
-        u = np.atleast_1d(np.asarray(u, dtype=float))
-        rec.put("x", k, x)
-        rec.put("u", k, u)
-        rec.put("y", k, y)
-        rec.put("x_hat", k, x_hat)
+        if type(u) is not np.ndarray or u.dtype != np.float64 or not u.ndim:
+            u = np.atleast_1d(np.asarray(u, dtype=float))
+        if k:
+            rec_x[k], rec_u[k], rec_y[k], rec_x_hat[k] = x, u, y, x_hat
+        else:
+            rec_x, rec_u = rec.put("x", k, x), rec.put("u", k, u)
+            rec_y, rec_x_hat = rec.put("y", k, y), rec.put("x_hat", k, x_hat)
+        total = _finite_sum(x, known_x, x_hat, u, P)
         for name, value in info.items():
-            full = info_names.get(name)
-            if full is None:
-                full = info_names[name] = f"controller/{name}"
-            rec.put(full, k, value)
-        state = {"x": x} if known_x else {}
-        _guard_finite(k, **state, x_hat=x_hat, u=u, P=P, **_costs(info))
+            arr = info_slots.get(name)
+            if arr is None:
+                info_slots[name] = rec.put(f"controller/{name}", k, value)
+            else:
+                arr[k] = value
+            if "cost" in name:
+                total += _sum_of(value)
+        if not math.isfinite(total):  # some value is not finite, or the sum overflowed
+            state = {"x": x} if known_x else {}
+            _guard_finite(k, **state, x_hat=x_hat, u=u, P=P, **_costs(info))
         for hook in hooks or ():
             hook(k, rec)
-        x = np.asarray(plant.step(x, u, k, rng), dtype=float)
+        x = plant.step(x, u, k, rng)
+        if type(x) is not np.ndarray or x.dtype != np.float64:
+            x = np.asarray(x, dtype=float)
         if estimator is not None:
             estimator.predict(u)
     return LoopResult(rec.data["x"], rec.data["u"], rec.data["y"], rec.data["x_hat"], rec)
+
+
+def _float_copy(value: object) -> np.ndarray:
+    """``np.array(value, dtype=float)``: a fresh float array (``copy`` when it is one)."""
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value.copy(order="K")
+    return np.array(value, dtype=float)
+
+
+def _sum_of(value: object) -> float:
+    """The sum of a value's entries (NaN for a value that is not a number or an array): the
+    fast finiteness check of :func:`_guard_finite`, by Python's ``sum`` of ``tolist``."""
+    try:
+        if isinstance(value, np.ndarray):
+            return sum(value.ravel().tolist())
+        return float(value)  # type: ignore[arg-type]
+    except TypeError:
+        return math.nan
+
+
+def _finite_sum(x: np.ndarray, known_x: bool, x_hat: np.ndarray, u: np.ndarray, P: object) -> float:
+    """The sum of every entry of x (when known), x_hat, u and P: finite only when each is
+    (the fast path of the guard; the exact per-value check runs only when it is not)."""
+    total = sum(x_hat.ravel().tolist()) + sum(u.ravel().tolist()) + _sum_of(P)
+    return total + sum(x.ravel().tolist()) if known_x else total
 
 
 def _costs(info: dict[str, object]) -> dict[str, object]:

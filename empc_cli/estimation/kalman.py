@@ -19,12 +19,18 @@ def symmetrise(P: FloatArray) -> FloatArray:
 
 
 def as_vector(a: ArrayLike) -> FloatArray:
-    """Return `a` as a 1-D float array (scalars become length-1 vectors)."""
+    """Return `a` as a 1-D float array (scalars become length-1 vectors); a 1-D float array
+    is returned as it is (the per-step call of the filters, ~1.5 us less)."""
+    if type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64:
+        return a
     return np.atleast_1d(np.asarray(a, dtype=float)).ravel()
 
 
 def as_matrix(a: ArrayLike) -> FloatArray:
-    """Return `a` as a 2-D float array (scalars become 1x1 matrices)."""
+    """Return `a` as a 2-D float array (scalars become 1x1 matrices); a 2-D float array is
+    returned as it is."""
+    if type(a) is np.ndarray and a.ndim == 2 and a.dtype == np.float64:
+        return a
     return np.atleast_2d(np.asarray(a, dtype=float))
 
 

@@ -141,6 +141,7 @@ class ScaledFilter:
     def __init__(self, inner: Inner, scale: np.ndarray, z_floor: float) -> None:
         self.inner, self.scale, self.z_floor = inner, scale, z_floor
         self._scale_outer = np.outer(scale, scale)
+        self._scale_col, self._scale_tic = scale[:, None], scale[1]  # the gain's factors
         self.step_time_s: list[float] = []
         self._t_update = 0.0
 
@@ -154,11 +155,11 @@ class ScaledFilter:
 
     @property
     def gain(self) -> np.ndarray:
-        return self.inner.gain * self.scale[:, None] / self.scale[1]
+        return self.inner.gain * self._scale_col / self._scale_tic
 
     def update(self, y: np.ndarray) -> None:
         t0 = time.perf_counter()
-        self.inner.update(np.asarray(y, dtype=float) / self.scale[1])
+        self.inner.update(np.asarray(y, dtype=float) / self._scale_tic)
         self.inner.x_hat[0] = max(self.inner.x_hat[0], self.z_floor)  # positivity of X
         self._t_update = time.perf_counter() - t0
 
