@@ -80,12 +80,24 @@ def _prepare(
     return H, g, bounds[0], bounds[1]
 
 
+def _total(a: FloatArray) -> float:
+    """The sum of ``a``'s entries: finite only if every entry is (inf - inf and NaN give NaN;
+    a sum that overflows to inf also reads as not finite). A few entries are summed by Python
+    (``tolist``), ~4x faster than ``ndarray.sum`` at the sizes here; a large ``H`` by numpy."""
+    return sum(a.ravel().tolist()) if a.size <= _PY_SUM_MAX else float(a.sum())
+
+
+_PY_SUM_MAX = 100  # entries up to which Python's sum of a list beats ndarray.sum
+
+
 def _data_finite(H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray) -> bool:
     """Finite cost data and no NaN bound (infinite bounds mean unbounded)."""
-    # A sum is finite only if every term is (inf - inf and NaN give NaN): one reduction each
-    # instead of isfinite + all; a sum that overflows to inf also reads as not finite.
-    cost_finite = math.isfinite(H.sum()) and math.isfinite(g.sum())
-    return bool(cost_finite and not (np.isnan(lb).any() or np.isnan(ub).any()))
+    # one sum each instead of isfinite + all (see _total); the bounds' sum is NaN when one is
+    # NaN or when both +inf and -inf occur: only then is each bound looked at
+    if not (math.isfinite(_total(H)) and math.isfinite(_total(g))):
+        return False
+    bounds_sum = _total(lb) + _total(ub)
+    return bounds_sum == bounds_sum or not (np.isnan(lb).any() or np.isnan(ub).any())
 
 
 def _result(
@@ -100,12 +112,14 @@ def _result(
     active: IntArray | None = None,
 ) -> QPResult:
     """Final checks shared by all solvers: finite solution clipped into the box, objective."""
-    if status == Status.OPTIMAL and (u is None or not math.isfinite(u.sum())):  # as above
+    if status == Status.OPTIMAL and (u is None or not math.isfinite(_total(u))):  # as above
         status = Status.NON_FINITE
     if status == Status.OPTIMAL:
         # remove bound violations within the solver tolerance (np.clip, ~4x faster)
         u = np.minimum(np.maximum(u, lb), ub)
-        obj = float(0.5 * u @ H @ u + g @ u)
+        # 0.5 u'Hu + g'u by ndarray.dot: the BLAS calls of ``0.5 * u @ H @ u + g @ u``
+        # (bitwise the same, tests/test_condensed_qp.py) without matmul's ~2 us of overhead
+        obj = float((0.5 * u).dot(H).dot(u)) + float(g.dot(u))
     else:
         u = np.full(g.shape, np.nan)
         obj, active = float("nan"), None
@@ -284,8 +298,8 @@ class DaqpBoxQP:
         if H.shape != (nu, nu) or g.shape != (nu,):
             raise ValueError(f"need H ({nu}, {nu}) and g ({nu},), got {H.shape} and {g.shape}")
         same = self._H is not None and H[0, 0] == self._H[0, 0] and np.array_equal(H, self._H)
-        finite = math.isfinite(g.sum()) and not self._bounds_nan  # as _data_finite
-        if not (finite and (same or math.isfinite(H.sum()))):
+        finite = math.isfinite(_total(g)) and not self._bounds_nan  # as _data_finite
+        if not (finite and (same or math.isfinite(_total(H)))):
             return _result(H, g, lb, ub, None, Status.NON_FINITE, t0, 0)
         try:
             if not same:
