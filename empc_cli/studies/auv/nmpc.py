@@ -149,7 +149,7 @@ class AuvNmpc:
 
     def hessian_conditions(self) -> Array:
         """cond(H) (3.40) of the first QP of every ``control`` call so far, in call order."""
-        return cond_hessians(np.stack(self._hessians)) if self._hessians else np.zeros(0)
+        return cond_hessians(self._hessians)  # the list as it is: no stack of 1,000 H
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""
