@@ -12,7 +12,8 @@ built in place, e.g. ``git worktree add --detach ../empc-before main`` and ``pyt
 build_ext --inplace`` there) then this checkout, ``--rounds`` times (default 5), each
 started from a temporary folder outside both checkouts with the checkout on ``PYTHONPATH``
 (``python -m`` would put the current folder first on ``sys.path``). Prints per run the
-median over the rounds of each version and the median of the per-round ratios old / new.
+median over the rounds of each version, the median of the per-round ratios old / new, and
+the fastest round of each (the least disturbed on a shared machine) with its ratio.
 """
 
 from __future__ import annotations
@@ -71,11 +72,15 @@ def compare(old: Path, rounds: int, seeds: int) -> None:
                     raise SystemExit(f"{tag}: imported empc from elsewhere than {root}")
                 runs[tag].append(result)
     print(f"{rounds} rounds, seeds 0-{seeds - 1}; us = process time per step, median")
-    print(f"{'run':24s} {'old us':>8s} {'new us':>8s} {'x':>5s}")
+    print(f"{'run':24s} {'old us':>8s} {'new us':>8s} {'x':>5s} {'fastest':>13s} {'x':>5s}")
     for name in runs["old"][0]:
         o, n = ([r[name] for r in runs[tag]] for tag in ("old", "new"))
         ratio = statistics.median(a / b for a, b in zip(o, n, strict=True))
-        print(f"{name:24s} {statistics.median(o):8.1f} {statistics.median(n):8.1f} {ratio:5.2f}")
+        fast = f"{min(o):.1f}->{min(n):.1f}"
+        print(
+            f"{name:24s} {statistics.median(o):8.1f} {statistics.median(n):8.1f} {ratio:5.2f}"
+            f" {fast:>13s} {min(o) / min(n):5.2f}"
+        )
 
 
 def main() -> None:
