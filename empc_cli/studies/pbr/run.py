@@ -111,9 +111,10 @@ class Replay:
             last = np.maximum.accumulate(np.where(np.isfinite(tic), np.arange(tic.size), -1))
             tic = np.where(last >= 0, tic[np.maximum(last, 0)], np.nan)
         self.tic = tic
+        self._tic_rows = tic[:, None]  # y_k as a row view (no new array per step)
 
     def measure(self, x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
-        return np.array([self.tic[k]])
+        return self._tic_rows[k]
 
     def step(self, x: np.ndarray, u: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
         truth = self.data.x_true
@@ -160,7 +161,8 @@ class ScaledFilter:
     def update(self, y: np.ndarray) -> None:
         t0 = time.perf_counter()
         self.inner.update(np.asarray(y, dtype=float) / self._scale_tic)
-        self.inner.x_hat[0] = max(self.inner.x_hat[0], self.z_floor)  # positivity of X
+        z = self.inner.x_hat
+        z[0] = max(z[0], self.z_floor)  # positivity of X
         self._t_update = time.perf_counter() - t0
 
     def predict(self, u: np.ndarray) -> None:
