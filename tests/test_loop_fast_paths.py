@@ -172,3 +172,26 @@ def test_qp_objective_is_bitwise_the_matmul_expression() -> None:
         res = qp.solve_box_qp(H, g, -0.1, 0.1)
         assert res.ok
         assert res.obj == float(0.5 * res.u @ H @ res.u + g @ res.u)
+
+
+def test_scaled_filter_gain_follows_the_inner_gain() -> None:
+    from empc_cli.studies.pbr.run import ScaledFilter
+
+    class Inner:  # replaces its gain on each update, as every filter here does
+        def __init__(self) -> None:
+            self.x_hat, self.P, self.gain = np.ones(2), np.eye(2), np.zeros((2, 1))
+
+        def update(self, y: np.ndarray) -> None:
+            self.gain = np.array([[y[0]], [2.0 * y[0]]])
+
+        def predict(self, u: np.ndarray) -> None:
+            pass
+
+    scale = np.array([2.0, 5.0])
+    f = ScaledFilter(Inner(), scale, z_floor=0.0)
+    assert np.array_equal(f.gain, np.zeros((2, 1))) and f.gain is f.gain  # cached
+    for y in (3.0, 3.0, 7.0):
+        f.update(np.array([y]))
+        expected = f.inner.gain * scale[:, None] / scale[1]
+        np.testing.assert_array_equal(f.gain, expected)
+    assert f.gain[1, 0] == pytest.approx(2.0 * 7.0 / 5.0)  # inner 2 y / 5, times 5 / 5

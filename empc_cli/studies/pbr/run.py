@@ -143,6 +143,8 @@ class ScaledFilter:
         self.inner, self.scale, self.z_floor = inner, scale, z_floor
         self._scale_outer = np.outer(scale, scale)
         self._scale_col, self._scale_tic = scale[:, None], scale[1]  # the gain's factors
+        self._gain_of: np.ndarray | None = None  # the inner gain that self._gain scales
+        self._gain = np.empty(0)
         self.step_time_s: list[float] = []
         self._t_update = 0.0
 
@@ -156,7 +158,13 @@ class ScaledFilter:
 
     @property
     def gain(self) -> np.ndarray:
-        return self.inner.gain * self._scale_col / self._scale_tic
+        """The inner gain in model units, computed again only when the inner filter replaced
+        its gain (every filter here assigns a new array, none writes into it; between TIC
+        samples it keeps its zero gain)."""
+        gain = self.inner.gain
+        if gain is not self._gain_of:
+            self._gain_of, self._gain = gain, gain * self._scale_col / self._scale_tic
+        return self._gain
 
     def update(self, y: np.ndarray) -> None:
         t0 = time.perf_counter()
