@@ -102,16 +102,20 @@ def experiment() -> Experiment:
 
 
 def _warm() -> None:
-    """``empc warm``: C7's CasADi functions compiled to C for the spec's parameters
-    (``model_casadi.native``), by one short C7 run; runs with other parameters (the
-    robustness draws) use CasADi's virtual machine, with the same values."""
+    """``empc warm``: the per-step CasADi functions of the AUV runs compiled to C for the
+    spec's parameters (``model_casadi.native``), by one short run of each model that has its
+    own: C3 (LTV: the models along the plan; also the plant's RK4 step and the EKF's update
+    and predict, which every controller shares), C5 (LTV-LTI: the model at one point) and
+    C7 (its SQP's two). Runs with other parameters (the robustness draws) use CasADi's
+    virtual machine, with the same values."""
     from empc_cli.core.runner import resolve_config
     from empc_cli.studies.auv import model_casadi, run
 
-    case = next(iter(run.nmpc_cases().values()))
+    cases = {**run.thesis_cases(), **run.nmpc_cases()}
     model_casadi.COMPILE_MISSING = True
     try:
-        run.run(resolve_config(NAME, {**case, "run.duration_s": 0.4}), None)
+        for case in (cases["C3-offset20"], cases["C5-offset20"], cases["C7-offset20"]):
+            run.run(resolve_config(NAME, {**case, "run.duration_s": 0.4}), None)
     finally:
         model_casadi.COMPILE_MISSING = False
 

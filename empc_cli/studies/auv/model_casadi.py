@@ -371,7 +371,7 @@ def ltv_qp(
     """The LTV QP of :func:`ltv_condensed_qp` as a callable (x0, plan, R) -> flat: by the C
     kernel where it is built (:data:`QP_KERNEL`), else by that CasADi function."""
     if condensed.BACKWARD_KERNEL_BUILT:
-        return KernelQp(affine_models(p, dt, horizon), horizon, weights)
+        return KernelQp(native(affine_models(p, dt, horizon)), horizon, weights)
     return Evaluator(ltv_condensed_qp(p, dt, horizon, weights))
 
 
@@ -380,7 +380,7 @@ def held_qp(
 ) -> Evaluator | KernelQp:
     """The LTV-LTI QP of :func:`held_condensed_qp` as (x, beta, R) -> flat, as :func:`ltv_qp`."""
     if condensed.BACKWARD_KERNEL_BUILT:
-        return KernelQp(affine_models(p, dt, 0), horizon, weights)
+        return KernelQp(native(affine_models(p, dt, 0)), horizon, weights)
     return Evaluator(held_condensed_qp(p, dt, horizon, weights))
 
 
