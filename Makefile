@@ -7,8 +7,10 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 WARM := $(VENV)/.warm
 NUMBA_SOURCES := $(shell grep -rlE --include='*.py' 'njit|register_jitable' empc_cli)
-# the sources of C7's CasADi functions compiled to C by empc warm (model_casadi.native)
-NATIVE_SOURCES := empc_cli/studies/auv/model.py empc_cli/studies/auv/model_casadi.py experiments/auv.toml
+# the sources of the AUV runs' CasADi functions compiled to C by empc warm (model_casadi.native:
+# the plant, the EKF, C3-C7's models and C7's cost; the list of warm runs in studies/auv)
+NATIVE_SOURCES := empc_cli/studies/auv/model.py empc_cli/studies/auv/model_casadi.py \
+	empc_cli/estimation/ekf.py empc_cli/studies/auv/__init__.py experiments/auv.toml
 SEEDS ?= 50
 # 20, not fewer: with 8 seeds a claim that needs 90 % of seeds fails on a single miss (7/8),
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
@@ -25,10 +27,10 @@ $(STAMP): pyproject.toml setup.py empc_cli/studies/pbr/_rk4_simd.c empc_cli/cont
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# numba's kernel cache, C7's compiled CasADi functions (and matplotlib's font cache), filled
+# numba's kernel cache, the AUV runs' compiled CasADi functions (and matplotlib's font cache), filled
 # once here rather than by the first build, test or Dask worker, and refilled after an edit
 # of any file with numba code or of the AUV model and spec (a stale C7 library is never
-# loaded: its name carries the hash of its code; without it C7 runs CasADi's VM, same values):
+# loaded: its name carries the hash of its code; without it a run uses CasADi's VM, same values):
 # numba's cache=True checks only the kernel's own file, not the register_jitable helpers it
 # inlines from other files, so the old kernels are removed first (docs/performance.md)
 $(WARM): $(STAMP) $(NUMBA_SOURCES) $(NATIVE_SOURCES)

@@ -20,7 +20,7 @@ from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv import model_casadi as auv_casadi
 from empc_cli.studies.auv.mpc import AuvMpc, MpcSettings, _reduce, ltv_along_plan
 from empc_cli.studies.auv.nmpc import AuvNmpc, SqpSettings, nonlinear_cost
-from empc_cli.studies.auv.run import AuvEkf, EkfSettings
+from empc_cli.studies.auv.run import AuvEkf, AuvPlant, EkfSettings
 
 SPEC_PATH = Path(__file__).resolve().parents[1] / "experiments" / "auv.toml"
 DT, NP = 0.2, 30
@@ -269,6 +269,77 @@ def test_native_c7_functions_are_bitwise_the_virtual_machine(spec: dict, tmp_pat
     monkeypatch.setattr(auv_casadi, "_native", {})
     monkeypatch.setattr(auv_casadi, "_compile", lambda *a: pytest.fail("compiled again"))
     assert all(auv_casadi.is_native(auv_casadi.native(f)) for f in c7_functions(spec))
+
+
+def run_functions(spec: dict) -> list:
+    """The per-step CasADi functions of C1-C6 runs (AuvPlant, AuvEkf, ltv_qp, held_qp) at the
+    spec's parameters, each with a draw of its inputs far from trim."""
+    p = auv.AuvParams.from_spec(spec)
+    ekf = EkfSettings.from_spec(spec)
+
+    def covariance(rng: np.random.Generator) -> np.ndarray:
+        root = rng.normal(size=(NZ, NZ))
+        return (root @ root.T).ravel(order="F")
+
+    NZ = auv.N_STATES - 1
+    return [
+        (
+            auv_casadi.plant_step(p, DT, spec["run"]["substeps"]),
+            lambda r: (random_state(r), r.normal(0, 50, 3), r.uniform(-0.5, 0.5), r.normal(0, 2)),
+        ),
+        (
+            auv_casadi.ekf_update(tuple(auv.MEASUREMENT_MATRIX[1:]), ekf.measurement_noise_var),
+            lambda r: (random_state(r)[1:], covariance(r), r.normal(20, 40)),
+        ),
+        (
+            auv_casadi.ekf_predict(p, DT, ekf.process_noise_var),
+            lambda r: (random_state(r)[1:], covariance(r), r.uniform(-0.5, 0.5)),
+        ),
+        (
+            auv_casadi.affine_models(p, DT, NP),
+            lambda r: (random_state(r), r.uniform(-0.5, 0.5, NP)),
+        ),
+        (auv_casadi.affine_models(p, DT, 0), lambda r: (random_state(r), r.uniform(-0.5, 0.5))),
+    ]
+
+
+@pytest.mark.skipif(
+    shutil.which((sysconfig.get_config_var("CC") or "cc").split()[0]) is None,
+    reason="no C compiler",
+)
+def test_native_run_functions_are_bitwise_the_virtual_machine(spec: dict, tmp_path, monkeypatch):
+    """The plant's RK4 step, the EKF's update and predict and C3-C6's affine models compiled
+    to C give bitwise the VM's values on random inputs far from trim, and the run's objects
+    (AuvPlant, AuvEkf, AuvMpc) load them from the cache."""
+    monkeypatch.setattr(auv_casadi, "NATIVE_CACHE", tmp_path)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", True)
+    rng = np.random.default_rng(15)
+    for function, draw in run_functions(spec):
+        compiled = auv_casadi.native(function)
+        assert auv_casadi.is_native(compiled) and not auv_casadi.is_native(function)
+        vm, fast = auv_casadi.Evaluator(function), auv_casadi.Evaluator(compiled)
+        for _ in range(50):
+            args = draw(rng)
+            assert np.array_equal(fast(*args), vm(*args))
+    assert len(list(tmp_path.glob("*.so"))) == 5
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", False)
+    p = auv.AuvParams.from_spec(spec)
+    plant = AuvPlant(p, DT, spec["run"]["substeps"], np.zeros(3))
+    ekf = AuvEkf(p, DT, EkfSettings.from_spec(spec))
+    for controller in ("C3", "C5"):
+        s = MpcSettings.from_spec({"mpc": {**spec["mpc"], "controller": controller}})
+        models = AuvMpc(p, s)._compiled._models  # type: ignore[union-attr]
+        assert auv_casadi.is_native(models.function)
+    assert auv_casadi.is_native(plant._rk4.function)
+    assert all(auv_casadi.is_native(e.function) for e in (ekf._update, ekf._predict))
+    drawn = dataclasses.replace(p, mass_kg=p.mass_kg * 1.01)  # a robustness draw: the VM
+    assert not auv_casadi.is_native(
+        AuvPlant(drawn, DT, spec["run"]["substeps"], np.zeros(3))._rk4.function
+    )
+    assert not auv_casadi.is_native(
+        AuvEkf(drawn, DT, EkfSettings.from_spec(spec))._predict.function
+    )
 
 
 def test_native_falls_back_to_the_virtual_machine(spec: dict, tmp_path, monkeypatch):

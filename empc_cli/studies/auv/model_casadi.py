@@ -451,6 +451,7 @@ class Evaluator:
     per argument). Not thread safe: one per controller or plant."""
 
     def __init__(self, function: ca.Function) -> None:
+        self.function = function  # the evaluated function (compiled or the VM's)
         self._buffer, self._evaluate = function.buffer()
         self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._out = np.zeros(function.nnz_out(0))

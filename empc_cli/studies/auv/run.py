@@ -18,6 +18,7 @@ the EKF work that produced x_hat_k: predict(beta_{k-1}) + update(y_k)). With ``r
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -280,7 +281,8 @@ class AuvEkf:
         ekf = self._ekf
         if self._update is None:
             ekf.update(y)
-        elif np.isnan(y).any():  # (5.23)-(5.26) skipped, gain zero, as ExtendedKalmanFilter
+        elif math.isnan(y[0]):  # (5.23)-(5.26) skipped, gain zero, as ExtendedKalmanFilter
+            # (one altimeter: y has one entry; math.isnan ~1.5 us less than np.isnan().any())
             ekf.gain = np.zeros_like(ekf.gain)
         else:
             n = ekf.x_hat.size
