@@ -474,7 +474,7 @@ class Evaluator:
     def evaluate(self, *args: object) -> Array:
         """The output for these inputs, in the output buffer (not a copy)."""
         for buffer, value in zip(self._args, args, strict=True):
-            buffer[:] = value
+            buffer[...] = value  # (not [:]: ~0.1-0.2 us less per input)
         self._evaluate()
         return self._out
 
