@@ -774,7 +774,7 @@ def diff(
 def warm(quiet: Quiet = False) -> None:
     """Fill the once-per-machine caches: compile the numba kernels (cache=True) by running
     once every figure case of the studies that have such kernels (traces discarded), the
-    studies' own caches (AUV: C7's CasADi functions as compiled C), and build matplotlib's
+    studies' own caches (AUV: its runs' CasADi functions as compiled C), and build matplotlib's
     font cache. make venv runs it, so a first build does not pay them
     (docs/performance.md)."""
     from empc_cli.api import run

@@ -140,12 +140,14 @@ def test_make_rewarms_after_an_edit_of_any_file_with_numba_code():
         makefile,
         re.M,
     )
-    # and C7's compiled CasADi functions (model_casadi.native) are rebuilt after an edit of
-    # the model, its CasADi form or the spec their constants come from
+    # and the AUV runs' compiled CasADi functions (model_casadi.native) are rebuilt after an
+    # edit of the model, its CasADi form, the EKF's equations or the spec their constants
+    # come from
     native = re.search(r"^NATIVE_SOURCES := (.+)$", makefile, re.M)
     assert native and set(native[1].split()) >= {
         "empc_cli/studies/auv/model.py",
         "empc_cli/studies/auv/model_casadi.py",
+        "empc_cli/estimation/ekf.py",
         "experiments/auv.toml",
     }
 

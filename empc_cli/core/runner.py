@@ -81,7 +81,7 @@ class Experiment:
     invalid: Callable[[dict[str, Any]], str] | None = None
     # its runs compile numba kernels into their on-disk cache: 'empc warm' runs its figure cases
     numba_kernels: bool = False
-    # 'empc warm': fills the study's other once-per-machine caches (AUV: C7's compiled C)
+    # 'empc warm': fills the study's other once-per-machine caches (AUV: its runs' compiled C)
     warm: Callable[[], None] | None = None
 
 

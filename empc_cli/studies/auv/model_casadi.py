@@ -5,7 +5,8 @@ The expressions come from the numpy model itself: :func:`empc_cli.studies.auv.mo
 symbols, so there is one implementation of each equation. The Jacobians are CasADi's
 algorithmic derivatives of that expression; the analytic Jacobians of ``models.auv`` stay as
 the test oracle (tests/test_auv_casadi.py: agreement to 1e-12). SX functions are evaluated by
-CasADi's virtual machine: no C compiler is needed. Why CasADi and not numba or numpy:
+CasADi's virtual machine, or as their compiled C where `empc warm` built it (:func:`native`,
+bitwise the same values): no C compiler is needed at run time. Why CasADi and not numba or numpy:
 docs/performance.md.
 
 Functions (inputs and outputs are flat float arrays; each call is one C++ evaluation):
@@ -384,11 +385,12 @@ def held_qp(
     return Evaluator(held_condensed_qp(p, dt, horizon, weights))
 
 
-# Compiled C of CasADi functions (C7's two: the SQP's evaluations; docs/performance.md,
-# docs/dependencies.md): CasADi's C code of a function, compiled once per machine by
-# `empc warm` into this cache, keyed by the hash of the code and the flags. The same
-# operations in the same order as CasADi's virtual machine, no fused multiply-add, no
-# -ffast-math: bitwise the VM's values (tests/test_auv_casadi.py), ~3-4x faster.
+# Compiled C of CasADi functions (every per-step function of an AUV run with the spec's
+# parameters: the plant step, the EKF's update and predict, C3-C6's affine models, C7's
+# two; docs/performance.md, docs/dependencies.md): CasADi's C code of a function, compiled
+# once per machine by `empc warm` into this cache, keyed by the hash of the code and the
+# flags. The same operations in the same order as CasADi's virtual machine, no fused
+# multiply-add, no -ffast-math: bitwise the VM's values (tests/test_auv_casadi.py).
 NATIVE_CACHE = Path(__file__).resolve().parent / "__pycache__" / "casadi"
 NATIVE_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
 COMPILE_MISSING = False  # True (empc warm): compile a function missing from the cache
