@@ -9,8 +9,7 @@ WARM := $(VENV)/.warm
 NUMBA_SOURCES := $(shell grep -rlE --include='*.py' 'njit|register_jitable' empc_cli)
 # the sources of the AUV runs' CasADi functions compiled to C by empc warm (model_casadi.native:
 # the plant, the EKF, C3-C7's models and C7's cost; the list of warm runs in studies/auv)
-NATIVE_SOURCES := empc_cli/studies/auv/model.py empc_cli/studies/auv/model_casadi.py \
-	empc_cli/estimation/ekf.py empc_cli/studies/auv/__init__.py experiments/auv.toml
+NATIVE_SOURCES := empc_cli/studies/auv/model.py empc_cli/studies/auv/model_casadi.py empc_cli/estimation/ekf.py empc_cli/studies/auv/__init__.py experiments/auv.toml
 SEEDS ?= 50
 # 20, not fewer: with 8 seeds a claim that needs 90 % of seeds fails on a single miss (7/8),
 # so the reduced check would say nothing; seeds 0-19 are deterministic, 20 allow 2 misses.
