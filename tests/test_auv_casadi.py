@@ -333,7 +333,9 @@ def test_native_run_functions_are_bitwise_the_virtual_machine(spec: dict, tmp_pa
         assert auv_casadi.is_native(models.function)
     assert auv_casadi.is_native(plant._rk4.function)
     assert all(auv_casadi.is_native(e.function) for e in (ekf._update, ekf._predict))
-    drawn = dataclasses.replace(p, mass_kg=p.mass_kg * 1.01)  # a robustness draw: the VM
+    drawn = dataclasses.replace(p, mass_kg=p.mass_kg * 1.01)  # a robustness draw: the VM,
+    # found by the cheap probe alone (no hash of the C code)
+    monkeypatch.setattr(auv_casadi, "native_library", lambda f: pytest.fail("code hashed"))
     assert not auv_casadi.is_native(
         AuvPlant(drawn, DT, spec["run"]["substeps"], np.zeros(3))._rk4.function
     )

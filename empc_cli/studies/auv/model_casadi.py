@@ -397,13 +397,25 @@ COMPILE_MISSING = False  # True (empc warm): compile a function missing from the
 _native: dict[int, tuple[ca.Function, ca.Function]] = {}  # id(VM function) -> (it, native)
 
 
+def _probe(function: ca.Function) -> str:
+    """A cheap fingerprint of ``function``: its VM outputs' bits at inputs all 0.5 (one
+    evaluation, ~20 us, against ~1-24 ms for its C code's hash). Equal code gives equal bits;
+    other parameters (a robustness draw) almost surely other bits, so :func:`native` skips
+    the code's hash when no library carries this fingerprint."""
+    args = [np.full(function.nnz_in(i), 0.5) for i in range(function.n_in())]
+    outputs = function.call(args)
+    data = b"".join(np.asarray(ca.DM(out).nonzeros()).tobytes() for out in outputs)
+    return hashlib.sha256(data).hexdigest()[:8]
+
+
 def native_library(function: ca.Function) -> Path:
-    """The cache file of ``function``'s compiled C (it may not exist)."""
+    """The cache file of ``function``'s compiled C (it may not exist): named by its
+    :func:`_probe` and the hash of its C code, flags and CasADi version."""
     generator = ca.CodeGenerator(f"{function.name()}.c")
     generator.add(function)
     key = "\0".join((generator.dump(), *NATIVE_FLAGS, ca.__version__))
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
-    return NATIVE_CACHE / f"{function.name()}_{digest}.so"
+    return NATIVE_CACHE / f"{function.name()}_{_probe(function)}_{digest}.so"
 
 
 def _compile(function: ca.Function, library: Path) -> None:
@@ -431,6 +443,11 @@ def native(function: ca.Function) -> ca.Function:
         return known[1]
     result = function
     try:
+        if not COMPILE_MISSING and not any(
+            NATIVE_CACHE.glob(f"{function.name()}_{_probe(function)}_*.so")
+        ):  # no library can match: no hash of the code (a robustness draw)
+            _native[id(function)] = (function, function)
+            return function
         library = native_library(function)
         if not library.is_file() and COMPILE_MISSING:
             _compile(function, library)
