@@ -26,9 +26,9 @@ $(STAMP): pyproject.toml setup.py empc_cli/studies/pbr/_rk4_simd.c empc_cli/cont
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# numba's kernel cache, the AUV runs' compiled CasADi functions (and matplotlib's font cache), filled
-# once here rather than by the first build, test or Dask worker, and refilled after an edit
-# of any file with numba code or of the AUV model and spec (a stale C7 library is never
+# numba's kernel cache, the AUV runs' compiled CasADi functions (and matplotlib's font
+# cache), filled once here rather than by the first build, test or Dask worker, and refilled
+# after an edit of any file with numba code or of the AUV model and spec (a stale library is never
 # loaded: its name carries the hash of its code; without it a run uses CasADi's VM, same values):
 # numba's cache=True checks only the kernel's own file, not the register_jitable helpers it
 # inlines from other files, so the old kernels are removed first (docs/performance.md)

@@ -388,9 +388,10 @@ def held_qp(
 # Compiled C of CasADi functions (every per-step function of an AUV run with the spec's
 # parameters: the plant step, the EKF's update and predict, C3-C6's affine models, C7's
 # two; docs/performance.md, docs/dependencies.md): CasADi's C code of a function, compiled
-# once per machine by `empc warm` into this cache, keyed by the hash of the code and the
-# flags. The same operations in the same order as CasADi's virtual machine, no fused
-# multiply-add, no -ffast-math: bitwise the VM's values (tests/test_auv_casadi.py).
+# once per machine by `empc warm` into this cache, named by a fingerprint of its values
+# (:func:`_probe`) and the hash of the code and the flags. The same operations in the same
+# order as CasADi's virtual machine, no fused multiply-add, no -ffast-math: bitwise the VM's
+# values (tests/test_auv_casadi.py).
 NATIVE_CACHE = Path(__file__).resolve().parent / "__pycache__" / "casadi"
 NATIVE_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
 COMPILE_MISSING = False  # True (empc warm): compile a function missing from the cache
