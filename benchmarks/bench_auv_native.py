@@ -66,9 +66,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=2000)
     args = parser.parse_args()
-    mc.NATIVE_CACHE = Path(tempfile.mkdtemp(prefix="empc-native-"))
-    mc.COMPILE_MISSING = True
-    print(f"us per call, medians of 5 alternating blocks of {args.calls} calls")
+    with tempfile.TemporaryDirectory(prefix="empc-native-") as cache:
+        mc.NATIVE_CACHE, mc.COMPILE_MISSING = Path(cache), True
+        measure(args.calls)
+
+
+def measure(calls: int) -> None:
+    """Print the table (the functions compiled into mc.NATIVE_CACHE)."""
+    print(f"us per call, medians of 5 alternating blocks of {calls} calls")
     print(
         f"{'function':<15}{'instr.':>7}{'hash ms':>8}{'bare VM':>9}{'bare C':>8}"
         f"{'eval VM':>9}{'eval C':>8}{'VM/C':>6}"
@@ -85,9 +90,9 @@ def main() -> None:
         for _ in range(5):
             for label, evaluator in (("VM", vm), ("C", fast)):
                 evaluator.evaluate(*inputs)
-                times[f"bare {label}"].append(per_call_us(evaluator._evaluate, args.calls))
+                times[f"bare {label}"].append(per_call_us(evaluator._evaluate, calls))
                 call = functools.partial(evaluator.evaluate, *inputs)
-                times[f"eval {label}"].append(per_call_us(call, args.calls))
+                times[f"eval {label}"].append(per_call_us(call, calls))
         med = {label: statistics.median(values) for label, values in times.items()}
         print(
             f"{name:<15}{function.n_instructions():>7}{hash_ms:>8.1f}"  # type: ignore[attr-defined]
