@@ -5,7 +5,8 @@ The expressions come from the numpy model itself: :func:`empc_cli.studies.auv.mo
 symbols, so there is one implementation of each equation. The Jacobians are CasADi's
 algorithmic derivatives of that expression; the analytic Jacobians of ``models.auv`` stay as
 the test oracle (tests/test_auv_casadi.py: agreement to 1e-12). SX functions are evaluated by
-CasADi's virtual machine: no C compiler is needed. Why CasADi and not numba or numpy:
+CasADi's virtual machine, or as their compiled C where `empc warm` built it (:func:`native`,
+bitwise the same values): no C compiler is needed at run time. Why CasADi and not numba or numpy:
 docs/performance.md.
 
 Functions (inputs and outputs are flat float arrays; each call is one C++ evaluation):
@@ -371,7 +372,7 @@ def ltv_qp(
     """The LTV QP of :func:`ltv_condensed_qp` as a callable (x0, plan, R) -> flat: by the C
     kernel where it is built (:data:`QP_KERNEL`), else by that CasADi function."""
     if condensed.BACKWARD_KERNEL_BUILT:
-        return KernelQp(affine_models(p, dt, horizon), horizon, weights)
+        return KernelQp(native(affine_models(p, dt, horizon)), horizon, weights)
     return Evaluator(ltv_condensed_qp(p, dt, horizon, weights))
 
 
@@ -380,28 +381,42 @@ def held_qp(
 ) -> Evaluator | KernelQp:
     """The LTV-LTI QP of :func:`held_condensed_qp` as (x, beta, R) -> flat, as :func:`ltv_qp`."""
     if condensed.BACKWARD_KERNEL_BUILT:
-        return KernelQp(affine_models(p, dt, 0), horizon, weights)
+        return KernelQp(native(affine_models(p, dt, 0)), horizon, weights)
     return Evaluator(held_condensed_qp(p, dt, horizon, weights))
 
 
-# Compiled C of CasADi functions (C7's two: the SQP's evaluations; docs/performance.md,
-# docs/dependencies.md): CasADi's C code of a function, compiled once per machine by
-# `empc warm` into this cache, keyed by the hash of the code and the flags. The same
-# operations in the same order as CasADi's virtual machine, no fused multiply-add, no
-# -ffast-math: bitwise the VM's values (tests/test_auv_casadi.py), ~3-4x faster.
+# Compiled C of CasADi functions (every per-step function of an AUV run with the spec's
+# parameters: the plant step, the EKF's update and predict, C3-C6's affine models, C7's
+# two; docs/performance.md, docs/dependencies.md): CasADi's C code of a function, compiled
+# once per machine by `empc warm` into this cache, named by a fingerprint of its values
+# (:func:`_probe`) and the hash of the code and the flags. The same operations in the same
+# order as CasADi's virtual machine, no fused multiply-add, no -ffast-math: bitwise the VM's
+# values (tests/test_auv_casadi.py).
 NATIVE_CACHE = Path(__file__).resolve().parent / "__pycache__" / "casadi"
 NATIVE_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
 COMPILE_MISSING = False  # True (empc warm): compile a function missing from the cache
 _native: dict[int, tuple[ca.Function, ca.Function]] = {}  # id(VM function) -> (it, native)
 
 
+def _probe(function: ca.Function) -> str:
+    """A cheap fingerprint of ``function``: its VM outputs' bits at inputs all 0.5 (one
+    evaluation, ~20 us, against ~1-24 ms for its C code's hash). Equal code gives equal bits;
+    other parameters (a robustness draw) almost surely other bits, so :func:`native` skips
+    the code's hash when no library carries this fingerprint."""
+    args = [np.full(function.nnz_in(i), 0.5) for i in range(function.n_in())]
+    outputs = function.call(args)
+    data = b"".join(np.asarray(ca.DM(out).nonzeros()).tobytes() for out in outputs)
+    return hashlib.sha256(data).hexdigest()[:8]
+
+
 def native_library(function: ca.Function) -> Path:
-    """The cache file of ``function``'s compiled C (it may not exist)."""
+    """The cache file of ``function``'s compiled C (it may not exist): named by its
+    :func:`_probe` and the hash of its C code, flags and CasADi version."""
     generator = ca.CodeGenerator(f"{function.name()}.c")
     generator.add(function)
     key = "\0".join((generator.dump(), *NATIVE_FLAGS, ca.__version__))
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
-    return NATIVE_CACHE / f"{function.name()}_{digest}.so"
+    return NATIVE_CACHE / f"{function.name()}_{_probe(function)}_{digest}.so"
 
 
 def _compile(function: ca.Function, library: Path) -> None:
@@ -429,6 +444,11 @@ def native(function: ca.Function) -> ca.Function:
         return known[1]
     result = function
     try:
+        if not COMPILE_MISSING and not any(
+            NATIVE_CACHE.glob(f"{function.name()}_{_probe(function)}_*.so")
+        ):  # no library can match: no hash of the code (a robustness draw)
+            _native[id(function)] = (function, function)
+            return function
         library = native_library(function)
         if not library.is_file() and COMPILE_MISSING:
             _compile(function, library)
@@ -451,6 +471,7 @@ class Evaluator:
     per argument). Not thread safe: one per controller or plant."""
 
     def __init__(self, function: ca.Function) -> None:
+        self.function = function  # the evaluated function (compiled or the VM's)
         self._buffer, self._evaluate = function.buffer()
         self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._out = np.zeros(function.nnz_out(0))
@@ -473,7 +494,7 @@ class Evaluator:
     def evaluate(self, *args: object) -> Array:
         """The output for these inputs, in the output buffer (not a copy)."""
         for buffer, value in zip(self._args, args, strict=True):
-            buffer[:] = value
+            buffer[...] = value  # (not [:]: ~0.1-0.2 us less per input)
         self._evaluate()
         return self._out
 

@@ -18,6 +18,7 @@ the EKF work that produced x_hat_k: predict(beta_{k-1}) + update(y_k)). With ``r
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -181,8 +182,9 @@ class AuvPlant:
             model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
         )
 
-        # rk4_step_with_position compiled (studies/auv/model_casadi.py; the numpy one is its oracle)
-        self._rk4 = auv_casadi.Evaluator(auv_casadi.plant_step(p, dt, substeps))
+        # rk4_step_with_position as a CasADi function (studies/auv/model_casadi.py; the numpy
+        # one is its oracle), compiled C where `empc warm` built it (model_casadi.native)
+        self._rk4 = auv_casadi.Evaluator(auv_casadi.native(auv_casadi.plant_step(p, dt, substeps)))
 
     def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
         """y_k = kappa_k + eta_k (3.17)."""
@@ -254,8 +256,8 @@ class AuvEkf:
 
             update = auv_casadi.ekf_update(tuple(c[0]), float(s.measurement_noise_var))
             predict = auv_casadi.ekf_predict(p, dt, tuple(s.process_noise_var))
-            self._update = auv_casadi.Evaluator(update)
-            self._predict = auv_casadi.Evaluator(predict)
+            self._update = auv_casadi.Evaluator(auv_casadi.native(update))
+            self._predict = auv_casadi.Evaluator(auv_casadi.native(predict))
         self.step_time_s = 0.0  # predict(beta_{k-1}) + update(y_k)
 
     @property
@@ -279,7 +281,8 @@ class AuvEkf:
         ekf = self._ekf
         if self._update is None:
             ekf.update(y)
-        elif np.isnan(y).any():  # (5.23)-(5.26) skipped, gain zero, as ExtendedKalmanFilter
+        elif math.isnan(y[0]):  # (5.23)-(5.26) skipped, gain zero, as ExtendedKalmanFilter
+            # (one altimeter: y has one entry; math.isnan ~1.5 us less than np.isnan().any())
             ekf.gain = np.zeros_like(ekf.gain)
         else:
             n = ekf.x_hat.size
