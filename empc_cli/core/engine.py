@@ -119,17 +119,17 @@ IN_PROCESS_BELOW = 8
 
 # Seconds per closed-loop step of one run, by experiment and controller or filter, for the
 # ORDER of a command's tasks only (dearest first: a long run must not be among the last ones
-# while the other worker idles). provenance: benchmarks/bench_run_costs.py, every registered
+# while the other worker idles). provenance: benchmarks/bench_run_costs.py 2, every registered
 # case run in one process (resolve + run wall time / steps, the minimum of two passes after a
-# warm-up pass, the median over the cases of each entry), the geometric mean of two runs of it
-# at load 2.5-3 on the 2 cores (they differed by up to 2x; docs/performance.md, "Particle
-# filters, fourth pass"); relative values matter, a missing entry counts DEFAULT_STEP_COST_S.
-# A wrong value costs only a longer tail, never a result.
+# warm-up pass, the median over the cases of each entry), on the idle 2 cores after the sixth
+# pass (compiled UKF, C7's and C1-C6's compiled CasADi functions; docs/performance.md);
+# relative values matter, a missing entry counts DEFAULT_STEP_COST_S. A wrong value costs
+# only a longer tail, never a result.
 STEP_COST_S = {
-    "auv": {"C7": 1.3e-3, "": 3.9e-4},
-    "unobservable": {"pf": 1.6e-3, "ukf": 1.6e-3, "": 4.4e-4},
-    "pbr": {"pf": 3.9e-4, "pf-param": 3.9e-4, "": 8.4e-5},
-    "pe-mpc": {"": 4.4e-4},
+    "auv": {"C7": 3.7e-4, "": 1.2e-4},
+    "unobservable": {"pf": 1.2e-3, "ukf": 9.7e-4, "": 2.9e-4},
+    "pbr": {"pf": 2.8e-4, "pf-param": 3.2e-4, "": 3.7e-5},
+    "pe-mpc": {"": 2.0e-4},
 }
 DEFAULT_STEP_COST_S = 1e-3
 
