@@ -173,7 +173,8 @@ def _float_copy(value: object) -> np.ndarray:
 
 def _sum_of(value: object) -> float:
     """The sum of a value's entries (NaN for a value that is not a number or an array): the
-    fast finiteness check of :func:`_guard_finite`, by Python's ``sum`` of ``tolist``."""
+    loop's fast finiteness check before :func:`_guard_finite`, by Python's ``sum`` of
+    ``tolist`` (~5x faster than ``ndarray.sum`` on a few entries)."""
     try:
         if isinstance(value, np.ndarray):
             return sum(value.ravel().tolist())
@@ -195,24 +196,10 @@ def _costs(info: dict[str, object]) -> dict[str, object]:
 
 
 def _guard_finite(k: int, **values: object) -> None:
-    """Stop the run when a state, estimate, input, covariance or cost is not finite.
-
-    Fast path: one sum of all values is finite only when every value is; an overflowing sum
-    of finite values falls through to the exact per-value check, which then passes. An
-    array's few entries are summed by Python (``tolist``): ~5x faster than ``ndarray.sum``
-    at these sizes, and this check runs at every step of every run.
-    """
-    total = 0.0
-    try:
-        for value in values.values():
-            if isinstance(value, np.ndarray):
-                total += sum(value.ravel().tolist())
-            else:
-                total += float(value)  # type: ignore[arg-type]
-    except TypeError:  # a value that is not a number or an array: the exact check names it
-        total = math.nan
-    if math.isfinite(total):
-        return
+    """Stop the run when a state, estimate, input, covariance or cost is not finite, naming
+    the first such value. The exact check: the loop calls it only when its one sum of all the
+    values (:func:`_finite_sum`, :func:`_sum_of`) is not finite; an overflowing sum of finite
+    values passes here."""
     for name, value in values.items():
         arr = np.asarray(value, dtype=float)
         if not np.all(np.isfinite(arr)):
