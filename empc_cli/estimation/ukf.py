@@ -413,6 +413,29 @@ def spread_rows(F: Any, rows: Any, N: int) -> Any:
     return out
 
 
+@register_jitable
+def points_to_propagate(
+    x: Any, P: Any, Q_w: Any, R_v: Any, gamma: float
+) -> tuple[Any, Any, Any, Any, int, float]:
+    """The first half of a compiled predict (5.31)-(5.33): the augmented sigma points, and of
+    them the x and w blocks of the :func:`distinct_rows` (what the model's f takes, (5.34)),
+    the rows, the v block (kept for the update), the draw's status and jitter."""
+    X_a, status, jitter = augmented_sigma_points(x, P, Q_w, R_v, gamma)  # (5.31)-(5.32)
+    X_x, X_w, X_v = point_blocks(X_a, x.size, Q_w.shape[0])  # (5.33)
+    rows = distinct_rows(x.size, Q_w.shape[0], R_v.shape[0])  # f once for the v points
+    return X_x[rows], X_w[rows], rows, X_v, status, jitter
+
+
+@register_jitable
+def predicted_moments(F: Any, rows: Any, Wm: Any, Wc: Any) -> tuple[Any, Any, Any]:
+    """The second half of a compiled predict: from f of the :func:`points_to_propagate` rows
+    (5.34), every propagated point, then their mean and symmetrised covariance (5.35)-(5.36):
+    (mean, covariance, points)."""
+    X_next = spread_rows(F, rows, Wm.size)
+    mean, cov = weighted_mean_cov(X_next, Wm, Wc)  # (5.35), (5.36)
+    return mean, symmetrise(cov), X_next
+
+
 @njit(cache=True)
 def prior_points(
     x: FloatArray, P: FloatArray, Q_w: FloatArray, R_v: FloatArray, gamma: float

@@ -42,15 +42,7 @@ from numba import njit
 from numba.extending import register_jitable
 
 from empc_cli.estimation.ekf import predicted_covariance, update_equations
-from empc_cli.estimation.kalman import symmetrise
-from empc_cli.estimation.ukf import (
-    augmented_sigma_points,
-    distinct_rows,
-    point_blocks,
-    spread_rows,
-    unscented_update,
-    weighted_mean_cov,
-)
+from empc_cli.estimation.ukf import points_to_propagate, predicted_moments, unscented_update
 
 try:  # the C kernel of the particle filters' map (setup.py builds it where gcc and libmvec are)
     from empc_cli.studies.pbr import _rk4_simd
@@ -358,13 +350,10 @@ def ukf_predict(
     augmented points, :func:`transition_rows` of their x and w blocks (5.53a-b), the mean and
     the symmetrised covariance; with the propagated x rows and the v rows, kept for the
     update, and the draw's status (``estimation.ukf.augmented_sigma_points``)."""
-    X_a, status, jitter = augmented_sigma_points(z, P, Q_w, R_v, gamma)  # (5.31)-(5.32)
-    Z, W, V = point_blocks(X_a, z.size, Q_w.shape[0])  # (5.33)
-    rows = distinct_rows(z.size, Q_w.shape[0], R_v.shape[0])  # f once for the v points
-    F = transition_rows(Z[rows], W[rows], u, dt, substeps, scale, mu_max, params)  # (5.34)
-    Z_next = spread_rows(F, rows, X_a.shape[0])
-    mean, cov = weighted_mean_cov(Z_next, Wm, Wc)  # (5.35), (5.36)
-    return mean, symmetrise(cov), Z_next, V, status, jitter
+    Z, W, rows, V, status, jitter = points_to_propagate(z, P, Q_w, R_v, gamma)  # (5.31)-(5.33)
+    F = transition_rows(Z, W, u, dt, substeps, scale, mu_max, params)  # (5.34)
+    mean, cov, Z_next = predicted_moments(F, rows, Wm, Wc)  # (5.35), (5.36)
+    return mean, cov, Z_next, V, status, jitter
 
 
 @njit(cache=True)

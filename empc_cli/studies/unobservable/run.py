@@ -26,15 +26,7 @@ from empc_cli.estimation import (
     ParticleFilter,
 )
 from empc_cli.estimation.ekf import predicted_covariance, update_equations
-from empc_cli.estimation.kalman import symmetrise
-from empc_cli.estimation.ukf import (
-    augmented_sigma_points,
-    distinct_rows,
-    point_blocks,
-    spread_rows,
-    unscented_update,
-    weighted_mean_cov,
-)
+from empc_cli.estimation.ukf import points_to_propagate, predicted_moments, unscented_update
 from empc_cli.studies.unobservable import FILTERS, model
 from empc_cli.studies.unobservable.metrics import unobservable_metrics
 
@@ -111,12 +103,10 @@ def ukf_predict(
     points, f of their x and w blocks (all rows at once: (5.61) is elementwise), the mean and
     the symmetrised covariance; with the propagated x rows and the v rows, kept for the
     update, and the draw's status (``estimation.ukf.augmented_sigma_points``)."""
-    X_a, status, jitter = augmented_sigma_points(x, P, Q_w, R_v, gamma)  # (5.31)-(5.32)
-    X_x, X_w, X_v = point_blocks(X_a, x.size, Q_w.shape[0])  # (5.33)
-    rows = distinct_rows(x.size, Q_w.shape[0], R_v.shape[0])
-    X_next = spread_rows(model.f(X_x[rows], u, X_w[rows]), rows, X_a.shape[0])  # (5.34)
-    mean, cov = weighted_mean_cov(X_next, Wm, Wc)  # (5.35), (5.36)
-    return mean, symmetrise(cov), X_next, X_v, status, jitter
+    X_x, X_w, rows, X_v, status, jitter = points_to_propagate(x, P, Q_w, R_v, gamma)
+    F = model.f(X_x, u, X_w)  # (5.34), all rows at once
+    mean, cov, X_next = predicted_moments(F, rows, Wm, Wc)  # (5.35), (5.36)
+    return mean, cov, X_next, X_v, status, jitter
 
 
 class _TimedFilter:
