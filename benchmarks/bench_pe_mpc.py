@@ -31,7 +31,7 @@ def measure(seed: int) -> dict[str, object]:
     """Fastest (wall, process) seconds of one run of every registered pe-mpc case."""
     import empc_cli
     import empc_cli.api as api
-    from empc_cli.studies.pe_mpc.run import CASES
+    from empc_cli.studies.pe_mpc.scenarios import CASES
 
     for case in CASES:
         api.run("pe-mpc", case, seed=seed)  # warm-up: imports, caches, first calls

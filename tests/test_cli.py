@@ -175,11 +175,13 @@ def test_start_up_imports_no_heavy_library(argv):
 
 
 def test_running_a_command_imports_what_it_uses():
-    # the check above can fail: loading the PBR family does import numba and pandas
+    # the check above can fail: loading the PBR family's run and tables does import numba and
+    # pandas (loading the family alone does not: tests/test_imports.py)
     code = (
         "import sys\n"
         "from empc_cli.core.runner import experiment\n"
         "experiment('pbr')\n"
+        "import empc_cli.studies.pbr.run, empc_cli.studies.pbr.tables\n"
         "print('numba' in sys.modules, 'pandas' in sys.modules)\n"
     )
     out = subprocess.run(
@@ -194,8 +196,10 @@ def test_runs_and_claims_do_not_import_the_reference_solver():
     # the oracle itself imports it (so the check can fail)
     code = (
         "import sys\n"
+        "import importlib\n"
         "from empc_cli.core.runner import EXPERIMENTS, claims\n"
-        "[EXPERIMENTS[name].run for name in EXPERIMENTS]\n"
+        "for name in EXPERIMENTS:\n"
+        "    importlib.import_module(EXPERIMENTS.study(name).__name__ + '.run')\n"
         "claims()\n"
         "print('cvxpy' in sys.modules)\n"
         "from empc_cli.control.qp import solve_box_qp_cvxpy\n"

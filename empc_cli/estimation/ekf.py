@@ -4,7 +4,8 @@ The update (5.23)-(5.26) and the covariance prediction (5.22) are the functions
 :func:`update_equations` and :func:`predicted_covariance`, written with ``@``, ``.T`` and
 ``/`` only, so the same code runs on numpy arrays (:class:`ExtendedKalmanFilter`), on
 CasADi SX symbols (the compiled AUV filter of ``studies/auv/model_casadi.py``) and inside numba
-kernels (``register_jitable``: the chapter 5 filters' :class:`CompiledEkf`): one implementation.
+kernels (``register_jitable`` in :mod:`.jitable`: the chapter 5 filters' :class:`CompiledEkf`):
+one implementation.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numba.extending import register_jitable
 from numpy.typing import ArrayLike
 
 from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
@@ -25,7 +25,6 @@ MeasurementFn = Callable[[FloatArray, FloatArray], ArrayLike]
 TransitionWithJacobianFn = Callable[[FloatArray, FloatArray], tuple[ArrayLike, ArrayLike]]
 
 
-@register_jitable
 def kalman_gain(PC: Any, S: Any) -> Any:
     """K = P C' S^-1 (5.24); one measurement: S is 1 x 1 and the solve a division."""
     if S.shape == (1, 1):
@@ -33,7 +32,6 @@ def kalman_gain(PC: Any, S: Any) -> Any:
     return np.linalg.solve(S.T, PC.T).T
 
 
-@register_jitable
 def update_equations(
     x: Any, P: Any, innovation: Any, C: Any, L: Any, R_v: Any, eye: Any
 ) -> tuple[Any, Any, Any]:
@@ -44,7 +42,6 @@ def update_equations(
     return x + K @ innovation, symmetrise((eye - K @ C) @ P), K  # (5.25), (5.26)
 
 
-@register_jitable
 def predicted_covariance(A: Any, P: Any, G: Any, Q_w: Any) -> Any:
     """P_k+1|k = A P A' + G Q_w G' (5.22), symmetrised."""
     return symmetrise(A @ P @ A.T + G @ Q_w @ G.T)

@@ -5,14 +5,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import solve_discrete_are
 
 FloatArray = NDArray[np.float64]
 
 
-@register_jitable  # also compiled inside numba kernels (the chapter 5 EKFs)
 def symmetrise(P: FloatArray) -> FloatArray:
     """Return the symmetric part (P + P') / 2 of a square matrix."""
     return 0.5 * (P + P.T)
@@ -118,6 +115,8 @@ class KalmanFilter:
             # QZ is not): chapter 4's scalar plant, whose loop amplifies its last bits
             P = np.array([[scalar_dare(self.A[0, 0], C[0, 0], GQG[0, 0], self.R_v[0, 0])]])
         else:
+            from scipy.linalg import solve_discrete_are  # ~0.15 s to import: only when used
+
             P = solve_discrete_are(self.A.T, C.T, GQG, self.R_v)
         S = C @ P @ C.T + self.R_v
         return np.linalg.solve(S.T, (P @ C.T).T).T, P

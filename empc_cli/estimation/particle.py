@@ -15,8 +15,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from .ekf import kalman_gain
-from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
+from .jitable import kalman_gain, symmetrise
+from .kalman import FloatArray, as_matrix, as_vector, measurement_missing
 
 # f(X, u, W) -> X_next and h(X, V) -> Y on particles stacked as rows, shape (N, n).
 BatchTransitionFn = Callable[[FloatArray, FloatArray, FloatArray], ArrayLike]

@@ -25,8 +25,8 @@ from numpy.typing import ArrayLike
 from scipy.linalg import block_diag
 from scipy.linalg.lapack import dpotrf
 
-from .ekf import kalman_gain
-from .kalman import FloatArray, as_matrix, as_vector, measurement_missing, symmetrise
+from .jitable import kalman_gain, symmetrise
+from .kalman import FloatArray, as_matrix, as_vector, measurement_missing
 
 # Relative diagonal jitter added when the Cholesky factorisation first fails.
 _JITTER = 1e-9

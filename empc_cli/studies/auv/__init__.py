@@ -13,6 +13,9 @@ from empc_cli.core.options import Option
 from empc_cli.errors import EmpcError
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
+    from empc_cli.claims import Claim
     from empc_cli.core.runner import Experiment, FigureSpec
 
 NAME = "auv"
@@ -79,10 +82,11 @@ def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
 
 
 def experiment() -> Experiment:
+    """The study; its claims, tables, figures and sweep are imported when first used (a run
+    imports no plotting, no pandas: start-up, docs/performance.md)."""
     from empc_cli.core.runner import Experiment
-    from empc_cli.core.sweep import auv_grid, spec_seeds, with_seeds
 
-    from . import claims, robustness, run, tables
+    from . import robustness, run
 
     return Experiment(
         name=NAME,
@@ -93,16 +97,34 @@ def experiment() -> Experiment:
         figures=run.FIGURES,
         steps_of=run.steps_of,
         figure_specs=_figure_specs,
-        tables=tables.write,
-        claims=lambda: list(claims.CLAIMS),
-        sweep_points=lambda seeds: with_seeds(auv_grid(), seeds or spec_seeds(NAME)),
+        tables=_tables,
+        claims=_claims,
+        sweep_points=_sweep_points,
         sweep_figure="figS3_1",
-        benchmark=lambda overrides, spec: _benchmark(overrides, spec),
+        benchmark=_benchmark,
         derive=robustness.derive,
         invalid=robustness.invalid,
         captions=_captions,
         warm=_warm,
     )
+
+
+def _tables(results: Path, out: Path) -> list[Path]:
+    from . import tables
+
+    return tables.write(results, out)
+
+
+def _claims() -> list[Claim]:
+    from . import claims
+
+    return list(claims.CLAIMS)
+
+
+def _sweep_points(seeds: int | None) -> list[dict[str, Any]]:
+    from empc_cli.core.sweep import auv_grid, spec_seeds, with_seeds
+
+    return with_seeds(auv_grid(), seeds or spec_seeds(NAME))
 
 
 def _warm() -> None:

@@ -30,13 +30,11 @@ from numpy.typing import ArrayLike, NDArray
 from empc_cli.core.loop import Recorder, StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
-from empc_cli.estimation import ExtendedKalmanFilter
+from empc_cli.estimation.ekf import ExtendedKalmanFilter
 
 from . import CONTROLLERS, ESTIMATORS, NONLINEAR_CONTROLLER
 from . import model as auv
 from .metrics import auv_metrics
-from .mpc import AuvMpc, MpcSettings
-from .nmpc import AuvNmpc, SqpSettings
 
 Array = NDArray[np.float64]
 
@@ -356,6 +354,10 @@ def steps_of(config: Mapping[str, Any]) -> int:
 
 def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     """One closed-loop run of the configured controller and offset; the trace, not yet written."""
+    # the controllers (scipy.linalg, the QP solvers): imported by a run, not by 'empc list'
+    from .mpc import AuvMpc, MpcSettings
+    from .nmpc import AuvNmpc, SqpSettings
+
     try:
         p = auv.AuvParams.from_spec(config)
         mpc_settings = MpcSettings.from_spec(config)

@@ -14,7 +14,10 @@ from empc_cli.core.options import Option, plain_cases
 from empc_cli.errors import EmpcError
 
 if TYPE_CHECKING:
+    from empc_cli.claims import Claim
+    from empc_cli.core.loop import StepHook
     from empc_cli.core.runner import Experiment, FigureSpec
+    from empc_cli.core.trace import Trace
 
 NAME = "pbr"
 TITLE = "Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)"
@@ -35,6 +38,42 @@ OPTIONS = (  # of 'empc run pbr'
 )
 
 
+CASES: dict[str, dict[str, Any]] = {
+    "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
+    **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
+    # beyond the thesis: every filter updates only at the sample instants (table5_3's row)
+    **{
+        f"continuous-{f}-samples": {
+            "run.mode": "continuous",
+            "estimator.filter": f,
+            "run.measurement": "samples",
+            "run.label": "samples",
+        }
+        for f in ("ekf", "ukf", "ukf-param")
+    },
+}
+FIGURES: dict[str, tuple[str, ...]] = {
+    "batch-ukf": ("fig5_02",),
+    "continuous-ekf": ("fig5_03", "fig5_04"),
+    "continuous-ukf": ("fig5_04", "figS5_3"),
+    "continuous-ukf-param": ("fig5_04", "fig5_05", "figS5_3"),
+    "continuous-pf": ("figS5_3",),
+    "continuous-pf-param": ("figS5_3",),
+}
+
+
+def case_of(config: dict[str, Any]) -> str:
+    """``<mode>-<filter>``, then ``-data`` for a user's CSV and ``-<label>`` for sweep points."""
+    run = config["run"]
+    name = f"{run['mode']}-{config['estimator']['filter']}"
+    return name + ("-data" if run["data"] else "") + (f"-{run['label']}" if run["label"] else "")
+
+
+def steps_of(config: dict[str, Any]) -> int:
+    mode_cfg = config[config["run"]["mode"]]
+    return int(round(float(mode_cfg["duration_h"]) / float(config["run"]["dt_h"])))
+
+
 def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
     if values["data"] is not None and values["mode"] == "batch":
         raise EmpcError("--data is for the continuous mode")
@@ -42,33 +81,78 @@ def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
 
 
 def experiment() -> Experiment:
-    from empc_cli.core.bench_filters import filter_table
+    """The study; its run (numba kernels), claims, tables and figures are imported when first
+    used (``empc list`` imports none of them: start-up, docs/performance.md)."""
     from empc_cli.core.runner import Experiment
 
-    from . import captions, claims, robustness, run, tables
+    from . import captions
 
     return Experiment(
         name=NAME,
         title=TITLE,
         numba_kernels=True,
-        invalid=robustness.invalid,
+        invalid=_invalid,
         captions=lambda: dict(captions.CAPTIONS),
-        run=run.run,
-        case_of=run.case_of,
-        cases=run.CASES,
-        figures=run.FIGURES,
-        steps_of=run.steps_of,
+        run=_run,
+        case_of=case_of,
+        cases=CASES,
+        figures=FIGURES,
+        steps_of=steps_of,
         figure_specs=_figure_specs,
-        tables=tables.write,
-        claims=lambda: list(claims.CLAIMS),
-        sweep_points=run.pbr_grid,
+        tables=_tables,
+        claims=_claims,
+        sweep_points=_sweep_points,
         sweep_figure="figS5_1",
-        prepare=run.with_data_hash,
-        benchmark=lambda overrides, spec: (
-            filter_table(NAME, FILTERS, overrides, spec)
-            + f"\nRK4 map of the UKFs' sigma points and the particles: {run.model.ROWS_KERNEL}"
-        ),
+        prepare=_with_data_hash,
+        benchmark=_benchmark,
         export_data=_export,
+    )
+
+
+def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
+    from . import run
+
+    return run.run(config, hooks)
+
+
+def _with_data_hash(config: dict[str, Any]) -> dict[str, Any]:
+    from . import run
+
+    return run.with_data_hash(config)
+
+
+def _sweep_points(seeds: int | None) -> list[dict[str, Any]]:
+    from . import run
+
+    return run.pbr_grid(seeds)
+
+
+def _invalid(config: dict[str, Any]) -> str:
+    from . import robustness
+
+    return robustness.invalid(config)
+
+
+def _tables(results: Path, out: Path) -> list[Path]:
+    from . import tables
+
+    return tables.write(results, out)
+
+
+def _claims() -> list[Claim]:
+    from . import claims
+
+    return list(claims.CLAIMS)
+
+
+def _benchmark(overrides: dict[str, Any], spec: Path | None) -> str:
+    from empc_cli.core.bench_filters import filter_table
+
+    from . import run
+
+    return (
+        filter_table(NAME, FILTERS, overrides, spec)
+        + f"\nRK4 map of the UKFs' sigma points and the particles: {run.model.ROWS_KERNEL}"
     )
 
 

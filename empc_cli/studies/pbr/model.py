@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
-from empc_cli.estimation.ekf import predicted_covariance, update_equations
+from empc_cli.estimation.jitable import predicted_covariance, update_equations
 from empc_cli.estimation.ukf import points_to_propagate, predicted_moments, unscented_update
 
 try:  # the C kernel of the particle filters' map (setup.py builds it where gcc and libmvec are)

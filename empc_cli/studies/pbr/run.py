@@ -52,51 +52,16 @@ from empc_cli.estimation import (
 )
 from empc_cli.estimation.particle import BatchTransitionFn
 
-from . import FILTERS, model
+from . import FILTERS, MODES, case_of, model
 from . import data as pbr_data
 from .data import PbrData
 from .metrics import pbr_metrics
 
-MODES = ("batch", "continuous")
 MEASUREMENTS = ("thesis", "zoh", "samples")  # run.measurement, see the module docstring
 PARAM_FILTERS = ("ukf-param", "pf-param")  # mu_max appended as a random walk (5.53b)
 Inner = CompiledEkf | ExtendedKalmanFilter | CompiledUkf | AugmentedUKF | ParticleFilter
-CASES: dict[str, dict[str, Any]] = {
-    "batch-ukf": {"run.mode": "batch", "estimator.filter": "ukf"},
-    **{f"continuous-{f}": {"run.mode": "continuous", "estimator.filter": f} for f in FILTERS},
-    # beyond the thesis: every filter updates only at the sample instants (table5_3's row)
-    **{
-        f"continuous-{f}-samples": {
-            "run.mode": "continuous",
-            "estimator.filter": f,
-            "run.measurement": "samples",
-            "run.label": "samples",
-        }
-        for f in ("ekf", "ukf", "ukf-param")
-    },
-}
-FIGURES: dict[str, tuple[str, ...]] = {
-    "batch-ukf": ("fig5_02",),
-    "continuous-ekf": ("fig5_03", "fig5_04"),
-    "continuous-ukf": ("fig5_04", "figS5_3"),
-    "continuous-ukf-param": ("fig5_04", "fig5_05", "figS5_3"),
-    "continuous-pf": ("figS5_3",),
-    "continuous-pf-param": ("figS5_3",),
-}
 X_UNITS = ["1e9 cell/l", "mol/l"]
 FD_STEP = 1e-6  # central-difference step of the EKF's df/dz (finite_difference_jacobian's)
-
-
-def case_of(config: dict[str, Any]) -> str:
-    """``<mode>-<filter>``, then ``-data`` for a user's CSV and ``-<label>`` for sweep points."""
-    run = config["run"]
-    name = f"{run['mode']}-{config['estimator']['filter']}"
-    return name + ("-data" if run["data"] else "") + (f"-{run['label']}" if run["label"] else "")
-
-
-def steps_of(config: dict[str, Any]) -> int:
-    mode_cfg = config[config["run"]["mode"]]
-    return int(round(float(mode_cfg["duration_h"]) / float(config["run"]["dt_h"])))
 
 
 class Replay:

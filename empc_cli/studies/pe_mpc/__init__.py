@@ -12,10 +12,15 @@ from empc_cli.core.options import Option
 from empc_cli.core.schema import STEPS_MAX
 from empc_cli.errors import EmpcError
 
-from .scenarios import SCENARIOS
+from .scenarios import CASES, FIGURES, SCENARIOS, case_name, steps_of
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
+    from empc_cli.claims import Claim
+    from empc_cli.core.loop import StepHook
     from empc_cli.core.runner import Experiment, FigureSpec
+    from empc_cli.core.trace import Trace
 
 NAME = "pe-mpc"
 TITLE = "Persistently exciting MPC with RLS adaptation, FIR and state space (chapter 4)"
@@ -54,9 +59,11 @@ def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
 
 
 def experiment() -> Experiment:
+    """The study; its run, claims, tables and figures are imported when first used (``empc
+    list`` imports none of them: start-up, docs/performance.md)."""
     from empc_cli.core.runner import Experiment
 
-    from . import captions, claims, robustness, run, sensitivity
+    from . import captions, robustness
 
     return Experiment(
         name=NAME,
@@ -64,16 +71,40 @@ def experiment() -> Experiment:
         derive=robustness.derive,
         invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
-        run=run.run,
-        case_of=run.case_name,
-        cases=run.CASES,
-        figures=run.FIGURES,
-        steps_of=run.steps_of,
+        run=_run,
+        case_of=case_name,
+        cases=CASES,
+        figures=FIGURES,
+        steps_of=steps_of,
         figure_specs=_figure_specs,
-        tables=sensitivity.write,
-        caption_note=sensitivity.caption_note,
-        claims=lambda: list(claims.CLAIMS),
+        tables=_tables,
+        caption_note=_caption_note,
+        claims=_claims,
     )
+
+
+def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
+    from . import run
+
+    return run.run(config, hooks)
+
+
+def _tables(results: Path, out: Path) -> list[Path]:
+    from . import sensitivity
+
+    return sensitivity.write(results, out)
+
+
+def _caption_note(results: Path, fig_id: str) -> str:
+    from . import sensitivity
+
+    return sensitivity.caption_note(results, fig_id)
+
+
+def _claims() -> list[Claim]:
+    from . import claims
+
+    return list(claims.CLAIMS)
 
 
 def _figure_specs() -> dict[str, FigureSpec]:
@@ -81,10 +112,10 @@ def _figure_specs() -> dict[str, FigureSpec]:
 
     from empc_cli.core.runner import FigureSpec
 
-    from . import figures, run
+    from . import figures
 
     return {
         fig_id: FigureSpec(fig_id, NAME, (case,), partial(figures.DRAW[fig_id], fig_id=fig_id))
-        for case, ids in run.FIGURES.items()
+        for case, ids in FIGURES.items()
         for fig_id in ids
     }

@@ -1,5 +1,6 @@
-"""The scenarios of chapter 4 (model -> its scenario sub-tables of the spec) and the merged
-parameters of one scenario: shared by the run, its metrics, figures and claims."""
+"""The scenarios of chapter 4 (model -> its scenario sub-tables of the spec), the figure cases
+and the merged parameters of one scenario: shared by the run, its metrics, figures and claims
+(light: ``empc list`` reads the cases without importing the run)."""
 
 from __future__ import annotations
 
@@ -35,3 +36,27 @@ def scenario_params(config: dict[str, Any]) -> dict[str, Any]:
     if int(params["steps"]) <= 0:
         raise EmpcError(f"steps must be positive, got {params['steps']}")
     return params
+
+
+FIGURES = {
+    "fir-regulation": ("fig4_01", "fig4_02", "fig4_03"),
+    "fir-setpoint": ("fig4_04", "fig4_05", "fig4_06", "fig4_07"),
+    "fir-base": ("fig4_08", "fig4_09"),
+    "fir-long-horizon": ("fig4_10", "fig4_11"),
+    "fir-small-rho": ("fig4_12", "fig4_13"),
+    "ss-full-state": ("fig4_14", "fig4_15"),
+    "ss-kalman": ("fig4_16", "fig4_17", "fig4_18"),
+}
+CASES = {f"{m}-{s}": {"run.model": m, "run.scenario": s} for m, ss in SCENARIOS.items() for s in ss}
+# Each figure run again with x0 moved by 1e-12 (tableS4_4: is its outcome set by rounding?)
+PERTURBATION = 1e-12
+CASES.update({f"{c}-perturbed": {**CASES[c], "run.x0_perturbation": PERTURBATION} for c in FIGURES})
+
+
+def case_name(config: dict[str, Any]) -> str:
+    name = f"{config['run']['model']}-{config['run']['scenario']}"
+    return name + ("-perturbed" if config["run"]["x0_perturbation"] else "")
+
+
+def steps_of(config: dict[str, Any]) -> int:
+    return int(scenario_params(config)["steps"])

@@ -20,7 +20,7 @@ from empc_cli.core.trace import Trace
 from empc_cli.report.tables import fmt, from_traces
 
 from .claims import segment_offsets
-from .run import FIGURES, PERTURBATION
+from .scenarios import FIGURES, PERTURBATION
 
 CHANGED = 0.01  # relative change of a headline statistic that counts (floor: ABS_FLOOR)
 ABS_FLOOR = 1e-3

@@ -1,16 +1,18 @@
 """Figure 2.1: the receding-horizon principle on a two-lag plant, condensed-QP MPC.
 
 The study's one declaration: its name, title, place in the thesis and ``experiment()`` (run,
-cases, figures). Light to import: the run module is imported by ``experiment()`` only.
+cases, figures). Light to import: the run module is imported by a run only.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from empc_cli.core.loop import StepHook
     from empc_cli.core.options import Option
-    from empc_cli.core.runner import Experiment
+    from empc_cli.core.runner import Experiment, FigureSpec
+    from empc_cli.core.trace import Trace
 
 NAME = "receding"
 TITLE = "Receding-horizon principle on a two-lag plant, condensed-QP MPC (Figure 2.1)"
@@ -20,21 +22,31 @@ OPTIONS: tuple[Option, ...] = ()  # of 'empc run receding': the common ones only
 
 
 def experiment() -> Experiment:
-    from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.report import diagrams
+    from empc_cli.core.runner import Experiment
 
-    from . import captions, run
+    from . import captions
 
     return Experiment(
         name=NAME,
         title=TITLE,
         captions=lambda: dict(captions.CAPTIONS),
-        run=run.run,
+        run=_run,
         case_of=lambda c: "horizon",
         cases={"horizon": {}},
         figures={"horizon": ("fig2_01",)},
         steps_of=lambda c: int(c["run"]["steps"]),
-        figure_specs=lambda: {
-            "fig2_01": FigureSpec("fig2_01", NAME, ("horizon",), diagrams.draw_receding)
-        },
+        figure_specs=_figure_specs,
     )
+
+
+def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
+    from . import run
+
+    return run.run(config, hooks)
+
+
+def _figure_specs() -> dict[str, FigureSpec]:
+    from empc_cli.core.runner import FigureSpec
+    from empc_cli.report import diagrams
+
+    return {"fig2_01": FigureSpec("fig2_01", NAME, ("horizon",), diagrams.draw_receding)}

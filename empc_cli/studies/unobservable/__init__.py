@@ -6,13 +6,18 @@ line options and ``experiment()`` (run, cases, figures, tables, claims). Light t
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from empc_cli.core.options import Option
 from empc_cli.core.schema import STEPS_MAX
 
 if TYPE_CHECKING:
-    from empc_cli.core.runner import Experiment
+    from pathlib import Path
+
+    from empc_cli.claims import Claim
+    from empc_cli.core.loop import StepHook
+    from empc_cli.core.runner import Experiment, FigureSpec
+    from empc_cli.core.trace import Trace
 
 NAME = "unobservable"
 TITLE = "Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)"
@@ -33,10 +38,11 @@ OPTIONS = (  # of 'empc run unobservable'
 
 
 def experiment() -> Experiment:
-    from empc_cli.core.bench_filters import filter_table
-    from empc_cli.core.runner import Experiment, FigureSpec
+    """The study; its run (numba kernels), claims, tables and figures are imported when first
+    used (``empc list`` imports none of them: start-up, docs/performance.md)."""
+    from empc_cli.core.runner import Experiment
 
-    from . import captions, claims, figures, robustness, run, tables
+    from . import captions, robustness
 
     return Experiment(
         name=NAME,
@@ -45,17 +51,49 @@ def experiment() -> Experiment:
         derive=robustness.derive,
         invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
-        run=run.run,
+        run=_run,
         case_of=lambda c: c["estimator"]["filter"],
         cases={f: {"estimator.filter": f} for f in FILTERS},
         figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
         steps_of=lambda c: int(c["run"]["steps"]),
-        figure_specs=lambda: {
-            "fig5_06": FigureSpec("fig5_06", NAME, ("ekf",), figures.draw),
-            "fig5_07": FigureSpec("fig5_07", NAME, ("ukf",), figures.draw),
-            "figS5_2": FigureSpec("figS5_2", NAME, FILTERS, figures.draw_filters),
-        },
-        tables=tables.write,
-        claims=lambda: list(claims.CLAIMS),
-        benchmark=lambda overrides, spec: filter_table(NAME, FILTERS, overrides, spec),
+        figure_specs=_figure_specs,
+        tables=_tables,
+        claims=_claims,
+        benchmark=_benchmark,
     )
+
+
+def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
+    from . import run
+
+    return run.run(config, hooks)
+
+
+def _figure_specs() -> dict[str, FigureSpec]:
+    from empc_cli.core.runner import FigureSpec
+
+    from . import figures
+
+    return {
+        "fig5_06": FigureSpec("fig5_06", NAME, ("ekf",), figures.draw),
+        "fig5_07": FigureSpec("fig5_07", NAME, ("ukf",), figures.draw),
+        "figS5_2": FigureSpec("figS5_2", NAME, FILTERS, figures.draw_filters),
+    }
+
+
+def _tables(results: Path, out: Path) -> list[Path]:
+    from . import tables
+
+    return tables.write(results, out)
+
+
+def _claims() -> list[Claim]:
+    from . import claims
+
+    return list(claims.CLAIMS)
+
+
+def _benchmark(overrides: dict[str, Any], spec: Path | None) -> str:
+    from empc_cli.core.bench_filters import filter_table
+
+    return filter_table(NAME, FILTERS, overrides, spec)

@@ -25,7 +25,7 @@ from empc_cli.estimation import (
     ExtendedKalmanFilter,
     ParticleFilter,
 )
-from empc_cli.estimation.ekf import predicted_covariance, update_equations
+from empc_cli.estimation.jitable import predicted_covariance, update_equations
 from empc_cli.estimation.ukf import points_to_propagate, predicted_moments, unscented_update
 
 from . import FILTERS, model

@@ -1,0 +1,64 @@
+"""What a command imports (start-up, docs/performance.md): `empc run` of an AUV case and
+`empc list` load no plotting, no pandas, no numba (sys.modules after the command, in a fresh
+interpreter; not a timing: benchmarks/bench_startup.py measures the time)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from tests.helpers import ROOT
+
+# plotting, tables, the compiled kernels' compiler, Dask and the QP oracle
+NOT_FOR_A_RUN = ("matplotlib", "pandas", "numba", "tables", "dask", "distributed", "cvxpy")
+# listing reads the studies' declarations only: no solver, no CasADi, no scipy either
+NOT_FOR_LIST = (*NOT_FOR_A_RUN, "scipy", "casadi", "daqp", "clarabel")
+
+
+def imported_after(argv: list[str], then: str = "") -> list[str]:
+    """The modules of NOT_FOR_LIST in ``sys.modules`` after ``empc ARGV`` (its entry point,
+    in a fresh ``python -c``) and the statements ``then``."""
+    code = (
+        "import sys\n"
+        f"sys.argv = ['empc', *{argv!r}]\n"
+        "from empc_cli.cli import main\n"
+        "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"
+        f"{then}\n"
+        f"print(sorted(m for m in {NOT_FOR_LIST!r} if m in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    return eval(out.stdout.strip().splitlines()[-1])  # the printed list of names
+
+
+def auv_run(results: str) -> list[str]:
+    """A short C4 run from 100 m (5 steps) into a fresh results folder."""
+    return ["run", "auv", "--controller=C4", "--offset=100", "--duration=1", f"--results={results}"]
+
+
+def test_auv_run_imports_no_plotting_pandas_or_numba(tmp_path):
+    # C4 with its EKF: the controller (scipy.linalg, DAQP) and CasADi, nothing of the figures,
+    # tables, sweeps or the chapter 5 kernels
+    found = imported_after(auv_run(str(tmp_path)))
+    assert (tmp_path / "traces" / "auv" / "C4-offset100.h5").is_file()
+    assert not set(found) & set(NOT_FOR_A_RUN), found
+    assert {"scipy", "casadi", "daqp"} <= set(found)  # what the run does need
+
+
+def test_list_imports_no_solver_plotting_pandas_or_numba():
+    assert imported_after(["list"]) == []
+
+
+def test_the_check_sees_what_a_later_use_imports(tmp_path):
+    # the checks above can fail: the same process, once it reads the AUV's figures and
+    # claims and loads the PBR run, holds matplotlib, pandas and numba
+    then = (
+        "from empc_cli.core.runner import EXPERIMENTS\n"
+        "EXPERIMENTS['auv'].figure_specs()\n"
+        "EXPERIMENTS['auv'].claims()\n"
+        "import empc_cli.studies.auv.tables, empc_cli.studies.pbr.run\n"
+    )
+    found = imported_after(auv_run(str(tmp_path)), then)
+    assert {"matplotlib", "pandas", "numba"} <= set(found), found
