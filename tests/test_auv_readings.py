@@ -214,17 +214,17 @@ def test_time_below_vertical_does_not_count_level_flight_after_a_loop(spec):
 
 def test_every_reading_has_its_runs_and_the_spec_reading_is_one_of_them():
     from empc_cli.core.runner import EXPERIMENTS, resolve_config
-    from empc_cli.studies.auv import run
+    from empc_cli.studies.auv import cases
     from empc_cli.studies.auv.claims import CLAIMS
 
     exp = EXPERIMENTS["auv"]
     mpc = resolve_config("auv", {})["mpc"]
-    assert (mpc["terminal_weight"], mpc["input_matrix"], mpc["horizon"]) in run.READINGS
-    assert len(run.READINGS) == 12 and len(set(run.READINGS)) == 12
+    assert (mpc["terminal_weight"], mpc["input_matrix"], mpc["horizon"]) in cases.READINGS
+    assert len(cases.READINGS) == 12 and len(set(cases.READINGS)) == 12
     for claim in CLAIMS:  # every claim's every case has a run under every reading
-        for reading in run.READINGS:
+        for reading in cases.READINGS:
             for case in claim.cases:
-                config = resolve_config("auv", exp.cases[run.reading_case(case, reading)])
+                config = resolve_config("auv", exp.cases[cases.reading_case(case, reading)])
                 assert config["mpc"]["terminal_weight"] == reading[0]
                 assert config["mpc"]["horizon"] == reading[2]
                 assert config["mpc"]["controller"] == exp.cases[case]["mpc.controller"]
@@ -285,7 +285,7 @@ def test_readings_table_evaluates_each_claim_on_its_readings_runs(tmp_path, monk
 
     from empc_cli.core.runner import EXPERIMENTS, resolve_config, trace_path
     from empc_cli.core.trace import write_trace
-    from empc_cli.studies.auv import claims, run, tables
+    from empc_cli.studies.auv import cases, claims, run, tables
 
     readings = (("Q", "3.42", 20), ("dare", "3.42", 20))
     monkeypatch.setattr(tables, "READINGS", readings)
@@ -294,7 +294,7 @@ def test_readings_table_evaluates_each_claim_on_its_readings_runs(tmp_path, monk
     monkeypatch.setattr(claims, "CLAIMS", [claim])
     first = {}
     for reading in readings:
-        case = run.reading_case("C1-offset20", reading)
+        case = cases.reading_case("C1-offset20", reading)
         overrides = {**EXPERIMENTS["auv"].cases[case], "run.duration_s": 1.0}
         trace = run.run(resolve_config("auv", overrides), None)
         write_trace(trace_path(tmp_path, "auv", case), trace)

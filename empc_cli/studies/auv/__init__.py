@@ -16,7 +16,9 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     from empc_cli.claims import Claim
+    from empc_cli.core.loop import StepHook
     from empc_cli.core.runner import Experiment, FigureSpec
+    from empc_cli.core.trace import Trace
 
 NAME = "auv"
 TITLE = "AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)"
@@ -66,11 +68,11 @@ OPTIONS = (  # of 'empc run auv'
 def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
     """One case (--controller and --offset) or the thesis and C7 cases (--all; tableS3_6's
     reading runs are built by ``empc all``)."""
-    from . import run
+    from .cases import nmpc_cases, thesis_cases
 
     common = {o.key: values[o.name] for o in OPTIONS if o.key is not None}
     if values["all_cases"]:
-        cases = {**run.thesis_cases(), **run.nmpc_cases()}
+        cases = {**thesis_cases(), **nmpc_cases()}
         if values["controller"] is not None or values["offset"] is not None or values["out"]:
             raise EmpcError(
                 f"--all runs the {len(cases)} registered cases: drop --controller, --offset, --out"
@@ -82,31 +84,50 @@ def run_cases(values: dict[str, Any], exp: Experiment) -> list[dict[str, Any]]:
 
 
 def experiment() -> Experiment:
-    """The study; its claims, tables, figures and sweep are imported when first used (a run
-    imports no plotting, no pandas: start-up, docs/performance.md)."""
+    """The study; its run, claims, tables, figures and sweep are imported when first used
+    (``empc list`` reads the cases only; a run imports no plotting, no pandas: start-up,
+    docs/performance.md)."""
     from empc_cli.core.runner import Experiment
 
-    from . import robustness, run
+    from . import cases
 
     return Experiment(
         name=NAME,
         title=TITLE,
-        run=run.run,
-        case_of=run.case_of,
-        cases={**run.thesis_cases(), **run.nmpc_cases(), **run.reading_cases()},
-        figures=run.FIGURES,
-        steps_of=run.steps_of,
+        run=_run,
+        case_of=cases.case_of,
+        cases={**cases.thesis_cases(), **cases.nmpc_cases(), **cases.reading_cases()},
+        figures=cases.FIGURES,
+        steps_of=cases.steps_of,
         figure_specs=_figure_specs,
         tables=_tables,
         claims=_claims,
         sweep_points=_sweep_points,
         sweep_figure="figS3_1",
         benchmark=_benchmark,
-        derive=robustness.derive,
-        invalid=robustness.invalid,
+        derive=_derive,
+        invalid=_invalid,
         captions=_captions,
         warm=_warm,
     )
+
+
+def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
+    from . import run
+
+    return run.run(config, hooks)
+
+
+def _derive(config: dict[str, Any]) -> dict[str, Any]:
+    from . import robustness
+
+    return robustness.derive(config)
+
+
+def _invalid(config: dict[str, Any]) -> str:
+    from . import robustness
+
+    return robustness.invalid(config)
 
 
 def _tables(results: Path, out: Path) -> list[Path]:
@@ -137,8 +158,9 @@ def _warm() -> None:
     from empc_cli.core.runner import resolve_config
 
     from . import model_casadi, run
+    from .cases import nmpc_cases, thesis_cases
 
-    cases = {**run.thesis_cases(), **run.nmpc_cases()}
+    cases = {**thesis_cases(), **nmpc_cases()}
     model_casadi.COMPILE_MISSING = True
     try:
         for case in (cases["C3-offset20"], cases["C5-offset20"], cases["C7-offset20"]):
@@ -150,10 +172,11 @@ def _warm() -> None:
 def _captions() -> dict[str, str]:
     """Figs 3.2-3.33, one pair per thesis case: what each shows."""
     from . import captions as static
-    from . import figures, run
+    from . import figures
+    from .cases import FIGURES
 
     captions = dict(static.CAPTIONS)
-    for case, ids in run.FIGURES.items():
+    for case, ids in FIGURES.items():
         controller, offset = case.split("-offset")
         weight = figures.CONTROLLERS[controller]
         what = f"{controller} ({weight}), {offset} m above the target altitude"
@@ -180,11 +203,12 @@ def _figure_specs() -> dict[str, FigureSpec]:
     from empc_cli.core.runner import FigureSpec
     from empc_cli.report import diagrams
 
-    from . import figures, run
+    from . import figures
+    from .cases import FIGURES
     from .tables import NMPC_COMPARISON
 
     specs = {"fig3_01": FigureSpec("fig3_01", "", (), diagrams.draw_auv_frames)}
-    for case, ids in run.FIGURES.items():
+    for case, ids in FIGURES.items():
         state_id, io_id = ids[0], ids[1]
         specs[state_id] = FigureSpec(
             state_id, NAME, (case,), partial(figures.draw_state, fig_id=state_id)

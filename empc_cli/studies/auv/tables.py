@@ -13,7 +13,7 @@ from empc_cli.core.trace import read_trace
 from empc_cli.report.tables import from_rows, from_traces
 
 from . import figures
-from .run import (
+from .cases import (
     READING_HORIZONS,
     READINGS,
     THESIS_OFFSETS_M,
@@ -107,7 +107,7 @@ def write(results: Path, out: Path) -> list[Path]:
 def readings_table(results: Path, out: Path, note: str) -> list[Path]:
     """tableS3_6 (CSV, Markdown) and ``tables/tableS3_6.readings.json`` ({claim id: the
     readings under which it holds}, the ledger's ``readings``); nothing while any run of
-    ``run.reading_cases`` is missing."""
+    ``cases.reading_cases`` is missing."""
     from empc_cli.report.tables import write_table
 
     from .claims import CLAIMS
