@@ -31,12 +31,14 @@ def measure(seed: int) -> dict[str, object]:
     """Fastest (wall, process) seconds of one run of every registered pe-mpc case."""
     import empc_cli
     import empc_cli.api as api
-    from empc_cli.studies.pe_mpc.scenarios import CASES
+    from empc_cli.core.runner import EXPERIMENTS
 
-    for case in CASES:
+    cases = EXPERIMENTS["pe-mpc"].cases  # the registry's: in an old checkout too
+
+    for case in cases:
         api.run("pe-mpc", case, seed=seed)  # warm-up: imports, caches, first calls
     out: dict[str, object] = {"src": str(Path(empc_cli.__file__).parents[1])}
-    for case in CASES:
+    for case in cases:
         best = (float("inf"), float("inf"))
         for _ in range(REPEAT):
             w0, p0 = time.perf_counter(), time.process_time()

@@ -17,11 +17,6 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import pandas as pd
-from pandas.api.types import is_string_dtype
-from rich.progress import Progress
-from tables import NaturalNameWarning
-
 from empc_cli.core.config import config_sha256, load_spec, spec_path
 from empc_cli.core.engine import Engine, Task, run_cost, run_jobs
 from empc_cli.core.files import atomic_write, locked
@@ -30,8 +25,10 @@ from empc_cli.core.runner import EXPERIMENTS, Job, Outcome, experiment, resolve_
 from empc_cli.core.schema import validate_overrides
 from empc_cli.errors import EmpcError, note
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # pandas and PyTables (~0.5 s to import) only where a table is read or written
+    import pandas as pd
     from distributed import Future
+    from rich.progress import Progress
 
 
 def check_size(lengths: list[int], max_runs: int) -> int:
@@ -217,6 +214,8 @@ def metric_columns(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def _read_rows(path: Path) -> pd.DataFrame:
+    import pandas as pd
+
     try:
         return pd.read_hdf(path, TABLE_KEY)
     except (OSError, KeyError, ValueError, RuntimeError) as exc:
@@ -224,6 +223,8 @@ def _read_rows(path: Path) -> pd.DataFrame:
 
 
 def _row_count(path: Path) -> int:
+    import pandas as pd
+
     try:
         with pd.HDFStore(path, mode="r") as store:
             return int(store.get_storer(TABLE_KEY).nrows)
@@ -276,6 +277,8 @@ class _TableWriter:
         columns: grid keys and fixed columns first, metrics sorted)."""
         if not self.rows:
             return
+        import pandas as pd
+
         frame = pd.DataFrame(self.rows)
         with locked(self.path):
             old = [_read_rows(self.path)] if self.path.exists() else []
@@ -296,6 +299,10 @@ class _TableWriter:
     def _image(frame: pd.DataFrame) -> bytes:
         """The table as the bytes of an HDF5 file built in memory. Text columns (object or
         pandas string dtype) get a fixed width: 64 characters, the error ``ERROR_CHARS``."""
+        import pandas as pd
+        from pandas.api.types import is_string_dtype
+        from tables import NaturalNameWarning
+
         text = [c for c in frame if frame[c].dtype == object or is_string_dtype(frame[c])]
         for col in text:
             frame[col] = frame[col].fillna("").astype(str)
