@@ -1,8 +1,10 @@
 """Start-up of the command: python benchmarks/bench_startup.py [--old DIR] [--rounds N] [--only X]
 
 Each command is timed as a user starts it: a fresh ``python -m empc_cli ...`` process, from a
-temporary folder outside the checkouts with the checkout on ``PYTHONPATH``; wall time, and
-the process time (user + system) of the child. The commands (``X``: what ``--only`` picks,
+temporary folder outside the checkouts with the checkout on ``PYTHONPATH`` and its bytecode
+cached there (after one untimed warm-up process per command, as an installed package has its
+.pyc files; nothing is written into a checkout); wall time, and the process time (user +
+system) of the child. The commands (``X``: what ``--only`` picks,
 repeatable):
 
 - ``run-auv``: ``empc run auv --controller C4 --offset 100`` into a fresh results folder
@@ -47,13 +49,23 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def environment(root: Path, outside: Path) -> dict[str, str]:
+    """The process environment for checkout ``root``: it first on ``PYTHONPATH``, and its
+    bytecode cached under ``outside`` (``PYTHONPYCACHEPREFIX``, one folder per checkout;
+    ``PYTHONDONTWRITEBYTECODE`` dropped): as an installed package, with its .pyc files, and
+    nothing written into either checkout."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    prefix = outside / "pycache" / root.as_posix().strip("/").replace("/", "_")
+    return {**env, "PYTHONPATH": str(root), "PYTHONPYCACHEPREFIX": str(prefix)}
+
+
 def time_command(root: Path, name: str, outside: Path) -> tuple[float, float]:
     """(wall, process) seconds of one fresh process of command ``name`` from checkout
     ``root``; a run writes into a new results folder under ``outside``."""
     argv = list(COMMANDS[name])
     if argv[0] == "run":
         argv += ["--results", tempfile.mkdtemp(prefix="results-", dir=outside)]
-    env = {**os.environ, "PYTHONPATH": str(root)}
+    env = environment(root, outside)
     cpu, start = _children_cpu(), time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-m", "empc_cli", *argv],
@@ -72,7 +84,7 @@ def time_command(root: Path, name: str, outside: Path) -> tuple[float, float]:
 def check_source(root: Path, outside: Path) -> None:
     """The checkout ``root`` is the empc that a process started like the timed ones imports."""
     code = "import empc_cli; print(empc_cli.__file__)"
-    env = {**os.environ, "PYTHONPATH": str(root)}
+    env = environment(root, outside)
     where = subprocess.run(
         [sys.executable, "-c", code], cwd=outside, env=env, capture_output=True, text=True
     ).stdout.strip()
@@ -100,6 +112,8 @@ def main() -> None:
         outside = Path(folder)
         for root in trees.values():
             check_source(root, outside)
+            for name in only:  # warm-up, not timed: the bytecode cache filled
+                time_command(root, name, outside)
         for _ in range(rounds):
             for name in only:
                 for tag, root in trees.items():

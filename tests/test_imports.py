@@ -39,12 +39,12 @@ def auv_run(results: str) -> list[str]:
 
 
 def test_auv_run_imports_no_plotting_pandas_or_numba(tmp_path):
-    # C4 with its EKF: the controller (scipy.linalg, DAQP) and CasADi, nothing of the figures,
-    # tables, sweeps or the chapter 5 kernels
+    # C4 with its EKF: the controller (DAQP) and CasADi, nothing of the figures, tables,
+    # sweeps or the chapter 5 kernels
     found = imported_after(auv_run(str(tmp_path)))
     assert (tmp_path / "traces" / "auv" / "C4-offset100.h5").is_file()
-    assert not set(found) & set(NOT_FOR_A_RUN), found
-    assert {"scipy", "casadi", "daqp"} <= set(found)  # what the run does need
+    assert not set(found) & {*NOT_FOR_A_RUN, "scipy"}, found  # C4 (LTV, S = Q): no scipy
+    assert {"casadi", "daqp"} <= set(found)  # what the run does need
 
 
 def test_list_imports_no_solver_plotting_pandas_or_numba():

@@ -37,12 +37,12 @@ import clarabel
 import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import sparse
 
 from empc_cli.control.status import Status
 
 if TYPE_CHECKING:  # cvxpy (~1.1-1.8 s to import) only for the reference formulation
     import cvxpy as cp
+    from scipy import sparse  # (~0.15 s, scipy's array API layer) only for Clarabel's data
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intc]
@@ -181,6 +181,8 @@ def _solve_daqp(
 
 def _upper_csc(H: FloatArray) -> sparse.csc_matrix:
     """Dense upper triangle of ``H`` in CSC form (Clarabel reads only the upper triangle)."""
+    from scipy import sparse
+
     nu = H.shape[0]
     col, row = np.tril_indices(nu)  # row-major over H.T's lower triangle = H's columns
     indptr = np.concatenate(([0], np.cumsum(np.arange(1, nu + 1))))
@@ -189,6 +191,8 @@ def _upper_csc(H: FloatArray) -> sparse.csc_matrix:
 
 def _box_rows(nu: int) -> sparse.csc_matrix:
     """``[I; -I]`` in CSC form: ``[I; -I] U + s = [ub; -lb]``, ``s >= 0``."""
+    from scipy import sparse
+
     data = np.tile([1.0, -1.0], nu)
     indices = np.column_stack((np.arange(nu), np.arange(nu) + nu)).ravel()
     return sparse.csc_matrix((data, indices, np.arange(0, 2 * nu + 1, 2)), shape=(2 * nu, nu))

@@ -83,7 +83,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import block_diag, solve_discrete_are
 
 from empc_cli.control.condensed import (
     CondensedQP,
@@ -240,6 +239,8 @@ def terminal_weight(p: auv.AuvParams, s: MpcSettings) -> Array:
     R = R_c, x_f block 0."""
     if s.terminal_weight == "Q":
         return stage_weight(s)
+    from scipy.linalg import solve_discrete_are  # ~0.15 s to import: only for this reading
+
     x_trim, beta_trim = auv.trim(p)
     lti = affine_at(x_trim, beta_trim, p, s.sample_time_s, 1)
     sub = slice(0, N_PRED - 1)  # w, q, theta, kappa
@@ -288,6 +289,8 @@ class _LtiData:
     2 Gamma' Qhat Gamma (3.43)."""
 
     def __init__(self, model: AffineModel, Q: Array, S: Array, s: MpcSettings) -> None:
+        from scipy.linalg import block_diag  # ~0.15 s to import: the LTI controllers only
+
         Np = s.horizon
         self.prediction: Prediction = prediction_matrices(model.A, model.B, model.c)
         if s.input_matrix == "3.44":  # Bhat (3.44) = Bhat (3.42) T
