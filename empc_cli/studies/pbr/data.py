@@ -31,16 +31,18 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from empc_cli.core.files import DATA_MAX, atomic_write, read_text
 from empc_cli.core.schema import STEPS_MAX
 from empc_cli.errors import EmpcError, note
 
 from . import model
+
+if TYPE_CHECKING:  # pandas (~0.3 s to import) only where a CSV is read or written
+    import pandas as pd
 
 REQUIRED = ("time_h", "F_in_l_per_h", "TIC_mol_per_l")
 INPUT_COLUMNS = ("F_in_l_per_h", "I_in_uE_m2_s", "pH", "PCO2_atm")  # order of u
@@ -112,6 +114,8 @@ def surrogate(config: dict[str, Any], seed: int) -> PbrData:
 
 def write_csv(data: PbrData, path: Path) -> Path:
     """The data set in the CSV format of this module (one row per grid step)."""
+    import pandas as pd
+
     frame = pd.DataFrame({"time_h": data.t, **dict(zip(INPUT_COLUMNS, data.u.T, strict=True))})
     frame["TIC_mol_per_l"] = data.tic
     X = np.full(data.t.size, np.nan)
@@ -145,6 +149,8 @@ LIMITS = {
 def _read_cells(path: Path, notes: list[str]) -> pd.DataFrame:
     """The CSV as numbers: an empty cell is NaN (no sample); any other cell must be a finite
     number (``nan``/``inf`` text is an error); no duplicated column; the last line complete."""
+    import pandas as pd
+
     text = read_text(Path(path), "data file", DATA_MAX)
     lines = text.splitlines()
     if not lines:
