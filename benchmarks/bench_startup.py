@@ -14,6 +14,10 @@ repeatable):
 - ``run-pbr``: ``empc run pbr --mode batch --filter ukf`` (a fresh results folder; numba
   kernels compiled ahead, ``empc warm`` in each checkout)
 - ``run-pe-mpc``: ``empc run pe-mpc --model fir --scenario regulation`` (a fresh folder)
+- ``floor-run-auv``: ``python -c "import ..."`` of the libraries a C4 run imports (numpy with
+  ``numpy.ma`` and ``numpy.random``, h5py, CasADi, DAQP, Clarabel, ``importlib.metadata``,
+  typer with the pydantic it imports for the options, rich's progress bar): what a run costs
+  before empc's own modules and the run itself (the same in both checkouts)
 
 Without ``--old``: this checkout, ``--rounds`` rounds (default 10), the medians. ``--old DIR``
 (an older checkout, e.g. ``git worktree add --detach ../empc-before <tag>``): in every round
@@ -42,6 +46,10 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "run-pbr": ("run", "pbr", "--mode", "batch", "--filter", "ukf"),
     "run-pe-mpc": ("run", "pe-mpc", "--model", "fir", "--scenario", "regulation"),
 }
+FLOORS = {  # python -c CODE
+    "floor-run-auv": "import numpy, numpy.ma, numpy.random, h5py, casadi, daqp, clarabel, "
+    "importlib.metadata, typer, typer._adapters, rich.progress",
+}
 
 
 def _children_cpu() -> float:
@@ -60,15 +68,18 @@ def environment(root: Path, outside: Path) -> dict[str, str]:
 
 
 def time_command(root: Path, name: str, outside: Path) -> tuple[float, float]:
-    """(wall, process) seconds of one fresh process of command ``name`` from checkout
-    ``root``; a run writes into a new results folder under ``outside``."""
-    argv = list(COMMANDS[name])
-    if argv[0] == "run":
-        argv += ["--results", tempfile.mkdtemp(prefix="results-", dir=outside)]
+    """(wall, process) seconds of one fresh process of command ``name`` (or floor) from
+    checkout ``root``; a run writes into a new results folder under ``outside``."""
+    if name in FLOORS:
+        argv = ["-c", FLOORS[name]]
+    else:
+        argv = ["-m", "empc_cli", *COMMANDS[name]]
+        if COMMANDS[name][0] == "run":
+            argv += ["--results", tempfile.mkdtemp(prefix="results-", dir=outside)]
     env = environment(root, outside)
     cpu, start = _children_cpu(), time.perf_counter()
     done = subprocess.run(
-        [sys.executable, "-m", "empc_cli", *argv],
+        [sys.executable, *argv],
         cwd=outside,
         env=env,
         stdout=subprocess.DEVNULL,
@@ -77,7 +88,7 @@ def time_command(root: Path, name: str, outside: Path) -> tuple[float, float]:
     )
     wall = time.perf_counter() - start
     if done.returncode != 0:
-        raise SystemExit(f"{root}: empc {' '.join(argv)} failed: {done.stderr.strip()}")
+        raise SystemExit(f"{root}: python {' '.join(argv)} failed: {done.stderr.strip()}")
     return wall, _children_cpu() - cpu
 
 
@@ -99,10 +110,11 @@ def main() -> None:
         return args[args.index(name) + 1] if name in args else default
 
     rounds = int(option("--rounds", "10"))
-    only = [args[i + 1] for i, a in enumerate(args) if a == "--only"] or list(COMMANDS)
-    unknown = [n for n in only if n not in COMMANDS]
+    names = [*COMMANDS, *FLOORS]
+    only = [args[i + 1] for i, a in enumerate(args) if a == "--only"] or names
+    unknown = [n for n in only if n not in names]
     if unknown:
-        raise SystemExit(f"unknown command {unknown[0]!r} (choose from {', '.join(COMMANDS)})")
+        raise SystemExit(f"unknown command {unknown[0]!r} (choose from {', '.join(names)})")
     old = option("--old", None)
     trees = {"new": NEW} if old is None else {"old": Path(old).resolve(), "new": NEW}
     times: dict[tuple[str, str], list[tuple[float, float]]] = {
@@ -121,18 +133,18 @@ def main() -> None:
     print(f"{rounds} rounds, fresh processes; " + ", ".join(f"{t}: {r}" for t, r in trees.items()))
     print("median wall and process (user + system) seconds; x = median of the per-round old/new")
     if old is None:
-        print(f"{'command':12s} {'wall s':>7s} {'cpu s':>7s}")
+        print(f"{'command':14s} {'wall s':>7s} {'cpu s':>7s}")
         for name in only:
             wall, cpu = (statistics.median(t[i] for t in times["new", name]) for i in (0, 1))
-            print(f"{name:12s} {wall:7.3f} {cpu:7.3f}")
+            print(f"{name:14s} {wall:7.3f} {cpu:7.3f}")
         return
-    print(f"{'command':12s} {'old wall':>8s} {'new wall':>8s} {'x':>6s} {'old cpu':>8s} "
+    print(f"{'command':14s} {'old wall':>8s} {'new wall':>8s} {'x':>6s} {'old cpu':>8s} "
           f"{'new cpu':>8s} {'x':>6s}")  # fmt: skip
     for name in only:
         o, n = times["old", name], times["new", name]
         med = [statistics.median(t[i] for t in v) for v in (o, n) for i in (0, 1)]
         ratio = [statistics.median(a[i] / b[i] for a, b in zip(o, n, strict=True)) for i in (0, 1)]
-        print(f"{name:12s} {med[0]:8.3f} {med[2]:8.3f} {ratio[0]:6.2f} {med[1]:8.3f} "
+        print(f"{name:14s} {med[0]:8.3f} {med[2]:8.3f} {ratio[0]:6.2f} {med[1]:8.3f} "
               f"{med[3]:8.3f} {ratio[1]:6.2f}")  # fmt: skip
 
 
