@@ -13,7 +13,9 @@ without a C compiler (or libmvec) the build warns and goes on, and the callers f
 - ``empc_cli.control._condense``: the condensed QP of affine models with one input by the
   backward recursion (the AUV's C3-C7); fallback: the all-CasADi condensed QP of
   ``studies/auv/model_casadi.py``. Also cond(H) of a stack of symmetric matrices (the two
-  extreme eigenvalues only); fallback: numpy's batched ``eigvalsh``.
+  extreme eigenvalues only); fallback: numpy's batched ``eigvalsh``. And the box-QP solve of
+  ``control.qp.DaqpBoxQP`` by DAQP's own C functions (found in the installed daqp extension
+  at run time: nothing to link); fallback: its Python path around ``daqp.solve``.
 """
 
 from setuptools import Extension, find_packages, setup

@@ -11,6 +11,7 @@ from empc_cli.control.qp import (
     CvxpyDppBoxQP,
     DaqpBoxQP,
     Status,
+    daqp_kernel,
     solve_box_qp,
     solve_box_qp_cvxpy,
 )
@@ -234,3 +235,70 @@ def test_daqp_box_qp_recovers_after_a_failure(ltv_qp):
         np.testing.assert_allclose(res.u, solve_box_qp(qp.H, qp.g, qp.lb, qp.ub).u, atol=1e-12)
     with pytest.raises(ValueError, match="need H"):
         solver.solve(qp.H[:2, :2], qp.g[:2])
+
+
+def _same_result(a, b) -> bool:
+    """Bitwise the same QPResult (NaN equal to NaN)."""
+    both_none = a.active is None and b.active is None
+    return (
+        a.status == b.status
+        and a.iterations == b.iterations
+        and np.array_equal(a.u, b.u, equal_nan=True)
+        and (a.obj == b.obj or (np.isnan(a.obj) and np.isnan(b.obj)))
+        and (both_none or np.array_equal(a.active, b.active))
+    )
+
+
+@pytest.mark.skipif(not daqp_kernel(), reason="DaqpBoxQP's C kernel not built or another daqp")
+def test_daqp_box_qp_kernel_is_the_python_path_bitwise(ltv_qp):
+    """The C kernel of DaqpBoxQP (DAQP's C functions called directly) gives bitwise the
+    results of its Python path (daqp.solve / daqp.Model) on one sequence of calls: new H,
+    repeated H (the workspace), warm starts right and wrong, a non-convex H, NaN data, an
+    infeasible warm-started box (the cold retry's iterations), and the recovery after them."""
+    _, qp = ltv_qp
+    nu = qp.g.size
+    cold = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    wrong = np.where(cold.active == 1, 3, 1).astype(np.intc)
+    nan_g = qp.g.copy()
+    nan_g[2] = np.nan
+    H2 = qp.H + np.eye(nu)
+    calls = [
+        (qp.H, qp.g, None),
+        (qp.H.copy(), 0.5 * qp.g, None),  # equal by value: the workspace
+        (qp.H, qp.g, cold.active),
+        (qp.H, 0.7 * qp.g, wrong),
+        (H2, qp.g, cold.active),  # a new H
+        (H2, qp.g, wrong),
+        (-np.eye(nu), qp.g, None),  # non-convex: SOLVER_ERROR
+        (-np.eye(nu), qp.g, cold.active),  # again (the workspace path), warm
+        (qp.H, nan_g, None),
+        (np.full((nu, nu), np.inf), qp.g, None),
+        (qp.H, qp.g, None),
+        (qp.H, qp.g, cold.active),
+    ]
+    kernel, python = DaqpBoxQP(qp.lb, qp.ub), DaqpBoxQP(qp.lb, qp.ub)
+    python._state = None  # the Python path
+    for k, (H, g, active) in enumerate(calls):
+        a, b = kernel.solve(H, g, active), python.solve(H, g, active)
+        assert _same_result(a, b), f"call {k}: {a} != {b}"
+    assert not kernel.solve(qp.H, nan_g).ok
+    lb, ub = qp.lb.copy(), qp.ub.copy()
+    lb[1], ub[1] = 1.0, -1.0  # lb > ub: infeasible, warm started, then cold
+    kernel, python = DaqpBoxQP(lb, ub), DaqpBoxQP(lb, ub)
+    python._state = None
+    for active in (None, cold.active, cold.active):
+        a, b = kernel.solve(qp.H, qp.g, active), python.solve(qp.H, qp.g, active)
+        assert a.status == Status.INFEASIBLE and _same_result(a, b)
+
+
+@pytest.mark.skipif(not daqp_kernel(), reason="DaqpBoxQP's C kernel not built or another daqp")
+def test_daqp_box_qp_kernel_takes_any_layout(ltv_qp):
+    """A Fortran-ordered H, a strided g and an int64 warm start are copied, not misread."""
+    _, qp = ltv_qp
+    reference = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    strided_g = np.repeat(qp.g, 2)[::2]
+    res = DaqpBoxQP(qp.lb, qp.ub).solve(np.asfortranarray(qp.H), strided_g)
+    assert _same_result(res, reference)
+    warm = reference.active.astype(np.int64)
+    res = DaqpBoxQP(qp.lb, qp.ub).solve(qp.H, qp.g, warm)
+    assert res.ok and np.array_equal(res.active, reference.active)

@@ -20,7 +20,9 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <dlfcn.h>
 #include <float.h>
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
@@ -396,11 +398,307 @@ done:
     return result;
 }
 
+
+/* ---- The box QP of control.qp.DaqpBoxQP, by DAQP's own C functions ----
+ * The daqp Python package (a Cython module) wraps a C library whose functions its shared
+ * object exports; daqp_bind finds them there (dlopen of that already loaded object) so that
+ * one call here does what DaqpBoxQP.solve's Python code did around daqp.solve and
+ * daqp.Model: the same DAQP calls on the same data (so the same u, multipliers, exit flags
+ * and iterations, bitwise), and the bookkeeping in C: the finiteness checks, "is H the
+ * previous call's H", the warm start, the cold retry, the clip into the box and the optimal
+ * active set. The three structs below declare the layout of DAQP 0.11's problem and result
+ * (its types.h and api.h); control.qp binds them only to that version (anything else keeps
+ * the Python path). The settings are DAQP's defaults, filled by daqp_default_settings into an
+ * opaque buffer; the workspace of the repeated-H path is an opaque zeroed buffer (328 bytes
+ * in 0.11) set up and freed only by DAQP's functions. */
+typedef struct { /* DAQPProblem */
+    int n, m, ms;
+    double *H, *f, *A, *bupper, *blower;
+    int *sense, *break_points;
+    int nh, problem_type;
+} daqp_problem;
+
+typedef struct { /* DAQPResult */
+    double *x, *lam, fval, soft_slack;
+    int exitflag, iter, nodes;
+    double solve_time, setup_time;
+} daqp_result;
+
+typedef void (*quadprog_fn)(daqp_result *, daqp_problem *, void *);
+typedef void (*settings_fn)(void *);
+typedef int (*setup_fn)(daqp_problem *, void *, double *, int);
+typedef int (*update_fn)(int, void *, daqp_problem *);
+typedef void (*solve_fn)(daqp_result *, void *);
+typedef void (*free_fn)(void *);
+
+static struct {
+    quadprog_fn quadprog;
+    settings_fn default_settings, allocate_settings;
+    setup_fn setup;
+    update_fn update;
+    solve_fn solve;
+    free_fn free_workspace, free_ldp;
+} daqp_api;
+
+#define DAQP_WORK_BYTES 4096 /* >= sizeof(DAQPWorkspace), 328 in daqp 0.11 */
+#define DAQP_UPDATE_V_SENSE (4 | 16) /* DAQP_UPDATE_v | DAQP_UPDATE_sense */
+
+/* daqp_bind(path): find DAQP's functions in the loaded daqp extension at path */
+static PyObject *daqp_bind(PyObject *self, PyObject *args) {
+    const char *path;
+    if (!PyArg_ParseTuple(args, "s", &path))
+        return NULL;
+    void *lib = dlopen(path, RTLD_NOW | RTLD_NOLOAD);
+    if (lib == NULL)
+        lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (lib == NULL) {
+        PyErr_Format(PyExc_ImportError, "daqp_bind: %s", dlerror());
+        return NULL;
+    }
+    void *f[8];
+    const char *names[8] = {"daqp_quadprog",   "daqp_default_settings", "allocate_daqp_settings",
+                            "setup_daqp_main", "daqp_update_ldp",       "daqp_solve",
+                            "free_daqp_workspace", "free_daqp_ldp"};
+    for (int i = 0; i < 8; i++)
+        if ((f[i] = dlsym(lib, names[i])) == NULL) {
+            PyErr_Format(PyExc_ImportError, "daqp_bind: no %s in %s", names[i], path);
+            return NULL;
+        }
+    daqp_api.quadprog = (quadprog_fn)f[0];
+    daqp_api.default_settings = (settings_fn)f[1];
+    daqp_api.allocate_settings = (settings_fn)f[2];
+    daqp_api.setup = (setup_fn)f[3];
+    daqp_api.update = (update_fn)f[4];
+    daqp_api.solve = (solve_fn)f[5];
+    daqp_api.free_workspace = (free_fn)f[6];
+    daqp_api.free_ldp = (free_fn)f[7];
+    return Py_NewRef(Py_None);
+}
+
+typedef struct {
+    Py_ssize_t nu;
+    int bounds_nan, has_H, has_work;
+    double *H, *lb, *ub, *f, *lam; /* H: the previous call's; f: this call's g */
+    int *sense;
+    daqp_problem qp;                       /* the workspace's problem (repeated H) */
+    double settings[64];                   /* DAQP's default settings (opaque) */
+    double work[DAQP_WORK_BYTES / sizeof(double)]; /* DAQPWorkspace (opaque) */
+} box_state;
+
+static void box_free_work(box_state *s) {
+    if (s->has_work) { /* as daqp.Model's dealloc */
+        daqp_api.free_workspace(s->work);
+        daqp_api.free_ldp(s->work);
+        s->has_work = 0;
+    }
+}
+
+static void box_destroy(PyObject *capsule) {
+    box_state *s = PyCapsule_GetPointer(capsule, "empc.daqp_box");
+    if (s == NULL)
+        return;
+    box_free_work(s);
+    PyMem_Free(s->H);
+    PyMem_Free(s);
+}
+
+/* daqp_box_new(lb, ub): the state of one DaqpBoxQP (bounds copied) as a capsule */
+static PyObject *daqp_box_new(PyObject *self, PyObject *args) {
+    Py_buffer lb, ub;
+    if (daqp_api.quadprog == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "daqp_box_new: daqp_bind first");
+        return NULL;
+    }
+    if (!PyArg_ParseTuple(args, "y*y*", &lb, &ub))
+        return NULL;
+    PyObject *capsule = NULL;
+    const Py_ssize_t nu = lb.len / (Py_ssize_t)sizeof(double);
+    if (nu < 1 || nu > INT_MAX / 8 || ub.len != lb.len) {
+        PyErr_SetString(PyExc_ValueError, "daqp_box_new: need lb and ub of one size n >= 1");
+        goto done;
+    }
+    box_state *s = PyMem_Calloc(1, sizeof(box_state));
+    double *data = PyMem_Malloc((size_t)(nu * nu + 4 * nu) * sizeof(double) +
+                                (size_t)nu * sizeof(int));
+    if (s == NULL || data == NULL) {
+        PyMem_Free(s);
+        PyMem_Free(data);
+        PyErr_NoMemory();
+        goto done;
+    }
+    s->nu = nu;
+    s->H = data;
+    s->lb = data + nu * nu;
+    s->ub = s->lb + nu;
+    s->f = s->ub + nu;
+    s->lam = s->f + nu;
+    s->sense = (int *)(s->lam + nu);
+    memcpy(s->lb, lb.buf, (size_t)lb.len);
+    memcpy(s->ub, ub.buf, (size_t)ub.len);
+    for (Py_ssize_t i = 0; i < nu; i++)
+        s->bounds_nan |= isnan(s->lb[i]) || isnan(s->ub[i]);
+    daqp_api.default_settings(s->settings);
+    capsule = PyCapsule_New(s, "empc.daqp_box", box_destroy);
+    if (capsule == NULL) {
+        PyMem_Free(data);
+        PyMem_Free(s);
+    }
+done:
+    PyBuffer_Release(&lb);
+    PyBuffer_Release(&ub);
+    return capsule;
+}
+
+/* the sum in order: finite only if every entry is (or NaN, inf - inf; an overflow too) */
+static inline double total(const double *a, Py_ssize_t n) {
+    double s = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++)
+        s += a[i];
+    return s;
+}
+
+/* one DAQP solve from the sense flags in s->sense (0, or the warm start's 1 / 3), g in s->f:
+ * daqp_quadprog for a new H (what daqp.solve calls), else the workspace set up for H once
+ * and updated with g and sense (what daqp.Model.setup / update / solve call). The exit
+ * flag; iterations added to *iterations. */
+static int box_daqp(box_state *s, int same, double *u, int *iterations) {
+    const int nu = (int)s->nu;
+    daqp_result res = {u, s->lam, 0.0, 0.0, 0, 0, 0, 0.0, 0.0};
+    if (!same) {
+        daqp_problem qp = {nu, nu, nu, s->H, s->f, NULL, s->ub, s->lb, s->sense, NULL, 0, 0};
+        daqp_api.quadprog(&res, &qp, s->settings);
+        *iterations += res.iter;
+        return res.exitflag;
+    }
+    int flag;
+    if (!s->has_work) {
+        memset(s->work, 0, sizeof(s->work));
+        daqp_api.allocate_settings(s->work);
+        s->qp = (daqp_problem){nu, nu, nu, s->H, s->f, NULL, s->ub, s->lb, s->sense, NULL, 0, 0};
+        double setup_time = 0.0;
+        s->has_work = 1;
+        flag = daqp_api.setup(&s->qp, s->work, &setup_time, 0);
+        if (flag < 0) /* as daqp.Model.setup after a failed setup_daqp */
+            daqp_api.allocate_settings(s->work);
+    } else
+        flag = daqp_api.update(DAQP_UPDATE_V_SENSE, s->work, &s->qp);
+    if (flag < 0) { /* setup or update failed: no workspace kept */
+        box_free_work(s);
+        return flag;
+    }
+    daqp_api.solve(&res, s->work);
+    *iterations += res.iter;
+    return res.exitflag;
+}
+
+/* DAQP exit flags (daqp constants.h) as control.status.Status: 1 optimal (0), 2 soft
+ * optimum, -2 cycling, -4 iteration limit (1 inaccurate), -1 infeasible (2), else 3 */
+static int box_status(int exitflag) {
+    switch (exitflag) {
+    case 1:
+        return 0;
+    case 2:
+    case -2:
+    case -4:
+        return 1;
+    case -1:
+        return 2;
+    default:
+        return 3;
+    }
+}
+
+/* a C-contiguous buffer of one element type ("d" float64, "i" intc), else ValueError */
+static int typed_buffer(PyObject *obj, Py_buffer *view, const char *format) {
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    if (view->format == NULL || strcmp(view->format, format) != 0) {
+        PyBuffer_Release(view);
+        view->obj = NULL;
+        PyErr_Format(PyExc_ValueError, "daqp_box: need %s arrays", format);
+        return -1;
+    }
+    return 0;
+}
+
+/* daqp_box(state, H, g, warm, u, active) -> (status, iterations): DaqpBoxQP.solve (see
+ * control/qp.py) into u (n) and active (n, intc) when the status is 0 (optimal) */
+static PyObject *daqp_box(PyObject *self, PyObject *args) {
+    PyObject *capsule, *H_obj, *g_obj, *warm_obj;
+    Py_buffer H = {0}, g = {0}, u, active, warm = {0};
+    if (!PyArg_ParseTuple(args, "OOOOw*w*", &capsule, &H_obj, &g_obj, &warm_obj, &u, &active))
+        return NULL;
+    PyObject *result = NULL;
+    const int has_warm = warm_obj != Py_None;
+    box_state *s = PyCapsule_GetPointer(capsule, "empc.daqp_box");
+    if (s == NULL || typed_buffer(H_obj, &H, "d") < 0 || typed_buffer(g_obj, &g, "d") < 0 ||
+        (has_warm && typed_buffer(warm_obj, &warm, "i") < 0))
+        goto done;
+    const Py_ssize_t nu = s->nu, d = (Py_ssize_t)sizeof(double);
+    if (H.len != nu * nu * d || g.len != nu * d || u.len != nu * d ||
+        active.len != nu * (Py_ssize_t)sizeof(int) ||
+        (has_warm && warm.len != nu * (Py_ssize_t)sizeof(int))) {
+        PyErr_SetString(PyExc_ValueError, "daqp_box: wrong buffer sizes");
+        goto done;
+    }
+    const double *h = H.buf, *gv = g.buf;
+    int same = s->has_H, status = 4, iterations = 0; /* 4: non-finite data */
+    for (Py_ssize_t i = 0; same && i < nu * nu; i++)
+        same = h[i] == s->H[i];
+    if (!isfinite(total(gv, nu)) || s->bounds_nan || (!same && !isfinite(total(h, nu * nu))))
+        goto finish;
+    if (!same) { /* a new H: daqp_quadprog; the workspace of the old one freed */
+        memcpy(s->H, h, (size_t)H.len);
+        s->has_H = 1;
+        box_free_work(s);
+    }
+    memcpy(s->f, gv, (size_t)g.len);
+    double *x = u.buf;
+    int exitflag;
+    Py_BEGIN_ALLOW_THREADS;
+    if (has_warm)
+        memcpy(s->sense, warm.buf, (size_t)warm.len);
+    else
+        memset(s->sense, 0, (size_t)nu * sizeof(int));
+    exitflag = box_daqp(s, same, x, &iterations);
+    if (exitflag != 1 && has_warm) { /* a warm start that did not end optimal: cold */
+        memset(s->sense, 0, (size_t)nu * sizeof(int));
+        exitflag = box_daqp(s, same, x, &iterations);
+    }
+    status = box_status(exitflag);
+    if (status == 0 && !isfinite(total(x, nu)))
+        status = 4; /* a non-finite solution */
+    if (status == 0) {
+        int *act = active.buf;
+        for (Py_ssize_t i = 0; i < nu; i++) { /* into the box; the active bounds */
+            double v = x[i] < s->lb[i] ? s->lb[i] : x[i];
+            x[i] = v > s->ub[i] ? s->ub[i] : v;
+            act[i] = s->lam[i] > 0.0 ? 1 : s->lam[i] < 0.0 ? 3 : 0;
+        }
+    }
+    Py_END_ALLOW_THREADS;
+finish:
+    result = Py_BuildValue("ii", status, iterations);
+done:
+    if (warm.obj != NULL)
+        PyBuffer_Release(&warm);
+    if (H.obj != NULL)
+        PyBuffer_Release(&H);
+    if (g.obj != NULL)
+        PyBuffer_Release(&g);
+    PyBuffer_Release(&u);
+    PyBuffer_Release(&active);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"condense", condense, METH_VARARGS,
      "The condensed QP [H; g; const] of affine models with one input, into out."},
     {"conditions", conditions, METH_VARARGS,
      "cond(H) of each symmetric matrix of a sequence of K (n, n) arrays, into out (K,)."},
+    {"daqp_bind", daqp_bind, METH_VARARGS, "Find DAQP's C functions in the daqp extension."},
+    {"daqp_box_new", daqp_box_new, METH_VARARGS, "The state of one DAQP box-QP solver."},
+    {"daqp_box", daqp_box, METH_VARARGS, "One box-QP solve (control.qp.DaqpBoxQP.solve)."},
     {NULL, NULL, 0, NULL},
 };
 

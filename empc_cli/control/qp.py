@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
@@ -41,6 +42,11 @@ from scipy import sparse
 
 from empc_cli.control.status import Status
 
+try:  # the optional C kernel of DaqpBoxQP (setup.py), if built
+    from empc_cli.control import _condense
+except ImportError:
+    _condense = None
+
 if TYPE_CHECKING:  # cvxpy (~1.1-1.8 s to import) only for the reference formulation
     import cvxpy as cp
 
@@ -49,7 +55,7 @@ IntArray = NDArray[np.intc]
 Method = Literal["daqp", "clarabel"]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: a frozen __init__ costs ~1.5 us more per solve
 class QPResult:
     """Solution ``u`` (NaN unless optimal), status, wall time of the whole call, objective."""
 
@@ -179,6 +185,26 @@ def _solve_daqp(
     return (u, *_daqp_outcome(exitflag, info))
 
 
+DAQP_KERNEL_VERSION = "0.11.0"  # the daqp whose C interface control/_condense.c declares
+
+
+@functools.cache
+def daqp_kernel() -> bool:
+    """True when :class:`DaqpBoxQP` calls DAQP's C functions from the kernel of
+    ``_condense.c``: the kernel is built and the installed daqp is version
+    :data:`DAQP_KERNEL_VERSION` (its dist-info next to its module; checked once)."""
+    folder = os.path.dirname(daqp.__file__)
+    if _condense is None or not os.path.isdir(
+        os.path.join(folder, f"daqp-{DAQP_KERNEL_VERSION}.dist-info")
+    ):
+        return False
+    try:
+        _condense.daqp_bind(daqp.__file__)
+    except ImportError:  # a daqp without these functions: the Python path
+        return False
+    return True
+
+
 def _upper_csc(H: FloatArray) -> sparse.csc_matrix:
     """Dense upper triangle of ``H`` in CSC form (Clarabel reads only the upper triangle)."""
     nu = H.shape[0]
@@ -271,12 +297,20 @@ class DaqpBoxQP:
     the bounds are checked and copied at construction, and the data are not copied or
     checked again beyond what DAQP needs. ``H`` is compared with the previous call's by value:
 
-    - a new ``H`` goes to ``daqp.solve`` (which factorises it), exactly as ``solve_box_qp``
-      does, so the result is bitwise the same;
+    - a new ``H`` goes to DAQP's one-shot solve (``daqp.solve``, which factorises it), exactly
+      as ``solve_box_qp`` does, so the result is bitwise the same;
     - an ``H`` equal to the previous one (the LTI MPC with a constant input weight) is solved
       in a ``daqp.Model`` workspace set up once for it, so DAQP factorises it once and each
       call only passes ``g`` and the warm start (DAQP's update path: agrees with
       ``daqp.solve`` to round-off, ~1e-14 in ``u``; tests/test_condensed_qp.py).
+
+    Where the C kernel ``_condense.c`` is built and the installed daqp is the version whose C
+    interface it declares (:data:`DAQP_KERNEL_VERSION`), one call of that kernel does all of
+    this: the same DAQP C functions on the same data as the daqp package's ``solve`` and
+    ``Model`` (bitwise the same result), with the checks, the cold retry, the clip and the
+    active set in C instead of Python (benchmarks/bench_qp.py: ~2.3x less wrapper time); else
+    the Python code below does it. "Not finite" is one rule on both paths: a sum of the entries
+    that is not finite (a NaN or infinite entry; entries so large that their sum overflows).
 
     ``H`` (n, n) and ``g`` (n,) must be float arrays; ``H`` is copied when it changed.
     """
@@ -287,16 +321,39 @@ class DaqpBoxQP:
             raise ValueError(f"need lb and ub of shape (n,), got {np.shape(lb)}, {np.shape(ub)}")
         self.lb, self.ub = bounds[0], bounds[1]
         self._bounds_nan = bool(np.isnan(bounds).any())
-        self._H: FloatArray | None = None  # the previous call's H
-        self._model: daqp.Model | None = None  # a workspace set up for that H
+        self._H: FloatArray | None = None  # the previous call's H (Python path)
+        self._model: daqp.Model | None = None  # a workspace set up for that H (Python path)
+        # the kernel's state: bounds, previous H, workspace (None: the Python path)
+        self._state = _condense.daqp_box_new(self.lb, self.ub) if daqp_kernel() else None
 
     def solve(self, H: FloatArray, g: FloatArray, active: IntArray | None = None) -> QPResult:
         """Solve ``min 1/2 U'HU + g'U  s.t.  lb <= U <= ub`` (QP (2.8)); never raises on
         solver failure (see :class:`Status`)."""
         t0 = time.perf_counter()
-        lb, ub, nu = self.lb, self.ub, self.lb.size
+        nu = self.lb.size
         if H.shape != (nu, nu) or g.shape != (nu,):
             raise ValueError(f"need H ({nu}, {nu}) and g ({nu},), got {H.shape} and {g.shape}")
+        if self._state is None:
+            return self._solve_python(H, g, active, t0)
+        u, optimum = np.empty(nu), np.empty(nu, dtype=np.intc)
+        try:
+            status, iterations = _condense.daqp_box(self._state, H, g, active, u, optimum)
+        except (BufferError, ValueError):  # not C-contiguous float64 (intc) arrays: copies
+            H, g = np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float)
+            active = None if active is None else np.ascontiguousarray(active, dtype=np.intc)
+            status, iterations = _condense.daqp_box(self._state, H, g, active, u, optimum)
+        if status:  # as _result: no solution, no objective, no active set
+            nan = np.full(nu, np.nan)
+            return QPResult(nan, Status(status), time.perf_counter() - t0, iterations, math.nan)
+        # the objective as _result computes it (the same BLAS calls, bitwise)
+        obj = float((0.5 * u).dot(H).dot(u)) + float(g.dot(u))
+        return QPResult(u, Status.OPTIMAL, time.perf_counter() - t0, iterations, obj, optimum)
+
+    def _solve_python(
+        self, H: FloatArray, g: FloatArray, active: IntArray | None, t0: float
+    ) -> QPResult:
+        """:meth:`solve` without the kernel (and its test oracle)."""
+        lb, ub = self.lb, self.ub
         same = self._H is not None and H[0, 0] == self._H[0, 0] and np.array_equal(H, self._H)
         finite = math.isfinite(_total(g)) and not self._bounds_nan  # as _data_finite
         if not (finite and (same or math.isfinite(_total(H)))):
