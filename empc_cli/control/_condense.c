@@ -226,10 +226,12 @@ done:
  * (tests/test_condense_kernel.py). */
 
 /* the diagonal d and the squared off-diagonal e2 of T from the symmetric a (overwritten);
- * v, w: n doubles of scratch */
+ * v, w: n doubles of scratch. symmetric: a is exactly symmetric (a_ij == a_ji bitwise; the
+ * rank-2 updates keep it so: each entry is the same two products summed), so that A22 v can
+ * be summed by columns, vectorised, with every sum in the same order as by rows. */
 static inline __attribute__((always_inline)) void
 tridiagonalize(double *restrict a, int n, double *restrict d, double *restrict e2,
-               double *restrict v, double *restrict w) {
+               double *restrict v, double *restrict w, int symmetric) {
     for (int k = 0; k < n - 1; k++) {
         double alpha = a[(k + 1) * n + k], xnorm2 = 0.0;
         for (int i = k + 2; i < n; i++)
@@ -246,13 +248,27 @@ tridiagonalize(double *restrict a, int n, double *restrict d, double *restrict e
         for (int i = k + 2; i < n; i++)
             v[i] = a[i * n + k] * scale;
         double wv = 0.0;
-        for (int i = k + 1; i < n; i++) { /* w = tau A22 v */
-            double s = 0.0;
-            for (int j = k + 1; j < n; j++)
-                s += a[i * n + j] * v[j];
-            w[i] = tau * s;
-            wv += w[i] * v[i];
-        }
+        if (symmetric) { /* w = tau A22 v by rows of A22 = its columns: each sum over j in
+                          * order as below (bitwise), the loop over i vectorised */
+            for (int i = k + 1; i < n; i++)
+                w[i] = 0.0;
+            for (int j = k + 1; j < n; j++) {
+                const double vj = v[j], *row = a + j * n;
+                for (int i = k + 1; i < n; i++)
+                    w[i] += row[i] * vj;
+            }
+            for (int i = k + 1; i < n; i++) {
+                w[i] *= tau;
+                wv += w[i] * v[i];
+            }
+        } else
+            for (int i = k + 1; i < n; i++) { /* w = tau A22 v */
+                double s = 0.0;
+                for (int j = k + 1; j < n; j++)
+                    s += a[i * n + j] * v[j];
+                w[i] = tau * s;
+                wv += w[i] * v[i];
+            }
         for (int i = k + 1; i < n; i++) /* w <- w - (tau / 2)(w'v) v */
             w[i] -= 0.5 * tau * wv * v[i];
         for (int i = k + 1; i < n; i++) /* A22 <- A22 - v w' - w v' */
@@ -340,8 +356,12 @@ static inline __attribute__((always_inline)) double condition_n(const double *re
     }
     if (total != 0.0)
         return NAN;
+    int symmetric = 1;
+    for (int i = 0; i < n && symmetric; i++)
+        for (int j = 0; j < i; j++)
+            symmetric &= m[i * n + j] == m[j * n + i];
     double lo, hi;
-    tridiagonalize(a, n, d, e2, v, w);
+    tridiagonalize(a, n, d, e2, v, w, symmetric);
     extreme_eigenvalues(d, e2, n, &lo, &hi);
     return lo > 0.0 ? hi / lo : INFINITY;
 }
