@@ -14,11 +14,29 @@ path without the per-call copies and checks of ``solve_box_qp``), cvxpy built on
 Parameters (DPP) and cvxpy rebuilt every call, their agreement with DAQP, and the ratios.
 Times are whatever the machine gives (2 cores here, shared); OPENBLAS_CORETYPE, if set, is
 printed since it can slow numpy down, and the benchmark runs as is.
+
+``python benchmarks/bench_qp.py replay [--old DIR] [--rounds 3] [--horizons 20,30,80]``: the
+QP sequences of real closed loops. The ``DaqpBoxQP.solve`` calls (H, g, warm start) of AUV
+runs of C1-C7 from 100 m at each horizon Np are recorded once (this tree), then replayed in
+rounds, old tree and this tree alternating (``--old DIR`` first on PYTHONPATH of a fresh
+process; without it this tree only): per solve the median time of one ``DaqpBoxQP`` for the
+run's box against a raw ``daqp.solve`` of the same H, g, bounds and warm start (what the
+wrapper asks DAQP for; a repeated H takes the workspace path in the wrapper, so C1 can be
+below 1), cond(H) per H by ``condensed.cond_hessians`` on the run's H list, and from one
+closed loop per case the median step time and cond(H)'s per-step share (cond_time_s over
+step_time_s + cond_time_s). Prints the medians over the rounds and the old/new ratios.
 """
 
+import argparse
+import json
 import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
@@ -140,5 +158,143 @@ def main() -> None:
     print(f"cond(H) (3.40) median: {np.median(kappas):.3g}")
 
 
+REPLAY_CONTROLLERS = ("C1", "C2", "C3", "C4", "C5", "C6", "C7")
+
+
+def record(horizons: list[int], path: Path) -> None:
+    """The DaqpBoxQP.solve calls of AUV runs (C1-C7 from 100 m, each horizon) into ``path``."""
+    from empc_cli.control import qp as qp_module
+    from empc_cli.core.runner import resolve_config
+    from empc_cli.studies.auv.run import run
+
+    calls: list[tuple] = []
+    solve = qp_module.DaqpBoxQP.solve
+
+    def recording(self: DaqpBoxQP, H: np.ndarray, g: np.ndarray, active=None) -> QPResult:
+        calls.append((H.copy(), g.copy(), None if active is None else active.copy()))
+        return solve(self, H, g, active)
+
+    qp_module.DaqpBoxQP.solve = recording
+    sequences = {}
+    try:
+        for horizon in horizons:
+            for controller in REPLAY_CONTROLLERS:
+                calls.clear()
+                config = resolve_config(
+                    "auv",
+                    {"run.offset_m": 100.0, "mpc.horizon": horizon, "mpc.controller": controller},
+                )
+                run(config)
+                box = np.full(horizon, config["mpc"]["beta_max_rad"])
+                sequences[f"{controller} Np={horizon}"] = (-box, box, list(calls))
+    finally:
+        qp_module.DaqpBoxQP.solve = solve
+    with open(path, "wb") as file:
+        pickle.dump(sequences, file)
+
+
+def _median_per_call(fn: Callable[[], object], n_calls: int, repeat: int = 5) -> float:
+    """Median over ``repeat`` passes of ``fn()`` (one pass: ``n_calls`` calls), us per call."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) / n_calls)
+    return float(np.median(times) * 1e6)
+
+
+def time_tree(path: Path) -> dict[str, dict[str, float]]:
+    """Per recorded case: the wrapper and raw DAQP per solve, cond(H) per H, and one closed
+    loop's median step and cond(H) share, with whatever empc_cli is first on the path."""
+    import daqp
+
+    from empc_cli.control.condensed import cond_hessians
+    from empc_cli.core.runner import resolve_config
+    from empc_cli.studies.auv.run import run
+
+    with open(path, "rb") as file:
+        sequences = pickle.load(file)
+    out = {}
+    for case, (lb, ub, calls) in sequences.items():
+        nu = lb.size
+        no_rows, cold = np.zeros((0, nu)), np.zeros(nu, dtype=np.intc)
+
+        def wrapper(lb=lb, ub=ub, calls=calls) -> None:
+            box = DaqpBoxQP(lb, ub)
+            for H, g, active in calls:
+                box.solve(H, g, active)
+
+        def raw(lb=lb, ub=ub, calls=calls, no_rows=no_rows, cold=cold) -> None:
+            for H, g, active in calls:
+                daqp.solve(H, g, no_rows, ub, lb, cold if active is None else active)
+
+        hessians = [H for H, _, _ in calls]
+        controller, horizon = case.split(" Np=")
+        config = resolve_config(
+            "auv",
+            {"run.offset_m": 100.0, "mpc.horizon": int(horizon), "mpc.controller": controller},
+        )
+        ctl = run(config).groups["controller"]
+        step, cond_step = np.median(ctl["step_time_s"]), np.median(ctl["cond_time_s"])
+        out[case] = {
+            "wrapper_us": _median_per_call(wrapper, len(calls)),
+            "raw_us": _median_per_call(raw, len(calls)),
+            "cond_us": _median_per_call(lambda h=hessians: cond_hessians(h), len(hessians)),
+            "step_us": float(step * 1e6),
+            "cond_share": float(cond_step / (step + cond_step)),
+        }
+    return out
+
+
+def replay(args: argparse.Namespace) -> None:
+    """Record once, then time the old and this tree in alternating rounds (module docstring)."""
+    here = Path(__file__).resolve().parents[1]
+    trees = ([("old", Path(args.old).resolve())] if args.old else []) + [("new", here)]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "sequences.pkl"
+        record([int(h) for h in args.horizons.split(",")], path)
+        rounds: dict[str, list[dict]] = {name: [] for name, _ in trees}
+        for k in range(args.rounds):
+            for name, tree in trees:
+                env = {**os.environ, "PYTHONPATH": str(tree)}
+                cmd = [sys.executable, __file__, "_time", str(path)]
+                done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+                rounds[name].append(json.loads(done.stdout.splitlines()[-1]))
+                print(f"round {k + 1}/{args.rounds}: {name} done", file=sys.stderr)
+    fields = ("wrapper_us", "raw_us", "cond_us", "step_us", "cond_share")
+    med = {
+        name: {
+            case: {f: float(np.median([r[case][f] for r in results])) for f in fields}
+            for case in results[0]
+        }
+        for name, results in rounds.items()
+    }
+    print(f"medians over {args.rounds} rounds; us per solve / per H / per step")
+    head = "| case | tree | wrapper | raw daqp.solve | wrapper/raw | cond(H) | step | cond share |"
+    print(head + ("  old/new wrapper | old/new cond |" if args.old else ""))
+    for case in med["new"]:
+        for name in med:
+            m = med[name][case]
+            line = (
+                f"| {case} | {name} | {m['wrapper_us']:.1f} | {m['raw_us']:.1f} | "
+                f"{m['wrapper_us'] / m['raw_us']:.2f} | {m['cond_us']:.1f} | {m['step_us']:.1f} "
+                f"| {m['cond_share']:.0%} |"
+            )
+            if args.old and name == "new":
+                o = med["old"][case]
+                ratios = o["wrapper_us"] / m["wrapper_us"], o["cond_us"] / m["cond_us"]
+                line += f" {ratios[0]:.2f} | {ratios[1]:.2f} |"
+            print(line)
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["_time"]:  # a worker of replay: one tree's times as JSON
+        print(json.dumps(time_tree(Path(sys.argv[2]))))
+    elif sys.argv[1:2] == ["replay"]:
+        parser = argparse.ArgumentParser(prog="bench_qp.py replay")
+        parser.add_argument("--old", help="a source tree put first on PYTHONPATH")
+        parser.add_argument("--rounds", type=int, default=3)
+        parser.add_argument("--horizons", default="20,30,80")
+        replay(parser.parse_args(sys.argv[2:]))
+    else:
+        main()

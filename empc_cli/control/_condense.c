@@ -366,6 +366,17 @@ static inline __attribute__((always_inline)) double condition_n(const double *re
     return lo > 0.0 ? hi / lo : INFINITY;
 }
 
+/* condition_n, n = 30 (the AUV's horizon) with its loops unrolled; on x86-64 Linux compiled
+ * for AVX2 too, chosen at load by the CPU (GCC's target_clones): only the elementwise loops
+ * get wider vectors (no sum is reassociated and there is no FMA: -ffp-contract=off), so the
+ * values are bitwise those of the default build */
+#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static double condition_any(const double *restrict m, int n, double *restrict work) {
+    return n == 30 ? condition_n(m, 30, work) : condition_n(m, n, work);
+}
+
 /* conditions(matrices, out): cond of each matrix of a sequence of K C-contiguous n x n float64
  * arrays (e.g. the views of one stack, or the H of every MPC step as they came), into out (K) */
 static PyObject *conditions(PyObject *self, PyObject *args) {
@@ -406,8 +417,7 @@ static PyObject *conditions(PyObject *self, PyObject *args) {
                             "conditions: need square float64 matrices, all of one size");
             goto done;
         }
-        /* n = 30: the AUV's horizon, loops unrolled */
-        cond[k] = n == 30 ? condition_n(m.buf, 30, work) : condition_n(m.buf, (int)n, work);
+        cond[k] = condition_any(m.buf, (int)n, work);
         PyBuffer_Release(&m);
     }
     result = Py_NewRef(Py_None);
