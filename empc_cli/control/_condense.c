@@ -278,50 +278,78 @@ tridiagonalize(double *restrict a, int n, double *restrict d, double *restrict e
     d[n - 1] = a[(n - 1) * n + n - 1];
 }
 
-/* One extreme eigenvalue of T (d, e2): ``which`` = 1 the smallest, n the largest, from x0 (a
- * Gershgorin bound on its side). Laguerre's iteration on p(x) = det(T - x I) = prod q_i(x),
- * the pivots q_i = d_i - x - e2_(i-1) / q_(i-1) of the Sturm count: from outside the spectrum
- * of a symmetric T it moves monotonically to the extreme eigenvalue, cubically near it.
- * G = p'/p = sum q_i'/q_i and p''/p come from the pivots' derivatives. The iterate is kept
- * in a bracket [a, b] updated by the Sturm count at every evaluation (the number of negative
- * pivots: eigenvalues below x); an iterate outside it is replaced by its midpoint. */
-static inline __attribute__((always_inline)) double
-extreme_eigenvalue(const double *restrict d, const double *restrict e2, int n, int which,
-                   double a, double b, double pivmin, double tol) {
-    double x = which == 1 ? a : b;
-    for (int it = 0; it < 128; it++) {
-        int below = 0;
-        double q = 1.0, dq = 0.0, ddq = 0.0, g = 0.0, h = 0.0;
-        for (int i = 0; i < n; i++) {
-            double c = i > 0 ? e2[i - 1] : 0.0, r = 1.0 / q;
-            double t = c * r * r; /* e2_(i-1) / q_(i-1)^2 */
-            double ddq_new = t * (ddq - 2.0 * dq * dq * r);
-            dq = -1.0 + t * dq;
-            ddq = ddq_new;
-            q = d[i] - x - c * r;
-            if (fabs(q) < pivmin)
-                q = -pivmin;
-            below += q < 0.0;
-            double ri = 1.0 / q, gi = dq * ri;
-            g += gi;               /* (log |p|)' */
-            h += gi * gi - ddq * ri; /* -(log |p|)'' */
-        }
-        if (below >= which)
-            b = x;
-        else
-            a = x;
-        double root = sqrt(fmax((n - 1) * (n * h - g * g), 0.0));
-        double denominator = g >= 0.0 ? g + root : g - root;
-        double next = x - n / denominator;
-        if (fabs(next - x) <= tol && next >= a && next <= b)
-            return next; /* converged: the step is below the eigenvalue's accuracy */
-        if (!(next > a && next < b)) /* outside the bracket (or NaN): bisect */
-            next = 0.5 * (a + b);
-        if (b - a <= tol)
-            return next;
-        x = next;
+/* The extreme eigenvalues of T (d, e2), each by Laguerre's iteration on p(x) = det(T - x I)
+ * = prod q_i(x) from a Gershgorin bound on its side: the pivots q_i = d_i - x - e2_(i-1) /
+ * q_(i-1) of the Sturm count. From outside the spectrum of a symmetric T it moves
+ * monotonically to the extreme eigenvalue, cubically near it. G = p'/p = sum q_i'/q_i and
+ * p''/p come from the pivots' derivatives. Each iterate is kept in a bracket [a, b] updated by
+ * the Sturm count at every evaluation (the number of negative pivots: eigenvalues below x);
+ * an iterate outside it is replaced by its midpoint. The two iterations run side by side
+ * (their pivot recurrences, each a chain of divisions, interleaved in one loop), each with
+ * exactly its own operations. */
+typedef struct {
+    double x, a, b, result; /* iterate, bracket, the eigenvalue once done */
+    int which, it, done;    /* 1 the smallest, n the largest; iterations so far; converged */
+} laguerre;
+
+/* the Sturm count below[s] and the sums g[s], h[s] at x[s] for each of k iterates (k = 1, 2) */
+static inline __attribute__((always_inline)) void
+pivot_sums(const double *restrict d, const double *restrict e2, int n, int k,
+           const double *restrict x, double pivmin, int *restrict below, double *restrict g,
+           double *restrict h) {
+    /* 1 / q_(i-1) (1 / q_(-1) = 1): each reciprocal computed once, for both its uses */
+    double rq[2] = {1.0, 1.0}, dq[2] = {0.0, 0.0}, ddq[2] = {0.0, 0.0};
+    for (int s = 0; s < k; s++) {
+        below[s] = 0;
+        g[s] = h[s] = 0.0;
     }
-    return x;
+    for (int i = 0; i < n; i++) {
+        double c = i > 0 ? e2[i - 1] : 0.0;
+        for (int s = 0; s < k; s++) {
+            double r = rq[s];
+            double t = c * r * r; /* e2_(i-1) / q_(i-1)^2 */
+            double ddq_new = t * (ddq[s] - 2.0 * dq[s] * dq[s] * r);
+            dq[s] = -1.0 + t * dq[s];
+            ddq[s] = ddq_new;
+            double qi = d[i] - x[s] - c * r;
+            if (fabs(qi) < pivmin)
+                qi = -pivmin;
+            below[s] += qi < 0.0;
+            double ri = 1.0 / qi, gi = dq[s] * ri;
+            rq[s] = ri;
+            g[s] += gi;                 /* (log |p|)' */
+            h[s] += gi * gi - ddq[s] * ri; /* -(log |p|)'' */
+        }
+    }
+}
+
+/* one Laguerre step of the iterate s from the sums at its x (at most 128 steps) */
+static inline __attribute__((always_inline)) void
+laguerre_step(laguerre *s, int below, double g, double h, int n, double tol) {
+    if (below >= s->which)
+        s->b = s->x;
+    else
+        s->a = s->x;
+    double root = sqrt(fmax((n - 1) * (n * h - g * g), 0.0));
+    double denominator = g >= 0.0 ? g + root : g - root;
+    double next = s->x - n / denominator;
+    if (fabs(next - s->x) <= tol && next >= s->a && next <= s->b) {
+        s->result = next; /* converged: the step is below the eigenvalue's accuracy */
+        s->done = 1;
+        return;
+    }
+    if (!(next > s->a && next < s->b)) /* outside the bracket (or NaN): bisect */
+        next = 0.5 * (s->a + s->b);
+    if (s->b - s->a <= tol) {
+        s->result = next;
+        s->done = 1;
+        return;
+    }
+    s->x = next;
+    if (++s->it == 128) {
+        s->result = s->x;
+        s->done = 1;
+    }
 }
 
 /* the smallest (lo) and the largest (hi) eigenvalue of T (d, e2) */
@@ -342,8 +370,23 @@ extreme_eigenvalues(const double *restrict d, const double *restrict e2, int n, 
     right += pad;
     /* the accuracy of any eigenvalue of T (that of the Sturm count, and of dsyevd) */
     const double tol = 2.0 * DBL_EPSILON * fmax(fabs(left), fabs(right)) + pivmin;
-    *lo = extreme_eigenvalue(d, e2, n, 1, left, right, pivmin, tol);
-    *hi = extreme_eigenvalue(d, e2, n, n, left, right, pivmin, tol);
+    laguerre s[2] = {{left, left, right, 0.0, 1, 0, 0}, {right, left, right, 0.0, n, 0, 0}};
+    int below[2];
+    double x[2], g[2], h[2];
+    while (!s[0].done && !s[1].done) { /* both, interleaved */
+        x[0] = s[0].x;
+        x[1] = s[1].x;
+        pivot_sums(d, e2, n, 2, x, pivmin, below, g, h);
+        laguerre_step(&s[0], below[0], g[0], h[0], n, tol);
+        laguerre_step(&s[1], below[1], g[1], h[1], n, tol);
+    }
+    for (int k = 0; k < 2; k++) /* the one not done yet */
+        while (!s[k].done) {
+            pivot_sums(d, e2, n, 1, &s[k].x, pivmin, below, g, h);
+            laguerre_step(&s[k], below[0], g[0], h[0], n, tol);
+        }
+    *lo = s[0].result;
+    *hi = s[1].result;
 }
 
 static inline __attribute__((always_inline)) double condition_n(const double *restrict m, int n,
