@@ -306,9 +306,10 @@ def cond_hessians(H: FloatArray | Sequence[FloatArray]) -> FloatArray:
     """:func:`cond_hessian` of each matrix of a (K, n, n) stack or a sequence of K (n, n)
     float arrays (e.g. the H of every MPC step as they came: no stack is formed): by the C
     kernel of ``_condense.c`` where it is built (:data:`BACKWARD_KERNEL_BUILT`; Householder
-    tridiagonalisation, then only the two extreme eigenvalues: ~17 us per AUV H against ~27
-    us for ``eigvalsh``, the same values to ~n eps cond(H) relative, the accuracy of either),
-    else :func:`cond_hessians_eigvalsh`."""
+    tridiagonalisation, then only the two extreme eigenvalues, by two Laguerre iterations side
+    by side: less time per AUV H than ``eigvalsh``, benchmarks/bench_qp.py, the same values
+    to ~n eps cond(H) relative, the accuracy of either), else
+    :func:`cond_hessians_eigvalsh`."""
     if len(H) == 0:
         return np.zeros(0)
     if _condense is None:
