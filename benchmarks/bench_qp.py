@@ -193,7 +193,23 @@ def record(horizons: list[int], path: Path) -> None:
         pickle.dump(sequences, file)
 
 
-def _median_per_call(fn: Callable[[], object], n_calls: int, repeat: int = 5) -> float:
+def _paired_per_call(
+    first: Callable[[], object], second: Callable[[], object], n_calls: int, repeat: int = 7
+) -> tuple[float, float, float]:
+    """Passes of ``first()`` and ``second()`` alternating (one pass: ``n_calls`` calls), so
+    that both see the same load: their medians in us per call and the median of the
+    per-pair ratios first / second."""
+    times = np.empty((repeat, 2))
+    for k in range(repeat):
+        for j, fn in enumerate((first, second)):
+            t0 = time.perf_counter()
+            fn()
+            times[k, j] = (time.perf_counter() - t0) / n_calls
+    med = np.median(times, axis=0) * 1e6
+    return float(med[0]), float(med[1]), float(np.median(times[:, 0] / times[:, 1]))
+
+
+def _median_per_call(fn: Callable[[], object], n_calls: int, repeat: int = 7) -> float:
     """Median over ``repeat`` passes of ``fn()`` (one pass: ``n_calls`` calls), us per call."""
     times = []
     for _ in range(repeat):
@@ -236,9 +252,11 @@ def time_tree(path: Path) -> dict[str, dict[str, float]]:
         )
         ctl = run(config).groups["controller"]
         step, cond_step = np.median(ctl["step_time_s"]), np.median(ctl["cond_time_s"])
+        wrapper_us, raw_us, ratio = _paired_per_call(wrapper, raw, len(calls))
         out[case] = {
-            "wrapper_us": _median_per_call(wrapper, len(calls)),
-            "raw_us": _median_per_call(raw, len(calls)),
+            "wrapper_us": wrapper_us,
+            "raw_us": raw_us,
+            "wrapper_over_raw": ratio,
             "cond_us": _median_per_call(lambda h=hessians: cond_hessians(h), len(hessians)),
             "step_us": float(step * 1e6),
             "cond_share": float(cond_step / (step + cond_step)),
@@ -261,7 +279,7 @@ def replay(args: argparse.Namespace) -> None:
                 done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
                 rounds[name].append(json.loads(done.stdout.splitlines()[-1]))
                 print(f"round {k + 1}/{args.rounds}: {name} done", file=sys.stderr)
-    fields = ("wrapper_us", "raw_us", "cond_us", "step_us", "cond_share")
+    fields = ("wrapper_us", "raw_us", "wrapper_over_raw", "cond_us", "step_us", "cond_share")
     med = {
         name: {
             case: {f: float(np.median([r[case][f] for r in results])) for f in fields}
@@ -269,7 +287,12 @@ def replay(args: argparse.Namespace) -> None:
         }
         for name, results in rounds.items()
     }
-    print(f"medians over {args.rounds} rounds; us per solve / per H / per step")
+    print(
+        f"medians over {args.rounds} rounds; us per solve / per H / per step; wrapper/raw: "
+        "median ratio of alternating passes in one process (the same load for both); "
+        "cond(H): cond_hessians on the run's H (C1 and C2's runs take it from the LTI "
+        "eigenvalues instead: their share ~0)"
+    )
     head = "| case | tree | wrapper | raw daqp.solve | wrapper/raw | cond(H) | step | cond share |"
     print(head + ("  old/new wrapper | old/new cond |" if args.old else ""))
     for case in med["new"]:
@@ -277,7 +300,7 @@ def replay(args: argparse.Namespace) -> None:
             m = med[name][case]
             line = (
                 f"| {case} | {name} | {m['wrapper_us']:.1f} | {m['raw_us']:.1f} | "
-                f"{m['wrapper_us'] / m['raw_us']:.2f} | {m['cond_us']:.1f} | {m['step_us']:.1f} "
+                f"{m['wrapper_over_raw']:.2f} | {m['cond_us']:.1f} | {m['step_us']:.1f} "
                 f"| {m['cond_share']:.0%} |"
             )
             if args.old and name == "new":
