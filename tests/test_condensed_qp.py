@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
+from empc_cli.control import qp as qp_module
 from empc_cli.control.condensed import cond_hessian, cond_hessians, condense, lti_sequence
 from empc_cli.control.qp import (
     ClarabelBoxQP,
@@ -302,3 +303,20 @@ def test_daqp_box_qp_kernel_takes_any_layout(ltv_qp):
     warm = reference.active.astype(np.int64)
     res = DaqpBoxQP(qp.lb, qp.ub).solve(qp.H, qp.g, warm)
     assert res.ok and np.array_equal(res.active, reference.active)
+
+
+def test_daqp_box_qp_python_path_without_the_bound_daqp(monkeypatch, ltv_qp):
+    """Another daqp than the kernel's (no daqp-0.11.0.dist-info next to the module): the
+    Python path, with the same results."""
+    _, qp = ltv_qp
+    reference = DaqpBoxQP(qp.lb, qp.ub).solve(qp.H, qp.g)
+    daqp_kernel.cache_clear()
+    monkeypatch.setattr(qp_module.os.path, "isdir", lambda path: False)
+    try:
+        assert not daqp_kernel()
+        solver = DaqpBoxQP(qp.lb, qp.ub)
+        assert solver._state is None
+        assert _same_result(solver.solve(qp.H, qp.g), reference)
+    finally:
+        monkeypatch.undo()
+        daqp_kernel.cache_clear()
