@@ -320,3 +320,17 @@ def test_daqp_box_qp_python_path_without_the_bound_daqp(monkeypatch, ltv_qp):
     finally:
         monkeypatch.undo()
         daqp_kernel.cache_clear()
+
+
+def test_daqp_box_qp_non_finite_solution_is_status_4():
+    """DAQP warm started at an infinite bound reports optimal with a NaN solution: status 4
+    (non-finite solution) on both paths, never an optimal NaN."""
+    n = 4
+    lb, ub = -np.ones(n), np.full(n, np.inf)
+    warm = np.ones(n, dtype=np.intc)  # every upper (infinite) bound active
+    kernel, python = DaqpBoxQP(lb, ub), DaqpBoxQP(lb, ub)
+    python._state = None
+    for solver in (kernel, python):
+        res = solver.solve(np.eye(n), np.ones(n), warm)
+        assert res.status == Status.NON_FINITE and np.isnan(res.u).all() and res.active is None
+        assert solver.solve(np.eye(n), np.ones(n)).ok  # cold: the optimum
