@@ -28,6 +28,7 @@ step_time_s + cond_time_s). Prints the medians over the rounds and the old/new r
 """
 
 import argparse
+import importlib.util
 import json
 import os
 import pickle
@@ -37,6 +38,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
@@ -219,17 +221,30 @@ def _median_per_call(fn: Callable[[], object], n_calls: int, repeat: int = 7) ->
     return float(np.median(times) * 1e6)
 
 
-def time_tree(path: Path) -> dict[str, dict[str, float]]:
+def _old_kernel(tree: Path) -> ModuleType | None:
+    """The old tree's built ``_condense`` extension, loaded from its file (None if absent)."""
+    found = sorted((tree / "empc_cli" / "control").glob("_condense*.so"))
+    if not found:
+        return None
+    spec = importlib.util.spec_from_file_location("empc_cli.control._condense", found[0])
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def time_tree(path: Path, old_tree: Path | None = None) -> dict[str, dict[str, float]]:
     """Per recorded case: the wrapper and raw DAQP per solve, cond(H) per H, and one closed
-    loop's median step and cond(H) share, with whatever empc_cli is first on the path."""
+    loop's median step and cond(H) share, with whatever empc_cli is first on the path; with
+    ``old_tree``, also the old tree's cond(H) kernel against this one's in this process."""
     import daqp
 
-    from empc_cli.control.condensed import cond_hessians
+    from empc_cli.control.condensed import _condense, cond_hessians
     from empc_cli.core.runner import resolve_config
     from empc_cli.studies.auv.run import run
 
     with open(path, "rb") as file:
         sequences = pickle.load(file)
+    old_kernel = _old_kernel(old_tree) if old_tree is not None else None
     out = {}
     for case, (lb, ub, calls) in sequences.items():
         nu = lb.size
@@ -261,6 +276,14 @@ def time_tree(path: Path) -> dict[str, dict[str, float]]:
             "step_us": float(step * 1e6),
             "cond_share": float(cond_step / (step + cond_step)),
         }
+        if old_kernel is not None and _condense is not None:
+            cond = np.empty(len(hessians))
+            *_, ratio = _paired_per_call(
+                lambda h=hessians, c=cond: old_kernel.conditions(h, c),
+                lambda h=hessians, c=cond: _condense.conditions(h, c),
+                len(hessians),
+            )
+            out[case]["cond_old_over_new"] = ratio
     return out
 
 
@@ -276,13 +299,14 @@ def replay(args: argparse.Namespace) -> None:
             for name, tree in trees:
                 env = {**os.environ, "PYTHONPATH": str(tree)}
                 cmd = [sys.executable, __file__, "_time", str(path)]
+                if name == "new" and args.old:  # the old kernel beside this one, in-process
+                    cmd.append(str(Path(args.old).resolve()))
                 done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
                 rounds[name].append(json.loads(done.stdout.splitlines()[-1]))
                 print(f"round {k + 1}/{args.rounds}: {name} done", file=sys.stderr)
-    fields = ("wrapper_us", "raw_us", "wrapper_over_raw", "cond_us", "step_us", "cond_share")
     med = {
         name: {
-            case: {f: float(np.median([r[case][f] for r in results])) for f in fields}
+            case: {f: float(np.median([r[case][f] for r in results])) for f in results[0][case]}
             for case in results[0]
         }
         for name, results in rounds.items()
@@ -291,10 +315,12 @@ def replay(args: argparse.Namespace) -> None:
         f"medians over {args.rounds} rounds; us per solve / per H / per step; wrapper/raw: "
         "median ratio of alternating passes in one process (the same load for both); "
         "cond(H): cond_hessians on the run's H (C1 and C2's runs take it from the LTI "
-        "eigenvalues instead: their share ~0)"
+        "eigenvalues instead: their share ~0); old/new wrapper: the ratio of the trees' "
+        "wrapper/raw (the raw solve is the same code); old/new cond: the two kernels' "
+        "alternating passes in one process"
     )
     head = "| case | tree | wrapper | raw daqp.solve | wrapper/raw | cond(H) | step | cond share |"
-    print(head + ("  old/new wrapper | old/new cond |" if args.old else ""))
+    print(head + (" old/new wrapper | old/new cond |" if args.old else ""))
     for case in med["new"]:
         for name in med:
             m = med[name][case]
@@ -304,15 +330,15 @@ def replay(args: argparse.Namespace) -> None:
                 f"| {m['cond_share']:.0%} |"
             )
             if args.old and name == "new":
-                o = med["old"][case]
-                ratios = o["wrapper_us"] / m["wrapper_us"], o["cond_us"] / m["cond_us"]
-                line += f" {ratios[0]:.2f} | {ratios[1]:.2f} |"
+                wrapper = med["old"][case]["wrapper_over_raw"] / m["wrapper_over_raw"]
+                line += f" {wrapper:.2f} | {m.get('cond_old_over_new', float('nan')):.2f} |"
             print(line)
 
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["_time"]:  # a worker of replay: one tree's times as JSON
-        print(json.dumps(time_tree(Path(sys.argv[2]))))
+        old_tree = Path(sys.argv[3]) if len(sys.argv) > 3 else None
+        print(json.dumps(time_tree(Path(sys.argv[2]), old_tree)))
     elif sys.argv[1:2] == ["replay"]:
         parser = argparse.ArgumentParser(prog="bench_qp.py replay")
         parser.add_argument("--old", help="a source tree put first on PYTHONPATH")
