@@ -24,7 +24,11 @@ run's box against a raw ``daqp.solve`` of the same H, g, bounds and warm start (
 wrapper asks DAQP for; a repeated H takes the workspace path in the wrapper, so C1 can be
 below 1), cond(H) per H by ``condensed.cond_hessians`` on the run's H list, and from one
 closed loop per case the median step time and cond(H)'s per-step share (cond_time_s over
-step_time_s + cond_time_s). Prints the medians over the rounds and the old/new ratios.
+step_time_s + cond_time_s). Prints the medians over the rounds and the old/new ratios. On a
+loaded machine the robust numbers are the paired ones: wrapper/raw from alternating passes
+in one process, old/new wrapper as the ratio of the two trees' wrapper/raw (the raw solve is
+the same code in both), old/new cond from the old tree's built ``_condense`` loaded by path
+beside this tree's, alternating passes in one process.
 """
 
 import argparse
