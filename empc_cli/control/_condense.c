@@ -20,7 +20,10 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#if defined(__unix__) || defined(__APPLE__)
 #include <dlfcn.h>
+#define HAVE_DLOPEN 1
+#endif
 #include <float.h>
 #include <limits.h>
 #include <math.h>
@@ -409,11 +412,11 @@ static inline __attribute__((always_inline)) double condition_n(const double *re
     return lo > 0.0 ? hi / lo : INFINITY;
 }
 
-/* condition_n, n = 30 (the AUV's horizon) with its loops unrolled; on x86-64 Linux compiled
- * for AVX2 too, chosen at load by the CPU (GCC's target_clones): only the elementwise loops
- * get wider vectors (no sum is reassociated and there is no FMA: -ffp-contract=off), so the
- * values are bitwise those of the default build */
-#if defined(__GNUC__) && defined(__x86_64__) && defined(__linux__)
+/* condition_n, n = 30 (the AUV's horizon) with its loops unrolled; with GCC on x86-64 glibc
+ * compiled for AVX2 too, chosen at load by the CPU (target_clones, glibc's ifunc): only the
+ * elementwise loops get wider vectors (no sum is reassociated and there is no FMA:
+ * -ffp-contract=off), so the values are bitwise those of the default build */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__GLIBC__)
 __attribute__((target_clones("avx2", "default")))
 #endif
 static double condition_any(const double *restrict m, int n, double *restrict work) {
@@ -521,6 +524,10 @@ static PyObject *daqp_bind(PyObject *self, PyObject *args) {
     const char *path;
     if (!PyArg_ParseTuple(args, "s", &path))
         return NULL;
+#ifndef HAVE_DLOPEN
+    PyErr_SetString(PyExc_ImportError, "daqp_bind: no dlopen on this platform");
+    return NULL;
+#else
     void *lib = dlopen(path, RTLD_NOW | RTLD_NOLOAD);
     if (lib == NULL)
         lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
@@ -546,6 +553,7 @@ static PyObject *daqp_bind(PyObject *self, PyObject *args) {
     daqp_api.free_workspace = (free_fn)f[6];
     daqp_api.free_ldp = (free_fn)f[7];
     return Py_NewRef(Py_None);
+#endif
 }
 
 typedef struct {
