@@ -1,4 +1,7 @@
-/* The condensed QP (3.43)-(3.48) of an affine prediction model with one input, by the
+/* Three kernels: the condensed QP (below), cond(H) of a stack of matrices and the box-QP
+ * solve of control.qp.DaqpBoxQP (each with its own comment further down).
+ *
+ * The condensed QP (3.43)-(3.48) of an affine prediction model with one input, by the
  * backward recursion of studies/auv/model_casadi._condensed_sx (no Gamma (3.42) is formed):
  *
  *     e_i = A_i e_(i-1) + c_i, e_(-1) = z0          (the prediction under U = 0)
