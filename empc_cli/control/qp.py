@@ -308,9 +308,10 @@ class DaqpBoxQP:
     interface it declares (:data:`DAQP_KERNEL_VERSION`), one call of that kernel does all of
     this: the same DAQP C functions on the same data as the daqp package's ``solve`` and
     ``Model`` (bitwise the same result), with the checks, the cold retry, the clip and the
-    active set in C instead of Python (benchmarks/bench_qp.py: ~2.3x less wrapper time); else
+    active set in C instead of Python (``benchmarks/bench_qp.py replay`` measures both); else
     the Python code below does it. "Not finite" is one rule on both paths: a sum of the entries
-    that is not finite (a NaN or infinite entry; entries so large that their sum overflows).
+    that is not finite (a NaN or infinite entry; or finite entries so large that their sum
+    overflows, where the paths may differ: the kernel sums in order, numpy pairwise).
 
     ``H`` (n, n) and ``g`` (n,) must be float arrays; ``H`` is copied when it changed.
     """
