@@ -5,12 +5,14 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
+from empc_cli.control import qp as qp_module
 from empc_cli.control.condensed import cond_hessian, cond_hessians, condense, lti_sequence
 from empc_cli.control.qp import (
     ClarabelBoxQP,
     CvxpyDppBoxQP,
     DaqpBoxQP,
     Status,
+    daqp_kernel,
     solve_box_qp,
     solve_box_qp_cvxpy,
 )
@@ -234,3 +236,101 @@ def test_daqp_box_qp_recovers_after_a_failure(ltv_qp):
         np.testing.assert_allclose(res.u, solve_box_qp(qp.H, qp.g, qp.lb, qp.ub).u, atol=1e-12)
     with pytest.raises(ValueError, match="need H"):
         solver.solve(qp.H[:2, :2], qp.g[:2])
+
+
+def _same_result(a, b) -> bool:
+    """Bitwise the same QPResult (NaN equal to NaN)."""
+    both_none = a.active is None and b.active is None
+    return (
+        a.status == b.status
+        and a.iterations == b.iterations
+        and np.array_equal(a.u, b.u, equal_nan=True)
+        and (a.obj == b.obj or (np.isnan(a.obj) and np.isnan(b.obj)))
+        and (both_none or np.array_equal(a.active, b.active))
+    )
+
+
+@pytest.mark.skipif(not daqp_kernel(), reason="DaqpBoxQP's C kernel not built or another daqp")
+def test_daqp_box_qp_kernel_is_the_python_path_bitwise(ltv_qp):
+    """The C kernel of DaqpBoxQP (DAQP's C functions called directly) gives bitwise the
+    results of its Python path (daqp.solve / daqp.Model) on one sequence of calls: new H,
+    repeated H (the workspace), warm starts right and wrong, a non-convex H, NaN data, an
+    infeasible warm-started box (the cold retry's iterations), and the recovery after them."""
+    _, qp = ltv_qp
+    nu = qp.g.size
+    cold = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    wrong = np.where(cold.active == 1, 3, 1).astype(np.intc)
+    nan_g = qp.g.copy()
+    nan_g[2] = np.nan
+    H2 = qp.H + np.eye(nu)
+    calls = [
+        (qp.H, qp.g, None),
+        (qp.H.copy(), 0.5 * qp.g, None),  # equal by value: the workspace
+        (qp.H, qp.g, cold.active),
+        (qp.H, 0.7 * qp.g, wrong),
+        (H2, qp.g, cold.active),  # a new H
+        (H2, qp.g, wrong),
+        (-np.eye(nu), qp.g, None),  # non-convex: SOLVER_ERROR
+        (-np.eye(nu), qp.g, cold.active),  # again (the workspace path), warm
+        (qp.H, nan_g, None),
+        (np.full((nu, nu), np.inf), qp.g, None),
+        (qp.H, qp.g, None),
+        (qp.H, qp.g, cold.active),
+    ]
+    kernel, python = DaqpBoxQP(qp.lb, qp.ub), DaqpBoxQP(qp.lb, qp.ub)
+    python._state = None  # the Python path
+    for k, (H, g, active) in enumerate(calls):
+        a, b = kernel.solve(H, g, active), python.solve(H, g, active)
+        assert _same_result(a, b), f"call {k}: {a} != {b}"
+    assert not kernel.solve(qp.H, nan_g).ok
+    lb, ub = qp.lb.copy(), qp.ub.copy()
+    lb[1], ub[1] = 1.0, -1.0  # lb > ub: infeasible, warm started, then cold
+    kernel, python = DaqpBoxQP(lb, ub), DaqpBoxQP(lb, ub)
+    python._state = None
+    for active in (None, cold.active, cold.active):
+        a, b = kernel.solve(qp.H, qp.g, active), python.solve(qp.H, qp.g, active)
+        assert a.status == Status.INFEASIBLE and _same_result(a, b)
+
+
+@pytest.mark.skipif(not daqp_kernel(), reason="DaqpBoxQP's C kernel not built or another daqp")
+def test_daqp_box_qp_kernel_takes_any_layout(ltv_qp):
+    """A Fortran-ordered H, a strided g and an int64 warm start are copied, not misread."""
+    _, qp = ltv_qp
+    reference = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    strided_g = np.repeat(qp.g, 2)[::2]
+    res = DaqpBoxQP(qp.lb, qp.ub).solve(np.asfortranarray(qp.H), strided_g)
+    assert _same_result(res, reference)
+    warm = reference.active.astype(np.int64)
+    res = DaqpBoxQP(qp.lb, qp.ub).solve(qp.H, qp.g, warm)
+    assert res.ok and np.array_equal(res.active, reference.active)
+
+
+def test_daqp_box_qp_python_path_without_the_bound_daqp(monkeypatch, ltv_qp):
+    """Another daqp than the kernel's (no daqp-0.11.0.dist-info next to the module): the
+    Python path, with the same results."""
+    _, qp = ltv_qp
+    reference = DaqpBoxQP(qp.lb, qp.ub).solve(qp.H, qp.g)
+    daqp_kernel.cache_clear()
+    monkeypatch.setattr(qp_module.os.path, "isdir", lambda path: False)
+    try:
+        assert not daqp_kernel()
+        solver = DaqpBoxQP(qp.lb, qp.ub)
+        assert solver._state is None
+        assert _same_result(solver.solve(qp.H, qp.g), reference)
+    finally:
+        monkeypatch.undo()
+        daqp_kernel.cache_clear()
+
+
+def test_daqp_box_qp_non_finite_solution_is_status_4():
+    """DAQP warm started at an infinite bound reports optimal with a NaN solution: status 4
+    (non-finite solution) on both paths, never an optimal NaN."""
+    n = 4
+    lb, ub = -np.ones(n), np.full(n, np.inf)
+    warm = np.ones(n, dtype=np.intc)  # every upper (infinite) bound active
+    kernel, python = DaqpBoxQP(lb, ub), DaqpBoxQP(lb, ub)
+    python._state = None
+    for solver in (kernel, python):
+        res = solver.solve(np.eye(n), np.ones(n), warm)
+        assert res.status == Status.NON_FINITE and np.isnan(res.u).all() and res.active is None
+        assert solver.solve(np.eye(n), np.ones(n)).ok  # cold: the optimum

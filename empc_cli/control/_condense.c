@@ -1,4 +1,7 @@
-/* The condensed QP (3.43)-(3.48) of an affine prediction model with one input, by the
+/* Three kernels: the condensed QP (below), cond(H) of a stack of matrices and the box-QP
+ * solve of control.qp.DaqpBoxQP (each with its own comment further down).
+ *
+ * The condensed QP (3.43)-(3.48) of an affine prediction model with one input, by the
  * backward recursion of studies/auv/model_casadi._condensed_sx (no Gamma (3.42) is formed):
  *
  *     e_i = A_i e_(i-1) + c_i, e_(-1) = z0          (the prediction under U = 0)
@@ -20,7 +23,12 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#if defined(__unix__) || defined(__APPLE__)
+#include <dlfcn.h>
+#define HAVE_DLOPEN 1
+#endif
 #include <float.h>
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
@@ -224,10 +232,12 @@ done:
  * (tests/test_condense_kernel.py). */
 
 /* the diagonal d and the squared off-diagonal e2 of T from the symmetric a (overwritten);
- * v, w: n doubles of scratch */
+ * v, w: n doubles of scratch. symmetric: a is exactly symmetric (a_ij == a_ji bitwise; the
+ * rank-2 updates keep it so: each entry is the same two products summed), so that A22 v can
+ * be summed by columns, vectorised, with every sum in the same order as by rows. */
 static inline __attribute__((always_inline)) void
 tridiagonalize(double *restrict a, int n, double *restrict d, double *restrict e2,
-               double *restrict v, double *restrict w) {
+               double *restrict v, double *restrict w, int symmetric) {
     for (int k = 0; k < n - 1; k++) {
         double alpha = a[(k + 1) * n + k], xnorm2 = 0.0;
         for (int i = k + 2; i < n; i++)
@@ -244,13 +254,27 @@ tridiagonalize(double *restrict a, int n, double *restrict d, double *restrict e
         for (int i = k + 2; i < n; i++)
             v[i] = a[i * n + k] * scale;
         double wv = 0.0;
-        for (int i = k + 1; i < n; i++) { /* w = tau A22 v */
-            double s = 0.0;
-            for (int j = k + 1; j < n; j++)
-                s += a[i * n + j] * v[j];
-            w[i] = tau * s;
-            wv += w[i] * v[i];
-        }
+        if (symmetric) { /* w = tau A22 v by rows of A22 = its columns: each sum over j in
+                          * order as below (bitwise), the loop over i vectorised */
+            for (int i = k + 1; i < n; i++)
+                w[i] = 0.0;
+            for (int j = k + 1; j < n; j++) {
+                const double vj = v[j], *row = a + j * n;
+                for (int i = k + 1; i < n; i++)
+                    w[i] += row[i] * vj;
+            }
+            for (int i = k + 1; i < n; i++) {
+                w[i] *= tau;
+                wv += w[i] * v[i];
+            }
+        } else
+            for (int i = k + 1; i < n; i++) { /* w = tau A22 v */
+                double s = 0.0;
+                for (int j = k + 1; j < n; j++)
+                    s += a[i * n + j] * v[j];
+                w[i] = tau * s;
+                wv += w[i] * v[i];
+            }
         for (int i = k + 1; i < n; i++) /* w <- w - (tau / 2)(w'v) v */
             w[i] -= 0.5 * tau * wv * v[i];
         for (int i = k + 1; i < n; i++) /* A22 <- A22 - v w' - w v' */
@@ -260,50 +284,78 @@ tridiagonalize(double *restrict a, int n, double *restrict d, double *restrict e
     d[n - 1] = a[(n - 1) * n + n - 1];
 }
 
-/* One extreme eigenvalue of T (d, e2): ``which`` = 1 the smallest, n the largest, from x0 (a
- * Gershgorin bound on its side). Laguerre's iteration on p(x) = det(T - x I) = prod q_i(x),
- * the pivots q_i = d_i - x - e2_(i-1) / q_(i-1) of the Sturm count: from outside the spectrum
- * of a symmetric T it moves monotonically to the extreme eigenvalue, cubically near it.
- * G = p'/p = sum q_i'/q_i and p''/p come from the pivots' derivatives. The iterate is kept
- * in a bracket [a, b] updated by the Sturm count at every evaluation (the number of negative
- * pivots: eigenvalues below x); an iterate outside it is replaced by its midpoint. */
-static inline __attribute__((always_inline)) double
-extreme_eigenvalue(const double *restrict d, const double *restrict e2, int n, int which,
-                   double a, double b, double pivmin, double tol) {
-    double x = which == 1 ? a : b;
-    for (int it = 0; it < 128; it++) {
-        int below = 0;
-        double q = 1.0, dq = 0.0, ddq = 0.0, g = 0.0, h = 0.0;
-        for (int i = 0; i < n; i++) {
-            double c = i > 0 ? e2[i - 1] : 0.0, r = 1.0 / q;
-            double t = c * r * r; /* e2_(i-1) / q_(i-1)^2 */
-            double ddq_new = t * (ddq - 2.0 * dq * dq * r);
-            dq = -1.0 + t * dq;
-            ddq = ddq_new;
-            q = d[i] - x - c * r;
-            if (fabs(q) < pivmin)
-                q = -pivmin;
-            below += q < 0.0;
-            double ri = 1.0 / q, gi = dq * ri;
-            g += gi;               /* (log |p|)' */
-            h += gi * gi - ddq * ri; /* -(log |p|)'' */
-        }
-        if (below >= which)
-            b = x;
-        else
-            a = x;
-        double root = sqrt(fmax((n - 1) * (n * h - g * g), 0.0));
-        double denominator = g >= 0.0 ? g + root : g - root;
-        double next = x - n / denominator;
-        if (fabs(next - x) <= tol && next >= a && next <= b)
-            return next; /* converged: the step is below the eigenvalue's accuracy */
-        if (!(next > a && next < b)) /* outside the bracket (or NaN): bisect */
-            next = 0.5 * (a + b);
-        if (b - a <= tol)
-            return next;
-        x = next;
+/* The extreme eigenvalues of T (d, e2), each by Laguerre's iteration on p(x) = det(T - x I)
+ * = prod q_i(x) from a Gershgorin bound on its side: the pivots q_i = d_i - x - e2_(i-1) /
+ * q_(i-1) of the Sturm count. From outside the spectrum of a symmetric T it moves
+ * monotonically to the extreme eigenvalue, cubically near it. G = p'/p = sum q_i'/q_i and
+ * p''/p come from the pivots' derivatives. Each iterate is kept in a bracket [a, b] updated by
+ * the Sturm count at every evaluation (the number of negative pivots: eigenvalues below x);
+ * an iterate outside it is replaced by its midpoint. The two iterations run side by side
+ * (their pivot recurrences, each a chain of divisions, interleaved in one loop), each with
+ * exactly its own operations. */
+typedef struct {
+    double x, a, b, result; /* iterate, bracket, the eigenvalue once done */
+    int which, it, done;    /* 1 the smallest, n the largest; iterations so far; converged */
+} laguerre;
+
+/* the Sturm count below[s] and the sums g[s], h[s] at x[s] for each of k iterates (k = 1, 2) */
+static inline __attribute__((always_inline)) void
+pivot_sums(const double *restrict d, const double *restrict e2, int n, int k,
+           const double *restrict x, double pivmin, int *restrict below, double *restrict g,
+           double *restrict h) {
+    /* 1 / q_(i-1) (1 / q_(-1) = 1): each reciprocal computed once, for both its uses */
+    double rq[2] = {1.0, 1.0}, dq[2] = {0.0, 0.0}, ddq[2] = {0.0, 0.0};
+    for (int s = 0; s < k; s++) {
+        below[s] = 0;
+        g[s] = h[s] = 0.0;
     }
-    return x;
+    for (int i = 0; i < n; i++) {
+        double c = i > 0 ? e2[i - 1] : 0.0;
+        for (int s = 0; s < k; s++) {
+            double r = rq[s];
+            double t = c * r * r; /* e2_(i-1) / q_(i-1)^2 */
+            double ddq_new = t * (ddq[s] - 2.0 * dq[s] * dq[s] * r);
+            dq[s] = -1.0 + t * dq[s];
+            ddq[s] = ddq_new;
+            double qi = d[i] - x[s] - c * r;
+            if (fabs(qi) < pivmin)
+                qi = -pivmin;
+            below[s] += qi < 0.0;
+            double ri = 1.0 / qi, gi = dq[s] * ri;
+            rq[s] = ri;
+            g[s] += gi;                 /* (log |p|)' */
+            h[s] += gi * gi - ddq[s] * ri; /* -(log |p|)'' */
+        }
+    }
+}
+
+/* one Laguerre step of the iterate s from the sums at its x (at most 128 steps) */
+static inline __attribute__((always_inline)) void
+laguerre_step(laguerre *s, int below, double g, double h, int n, double tol) {
+    if (below >= s->which)
+        s->b = s->x;
+    else
+        s->a = s->x;
+    double root = sqrt(fmax((n - 1) * (n * h - g * g), 0.0));
+    double denominator = g >= 0.0 ? g + root : g - root;
+    double next = s->x - n / denominator;
+    if (fabs(next - s->x) <= tol && next >= s->a && next <= s->b) {
+        s->result = next; /* converged: the step is below the eigenvalue's accuracy */
+        s->done = 1;
+        return;
+    }
+    if (!(next > s->a && next < s->b)) /* outside the bracket (or NaN): bisect */
+        next = 0.5 * (s->a + s->b);
+    if (s->b - s->a <= tol) {
+        s->result = next;
+        s->done = 1;
+        return;
+    }
+    s->x = next;
+    if (++s->it == 128) {
+        s->result = s->x;
+        s->done = 1;
+    }
 }
 
 /* the smallest (lo) and the largest (hi) eigenvalue of T (d, e2) */
@@ -324,8 +376,23 @@ extreme_eigenvalues(const double *restrict d, const double *restrict e2, int n, 
     right += pad;
     /* the accuracy of any eigenvalue of T (that of the Sturm count, and of dsyevd) */
     const double tol = 2.0 * DBL_EPSILON * fmax(fabs(left), fabs(right)) + pivmin;
-    *lo = extreme_eigenvalue(d, e2, n, 1, left, right, pivmin, tol);
-    *hi = extreme_eigenvalue(d, e2, n, n, left, right, pivmin, tol);
+    laguerre s[2] = {{left, left, right, 0.0, 1, 0, 0}, {right, left, right, 0.0, n, 0, 0}};
+    int below[2];
+    double x[2], g[2], h[2];
+    while (!s[0].done && !s[1].done) { /* both, interleaved */
+        x[0] = s[0].x;
+        x[1] = s[1].x;
+        pivot_sums(d, e2, n, 2, x, pivmin, below, g, h);
+        laguerre_step(&s[0], below[0], g[0], h[0], n, tol);
+        laguerre_step(&s[1], below[1], g[1], h[1], n, tol);
+    }
+    for (int k = 0; k < 2; k++) /* the one not done yet */
+        while (!s[k].done) {
+            pivot_sums(d, e2, n, 1, &s[k].x, pivmin, below, g, h);
+            laguerre_step(&s[k], below[0], g[0], h[0], n, tol);
+        }
+    *lo = s[0].result;
+    *hi = s[1].result;
 }
 
 static inline __attribute__((always_inline)) double condition_n(const double *restrict m, int n,
@@ -338,10 +405,25 @@ static inline __attribute__((always_inline)) double condition_n(const double *re
     }
     if (total != 0.0)
         return NAN;
+    int symmetric = 1;
+    for (int i = 0; i < n && symmetric; i++)
+        for (int j = 0; j < i; j++)
+            symmetric &= m[i * n + j] == m[j * n + i];
     double lo, hi;
-    tridiagonalize(a, n, d, e2, v, w);
+    tridiagonalize(a, n, d, e2, v, w, symmetric);
     extreme_eigenvalues(d, e2, n, &lo, &hi);
     return lo > 0.0 ? hi / lo : INFINITY;
+}
+
+/* condition_n, n = 30 (the AUV's horizon) with its loops unrolled; with GCC on x86-64 glibc
+ * compiled for AVX2 too, chosen at load by the CPU (target_clones, glibc's ifunc): only the
+ * elementwise loops get wider vectors (no sum is reassociated and there is no FMA:
+ * -ffp-contract=off), so the values are bitwise those of the default build */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__GLIBC__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static double condition_any(const double *restrict m, int n, double *restrict work) {
+    return n == 30 ? condition_n(m, 30, work) : condition_n(m, n, work);
 }
 
 /* conditions(matrices, out): cond of each matrix of a sequence of K C-contiguous n x n float64
@@ -384,8 +466,7 @@ static PyObject *conditions(PyObject *self, PyObject *args) {
                             "conditions: need square float64 matrices, all of one size");
             goto done;
         }
-        /* n = 30: the AUV's horizon, loops unrolled */
-        cond[k] = n == 30 ? condition_n(m.buf, 30, work) : condition_n(m.buf, (int)n, work);
+        cond[k] = condition_any(m.buf, (int)n, work);
         PyBuffer_Release(&m);
     }
     result = Py_NewRef(Py_None);
@@ -396,11 +477,312 @@ done:
     return result;
 }
 
+
+/* ---- The box QP of control.qp.DaqpBoxQP, by DAQP's own C functions ----
+ * The daqp Python package (a Cython module) wraps a C library whose functions its shared
+ * object exports; daqp_bind finds them there (dlopen of that already loaded object) so that
+ * one call here does what DaqpBoxQP.solve's Python code did around daqp.solve and
+ * daqp.Model: the same DAQP calls on the same data (so the same u, multipliers, exit flags
+ * and iterations, bitwise), and the bookkeeping in C: the finiteness checks, "is H the
+ * previous call's H", the warm start, the cold retry, the clip into the box and the optimal
+ * active set. The three structs below declare the layout of DAQP 0.11's problem and result
+ * (its types.h and api.h); control.qp binds them only to that version (anything else keeps
+ * the Python path). The settings are DAQP's defaults, filled by daqp_default_settings into an
+ * opaque buffer; the workspace of the repeated-H path is an opaque zeroed buffer (328 bytes
+ * in 0.11) set up and freed only by DAQP's functions. */
+typedef struct { /* DAQPProblem */
+    int n, m, ms;
+    double *H, *f, *A, *bupper, *blower;
+    int *sense, *break_points;
+    int nh, problem_type;
+} daqp_problem;
+
+typedef struct { /* DAQPResult */
+    double *x, *lam, fval, soft_slack;
+    int exitflag, iter, nodes;
+    double solve_time, setup_time;
+} daqp_result;
+
+typedef void (*quadprog_fn)(daqp_result *, daqp_problem *, void *);
+typedef void (*settings_fn)(void *);
+typedef int (*setup_fn)(daqp_problem *, void *, double *, int);
+typedef int (*update_fn)(int, void *, daqp_problem *);
+typedef void (*solve_fn)(daqp_result *, void *);
+typedef void (*free_fn)(void *);
+
+static struct {
+    quadprog_fn quadprog;
+    settings_fn default_settings, allocate_settings;
+    setup_fn setup;
+    update_fn update;
+    solve_fn solve;
+    free_fn free_workspace, free_ldp;
+} daqp_api;
+
+#define DAQP_WORK_BYTES 4096 /* >= sizeof(DAQPWorkspace), 328 in daqp 0.11 */
+#define DAQP_UPDATE_V_SENSE (4 | 16) /* DAQP_UPDATE_v | DAQP_UPDATE_sense */
+
+/* daqp_bind(path): find DAQP's functions in the loaded daqp extension at path */
+static PyObject *daqp_bind(PyObject *self, PyObject *args) {
+    const char *path;
+    if (!PyArg_ParseTuple(args, "s", &path))
+        return NULL;
+#ifndef HAVE_DLOPEN
+    PyErr_SetString(PyExc_ImportError, "daqp_bind: no dlopen on this platform");
+    return NULL;
+#else
+    void *lib = dlopen(path, RTLD_NOW | RTLD_NOLOAD);
+    if (lib == NULL)
+        lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (lib == NULL) {
+        PyErr_Format(PyExc_ImportError, "daqp_bind: %s", dlerror());
+        return NULL;
+    }
+    void *f[8];
+    const char *names[8] = {"daqp_quadprog",   "daqp_default_settings", "allocate_daqp_settings",
+                            "setup_daqp_main", "daqp_update_ldp",       "daqp_solve",
+                            "free_daqp_workspace", "free_daqp_ldp"};
+    for (int i = 0; i < 8; i++)
+        if ((f[i] = dlsym(lib, names[i])) == NULL) {
+            PyErr_Format(PyExc_ImportError, "daqp_bind: no %s in %s", names[i], path);
+            return NULL;
+        }
+    daqp_api.quadprog = (quadprog_fn)f[0];
+    daqp_api.default_settings = (settings_fn)f[1];
+    daqp_api.allocate_settings = (settings_fn)f[2];
+    daqp_api.setup = (setup_fn)f[3];
+    daqp_api.update = (update_fn)f[4];
+    daqp_api.solve = (solve_fn)f[5];
+    daqp_api.free_workspace = (free_fn)f[6];
+    daqp_api.free_ldp = (free_fn)f[7];
+    return Py_NewRef(Py_None);
+#endif
+}
+
+typedef struct {
+    Py_ssize_t nu;
+    int bounds_nan, has_H, has_work;
+    double *H, *lb, *ub, *f, *lam; /* H: the previous call's; f: this call's g */
+    int *sense;
+    daqp_problem qp;                       /* the workspace's problem (repeated H) */
+    double settings[64];                   /* DAQP's default settings (opaque) */
+    double work[DAQP_WORK_BYTES / sizeof(double)]; /* DAQPWorkspace (opaque) */
+} box_state;
+
+static void box_free_work(box_state *s) {
+    if (s->has_work) { /* as daqp.Model's dealloc */
+        daqp_api.free_workspace(s->work);
+        daqp_api.free_ldp(s->work);
+        s->has_work = 0;
+    }
+}
+
+static void box_destroy(PyObject *capsule) {
+    box_state *s = PyCapsule_GetPointer(capsule, "empc.daqp_box");
+    if (s == NULL)
+        return;
+    box_free_work(s);
+    PyMem_Free(s->H);
+    PyMem_Free(s);
+}
+
+/* daqp_box_new(lb, ub): the state of one DaqpBoxQP (bounds copied) as a capsule */
+static PyObject *daqp_box_new(PyObject *self, PyObject *args) {
+    Py_buffer lb, ub;
+    if (daqp_api.quadprog == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "daqp_box_new: daqp_bind first");
+        return NULL;
+    }
+    if (!PyArg_ParseTuple(args, "y*y*", &lb, &ub))
+        return NULL;
+    PyObject *capsule = NULL;
+    const Py_ssize_t nu = lb.len / (Py_ssize_t)sizeof(double);
+    if (nu < 1 || nu > INT_MAX / 8 || ub.len != lb.len) {
+        PyErr_SetString(PyExc_ValueError, "daqp_box_new: need lb and ub of one size n >= 1");
+        goto done;
+    }
+    box_state *s = PyMem_Calloc(1, sizeof(box_state));
+    double *data = PyMem_Malloc((size_t)(nu * nu + 4 * nu) * sizeof(double) +
+                                (size_t)nu * sizeof(int));
+    if (s == NULL || data == NULL) {
+        PyMem_Free(s);
+        PyMem_Free(data);
+        PyErr_NoMemory();
+        goto done;
+    }
+    s->nu = nu;
+    s->H = data;
+    s->lb = data + nu * nu;
+    s->ub = s->lb + nu;
+    s->f = s->ub + nu;
+    s->lam = s->f + nu;
+    s->sense = (int *)(s->lam + nu);
+    memcpy(s->lb, lb.buf, (size_t)lb.len);
+    memcpy(s->ub, ub.buf, (size_t)ub.len);
+    for (Py_ssize_t i = 0; i < nu; i++)
+        s->bounds_nan |= isnan(s->lb[i]) || isnan(s->ub[i]);
+    daqp_api.default_settings(s->settings);
+    capsule = PyCapsule_New(s, "empc.daqp_box", box_destroy);
+    if (capsule == NULL) {
+        PyMem_Free(data);
+        PyMem_Free(s);
+    }
+done:
+    PyBuffer_Release(&lb);
+    PyBuffer_Release(&ub);
+    return capsule;
+}
+
+/* the sum in order: finite only if every entry is (or NaN, inf - inf; an overflow too) */
+static inline double total(const double *a, Py_ssize_t n) {
+    double s = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++)
+        s += a[i];
+    return s;
+}
+
+/* one DAQP solve from the sense flags in s->sense (0, or the warm start's 1 / 3), g in s->f:
+ * daqp_quadprog for a new H (what daqp.solve calls), else the workspace set up for H once
+ * and updated with g and sense (what daqp.Model.setup / update / solve call). The exit
+ * flag; iterations added to *iterations. */
+static int box_daqp(box_state *s, int same, double *u, int *iterations) {
+    const int nu = (int)s->nu;
+    daqp_result res = {u, s->lam, 0.0, 0.0, 0, 0, 0, 0.0, 0.0};
+    if (!same) {
+        daqp_problem qp = {nu, nu, nu, s->H, s->f, NULL, s->ub, s->lb, s->sense, NULL, 0, 0};
+        daqp_api.quadprog(&res, &qp, s->settings);
+        *iterations += res.iter;
+        return res.exitflag;
+    }
+    int flag;
+    if (!s->has_work) {
+        memset(s->work, 0, sizeof(s->work));
+        daqp_api.allocate_settings(s->work);
+        s->qp = (daqp_problem){nu, nu, nu, s->H, s->f, NULL, s->ub, s->lb, s->sense, NULL, 0, 0};
+        double setup_time = 0.0;
+        s->has_work = 1;
+        flag = daqp_api.setup(&s->qp, s->work, &setup_time, 0);
+        if (flag < 0) /* as daqp.Model.setup after a failed setup_daqp */
+            daqp_api.allocate_settings(s->work);
+    } else
+        flag = daqp_api.update(DAQP_UPDATE_V_SENSE, s->work, &s->qp);
+    if (flag < 0) { /* setup or update failed: no workspace kept */
+        box_free_work(s);
+        return flag;
+    }
+    daqp_api.solve(&res, s->work);
+    *iterations += res.iter;
+    return res.exitflag;
+}
+
+/* DAQP exit flags (daqp constants.h) as control.status.Status: 1 optimal (0), 2 soft
+ * optimum, -2 cycling, -4 iteration limit (1 inaccurate), -1 infeasible (2), else 3 */
+static int box_status(int exitflag) {
+    switch (exitflag) {
+    case 1:
+        return 0;
+    case 2:
+    case -2:
+    case -4:
+        return 1;
+    case -1:
+        return 2;
+    default:
+        return 3;
+    }
+}
+
+/* a C-contiguous buffer of one element type ("d" float64, "i" intc), else ValueError */
+static int typed_buffer(PyObject *obj, Py_buffer *view, const char *format) {
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return -1;
+    if (view->format == NULL || strcmp(view->format, format) != 0) {
+        PyBuffer_Release(view);
+        view->obj = NULL;
+        PyErr_Format(PyExc_ValueError, "daqp_box: need %s arrays", format);
+        return -1;
+    }
+    return 0;
+}
+
+/* daqp_box(state, H, g, warm, u, active) -> (status, iterations): DaqpBoxQP.solve (see
+ * control/qp.py) into u (n) and active (n, intc) when the status is 0 (optimal) */
+static PyObject *daqp_box(PyObject *self, PyObject *args) {
+    PyObject *capsule, *H_obj, *g_obj, *warm_obj;
+    Py_buffer H = {0}, g = {0}, u, active, warm = {0};
+    if (!PyArg_ParseTuple(args, "OOOOw*w*", &capsule, &H_obj, &g_obj, &warm_obj, &u, &active))
+        return NULL;
+    PyObject *result = NULL;
+    const int has_warm = warm_obj != Py_None;
+    box_state *s = PyCapsule_GetPointer(capsule, "empc.daqp_box");
+    if (s == NULL || typed_buffer(H_obj, &H, "d") < 0 || typed_buffer(g_obj, &g, "d") < 0 ||
+        (has_warm && typed_buffer(warm_obj, &warm, "i") < 0))
+        goto done;
+    const Py_ssize_t nu = s->nu, d = (Py_ssize_t)sizeof(double);
+    if (H.len != nu * nu * d || g.len != nu * d || u.len != nu * d ||
+        active.len != nu * (Py_ssize_t)sizeof(int) ||
+        (has_warm && warm.len != nu * (Py_ssize_t)sizeof(int))) {
+        PyErr_SetString(PyExc_ValueError, "daqp_box: wrong buffer sizes");
+        goto done;
+    }
+    const double *h = H.buf, *gv = g.buf;
+    int same = s->has_H, status = 4, iterations = 0; /* 4: non-finite data */
+    for (Py_ssize_t i = 0; same && i < nu * nu; i++)
+        same = h[i] == s->H[i];
+    if (!isfinite(total(gv, nu)) || s->bounds_nan || (!same && !isfinite(total(h, nu * nu))))
+        goto finish;
+    if (!same) { /* a new H: daqp_quadprog; the workspace of the old one freed */
+        memcpy(s->H, h, (size_t)H.len);
+        s->has_H = 1;
+        box_free_work(s);
+    }
+    memcpy(s->f, gv, (size_t)g.len);
+    double *x = u.buf;
+    int exitflag;
+    Py_BEGIN_ALLOW_THREADS;
+    if (has_warm)
+        memcpy(s->sense, warm.buf, (size_t)warm.len);
+    else
+        memset(s->sense, 0, (size_t)nu * sizeof(int));
+    exitflag = box_daqp(s, same, x, &iterations);
+    if (exitflag != 1 && has_warm) { /* a warm start that did not end optimal: cold */
+        memset(s->sense, 0, (size_t)nu * sizeof(int));
+        exitflag = box_daqp(s, same, x, &iterations);
+    }
+    status = box_status(exitflag);
+    if (status == 0 && !isfinite(total(x, nu)))
+        status = 4; /* a non-finite solution */
+    if (status == 0) {
+        int *act = active.buf;
+        for (Py_ssize_t i = 0; i < nu; i++) { /* into the box; the active bounds */
+            double v = x[i] < s->lb[i] ? s->lb[i] : x[i];
+            x[i] = v > s->ub[i] ? s->ub[i] : v;
+            act[i] = s->lam[i] > 0.0 ? 1 : s->lam[i] < 0.0 ? 3 : 0;
+        }
+    }
+    Py_END_ALLOW_THREADS;
+finish:
+    result = Py_BuildValue("ii", status, iterations);
+done:
+    if (warm.obj != NULL)
+        PyBuffer_Release(&warm);
+    if (H.obj != NULL)
+        PyBuffer_Release(&H);
+    if (g.obj != NULL)
+        PyBuffer_Release(&g);
+    PyBuffer_Release(&u);
+    PyBuffer_Release(&active);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"condense", condense, METH_VARARGS,
      "The condensed QP [H; g; const] of affine models with one input, into out."},
     {"conditions", conditions, METH_VARARGS,
      "cond(H) of each symmetric matrix of a sequence of K (n, n) arrays, into out (K,)."},
+    {"daqp_bind", daqp_bind, METH_VARARGS, "Find DAQP's C functions in the daqp extension."},
+    {"daqp_box_new", daqp_box_new, METH_VARARGS, "The state of one DAQP box-QP solver."},
+    {"daqp_box", daqp_box, METH_VARARGS, "One box-QP solve (control.qp.DaqpBoxQP.solve)."},
     {NULL, NULL, 0, NULL},
 };
 
