@@ -30,8 +30,8 @@ def main() -> None:
             seconds[f"{offset}:{seed}"] = round(time.process_time() - t0, 4)
     compiled = getattr(model_casadi, "is_native", None)  # absent in older checkouts
     kinds = {
-        vm.name(): compiled is not None and compiled(fast)
-        for vm, fast in getattr(model_casadi, "_native", {}).values()
+        fast.name(): compiled is not None and compiled(fast)
+        for _, fast in getattr(model_casadi, "_native", {}).values()
     }
     seconds["total"] = round(sum(seconds.values()), 4)
     print(json.dumps({"cpu_s": seconds, "compiled_c": kinds}))

@@ -376,3 +376,53 @@ def test_compiled_ekf_matches_the_numpy_filter(spec: dict):
         for ekf in (fast, slow):
             ekf.predict(beta)
         assert close(fast.x_hat, slow.x_hat) and close(fast.P, slow.P)
+
+
+@pytest.mark.skipif(
+    shutil.which((sysconfig.get_config_var("CC") or "cc").split()[0]) is None,
+    reason="no C compiler",
+)
+def test_native_of_loads_the_indexed_library_without_building(spec: dict, tmp_path, monkeypatch):
+    """native_of records the library a compiled function went to (as `empc warm` does) and a
+    later lookup loads it from that index entry alone (no CasADi function built, no C code
+    hashed), with the VM's values; other parameters (one ulp), other sources or a torn
+    entry never load it."""
+    monkeypatch.setattr(auv_casadi, "NATIVE_CACHE", tmp_path)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", True)
+    p, substeps = auv.AuvParams.from_spec(spec), spec["run"]["substeps"]
+    args = (p, DT, substeps)
+    assert auv_casadi.is_native(auv_casadi.native_of(auv_casadi.plant_step, *args))
+    entry = auv_casadi.index_entry(auv_casadi.plant_step, args)
+    assert entry is not None and (tmp_path / entry.read_text()).is_file()
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", False)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    monkeypatch.setattr(auv_casadi, "native_library", lambda f: pytest.fail("code hashed"))
+    auv_casadi.plant_step.cache_clear()
+    compiled = auv_casadi.native_of(auv_casadi.plant_step, *args)
+    assert auv_casadi.is_native(compiled)
+    assert auv_casadi.plant_step.cache_info().currsize == 0  # nothing built
+    vm, fast = auv_casadi.Evaluator(auv_casadi.plant_step(*args)), auv_casadi.Evaluator(compiled)
+    rng = np.random.default_rng(16)
+    for _ in range(20):
+        x, pose = random_state(rng), rng.normal(0, 50, 3)
+        assert np.array_equal(fast(x, pose, 0.1, 0.3), vm(x, pose, 0.1, 0.3))
+    # the entry's name holds every bit of the parameters and the sources' digest
+    ulp = dataclasses.replace(p, mass_kg=float(np.nextafter(p.mass_kg, np.inf)))
+    assert auv_casadi.index_entry(auv_casadi.plant_step, (ulp, DT, substeps)) != entry
+    assert auv_casadi.index_entry(auv_casadi.plant_step, (p, DT, substeps + 1)) != entry
+    assert auv_casadi.index_entry(auv_casadi.ekf_predict, args) != entry
+    monkeypatch.setattr(auv_casadi, "SOURCES_SHA256", "an edited source")
+    assert auv_casadi.index_entry(auv_casadi.plant_step, args) != entry
+    monkeypatch.undo()
+    # a torn entry is not used: the function is built, found by its code's hash, and the
+    # entry written again
+    monkeypatch.setattr(auv_casadi, "NATIVE_CACHE", tmp_path)
+    name, hashed = entry.read_text(), []
+    monkeypatch.setattr(auv_casadi, "native_library", lambda f: hashed.append(f) or tmp_path / name)
+    for torn in ("", name[:-3], name[:12]):
+        monkeypatch.setattr(auv_casadi, "_native", {})
+        entry.write_text(torn)
+        assert auv_casadi.is_native(auv_casadi.native_of(auv_casadi.plant_step, *args))
+        assert len(hashed) == 1 and entry.read_text() == name
+        hashed.clear()

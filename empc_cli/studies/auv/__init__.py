@@ -150,11 +150,11 @@ def _sweep_points(seeds: int | None) -> list[dict[str, Any]]:
 
 def _warm() -> None:
     """``empc warm``: the per-step CasADi functions of the AUV runs compiled to C for the
-    spec's parameters (``model_casadi.native``), by one short run of each model that has its
-    own: C3 (LTV: the models along the plan; also the plant's RK4 step and the EKF's update
-    and predict, which every controller shares), C5 (LTV-LTI: the model at one point) and
-    C7 (its SQP's two). Runs with other parameters (the robustness draws) use CasADi's
-    virtual machine, with the same values."""
+    spec's parameters (``model_casadi.native_of``: the libraries and their index), by one
+    short run of each model that has its own: C3 (LTV: the models along the plan; also the
+    plant's RK4 step and the EKF's update and predict, which every controller shares), C5
+    (LTV-LTI: the model at one point) and C7 (its SQP's two). Runs with other parameters
+    (the robustness draws) use CasADi's virtual machine, with the same values."""
     from empc_cli.core.runner import resolve_config
 
     from . import model_casadi, run

@@ -5,7 +5,7 @@ The expressions come from the numpy model itself: :func:`empc_cli.studies.auv.mo
 symbols, so there is one implementation of each equation. The Jacobians are CasADi's
 algorithmic derivatives of that expression; the analytic Jacobians of ``models.auv`` stay as
 the test oracle (tests/test_auv_casadi.py: agreement to 1e-12). SX functions are evaluated by
-CasADi's virtual machine, or as their compiled C where `empc warm` built it (:func:`native`,
+CasADi's virtual machine, or as their compiled C where `empc warm` built it (:func:`native_of`,
 bitwise the same values): no C compiler is needed at run time. Why CasADi and not numba or numpy:
 docs/performance.md.
 
@@ -46,6 +46,7 @@ import subprocess
 import sysconfig
 import tempfile
 import warnings
+from collections.abc import Callable, Hashable
 from pathlib import Path
 
 import casadi as ca
@@ -53,6 +54,8 @@ import numpy as np
 
 from empc_cli.control import condensed
 from empc_cli.core.compiled import casadi_cache_dir
+from empc_cli.core.files import atomic_write
+from empc_cli.errors import EmpcError
 from empc_cli.estimation.ekf import predicted_covariance, update_equations
 
 from . import model as auv
@@ -337,11 +340,11 @@ class IterateQp:
     ) -> None:
         self._R = R
         if condensed.BACKWARD_KERNEL_BUILT:
-            models = native(affine_models_cost(p, dt, horizon, *weights, R))
+            models = native_of(affine_models_cost, p, dt, horizon, *weights, R)
             self._kernel: KernelQp | None = KernelQp(models, horizon, weights)
         else:
             self._kernel = None
-            self._cost = Evaluator(native(rollout_cost(p, dt, horizon, *weights, R)))
+            self._cost = Evaluator(native_of(rollout_cost, p, dt, horizon, *weights, R))
             self._qp = Evaluator(ltv_condensed_qp(p, dt, horizon, weights))
             self._point: tuple[Array, Array] | None = None
 
@@ -374,7 +377,7 @@ def ltv_qp(
     """The LTV QP of :func:`ltv_condensed_qp` as a callable (x0, plan, R) -> flat: by the C
     kernel where it is built (:data:`QP_KERNEL`), else by that CasADi function."""
     if condensed.BACKWARD_KERNEL_BUILT:
-        return KernelQp(native(affine_models(p, dt, horizon)), horizon, weights)
+        return KernelQp(native_of(affine_models, p, dt, horizon), horizon, weights)
     return Evaluator(ltv_condensed_qp(p, dt, horizon, weights))
 
 
@@ -383,7 +386,7 @@ def held_qp(
 ) -> Evaluator | KernelQp:
     """The LTV-LTI QP of :func:`held_condensed_qp` as (x, beta, R) -> flat, as :func:`ltv_qp`."""
     if condensed.BACKWARD_KERNEL_BUILT:
-        return KernelQp(native(affine_models(p, dt, 0)), horizon, weights)
+        return KernelQp(native_of(affine_models, p, dt, 0), horizon, weights)
     return Evaluator(held_condensed_qp(p, dt, horizon, weights))
 
 
@@ -393,11 +396,15 @@ def held_qp(
 # once per machine by `empc warm` into this cache, named by a fingerprint of its values
 # (:func:`_probe`) and the hash of the code and the flags. The same operations in the same
 # order as CasADi's virtual machine, no fused multiply-add, no -ffast-math: bitwise the VM's
-# values (tests/test_auv_casadi.py).
+# values (tests/test_auv_casadi.py). Beside the libraries, ``index/`` names the library of
+# each (builder, arguments, empc's sources, CasADi, numpy) seen compiled (:func:`native_of`),
+# so that a run loads it without building the function or hashing its C code.
 NATIVE_CACHE = casadi_cache_dir(Path(__file__).resolve().parent / "__pycache__" / "casadi")
 NATIVE_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
 COMPILE_MISSING = False  # True (empc warm): compile a function missing from the cache
-_native: dict[int, tuple[ca.Function, ca.Function]] = {}  # id(VM function) -> (it, native)
+# id(VM function) -> (it, native) (:func:`native`); index key -> (None, native) (native_of)
+_native: dict[int | str, tuple[ca.Function | None, ca.Function]] = {}
+PACKAGE = Path(__file__).resolve().parents[2]  # empc_cli/
 
 
 def _probe(function: ca.Function) -> str:
@@ -436,6 +443,25 @@ def _compile(function: ca.Function, library: Path) -> None:
         os.replace(shared, library)
 
 
+def _load(function: ca.Function) -> tuple[ca.Function, Path | None]:
+    """``function`` as compiled C and its library where that is in the cache (or, with
+    :data:`COMPILE_MISSING`, compiled now); else ``function`` itself and None, also when the
+    compiler or the cache directory fails."""
+    try:
+        if not COMPILE_MISSING and not any(
+            NATIVE_CACHE.glob(f"{function.name()}_{_probe(function)}_*.so")
+        ):  # no library can match: no hash of the code (a robustness draw)
+            return function, None
+        library = native_library(function)
+        if not library.is_file() and COMPILE_MISSING:
+            _compile(function, library)
+        if library.is_file():
+            return ca.external(function.name(), str(library)), library
+    except (OSError, RuntimeError, subprocess.CalledProcessError):
+        pass
+    return function, None
+
+
 def native(function: ca.Function) -> ca.Function:
     """``function`` as compiled C where its library is in the cache (or, with
     :data:`COMPILE_MISSING`, compiled now); else ``function`` itself (CasADi's virtual
@@ -444,21 +470,81 @@ def native(function: ca.Function) -> ca.Function:
     known = _native.get(id(function))
     if known is not None and known[0] is function:
         return known[1]
-    result = function
-    try:
-        if not COMPILE_MISSING and not any(
-            NATIVE_CACHE.glob(f"{function.name()}_{_probe(function)}_*.so")
-        ):  # no library can match: no hash of the code (a robustness draw)
-            _native[id(function)] = (function, function)
-            return function
-        library = native_library(function)
-        if not library.is_file() and COMPILE_MISSING:
-            _compile(function, library)
-        if library.is_file():
-            result = ca.external(function.name(), str(library))
-    except (OSError, RuntimeError, subprocess.CalledProcessError):
-        result = function
+    result = _load(function)[0]
     _native[id(function)] = (function, result)
+    return result
+
+
+def _sources_sha256() -> str | None:
+    """The digest of every empc source file (``empc_cli/**/*.py``, ~2.5 ms), taken when this
+    module is imported, with the code the process runs: an index entry of :func:`native_of`
+    holds for this code only (after an edit anywhere, each entry is rebuilt once). None when
+    a source cannot be read (no index then)."""
+    digest = hashlib.sha256()
+    try:
+        for path in sorted(PACKAGE.rglob("*.py")):
+            digest.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0")
+            digest.update(path.read_bytes())
+    except OSError:
+        return None
+    return digest.hexdigest()
+
+
+SOURCES_SHA256 = _sources_sha256()
+
+
+def index_entry(builder: Callable[..., ca.Function], args: tuple) -> Path | None:
+    """The index file of ``builder(*args)``: named by the digest of the builder's name, the
+    exact ``repr`` of its arguments (every float to the last bit), empc's sources, the CasADi
+    and numpy versions and the compiler flags, everything the function's C code depends on;
+    None without the sources' digest."""
+    if SOURCES_SHA256 is None:
+        return None
+    parts = (
+        f"{builder.__module__}.{builder.__qualname__}",
+        repr(args),
+        SOURCES_SHA256,
+        ca.__version__,
+        np.__version__,
+        *NATIVE_FLAGS,
+    )
+    digest = hashlib.sha256("\0".join(parts).encode()).hexdigest()[:32]
+    return NATIVE_CACHE / "index" / digest
+
+
+def _indexed(entry: Path) -> ca.Function | None:
+    """The compiled function the index ``entry`` names (a library's file name, as written by
+    :func:`native_of`), None without a usable one (no entry, a torn one, its library gone or
+    not loadable)."""
+    try:
+        name = entry.read_text()
+        library = NATIVE_CACHE / name
+        return ca.external(name.rsplit("_", 2)[0], str(library)) if library.is_file() else None
+    except (OSError, RuntimeError, UnicodeDecodeError):
+        return None
+
+
+def native_of(builder: Callable[..., ca.Function], *args: Hashable) -> ca.Function:
+    """``native(builder(*args))``, loaded straight from the library its :func:`index_entry`
+    names when there is one (no CasADi expression built, no C code generated and hashed:
+    ~10-75 ms per function); else built, looked up as :func:`native` does and, when a
+    library was found or compiled, recorded in the index (no error if the cache is not
+    writable). ``builder`` is one of the cached constructors above (:func:`plant_step`,
+    :func:`ekf_update`, ...)."""
+    entry = index_entry(builder, args)
+    key = str(entry) if entry is not None else f"{builder.__qualname__}{args!r}"
+    known = _native.get(key)
+    if known is not None:
+        return known[1]
+    result = None if entry is None or COMPILE_MISSING else _indexed(entry)
+    if result is None:
+        result, library = _load(builder(*args))
+        if entry is not None and library is not None:
+            try:
+                atomic_write(entry, library.name.encode(), sync=False)
+            except EmpcError:
+                pass
+    _native[key] = (None, result)
     return result
 
 

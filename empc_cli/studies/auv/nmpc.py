@@ -128,8 +128,8 @@ class AuvNmpc:
         # The iterate's J(U) and QP from one call (IterateQp); the cheaper cost-only function
         # for the line search's shorter steps.
         self._iterate = auv_casadi.IterateQp(p, dt, s.horizon, weights, self.R)
-        cost = auv_casadi.rollout_cost(p, dt, s.horizon, *weights, self.R)
-        self._cost = auv_casadi.Evaluator(auv_casadi.native(cost))
+        cost = auv_casadi.native_of(auv_casadi.rollout_cost, p, dt, s.horizon, *weights, self.R)
+        self._cost = auv_casadi.Evaluator(cost)
 
     def cost(self, x_hat: Array, plan: Array) -> float:
         """J(U) of :func:`nonlinear_cost`, by the compiled rollout."""

@@ -132,8 +132,10 @@ class AuvPlant:
         )
 
         # rk4_step_with_position as a CasADi function (studies/auv/model_casadi.py; the numpy
-        # one is its oracle), compiled C where `empc warm` built it (model_casadi.native)
-        self._rk4 = auv_casadi.Evaluator(auv_casadi.native(auv_casadi.plant_step(p, dt, substeps)))
+        # one is its oracle), compiled C where `empc warm` built it (model_casadi.native_of)
+        self._rk4 = auv_casadi.Evaluator(
+            auv_casadi.native_of(auv_casadi.plant_step, p, dt, substeps)
+        )
 
     def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
         """y_k = kappa_k + eta_k (3.17)."""
@@ -203,10 +205,14 @@ class AuvEkf:
                 model_casadi as auv_casadi,  # imports CasADi (~1 s): only when used
             )
 
-            update = auv_casadi.ekf_update(tuple(c[0]), float(s.measurement_noise_var))
-            predict = auv_casadi.ekf_predict(p, dt, tuple(s.process_noise_var))
-            self._update = auv_casadi.Evaluator(auv_casadi.native(update))
-            self._predict = auv_casadi.Evaluator(auv_casadi.native(predict))
+            update = (tuple(c[0]), float(s.measurement_noise_var))
+            predict = (p, dt, tuple(s.process_noise_var))
+            self._update = auv_casadi.Evaluator(
+                auv_casadi.native_of(auv_casadi.ekf_update, *update)
+            )
+            self._predict = auv_casadi.Evaluator(
+                auv_casadi.native_of(auv_casadi.ekf_predict, *predict)
+            )
         self.step_time_s = 0.0  # predict(beta_{k-1}) + update(y_k)
 
     @property
