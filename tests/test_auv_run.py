@@ -11,7 +11,7 @@ from empc_cli.core.trace import Trace, read_trace, write_trace
 from empc_cli.errors import EmpcError
 from empc_cli.studies.auv import model as auv
 from empc_cli.studies.auv import run as auv_run
-from empc_cli.studies.auv.metrics import auv_metrics, reversals, settling_time
+from empc_cli.studies.auv.metrics import auv_metrics, median, reversals, settling_time
 from tests.helpers import empc
 
 SHORT = {"run.duration_s": 20.0, "run.offset_m": 20.0}
@@ -137,6 +137,29 @@ def test_metric_definitions_on_synthetic_data() -> None:
     assert settling_time(t, np.zeros(10)) == 0.0
     # moves +0.1, +0.01 (ignored), -0.2, +0.3, +0.1: sign changes among big moves = 2
     assert reversals(np.cumsum([0.0, 0.1, 0.01, -0.2, 0.3, 0.1])) == 2
+
+
+def test_median_is_numpys_to_the_bit() -> None:
+    """metrics.median (without numpy.ma) gives np.median's and np.nanmedian's bits: odd and
+    even sizes on both sides of np.nanmedian's small-array path (600), ties, NaN, inf, all
+    NaN, empty."""
+    rng = np.random.default_rng(30)
+    draws = [rng.lognormal(3, 4, n) for n in (1, 2, 3, 4, 599, 600, 601, 1000, 1001)]
+    draws += [
+        np.round(rng.normal(size=50), 1),
+        np.array([np.inf, 1.0]),
+        np.array([-np.inf, np.inf]),
+    ]
+    with_nan = [np.where(rng.random(d.size) < 0.2, np.nan, d) for d in draws]
+    with_nan += [np.full(3, np.nan), np.array([])]
+    with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning):  # numpy's all-NaN
+        for values in draws + with_nan:
+            for mine, numpys in (
+                (median(values), np.median(values)),
+                (median(values, skip_nan=True), np.nanmedian(values)),
+            ):
+                same_bits = np.array(mine).tobytes() == np.array(float(numpys)).tobytes()
+                assert same_bits or (np.isnan(mine) and np.isnan(numpys)), values  # (NaN's sign)
 
 
 def test_loop_detection_on_the_unwrapped_angle(traces) -> None:

@@ -9,10 +9,21 @@ import sys
 
 from tests.helpers import ROOT
 
-# plotting, tables, the compiled kernels' compiler, Dask and the QP oracle
-NOT_FOR_A_RUN = ("matplotlib", "pandas", "numba", "tables", "dask", "distributed", "cvxpy")
-# listing reads the studies' declarations only: no solver, no CasADi, no scipy either
-NOT_FOR_LIST = (*NOT_FOR_A_RUN, "scipy", "casadi", "daqp", "clarabel")
+# plotting, tables, the compiled kernels' compiler, Dask, the QP oracle, and numpy.ma (which
+# np.median imports: the AUV metrics take their medians without it)
+NOT_FOR_A_RUN = (
+    "matplotlib",
+    "pandas",
+    "numba",
+    "tables",
+    "dask",
+    "distributed",
+    "cvxpy",
+    "numpy.ma",
+)
+# listing reads the studies' declarations only: no solver, no CasADi, no scipy either, and
+# shows no progress bar (rich)
+NOT_FOR_LIST = (*NOT_FOR_A_RUN, "scipy", "casadi", "daqp", "clarabel", "rich")
 
 
 def imported_after(argv: list[str], then: str = "") -> list[str]:
@@ -47,6 +58,13 @@ def test_auv_run_imports_no_plotting_pandas_or_numba(tmp_path):
     assert {"casadi", "daqp"} <= set(found)  # what the run does need
 
 
+def test_a_quiet_run_imports_no_progress_bar(tmp_path):
+    # rich only where a bar is shown: not with --quiet (a run without it shows its bar, also
+    # when standard output is not a terminal, as here: its last state, once)
+    assert "rich" not in imported_after([*auv_run(str(tmp_path / "a")), "--quiet"])
+    assert "rich" in imported_after(auv_run(str(tmp_path / "b")))
+
+
 def test_list_imports_no_solver_plotting_pandas_or_numba():
     assert imported_after(["list"]) == []
 
@@ -59,6 +77,7 @@ def test_the_check_sees_what_a_later_use_imports(tmp_path):
         "EXPERIMENTS['auv'].figure_specs()\n"
         "EXPERIMENTS['auv'].claims()\n"
         "import empc_cli.studies.auv.tables, empc_cli.studies.pbr.run\n"
+        "import numpy; numpy.median([1.0])\n"
     )
     found = imported_after(auv_run(str(tmp_path)), then)
-    assert {"matplotlib", "pandas", "numba"} <= set(found), found
+    assert {"matplotlib", "pandas", "numba", "numpy.ma"} <= set(found), found

@@ -47,6 +47,26 @@ EKF_SKIP_S = 10.0
 UNMEASURED_STATES = ("theta", "w", "q", "x_f")
 
 
+def median(values: np.ndarray, skip_nan: bool = False) -> float:
+    """``np.median`` of 1-D ``values`` (``np.nanmedian`` with ``skip_nan``) by the same
+    operations, the middle value or the two middle ones' sum halved, without the numpy.ma
+    that both import (~35 ms of a run's start-up): NaN when a value is NaN (unless skipped)
+    or none is left."""
+    values = np.asarray(values, dtype=float)
+    missing = np.isnan(values)
+    if missing.any():
+        if not skip_nan:
+            return float("nan")
+        values = values[~missing]
+    if values.size == 0:
+        return float("nan")
+    ordered = np.sort(values)
+    half = ordered.size // 2
+    if ordered.size % 2:
+        return float(ordered[half])
+    return float((ordered[half - 1] + ordered[half]) / 2)
+
+
 def wrapped_pitch(theta: np.ndarray) -> np.ndarray:
     """The pitch angle as an attitude, wrapped to [-pi, pi): theta ~ -2 pi (after a loop) is
     level flight, 0."""
@@ -118,11 +138,11 @@ def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
         "input_total_variation": float(np.sum(moves)),
         "max_abs_delta_beta": float(np.max(moves)) if moves.size else 0.0,
         "reversals": reversals(beta),
-        "median_cond_hessian_transient": float(np.nanmedian(cond)),
+        "median_cond_hessian_transient": median(cond, skip_nan=True),
         "max_cond_hessian_transient": float(np.nanmax(cond)),
-        "median_step_time_s": float(np.median(ctl["step_time_s"])),
+        "median_step_time_s": median(ctl["step_time_s"]),
         "max_step_time_s": float(np.max(ctl["step_time_s"])),
-        "median_solve_time_s": float(np.median(ctl["solve_time_s"])),
+        "median_solve_time_s": median(ctl["solve_time_s"]),
         "mean_solve_time_s": float(np.mean(ctl["solve_time_s"])),
         "ekf_kappa_rms_error_m": ekf_rms,
         **{f"ekf_{name}_error_over_spread": ekf_ratio[name] for name in UNMEASURED_STATES},
