@@ -15,9 +15,10 @@ repeatable):
   kernels compiled ahead, ``empc warm`` in each checkout)
 - ``run-pe-mpc``: ``empc run pe-mpc --model fir --scenario regulation`` (a fresh folder)
 - ``floor-run-auv``: ``python -c "import ..."`` of the libraries a C4 run imports (numpy with
-  ``numpy.ma`` and ``numpy.random``, h5py, CasADi, DAQP, Clarabel, ``importlib.metadata``,
-  typer with the pydantic it imports for the options, rich's progress bar): what a run costs
-  before empc's own modules and the run itself (the same in both checkouts)
+  ``numpy.random``, h5py, CasADi, DAQP, Clarabel, typer with the pydantic it imports for the
+  options and the ``importlib.metadata`` that pydantic's plug-in loader imports, rich's
+  progress bar): what a run costs before empc's own modules and the run itself (the same in
+  both checkouts; before issue 30's second round a run imported ``numpy.ma`` too)
 
 Without ``--old``: this checkout, ``--rounds`` rounds (default 10), the medians. ``--old DIR``
 (an older checkout, e.g. ``git worktree add --detach ../empc-before <tag>``): in every round
@@ -47,8 +48,8 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "run-pe-mpc": ("run", "pe-mpc", "--model", "fir", "--scenario", "regulation"),
 }
 FLOORS = {  # python -c CODE
-    "floor-run-auv": "import numpy, numpy.ma, numpy.random, h5py, casadi, daqp, clarabel, "
-    "importlib.metadata, typer, typer._adapters, rich.progress",
+    "floor-run-auv": "import numpy, numpy.random, h5py, casadi, daqp, clarabel, "
+    "importlib.metadata, typer, typer._adapters, pydantic.plugin._loader, rich.progress",
 }
 
 

@@ -412,8 +412,20 @@ def test_native_of_loads_the_indexed_library_without_building(spec: dict, tmp_pa
     assert auv_casadi.index_entry(auv_casadi.plant_step, (ulp, DT, substeps)) != entry
     assert auv_casadi.index_entry(auv_casadi.plant_step, (p, DT, substeps + 1)) != entry
     assert auv_casadi.index_entry(auv_casadi.ekf_predict, args) != entry
+    sources = auv_casadi.SOURCES_SHA256
     monkeypatch.setattr(auv_casadi, "SOURCES_SHA256", "an edited source")
     assert auv_casadi.index_entry(auv_casadi.plant_step, args) != entry
+    # the sources' digest reads every source: one byte of one file, or one more file
+    package = tmp_path / "package"
+    shutil.copytree(auv_casadi.PACKAGE, package, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(auv_casadi, "PACKAGE", package)
+    digests = [auv_casadi._sources_sha256()]
+    with open(package / "estimation" / "kalman.py", "a") as source:
+        source.write("\n")
+    digests.append(auv_casadi._sources_sha256())
+    (package / "studies" / "extra.py").write_text("")
+    digests.append(auv_casadi._sources_sha256())
+    assert digests[0] == sources and len(set(digests)) == 3
     monkeypatch.undo()
     # a torn entry is not used: the function is built, found by its code's hash, and the
     # entry written again

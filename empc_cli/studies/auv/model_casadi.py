@@ -476,15 +476,19 @@ def native(function: ca.Function) -> ca.Function:
 
 
 def _sources_sha256() -> str | None:
-    """The digest of every empc source file (``empc_cli/**/*.py``, ~2.5 ms), taken when this
+    """The digest of every empc source file (``empc_cli/**/*.py``, ~2 ms), taken when this
     module is imported, with the code the process runs: an index entry of :func:`native_of`
     holds for this code only (after an edit anywhere, each entry is rebuilt once). None when
     a source cannot be read (no index then)."""
+    files = []
+    for folder, subfolders, names in os.walk(PACKAGE):
+        subfolders[:] = [name for name in subfolders if name != "__pycache__"]
+        files += [os.path.join(folder, name) for name in names if name.endswith(".py")]
     digest = hashlib.sha256()
     try:
-        for path in sorted(PACKAGE.rglob("*.py")):
-            digest.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0")
-            digest.update(path.read_bytes())
+        for path in sorted(files):
+            with open(path, "rb") as source:
+                digest.update(os.path.relpath(path, PACKAGE).encode() + b"\0" + source.read())
     except OSError:
         return None
     return digest.hexdigest()
