@@ -3,7 +3,7 @@
 One C7 closed loop (1,000 steps, the spec otherwise) per offset (30, 70, 110, 150 m) and
 seed (0, 2), after one short run that loads or builds the CasADi functions; prints each
 run's process CPU time in seconds and their total as one JSON line, and whether C7's
-functions ran as compiled C (``model_casadi.native``, filled by ``empc warm``) or in
+functions ran as compiled C (``model_casadi.native_of``, filled by ``empc warm``) or in
 CasADi's virtual machine. To compare two checkouts, run it from outside both in alternating
 fresh processes (``cd /tmp && PYTHONPATH=<checkout> python <checkout>/benchmarks/...``) and
 take the medians of the per-round ratios (docs/performance.md, "C7's SQP evaluations").
