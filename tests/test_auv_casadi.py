@@ -438,3 +438,8 @@ def test_native_of_loads_the_indexed_library_without_building(spec: dict, tmp_pa
         assert auv_casadi.is_native(auv_casadi.native_of(auv_casadi.plant_step, *args))
         assert len(hashed) == 1 and entry.read_text() == name
         hashed.clear()
+    # an index that cannot be written (a file in its place): the library all the same
+    shutil.rmtree(entry.parent)
+    entry.parent.write_text("")
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    assert auv_casadi.is_native(auv_casadi.native_of(auv_casadi.plant_step, *args))

@@ -546,7 +546,7 @@ def native_of(builder: Callable[..., ca.Function], *args: Hashable) -> ca.Functi
         if entry is not None and library is not None:
             try:
                 atomic_write(entry, library.name.encode(), sync=False)
-            except EmpcError:
+            except (EmpcError, OSError):  # an unwritable cache: no entry, the same function
                 pass
     _native[key] = (None, result)
     return result
