@@ -12,24 +12,15 @@ from typing import Any
 # core/threads.py).
 
 
-def _metadata_version() -> str:
-    """The installed package's version by importlib.metadata (~40 ms to import)."""
+def _version() -> str:
+    """The installed package's version, looked up on first use (importlib.metadata takes
+    ~0.1 s to import: a Ctrl-C in that window would escape the command's handler)."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         return version("empc")
     except PackageNotFoundError:  # running from a source tree without install
         return "0.0.0+src"
-
-
-def _version() -> str:
-    """The installed package's version, looked up on first use: the one importlib.metadata
-    finds, read without importing it (``core/installed.py``) wherever that can tell, else by
-    importlib.metadata."""
-    from empc_cli.core.installed import version
-
-    found = version("empc")
-    return found if found is not None else _metadata_version()
 
 
 API = ("check", "diff", "load", "resolved_config", "run", "sweep")

@@ -96,13 +96,7 @@ PLUGIN_GROUP = "empc.studies"
 
 def _plugin_studies() -> list[ModuleType]:
     """The study packages of the installed distributions' ``empc.studies`` entry points; one
-    that fails to import is left out with a note naming it (the built-in studies still work).
-    importlib.metadata is imported only when some distribution may declare one
-    (``core/installed.py``: ~55 ms of every command otherwise)."""
-    from empc_cli.core.installed import may_declare
-
-    if may_declare(PLUGIN_GROUP) is False:
-        return []
+    that fails to import is left out with a note naming it (the built-in studies still work)."""
     from importlib.metadata import entry_points
 
     found = []
