@@ -53,3 +53,37 @@ def test_without_information_the_posterior_is_the_propagated_prior():
 def test_a_bad_grid_is_refused():
     with pytest.raises(ValueError, match="grid"):
         grid_bayes_filter(lambda g, u: g, lambda g: g, 1, 1, 0, 1, [0.0], [0.0], np.zeros(3))
+
+
+def _full_kernel_filter(f, h, var_w, var_v, m0, p0, u, y, grid):
+    """The filter with the whole (grid x grid) predict kernel, no cut: the reference for
+    the banded kernel of grid_bayes.py."""
+    p = np.exp(-0.5 * (grid - m0) ** 2 / p0)
+    p /= p.sum()
+    mean = np.empty(len(y))
+    for k in range(len(y)):
+        p = p * np.exp(-0.5 * (y[k] - h(grid)) ** 2 / var_v)
+        p /= p.sum()
+        mean[k] = p @ grid
+        kernel = np.exp(-0.5 * (grid[:, None] - f(grid, u[k])[None, :]) ** 2 / var_w)
+        p = (kernel / kernel.sum(axis=0, keepdims=True)) @ p
+    return mean
+
+
+def test_the_banded_predict_kernel_gives_the_full_kernel_posterior():
+    """Section 5.4's plant (5.61) on its loop's kind of records: the kernel cut at
+    KERNEL_SDS sd moves the posterior mean by less than 1e-13 (cut at 6 sd: 1e-8)."""
+    rng = np.random.default_rng(1)
+    steps, var_w, var_v = 120, 0.01, 0.1
+    u = rng.normal(0.0, 0.5, steps)
+    x, y = 0.3, np.empty(steps)
+    for k in range(steps):
+        y[k] = x**3 + rng.normal(0.0, np.sqrt(var_v))
+        x = x + (0.1 * x + 1.0) * u[k] + rng.normal(0.0, np.sqrt(var_w))
+    grid = np.linspace(-5.0, 5.0, 401)
+    f = lambda g, u_k: g + (0.1 * g + 1.0) * u_k  # noqa: E731
+    h = lambda g: np.copysign(np.abs(g) ** 3, g)  # noqa: E731
+    mean, _ = grid_bayes_filter(f, h, var_w, var_v, 0.0, 1.0, u, y, grid)
+    reference = _full_kernel_filter(f, h, var_w, var_v, 0.0, 1.0, u, y, grid)
+    assert np.max(np.abs(reference)) > 0.5  # a posterior that moves
+    np.testing.assert_allclose(mean, reference, rtol=0, atol=1e-13)

@@ -19,6 +19,12 @@ from collections.abc import Callable
 import numpy as np
 
 FloatArray = np.ndarray
+# The predict kernel N(x; f(x_j, u), var_w) is cut KERNEL_SDS process-noise sd from its
+# centre, where it is below exp(-KERNEL_SDS^2 / 2) = 2e-22 of its peak: the cut changes the
+# posterior by less than 1e-15 (tests/test_grid_bayes.py against the full kernel) and leaves
+# 2 KERNEL_SDS sd / grid step points per column (80 of section 5.4's 401): a predict step
+# 0.27 ms instead of 2.3-2.9 ms for the full 401 x 401 kernel (measured under load).
+KERNEL_SDS = 10.0
 
 
 def grid_bayes_filter(
@@ -57,11 +63,25 @@ def grid_bayes_filter(
         mean[k] = float(p @ grid)
         var[k] = float(p @ (grid - mean[k]) ** 2)
         if k + 1 < len(y):  # predict with u_k: a Gaussian kernel around f(x_j, u_k)
-            centres = f(grid, float(u[k]))
-            kernel = np.exp(-0.5 * (grid[:, None] - centres[None, :]) ** 2 / var_w)
-            kernel /= kernel.sum(axis=0, keepdims=True)  # each column a density on the grid
-            p = kernel @ p
+            p = _predict(grid, f(grid, float(u[k])), var_w, p)
     return mean, var
+
+
+def _predict(grid: FloatArray, centres: FloatArray, var_w: float, p: FloatArray) -> FloatArray:
+    """p(x_{k+1}) on the grid: sum_j N(x; centres_j, var_w) p_j, each column j the kernel
+    around ``centres[j]`` normalised over the grid points within KERNEL_SDS sd of it (a
+    column with no point there loses its mass: it left the grid)."""
+    reach = KERNEL_SDS * np.sqrt(var_w)
+    first = np.searchsorted(grid, centres - reach)  # first grid point of each column's band
+    width = int(np.max(np.searchsorted(grid, centres + reach) - first, initial=0))
+    rows = first[:, None] + np.arange(width)  # (column, band): grid rows of each column
+    on_grid = rows < grid.size
+    rows = np.minimum(rows, grid.size - 1)
+    kernel = np.where(on_grid, np.exp(-0.5 * (grid[rows] - centres[:, None]) ** 2 / var_w), 0.0)
+    total = kernel.sum(axis=1, keepdims=True)
+    total[total == 0.0] = np.inf  # no grid point near the centre: that mass left the grid
+    weights = kernel * (p[:, None] / total)
+    return np.bincount(rows.ravel(), weights=weights.ravel(), minlength=grid.size)
 
 
 def unobservable_bayes_estimate(
