@@ -76,3 +76,17 @@ def test_sweep_row_made_from_the_same_trace_run(tmp_path):
             continue
         assert rows.loc["ekf", key] == value or (pd.isna(value) and pd.isna(rows.loc["ekf", key]))
     assert rows.loc["ukf", "status"] == "ok"
+
+
+def test_seeded_case_jobs_are_the_resolved_seed_configs(tmp_path):
+    """case_jobs resolves each case once and sets run.seed: the same configs as resolving
+    the case with the seed override, for every claim's cases."""
+    from empc_cli.core.runner import EXPERIMENTS, case_jobs, claims
+
+    for claim in claims():
+        exp = EXPERIMENTS[claim.experiment]
+        for seed, batch in enumerate(case_jobs(exp, claim.cases, tmp_path, 3)):
+            for case, job in batch.items():
+                want = resolve_config(exp.name, {**exp.cases[case], "run.seed": seed})
+                assert job.config == want, (claim.id, case, seed)
+                assert job.path.name == f"{case}-seed{seed}.h5"

@@ -338,18 +338,33 @@ def execute(
 def case_jobs(
     exp: Experiment, cases: tuple[str, ...], results: Path, seeds: int | None = None
 ) -> list[dict[str, Job]]:
-    """Runs of ``cases``: the figure runs (one dict), or one dict per seed 0..seeds-1."""
-    seed_list: list[int | None] = [None] if seeds is None else list(range(seeds))
+    """Runs of ``cases``: the figure runs (one dict), or one dict per seed 0..seeds-1.
+
+    Each case is resolved and validated once; a seed's config is that one with ``run.seed``
+    set (the seed checked as an override: no other value depends on it), the same config as
+    ``resolve_config(name, {**case, "run.seed": seed})`` for a fraction of its cost (50
+    seeds of every claim: ~4,600 configs)."""
+    resolved = {case: resolve_config(exp.name, dict(exp.cases[case])) for case in cases}
+    if seeds is None:
+        return [
+            {
+                case: Job(exp.name, resolved[case], trace_path(results, exp.name, case))
+                for case in cases
+            }
+        ]
     batches = []
-    for seed in seed_list:
-        jobs = {}
-        for case in cases:
-            overrides = dict(exp.cases[case])
-            if seed is not None:
-                overrides["run.seed"] = seed
-            config = resolve_config(exp.name, overrides)
-            jobs[case] = Job(exp.name, config, trace_path(results, exp.name, case, seed))
-        batches.append(jobs)
+    for seed in range(seeds):
+        validate_overrides(exp.name, {"run.seed": seed})
+        batches.append(
+            {
+                case: Job(
+                    exp.name,
+                    resolve(resolved[case], {"run.seed": seed}),
+                    trace_path(results, exp.name, case, seed),
+                )
+                for case in cases
+            }
+        )
     return batches
 
 
