@@ -922,8 +922,11 @@ def all_cmd(
         side: dict[str, Any] = {}
 
         def claims_and_tables() -> None:
-            side["rows"] = evaluate_claims(results, seeds, engine, bar)
-            side["tables"] = write_tables(results, results)
+            from empc_cli.core.trace import shared_reads
+
+            with shared_reads():  # a trace the claims read is not read again for a table
+                side["rows"] = evaluate_claims(results, seeds, engine, bar)
+                side["tables"] = write_tables(results, results)
 
         written, skipped, up_to_date, failed = draw_figures(
             results, results, engine=engine, meanwhile=claims_and_tables

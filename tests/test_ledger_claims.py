@@ -132,3 +132,21 @@ def test_here_leads_the_finding_text_and_names_seed_0_when_seeded() -> None:
     seeded = replace(claim, seeded=True)
     assert evaluate(seeded, [{"c": 7}, {"c": 8}]).here == "on seed 0, x is 7"
     assert evaluate(replace(claim, here=None), [{"c": 5}]).here == ""
+
+
+def test_claims_read_the_metrics_their_run_recorded(tmp_path, short_unobservable_trace):
+    """run_metrics: the recorded metrics of a trace read without its per-step data, the
+    same numbers the metric function gives on the trace; a trivialised trace (metrics
+    emptied) gets them computed from its replaced estimate."""
+    from empc_cli.claims import run_metrics, trivial_estimate
+    from empc_cli.core.trace import read_trace, write_trace
+    from empc_cli.studies.unobservable.metrics import unobservable_metrics
+
+    path = write_trace(tmp_path / "ukf.h5", short_unobservable_trace)
+    lazy = read_trace(path, lazy=True)
+    recorded = run_metrics(lazy, unobservable_metrics)
+    assert "t" not in vars(lazy)  # no per-step data read
+    assert recorded == unobservable_metrics(read_trace(path))
+    zero = trivial_estimate(("ukf",))({"ukf": lazy})["ukf"]
+    computed = run_metrics(zero, unobservable_metrics)
+    assert computed == unobservable_metrics(zero) != recorded

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import pickle
 import signal
 import time
 
@@ -14,6 +15,7 @@ import pytest
 from empc_cli.core.config import config_sha256
 from empc_cli.core.trace import (
     CHECKSUM_TAG,
+    PER_STEP,
     SCHEMA,
     USERBLOCK,
     checksum_ok,
@@ -152,3 +154,43 @@ def test_killed_write_leaves_no_complete_looking_file(tmp_path, short_unobservab
     proc.join()
     assert any(tmp_path.glob(".killed.h5.*.tmp.h5")), "the write never started"
     assert not target.exists()
+
+
+def test_a_lazy_trace_reads_its_per_step_data_on_first_use(tmp_path, short_unobservable_trace):
+    from empc_cli.core.trace import LazyTrace
+
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
+    eager, lazy = read_trace(path), read_trace(path, lazy=True)
+    assert isinstance(lazy, LazyTrace) and "t" not in vars(lazy)
+    assert lazy.metrics == eager.metrics and lazy.config == eager.config
+    assert "t" not in vars(lazy)  # header, config and metrics only, so far
+    np.testing.assert_array_equal(lazy.x_hat.values, eager.x_hat.values)
+    for name in PER_STEP:  # every per-step field, read now
+        a, b = getattr(lazy, name), getattr(eager, name)
+        assert pickle.dumps(a) == pickle.dumps(b), name
+    with pytest.raises(ValueError, match="read-only"):
+        lazy.u.values[0, 0] = 1.0  # one lazy trace serves several readers
+
+
+def test_a_lazy_trace_replaced_before_its_data_are_read_is_refused(
+    tmp_path, short_unobservable_trace
+):
+    from dataclasses import replace
+
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
+    lazy = read_trace(path, lazy=True)
+    write_trace(path, replace(short_unobservable_trace, created_utc=""))  # a rerun
+    with pytest.raises(EmpcError, match="replaced"):
+        lazy.x  # noqa: B018
+
+
+def test_shared_reads_read_a_file_once(tmp_path, short_unobservable_trace):
+    from empc_cli.core.trace import shared_reads
+
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
+    with shared_reads():
+        first = read_trace(path)
+        assert read_trace(path, "unobservable") is first
+        with pytest.raises(EmpcError, match="not 'auv'"):
+            read_trace(path, "auv")
+    assert read_trace(path) is not first  # outside the block: a fresh read

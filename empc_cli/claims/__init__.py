@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -148,6 +149,15 @@ def evaluate(claim: Claim, per_seed: list[dict[str, Trace]]) -> ClaimResult:
         tuple(float(v) for v in values),
         here,
     )
+
+
+def run_metrics(trace: Trace, compute: Callable[[Trace], dict[str, Any]]) -> dict[str, Any]:
+    """The metrics ``compute`` gives for ``trace``: those its run recorded (the run stores
+    ``compute(trace)`` as the trace's ``metrics``), read without the per-step data of a
+    :class:`~empc_cli.core.trace.LazyTrace`; computed from the trace when it has none (a
+    trivialised trace: :func:`trivial_estimate` empties them). A change to a metric's code
+    therefore needs the traces run again (``--force``), as ``empc check --baseline`` does."""
+    return trace.metrics if trace.metrics else compute(trace)
 
 
 def trivial_estimate(cases: tuple[str, ...], kind: str = "zero") -> Trivialiser:

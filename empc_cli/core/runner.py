@@ -352,20 +352,23 @@ def case_jobs(
                 for case in cases
             }
         ]
-    batches = []
-    for seed in range(seeds):
-        validate_overrides(exp.name, {"run.seed": seed})
-        batches.append(
-            {
-                case: Job(
-                    exp.name,
-                    resolve(resolved[case], {"run.seed": seed}),
-                    trace_path(results, exp.name, case, seed),
-                )
-                for case in cases
-            }
-        )
-    return batches
+    return [
+        {
+            case: Job(
+                exp.name,
+                seeded(exp.name, resolved[case], seed),
+                trace_path(results, exp.name, case, seed),
+            )
+            for case in cases
+        }
+        for seed in range(seeds)
+    ]
+
+
+def seeded(name: str, config: dict[str, Any], seed: int) -> dict[str, Any]:
+    """A copy of the resolved ``config`` of experiment ``name`` run with ``seed``."""
+    validate_overrides(name, {"run.seed": seed})
+    return resolve(config, {"run.seed": seed})
 
 
 def seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[str, Trace]]:
@@ -374,10 +377,11 @@ def seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[s
     from empc_cli.core.trace import read_trace
 
     exp, batches = EXPERIMENTS[name], []
+    resolved = {case: resolve_config(name, dict(exp.cases[case])) for case in cases}
     for seed in itertools.count():
         paths = {}
         for case in cases:
-            config = resolve_config(name, {**exp.cases[case], "run.seed": seed})
+            config = seeded(name, resolved[case], seed)
             path = trace_path(results, name, case, seed)
             if not trace_is_current(path, config):
                 return batches

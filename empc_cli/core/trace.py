@@ -15,7 +15,10 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -324,13 +327,123 @@ def _header(h5: h5py.File, expected: str | None) -> dict[str, Any]:
     return root
 
 
-def read_trace(path: Path, experiment: str | None = None) -> Trace:
+# read_trace's memo inside shared_reads(): (path, size, mtime, inode) -> the trace read
+_SHARED: dict[tuple[str, int, int, int], Trace] | None = None
+
+
+@contextmanager
+def shared_reads() -> Iterator[None]:
+    """Within the block, :func:`read_trace` reads lazily (a :class:`LazyTrace`) and returns
+    the trace it read before in the block from the same file (same path, size, modification
+    time and inode): ``empc all`` reads each trace once for its claims and its tables. For
+    one reading thread at a time (HDF5 is not thread-safe anyway)."""
+    global _SHARED
+    outer = _SHARED
+    _SHARED = {} if outer is None else outer
+    try:
+        yield
+    finally:
+        _SHARED = outer
+
+
+def read_trace(path: Path, experiment: str | None = None, lazy: bool = False) -> Trace:
     """Read a trace and validate it against the format (docs/trace-format.md) before any
     value is used: the checksum, every root attribute's type, the config (a JSON object of
     the experiment's tables, its hash), every dataset's type, dimensions and row count, the
     groups' members. ``experiment``: the family the caller expects. Every defect is an
-    :class:`EmpcError` (:class:`BadTrace`) naming the file and the item."""
+    :class:`EmpcError` (:class:`BadTrace`) naming the file and the item.
+
+    ``lazy`` (and always inside :func:`shared_reads`): a :class:`LazyTrace`, its header,
+    config and metrics read and validated now, its per-step data on first use."""
     path = Path(path)
+    if _SHARED is None:
+        return _read_head(path, experiment) if lazy else _read_trace(path, experiment)
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return _read_trace(path, experiment)  # says what is wrong with the path
+    key = (str(path.absolute()), stat.st_size, stat.st_mtime_ns, stat.st_ino)
+    if key not in _SHARED:
+        _SHARED[key] = _read_head(path, None)
+    trace = _SHARED[key]
+    if experiment is not None and trace.experiment != experiment:
+        raise BadTrace(f"trace {path}: is a {trace.experiment!r} trace, not {experiment!r}")
+    return trace
+
+
+PER_STEP = ("t", "t_units", "u", "y", "x", "x_hat", "extra", "groups")
+
+
+class _ReadOnUse:
+    """A per-step field of a :class:`LazyTrace`: read from the file, with the others, on the
+    first use of any."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, trace: LazyTrace | None, owner: type | None = None) -> Any:
+        if trace is None:
+            return self
+        if self.name not in trace.__dict__:
+            trace.read_per_step()
+        return trace.__dict__[self.name]
+
+    def __set__(self, trace: LazyTrace, value: Any) -> None:
+        trace.__dict__[self.name] = value
+
+
+class LazyTrace(Trace):
+    """A trace whose header, config and metrics were read (and validated) without its
+    per-step data: ``t``, ``u``, ``y``, ``x``, ``x_hat``, ``extra`` and ``groups`` are read
+    (and validated, as :func:`read_trace` does) on the first use of any of them, their arrays
+    read-only (one LazyTrace serves several readers: a writer fails instead of changing
+    another's data). A claim that needs only recorded metrics reads ~a third of the file's
+    objects (docs/performance.md)."""
+
+    t = _ReadOnUse()
+    t_units = _ReadOnUse()
+    u = _ReadOnUse()
+    y = _ReadOnUse()
+    x = _ReadOnUse()
+    x_hat = _ReadOnUse()
+    extra = _ReadOnUse()
+    groups = _ReadOnUse()
+
+    def read_per_step(self) -> None:
+        assert self.path is not None
+        full = _read_trace(self.path, self.experiment)
+        if (full.config_sha256, full.created_utc) != (self.config_sha256, self.created_utc):
+            raise BadTrace(f"trace {self.path} was replaced while it was being read: read again")
+        arrays = [full.t, *(s.values for s in (full.u, full.y, full.x, full.x_hat) if s)]
+        arrays += [s.values for s in full.extra.values()]
+        arrays += [a for group in full.groups.values() for a in group.values()]
+        for a in arrays:
+            a.flags.writeable = False
+        for name in PER_STEP:
+            self.__dict__.setdefault(name, getattr(full, name))
+
+
+def _read_head(path: Path, experiment: str | None) -> LazyTrace:
+    """The :class:`LazyTrace` of ``path``: checksum, root attributes, config, metrics."""
+    with _open(path) as h5:
+        root, config, metrics = _head(h5, experiment)
+    trace = LazyTrace.__new__(LazyTrace)  # no __init__: the per-step fields stay unread
+    trace.experiment, trace.case, trace.config = root["experiment"], root["case"], config
+    trace.seed, trace.metrics, trace.path = int(root["seed"]), metrics, path
+    trace.config_sha256, trace.empc_version = root["config_sha256"], root["empc_version"]
+    trace.created_utc = root["created_utc"]
+    return trace
+
+
+def _read_trace(path: Path, experiment: str | None) -> Trace:
+    with _open(path) as h5:
+        return _read_open(h5, path, experiment)
+
+
+@contextmanager
+def _open(path: Path) -> Iterator[h5py.File]:
+    """The trace file at ``path`` open for reading, its checksum checked; every defect
+    raised while it is open is a :class:`BadTrace` naming the file."""
     if path.is_dir():
         raise BadTrace(f"trace {path} is a directory, not a trace file")
     if not check_regular(path, "trace"):
@@ -350,24 +463,42 @@ def read_trace(path: Path, experiment: str | None = None) -> Trace:
         raise BadTrace(f"trace {path} is not a readable HDF5 file (truncated or foreign)") from None
     try:
         with h5:  # each object and attribute read once (h5py: ~40-50 us an access)
-            return _read_open(h5, path, experiment)
+            yield h5
     except BadTrace as exc:
         raise BadTrace(f"trace {path}: {exc}") from None
     except (KeyError, OSError, ValueError, RuntimeError, TypeError) as exc:
         raise BadTrace(f"trace {path} is corrupt: {exc}") from None
 
 
-def _read_open(h5: h5py.File, path: Path, expected: str | None) -> Trace:
+def _head(h5: h5py.File, expected: str | None) -> tuple[dict[str, Any], dict[str, Any], dict]:
+    """Root attributes, config (its hash checked) and metrics of an open trace."""
     root = _header(h5, expected)
     try:
         config = json.loads(root["config"])
     except (json.JSONDecodeError, RecursionError):
         raise BadTrace("attribute 'config' is not JSON") from None
-    experiment = root["experiment"]
-    check_config(experiment, config)
-    sha = root["config_sha256"]
-    if sha != config_sha256(config):
+    check_config(root["experiment"], config)
+    if root["config_sha256"] != config_sha256(config):
         raise BadTrace("config_sha256 does not match its config")
+    group = h5.get("metrics")
+    if group is not None and not isinstance(group, h5py.Group):
+        raise BadTrace("metrics must be a group, is a dataset")
+    return root, config, {} if group is None else _metrics(group)
+
+
+def _metrics(group: h5py.Group) -> dict[str, Any]:
+    metrics: dict[str, Any] = {}
+    for key, value in group.attrs.items():
+        value = _attr(value)
+        if not isinstance(value, int | float | str):
+            raise BadTrace(f"metric {key!r} must be a number or text")
+        metrics[key] = value
+    return metrics
+
+
+def _read_open(h5: h5py.File, path: Path, expected: str | None) -> Trace:
+    root, config, metrics = _head(h5, expected)
+    experiment, sha = root["experiment"], root["config_sha256"]
     objects = dict(h5.items())
     for name in ("t", "u", "y", *REQUIRED.get(experiment, ())):
         if name not in objects:
@@ -390,7 +521,7 @@ def _read_open(h5: h5py.File, path: Path, expected: str | None) -> Trace:
     t_units = _attr(t_ds.attrs.get("units", ""))
     if not isinstance(t_units, str):
         raise BadTrace("t.units must be text")
-    metrics_group = objects.pop("metrics", None)
+    objects.pop("metrics", None)  # read by _head
     signals, groups = {}, {}
     for name, obj in objects.items():
         if isinstance(obj, h5py.Dataset):
@@ -401,13 +532,6 @@ def _read_open(h5: h5py.File, path: Path, expected: str | None) -> Trace:
                 if not isinstance(ds, h5py.Dataset):
                     raise BadTrace(f"{name}/{d} must be a dataset, is a group")
                 groups[name][d] = _numeric(ds, f"{name}/{d}")
-    metrics: dict[str, Any] = {}
-    if metrics_group is not None:
-        for key, value in metrics_group.attrs.items():
-            value = _attr(value)
-            if not isinstance(value, int | float | str):
-                raise BadTrace(f"metric {key!r} must be a number or text")
-            metrics[key] = value
     return Trace(
         experiment=experiment,
         case=root["case"],

@@ -103,7 +103,7 @@ def evaluate_claims(
 
     def load(path: Path) -> Trace:
         if path not in cache:
-            cache[path] = read_trace(path)
+            cache[path] = read_trace(path, lazy=True)  # per-step data read if used
         return cache[path]
 
     return [

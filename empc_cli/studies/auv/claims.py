@@ -6,7 +6,7 @@ seeded by ``run.seed``. Statistics come from ``metrics.auv`` recomputed on the t
 
 from __future__ import annotations
 
-from empc_cli.claims import Claim, trivial_estimate
+from empc_cli.claims import Claim, run_metrics, trivial_estimate
 from empc_cli.core.trace import Trace
 
 from .metrics import UNMEASURED_STATES, auv_metrics, closed_loop_cost
@@ -50,7 +50,7 @@ def case(controller: str, offset: int) -> str:
 
 
 def _metric(traces: dict[str, Trace], ctl: str, offset: int, key: str) -> float:
-    return float(auv_metrics(traces[case(ctl, offset)])[key])
+    return float(run_metrics(traces[case(ctl, offset)], auv_metrics)[key])
 
 
 def _converged(ctls: tuple[str, ...], offsets: tuple[int, ...], want: bool):
@@ -135,7 +135,11 @@ def _saturates(traces: dict[str, Trace]) -> tuple[bool, float]:
 
 def _worst_converged(traces: dict[str, Trace], key: str) -> float:
     """Max of metric ``key`` over the converged runs; NaN (the claim fails) if none is."""
-    values = [float(m[key]) for m in map(auv_metrics, traces.values()) if m["converged"]]
+    values = [
+        float(m[key])
+        for m in (run_metrics(t, auv_metrics) for t in traces.values())
+        if m["converged"]
+    ]
     return max(values) if values else float("nan")
 
 
@@ -154,7 +158,7 @@ def _ekf_unmeasured(state: str):
 
 def _no_heading_backward(offset: int):
     def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
-        m = auv_metrics(traces[case("C4", offset)])
+        m = run_metrics(traces[case("C4", offset)], auv_metrics)
         drift = float(m["backward_drift_m"])
         upright = m["time_theta_below_vertical_s"] == 0.0
         return bool(upright and drift <= BACKWARD_MARGIN_M), drift
@@ -164,7 +168,7 @@ def _no_heading_backward(offset: int):
 
 def _c2_50_fails(traces: dict[str, Trace]) -> tuple[bool, float]:
     """C2 from 50 m does not converge; the value shown is its backward drift of x_c (m)."""
-    m = auv_metrics(traces[case("C2", 50)])
+    m = run_metrics(traces[case("C2", 50)], auv_metrics)
     return not m["converged"], float(m["backward_drift_m"])
 
 
@@ -172,7 +176,7 @@ def _converges_here(ctl: str, offset: int):
     """Claim.here: whether the run converges, its settling time, drift and time past -pi/2."""
 
     def here(traces: dict[str, Trace]) -> str:
-        m = auv_metrics(traces[case(ctl, offset)])
+        m = run_metrics(traces[case(ctl, offset)], auv_metrics)
         outcome = (
             f"converges (settles in {float(m['settling_time_s']):.1f} s)"
             if m["converged"]
@@ -191,7 +195,7 @@ def _backward_here(offset: int):
     """Claim.here of the heading-backward claims: time past the vertical beside the drift."""
 
     def here(traces: dict[str, Trace]) -> str:
-        m = auv_metrics(traces[case("C4", offset)])
+        m = run_metrics(traces[case("C4", offset)], auv_metrics)
         return (
             f"C4 from {offset} m spends {float(m['time_theta_below_vertical_s']):.1f} s with "
             f"theta < -pi/2 (past the vertical dive) and drifts "

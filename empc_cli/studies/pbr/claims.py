@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from empc_cli.claims import Claim, Predicate, trivial_estimate
+from empc_cli.claims import Claim, Predicate, run_metrics, trivial_estimate
 from empc_cli.core.trace import Trace
 
 from .metrics import BAND, LATE_H, pbr_metrics
@@ -29,7 +29,7 @@ TIC_REJECTION = 0.25
 
 
 def _m(traces: dict[str, Trace], case: str) -> dict[str, float]:
-    return pbr_metrics(traces[case])
+    return run_metrics(traces[case], pbr_metrics)
 
 
 def _ukf_mse_below_ekf_of(ukf: str, ekf: str) -> Predicate:
@@ -83,7 +83,7 @@ def _mu_toward_true(case: str) -> Predicate:
     def predicate(traces: dict[str, Trace]) -> tuple[bool, float]:
         tr = traces[case]
         true, model = tr.config["continuous"]["mu_max_true"], tr.config["model"]["mu_max"]
-        ratio = abs(pbr_metrics(tr)["mu_max_end"] - true) / abs(model - true)
+        ratio = abs(run_metrics(tr, pbr_metrics)["mu_max_end"] - true) / abs(model - true)
         return ratio < 1.0, ratio
 
     return predicate

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from empc_cli.claims import run_metrics
 from empc_cli.core.trace import Trace
 from empc_cli.report.style import COLORS, new_figure, title
 
@@ -234,8 +235,8 @@ def table5_3_rows(
     n = len(seeds)
     for tr in figure:
         f = _filter(tr)
-        m = pbr_metrics(tr)
-        per_seed = [pbr_metrics(batch[tr.case]) for batch in seeds]
+        m = run_metrics(tr, pbr_metrics)
+        per_seed = [run_metrics(batch[tr.case], pbr_metrics) for batch in seeds]
 
         def stat(key: str, per_seed=per_seed) -> tuple[float, float, float]:
             return _quartiles([float(x.get(key, float("nan"))) for x in per_seed])
@@ -286,7 +287,7 @@ def tableS5_3_rows(traces: list[Trace]) -> list[dict[str, object]]:
     """
     rows = []
     for tr in traces:
-        m = pbr_metrics(tr)
+        m = run_metrics(tr, pbr_metrics)
         step = m.get("median_filter_step_time_s", float("nan"))
         rows.append(
             {

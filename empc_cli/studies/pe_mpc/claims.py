@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from empc_cli.claims import Claim, Trivialiser, trivial_estimate
+from empc_cli.claims import Claim, Trivialiser, run_metrics, trivial_estimate
 from empc_cli.core.trace import Trace
 
 from .metrics import (
@@ -62,7 +62,7 @@ def theta_held(cases: tuple[str, ...]) -> Trivialiser:
 
 
 def _m(traces: dict[str, Trace], case: str) -> dict[str, float | int]:
-    return pe_metrics(traces[case])
+    return run_metrics(traces[case], pe_metrics)
 
 
 def _reg_bounds(traces: dict[str, Trace]) -> tuple[bool, float]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from empc_cli.claims import Claim, trivial_estimate
+from empc_cli.claims import Claim, run_metrics, trivial_estimate
 from empc_cli.core.trace import Trace
 
 from .grid_bayes import unobservable_bayes_estimate
@@ -40,7 +40,7 @@ NO_DRIFT_FROM = 20
 
 
 def _m(traces: dict[str, Trace], case: str) -> dict[str, float | int]:
-    return unobservable_metrics(traces[case])
+    return run_metrics(traces[case], unobservable_metrics)
 
 
 def _ekf_gain(traces: dict[str, Trace]) -> tuple[bool, float]:
