@@ -13,14 +13,23 @@ wrapped around its phases, and prints:
 - the slowest figures (drawing and saving).
 
 A second call with ``--keep`` measures the nothing-to-run path (every trace kept).
+
+``--old DIR --rounds N``: the same command in child processes, alternately with the source
+tree DIR first on PYTHONPATH (e.g. a worktree of the tag before-s9) and with this tree
+(old, new, old, new, ...), each in its own results folder (``<results>-old``,
+``<results>-new``; emptied before every round unless ``--keep``), then the median wall time
+of every phase and the total per side and their old/new ratio. With ``--keep`` run it once
+without first (or the first round of each side is a fresh build).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
 import statistics
+import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -72,15 +81,18 @@ def instrument() -> None:
     engine.job_tasks = job_tasks
     ledger.run_jobs = timed("claims: trace check / runs", run_jobs)
     sweep.run_jobs = run_jobs
-    sweep.run_metrics_sweep = timed("sweeps (metrics-only tables)", sweep.run_metrics_sweep)
-    ledger.evaluate_claims = timed("claims: evaluate (incl. check)", ledger.evaluate_claims)
-    original_run_everything = cli._run_everything
-    cli._run_everything = timed("runs + sweeps", original_run_everything)
-    ledger.write_claims = timed("ledger claims.json", ledger.write_claims)
-    cli._robustness = timed("robustness labels", cli._robustness)
-    report.write_tables = timed("tables", report.write_tables)
-    documents.write_documents = timed("REPORT.md + index.html", documents.write_documents)
-    report.draw_figures = timed("figures", report.draw_figures)
+    for module, name, phase in (
+        (sweep, "run_metrics_sweep", "sweeps (metrics-only tables)"),
+        (ledger, "evaluate_claims", "claims: evaluate (incl. check)"),
+        (cli, "_run_everything", "runs + sweeps"),
+        (ledger, "write_claims", "ledger claims.json"),
+        (cli, "_robustness", "robustness labels"),
+        (report, "write_tables", "tables"),
+        (documents, "write_documents", "REPORT.md + index.html"),
+        (report, "draw_figures", "figures"),
+    ):  # a name the measured tree lacks (an older or newer one) is not timed
+        if hasattr(module, name):
+            setattr(module, name, timed(phase, getattr(module, name)))
 
     original_specs = report.figure_specs
 
@@ -135,13 +147,64 @@ def sweep_rows(results: Path) -> list[tuple[str, int, float, float]]:
     return rows
 
 
+def compare(args: argparse.Namespace) -> None:
+    """Interleaved rounds of this script in child processes, old tree and this one."""
+    here = Path(__file__).resolve().parents[1]
+    trees = {"old": Path(args.old).resolve(), "new": here}
+    walls: dict[str, dict[str, list[float]]] = {side: defaultdict(list) for side in trees}
+    for round_ in range(args.rounds):
+        for side, tree in trees.items():
+            cmd = [sys.executable, __file__, "--seeds", str(args.seeds)]
+            cmd += ["--results", f"{args.results}-{side}"]
+            cmd += ["--keep"] if args.keep else []
+            cmd += ["--workers", str(args.workers)] if args.workers is not None else []
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+            if out.returncode != 0 or "s wall" not in out.stdout:
+                sys.exit(
+                    f"{side} round {round_ + 1} failed:\n{out.stdout[-2000:]}{out.stderr[-2000:]}"
+                )
+            for name, seconds in parse(out.stdout).items():
+                walls[side][name].append(seconds)
+            total = walls[side]["total (empc all)"][-1]
+            print(f"round {round_ + 1} {side} ({tree}): {total:.1f} s", flush=True)
+    print(
+        f"\nmedians over {args.rounds} rounds, seeds {args.seeds}{' (--keep)' if args.keep else ''}"
+    )
+    print("phase | old s | new s | old/new")
+    for name in walls["new"]:
+        old = statistics.median(walls["old"][name]) if walls["old"][name] else float("nan")
+        new = statistics.median(walls["new"][name])
+        ratio = old / new if new > 0 else float("nan")
+        print(f"{name} | {old:.1f} | {new:.1f} | {ratio:.2f}")
+
+
+def parse(stdout: str) -> dict[str, float]:
+    """The total and the phase table of one run's output."""
+    found = {}
+    total = re.search(r"^empc all --seeds \d+: ([\d.]+) s wall", stdout, re.M)
+    if total:
+        found["total (empc all)"] = float(total.group(1))
+    table = stdout.split("phase | s\n", 1)[-1].split("\n\n", 1)[0]
+    for line in table.splitlines():
+        name, sep, seconds = line.rpartition(" | ")
+        if sep:
+            found[name] = float(seconds)
+    return found
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=50)
     parser.add_argument("--results", type=Path, default=Path("build/bench-build"))
     parser.add_argument("--keep", action="store_true", help="keep the folder (resume path)")
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--old", type=Path, help="compare with this source tree")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds per side with --old")
     args = parser.parse_args()
+    if args.old is not None:
+        compare(args)
+        return
     if not args.keep:
         shutil.rmtree(args.results, ignore_errors=True)
     args.results.mkdir(parents=True, exist_ok=True)
