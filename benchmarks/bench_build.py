@@ -18,8 +18,9 @@ A second call with ``--keep`` measures the nothing-to-run path (every trace kept
 tree DIR first on PYTHONPATH (e.g. a worktree of the tag before-s9) and with this tree
 (old, new, old, new, ...), each in its own results folder (``<results>-old``,
 ``<results>-new``; emptied before every round unless ``--keep``), then the median wall time
-of every phase and the total per side and their old/new ratio. With ``--keep`` run it once
-without first (or the first round of each side is a fresh build).
+of every phase and the total per side and their old/new ratio. With ``--keep`` a first
+round per side (round 0) is not counted: it fills an empty folder, and in a kept one it
+redraws the figures whose drawing code differs between the trees (their cache key).
 """
 
 from __future__ import annotations
@@ -103,10 +104,10 @@ def instrument() -> None:
     report.figure_specs = figure_specs
     original_save = report.style.save
 
-    def save(figure: Any, folder: Path, fig_id: str) -> Any:
+    def save(figure: Any, folder: Path, fig_id: str, *look: Any) -> Any:
         start = time.perf_counter()
         try:
-            return original_save(figure, folder, fig_id)
+            return original_save(figure, folder, fig_id, *look)
         finally:
             FIGURES[fig_id] += time.perf_counter() - start
 
@@ -152,7 +153,8 @@ def compare(args: argparse.Namespace) -> None:
     here = Path(__file__).resolve().parents[1]
     trees = {"old": Path(args.old).resolve(), "new": here}
     walls: dict[str, dict[str, list[float]]] = {side: defaultdict(list) for side in trees}
-    for round_ in range(args.rounds):
+    warmup = 1 if args.keep else 0  # a kept folder's figures: redrawn once by changed code
+    for round_ in range(-warmup, args.rounds):
         for side, tree in trees.items():
             cmd = [sys.executable, __file__, "--seeds", str(args.seeds)]
             cmd += ["--results", f"{args.results}-{side}"]
@@ -164,10 +166,14 @@ def compare(args: argparse.Namespace) -> None:
                 sys.exit(
                     f"{side} round {round_ + 1} failed:\n{out.stdout[-2000:]}{out.stderr[-2000:]}"
                 )
-            for name, seconds in parse(out.stdout).items():
+            found = parse(out.stdout)
+            print(
+                f"round {round_ + 1} {side} ({tree}): {found['total (empc all)']:.1f} s", flush=True
+            )
+            if round_ < 0:
+                continue  # the warm-up round (--keep), not counted
+            for name, seconds in found.items():
                 walls[side][name].append(seconds)
-            total = walls[side]["total (empc all)"][-1]
-            print(f"round {round_ + 1} {side} ({tree}): {total:.1f} s", flush=True)
     print(
         f"\nmedians over {args.rounds} rounds, seeds {args.seeds}{' (--keep)' if args.keep else ''}"
     )
