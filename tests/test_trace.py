@@ -194,3 +194,14 @@ def test_shared_reads_read_a_file_once(tmp_path, short_unobservable_trace):
         with pytest.raises(EmpcError, match="not 'auv'"):
             read_trace(path, "auv")
     assert read_trace(path) is not first  # outside the block: a fresh read
+
+
+def test_shared_reads_are_this_threads_only(tmp_path, short_unobservable_trace):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from empc_cli.core.trace import LazyTrace, shared_reads
+
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
+    with shared_reads(), ThreadPoolExecutor(1) as other:
+        assert isinstance(read_trace(path), LazyTrace)
+        assert not isinstance(other.submit(read_trace, path).result(), LazyTrace)

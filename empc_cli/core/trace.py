@@ -17,6 +17,7 @@ import io
 import json
 import os
 import re
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -327,23 +328,22 @@ def _header(h5: h5py.File, expected: str | None) -> dict[str, Any]:
     return root
 
 
-# read_trace's memo inside shared_reads(): (path, size, mtime, inode) -> the trace read
-_SHARED: dict[tuple[str, int, int, int], Trace] | None = None
+# read_trace's memo in this thread inside shared_reads(): (path, size, mtime, inode) -> trace
+_SHARED = threading.local()
 
 
 @contextmanager
 def shared_reads() -> Iterator[None]:
-    """Within the block, :func:`read_trace` reads lazily (a :class:`LazyTrace`) and returns
-    the trace it read before in the block from the same file (same path, size, modification
-    time and inode): ``empc all`` reads each trace once for its claims and its tables. For
-    one reading thread at a time (HDF5 is not thread-safe anyway)."""
-    global _SHARED
-    outer = _SHARED
-    _SHARED = {} if outer is None else outer
+    """Within the block, :func:`read_trace` in this thread reads lazily (a
+    :class:`LazyTrace`) and returns the trace it read before in the block from the same file
+    (same path, size, modification time and inode): ``empc all`` reads each trace once for
+    its claims and its tables. Other threads read as before."""
+    outer = getattr(_SHARED, "traces", None)
+    _SHARED.traces = {} if outer is None else outer
     try:
         yield
     finally:
-        _SHARED = outer
+        _SHARED.traces = outer
 
 
 def read_trace(path: Path, experiment: str | None = None, lazy: bool = False) -> Trace:
@@ -356,16 +356,17 @@ def read_trace(path: Path, experiment: str | None = None, lazy: bool = False) ->
     ``lazy`` (and always inside :func:`shared_reads`): a :class:`LazyTrace`, its header,
     config and metrics read and validated now, its per-step data on first use."""
     path = Path(path)
-    if _SHARED is None:
+    shared = getattr(_SHARED, "traces", None)
+    if shared is None:
         return _read_head(path, experiment) if lazy else _read_trace(path, experiment)
     try:
         stat = os.stat(path)
     except OSError:
         return _read_trace(path, experiment)  # says what is wrong with the path
     key = (str(path.absolute()), stat.st_size, stat.st_mtime_ns, stat.st_ino)
-    if key not in _SHARED:
-        _SHARED[key] = _read_head(path, None)
-    trace = _SHARED[key]
+    if key not in shared:
+        shared[key] = _read_head(path, None)
+    trace = shared[key]
     if experiment is not None and trace.experiment != experiment:
         raise BadTrace(f"trace {path}: is a {trace.experiment!r} trace, not {experiment!r}")
     return trace
