@@ -398,8 +398,8 @@ class LazyTrace(Trace):
     per-step data: ``t``, ``u``, ``y``, ``x``, ``x_hat``, ``extra`` and ``groups`` are read
     (and validated, as :func:`read_trace` does) on the first use of any of them, their arrays
     read-only (one LazyTrace serves several readers: a writer fails instead of changing
-    another's data). A claim that needs only recorded metrics reads ~a third of the file's
-    objects (docs/performance.md)."""
+    another's data). In ``empc all --seeds 50`` the claims and tables never need the
+    per-step data of 820 of the 1,580 traces they read (docs/performance.md)."""
 
     t = _ReadOnUse()
     t_units = _ReadOnUse()
