@@ -4,7 +4,8 @@ Draws every figure whose traces exist under RESULTS (a finished ``empc all`` fol
 into scratch folders (build/bench-draw-{here,pool}, emptied first): once in this process
 (``draw_figures(..., engine=None)``, what ``empc all`` did before) and once as tasks on a
 cold LocalCluster of WORKERS (default 2) processes, cluster start-up included. Prints both
-wall times, their ratio and the slowest figures of the in-process pass.
+wall times (and the CPU time of the in-process pass), their ratio and the slowest figures
+of the in-process pass.
 """
 
 import shutil
@@ -33,7 +34,7 @@ def main() -> None:
     for name in ("here", "pool"):
         out = Path(f"build/bench-draw-{name}")
         shutil.rmtree(out, ignore_errors=True)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         if name == "here":
             report.style.save = save
             drawn = report.draw_figures(results, out)
@@ -42,7 +43,8 @@ def main() -> None:
             with Engine(workers=workers) as engine:
                 drawn = report.draw_figures(results, out, engine=engine)
         times[name] = time.perf_counter() - start
-        print(f"{name}: {len(drawn.written) // 2} figures, {times[name]:.1f} s", flush=True)
+        cpu_s = f", {time.process_time() - cpu:.1f} s CPU" if name == "here" else ""
+        print(f"{name}: {len(drawn.written) // 2} figures, {times[name]:.1f} s{cpu_s}", flush=True)
     print(f"in-process / {workers} workers: {times['here'] / times['pool']:.2f}")
     print("slowest saves in-process (finish + PNG + PDF):")
     for fig_id, seconds in sorted(per_figure.items(), key=lambda kv: -kv[1])[:10]:
