@@ -23,10 +23,10 @@ def main() -> None:
     per_figure: dict[str, float] = {}
     original = report.style.save
 
-    def save(figure, folder, fig_id):  # the in-process pass: time each figure's save
+    def save(figure, folder, fig_id, *look):  # the in-process pass: time each figure's save
         start = time.perf_counter()
         try:
-            return original(figure, folder, fig_id)
+            return original(figure, folder, fig_id, *look)
         finally:
             per_figure[fig_id] = time.perf_counter() - start
 
