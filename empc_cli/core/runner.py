@@ -338,19 +338,37 @@ def execute(
 def case_jobs(
     exp: Experiment, cases: tuple[str, ...], results: Path, seeds: int | None = None
 ) -> list[dict[str, Job]]:
-    """Runs of ``cases``: the figure runs (one dict), or one dict per seed 0..seeds-1."""
-    seed_list: list[int | None] = [None] if seeds is None else list(range(seeds))
-    batches = []
-    for seed in seed_list:
-        jobs = {}
-        for case in cases:
-            overrides = dict(exp.cases[case])
-            if seed is not None:
-                overrides["run.seed"] = seed
-            config = resolve_config(exp.name, overrides)
-            jobs[case] = Job(exp.name, config, trace_path(results, exp.name, case, seed))
-        batches.append(jobs)
-    return batches
+    """Runs of ``cases``: the figure runs (one dict), or one dict per seed 0..seeds-1.
+
+    Each case is resolved and validated once; a seed's config is that one with ``run.seed``
+    set (the seed checked as an override: no other value depends on it), the same config as
+    ``resolve_config(name, {**case, "run.seed": seed})`` for a fraction of its cost (50
+    seeds of every claim: ~4,600 configs)."""
+    resolved = {case: resolve_config(exp.name, dict(exp.cases[case])) for case in cases}
+    if seeds is None:
+        return [
+            {
+                case: Job(exp.name, resolved[case], trace_path(results, exp.name, case))
+                for case in cases
+            }
+        ]
+    return [
+        {
+            case: Job(
+                exp.name,
+                seeded(exp.name, resolved[case], seed),
+                trace_path(results, exp.name, case, seed),
+            )
+            for case in cases
+        }
+        for seed in range(seeds)
+    ]
+
+
+def seeded(name: str, config: dict[str, Any], seed: int) -> dict[str, Any]:
+    """A copy of the resolved ``config`` of experiment ``name`` run with ``seed``."""
+    validate_overrides(name, {"run.seed": seed})
+    return resolve(config, {"run.seed": seed})
 
 
 def seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[str, Trace]]:
@@ -359,10 +377,11 @@ def seed_traces(results: Path, name: str, cases: tuple[str, ...]) -> list[dict[s
     from empc_cli.core.trace import read_trace
 
     exp, batches = EXPERIMENTS[name], []
+    resolved = {case: resolve_config(name, dict(exp.cases[case])) for case in cases}
     for seed in itertools.count():
         paths = {}
         for case in cases:
-            config = resolve_config(name, {**exp.cases[case], "run.seed": seed})
+            config = seeded(name, resolved[case], seed)
             path = trace_path(results, name, case, seed)
             if not trace_is_current(path, config):
                 return batches
