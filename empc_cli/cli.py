@@ -396,10 +396,12 @@ def run_all(
     typer.echo(f"runs: {done} done, {kept} kept, {time.perf_counter() - start:.1f} s")
 
 
-def _engine(workers: int | None, scheduler: str | None) -> Engine:
+def _engine(workers: int | None, scheduler: str | None, quiet: bool = True) -> Engine:
+    """The run engine; unless ``quiet``, it says on stderr where the runs go (and why)."""
     from empc_cli.core.engine import Engine
 
-    return Engine(workers, scheduler)
+    say = None if quiet else lambda text: typer.echo(f"empc: {text}", err=True)
+    return Engine(workers, scheduler, say)
 
 
 def _run_everything(
@@ -521,7 +523,7 @@ def sweep(
     if min((p["run.offset_m"] for p in points if "run.offset_m" in p), default=1.0) <= 0:
         raise EmpcError("offsets must be positive")
     start = time.perf_counter()
-    with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
+    with _engine(workers, scheduler, quiet) as engine, progress_bar(quiet) as bar:
         if metrics_only:
             table = check_output_file(out or results / "sweeps" / f"{name}.h5")
             ran, kept, failed = run_metrics_sweep(name, points, table, engine, bar)

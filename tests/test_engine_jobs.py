@@ -76,3 +76,28 @@ def test_sweep_row_made_from_the_same_trace_run(tmp_path):
             continue
         assert rows.loc["ekf", key] == value or (pd.isna(value) and pd.isna(rows.loc["ekf", key]))
     assert rows.loc["ukf", "status"] == "ok"
+
+
+def test_batches_carry_the_batch_cost_and_unknown_costs_go_alone():
+    from empc_cli.core.engine import Task, batches
+
+    tasks = [Task(str, (i,), print, cost) for i, cost in enumerate((0.6, 0.5, 0.3, 0.0, 0.3, 0.9))]
+    groups = [[t.args[0] for t in g] for g in batches(tasks, 1.0)]
+    assert groups == [[0, 1], [3], [2, 4, 5]]
+    assert [[t.args[0] for t in g] for g in batches(tasks, 0.1)] == [[0], [1], [2], [3], [4], [5]]
+
+
+def test_a_failing_call_fails_its_own_result_only():
+    from empc_cli.core.engine import run_batch
+
+    class Unpicklable(Exception):
+        def __reduce__(self):
+            raise TypeError("no")
+
+    def bad():
+        raise Unpicklable("lost")
+
+    out = run_batch([(int, ("3",)), (int, ("x",)), (bad, ()), (str, (4,))])
+    assert [ok for ok, _ in out] == [True, False, False, True]
+    assert out[0][1] == 3 and out[3][1] == "4" and isinstance(out[1][1], ValueError)
+    assert isinstance(out[2][1], RuntimeError) and "Unpicklable: lost" in str(out[2][1])

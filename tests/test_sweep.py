@@ -303,19 +303,23 @@ def test_failed_rows_fit_after_ok_rows_written_first(tmp_path):
     assert list(read_table(legacy)["status"]) == ["ok", "ok", "failed", "failed"]
 
 
-def test_default_engine_runs_a_small_batch_in_process_without_a_cluster():
-    # below the measured break-even no LocalCluster is started (engine.IN_PROCESS_BELOW)
+def test_default_engine_runs_little_work_in_process_without_a_cluster():
+    # below the measured break-even no LocalCluster is started (the engine's cost model)
     from empc_cli.core import engine as engine_module
 
     pids: list[int] = []
-    with Engine() as engine:
-        engine.map(
-            os.getpid,
-            [()] * (engine_module.IN_PROCESS_BELOW - 1),
-            lambda i, f: pids.append(f.result()),
-        )
+    said: list[str] = []
+    with Engine(say=said.append) as engine:
+        engine.map(os.getpid, [()] * 7, lambda i, f: pids.append(f.result()), cost=0.1)
         assert engine._client is None
-    assert pids == [os.getpid()] * (engine_module.IN_PROCESS_BELOW - 1)
+        assert engine.on_workers(7, 7 * 0.1) is False  # said once, not again
+        workers = engine.local_workers()
+        heavy = 10 * engine_module.CLUSTER_START_S
+        assert engine.on_workers(100, heavy) is (workers > 1)  # a choice, no cluster started
+        assert engine._client is None
+    assert pids == [os.getpid()] * 7
+    assert len(said) == 2 and said[0].startswith("engine: in this process: 7 tasks")
+    assert ("a local Dask cluster" in said[1]) is (workers > 1)
 
 
 def test_one_stream_runs_the_dearest_task_first():

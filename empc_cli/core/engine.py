@@ -4,18 +4,26 @@ Every command that runs more than one case (``empc run all``, ``empc sweep``, ``
 ``empc all``, ``empc baseline``) sends its runs here. An :class:`Engine` is a local cluster of
 worker processes (one single-threaded worker per core) or an existing cluster given by its
 scheduler address; the cluster starts on first use, so a command with nothing to run starts
-none. Tasks are submitted in bounded batches and reported as they complete.
+none. Tasks are submitted with a bounded number in flight and reported as they complete.
 
 Workers receive resolved configs, never spec file names, so a remote worker needs the
 ``empc`` package but not the spec files; trace paths are sent as absolute paths (a remote
 cluster writing traces needs a file system shared with the client; ``--metrics-only``
 sweeps return their rows to the client and need none).
+
+A Dask task is a batch of runs of about :data:`BATCH_S` expected seconds (:func:`run_cost`),
+so that Dask's per-task overhead is a small part of it; each run's result is delivered on
+its own as its batch completes (a run that raises fails its own row, a killed worker its
+own batch). Workers import the studies when they start (a worker plugin), not in their
+first task. With the default workers a measured cost model chooses between this process and
+a local cluster (:meth:`Engine.on_workers`).
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import logging
+import math
 import os
 import signal
 import threading
@@ -119,7 +127,8 @@ class Task(NamedTuple):
     fn: Callable[..., Any]
     args: tuple[Any, ...]
     done: Callable[[Future], None]
-    cost: float = 0.0  # expected seconds, for the order only (dearest first)
+    cost: float = 0.0  # expected seconds: the order (dearest first), batches and the choice
+    experiment: str = ""  # the study it runs, if any: workers import it when they start
 
 
 def run_tasks(
@@ -158,23 +167,15 @@ def run_tasks(
         submit_next()
 
 
-# Below this many tasks a command with the default workers runs them in this process: a cold
-# 2-worker LocalCluster (start-up and each worker's imports) costs more than it saves.
-# Measured with benchmarks/bench_engine.py (PBR EKF runs, cold processes, 2 cores shared with
-# other jobs, docs/performance.md): Dask took 3.1x the in-process time at 1 run, 2.2x at 4,
-# 1.2x at 8, 1.3x at 32 (no break-even on the shared machine); the idle figures of the README
-# (2-worker start-up 2.8 s, scaling 1.7-2.1x) put it near 6 runs of ~1 s.
-IN_PROCESS_BELOW = 8
-
-
-# Seconds per closed-loop step of one run, by experiment and controller or filter, for the
-# ORDER of a command's tasks only (dearest first: a long run must not be among the last ones
-# while the other worker idles). provenance: benchmarks/bench_run_costs.py 2, every registered
-# case run in one process (resolve + run wall time / steps, the minimum of two passes after a
-# warm-up pass, the median over the cases of each entry), on the idle 2 cores after the sixth
-# pass (compiled UKF, C7's and C1-C6's compiled CasADi functions; docs/performance.md);
-# relative values matter, a missing entry counts DEFAULT_STEP_COST_S. A wrong value costs
-# only a longer tail, never a result.
+# Seconds per closed-loop step of one run, by experiment and controller or filter: the ORDER
+# of a command's tasks (dearest first: a long run must not be among the last ones while the
+# other worker idles), the runs per Dask task (BATCH_S) and the default engine's choice.
+# provenance: benchmarks/bench_run_costs.py 2, every registered case run in one process
+# (resolve + run wall time / steps, the minimum of two passes after a warm-up pass, the
+# median over the cases of each entry), on the idle 2 cores after the sixth pass (compiled
+# UKF, C7's and C1-C6's compiled CasADi functions; docs/performance.md); a missing entry
+# counts DEFAULT_STEP_COST_S. A wrong value costs only time (a longer tail, larger or
+# smaller batches, the other choice), never a result.
 STEP_COST_S = {
     "auv": {"C7": 3.7e-4, "": 1.2e-4},
     "unobservable": {"pf": 1.2e-3, "ukf": 9.7e-4, "": 2.9e-4},
@@ -185,7 +186,7 @@ DEFAULT_STEP_COST_S = 1e-3
 
 
 def run_cost(job: Job) -> float:
-    """Expected seconds of one run (order of the tasks only): steps x :data:`STEP_COST_S`."""
+    """Expected seconds of one run: steps x :data:`STEP_COST_S` (0 when unknown)."""
     try:
         exp = experiment(job.experiment)
         steps = exp.steps_of(job.config)
@@ -198,20 +199,120 @@ def run_cost(job: Job) -> float:
     return steps * costs.get(str(kind), costs.get("", DEFAULT_STEP_COST_S))
 
 
+# What a Dask task costs beyond its runs, and when a cluster pays off. The engine sends runs
+# in batches of at least BATCH_S expected seconds (run_cost), so the per-task overhead is a
+# small share of a task, and a killed worker loses one batch. With the default workers (no
+# --workers, no --scheduler) a command's runs go to a local cluster only when its start-up
+# plus the work shared by the workers (plus the overhead of each batch) is expected to take
+# less than the work in this process:
+#     CLUSTER_START_S + work / workers + batches * TASK_OVERHEAD_S < work
+# provenance: benchmarks/bench_cluster.py (start-up of a 2-worker LocalCluster until both
+# workers are warm, median of 3; round trip of an empty batch, median of 200), on the 2 cores
+# shared with other jobs (docs/performance.md, "Dask workers"). A wrong value costs time,
+# never a result: both ways make the same rows.
+BATCH_S = 1.0
+CLUSTER_START_S = 4.0
+TASK_OVERHEAD_S = 0.01
+UNKNOWN_TASK_S = 1.0  # a task without an expected cost (Task.cost 0), for the choice only
+
+
+def batches(tasks: Sequence[Task], seconds: float = BATCH_S) -> list[list[Task]]:
+    """``tasks`` (in their order) cut into consecutive batches of at least ``seconds`` of
+    expected work each (the last one may be less); a task without a cost is a batch alone."""
+    out: list[list[Task]] = []
+    current: list[Task] = []
+    total = 0.0
+    for task in tasks:
+        if task.cost <= 0:
+            out.append([task])
+            continue
+        current.append(task)
+        total += task.cost
+        if total >= seconds:
+            out.append(current)
+            current, total = [], 0.0
+    if current:
+        out.append(current)
+    return out
+
+
+def run_batch(calls: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]]) -> list[Any]:
+    """On a worker: ``fn(*args)`` for each call, one after another; per call ``(True,
+    result)`` or ``(False, exception)``, so one failing run fails its own row only."""
+    import pickle
+
+    out: list[Any] = []
+    for fn, args in calls:
+        try:
+            out.append((True, fn(*args)))
+        except Exception as exc:  # delivered to its own task's done, as Dask does
+            try:
+                pickle.dumps(exc)
+            except Exception:  # an exception that cannot travel: its type and message
+                exc = RuntimeError(f"{type(exc).__name__}: {exc}")
+            out.append((False, exc))
+    return out
+
+
+def _settled(ok: bool, value: Any) -> concurrent.futures.Future:
+    future: concurrent.futures.Future = concurrent.futures.Future()
+    if ok:
+        future.set_result(value)
+    else:
+        future.set_exception(value)
+    return future
+
+
+def warm_process(names: Sequence[str]) -> None:
+    """What a worker's first run of these studies would import: their run, metrics and
+    claims modules (and the compiled C kernels those load). numba's kernels still load from
+    their cache on their first call."""
+    from empc_cli.core.runner import EXPERIMENTS
+
+    for name in names:
+        EXPERIMENTS[name].claims()
+
+
+def _warm_plugin(names: Sequence[str]) -> Any:
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class WarmWorker(WorkerPlugin):
+        """Imports the studies once when a worker starts (or joins), not in its first task."""
+
+        def __init__(self, names: Sequence[str]) -> None:
+            self.names = tuple(names)
+
+        def setup(self, worker: Any) -> None:
+            try:
+                warm_process(self.names)
+            except Exception:  # noqa: BLE001 - then the first task imports them, and says why
+                pass
+
+    return WarmWorker(names)
+
+
 class Engine:
     """Where a command's runs execute; use as a context manager (closes the cluster).
 
     ``workers``: local worker processes (default one per core; 0 runs every task in this
     process, one after another, without Dask: for debugging and small jobs); ``scheduler``:
     address of an existing cluster (``tcp://HOST:PORT``), used instead of a local one. With
-    the default workers, a batch of fewer than :data:`IN_PROCESS_BELOW` tasks runs in this
-    process unless the cluster is already up; one cluster serves all of a command's batches.
+    the default workers, the cost model above decides per stream of tasks whether a local
+    cluster pays off, unless the cluster is already up; one cluster serves all of a
+    command's streams. ``say`` (e.g. a line on stderr) is told each choice once.
     """
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
-        self.workers, self.scheduler = workers, scheduler
+    def __init__(
+        self,
+        workers: int | None = None,
+        scheduler: str | None = None,
+        say: Callable[[str], None] | None = None,
+    ) -> None:
+        self.workers, self.scheduler, self.say = workers, scheduler, say
         self._stack = ExitStack()
         self._client: Client | None = None
+        self._said: set[str] = set()
+        self._warm: set[str] = set()  # studies the workers import when they start
 
     def __enter__(self) -> Engine:
         self._stack.enter_context(one_blas_thread())  # for the runs done in this process
@@ -228,18 +329,30 @@ class Engine:
             self._client = self._stack.enter_context(dask_client(self.workers, self.scheduler))
         return self._client
 
+    def warm(self, names: Sequence[str]) -> None:
+        """The cluster's workers import these studies once, now and when a worker (re)joins
+        (a worker plugin), instead of in their first task of each."""
+        new = sorted(set(names) - self._warm)
+        if new:
+            name = "empc-warm-" + "-".join(new)
+            self.client.register_plugin(_warm_plugin(new), name=name)
+            self._warm.update(new)
+
     def map(
         self,
         fn: Callable[..., Any],
         args: Sequence[tuple[Any, ...]],
         done: Callable[[int, Future], None],
+        cost: float = 0.0,
     ) -> None:
-        """``fn(*a)`` for every ``a`` on the cluster, ``done(i, future)`` as each completes."""
-        self.run([Task(fn, a, partial(done, i)) for i, a in enumerate(args)])
+        """``fn(*a)`` for every ``a`` on the cluster, ``done(i, future)`` as each completes
+        (``cost``: expected seconds of one call, for the batches and the choice)."""
+        self.run([Task(fn, a, partial(done, i), cost) for i, a in enumerate(args)])
 
     def run(self, tasks: Sequence[Task]) -> None:
         """Every task in one stream on the cluster, dearest first (so no long run is left
-        to the end while the other worker idles); each ``task.done(future)`` as it completes.
+        to the end while the other worker idles), in batches of :data:`BATCH_S`; each
+        ``task.done(future)`` as its batch completes.
 
         One stream for all of a command's runs, sweep rows and figures keeps every worker
         busy until the last task: separate batches each end on a tail with one worker idle.
@@ -258,14 +371,46 @@ class Engine:
             self._client.run(os.sync)
         os.sync()
 
-    def on_workers(self, count: int) -> bool:
-        """``count`` tasks would run on the cluster's workers (not in this process)."""
-        small = self.workers is None and self._client is None and count < IN_PROCESS_BELOW
-        return count > 0 and not (self.scheduler is None and (self.workers == 0 or small))
+    def local_workers(self) -> int:
+        """Worker processes of the local cluster (started or not)."""
+        return self.workers or os.cpu_count() or 1
+
+    def on_workers(self, count: int, seconds: float | None = None) -> bool:
+        """``count`` tasks of ``seconds`` expected work in all (default
+        :data:`UNKNOWN_TASK_S` each) would run on the cluster's workers, not in this
+        process; tells ``say`` the choice (once per kind of choice)."""
+        if count <= 0:
+            return False
+        if self.scheduler is not None:
+            return self._chose(True, f"the Dask scheduler {self.scheduler}")
+        if self.workers == 0:
+            return self._chose(False, "in this process (--workers 0)")
+        if self.workers is not None:
+            return self._chose(True, f"a local Dask cluster of {self.workers} workers (--workers)")
+        if self._client is not None:
+            return True  # already up (and said)
+        work = count * UNKNOWN_TASK_S if seconds is None else seconds
+        workers = self.local_workers()
+        cluster = cluster_seconds(work, len_batches(count, work), workers)
+        pays = workers > 1 and cluster < work
+        where = f"a local Dask cluster of {workers} workers" if pays else "in this process"
+        other = f"~{cluster:.1f} s on {workers} Dask workers" if not pays else "in this process"
+        return self._chose(
+            pays,
+            f"{where}: {count} tasks, ~{work:.1f} s of work expected (against {other}; "
+            f"cost model: empc_cli.core.engine)",
+        )
+
+    def _chose(self, cluster: bool, text: str) -> bool:
+        if self.say is not None and text not in self._said:
+            self._said.add(text)
+            self.say(f"engine: {text}")
+        return cluster
 
     def _run(self, tasks: Sequence[Task]) -> None:
         order = sorted(range(len(tasks)), key=lambda i: -tasks[i].cost)  # stable for ties
-        if not self.on_workers(len(tasks)):
+        work = sum(t.cost if t.cost > 0 else UNKNOWN_TASK_S for t in tasks)
+        if not self.on_workers(len(tasks), work):
             for i in order:
                 future: concurrent.futures.Future = concurrent.futures.Future()
                 try:
@@ -274,8 +419,31 @@ class Engine:
                     future.set_exception(exc)
                 tasks[i].done(future)
             return
-        calls = [(tasks[i].fn, *tasks[i].args) for i in order]
-        run_tasks(self.client, None, calls, lambda j, f: tasks[order[j]].done(f))
+        self.warm([t.experiment for t in tasks if t.experiment])
+        groups = batches([tasks[i] for i in order])
+        calls = [(run_batch, [(t.fn, t.args) for t in group]) for group in groups]
+
+        def done(j: int, future: Future) -> None:
+            try:
+                results = future.result()
+            except Exception as exc:  # the batch was lost (its worker died): each run fails
+                results = [(False, exc)] * len(groups[j])
+            for task, (ok, value) in zip(groups[j], results, strict=True):
+                task.done(_settled(ok, value))
+
+        run_tasks(self.client, None, calls, done)
+
+
+def len_batches(count: int, work: float) -> int:
+    """About how many batches :func:`batches` makes of ``count`` tasks of ``work`` seconds."""
+    return max(1, min(count, math.ceil(work / BATCH_S)))
+
+
+def cluster_seconds(work: float, tasks: int, workers: int) -> float:
+    """Expected wall time of ``work`` seconds in ``tasks`` batches on a new local cluster of
+    ``workers``: :data:`CLUSTER_START_S` + work / workers + tasks x :data:`TASK_OVERHEAD_S` /
+    workers."""
+    return CLUSTER_START_S + (work + tasks * TASK_OVERHEAD_S) / workers
 
 
 def _execute(job: Job, force: bool) -> Outcome:
@@ -336,6 +504,7 @@ def job_tasks(
             (group[0]._replace(path=group[0].path.absolute()), force),
             partial(done, group),
             run_cost(group[0]),
+            group[0].experiment,
         )
         for group in todo
     ]

@@ -48,9 +48,9 @@ import pandas as pd
 
 from empc_cli.claims import Claim, wilson
 from empc_cli.core.config import config_sha256, load_priors, resolve
-from empc_cli.core.engine import Engine
+from empc_cli.core.engine import Engine, run_cost
 from empc_cli.core.files import atomic_write
-from empc_cli.core.runner import experiment, resolve_config
+from empc_cli.core.runner import Job, experiment, resolve_config
 from empc_cli.core.schema import validate_config
 from empc_cli.core.sweep import ERROR_CHARS, _TableWriter, read_table, run_metrics_sweep
 from empc_cli.errors import EmpcError
@@ -328,6 +328,14 @@ def claim_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict[
     return row
 
 
+def row_cost(name: str, config: dict[str, Any]) -> float:
+    """Expected seconds of one :func:`claim_row`: its cases' runs (the engine's batches)."""
+    exp = experiment(name)
+    return sum(
+        run_cost(Job(name, resolve(config, exp.cases[case]), Path())) for case in ROBUST_CASES[name]
+    )
+
+
 def cases_digest(name: str) -> str:
     """The first 16 hex digits of the SHA-256 of the study's cases: a row's ``cases`` column,
     so that a row evaluated on other cases (the study gained a case) is rerun, not kept."""
@@ -533,6 +541,7 @@ def run_robustness(
             flush_every=1,
             resolve_point=sample_config,
             redo=redo,
+            cost=row_cost,
         )
     finally:
         invocation = {

@@ -320,19 +320,23 @@ def run_metrics_sweep(
     flush_every: int = 50,
     resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
     redo: frozenset[str] = frozenset(),
+    cost: Callable[[str, dict[str, Any]], float] | None = None,
 ) -> tuple[int, int, int]:
     """One row per point appended to ``table``; points with an ``ok`` row are not rerun
     (except the config hashes in ``redo``: their new row replaces the old one).
 
     ``resolve_point(name, point)`` makes a point's config (default: the spec with the
-    point's dotted-key overrides).
+    point's dotted-key overrides); ``cost(name, config)`` its expected seconds (default: one
+    run, :func:`~empc_cli.core.engine.run_cost`), for the engine's batches and choice.
 
     A run that raises, or whose worker died, is a ``failed`` row (rerun by the next call).
     Rows are appended every ``flush_every`` rows, or every tenth of the table's rows when
     that is more (each append rewrites the table, so a long sweep makes O(log n) appends).
     Returns (rows written and verified on disk, rows kept, failed rows written).
     """
-    sweep = MetricsSweep(name, points, table, progress, task, flush_every, resolve_point, redo)
+    sweep = MetricsSweep(
+        name, points, table, progress, task, flush_every, resolve_point, redo, cost
+    )
     try:
         engine.run(sweep.tasks)
     finally:
@@ -356,8 +360,10 @@ class MetricsSweep:
         flush_every: int = 50,
         resolve_point: Callable[[str, dict[str, Any]], dict[str, Any]] = resolve_config,
         redo: frozenset[str] = frozenset(),
+        cost: Callable[[str, dict[str, Any]], float] | None = None,
     ) -> None:
         experiment(name)
+        cost = cost or (lambda name, config: run_cost(Job(name, config, table)))
         self.name = name
         configs = [resolve_point(name, p) for p in points]
         self.writer = _TableWriter(table, sorted({k for p in points for k in p}))
@@ -373,7 +379,7 @@ class MetricsSweep:
         self.bar = None if progress is None else progress.add_task(f"sweep {name}", total=len(todo))
         self._todo = todo
         self.tasks = [
-            Task(task, (name, p, c), partial(self._collect, p, sha), run_cost(Job(name, c, table)))
+            Task(task, (name, p, c), partial(self._collect, p, sha), cost(name, c), name)
             for p, c, sha in todo
         ]
         self.from_traces: list[tuple[dict[str, Any], str, Path]] = []
