@@ -123,11 +123,11 @@ def family(path: Path) -> str:
 
 
 def sweep_rows(results: Path) -> list[tuple[str, int, float, float]]:
-    import pandas as pd
+    from empc_cli.core.sweep import read_table
 
     rows = []
-    for table in sorted((results / "sweeps").glob("*.h5")):
-        frame = pd.read_hdf(table, "runs")
+    for table in sorted((results / "sweeps").glob("*.h5")):  # a file or a table folder
+        frame = read_table(table)
         key = next((k for k in ("mpc.controller", "estimator.filter") if k in frame), None)
         groups = frame.groupby(key)["wall_s"] if key else [("all", frame["wall_s"])]
         for value, walls in groups:

@@ -1,67 +1,91 @@
-"""Sweep throughput on Dask: python benchmarks/bench_sweep.py [RUNS] [DURATION_S]
+"""In-process against 1 and 2 Dask workers, whole commands in fresh processes:
+python benchmarks/bench_sweep.py [--old DIR] [--rounds N] [--command sweep96|sweep32|check50]
 
-A fixed metrics-only AUV sweep (C1/C4 from 20-100 m, seeds, ``DURATION_S`` simulated
-seconds each) run three ways: a plain loop in this process, a LocalCluster with 1 worker
-and one with 2 workers. Prints runs per second, the scaling ratio 2 / 1 workers, and the
-engine overhead per task, (1-worker time - loop time) / runs. Cluster start-up is timed
-separately and left out of the throughput. Dask workers run with one BLAS thread
-(``OMP_NUM_THREADS=1``); run with the same for a fair loop: ``OMP_NUM_THREADS=1
-OPENBLAS_NUM_THREADS=1 python benchmarks/bench_sweep.py``.
+Each round runs the command once per engine (``--workers 0``: in this process; ``--workers
+1`` and ``--workers 2``: a new LocalCluster) in a fresh process on an empty results folder,
+for the current tree and, with ``--old DIR``, for that source tree first on PYTHONPATH
+(e.g. the before-s9 worktree), interleaved: old, new, old, new ... per engine. Prints the
+median wall time of each (tree, engine), the speed-up of 2 workers over in-process per tree
+(the issue-30 target: >= 1.8x on 2 idle cores) and the old/new ratio per engine.
+
+Commands (the issue measured the first two with 16 offsets x 2 and x 6 seeds):
+
+- ``sweep96``: ``empc sweep auv --controllers C7 --offsets 10:160:10 --seeds 6
+  --metrics-only`` (16 offsets x 6 seeds = 96 rows);
+- ``sweep32``: the same with ``--seeds 2`` (32 rows);
+- ``check50``: ``empc check --seeds 50`` (every claim's runs, then the claims).
+
+The parallel efficiency of the engine's cost model (``PARALLEL_EFFICIENCY``) is printed for
+the new tree: in-process / (2 x (2-worker time - CLUSTER_START_S)).
 """
 
+from __future__ import annotations
+
+import argparse
 import os
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
-from empc_cli.core.engine import dask_client, run_tasks
-from empc_cli.core.runner import resolve_config
-from empc_cli.core.sweep import grid, metric_row, with_seeds
-
-
-def points(runs: int, duration: float) -> list[dict]:
-    axes = {
-        "mpc.controller": ["C1", "C4"],
-        "run.offset_m": [20.0, 40.0, 60.0, 80.0, 100.0],
-        "run.duration_s": [duration],
-    }
-    return with_seeds(grid(axes), -(-runs // 10))[:runs]
+HERE = Path(__file__).resolve().parents[1]
+COMMANDS = {
+    "sweep96": "sweep auv --controllers C7 --offsets 10:160:10 --seeds 6 --metrics-only",
+    "sweep32": "sweep auv --controllers C7 --offsets 10:160:10 --seeds 2 --metrics-only",
+    "check50": "check --seeds 50",
+}
+ENGINES = (0, 1, 2)
 
 
-def on_cluster(workers: int, todo: list[dict]) -> tuple[float, float]:
-    """(start-up s, sweep s) of the tasks on a fresh LocalCluster of ``workers``."""
-    start = time.perf_counter()
-    with dask_client(workers, None) as client:
-        client.wait_for_workers(workers)
-        ready = time.perf_counter()
-        rows: list[dict] = []
-        args = [("auv", p, resolve_config("auv", p)) for p in todo]
-        run_tasks(client, metric_row, args, lambda i, f: rows.append(f))
-        assert len(rows) == len(todo)
-        return ready - start, time.perf_counter() - ready
+def timed(tree: Path, command: str, workers: int) -> float:
+    """Wall seconds of ``empc COMMAND --workers N`` from ``tree`` on an empty results folder."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as results:
+        args = [sys.executable, "-m", "empc_cli", *command.split()]
+        args += ["--workers", str(workers), "--results", results, "--quiet"]
+        start = time.perf_counter()
+        out = subprocess.run(args, env=env, cwd=results, capture_output=True, text=True)
+        wall = time.perf_counter() - start
+    if out.returncode not in (0, 1):  # check exits 1 on a FAIL: still a full measurement
+        raise SystemExit(f"{tree}: {' '.join(args)}\n{out.stderr}")
+    return wall
 
 
 def main() -> None:
-    runs = int(sys.argv[1]) if len(sys.argv) > 1 else 40
-    duration = float(sys.argv[2]) if len(sys.argv) > 2 else 20.0
-    todo = points(runs, duration)
-    print(f"cores={os.cpu_count()}, {len(todo)} AUV runs of {duration:g} s (metrics only)")
-    # warm-up: imports and first-call set-up, as a worker has
-    metric_row("auv", todo[0], resolve_config("auv", todo[0]))
-    start = time.perf_counter()
-    for p in todo:
-        metric_row("auv", p, resolve_config("auv", p))
-    loop = time.perf_counter() - start
-    print(f"plain loop: {loop:.2f} s, {len(todo) / loop:.2f} runs/s")
-    timings = {}
-    for workers in (1, 2):
-        boot, sweep = on_cluster(workers, todo)
-        timings[workers] = sweep
-        print(
-            f"dask {workers} worker(s): start-up {boot:.2f} s, sweep {sweep:.2f} s, "
-            f"{len(todo) / sweep:.2f} runs/s"
-        )
-    print(f"scaling ratio 2/1 workers: {timings[1] / timings[2]:.2f}x")
-    print(f"overhead per task (1 worker vs loop): {(timings[1] - loop) / len(todo) * 1e3:.1f} ms")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--old", type=Path, help="a source tree to compare (first on PYTHONPATH)")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--command", choices=COMMANDS, default="sweep96")
+    opts = parser.parse_args()
+    command = COMMANDS[opts.command]
+    trees = {"new": HERE, **({"old": opts.old.resolve()} if opts.old else {})}
+    order = [t for t in ("old", "new") if t in trees]
+    times: dict[tuple[str, int], list[float]] = {(t, w): [] for t in order for w in ENGINES}
+    print(f"empc {command}; cores {os.cpu_count()}; {opts.rounds} rounds, order {order}")
+    for r in range(opts.rounds):
+        for workers in ENGINES:
+            for tree in order:
+                wall = timed(trees[tree], command, workers)
+                times[(tree, workers)].append(wall)
+                print(f"round {r + 1} {tree:>3} --workers {workers}: {wall:6.1f} s", flush=True)
+    print(f"\n{'tree':<5}{'engine':<14}{'median s':>9}{'runs s':>20}")
+    for (tree, workers), walls in times.items():
+        label = "in-process" if workers == 0 else f"{workers} worker(s)"
+        runs = " ".join(f"{w:.1f}" for w in walls)
+        print(f"{tree:<5}{label:<14}{statistics.median(walls):>9.1f}{runs:>20}")
+    median = {k: statistics.median(v) for k, v in times.items()}
+    for tree in order:
+        print(f"{tree}: 2 workers {median[(tree, 0)] / median[(tree, 2)]:.2f}x in-process")
+    if "old" in trees:
+        for workers in ENGINES:
+            ratio = median[("old", workers)] / median[("new", workers)]
+            print(f"--workers {workers}: old/new {ratio:.2f}x")
+    from empc_cli.core.engine import CLUSTER_START_S
+
+    spread = 2 * (median[("new", 2)] - CLUSTER_START_S)
+    print(f"parallel efficiency (new, 2 workers): {median[('new', 0)] / spread:.2f}")
 
 
 if __name__ == "__main__":

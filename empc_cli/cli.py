@@ -494,6 +494,7 @@ def sweep(
     from empc_cli.core.sweep import (
         auv_grid,
         check_size,
+        check_table,
         default_points,
         parse_grid,
         parse_values,
@@ -525,7 +526,7 @@ def sweep(
     start = time.perf_counter()
     with _engine(workers, scheduler, quiet) as engine, progress_bar(quiet) as bar:
         if metrics_only:
-            table = check_output_file(out or results / "sweeps" / f"{name}.h5")
+            table = check_table(out or results / "sweeps" / f"{name}.h5")
             ran, kept, failed = run_metrics_sweep(name, points, table, engine, bar)
             summary = f"{ran} rows written ({failed} failed), {kept} kept; {table}"
         else:

@@ -54,7 +54,7 @@ def test_sweep_row_made_from_the_same_trace_run(tmp_path):
 
     from empc_cli.core.config import config_sha256
     from empc_cli.core.engine import job_tasks
-    from empc_cli.core.sweep import MetricsSweep, metric_row
+    from empc_cli.core.sweep import MetricsSweep, metric_row, read_table
     from empc_cli.report.ledger import WALLCLOCK_SUFFIXES
 
     points = [{"estimator.filter": f, "run.steps": 5} for f in ("ekf", "ukf")]
@@ -67,7 +67,7 @@ def test_sweep_row_made_from_the_same_trace_run(tmp_path):
         engine.run([*tasks, *sweep.tasks])
     sweep.fill(lambda path: outcomes[path].seconds)
     sweep.writer.flush()
-    rows = pd.read_hdf(tmp_path / "t.h5").set_index("estimator.filter")
+    rows = read_table(tmp_path / "t.h5").set_index("estimator.filter")
     own = metric_row("unobservable", points[0], job.config)
     assert rows.loc["ekf", "wall_s"] == outcomes[job.path].seconds > 0
     assert list(own)[: len(points[0]) + 3] == [*points[0], "config_sha256", "status", "error"]

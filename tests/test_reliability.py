@@ -12,13 +12,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from empc_cli.core import files
 from empc_cli.core.engine import Engine
 from empc_cli.core.files import atomic_write, remove_stale_tmp
-from empc_cli.core.sweep import TABLE_KEY, read_table, run_metrics_sweep
+from empc_cli.core.sweep import _read_rows, read_table, run_metrics_sweep, table_files
 from empc_cli.errors import EmpcError
 from tests.test_bad_inputs import run_cli
 
@@ -56,7 +55,7 @@ def test_two_writers_lose_no_row(tmp_path):
     writers = [_writer(table, 0, 20), _writer(table, 1000, 20)]
     for w in writers:
         assert w.wait(timeout=120) == 0, w.stderr.read()
-    rows = pd.read_hdf(table, TABLE_KEY)
+    rows = _read_rows(table)  # every row of every chunk
     assert sorted(rows["run.seed"]) == [*range(20), *range(1000, 1020)]
     assert rows["config_sha256"].is_unique
 
@@ -73,10 +72,11 @@ def test_sweep_killed_mid_append_resumes_without_loss(tmp_path):
     writer.wait()
     kept = read_table(table)  # a complete table: the last append or the one before
     assert 5 <= len(kept) < 60 and set(kept["status"]) == {"ok"}
-    stale = table.with_name(f".t.h5.{writer.pid}.tmp.h5")
+    following = int(table_files(table)[-1].stem.split("-")[1]) + 1  # the next chunk's number
+    stale = table / f".part-{following:06d}.h5.{writer.pid}.tmp.h5"
     stale.write_bytes(b"partial")  # as if killed between write and rename
     write_rows(str(table), 0, 60)  # resume: only the missing rows run
-    rows = pd.read_hdf(table, TABLE_KEY)
+    rows = _read_rows(table)
     assert sorted(rows["run.seed"]) == list(range(60))  # no loss, no phantom, no duplicate
     assert not stale.exists()
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -234,7 +235,7 @@ def test_export_records_the_command_and_reads_back(tmp_path):
     meta = json.loads(rb.meta_path(tmp_path, "pe-mpc").read_text())
     assert meta["command"] == "empc robustness pe-mpc --samples 4 --seeds 2"
     assert meta["commit"] and meta["date"].endswith("Z") and meta["rows_ok"] == 8
-    rb.table_path(tmp_path, "pe-mpc").unlink()
+    shutil.rmtree(rb.table_path(tmp_path, "pe-mpc"))  # a table folder
     frame = rb.summarise(tmp_path, "pe-mpc")
     assert (frame["sets"] == 4).all() and (frame["label"] == "holds robustly").all()
 
@@ -279,7 +280,7 @@ def test_rows_on_other_cases_are_rerun_and_serve_their_claims(tmp_path):
     assert rb.study_status(tmp_path, "pe-mpc") == rb.Status(4, 0, 4, 2, 2)
     summary = rb.summarise(tmp_path, "pe-mpc").set_index("claim")["sets"]
     assert summary[claim] == 2 and (summary.drop(claim) == 4).all()
-    rb.table_path(tmp_path, "pe-mpc").unlink()
+    shutil.rmtree(rb.table_path(tmp_path, "pe-mpc"))  # a table folder
     rb._seed_table(tmp_path, "pe-mpc")
     hashes = rb._read_rows(rb.rows_path(tmp_path, "pe-mpc")).set_index("set")["config_sha256"]
     assert rb._outdated(tmp_path, "pe-mpc") == frozenset(hashes.loc[[0, 1]])
@@ -288,7 +289,7 @@ def test_rows_on_other_cases_are_rerun_and_serve_their_claims(tmp_path):
 def test_a_study_resumes_from_its_exported_rows(tmp_path):
     """Without the working table (a fresh clone), the committed rows seed it: nothing reruns."""
     _planted_study(tmp_path)
-    rb.table_path(tmp_path, "pe-mpc").unlink()
+    shutil.rmtree(rb.table_path(tmp_path, "pe-mpc"))  # a table folder
     from empc_cli.core.engine import Engine
 
     with Engine(workers=0) as engine:

@@ -16,6 +16,7 @@ from empc_cli.core.config import spec_path
 from empc_cli.core.engine import Engine
 from empc_cli.core.runner import experiment, resolve_config
 from empc_cli.core.sweep import (
+    _read_rows,
     _TableWriter,
     auv_grid,
     grid,
@@ -277,7 +278,7 @@ def test_metric_columns_survive_failed_rows_written_first(tmp_path):
     again = _TableWriter(tmp_path / "t.h5", ["mpc.controller", "run.seed"])
     again.rows = [rows[2]]
     again.flush()
-    assert len(pd.read_hdf(tmp_path / "t.h5", "runs")) == 5
+    assert len(_read_rows(tmp_path / "t.h5")) == 5
 
 
 def test_failed_rows_fit_after_ok_rows_written_first(tmp_path):

@@ -201,19 +201,31 @@ def run_cost(job: Job) -> float:
 
 # What a Dask task costs beyond its runs, and when a cluster pays off. The engine sends runs
 # in batches of at least BATCH_S expected seconds (run_cost), so the per-task overhead is a
-# small share of a task, and a killed worker loses one batch. With the default workers (no
-# --workers, no --scheduler) a command's runs go to a local cluster only when its start-up
-# plus the work shared by the workers (plus the overhead of each batch) is expected to take
-# less than the work in this process:
-#     CLUSTER_START_S + work / workers + batches * TASK_OVERHEAD_S < work
-# provenance: benchmarks/bench_cluster.py (start-up of a 2-worker LocalCluster until both
-# workers are warm, median of 3; round trip of an empty batch, median of 200), on the 2 cores
-# shared with other jobs (docs/performance.md, "Dask workers"). A wrong value costs time,
-# never a result: both ways make the same rows.
+# small share of a task, and a killed worker loses one batch; on a large cluster a batch
+# also lasts workers x TASK_OVERHEAD_S / SCHEDULER_SHARE, so the scheduler, which handles
+# tasks one at a time, is busy at most that share of the time (100 workers: 10 s batches).
+# With the default workers (no --workers, no --scheduler) a command's runs go to a local
+# cluster only when its start-up plus the work shared by the workers (plus the overhead of
+# each batch) is expected to take less than the work in this process:
+#     CLUSTER_START_S + (work / PARALLEL_EFFICIENCY + batches * TASK_OVERHEAD_S) / workers
+#         < work
+# provenance: benchmarks/bench_cluster.py (CLUSTER_START_S: a 2-worker LocalCluster until
+# both workers have warmed the AUV study, 3.8 s; TASK_OVERHEAD_S: an empty batch in a
+# stream of 400 all in flight, 9-12 ms) and benchmarks/bench_sweep.py (PARALLEL_EFFICIENCY:
+# in-process time / (2 x the 2-worker time less the start-up) on the 96-row C7 sweep), on the
+# 2 cores shared with other jobs (load 4-5; docs/performance.md, "Dask workers"). A wrong
+# value costs time, never a result: both ways make the same rows.
 BATCH_S = 1.0
+SCHEDULER_SHARE = 0.1
 CLUSTER_START_S = 4.0
 TASK_OVERHEAD_S = 0.01
+PARALLEL_EFFICIENCY = 0.8
 UNKNOWN_TASK_S = 1.0  # a task without an expected cost (Task.cost 0), for the choice only
+
+
+def batch_seconds(workers: int) -> float:
+    """Expected seconds of one batch on a cluster of ``workers`` worker threads."""
+    return max(BATCH_S, workers * TASK_OVERHEAD_S / SCHEDULER_SHARE)
 
 
 def batches(tasks: Sequence[Task], seconds: float = BATCH_S) -> list[list[Task]]:
@@ -351,7 +363,7 @@ class Engine:
 
     def run(self, tasks: Sequence[Task]) -> None:
         """Every task in one stream on the cluster, dearest first (so no long run is left
-        to the end while the other worker idles), in batches of :data:`BATCH_S`; each
+        to the end while the other worker idles), in batches (:func:`batch_seconds`); each
         ``task.done(future)`` as its batch completes.
 
         One stream for all of a command's runs, sweep rows and figures keeps every worker
@@ -420,7 +432,8 @@ class Engine:
                 tasks[i].done(future)
             return
         self.warm([t.experiment for t in tasks if t.experiment])
-        groups = batches([tasks[i] for i in order])
+        threads = sum(self.client.nthreads().values())
+        groups = batches([tasks[i] for i in order], batch_seconds(threads))
         calls = [(run_batch, [(t.fn, t.args) for t in group]) for group in groups]
 
         def done(j: int, future: Future) -> None:
@@ -441,9 +454,8 @@ def len_batches(count: int, work: float) -> int:
 
 def cluster_seconds(work: float, tasks: int, workers: int) -> float:
     """Expected wall time of ``work`` seconds in ``tasks`` batches on a new local cluster of
-    ``workers``: :data:`CLUSTER_START_S` + work / workers + tasks x :data:`TASK_OVERHEAD_S` /
-    workers."""
-    return CLUSTER_START_S + (work + tasks * TASK_OVERHEAD_S) / workers
+    ``workers`` (the formula above)."""
+    return CLUSTER_START_S + (work / PARALLEL_EFFICIENCY + tasks * TASK_OVERHEAD_S) / workers
 
 
 def _execute(job: Job, force: bool) -> Outcome:

@@ -52,7 +52,13 @@ from empc_cli.core.engine import Engine, run_cost
 from empc_cli.core.files import atomic_write
 from empc_cli.core.runner import Job, experiment, resolve_config
 from empc_cli.core.schema import validate_config
-from empc_cli.core.sweep import ERROR_CHARS, _TableWriter, read_table, run_metrics_sweep
+from empc_cli.core.sweep import (
+    ERROR_CHARS,
+    MAX_CHUNK_ROWS,
+    _TableWriter,
+    read_table,
+    run_metrics_sweep,
+)
 from empc_cli.errors import EmpcError
 
 DESIGN_SEED = 20101  # seed of the scrambled Halton sequence (fixed: same sets on every machine)
@@ -566,9 +572,10 @@ def _seed_table(results: Path, name: str) -> None:
     frame = _read_rows(rows).drop(columns="set")
     frame["error"] = frame["error"].fillna("")
     writer = _TableWriter(table, [c for c in frame.columns if c not in FIXED])
-    for row in frame.to_dict("records"):
-        writer.add(row)
-    writer.flush()
+    for start in range(0, len(frame), MAX_CHUNK_ROWS):  # bounded chunks, as a sweep appends
+        for row in frame.iloc[start : start + MAX_CHUNK_ROWS].to_dict("records"):
+            writer.add(row)
+        writer.flush()
 
 
 def _stop_on_sigterm() -> Any:

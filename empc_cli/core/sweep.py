@@ -216,25 +216,95 @@ def metric_columns(metrics: dict[str, Any]) -> dict[str, Any]:
     return {k: v if isinstance(v, str) else float(v) for k, v in metrics.items()}
 
 
-def _read_rows(path: Path) -> pd.DataFrame:
+CHUNK_PREFIX = "part-"
+# Rows a writer buffers at most before it appends them (memory, and what a kill can lose).
+MAX_CHUNK_ROWS = 1000
+
+
+def _legacy(path: Path) -> Path:
+    """Where an old single-file table waits while its new table folder is renamed in (a
+    kill in between leaves it here: readers read it, the next writer puts it back)."""
+    return path.with_name(f".{path.name}.legacy")
+
+
+def _chunk_number(path: Path) -> int:
+    return int(path.stem[len(CHUNK_PREFIX) :])
+
+
+def table_files(path: Path) -> list[Path]:
+    """The HDF5 files of a table in the order they were written: an old single-file table
+    is itself; a table folder is its chunk files ``part-NNNNNN.h5`` (each written whole and
+    atomically by one append; a folder appears with its first chunk in it)."""
+    path = Path(path)
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        legacy = _legacy(path)
+        return [legacy] if legacy.is_file() else []
+    chunks = [
+        c
+        for c in path.glob(f"{CHUNK_PREFIX}*.h5")
+        if c.stem[len(CHUNK_PREFIX) :].isdigit() and c.is_file()
+    ]
+    return sorted(chunks, key=_chunk_number)
+
+
+def check_table(path: Path, what: str = "--out") -> Path:
+    """``path`` can be written as a sweep table: a new file name, an old single-file table
+    or a table folder (nothing in it but chunk files and their temporary files)."""
+    from empc_cli.core.files import check_output_file
+
+    path = Path(path)
+    if path.is_dir():
+        strays = [p.name for p in path.iterdir() if not p.name.lstrip(".").startswith(CHUNK_PREFIX)]
+        if strays:
+            raise EmpcError(f"{what} {path} is a directory, not a sweep table (has {strays[0]})")
+        return path
+    return check_output_file(path, what)
+
+
+def _read_file(path: Path, table: Path, columns: list[str] | None = None) -> pd.DataFrame:
     try:
-        return pd.read_hdf(path, TABLE_KEY)
+        return pd.read_hdf(path, TABLE_KEY, columns=columns)
     except (OSError, KeyError, ValueError, RuntimeError) as exc:
-        raise EmpcError(f"sweep table {path} is not readable: {exc}") from None
+        raise EmpcError(f"sweep table {table} is not readable: {exc}") from None
 
 
-def _row_count(path: Path) -> int:
+def _read_rows(path: Path) -> pd.DataFrame:
+    """Every row of the table, its chunks in the order written; the columns are the union
+    (the first chunk's order, then each later chunk's new columns sorted, as one appended
+    table had them), text left blank where a chunk had no such column."""
+    frames = [_read_file(f, path) for f in table_files(path)]
+    if not frames:
+        raise EmpcError(f"no sweep table {path}")
+    if len(frames) == 1:
+        return frames[0]
+    columns = list(frames[0].columns)
+    for frame in frames[1:]:
+        columns += sorted(set(frame.columns) - set(columns))
+    whole = pd.concat(frames, ignore_index=True).reindex(columns=columns)
+    for col in whole:
+        if any(col in f and _is_text(f[col]) for f in frames):
+            whole[col] = whole[col].fillna("")
+    return whole
+
+
+def _is_text(column: pd.Series) -> bool:
+    return column.dtype == object or is_string_dtype(column)
+
+
+def _row_count(path: Path, table: Path) -> int:
     try:
         with pd.HDFStore(path, mode="r") as store:
             return int(store.get_storer(TABLE_KEY).nrows)
     except (OSError, KeyError, ValueError, RuntimeError, AttributeError) as exc:
-        raise EmpcError(f"sweep table {path} is not readable: {exc}") from None
+        raise EmpcError(f"sweep table {table} is not readable: {exc}") from None
 
 
 def read_table(path: Path) -> pd.DataFrame:
     """The sweep table, the last row of each config hash (a rerun failed row replaced).
     Rows without a config hash or a status (blank or partial) are dropped, with a note."""
-    if not path.exists():
+    if not table_files(path):
         raise EmpcError(f"no sweep table {path}")
     frame = _read_rows(path)
     whole = frame["config_sha256"].str.len().eq(64) & frame["status"].isin(["ok", "failed"])
@@ -244,59 +314,117 @@ def read_table(path: Path) -> pd.DataFrame:
     return frame.drop_duplicates("config_sha256", keep="last").reset_index(drop=True)
 
 
-class _TableWriter:
-    """Appends rows to one HDF5 table (pandas ``HDFStore``, format ``table``).
+def _fsync_folder(folder: Path) -> None:
+    import os
 
-    An append locks the table (:func:`empc_cli.core.files.locked`, so concurrent sweeps on
-    one table take turns and lose no row), reads it, builds the whole new table in memory
-    and writes it atomically (temporary file, fsync, rename: a full disk or a kill leaves
-    the old table), then checks the row count on disk. A failed append is an error; its rows
-    are not in the table, so the next run of the sweep reruns them.
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class _TableWriter:
+    """Appends rows to one table: a folder of HDF5 chunk files (pandas ``HDFStore``, format
+    ``table``), one chunk per append, read as one table (:func:`read_table`).
+
+    An append builds its rows' chunk in memory, locks the table
+    (:func:`empc_cli.core.files.locked`, so concurrent sweeps on one table take turns and
+    lose no row), writes the chunk under the next free number atomically (temporary file,
+    fsync, rename: a full disk or a kill leaves the table as it was) and checks its row
+    count on disk. Nothing written is ever rewritten: an append costs its own rows, and
+    memory holds only the rows not yet appended. A failed append is an error; its rows are
+    not in the table, so the next run of the sweep reruns them. An old single-file table
+    becomes the folder's first chunk on the first append.
     """
 
     def __init__(self, path: Path, grid_keys: list[str]) -> None:
-        self.path = path
+        self.path = Path(path)
         self.grid_keys = grid_keys
         self.rows: list[dict[str, Any]] = []
         self.written = 0  # rows of this writer verified on disk
-        self.on_disk = 0  # rows of the table after this writer's last append
+        self.on_disk = 0  # rows of the table: counted by finished(), plus this writer's
 
     def finished(self) -> set[str]:
-        """Config hashes with an ``ok`` row (resume skips them)."""
-        if not self.path.exists():
-            return set()
-        done = read_table(self.path)
-        return set(done.loc[done["status"] == "ok", "config_sha256"])
+        """Config hashes whose last whole row is ``ok`` (resume skips them); reads only the
+        hash and status columns, chunk by chunk."""
+        last: dict[str, str] = {}
+        self.on_disk = 0
+        for part in table_files(self.path):
+            frame = _read_file(part, self.path, ["config_sha256", "status"])
+            self.on_disk += len(frame)
+            whole = frame["config_sha256"].str.len().eq(64) & frame["status"].isin(["ok", "failed"])
+            kept = frame[whole]
+            last.update(zip(kept["config_sha256"], kept["status"], strict=True))
+        return {sha for sha, status in last.items() if status == "ok"}
 
     def add(self, row: dict[str, Any]) -> None:
         self.rows.append(row)
 
     def flush(self) -> None:
-        """Append the buffered rows (the table is rewritten whole with the union of the
-        columns: grid keys and fixed columns first, metrics sorted)."""
+        """Append the buffered rows as one new chunk (grid keys and fixed columns first,
+        metrics sorted)."""
         if not self.rows:
             return
         frame = pd.DataFrame(self.rows)
+        fixed = [c for c in (*self.grid_keys, *FIXED_COLUMNS) if c in frame]
+        frame = frame.reindex(columns=fixed + sorted(set(frame.columns) - set(fixed)))
+        image = self._image(frame)
         with locked(self.path):
-            old = [_read_rows(self.path)] if self.path.exists() else []
-            seen = set(frame.columns).union(*(set(o.columns) for o in old))
-            fixed = [c for c in (*self.grid_keys, *FIXED_COLUMNS) if c in seen]
-            fixed += [c for c in old[0].columns if c not in fixed] if old else []
-            columns = fixed + sorted(seen - set(fixed))
-            whole = pd.concat([*old, frame], ignore_index=True).reindex(columns=columns)
-            atomic_write(self.path, self._image(whole))
-            on_disk = _row_count(self.path)
-        if on_disk != len(whole):
-            raise EmpcError(f"sweep table {self.path}: {on_disk} rows on disk, not {len(whole)}")
+            if self.path.is_dir():
+                _legacy(self.path).unlink(missing_ok=True)  # left by a kill after the rename
+                number = max(map(_chunk_number, table_files(self.path)), default=0)
+                chunk = atomic_write(self.path / f"{CHUNK_PREFIX}{number + 1:06d}.h5", image)
+            else:
+                chunk = self._new_folder(image)
+            on_disk = _row_count(chunk, self.path)
+        if on_disk != len(frame):
+            raise EmpcError(f"sweep table {self.path}: {on_disk} rows on disk, not {len(frame)}")
         self.written += len(frame)
-        self.on_disk = on_disk
+        self.on_disk += len(frame)
         self.rows = []
+
+    def _new_folder(self, image: bytes) -> Path:
+        """The table's folder, made (under the lock) as a temporary folder with its first
+        chunk, then renamed in: a table folder never exists without a chunk. An old
+        single-file table is its chunk 0 (a hard link, else a copy); it waits at
+        :func:`_legacy` during the two renames. Returns the new chunk."""
+        import os
+        import shutil
+
+        from empc_cli.core.files import write_error
+
+        path, legacy = self.path, _legacy(self.path)
+        for stale in path.parent.glob(f".{path.name}.*.tmpdir"):  # of a dead writer
+            shutil.rmtree(stale, ignore_errors=True)
+        if legacy.is_file() and not path.exists():  # a kill between the renames below
+            os.rename(legacy, path)
+        folder = path.with_name(f".{path.name}.{os.getpid()}.tmpdir")
+        try:
+            folder.mkdir(parents=True)
+            if path.is_file():
+                first = folder / f"{CHUNK_PREFIX}{0:06d}.h5"
+                try:
+                    os.link(path, first)
+                except OSError:
+                    shutil.copyfile(path, first)
+            chunk = atomic_write(folder / f"{CHUNK_PREFIX}{1:06d}.h5", image)
+            if path.is_file():
+                os.rename(path, legacy)
+            os.rename(folder, path)
+            _fsync_folder(path.parent)
+            legacy.unlink(missing_ok=True)
+        except OSError as exc:
+            raise write_error(path, exc) from None
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        return path / chunk.name
 
     @staticmethod
     def _image(frame: pd.DataFrame) -> bytes:
-        """The table as the bytes of an HDF5 file built in memory. Text columns (object or
+        """The rows as the bytes of an HDF5 file built in memory. Text columns (object or
         pandas string dtype) get a fixed width: 64 characters, the error ``ERROR_CHARS``."""
-        text = [c for c in frame if frame[c].dtype == object or is_string_dtype(frame[c])]
+        text = [c for c in frame if _is_text(frame[c])]
         for col in text:
             frame[col] = frame[col].fillna("").astype(str)
         sizes = {c: ERROR_CHARS if c == "error" else 64 for c in text}
@@ -331,7 +459,8 @@ def run_metrics_sweep(
 
     A run that raises, or whose worker died, is a ``failed`` row (rerun by the next call).
     Rows are appended every ``flush_every`` rows, or every tenth of the table's rows when
-    that is more (each append rewrites the table, so a long sweep makes O(log n) appends).
+    that is more, up to :data:`MAX_CHUNK_ROWS` (each append is one chunk file: a long sweep
+    makes few files, holds at most that many rows, and a kill loses at most those).
     Returns (rows written and verified on disk, rows kept, failed rows written).
     """
     sweep = MetricsSweep(
@@ -414,7 +543,8 @@ class MetricsSweep:
             row = {**point, "config_sha256": sha, "status": "failed", "error": msg, "wall_s": 0.0}
         self.failed += row["status"] != "ok"
         self.writer.add(row)
-        if len(self.writer.rows) >= max(self.flush_every, self.writer.on_disk // 10):
+        tenth = min(self.writer.on_disk // 10, MAX_CHUNK_ROWS)
+        if len(self.writer.rows) >= max(self.flush_every, tenth):
             self.writer.flush()
         if self.progress is not None and self.bar is not None:
             self.progress.advance(self.bar)
