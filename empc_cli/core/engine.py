@@ -444,7 +444,9 @@ class Engine:
             for task, (ok, value) in zip(groups[j], results, strict=True):
                 task.done(_settled(ok, value))
 
-        run_tasks(self.client, None, calls, done)
+        # one batch per worker thread in flight: a worker holds only the batch it runs, so
+        # one that dies loses that batch alone (Dask fails every task a dead worker held)
+        run_tasks(self.client, None, calls, done, batch=max(1, threads))
 
 
 def len_batches(count: int, work: float) -> int:

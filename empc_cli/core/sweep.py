@@ -473,6 +473,18 @@ def run_metrics_sweep(
     return sweep.counts()
 
 
+def packed_call(
+    task: Callable[[str, dict[str, Any], dict[str, Any]], dict[str, Any]],
+    name: str,
+    point: dict[str, Any],
+    config: bytes,
+) -> dict[str, Any]:
+    """``task(name, point, config)`` with the config sent as its pickled bytes."""
+    import pickle
+
+    return task(name, point, pickle.loads(config))
+
+
 class MetricsSweep:
     """The tasks of a metrics-only sweep (points without an ``ok`` row) and the table they
     append to, so that a command can run them in one stream with its other runs
@@ -494,22 +506,26 @@ class MetricsSweep:
         experiment(name)
         cost = cost or (lambda name, config: run_cost(Job(name, config, table)))
         self.name = name
-        configs = [resolve_point(name, p) for p in points]
+        import pickle
+
+        # per point its config hash, expected cost and config as pickled bytes (~1.5 kB,
+        # against ~8 kB as a live dict: a 10^5-point study's configs in ~150 MB, not 800)
+        resolved = []
+        for p in points:
+            config = resolve_point(name, p)
+            blob = pickle.dumps(config, protocol=pickle.HIGHEST_PROTOCOL)
+            resolved.append((p, config_sha256(config), cost(name, config), blob))
         self.writer = _TableWriter(table, sorted({k for p in points for k in p}))
         done = self.writer.finished() - redo
-        todo = [
-            (p, c, sha)
-            for p, c in zip(points, configs, strict=True)
-            if (sha := config_sha256(c)) not in done
-        ]
+        todo = [item for item in resolved if item[1] not in done]
         self.kept = len(points) - len(todo)
         self.failed = 0
         self.progress, self.flush_every = progress, flush_every
         self.bar = None if progress is None else progress.add_task(f"sweep {name}", total=len(todo))
         self._todo = todo
         self.tasks = [
-            Task(task, (name, p, c), partial(self._collect, p, sha), cost(name, c), name)
-            for p, c, sha in todo
+            Task(packed_call, (task, name, p, blob), partial(self._collect, p, sha), c, name)
+            for p, sha, c, blob in todo
         ]
         self.from_traces: list[tuple[dict[str, Any], str, Path]] = []
 
@@ -518,8 +534,8 @@ class MetricsSweep:
         trace path, for :data:`metric_row` rows only): no task; :meth:`fill` makes their
         rows from those traces when the stream has ended (the same run gives the same
         metrics; ``empc all``: 31 of the 315 AUV rows equal a figure or claim run)."""
-        keep = [i for i, (_, _, sha) in enumerate(self._todo) if sha not in runs]
-        self.from_traces = [(p, sha, runs[sha]) for p, _, sha in self._todo if sha in runs]
+        keep = [i for i, item in enumerate(self._todo) if item[1] not in runs]
+        self.from_traces = [(p, sha, runs[sha]) for p, sha, _, _ in self._todo if sha in runs]
         self.tasks = [self.tasks[i] for i in keep]
 
     def fill(self, seconds: Callable[[Path], float]) -> None:

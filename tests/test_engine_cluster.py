@@ -1,0 +1,156 @@
+"""The engine on real clusters: a scheduler and two workers started apart from empc (as on
+a cluster) give the rows of a run in this process; a worker killed mid-sweep loses its own
+batch only, as failed rows that the next call reruns."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from empc_cli.core.engine import Engine, Task, batch_seconds, batches
+from empc_cli.core.sweep import read_table, run_metrics_sweep
+from tests.helpers import empc
+
+ROOT = Path(__file__).resolve().parents[1]
+QUIET = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+WALLCLOCK = ("wall_s", "solve_time_s", "step_time_s")
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def two_worker_cluster(tmp_path):
+    """``dask scheduler`` and two ``dask worker tcp://...`` processes, as on a cluster;
+    skipped when no local port can be opened or the cluster does not come up."""
+    try:
+        port = _free_port()
+    except OSError as exc:
+        pytest.skip(f"cannot open a local port: {exc}")
+    address = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "dask"]
+    info = tmp_path / "scheduler.json"
+    scheduler = [*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port)]
+    scheduler += ["--dashboard-address", ":0", "--scheduler-file", str(info)]
+    procs = [subprocess.Popen(scheduler, cwd=ROOT, **QUIET)]
+    try:
+        deadline = time.monotonic() + 30
+        while not info.exists() and time.monotonic() < deadline:
+            if procs[0].poll() is not None:
+                pytest.skip("the Dask scheduler did not start (port taken or refused)")
+            time.sleep(0.1)
+        if not info.exists():
+            pytest.skip("the Dask scheduler did not come up within 30 s")
+        assert json.loads(info.read_text())["address"] == address
+        worker = [*dask, "worker", address, "--nthreads", "1", "--no-dashboard"]
+        procs += [subprocess.Popen(worker, cwd=ROOT, **QUIET) for _ in range(2)]
+        from distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for proc in procs:
+            proc.kill()  # nothing of theirs is kept: no graceful shutdown to wait for
+            proc.wait(timeout=30)
+
+
+def _rows(table: Path) -> dict[str, dict]:
+    frame = read_table(table)
+    return {
+        row["config_sha256"]: {k: repr(v) for k, v in row.items() if not k.endswith(WALLCLOCK)}
+        for row in frame.to_dict("records")
+    }
+
+
+def test_separately_started_scheduler_and_two_workers_give_the_in_process_rows(
+    tmp_path, two_worker_cluster
+):
+    # 4 C7 runs of 0.37 s expected: two batches (3 runs and 1), one per worker
+    grid = ["--grid", "controller=C7", "--grid", "offset=20,60"]
+    args = ["sweep", "auv", *grid, "--seeds", "2", "--metrics-only"]
+    far, near = tmp_path / "far.h5", tmp_path / "near.h5"
+    res = empc(*args, "--out", str(far), "--scheduler", two_worker_cluster)
+    assert res.returncode == 0, res.stderr
+    assert f"engine: the Dask scheduler {two_worker_cluster}" in res.stderr
+    res = empc(*args, "--out", str(near), "--workers", "0", "--quiet")
+    assert res.returncode == 0 and res.stderr == "", res.stderr
+    rows = _rows(far)
+    assert len(rows) == 4 and all(r["status"] == "'ok'" for r in rows.values())
+    assert rows == _rows(near)  # every column, bit for bit (repr), wall clocks aside
+    from distributed import Client
+
+    with Client(two_worker_cluster, timeout="30s") as client:
+        ran = client.run(lambda dask_worker: dask_worker.state.executed_count)
+    assert len(ran) == 2 and all(count >= 1 for count in ran.values())  # both workers ran
+
+
+def slow_row(name: str, point: dict, config: dict) -> dict:
+    """A sweep row without a run: a fixed sleep, so a worker is mid-batch when killed."""
+    from empc_cli.core.config import config_sha256
+
+    time.sleep(0.15)
+    return {**point, "config_sha256": config_sha256(config), "status": "ok", "error": ""}
+
+
+ROW_COST_S = 0.25  # expected seconds given to each row: four rows per 1 s batch
+
+
+class KillOnRow:
+    """A progress bar that kills a busy worker's process (SIGKILL) when ``at`` rows are
+    done (the worker that has just delivered them waits for its next batch)."""
+
+    def __init__(self, engine: Engine, at: int) -> None:
+        self.engine, self.at, self.done, self.killed = engine, at, 0, None
+
+    def add_task(self, label: str, total: int) -> int:
+        return 0
+
+    def advance(self, bar: int, count: int = 1) -> None:
+        self.done += count
+        if self.done == self.at and self.killed is None:
+            client = self.engine.client
+            busy = [w for w, keys in client.processing().items() if keys]  # mid-batch
+            address = sorted(busy)[0]
+            os.kill(client.run(os.getpid, workers=[address])[address], signal.SIGKILL)
+            self.killed = address
+
+
+def test_killed_worker_loses_its_own_batch_and_the_next_call_reruns_it(tmp_path):
+    points = [{"run.seed": s} for s in range(32)]
+    table = tmp_path / "t.h5"
+    rows_per_batch = len(
+        batches([Task(str, (), print, ROW_COST_S)] * 8, batch_seconds(2))[0]
+    )  # how the engine cuts this sweep: 4 rows of 0.25 s per task
+    with Engine(2) as engine:
+        engine.client.wait_for_workers(2)
+        bar = KillOnRow(engine, at=2 * rows_per_batch)
+        ran, kept, failed = run_metrics_sweep(
+            "receding", points, table, engine, bar, task=slow_row, flush_every=1,
+            cost=lambda name, config: ROW_COST_S,
+        )  # fmt: skip
+    assert bar.killed is not None
+    rows = read_table(table)
+    assert (ran, kept) == (32, 0) and len(rows) == 32  # every row arrived, ok or failed
+    lost = rows[rows["status"] == "failed"]
+    assert 1 <= failed == len(lost) <= rows_per_batch  # the killed worker's batch only
+    assert lost["error"].str.contains("KilledWorker").all()
+    again = run_metrics_sweep(
+        "receding", points, table, Engine(0), None, task=slow_row,
+        cost=lambda name, config: ROW_COST_S,
+    )  # fmt: skip
+    assert again == (failed, 32 - failed, 0)  # only the lost rows run again
+    final = read_table(table)
+    assert len(final) == 32 and (final["status"] == "ok").all()
+    assert sorted(final["run.seed"]) == list(range(32))
