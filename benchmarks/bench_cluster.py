@@ -6,25 +6,27 @@ Measures, in fresh clusters and in this process (ROUNDS times each, default 3; m
 - worker start-up: a LocalCluster of 2 single-threaded worker processes (empc's own
   ``dask_client``) from its creation until both workers are up, then until both have run the
   warm plugin for the AUV study (``Engine.warm``: the study's imports);
-- per-task overhead: the round trip of an empty batch (``run_batch([])``), one at a time
-  (latency) and 400 with the engine's limit in flight (throughput: wall time / tasks);
-- run time per run of each robustness study (one ``claim_row`` of its first design set:
-  every case of the study, claims evaluated, no trace), in this process after one warm-up
-  row, beside the engine's expected cost (``row_cost``);
-- the client's side: seconds per row of the table writer (a sweep's rows flushed as the
-  engine does).
+- per-task overhead of an empty batch (``run_batch([])``): its round trip one at a time
+  (latency), in a stream with the engine's limit of one task per worker thread in flight,
+  and with 400 tasks all in flight (the scheduler's cost per task: its throughput limit);
+- run time of each robustness study (one ``claim_row`` of its first design set: every case
+  of the study, claims evaluated, no trace) in this process after one warm-up row, beside
+  the engine's expected cost (``row_cost``);
+- the client's cost per row: the point's config (``sample_config``), its hash and pickled
+  bytes (``MetricsSweep``), and the table writer's append (flushes of 50 rows).
 
 The provenance of ``empc_cli.core.engine.CLUSTER_START_S`` and ``TASK_OVERHEAD_S``. Then
 prints, per study, the extrapolated wall time of a robustness study of 10^5 runs (rows x
-cases) on W = 100 workers, the formula written out:
+cases per row) on W = 100 workers, the formula written out:
 
-    T = T_start + N_rows * t_row / W + N_tasks * t_task / W,
-    N_tasks = ceil(N_rows * t_row / BATCH_S)   (batches of BATCH_S expected seconds)
+    T = max(T_start + N_rows * t_row / W + N_tasks * t_stream / W,   (the workers)
+            N_tasks * t_sched,                                       (the scheduler)
+            N_rows * t_client)                                       (the client)
+    N_tasks = ceil(N_rows * t_row / batch_seconds(W))   (the engine's batches)
 
-with the client's limits beside it: the scheduler must hand out W / (t_row * rows per task)
-tasks per second (it does ~1 / t_task in this measurement), and the client must write
-N_rows / T rows per second (it can 1 / t_write). A cluster's start-up is that of its
-workers in parallel: T_start is the 2-worker figure (each worker starts and warms alone).
+T_start is the 2-worker figure (on a cluster each worker starts and warms in parallel on
+its own machine); the three lines are the three resources that work at once, so the
+slowest one sets the time.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from empc_cli.core.engine import BATCH_S, Engine, dask_client, run_batch, run_tasks
+from empc_cli.core.config import config_sha256
+from empc_cli.core.engine import Engine, batch_seconds, dask_client, run_batch, run_tasks
 from empc_cli.core.robustness import ROBUST_CASES, claim_row, design, row_cost, sample_config
 from empc_cli.core.sweep import _TableWriter
 from empc_cli.core.threads import one_blas_thread
@@ -55,8 +58,9 @@ def start_up() -> tuple[float, float]:
         return up, time.perf_counter() - start
 
 
-def overhead(tasks: int = 400) -> tuple[float, float]:
-    """(s per empty batch one at a time, s per empty batch with the engine's limit in flight)."""
+def overhead(tasks: int = 400) -> tuple[float, float, float]:
+    """Seconds per empty batch: one at a time, in a stream of one per worker thread in
+    flight (the engine's), and all in flight (the scheduler's throughput)."""
     with dask_client(2, None) as client:
         client.wait_for_workers(2)
         client.submit(run_batch, [], pure=False).result()  # first contact
@@ -65,8 +69,25 @@ def overhead(tasks: int = 400) -> tuple[float, float]:
             client.submit(run_batch, [], pure=False).result()
         latency = (time.perf_counter() - t0) / 50
         t0 = time.perf_counter()
-        run_tasks(client, run_batch, [([],)] * tasks, lambda i, f: f.result())
-        return latency, (time.perf_counter() - t0) / tasks
+        run_tasks(client, run_batch, [([],)] * tasks, lambda i, f: f.result(), batch=2)
+        stream = (time.perf_counter() - t0) / tasks
+        t0 = time.perf_counter()
+        client.gather(client.map(run_batch, [[]] * tasks, pure=False))
+        return latency, stream, (time.perf_counter() - t0) / tasks
+
+
+def client_seconds(name: str, rows: int = 20) -> float:
+    """Seconds per row of the client's side before the table: config, hash, pickled bytes."""
+    import pickle
+
+    points = design(name, rows).points(1)[:rows]
+    t0 = time.perf_counter()
+    for point in points:
+        config = sample_config(name, point)
+        config_sha256(config)
+        row_cost(name, config)
+        pickle.dumps(config, protocol=pickle.HIGHEST_PROTOCOL)
+    return (time.perf_counter() - t0) / len(points)
 
 
 def row_seconds(name: str) -> tuple[float, float]:
@@ -103,35 +124,39 @@ def main(rounds: int) -> None:  # noqa: PLR0914 - one table of many columns
     up = statistics.median(s[0] for s in starts)
     warm = statistics.median(s[1] for s in starts)
     trips = [overhead() for _ in range(rounds)]
-    latency = statistics.median(t[0] for t in trips)
-    per_task = statistics.median(t[1] for t in trips)
+    latency, stream, sched = (statistics.median(t[i] for t in trips) for i in range(3))
     write = statistics.median(write_seconds() for _ in range(rounds))
     print(f"worker start-up (2 workers, LocalCluster): up {up:.2f} s, warm (AUV) {warm:.2f} s")
-    print(f"empty batch: round trip {latency * 1e3:.1f} ms, in a stream {per_task * 1e3:.2f} ms")
-    print(f"table writer: {write * 1e3:.2f} ms per row (flushes of 50 rows)")
     print(
-        f"\nT = T_start + N_rows*t_row/W + N_tasks*t_task/W, N_tasks = ceil(N_rows*t_row/{BATCH_S:g})"
+        f"empty batch: round trip {latency * 1e3:.1f} ms, in the engine's stream "
+        f"{stream * 1e3:.2f} ms, all in flight {sched * 1e3:.2f} ms"
     )
+    print(f"table writer: {write * 1e3:.3f} ms per row (flushes of 50 rows)")
+    batch = batch_seconds(WORKERS)
     print(
-        f"T_start = {warm:.2f} s, t_task = {per_task * 1e3:.2f} ms, W = {WORKERS}, runs = {RUNS:,}"
+        "\nT = max(T_start + N_rows*t_row/W + N_tasks*t_stream/W, N_tasks*t_sched, N_rows*t_client)"
     )
-    head = f"{'study':<13}{'cases':>6}{'t_row s':>9}{'expected':>9}{'t_run s':>9}"
-    print(f"{head}{'N_rows':>8}{'N_tasks':>9}{'T s':>9}{'T h':>7}{'rows/s':>8}{'tasks/s':>9}")
+    print(f"N_tasks = ceil(N_rows*t_row/batch), batch = batch_seconds({WORKERS}) = {batch:g} s")
+    print(
+        f"T_start = {warm:.2f} s, t_stream = {stream * 1e3:.2f} ms, t_sched = "
+        f"{sched * 1e3:.2f} ms, W = {WORKERS}, runs = {RUNS:,}"
+    )
+    head = f"{'study':<13}{'cases':>6}{'t_row s':>9}{'expected':>9}{'t_client':>9}"
+    print(f"{head}{'N_rows':>8}{'N_tasks':>8}{'workers':>8}{'sched':>7}{'client':>7}{'T s':>7}")
     for name, cases in ROBUST_CASES.items():
         measured = [row_seconds(name) for _ in range(rounds)]
         t_row, expected = statistics.median(m[0] for m in measured), measured[0][1]
+        t_client = statistics.median(client_seconds(name) for _ in range(rounds)) + write
         rows = math.ceil(RUNS / len(cases))
-        tasks = math.ceil(rows * t_row / BATCH_S)
-        total = warm + rows * t_row / WORKERS + tasks * per_task / WORKERS
+        tasks = math.ceil(rows * t_row / batch)
+        on_workers = warm + rows * t_row / WORKERS + tasks * stream / WORKERS
+        on_scheduler, on_client = tasks * sched, rows * t_client
+        total = max(on_workers, on_scheduler, on_client)
         print(
-            f"{name:<13}{len(cases):>6}{t_row:>9.3f}{expected:>9.3f}{t_row / len(cases):>9.3f}"
-            f"{rows:>8}{tasks:>9}{total:>9.0f}{total / 3600:>7.2f}{rows / total:>8.1f}"
-            f"{tasks / total:>9.1f}"
+            f"{name:<13}{len(cases):>6}{t_row:>9.3f}{expected:>9.3f}{t_client * 1e3:>7.2f}ms"
+            f"{rows:>8}{tasks:>8}{on_workers:>8.0f}{on_scheduler:>7.0f}{on_client:>7.0f}"
+            f"{total:>7.0f}"
         )
-    print(
-        f"limits: the scheduler ~{1 / per_task:.0f} tasks/s, the client's table writer "
-        f"~{1 / write:.0f} rows/s"
-    )
 
 
 if __name__ == "__main__":

@@ -361,6 +361,11 @@ class _TableWriter:
     def add(self, row: dict[str, Any]) -> None:
         self.rows.append(row)
 
+    def due(self, every: int) -> bool:
+        """Time to append: ``every`` rows buffered, or a tenth of the table's rows when that
+        is more, up to :data:`MAX_CHUNK_ROWS` (so a long sweep makes few chunk files)."""
+        return len(self.rows) >= max(every, min(self.on_disk // 10, MAX_CHUNK_ROWS))
+
     def flush(self) -> None:
         """Append the buffered rows as one new chunk (grid keys and fixed columns first,
         metrics sorted)."""
@@ -559,8 +564,7 @@ class MetricsSweep:
             row = {**point, "config_sha256": sha, "status": "failed", "error": msg, "wall_s": 0.0}
         self.failed += row["status"] != "ok"
         self.writer.add(row)
-        tenth = min(self.writer.on_disk // 10, MAX_CHUNK_ROWS)
-        if len(self.writer.rows) >= max(self.flush_every, tenth):
+        if self.writer.due(self.flush_every):
             self.writer.flush()
         if self.progress is not None and self.bar is not None:
             self.progress.advance(self.bar)
