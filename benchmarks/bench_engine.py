@@ -3,8 +3,10 @@
 For each run count n, two fresh processes make the same n PBR runs (continuous EKF, seeds
 0..n-1, metrics only): one in-process, one on a cold 2-worker Dask LocalCluster (start-up,
 worker imports and the runs). Prints both wall times and their ratio; the smallest n where
-the cluster wins is the break-even of ``empc_cli.core.engine.IN_PROCESS_BELOW``. The machine
-is shared: run the pairs interleaved and read the ratios.
+the cluster wins is the break-even that the engine's cost model (``CLUSTER_START_S`` and the
+runs' expected seconds, ``empc_cli.core.engine``) should reproduce. The machine is shared:
+run the pairs interleaved and read the ratios. For whole commands, in-process against 1 and
+2 workers and against an older tree, see bench_sweep.py.
 """
 
 import subprocess

@@ -38,9 +38,9 @@ def _write(table: Path, first: int, count: int, stamps: dict[Path, tuple[int, in
             writer.add(fake_row(i))
             if writer.due(50) or i == first + count - 1:
                 writer.flush()
-                for chunk in table_files(table):
-                    info = chunk.stat()
-                    stamps.setdefault(chunk, (info.st_ino, info.st_mtime_ns))
+                newest = table_files(table)[-1]
+                info = newest.stat()
+                stamps.setdefault(newest, (info.st_ino, info.st_mtime_ns))
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
@@ -50,13 +50,14 @@ def test_memory_stays_bounded_and_no_chunk_is_rewritten(tmp_path, monkeypatch):
     """10^4 rows (10^5 take ~30 s under tracemalloc: see bench_cluster.py's writer figure),
     with chunks capped at 100 rows so the cap, not the tenth-of-the-table rule, bounds them:
     ten times the rows must not take ten times the memory (the old writer read and rewrote
-    the whole table on every append: its peak grew with the table)."""
+    the whole table on every append: its peak grew with the table, 9.4 MB against 1.5 MB;
+    here the peaks are ~0.3-0.7 MB from 10^3 to 3 x 10^4 rows, allocator and cache noise)."""
     monkeypatch.setattr(sweep, "MAX_CHUNK_ROWS", 100)
     stamps: dict[Path, tuple[int, int]] = {}
     small = _write(tmp_path / "small.h5", 0, 1_000, {})
     table = tmp_path / "t.h5"
     large = _write(table, 0, 10_000, stamps)
-    assert large < 2 * small, (small, large)
+    assert large < 3 * small, (small, large)
     tracemalloc.start()
     held = [fake_row(i) for i in range(10_000)]  # the table held whole, as rows
     whole = tracemalloc.get_traced_memory()[1]
@@ -130,3 +131,22 @@ def test_a_failed_first_append_leaves_no_table(tmp_path, monkeypatch):
         raise AssertionError("the append did not fail")
     assert sorted(p.name for p in tmp_path.iterdir()) == [".t.h5.lock"]
     assert table_files(tmp_path / "t.h5") == []
+
+
+def test_only_a_table_folder_is_taken_for_a_table(tmp_path):
+    from empc_cli.core.sweep import check_table
+    from empc_cli.errors import EmpcError
+
+    table = tmp_path / "t.h5"
+    writer = _TableWriter(table, ["run.seed"])
+    writer.rows = [fake_row(1)]
+    writer.flush()
+    assert check_table(table) == table and check_table(tmp_path / "new.h5")
+    for folder in (tmp_path / "empty", tmp_path):  # no chunk; a folder with other files
+        folder.mkdir(exist_ok=True)
+        try:
+            check_table(folder)
+        except EmpcError as exc:
+            assert "is a directory" in str(exc)
+        else:
+            raise AssertionError(f"{folder} taken for a table")

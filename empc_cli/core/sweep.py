@@ -251,14 +251,15 @@ def table_files(path: Path) -> list[Path]:
 
 def check_table(path: Path, what: str = "--out") -> Path:
     """``path`` can be written as a sweep table: a new file name, an old single-file table
-    or a table folder (nothing in it but chunk files and their temporary files)."""
+    or a table folder (chunk files and nothing else but their temporary files; a folder
+    without a chunk is not a table: a table folder appears with its first chunk)."""
     from empc_cli.core.files import check_output_file
 
     path = Path(path)
     if path.is_dir():
-        strays = [p.name for p in path.iterdir() if not p.name.lstrip(".").startswith(CHUNK_PREFIX)]
-        if strays:
-            raise EmpcError(f"{what} {path} is a directory, not a sweep table (has {strays[0]})")
+        strays = [p for p in path.iterdir() if not p.name.lstrip(".").startswith(CHUNK_PREFIX)]
+        if strays or not table_files(path):
+            raise EmpcError(f"{what} {path} is a directory, not a sweep table (give a file name)")
         return path
     return check_output_file(path, what)
 
