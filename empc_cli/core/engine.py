@@ -200,32 +200,35 @@ def run_cost(job: Job) -> float:
 
 
 # What a Dask task costs beyond its runs, and when a cluster pays off. The engine sends runs
-# in batches of at least BATCH_S expected seconds (run_cost), so the per-task overhead is a
+# in batches of at least BATCH_S expected seconds (run_cost), so that a worker's wait for its
+# next task (TASK_OVERHEAD_S, a round trip: one task per worker thread is in flight) is a
 # small share of a task, and a killed worker loses one batch; on a large cluster a batch
-# also lasts workers x TASK_OVERHEAD_S / SCHEDULER_SHARE, so the scheduler, which handles
-# tasks one at a time, is busy at most that share of the time (100 workers: 10 s batches).
+# also lasts workers x SCHEDULER_TASK_S / SCHEDULER_SHARE, so the scheduler, which handles
+# tasks one at a time, is busy at most that share of the time (100 workers: 7 s batches).
 # With the default workers (no --workers, no --scheduler) a command's runs go to a local
-# cluster only when its start-up plus the work shared by the workers (plus the overhead of
+# cluster only when its start-up plus the work shared by the workers (plus the wait of
 # each batch) is expected to take less than the work in this process:
 #     CLUSTER_START_S + (work / PARALLEL_EFFICIENCY + batches * TASK_OVERHEAD_S) / workers
 #         < work
-# provenance: benchmarks/bench_cluster.py (CLUSTER_START_S: a 2-worker LocalCluster until
-# both workers have warmed the AUV study, 3.8 s; TASK_OVERHEAD_S: an empty batch in a
-# stream of 400 all in flight, 9-12 ms) and benchmarks/bench_sweep.py (PARALLEL_EFFICIENCY:
-# in-process time / (2 x the 2-worker time less the start-up) on the 96-row C7 sweep), on the
-# 2 cores shared with other jobs (load 4-5; docs/performance.md, "Dask workers"). A wrong
-# value costs time, never a result: both ways make the same rows.
+# provenance: benchmarks/bench_cluster.py 2 on the 2 cores shared with other jobs (load
+# 4-5, 2026-12-25; docs/performance.md, "Dask workers"): a 2-worker LocalCluster until both
+# workers have warmed the AUV study 3.8 and 6.2 s (CLUSTER_START_S), an empty batch 22 ms
+# in the engine's stream (TASK_OVERHEAD_S) and 6.7 ms with 400 in flight (SCHEDULER_TASK_S);
+# benchmarks/bench_sweep.py (PARALLEL_EFFICIENCY: in-process time / (2 x (the 2-worker time
+# - CLUSTER_START_S)) on the 96-row C7 sweep). Idle figures will be smaller; a wrong value
+# costs time, never a result: both ways make the same rows.
 BATCH_S = 1.0
 SCHEDULER_SHARE = 0.1
 CLUSTER_START_S = 4.0
-TASK_OVERHEAD_S = 0.01
+TASK_OVERHEAD_S = 0.02
+SCHEDULER_TASK_S = 0.007
 PARALLEL_EFFICIENCY = 0.8
 UNKNOWN_TASK_S = 1.0  # a task without an expected cost (Task.cost 0), for the choice only
 
 
 def batch_seconds(workers: int) -> float:
     """Expected seconds of one batch on a cluster of ``workers`` worker threads."""
-    return max(BATCH_S, workers * TASK_OVERHEAD_S / SCHEDULER_SHARE)
+    return max(BATCH_S, workers * SCHEDULER_TASK_S / SCHEDULER_SHARE)
 
 
 def batches(tasks: Sequence[Task], seconds: float = BATCH_S) -> list[list[Task]]:
