@@ -315,12 +315,13 @@ def test_default_engine_runs_little_work_in_process_without_a_cluster():
         assert engine._client is None
         assert engine.on_workers(7, 7 * 0.1) is False  # said once, not again
         workers = engine.local_workers()
-        heavy = 10 * engine_module.CLUSTER_START_S
-        assert engine.on_workers(100, heavy) is (workers > 1)  # a choice, no cluster started
+        heavy = 1000 * engine_module.CLUSTER_START_S
+        pays = workers > 1 and engine_module.cluster_seconds(heavy, 100, workers) < heavy
+        assert engine.on_workers(100, heavy) is pays  # a choice, no cluster started
         assert engine._client is None
     assert pids == [os.getpid()] * 7
     assert len(said) == 2 and said[0].startswith("engine: in this process: 7 tasks")
-    assert ("a local Dask cluster" in said[1]) is (workers > 1)
+    assert ("a local Dask cluster" in said[1]) is pays
 
 
 def test_one_stream_runs_the_dearest_task_first():

@@ -214,15 +214,18 @@ def run_cost(job: Job) -> float:
 # 4-5, 2026-12-25; docs/performance.md, "Dask workers"): a 2-worker LocalCluster until both
 # workers have warmed the AUV study 3.8 and 6.2 s (CLUSTER_START_S), an empty batch 22 ms
 # in the engine's stream (TASK_OVERHEAD_S) and 6.7 ms with 400 in flight (SCHEDULER_TASK_S);
-# benchmarks/bench_sweep.py (PARALLEL_EFFICIENCY: in-process time / (2 x (the 2-worker time
-# - CLUSTER_START_S)) on the 96-row C7 sweep). Idle figures will be smaller; a wrong value
-# costs time, never a result: both ways make the same rows.
+# PARALLEL_EFFICIENCY: 2 workers' speed-up / 2, the lower end of the 1.7-2.1x measured on the
+# idle machine before issue 30 (docs/performance.md, "The engine"); under load 4-5
+# benchmarks/bench_sweep.py gave 0.36 on the 96-row C7 sweep (in-process / (2 x (2-worker
+# time - CLUSTER_START_S)), one round), where the cluster does not pay off at all. The idle
+# rerun of both scripts replaces these figures. A wrong value costs time, never a result:
+# both ways make the same rows.
 BATCH_S = 1.0
 SCHEDULER_SHARE = 0.1
 CLUSTER_START_S = 4.0
 TASK_OVERHEAD_S = 0.02
 SCHEDULER_TASK_S = 0.007
-PARALLEL_EFFICIENCY = 0.8
+PARALLEL_EFFICIENCY = 0.85
 UNKNOWN_TASK_S = 1.0  # a task without an expected cost (Task.cost 0), for the choice only
 
 
