@@ -1,5 +1,5 @@
 """What a Dask cluster costs, and a 10^5-run robustness study on 100 workers, on paper:
-python benchmarks/bench_cluster.py [ROUNDS]
+python benchmarks/bench_cluster.py [ROUNDS]   |   python benchmarks/bench_cluster.py phases [ROUNDS]
 
 Measures, in fresh clusters and in this process (ROUNDS times each, default 3; medians):
 
@@ -23,6 +23,11 @@ cases per row) on W = 100 workers, the formula written out:
             N_tasks * t_sched,                                       (the scheduler)
             N_rows * t_client)                                       (the client)
     N_tasks = ceil(N_rows * t_row / batch_seconds(W))   (the engine's batches)
+
+``phases``: where a 2-worker sweep's wall time goes (16 C7 runs, metrics only): cluster up,
+workers warm, runs, table flushed, cluster closed, with Dask's default worker start
+(``spawn``: a fresh interpreter that imports everything) and with ``fork`` (the workers
+inherit this process's imports), alternating; empc uses ``spawn``.
 
 T_start is the 2-worker figure (on a cluster each worker starts and warms in parallel on
 its own machine); the three lines are the three resources that work at once, so the
@@ -159,5 +164,42 @@ def main(rounds: int) -> None:  # noqa: PLR0914 - one table of many columns
         )
 
 
+def phases(method: str) -> list[tuple[str, float]]:
+    """Seconds from the start to each phase of a 2-worker 16-run C7 sweep (``method``:
+    the workers' start, ``spawn`` or ``fork``)."""
+    import dask
+
+    from empc_cli.core.sweep import MetricsSweep, auv_grid
+
+    start = time.perf_counter()
+    marks: list[tuple[str, float]] = []
+    points = auv_grid(["C7"], [10.0 * i for i in range(1, 17)])
+    with tempfile.TemporaryDirectory() as folder:
+        sweep = MetricsSweep("auv", points, Path(folder) / "t.h5", None)
+        marks.append(("resolved", time.perf_counter() - start))
+        with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+            engine = Engine(2)
+            with engine:
+                engine.client.wait_for_workers(2)
+                marks.append(("up", time.perf_counter() - start))
+                engine.warm(["auv"])
+                marks.append(("warm", time.perf_counter() - start))
+                engine.run(sweep.tasks)
+                marks.append(("runs", time.perf_counter() - start))
+                sweep.writer.flush()
+            marks.append(("closed", time.perf_counter() - start))
+    return marks
+
+
+def main_phases(rounds: int) -> None:
+    for r in range(rounds):
+        for method in ("spawn", "fork"):
+            marks = " ".join(f"{label} {t:5.1f}" for label, t in phases(method))
+            print(f"round {r + 1} {method:<5}: {marks}", flush=True)
+
+
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 3)
+    if len(sys.argv) > 1 and sys.argv[1] == "phases":
+        main_phases(int(sys.argv[2]) if len(sys.argv) > 2 else 3)
+    else:
+        main(int(sys.argv[1]) if len(sys.argv) > 1 else 3)
