@@ -166,40 +166,44 @@ def main(rounds: int) -> None:  # noqa: PLR0914 - one table of many columns
 
 def phases(method: str) -> list[tuple[str, float]]:
     """Seconds from the start to each phase of a 2-worker 16-run C7 sweep (``method``:
-    the workers' start, ``spawn`` or ``fork``)."""
+    the workers' start, ``spawn`` or ``fork``), in this (fresh) process."""
     import dask
 
     from empc_cli.core.sweep import MetricsSweep, auv_grid
 
+    dask.config.set({"distributed.worker.multiprocessing-method": method})
     start = time.perf_counter()
     marks: list[tuple[str, float]] = []
     points = auv_grid(["C7"], [10.0 * i for i in range(1, 17)])
     with tempfile.TemporaryDirectory() as folder:
         sweep = MetricsSweep("auv", points, Path(folder) / "t.h5", None)
         marks.append(("resolved", time.perf_counter() - start))
-        with dask.config.set({"distributed.worker.multiprocessing-method": method}):
-            engine = Engine(2)
-            with engine:
-                engine.client.wait_for_workers(2)
-                marks.append(("up", time.perf_counter() - start))
-                engine.warm(["auv"])
-                marks.append(("warm", time.perf_counter() - start))
-                engine.run(sweep.tasks)
-                marks.append(("runs", time.perf_counter() - start))
-                sweep.writer.flush()
-            marks.append(("closed", time.perf_counter() - start))
+        with Engine(2) as engine:
+            engine.client.wait_for_workers(2)
+            marks.append(("up", time.perf_counter() - start))
+            engine.warm(["auv"])
+            marks.append(("warm", time.perf_counter() - start))
+            engine.run(sweep.tasks)
+            marks.append(("runs", time.perf_counter() - start))
+            sweep.writer.flush()
+        marks.append(("closed", time.perf_counter() - start))
     return marks
 
 
 def main_phases(rounds: int) -> None:
+    import subprocess
+
     for r in range(rounds):
         for method in ("spawn", "fork"):
-            marks = " ".join(f"{label} {t:5.1f}" for label, t in phases(method))
-            print(f"round {r + 1} {method:<5}: {marks}", flush=True)
+            child = [sys.executable, __file__, "phase", method]
+            out = subprocess.run(child, capture_output=True, text=True, check=True).stdout
+            print(f"round {r + 1} {method:<5}: {out.strip()}", flush=True)
 
 
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "phases":
         main_phases(int(sys.argv[2]) if len(sys.argv) > 2 else 3)
+    elif len(sys.argv) > 2 and sys.argv[1] == "phase":  # one fresh process per measurement
+        print(" ".join(f"{label} {t:5.1f}" for label, t in phases(sys.argv[2])))
     else:
         main(int(sys.argv[1]) if len(sys.argv) > 1 else 3)

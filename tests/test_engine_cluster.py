@@ -154,3 +154,27 @@ def test_killed_worker_loses_its_own_batch_and_the_next_call_reruns_it(tmp_path)
     final = read_table(table)
     assert len(final) == 32 and (final["status"] == "ok").all()
     assert sorted(final["run.seed"]) == list(range(32))
+
+
+def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) while the runs are on a
+    local cluster: this process stops (one line, exit 130) and takes its workers down; the
+    workers themselves ignore it; batches do not make it wait for the rest of the sweep."""
+    table = tmp_path / "t.h5"
+    args = ["sweep", "auv", "--grid", "controller=C7", "--grid", "offset=10:160:10"]
+    args += ["--seeds", "4", "--metrics-only", "--out", str(table), "--workers", "2"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "empc_cli", *args],
+        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    assert proc.stderr is not None
+    line = proc.stderr.readline()  # the engine's choice: the cluster is about to start
+    assert "engine: a local Dask cluster of 2 workers" in line, line
+    time.sleep(8)  # up, warm and into its 64 runs (~20 s of work)
+    started = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "empc: interrupted"
+    assert time.monotonic() - started < 20  # not the rest of the sweep
