@@ -162,9 +162,9 @@ def run_tasks(
     for _ in range(limit):
         submit_next()
     for future in pending:
+        submit_next()  # first: the worker gets its next task while done() works here
         done(index.pop(future.key), future)
         future.release()
-        submit_next()
 
 
 # Seconds per closed-loop step of one run, by experiment and controller or filter: the ORDER
