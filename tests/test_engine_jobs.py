@@ -54,7 +54,7 @@ def test_sweep_row_made_from_the_same_trace_run(tmp_path):
 
     from empc_cli.core.config import config_sha256
     from empc_cli.core.engine import job_tasks
-    from empc_cli.core.sweep import MetricsSweep, metric_row
+    from empc_cli.core.sweep import MetricsSweep, metric_row, read_table
     from empc_cli.report.ledger import WALLCLOCK_SUFFIXES
 
     points = [{"estimator.filter": f, "run.steps": 5} for f in ("ekf", "ukf")]
@@ -67,7 +67,7 @@ def test_sweep_row_made_from_the_same_trace_run(tmp_path):
         engine.run([*tasks, *sweep.tasks])
     sweep.fill(lambda path: outcomes[path].seconds)
     sweep.writer.flush()
-    rows = pd.read_hdf(tmp_path / "t.h5").set_index("estimator.filter")
+    rows = read_table(tmp_path / "t.h5").set_index("estimator.filter")
     own = metric_row("unobservable", points[0], job.config)
     assert rows.loc["ekf", "wall_s"] == outcomes[job.path].seconds > 0
     assert list(own)[: len(points[0]) + 3] == [*points[0], "config_sha256", "status", "error"]
@@ -90,3 +90,28 @@ def test_seeded_case_jobs_are_the_resolved_seed_configs(tmp_path):
                 want = resolve_config(exp.name, {**exp.cases[case], "run.seed": seed})
                 assert job.config == want, (claim.id, case, seed)
                 assert job.path.name == f"{case}-seed{seed}.h5"
+
+
+def test_batches_carry_the_batch_cost_and_unknown_costs_go_alone():
+    from empc_cli.core.engine import Task, batches
+
+    tasks = [Task(str, (i,), print, cost) for i, cost in enumerate((0.6, 0.5, 0.3, 0.0, 0.3, 0.9))]
+    groups = [[t.args[0] for t in g] for g in batches(tasks, 1.0)]
+    assert groups == [[0, 1], [3], [2, 4, 5]]
+    assert [[t.args[0] for t in g] for g in batches(tasks, 0.1)] == [[0], [1], [2], [3], [4], [5]]
+
+
+def test_a_failing_call_fails_its_own_result_only():
+    from empc_cli.core.engine import run_batch
+
+    class Unpicklable(Exception):
+        def __reduce__(self):
+            raise TypeError("no")
+
+    def bad():
+        raise Unpicklable("lost")
+
+    out = run_batch([(int, ("3",)), (int, ("x",)), (bad, ()), (str, (4,))])
+    assert [ok for ok, _ in out] == [True, False, False, True]
+    assert out[0][1] == 3 and out[3][1] == "4" and isinstance(out[1][1], ValueError)
+    assert isinstance(out[2][1], RuntimeError) and "Unpicklable: lost" in str(out[2][1])
