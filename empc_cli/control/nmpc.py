@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 from numba.extending import register_jitable
-from scipy.optimize import minimize
+from scipy.optimize import Bounds, minimize
 
 from empc_cli.control.status import Status, StepResult
 
@@ -104,9 +104,9 @@ class ShootingNMPC:
         self.f, self.jac_x, self.jac_u = f, jac_x, jac_u
         self.Q, self.R, self.S = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, R, S))
         self.horizon, self.m = horizon, m
-        lo = None if np.isneginf(u_min) else u_min
-        hi = None if np.isposinf(u_max) else u_max
-        self.bounds = [(lo, hi)] * (horizon * m)
+        # built once: given [(lo, hi)] * n, minimize converts the list to a Bounds on every
+        # call (~10 us per step of the unobservable loop); the same lb, ub either way
+        self.bounds = Bounds(np.full(horizon * m, float(u_min)), np.full(horizon * m, float(u_max)))
         self.plan = np.zeros((horizon, m))
         self._objective = self.cost_and_grad if cost_and_grad is None else cost_and_grad
 

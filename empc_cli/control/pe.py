@@ -144,8 +144,14 @@ def schur_coefficients(z: ArrayLike, past: ArrayLike, rho0: float) -> PECoeffici
 # not depend on the BLAS kernel the CPU selects. numpy's matmul and dot call BLAS, whose
 # kernels sum in different orders; einsum (without ``optimize``) never calls BLAS, so the
 # products here and in the chapter-4 loop are einsum's, and the eigenproblem is Jacobi's
-# (below), not LAPACK's.
-_einsum = np.einsum
+# (below), not LAPACK's. ``c_einsum`` is what ``np.einsum`` calls without ``optimize`` (the
+# same kernel, the same numbers), without its Python dispatch (~0.7 us of a ~1.5 us call at
+# these 1-10 entry sizes; ~4,000 calls per PE-MPC run).
+try:
+    from numpy._core.multiarray import c_einsum as einsum_no_blas
+except ImportError:  # numpy without the private module: the public wrapper
+    einsum_no_blas = np.einsum
+_einsum = einsum_no_blas
 
 
 def symmetric_eig(D: ArrayLike) -> tuple[FloatArray, FloatArray]:

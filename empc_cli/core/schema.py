@@ -460,6 +460,7 @@ def _length(flat: dict[str, Any], key: str, spec: int | str) -> tuple[int | None
     return n + (1 if m.group(3) else 0), f"{spec} = {n + (1 if m.group(3) else 0)}"
 
 
+@cache  # SHAPES is a constant table; validating a config asks ~130 keys (~2 ms unmemoised)
 def shape_of(experiment: str, path: str) -> Shape | None:
     for exp, pattern, shape in SHAPES:
         if fnmatch.fnmatchcase(experiment, exp) and fnmatch.fnmatchcase(path, pattern):

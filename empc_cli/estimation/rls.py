@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from empc_cli.control.pe import einsum_no_blas
+
 FloatArray = NDArray[np.float64]
 
 
@@ -34,9 +36,9 @@ class RLS:
         phi = np.asarray(phi, dtype=float).ravel()
         # einsum, not matmul: no BLAS, the same numbers under every BLAS kernel (chapter 4's
         # loop amplifies a last-bit difference; empc_cli/control/pe.py)
-        Pphi = np.einsum("ij,j->i", self.P, phi)
-        K = Pphi / (1.0 + np.einsum("i,i->", phi, Pphi))
-        self.theta = self.theta + K * (float(y) - np.einsum("i,i->", phi, self.theta))
+        Pphi = einsum_no_blas("ij,j->i", self.P, phi)
+        K = Pphi / (1.0 + einsum_no_blas("i,i->", phi, Pphi))
+        self.theta = self.theta + K * (float(y) - einsum_no_blas("i,i->", phi, self.theta))
         self.P = self.P - K[:, None] * Pphi  # np.outer(K, Pphi), without its wrapper
         self.P = 0.5 * (self.P + self.P.T)
 

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from empc_cli.control.pe import (
     Side,
     SignCase,
+    einsum_no_blas,
     feasible_set,
     schur_coefficients,
     shift_set,
@@ -84,26 +85,26 @@ class OutputMPC:
         self.Phi = np.zeros((Np, A.shape[0]))
         markov = np.zeros(Np)  # C A^i B
         Ai = np.eye(A.shape[0])
-        for i in range(Np):  # einsum, not matmul: no BLAS (_einsum in control/pe.py)
-            markov[i] = np.einsum("i,ij,j->", C[0], Ai, B[:, 0])
-            Ai = np.einsum("ij,jk->ik", A, Ai)
-            self.Phi[i] = np.einsum("i,ij->j", C[0], Ai)  # C A^{i+1}
+        for i in range(Np):  # einsum, not matmul: no BLAS (control/pe.py)
+            markov[i] = einsum_no_blas("i,ij,j->", C[0], Ai, B[:, 0])
+            Ai = einsum_no_blas("ij,jk->ik", A, Ai)
+            self.Phi[i] = einsum_no_blas("i,ij->j", C[0], Ai)  # C A^{i+1}
         self.Gamma = np.array(
             [[markov[i - j] if j <= i else 0.0 for j in range(Np)] for i in range(Np)]
         )
         self._QGt = self.Q * self.Gamma.T  # Q Gamma' of g, fixed until the next model
-        self.H = np.einsum("ij,jk->ik", self._QGt, self.Gamma)
-        self.H += np.einsum("ij,jk->ik", self._RMt, self.M)
+        self.H = einsum_no_blas("ij,jk->ik", self._QGt, self.Gamma)
+        self.H += einsum_no_blas("ij,jk->ik", self._RMt, self.M)
 
     def linear_term(self, x0: ArrayLike, y_s: float, u_prev: float) -> tuple[FloatArray, float]:
         """``g`` and the constant of the cost for state ``x0``, set-point and last input."""
-        e = np.einsum("ij,j->i", self.Phi, np.asarray(x0, dtype=float)) - y_s
+        e = einsum_no_blas("ij,j->i", self.Phi, np.asarray(x0, dtype=float)) - y_s
         d = np.zeros(self.Np)
         if self.delta_u and self.delta_u_first:
             d[0] = u_prev
-        g = np.einsum("ij,j->i", self._QGt, e) - np.einsum("ij,j->i", self._RMt, d)
+        g = einsum_no_blas("ij,j->i", self._QGt, e) - einsum_no_blas("ij,j->i", self._RMt, d)
         # g = (Q Gamma') e - (R M') d
-        return g, 0.5 * (self.Q * np.einsum("i,i->", e, e) + self.R * d[0] * d[0])
+        return g, 0.5 * (self.Q * einsum_no_blas("i,i->", e, e) + self.R * d[0] * d[0])
 
 
 @dataclass(frozen=True)

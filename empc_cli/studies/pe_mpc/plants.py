@@ -7,6 +7,8 @@ import bisect
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from empc_cli.control.pe import einsum_no_blas
+
 FloatArray = NDArray[np.float64]
 
 
@@ -28,7 +30,7 @@ class FIRPlant:
         return self.thetas[bisect.bisect_right(self.change_steps, k) - 1]
 
     def measure(self, x: FloatArray, k: int, rng: np.random.Generator) -> FloatArray:
-        y = np.einsum("i,i->", self.theta(k), x)  # not BLAS (same numbers on every CPU)
+        y = einsum_no_blas("i,i->", self.theta(k), x)  # not BLAS (same numbers on every CPU)
         return np.array([y + self.sd_v * rng.standard_normal()])
 
     def step(self, x: FloatArray, u: FloatArray, k: int, rng: np.random.Generator) -> FloatArray:

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from empc_cli.control.pe import einsum_no_blas
 from empc_cli.core.loop import StepHook, simulate
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
@@ -98,8 +99,10 @@ class SteadyStateKF:
         kf = self.kf
         self.gain, prior = kf.steady_state()  # one DARE for the gain and P
         # einsum, not matmul: no BLAS (same numbers on every CPU, control/pe.py)
-        self.P = np.einsum(
-            "ij,jk->ik", np.eye(prior.shape[0]) - np.einsum("ij,jk->ik", self.gain, kf.C), prior
+        self.P = einsum_no_blas(
+            "ij,jk->ik",
+            np.eye(prior.shape[0]) - einsum_no_blas("ij,jk->ik", self.gain, kf.C),
+            prior,
         )
 
     @property
@@ -113,12 +116,12 @@ class SteadyStateKF:
 
     def update(self, y: FloatArray) -> None:
         kf = self.kf
-        innovation = np.atleast_1d(y) - np.einsum("ij,j->i", kf.C, kf.x_hat)
-        kf.x_hat = kf.x_hat + np.einsum("ij,j->i", self.gain, innovation)
+        innovation = np.atleast_1d(y) - einsum_no_blas("ij,j->i", kf.C, kf.x_hat)
+        kf.x_hat = kf.x_hat + einsum_no_blas("ij,j->i", self.gain, innovation)
 
     def predict(self, u: FloatArray) -> None:
         kf = self.kf
-        kf.x_hat = np.einsum("ij,j->i", kf.A, kf.x_hat) + np.einsum(
+        kf.x_hat = einsum_no_blas("ij,j->i", kf.A, kf.x_hat) + einsum_no_blas(
             "ij,j->i", kf.B, np.atleast_1d(u)
         )
 
