@@ -214,6 +214,55 @@ def test_symmetric_eig_is_lapacks_decomposition(size: int):
     assert list(lam) == sorted(d)
 
 
+def _jacobi_numpy(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cyclic Jacobi of :func:`symmetric_eig` in numpy's elementwise column and row
+    operations (its implementation before it moved to Python floats)."""
+    A = np.array(D, dtype=float)
+    n = A.shape[0]
+    V = np.eye(n)
+    for _sweep in range(60):
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = A[p, q]
+                if abs(apq) <= 1e-18 * (abs(A[p, p]) + abs(A[q, q])) or apq == 0.0:
+                    A[p, q] = A[q, p] = 0.0
+                    continue
+                rotated = True
+                tau = (A[q, q] - A[p, p]) / (2.0 * apq)
+                t = np.copysign(1.0, tau) / (abs(tau) + np.sqrt(1.0 + tau * tau))
+                cos = 1.0 / np.sqrt(1.0 + t * t)
+                sin = t * cos
+                Ap, Aq = A[:, p].copy(), A[:, q].copy()
+                A[:, p], A[:, q] = cos * Ap - sin * Aq, sin * Ap + cos * Aq
+                Ap, Aq = A[p, :].copy(), A[q, :].copy()
+                A[p, :], A[q, :] = cos * Ap - sin * Aq, sin * Ap + cos * Aq
+                A[p, q] = A[q, p] = 0.0
+                Vp, Vq = V[:, p].copy(), V[:, q].copy()
+                V[:, p], V[:, q] = cos * Vp - sin * Vq, sin * Vp + cos * Vq
+        if not rotated:
+            break
+    lam = np.diagonal(A).copy()
+    order = np.argsort(lam, kind="stable")
+    return lam[order], V[:, order]
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 4, 6])
+def test_symmetric_eig_is_bitwise_the_numpy_elementwise_jacobi(size: int):
+    """The Python-float Jacobi gives the very bits of the same rotations in numpy arrays
+    (the PE-MPC traces depend on the last bit, control/pe.py): full rank, rank one, with
+    zero off-diagonal pairs, scales 1e-12 to 1e12."""
+    rng = np.random.default_rng(100 + size)
+    for i in range(300):
+        B = rng.normal(size=(size, size)) * 10.0 ** rng.uniform(-12, 12)
+        D = np.outer(B[0], B[0]) if i % 5 == 0 else B + B.T
+        if i % 7 == 0 and size > 1:
+            D[0, -1] = D[-1, 0] = 0.0
+        for got, ref in zip(symmetric_eig(D), _jacobi_numpy(D), strict=True):
+            assert got.dtype == ref.dtype and got.shape == ref.shape
+            assert got.tobytes() == ref.tobytes(), D
+
+
 # From rest the first PE move is u_4 = sqrt(rho0) (u^2 - rho0 >= 0 with nothing before it),
 # so Omega_4 = rho0 I exactly and the next blocks D are singular or their Schur
 # coefficients zero in exact arithmetic: computed, they come out +-1e-16, the sign set by

@@ -72,3 +72,25 @@ def test_bad_priors(tmp_path, table, fragment):
     with pytest.raises(EmpcError, match="priors") as info:
         resolve_config("auv", {}, _with_priors(tmp_path, table))
     assert fragment in str(info.value)
+
+
+@pytest.mark.parametrize("name", ["pbr", "pe-mpc", "unobservable", "auv"])
+def test_a_seed_run_resolves_as_the_whole_spec_does(name: str):
+    """resolve_config of a seed run (the validated config without the seed, then run.seed)
+    gives the config the whole resolve and validation give; a bad seed is refused."""
+    from empc_cli.core.config import load_spec, resolve
+
+    exp = EXPERIMENTS[name]
+    spec = load_spec(spec_path(name))
+    spec.pop("sweep", None), spec.pop("priors", None)
+    for case in list(exp.cases)[:4]:
+        for seed in (0, 3, 2**40):
+            overrides = {**exp.cases[case], "run.seed": seed}
+            whole = resolve(spec, overrides)
+            validate_config(name, whole)
+            got = resolve_config(name, overrides)
+            assert got == whole and config_sha256(got) == config_sha256(whole)
+            assert got["run"]["seed"] == seed
+    for bad in (-1, 1.5, True, "3", 2**64):
+        with pytest.raises(EmpcError, match="run.seed"):
+            resolve_config(name, {**exp.cases[case], "run.seed": bad})

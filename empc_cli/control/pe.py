@@ -162,34 +162,40 @@ def symmetric_eig(D: ArrayLike) -> tuple[FloatArray, FloatArray]:
     rotation. Each rotation sets its off-diagonal pair to exactly zero; sweeps stop when
     every off-diagonal entry is below ``eps`` times its diagonal pair's scale.
     """
-    A = np.array(D, dtype=float)
-    n = A.shape[0]
-    V = np.eye(n)
+    # In Python floats, row lists: the same IEEE operations in the same order as numpy's
+    # elementwise ones (a product, then a sum: no fused multiply-add either way), ~5x faster
+    # at these 2x2-4x4 sizes than a numpy call per row or column.
+    A = np.array(D, dtype=float).tolist()
+    n = len(A)
+    V = np.eye(n).tolist()
     for _sweep in range(60):
         rotated = False
         for p in range(n - 1):
             for q in range(p + 1, n):
-                apq = A[p, q]
-                if abs(apq) <= 1e-18 * (abs(A[p, p]) + abs(A[q, q])) or apq == 0.0:
-                    A[p, q] = A[q, p] = 0.0
+                apq = A[p][q]
+                if abs(apq) <= 1e-18 * (abs(A[p][p]) + abs(A[q][q])) or apq == 0.0:
+                    A[p][q] = A[q][p] = 0.0
                     continue
                 rotated = True
-                tau = (A[q, q] - A[p, p]) / (2.0 * apq)
+                tau = (A[q][q] - A[p][p]) / (2.0 * apq)
                 t = math.copysign(1.0, tau) / (abs(tau) + math.sqrt(1.0 + tau * tau))
                 cos = 1.0 / math.sqrt(1.0 + t * t)
                 sin = t * cos
-                Ap, Aq = A[:, p].copy(), A[:, q].copy()  # A <- J' A J, J the (p, q) rotation
-                A[:, p], A[:, q] = cos * Ap - sin * Aq, sin * Ap + cos * Aq
-                Ap, Aq = A[p, :].copy(), A[q, :].copy()
-                A[p, :], A[q, :] = cos * Ap - sin * Aq, sin * Ap + cos * Aq
-                A[p, q] = A[q, p] = 0.0
-                Vp, Vq = V[:, p].copy(), V[:, q].copy()
-                V[:, p], V[:, q] = cos * Vp - sin * Vq, sin * Vp + cos * Vq
+                for row in A:  # A <- J' A J, J the (p, q) rotation: columns, then rows
+                    ap, aq = row[p], row[q]
+                    row[p], row[q] = cos * ap - sin * aq, sin * ap + cos * aq
+                Ap, Aq = A[p], A[q]
+                A[p] = [cos * a - sin * b for a, b in zip(Ap, Aq, strict=True)]
+                A[q] = [sin * a + cos * b for a, b in zip(Ap, Aq, strict=True)]
+                A[p][q] = A[q][p] = 0.0
+                for row in V:
+                    vp, vq = row[p], row[q]
+                    row[p], row[q] = cos * vp - sin * vq, sin * vp + cos * vq
         if not rotated:
             break
-    lam = np.diagonal(A).copy()
+    lam = np.array([A[i][i] for i in range(n)])
     order = np.argsort(lam, kind="stable")
-    return lam[order], V[:, order]
+    return lam[order], np.array(V).reshape(n, n)[:, order]
 
 
 def lag_regressors(u_past: ArrayLike, n: int, P: int) -> tuple[FloatArray, FloatArray]:

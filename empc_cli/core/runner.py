@@ -223,6 +223,18 @@ def resolve_config(
     key = None if digest is None else (name, str(path), digest, repr(list(overrides.items())))
     if key is not None and key in _RESOLVED:
         return pickle.loads(_RESOLVED[key])
+    seed = overrides.get("run.seed")
+    if seed is not None:
+        # A seed run: the config of the same overrides without the seed (resolved and
+        # validated once, then from the cache) with run.seed set. No relation of the schema
+        # reads run.seed, so validating the whole config again per seed (~2 ms, 1,300 claim
+        # runs per build) would check nothing the seed's own check does not.
+        validate_overrides(name, overrides)
+        rest = {k: v for k, v in overrides.items() if k != "run.seed"}
+        config = resolve_config(name, rest, spec_file)
+        if isinstance(config.get("run"), dict) and "seed" in config["run"]:
+            config["run"]["seed"] = seed
+            return config
     spec = _parsed_spec(name, path, digest)
     validate_overrides(name, overrides)
     config = resolve(spec, overrides)
