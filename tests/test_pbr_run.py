@@ -48,6 +48,28 @@ def test_same_seed_same_data_for_every_filter_other_seed_other_data():
     np.testing.assert_array_equal(again.x_hat.values, runs["ukf"].x_hat.values)
 
 
+def test_the_surrogate_truth_is_computed_once_and_handed_out_as_a_copy():
+    """Seeds of one mode share the true states (computed once per process): each data set
+    gets the compiled trajectory's very numbers in its own array; another mu_max, other
+    states."""
+    from empc_cli.studies.pbr import model
+
+    cfg = _config()
+    first = pbr_data.surrogate(cfg, 5).x_true
+    first[:] = 0.0  # a caller writing into its data set changes no other's
+    again = pbr_data.surrogate(cfg, 6).x_true
+    mode = cfg["continuous"]
+    dt, substeps = float(cfg["run"]["dt_h"]), int(cfg["run"]["substeps"])
+    u = pbr_data.input_profile(mode, np.arange(again.shape[0]) * dt)
+    direct = model.trajectory(
+        np.array([mode["X0"], mode["TIC0"]], dtype=float), float(mode["mu_max_true"]),
+        np.ascontiguousarray(u[:-1]), dt, substeps, model.PbrParams.from_config(cfg["model"]),
+    )  # fmt: skip
+    assert again.tobytes() == direct.tobytes()
+    other = pbr_data.surrogate(_config(**{"continuous.mu_max_true": 1.5 * mode["mu_max_true"]}), 5)
+    assert not np.array_equal(other.x_true, again)
+
+
 def test_surrogate_follows_the_spec():
     cfg = _config()
     data = pbr_data.surrogate(cfg, 0)

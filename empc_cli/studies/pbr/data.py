@@ -87,6 +87,27 @@ def input_profile(mode_cfg: dict[str, Any], t: np.ndarray) -> np.ndarray:
     return u
 
 
+# The true states depend on the mode's inputs and the model, not on the seed: the claims'
+# seed runs and the sweep rows of one mode share them (~1.2 ms a run to compute again).
+# Keyed by the exact inputs (bytes, and each parameter's type with its value).
+_TRAJECTORIES: dict[tuple[Any, ...], np.ndarray] = {}
+_TRAJECTORIES_MAX = 32
+
+
+def _true_trajectory(
+    x0: np.ndarray, mu_max: float, U: np.ndarray, dt: float, substeps: int, p: model.PbrParams
+) -> np.ndarray:
+    """``model.trajectory(x0, mu_max, U, dt, substeps, p)``, a fresh copy, computed once."""
+    key = (x0.tobytes(), mu_max, U.shape, U.tobytes(), dt, substeps)
+    key += tuple((type(v), v) for v in p)
+    x = _TRAJECTORIES.get(key)
+    if x is None:
+        if len(_TRAJECTORIES) >= _TRAJECTORIES_MAX:
+            _TRAJECTORIES.clear()
+        x = _TRAJECTORIES[key] = model.trajectory(x0, mu_max, U, dt, substeps, p)
+    return x.copy()
+
+
 def surrogate(config: dict[str, Any], seed: int) -> PbrData:
     """The synthetic data set of ``seed`` for ``run.mode`` (same seed = same data)."""
     mode_cfg = config[config["run"]["mode"]]
@@ -98,7 +119,7 @@ def surrogate(config: dict[str, Any], seed: int) -> PbrData:
     x0 = np.array([mode_cfg["X0"], mode_cfg["TIC0"]], dtype=float)
     mu_true = float(mode_cfg["mu_max_true"])
     U = np.ascontiguousarray(u[: T - 1], dtype=float)
-    x = model.trajectory(x0, mu_true, U, dt, substeps, p)  # compiled step along the inputs
+    x = _true_trajectory(x0, mu_true, U, dt, substeps, p)  # compiled step along the inputs
     rng = np.random.default_rng(seed)
     gaps = [float(g) for g in mode_cfg["tic_gap_h"]]
     k_tic = np.unique(np.round(_event_times(rng, gaps, t[-1] + dt, "uniform") / dt).astype(int))
