@@ -89,9 +89,15 @@ def test_stale_tmp_of_a_dead_run_is_removed_on_the_next_write(tmp_path):
     alive = tmp_path / f".run.h5.{os.getppid()}.tmp.h5"  # a live writer's file is kept
     stale.write_bytes(b"x")
     alive.write_bytes(b"x")
+    other = tmp_path / f".run.h5x.{dead}.tmp.h5"  # another file's
+    other.write_bytes(b"x")
     assert remove_stale_tmp(target) == [stale]
     atomic_write(target, b"data")
-    assert alive.exists() and target.read_bytes() == b"data"
+    assert alive.exists() and other.exists() and target.read_bytes() == b"data"
+    bracket = tmp_path / "run[1]*.h5"  # a name's [ and * are its characters, not a pattern
+    stale = tmp_path / f".run[1]*.h5.{dead}.tmp.h5"
+    stale.write_bytes(b"x")
+    assert remove_stale_tmp(bracket) == [stale]
 
 
 def test_injected_disk_full_leaves_no_partial_file(tmp_path, monkeypatch):
