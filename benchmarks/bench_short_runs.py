@@ -39,7 +39,7 @@ FAMILIES: dict[str, tuple[str, str]] = {
     "pe-mpc ss-kalman seed": ("pe-mpc", "ss-kalman"),
     "unobservable ekf seed": ("unobservable", "ekf"),
     "pbr sweep row (figS5_1)": ("pbr", "sweep"),
-    "auv C4-offset20 seed (control)": ("auv", "C4-offset20"),
+    "auv C4-offset20 seed (loop untouched)": ("auv", "C4-offset20"),
 }
 
 
