@@ -1,5 +1,5 @@
 """CPU per short run, the claims' and sweeps' kind: python benchmarks/bench_short_runs.py
-[--old DIR] [--rounds N] [--runs R]
+[--old DIR] [--rounds N] [--runs R] [--only TEXT]
 
 A build makes ~1,300 seed runs and ~1,000 sweep rows of 40-300 ms each; what a run costs
 around its loop (resolving and validating its config, writing its trace) is paid as often.
@@ -14,7 +14,7 @@ Without ``--old``: one process, prints the table. ``--old DIR``: alternating pro
 (a source tree put first on ``PYTHONPATH``, e.g. a worktree at tag before-s9) then this
 checkout, ``--rounds`` times (default 5), each started from a temporary folder outside both;
 prints per family the median over the rounds of each side's median and the median of the
-per-round ratios old / new.
+per-round ratios old / new. ``--only TEXT``: the families whose name contains TEXT.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ FAMILIES: dict[str, tuple[str, str]] = {
 }
 
 
-def measure(runs: int) -> dict[str, object]:
+def measure(runs: int, families: list[str]) -> dict[str, object]:
     """Median process seconds per run of every family, in this process."""
     import empc_cli
     from empc_cli.core.runner import EXPERIMENTS, execute, resolve_config, trace_path
@@ -66,14 +66,14 @@ def measure(runs: int) -> dict[str, object]:
                 execute(exp, config, trace_path(results, name, case, seed), sync=False)
             return time.process_time() - t0
 
-        for family in FAMILIES:
+        for family in families:
             one(family, 0)  # warm-up: imports, kernels, the config cache without the seed
-        for family in FAMILIES:
+        for family in families:
             out[family] = statistics.median(one(family, 1 + i) for i in range(runs))
     return out
 
 
-def compare(old: Path, rounds: int, runs: int) -> None:
+def compare(old: Path, rounds: int, runs: int, only: str) -> None:
     """Alternating processes old / this checkout; medians and ratios per family."""
     new = Path(__file__).resolve().parents[1]
     seen: dict[str, list[dict]] = {"old": [], "new": []}
@@ -82,6 +82,7 @@ def compare(old: Path, rounds: int, runs: int) -> None:
             for tag, root in (("old", old.resolve()), ("new", new)):
                 env = {**os.environ, "PYTHONPATH": str(root)}
                 cmd = [sys.executable, str(Path(__file__).resolve()), "--json", "--runs", str(runs)]
+                cmd += ["--only", only]
                 text = subprocess.run(
                     cmd, cwd=outside, env=env, check=True, capture_output=True, text=True
                 ).stdout.strip()
@@ -91,7 +92,7 @@ def compare(old: Path, rounds: int, runs: int) -> None:
                 seen[tag].append(result)
     print(f"{rounds} rounds, {runs} runs per family and process; ms = process time per run")
     print(f"{'family':34s} {'old ms':>8s} {'new ms':>8s} {'old/new':>8s}")
-    for family in FAMILIES:
+    for family in seen["new"][0]:
         o = [r[family] for r in seen["old"]]
         n = [r[family] for r in seen["new"]]
         ratio = statistics.median(a / b for a, b in zip(o, n, strict=True))
@@ -108,11 +109,12 @@ def main() -> None:
         return args[args.index(name) + 1] if name in args else default
 
     runs = int(option("--runs", "8"))
+    only = option("--only", "") or ""
     old = option("--old", None)
     if old is not None:
-        compare(Path(old), int(option("--rounds", "5")), runs)
+        compare(Path(old), int(option("--rounds", "5")), runs, only)
         return
-    result = measure(runs)
+    result = measure(runs, [f for f in FAMILIES if only in f])
     if "--json" in args:
         print(json.dumps(result))
         return
