@@ -90,12 +90,37 @@ def _workers_ignore_sigint() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
+# How a local cluster starts its worker processes (distributed's default is "spawn": each
+# worker a fresh interpreter that imports numpy, distributed and the studies itself).
+# "forkserver": one single-threaded server process, started once per client process, imports
+# them (its preload) and forks each worker from itself, warm. "fork" would copy this
+# threaded client process, which is unsafe.
+WORKER_START_METHOD = "forkserver"
+PRELOAD = ("numpy", "scipy.linalg", "distributed", "empc_cli.core.runner", "empc_cli.core.trace")
+
+
+def _forkserver_preload(modules: Sequence[str]) -> None:
+    """The modules the forkserver imports once, before it forks any worker. Set here, not by
+    distributed (which would import each of its optional packages into this process first to
+    build its own list); takes effect only when the server starts (once per process)."""
+    import multiprocessing
+
+    import distributed.utils
+
+    multiprocessing.get_context("forkserver").set_forkserver_preload(list(modules))
+    distributed.utils._forkserver_preload_set = True
+
+
 @contextmanager
-def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
+def dask_client(
+    workers: int | None, scheduler: str | None, preload: Sequence[str] = ()
+) -> Iterator[Client]:
     """A client of the cluster at ``scheduler``, else of a new local cluster of processes.
 
     The local cluster has ``workers`` single-threaded worker processes (default: one per
-    core) and gives up on a task whose worker died instead of retrying it elsewhere.
+    core), started by :data:`WORKER_START_METHOD` (``preload``: modules the worker processes
+    import before they start, besides :data:`PRELOAD`), and gives up on a task whose worker
+    died instead of retrying it elsewhere.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -109,7 +134,13 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
         with client:
             yield client
         return
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), _workers_ignore_sigint():
+    if WORKER_START_METHOD == "forkserver":
+        _forkserver_preload([*PRELOAD, *preload])
+    settings = {
+        "distributed.scheduler.allowed-failures": 0,
+        "distributed.worker.multiprocessing-method": WORKER_START_METHOD,
+    }
+    with dask.config.set(settings), _workers_ignore_sigint():
         cluster = LocalCluster(
             n_workers=workers or os.cpu_count() or 1,
             threads_per_worker=1,
@@ -308,6 +339,23 @@ def warm_process(names: Sequence[str]) -> None:
         EXPERIMENTS[name].claims()
 
 
+def study_modules(names: Sequence[str]) -> list[str]:
+    """The modules of these studies' runs and claims (imported here already), by name."""
+    from empc_cli.core.runner import EXPERIMENTS
+
+    modules: list[str] = []
+    for name in names:
+        try:
+            exp = EXPERIMENTS[name]
+        except Exception:  # noqa: BLE001 - the task itself reports an unknown study
+            continue
+        for fn in (exp.run, exp.claims, exp.steps_of):
+            module = getattr(fn, "__module__", None)
+            if module and module not in modules:
+                modules.append(module)
+    return modules
+
+
 def _warm_plugin(names: Sequence[str]) -> Any:
     from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -360,8 +408,15 @@ class Engine:
     @property
     def client(self) -> Client:
         """The cluster's client, started on first use."""
+        return self.start()
+
+    def start(self, names: Sequence[str] = ()) -> Client:
+        """The cluster's client, started now unless it is up; a new local cluster's worker
+        processes import the modules of the studies ``names`` before they start."""
         if self._client is None:
-            self._client = self._stack.enter_context(dask_client(self.workers, self.scheduler))
+            preload = study_modules(names)
+            client = dask_client(self.workers, self.scheduler, preload)
+            self._client = self._stack.enter_context(client)
         return self._client
 
     def warm(self, names: Sequence[str]) -> None:
@@ -454,7 +509,9 @@ class Engine:
                     future.set_exception(exc)
                 tasks[i].done(future)
             return
-        self.warm([t.experiment for t in tasks if t.experiment])
+        names = sorted({t.experiment for t in tasks if t.experiment})
+        self.start(names)
+        self.warm(names)
         threads = sum(self.client.nthreads().values())
         groups = batches([tasks[i] for i in order], batch_seconds(threads))
         calls = [(run_batch, [(t.fn, t.args) for t in group]) for group in groups]
