@@ -178,3 +178,27 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "empc: interrupted"
     assert time.monotonic() - started < 20  # not the rest of the sweep
+
+
+def pid_after_a_pause(i: int, client_pid: int) -> tuple[int, int]:
+    """Task ``i``'s index and the process it ran in; 0.1 s in the client's process only."""
+    if os.getpid() == client_pid:
+        time.sleep(0.1)
+    return i, os.getpid()
+
+
+def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_the_rest():
+    """Overlap: the first (dearest) tasks run in this process until the workers are up and
+    warm, the rest on the workers; each task delivered once, in queue order here."""
+    here, got = os.getpid(), {}
+    tasks = [
+        Task(pid_after_a_pause, (i, here), lambda f: got.setdefault(*f.result()), 1.0 - i / 1e3)
+        for i in range(400)
+    ]
+    with Engine(2) as engine:
+        engine.run(tasks)
+        workers = set(engine.client.run(os.getpid).values())
+    assert sorted(got) == list(range(400))  # every task once
+    ran_here = [i for i, pid in got.items() if pid == here]
+    assert ran_here and ran_here == list(range(len(ran_here)))  # the front of the queue
+    assert set(got.values()) - {here} <= workers and len(ran_here) < 400  # then the workers

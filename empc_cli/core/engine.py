@@ -148,9 +148,13 @@ def dask_client(
             dashboard_address=":0",  # any free port: never collides with another cluster
             silence_logs=logging.ERROR,
         )
-        with cluster, Client(cluster) as client:
-            yield client
-            _stop_workers(cluster)  # every result is in: close in ~0.1 s, not 1-3 s
+        with cluster:
+            client = Client(cluster)  # not its context: that may be entered in another thread
+            try:
+                yield client
+                _stop_workers(cluster)  # every result is in: close in ~0.1 s, not 1-3 s
+            finally:
+                client.close()
 
 
 def _stop_workers(cluster: Any) -> None:
@@ -396,12 +400,16 @@ class Engine:
         self._client: Client | None = None
         self._said: set[str] = set()
         self._warm: set[str] = set()  # studies the workers import when they start
+        self._starting: concurrent.futures.Future | None = None  # the client, once up
 
     def __enter__(self) -> Engine:
         self._stack.enter_context(one_blas_thread())  # for the runs done in this process
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self._starting is not None:  # a cluster still starting: up first, then closed
+            concurrent.futures.wait([self._starting])
+            self._starting = None
         self._stack.close()
         self._client = None
 
@@ -413,19 +421,48 @@ class Engine:
     def start(self, names: Sequence[str] = ()) -> Client:
         """The cluster's client, started now unless it is up; a new local cluster's worker
         processes import the modules of the studies ``names`` before they start."""
+        if self._client is None and self._starting is not None:
+            starting, self._starting = self._starting, None
+            self._client = starting.result()
         if self._client is None:
             preload = study_modules(names)
             client = dask_client(self.workers, self.scheduler, preload)
             self._client = self._stack.enter_context(client)
         return self._client
 
+    def _start_in_background(self, names: Sequence[str]) -> concurrent.futures.Future:
+        """The local cluster started (its workers warm with ``names``) by a thread of its own
+        while this one goes on; the future's result is the client."""
+        if self._starting is None:
+            starting: concurrent.futures.Future = concurrent.futures.Future()
+            preload = study_modules(names)
+
+            def start() -> None:
+                # the cluster's processes inherit this thread's mask: no Ctrl-C for them
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+                try:
+                    client = dask_client(self.workers, self.scheduler, preload)
+                    up = self._stack.enter_context(client)
+                    self._warm_on(up, names)
+                except BaseException as exc:  # noqa: BLE001 - raised where it is waited for
+                    starting.set_exception(exc)
+                else:
+                    starting.set_result(up)
+
+            threading.Thread(target=start, name="empc-cluster-start", daemon=True).start()
+            self._starting = starting
+        return self._starting
+
     def warm(self, names: Sequence[str]) -> None:
         """The cluster's workers import these studies once, now and when a worker (re)joins
         (a worker plugin), instead of in their first task of each."""
+        self._warm_on(self.client, names)
+
+    def _warm_on(self, client: Client, names: Sequence[str]) -> None:
         new = sorted(set(names) - self._warm)
         if new:
             name = "empc-warm-" + "-".join(new)
-            self.client.register_plugin(_warm_plugin(new), name=name)
+            client.register_plugin(_warm_plugin(new), name=name)
             self._warm.update(new)
 
     def map(
@@ -500,20 +537,24 @@ class Engine:
     def _run(self, tasks: Sequence[Task]) -> None:
         order = sorted(range(len(tasks)), key=lambda i: -tasks[i].cost)  # stable for ties
         work = sum(t.cost if t.cost > 0 else UNKNOWN_TASK_S for t in tasks)
+        queue = [tasks[i] for i in order]
         if not self.on_workers(len(tasks), work):
-            for i in order:
-                future: concurrent.futures.Future = concurrent.futures.Future()
-                try:
-                    future.set_result(tasks[i].fn(*tasks[i].args))
-                except Exception as exc:  # delivered through the future, as Dask does
-                    future.set_exception(exc)
-                tasks[i].done(future)
+            for task in queue:
+                _run_here(task)
             return
         names = sorted({t.experiment for t in tasks if t.experiment})
+        if self._client is None and self.scheduler is None:
+            # overlap: this process runs tasks from the front of the queue while the local
+            # cluster starts, and hands the rest to the workers once they are up and warm
+            starting = self._start_in_background(names)
+            while queue and not starting.done():
+                _run_here(queue.pop(0))
+            if not queue:
+                return  # all done here; the cluster (still starting) serves the next stream
         self.start(names)
         self.warm(names)
         threads = sum(self.client.nthreads().values())
-        groups = batches([tasks[i] for i in order], batch_seconds(threads))
+        groups = batches(queue, batch_seconds(threads))
         calls = [(run_batch, [(t.fn, t.args) for t in group]) for group in groups]
 
         def done(j: int, future: Future) -> None:
@@ -527,6 +568,16 @@ class Engine:
         # one batch per worker thread in flight: a worker holds only the batch it runs, so
         # one that dies loses that batch alone (Dask fails every task a dead worker held)
         run_tasks(self.client, None, calls, done, batch=max(1, threads))
+
+
+def _run_here(task: Task) -> None:
+    """``task`` in this process, its result (or exception) through the future to its done."""
+    future: concurrent.futures.Future = concurrent.futures.Future()
+    try:
+        future.set_result(task.fn(*task.args))
+    except Exception as exc:  # delivered through the future, as Dask does
+        future.set_exception(exc)
+    task.done(future)
 
 
 def len_batches(count: int, work: float) -> int:
