@@ -16,7 +16,9 @@ so that Dask's per-task overhead is a small part of it; each run's result is del
 its own as its batch completes (a run that raises fails its own row, a killed worker its
 own batch). Workers import the studies when they start (a worker plugin), not in their
 first task. With the default workers a measured cost model chooses between this process and
-a local cluster (:meth:`Engine.on_workers`).
+a local cluster (:meth:`Engine.on_workers`). A local cluster starts in a thread of its own
+while this process runs the first tasks of the queue; its workers are forked warm from a
+forkserver, and killed once every result is in (:func:`dask_client`).
 """
 
 from __future__ import annotations
@@ -259,22 +261,27 @@ def run_cost(job: Job) -> float:
 # tasks one at a time, is busy at most that share of the time (100 workers: 7 s batches).
 # With the default workers (no --workers, no --scheduler) a command's runs go to a local
 # cluster only when its start-up plus the work shared by the workers (plus the wait of
-# each batch) is expected to take less than the work in this process:
-#     CLUSTER_START_S + (work / PARALLEL_EFFICIENCY + batches * TASK_OVERHEAD_S) / workers
-#         < work
-# provenance: benchmarks/bench_cluster.py 2 on the 2 cores shared with other jobs (load
-# 4-5, 2026-12-25; docs/performance.md, "Dask workers"): a 2-worker LocalCluster until both
-# workers have warmed the AUV study 3.8 and 6.2 s (CLUSTER_START_S), an empty batch 22 ms
+# each batch) is expected to take less than the work in this process; while the cluster
+# starts this process does OVERLAP_SHARE x CLUSTER_START_S of the work itself (overlap):
+#     CLUSTER_START_S + ((work - here) / PARALLEL_EFFICIENCY + batches * TASK_OVERHEAD_S)
+#         / workers < work,   here = min(work, OVERLAP_SHARE * CLUSTER_START_S)
+# provenance: CLUSTER_START_S: benchmarks/bench_worker_start.py (2 rounds under load,
+# 2026-12-25, forkserver workers: a command's process until 2 workers have warmed the AUV
+# study and run a task, 2.69 and 3.08 s; spawn: 3.48 and 3.56 s); OVERLAP_SHARE:
+# benchmarks/bench_overlap.py (2 rounds under load 6-8: 0.35 and 0.49, median 0.42);
+# benchmarks/bench_cluster.py 2 on the 2 cores shared with other jobs (load
+# 4-5, 2026-12-25; docs/performance.md, "Dask workers"): an empty batch 22 ms
 # in the engine's stream (TASK_OVERHEAD_S) and 6.7 ms with 400 in flight (SCHEDULER_TASK_S);
 # PARALLEL_EFFICIENCY: 2 workers' speed-up / 2, the lower end of the 1.7-2.1x measured on the
 # idle machine before issue 30 (docs/performance.md, "The engine"); under load 4-5
 # benchmarks/bench_sweep.py gave 0.36 on the 96-row C7 sweep (in-process / (2 x (2-worker
 # time - CLUSTER_START_S)), one round), where the cluster does not pay off at all. The idle
-# rerun of both scripts replaces these figures. A wrong value costs time, never a result:
+# rerun of these scripts replaces these figures. A wrong value costs time, never a result:
 # both ways make the same rows.
 BATCH_S = 1.0
 SCHEDULER_SHARE = 0.1
-CLUSTER_START_S = 4.0
+CLUSTER_START_S = 2.9
+OVERLAP_SHARE = 0.42
 TASK_OVERHEAD_S = 0.02
 SCHEDULER_TASK_S = 0.007
 PARALLEL_EFFICIENCY = 0.85
@@ -406,12 +413,14 @@ class Engine:
         self._stack.enter_context(one_blas_thread())  # for the runs done in this process
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, *exc: Any) -> None:
         if self._starting is not None:  # a cluster still starting: up first, then closed
             concurrent.futures.wait([self._starting])
             self._starting = None
-        self._stack.close()
-        self._client = None
+        try:
+            self._stack.__exit__(*exc)  # an exception (Ctrl-C): the graceful close
+        finally:
+            self._client = None
 
     @property
     def client(self) -> Client:
@@ -587,8 +596,10 @@ def len_batches(count: int, work: float) -> int:
 
 def cluster_seconds(work: float, tasks: int, workers: int) -> float:
     """Expected wall time of ``work`` seconds in ``tasks`` batches on a new local cluster of
-    ``workers`` (the formula above)."""
-    return CLUSTER_START_S + (work / PARALLEL_EFFICIENCY + tasks * TASK_OVERHEAD_S) / workers
+    ``workers`` (the formula above: this process works while the cluster starts)."""
+    here = min(work, OVERLAP_SHARE * CLUSTER_START_S)
+    shared = (work - here) / PARALLEL_EFFICIENCY + tasks * TASK_OVERHEAD_S
+    return CLUSTER_START_S + shared / workers
 
 
 def _execute(job: Job, force: bool) -> Outcome:
