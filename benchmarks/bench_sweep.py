@@ -1,5 +1,6 @@
 """In-process against 1 and 2 Dask workers, whole commands in fresh processes:
 python benchmarks/bench_sweep.py [--old DIR] [--rounds N] [--command sweep96|sweep32|check50]
+    [--engines 0,1,2]
 
 Each round runs the command once per engine (``--workers 0``: in this process; ``--workers
 1`` and ``--workers 2``: a new LocalCluster) in a fresh process on an empty results folder,
@@ -36,7 +37,6 @@ COMMANDS = {
     "sweep32": "sweep auv --controllers C7 --offsets 10:160:10 --seeds 2 --metrics-only",
     "check50": "check --seeds 50",
 }
-ENGINES = (0, 1, 2)
 
 
 def timed(tree: Path, command: str, workers: int) -> float:
@@ -58,14 +58,16 @@ def main() -> None:
     parser.add_argument("--old", type=Path, help="a source tree to compare (first on PYTHONPATH)")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--command", choices=COMMANDS, default="sweep96")
+    parser.add_argument("--engines", default="0,1,2", help="--workers values, e.g. 0,2")
     opts = parser.parse_args()
+    engines = tuple(int(w) for w in opts.engines.split(","))
     command = COMMANDS[opts.command]
     trees = {"new": HERE, **({"old": opts.old.resolve()} if opts.old else {})}
     order = [t for t in ("old", "new") if t in trees]
-    times: dict[tuple[str, int], list[float]] = {(t, w): [] for t in order for w in ENGINES}
+    times: dict[tuple[str, int], list[float]] = {(t, w): [] for t in order for w in engines}
     print(f"empc {command}; cores {os.cpu_count()}; {opts.rounds} rounds, order {order}")
     for r in range(opts.rounds):
-        for workers in ENGINES:
+        for workers in engines:
             for tree in order:
                 wall = timed(trees[tree], command, workers)
                 times[(tree, workers)].append(wall)
@@ -76,12 +78,14 @@ def main() -> None:
         runs = " ".join(f"{w:.1f}" for w in walls)
         print(f"{tree:<5}{label:<14}{statistics.median(walls):>9.1f}{runs:>20}")
     median = {k: statistics.median(v) for k, v in times.items()}
-    for tree in order:
+    for tree in order if {0, 2} <= set(engines) else ():
         print(f"{tree}: 2 workers {median[(tree, 0)] / median[(tree, 2)]:.2f}x in-process")
     if "old" in trees:
-        for workers in ENGINES:
+        for workers in engines:
             ratio = median[("old", workers)] / median[("new", workers)]
             print(f"--workers {workers}: old/new {ratio:.2f}x")
+    if not {0, 2} <= set(engines):
+        return
     from empc_cli.core.engine import CLUSTER_START_S
 
     spread = 2 * (median[("new", 2)] - CLUSTER_START_S)
