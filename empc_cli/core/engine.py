@@ -447,7 +447,7 @@ class Engine:
             preload = study_modules(names)
 
             def start() -> None:
-                # the cluster's processes inherit this thread's mask: no Ctrl-C for them
+                # as _workers_ignore_sigint in the main thread: a Ctrl-C is this process's
                 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
                 try:
                     client = dask_client(self.workers, self.scheduler, preload)
