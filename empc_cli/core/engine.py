@@ -141,6 +141,11 @@ def dask_client(
     settings = {
         "distributed.scheduler.allowed-failures": 0,
         "distributed.worker.multiprocessing-method": WORKER_START_METHOD,
+        # not distributed's 64 kB (memory back to the system at once): our runs allocate and
+        # free small arrays all the time; measured (sweep96, under load): the runs' summed
+        # wall_s on 1 worker 25.0-25.4 s with it, 17.7 s without; in-process 18.2 s, 20.9 s
+        # with MALLOC_TRIM_THRESHOLD_=65536 set
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     }
     with dask.config.set(settings), _workers_ignore_sigint():
         cluster = LocalCluster(
