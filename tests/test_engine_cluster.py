@@ -162,7 +162,7 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
     workers themselves ignore it; batches do not make it wait for the rest of the sweep."""
     table = tmp_path / "t.h5"
     args = ["sweep", "auv", "--grid", "controller=C7", "--grid", "offset=10:160:10"]
-    args += ["--seeds", "4", "--metrics-only", "--out", str(table), "--workers", "2"]
+    args += ["--seeds", "12", "--metrics-only", "--out", str(table), "--workers", "2"]
     proc = subprocess.Popen(
         [sys.executable, "-m", "empc_cli", *args],
         cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
@@ -171,7 +171,7 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
     assert proc.stderr is not None
     line = proc.stderr.readline()  # the engine's choice: the cluster is about to start
     assert "engine: a local Dask cluster of 2 workers" in line, line
-    time.sleep(8)  # up, warm and into its 64 runs (~20 s of work)
+    time.sleep(8)  # up, warm and into its 192 runs (~60 s of work in one process)
     started = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
