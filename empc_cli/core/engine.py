@@ -561,8 +561,11 @@ class Engine:
             # overlap: this process runs tasks from the front of the queue while the local
             # cluster starts, and hands the rest to the workers once they are up and warm
             starting = self._start_in_background(names)
-            while queue and not starting.done():
-                _run_here(queue.pop(0))
+            here = 0
+            while here < len(queue) and not starting.done():
+                _run_here(queue[here])
+                here += 1
+            queue = queue[here:]
             if not queue:
                 return  # all done here; the cluster (still starting) serves the next stream
         self.start(names)
