@@ -16,7 +16,9 @@ so that Dask's per-task overhead is a small part of it; each run's result is del
 its own as its batch completes (a run that raises fails its own row, a killed worker its
 own batch). Workers import the studies when they start (a worker plugin), not in their
 first task. With the default workers a measured cost model chooses between this process and
-a local cluster (:meth:`Engine.on_workers`).
+a local cluster (:meth:`Engine.on_workers`). A local cluster starts in a thread of its own
+while this process runs the first tasks of the queue; its workers are forked warm from a
+forkserver, and killed once every result is in (:func:`dask_client`).
 """
 
 from __future__ import annotations
@@ -90,12 +92,37 @@ def _workers_ignore_sigint() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
+# How a local cluster starts its worker processes (distributed's default is "spawn": each
+# worker a fresh interpreter that imports numpy, distributed and the studies itself).
+# "forkserver": one single-threaded server process, started once per client process, imports
+# them (its preload) and forks each worker from itself, warm. "fork" would copy this
+# threaded client process, which is unsafe.
+WORKER_START_METHOD = "forkserver"
+PRELOAD = ("numpy", "scipy.linalg", "distributed", "empc_cli.core.runner", "empc_cli.core.trace")
+
+
+def _forkserver_preload(modules: Sequence[str]) -> None:
+    """The modules the forkserver imports once, before it forks any worker. Set here, not by
+    distributed (which would import each of its optional packages into this process first to
+    build its own list); takes effect only when the server starts (once per process)."""
+    import multiprocessing
+
+    import distributed.utils
+
+    multiprocessing.get_context("forkserver").set_forkserver_preload(list(modules))
+    distributed.utils._forkserver_preload_set = True
+
+
 @contextmanager
-def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
+def dask_client(
+    workers: int | None, scheduler: str | None, preload: Sequence[str] = ()
+) -> Iterator[Client]:
     """A client of the cluster at ``scheduler``, else of a new local cluster of processes.
 
     The local cluster has ``workers`` single-threaded worker processes (default: one per
-    core) and gives up on a task whose worker died instead of retrying it elsewhere.
+    core), started by :data:`WORKER_START_METHOD` (``preload``: modules the worker processes
+    import before they start, besides :data:`PRELOAD`), and gives up on a task whose worker
+    died instead of retrying it elsewhere.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -109,7 +136,18 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
         with client:
             yield client
         return
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), _workers_ignore_sigint():
+    if WORKER_START_METHOD == "forkserver":
+        _forkserver_preload([*PRELOAD, *preload])
+    settings = {
+        "distributed.scheduler.allowed-failures": 0,
+        "distributed.worker.multiprocessing-method": WORKER_START_METHOD,
+        # not distributed's 64 kB (memory back to the system at once): our runs allocate and
+        # free small arrays all the time; measured (sweep96, under load): the runs' summed
+        # wall_s on 1 worker 25.0-25.4 s with it, 17.7 s without; in-process 18.2 s, 20.9 s
+        # with MALLOC_TRIM_THRESHOLD_=65536 set
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    }
+    with dask.config.set(settings), _workers_ignore_sigint():
         cluster = LocalCluster(
             n_workers=workers or os.cpu_count() or 1,
             threads_per_worker=1,
@@ -117,8 +155,29 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator[Client]:
             dashboard_address=":0",  # any free port: never collides with another cluster
             silence_logs=logging.ERROR,
         )
-        with cluster, Client(cluster) as client:
-            yield client
+        with cluster:
+            client = Client(cluster)  # not its context: that may be entered in another thread
+            try:
+                yield client
+                _stop_workers(cluster)  # every result is in: close in ~0.1 s, not 1-3 s
+            finally:
+                client.close()
+
+
+def _stop_workers(cluster: Any) -> None:
+    """Kill the local cluster's worker processes (their nannies told not to restart them):
+    called once every result is in and the traces are synced, when the workers hold nothing,
+    so the cluster then closes at once instead of through each worker's graceful shutdown
+    (2.3-3.1 s measured for 2 warm workers under load). A command that ends by an exception
+    (Ctrl-C) closes the cluster the graceful way."""
+    for nanny in list(cluster.workers.values()):
+        nanny.auto_restart = False
+        pid = getattr(getattr(nanny.process, "process", None), "pid", None)
+        if pid:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
 
 class Task(NamedTuple):
@@ -207,22 +266,27 @@ def run_cost(job: Job) -> float:
 # tasks one at a time, is busy at most that share of the time (100 workers: 7 s batches).
 # With the default workers (no --workers, no --scheduler) a command's runs go to a local
 # cluster only when its start-up plus the work shared by the workers (plus the wait of
-# each batch) is expected to take less than the work in this process:
-#     CLUSTER_START_S + (work / PARALLEL_EFFICIENCY + batches * TASK_OVERHEAD_S) / workers
-#         < work
-# provenance: benchmarks/bench_cluster.py 2 on the 2 cores shared with other jobs (load
-# 4-5, 2026-12-25; docs/performance.md, "Dask workers"): a 2-worker LocalCluster until both
-# workers have warmed the AUV study 3.8 and 6.2 s (CLUSTER_START_S), an empty batch 22 ms
+# each batch) is expected to take less than the work in this process; while the cluster
+# starts this process does OVERLAP_SHARE x CLUSTER_START_S of the work itself (overlap):
+#     CLUSTER_START_S + ((work - here) / PARALLEL_EFFICIENCY + batches * TASK_OVERHEAD_S)
+#         / workers < work,   here = min(work, OVERLAP_SHARE * CLUSTER_START_S)
+# provenance: CLUSTER_START_S: benchmarks/bench_worker_start.py (2 rounds under load,
+# 2026-12-25, forkserver workers: a command's process until 2 workers have warmed the AUV
+# study and run a task, 2.69 and 3.08 s; spawn: 3.48 and 3.56 s); OVERLAP_SHARE:
+# benchmarks/bench_overlap.py (2 rounds under load 6-8: 0.35 and 0.49, median 0.42);
+# benchmarks/bench_cluster.py 2 on the 2 cores shared with other jobs (load
+# 4-5, 2026-12-25; docs/performance.md, "Dask workers"): an empty batch 22 ms
 # in the engine's stream (TASK_OVERHEAD_S) and 6.7 ms with 400 in flight (SCHEDULER_TASK_S);
 # PARALLEL_EFFICIENCY: 2 workers' speed-up / 2, the lower end of the 1.7-2.1x measured on the
 # idle machine before issue 30 (docs/performance.md, "The engine"); under load 4-5
 # benchmarks/bench_sweep.py gave 0.36 on the 96-row C7 sweep (in-process / (2 x (2-worker
 # time - CLUSTER_START_S)), one round), where the cluster does not pay off at all. The idle
-# rerun of both scripts replaces these figures. A wrong value costs time, never a result:
+# rerun of these scripts replaces these figures. A wrong value costs time, never a result:
 # both ways make the same rows.
 BATCH_S = 1.0
 SCHEDULER_SHARE = 0.1
-CLUSTER_START_S = 4.0
+CLUSTER_START_S = 2.9
+OVERLAP_SHARE = 0.42
 TASK_OVERHEAD_S = 0.02
 SCHEDULER_TASK_S = 0.007
 PARALLEL_EFFICIENCY = 0.85
@@ -291,6 +355,23 @@ def warm_process(names: Sequence[str]) -> None:
         EXPERIMENTS[name].claims()
 
 
+def study_modules(names: Sequence[str]) -> list[str]:
+    """The modules of these studies' runs and claims (imported here already), by name."""
+    from empc_cli.core.runner import EXPERIMENTS
+
+    modules: list[str] = []
+    for name in names:
+        try:
+            exp = EXPERIMENTS[name]
+        except Exception:  # noqa: BLE001 - the task itself reports an unknown study
+            continue
+        for fn in (exp.run, exp.claims, exp.steps_of):
+            module = getattr(fn, "__module__", None)
+            if module and module not in modules:
+                modules.append(module)
+    return modules
+
+
 def _warm_plugin(names: Sequence[str]) -> Any:
     from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -331,29 +412,71 @@ class Engine:
         self._client: Client | None = None
         self._said: set[str] = set()
         self._warm: set[str] = set()  # studies the workers import when they start
+        self._starting: concurrent.futures.Future | None = None  # the client, once up
 
     def __enter__(self) -> Engine:
         self._stack.enter_context(one_blas_thread())  # for the runs done in this process
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self._stack.close()
-        self._client = None
+    def __exit__(self, *exc: Any) -> None:
+        if self._starting is not None:  # a cluster still starting: up first, then closed
+            concurrent.futures.wait([self._starting])
+            self._starting = None
+        try:
+            self._stack.__exit__(*exc)  # an exception (Ctrl-C): the graceful close
+        finally:
+            self._client = None
 
     @property
     def client(self) -> Client:
         """The cluster's client, started on first use."""
+        return self.start()
+
+    def start(self, names: Sequence[str] = ()) -> Client:
+        """The cluster's client, started now unless it is up; a new local cluster's worker
+        processes import the modules of the studies ``names`` before they start."""
+        if self._client is None and self._starting is not None:
+            starting, self._starting = self._starting, None
+            self._client = starting.result()
         if self._client is None:
-            self._client = self._stack.enter_context(dask_client(self.workers, self.scheduler))
+            preload = study_modules(names)
+            client = dask_client(self.workers, self.scheduler, preload)
+            self._client = self._stack.enter_context(client)
         return self._client
+
+    def _start_in_background(self, names: Sequence[str]) -> concurrent.futures.Future:
+        """The local cluster started (its workers warm with ``names``) by a thread of its own
+        while this one goes on; the future's result is the client."""
+        if self._starting is None:
+            starting: concurrent.futures.Future = concurrent.futures.Future()
+            preload = study_modules(names)
+
+            def start() -> None:
+                # as _workers_ignore_sigint in the main thread: a Ctrl-C is this process's
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+                try:
+                    client = dask_client(self.workers, self.scheduler, preload)
+                    up = self._stack.enter_context(client)
+                    self._warm_on(up, names)
+                except BaseException as exc:  # noqa: BLE001 - raised where it is waited for
+                    starting.set_exception(exc)
+                else:
+                    starting.set_result(up)
+
+            threading.Thread(target=start, name="empc-cluster-start", daemon=True).start()
+            self._starting = starting
+        return self._starting
 
     def warm(self, names: Sequence[str]) -> None:
         """The cluster's workers import these studies once, now and when a worker (re)joins
         (a worker plugin), instead of in their first task of each."""
+        self._warm_on(self.client, names)
+
+    def _warm_on(self, client: Client, names: Sequence[str]) -> None:
         new = sorted(set(names) - self._warm)
         if new:
             name = "empc-warm-" + "-".join(new)
-            self.client.register_plugin(_warm_plugin(new), name=name)
+            client.register_plugin(_warm_plugin(new), name=name)
             self._warm.update(new)
 
     def map(
@@ -428,18 +551,27 @@ class Engine:
     def _run(self, tasks: Sequence[Task]) -> None:
         order = sorted(range(len(tasks)), key=lambda i: -tasks[i].cost)  # stable for ties
         work = sum(t.cost if t.cost > 0 else UNKNOWN_TASK_S for t in tasks)
+        queue = [tasks[i] for i in order]
         if not self.on_workers(len(tasks), work):
-            for i in order:
-                future: concurrent.futures.Future = concurrent.futures.Future()
-                try:
-                    future.set_result(tasks[i].fn(*tasks[i].args))
-                except Exception as exc:  # delivered through the future, as Dask does
-                    future.set_exception(exc)
-                tasks[i].done(future)
+            for task in queue:
+                _run_here(task)
             return
-        self.warm([t.experiment for t in tasks if t.experiment])
+        names = sorted({t.experiment for t in tasks if t.experiment})
+        if self._client is None and self.scheduler is None:
+            # overlap: this process runs tasks from the front of the queue while the local
+            # cluster starts, and hands the rest to the workers once they are up and warm
+            starting = self._start_in_background(names)
+            here = 0
+            while here < len(queue) and not starting.done():
+                _run_here(queue[here])
+                here += 1
+            queue = queue[here:]
+            if not queue:
+                return  # all done here; the cluster (still starting) serves the next stream
+        self.start(names)
+        self.warm(names)
         threads = sum(self.client.nthreads().values())
-        groups = batches([tasks[i] for i in order], batch_seconds(threads))
+        groups = batches(queue, batch_seconds(threads))
         calls = [(run_batch, [(t.fn, t.args) for t in group]) for group in groups]
 
         def done(j: int, future: Future) -> None:
@@ -455,6 +587,16 @@ class Engine:
         run_tasks(self.client, None, calls, done, batch=max(1, threads))
 
 
+def _run_here(task: Task) -> None:
+    """``task`` in this process, its result (or exception) through the future to its done."""
+    future: concurrent.futures.Future = concurrent.futures.Future()
+    try:
+        future.set_result(task.fn(*task.args))
+    except Exception as exc:  # delivered through the future, as Dask does
+        future.set_exception(exc)
+    task.done(future)
+
+
 def len_batches(count: int, work: float) -> int:
     """About how many batches :func:`batches` makes of ``count`` tasks of ``work`` seconds."""
     return max(1, min(count, math.ceil(work / BATCH_S)))
@@ -462,8 +604,10 @@ def len_batches(count: int, work: float) -> int:
 
 def cluster_seconds(work: float, tasks: int, workers: int) -> float:
     """Expected wall time of ``work`` seconds in ``tasks`` batches on a new local cluster of
-    ``workers`` (the formula above)."""
-    return CLUSTER_START_S + (work / PARALLEL_EFFICIENCY + tasks * TASK_OVERHEAD_S) / workers
+    ``workers`` (the formula above: this process works while the cluster starts)."""
+    here = min(work, OVERLAP_SHARE * CLUSTER_START_S)
+    shared = (work - here) / PARALLEL_EFFICIENCY + tasks * TASK_OVERHEAD_S
+    return CLUSTER_START_S + shared / workers
 
 
 def _execute(job: Job, force: bool) -> Outcome:
