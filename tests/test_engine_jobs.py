@@ -115,3 +115,13 @@ def test_a_failing_call_fails_its_own_result_only():
     assert [ok for ok, _ in out] == [True, False, False, True]
     assert out[0][1] == 3 and out[3][1] == "4" and isinstance(out[1][1], ValueError)
     assert isinstance(out[2][1], RuntimeError) and "Unpicklable: lost" in str(out[2][1])
+
+
+def test_workers_are_warmed_with_each_study_run_module():
+    """A study declares its run lazily (studies/<name>/__init__.py imports .run on the first
+    call), so the worker warm-up and the forkserver preload must name the run module itself."""
+    from empc_cli.core.engine import study_modules
+
+    modules = study_modules(["auv", "pbr", "pe-mpc", "unobservable"])
+    for package in ("auv", "pbr", "pe_mpc", "unobservable"):
+        assert f"empc_cli.studies.{package}.run" in modules
