@@ -7,15 +7,15 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from enum import StrEnum
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from typer.core import TyperGroup
 
-from empc_cli import __version__
 from empc_cli.core.config import BASELINE_FILE, CLAIMS_FILE, get
 from empc_cli.core.files import check_folder, check_output_file, probe_folder
 from empc_cli.core.options import Option, plain_cases
@@ -62,6 +62,8 @@ def _group(help_text: str, **options: object) -> typer.Typer:
 
 def _print_version(value: bool) -> None:
     if value:
+        from empc_cli import __version__  # looked up here: no other command needs it
+
         typer.echo(f"empc {__version__}")
         raise typer.Exit(0)
 
@@ -83,7 +85,47 @@ app = _group(
     pretty_exceptions_enable=False,
     callback=_root,
 )
-run_app = _group("Run one experiment case and write its trace.")
+
+
+class _RunCommands(Mapping[str, Any]):
+    """The subcommands of ``empc run``: ``run <study>`` for every study, made when it is first
+    looked up (its options read and converted then: ``empc run auv`` makes one command and
+    looks up no other study, not even the installed plug-ins), then the group's own."""
+
+    def __init__(self, own: Mapping[str, Any]) -> None:
+        self._own = dict(own)
+        self._made: dict[str, Any] = {}
+
+    def __getitem__(self, name: str) -> Any:
+        if name in self._own:
+            return self._own[name]
+        if name not in self._made:
+            if name not in EXPERIMENTS:
+                raise KeyError(name)
+            one = typer.Typer(add_completion=False, rich_markup_mode=None)
+            one.command(name)(_run_command(name, EXPERIMENTS.study(name)))
+            self._made[name] = _plain_flags(typer.main.get_command(one))
+        return self._made[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._own or name in EXPERIMENTS
+
+    def __iter__(self) -> Iterator[str]:
+        return iter([*(n for n in EXPERIMENTS if n not in self._own), *self._own])
+
+    def __len__(self) -> int:
+        return len(list(iter(self)))
+
+
+class _RunGroup(TyperGroup):
+    """``empc run``: its study commands made on first use (:class:`_RunCommands`)."""
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        self.commands = _RunCommands(self.commands)  # type: ignore[assignment]
+
+
+run_app = _group("Run one experiment case and write its trace.", cls=_RunGroup)
 app.add_typer(run_app, name="run")
 bench_app = _group("Step-time benchmarks.")
 app.add_typer(bench_app, name="bench")
@@ -347,11 +389,6 @@ def _run_command(name: str, study: ModuleType) -> Callable[..., None]:
     command.__doc__ = getattr(study, "HELP", study.TITLE)
     command.__name__ = f"run_{name.replace('-', '_')}"
     return command
-
-
-for _name in EXPERIMENTS:
-    _study = EXPERIMENTS.study(_name)
-    run_app.command(_name)(_run_command(_name, _study))
 
 
 data_app = _group("Data sets of the experiments.")
@@ -1046,21 +1083,32 @@ def warm(quiet: Quiet = False) -> None:
 @app.command()
 def version() -> None:
     """Print the empc version."""
+    from empc_cli import __version__
+
     typer.echo(__version__)
+
+
+def _plain_flags(cmd: Any) -> Any:
+    """``cmd`` with no value placeholder on its flags (Typer's ``<bool>``)."""
+    help_option = cmd.get_help_option(typer.Context(cmd, info_name=cmd.name))
+    for param in [*cmd.params, help_option]:
+        if getattr(param, "is_flag", False):
+            param.metavar = ""
+    return cmd
 
 
 def command() -> Any:
     """The command tree of ``app`` as printed by ``--help`` (and docs/cli.md): a flag shows
-    no value placeholder (Typer's ``<bool>``)."""
+    no value placeholder. The study commands of ``empc run`` are made when looked up
+    (:class:`_RunCommands`: ``commands`` of that group is a mapping that makes them)."""
     root = typer.main.get_command(app)
     todo = [root]
     while todo:
         cmd = todo.pop()
-        help_option = cmd.get_help_option(typer.Context(cmd, info_name=cmd.name))
-        for param in [*cmd.params, help_option]:
-            if getattr(param, "is_flag", False):
-                param.metavar = ""
-        todo.extend(getattr(cmd, "commands", {}).values())
+        _plain_flags(cmd)
+        commands = getattr(cmd, "commands", {})
+        if not isinstance(commands, _RunCommands):  # those are made with plain flags
+            todo.extend(commands.values())
     return root
 
 

@@ -215,13 +215,14 @@ def test_runs_and_claims_do_not_import_the_reference_solver():
 def test_in_process_runner_shows_an_escaped_exception(monkeypatch):
     # the in-process empc() of the tests can fail: an exception escaping main is exit 1 with
     # its traceback on stderr (as the interpreter prints it), not a silent pass
-    import empc_cli.cli
+    import empc_cli
 
     class Broken:
         def __str__(self) -> str:
             raise RuntimeError("broken version")
 
-    monkeypatch.setattr(empc_cli.cli, "__version__", Broken())
+    # the command looks the version up when it prints it (empc_cli.__version__)
+    monkeypatch.setattr(empc_cli, "__version__", Broken(), raising=False)
     res = empc("version")
     assert res.returncode == 1 and "Traceback" in res.stderr
     assert "RuntimeError: broken version" in res.stderr

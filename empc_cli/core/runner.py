@@ -124,9 +124,12 @@ class _Registry(Mapping[str, Experiment]):
 
     def __init__(self) -> None:
         self._modules: dict[str, ModuleType] | None = None
+        self._plugins_found = False
         self._loaded: dict[str, Experiment] = {}
 
-    def _found(self) -> dict[str, ModuleType]:
+    def _built_in(self) -> dict[str, ModuleType]:
+        """The studies by name: the packages under ``empc_cli/studies/`` and the registered
+        ones (the installed plug-ins once :meth:`_found` added them)."""
         if self._modules is None:
             spec = importlib.util.find_spec(STUDIES_PACKAGE)
             folders = spec.submodule_search_locations if spec else []
@@ -138,16 +141,30 @@ class _Registry(Mapping[str, Experiment]):
             self._modules = {}
             for module in sorted(found, key=_order):
                 self.register(module)
+        return self._modules
+
+    def _found(self) -> dict[str, ModuleType]:
+        """Every study: :meth:`_built_in` and the installed plug-ins (their entry points are
+        read on the first call: ~10 ms, only when a name is not a built-in one or all are
+        listed)."""
+        modules = self._built_in()
+        if not self._plugins_found:
+            self._plugins_found = True
             for module in sorted(_plugin_studies(), key=_order):
-                if module.NAME in self._modules:
+                if module.NAME in modules:
                     note(f"study plug-in {module.__name__} not loaded: {module.NAME!r} exists")
                     continue
                 self.register(module)
-        return self._modules
+        return modules
+
+    def _module(self, name: str) -> ModuleType:
+        """The study package ``name`` (KeyError if none), the plug-ins read only if needed."""
+        modules = self._built_in()
+        return modules[name] if name in modules else self._found()[name]
 
     def register(self, module: ModuleType) -> None:
         """Add a study package (``NAME``, ``TITLE``, ``ORDER``, ``experiment()``)."""
-        modules = self._found()
+        modules = self._built_in()
         modules[module.NAME] = module
         self._loaded.pop(module.NAME, None)
         if getattr(module, "SPEC", None) is not None:  # a spec outside experiments/
@@ -160,15 +177,15 @@ class _Registry(Mapping[str, Experiment]):
 
     def study(self, name: str) -> ModuleType:
         """The study's declaration module (light: no run module imported)."""
-        return self._found()[name]
+        return self._module(name)
 
     def __getitem__(self, name: str) -> Experiment:
         if name not in self._loaded:
-            self._loaded[name] = self._found()[name].experiment()
+            self._loaded[name] = self._module(name).experiment()
         return self._loaded[name]
 
     def __contains__(self, name: object) -> bool:  # without importing the study's run
-        return name in self._found()
+        return name in self._built_in() or name in self._found()
 
     def __iter__(self) -> Iterator[str]:
         return iter(list(self._found()))
