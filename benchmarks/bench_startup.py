@@ -48,7 +48,7 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "run-pe-mpc": ("run", "pe-mpc", "--model", "fir", "--scenario", "regulation"),
 }
 FLOORS = {  # python -c CODE
-    "floor-run-auv": "import numpy, numpy.random, h5py, casadi, daqp, clarabel, "
+    "floor-run-auv": "import numpy, numpy.random, h5py, daqp, clarabel, "
     "importlib.metadata, typer, typer._adapters, pydantic.plugin._loader, rich.progress",
 }
 

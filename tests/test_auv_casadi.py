@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+import sys
 import sysconfig
 import tomllib
 from pathlib import Path
@@ -443,3 +444,52 @@ def test_native_of_loads_the_indexed_library_without_building(spec: dict, tmp_pa
     entry.parent.write_text("")
     monkeypatch.setattr(auv_casadi, "_native", {})
     assert auv_casadi.is_native(auv_casadi.native_of(auv_casadi.plant_step, *args))
+
+
+@pytest.mark.skipif(
+    shutil.which((sysconfig.get_config_var("CC") or "cc").split()[0]) is None,
+    reason="no C compiler",
+)
+def test_indexed_libraries_load_without_casadi_with_its_values(spec: dict, tmp_path, monkeypatch):
+    """native.compiled loads an indexed library by ctypes while model_casadi is not imported
+    (a run's start-up without CasADi): the same sizes and bitwise the outputs of
+    casadi.external on that library and of the VM; with model_casadi imported it is
+    native_of's function; other parameters (no entry) find no library."""
+    from empc_cli.studies.auv import native
+
+    for module in (auv_casadi, native):
+        monkeypatch.setattr(module, "NATIVE_CACHE", tmp_path)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    monkeypatch.setattr(native, "_loaded", {})
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", True)
+    p, ekf = auv.AuvParams.from_spec(spec), EkfSettings.from_spec(spec)
+    builders = [  # in the order of run_functions
+        ("plant_step", (p, DT, spec["run"]["substeps"])),
+        ("ekf_update", (tuple(auv.MEASUREMENT_MATRIX[1:]), ekf.measurement_noise_var)),
+        ("ekf_predict", (p, DT, ekf.process_noise_var)),
+        ("affine_models", (p, DT, NP)),
+        ("affine_models", (p, DT, 0)),
+    ]
+    rng = np.random.default_rng(17)
+    for (name, args), (function, draw) in zip(builders, run_functions(spec), strict=True):
+        external = auv_casadi.native_of(getattr(auv_casadi, name), *args)  # compiled, indexed
+        assert auv_casadi.is_native(external) and native.compiled(name, *args) is external
+        with monkeypatch.context() as without:
+            without.delitem(sys.modules, native.HEAVY)
+            light = native.compiled(name, *args)
+        assert isinstance(light, native.CFunction) and auv_casadi.is_native(light)
+        assert light.n_in() == external.n_in()
+        assert [light.nnz_in(i) for i in range(light.n_in())] == [
+            external.nnz_in(i) for i in range(external.n_in())
+        ]
+        assert (light.nnz_out(0), light.numel_out(0)) == (
+            external.nnz_out(0),
+            external.numel_out(0),
+        )
+        ours, theirs, vm = (auv_casadi.Evaluator(f) for f in (light, external, function))
+        for _ in range(30):
+            inputs = draw(rng)
+            assert np.array_equal(ours(*inputs), theirs(*inputs))
+            assert np.array_equal(ours(*inputs), vm(*inputs))
+    drawn = dataclasses.replace(p, mass_kg=p.mass_kg * 1.01)
+    assert native._indexed("plant_step", (drawn, DT, spec["run"]["substeps"])) is None

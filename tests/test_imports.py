@@ -7,6 +7,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from tests.helpers import ROOT
 
 # plotting, tables, the compiled kernels' compiler, Dask, the QP oracle, and numpy.ma (which
@@ -50,12 +52,23 @@ def auv_run(results: str) -> list[str]:
 
 
 def test_auv_run_imports_no_plotting_pandas_or_numba(tmp_path):
-    # C4 with its EKF: the controller (DAQP) and CasADi, nothing of the figures, tables,
-    # sweeps or the chapter 5 kernels
+    # C4 with its EKF: the controller (DAQP), nothing of the figures, tables, sweeps or the
+    # chapter 5 kernels
     found = imported_after(auv_run(str(tmp_path)))
     assert (tmp_path / "traces" / "auv" / "C4-offset100.h5").is_file()
     assert not set(found) & {*NOT_FOR_A_RUN, "scipy"}, found  # C4 (LTV, S = Q): no scipy
-    assert {"casadi", "daqp"} <= set(found)  # what the run does need
+    assert "daqp" in found  # what the run does need
+
+
+def test_an_indexed_auv_run_imports_no_casadi(tmp_path):
+    # the compiled functions (`empc warm`) are loaded by ctypes once the index names them
+    # (studies/auv/native.py): the first run after an edit of any source indexes them
+    first = imported_after(auv_run(str(tmp_path / "a")))
+    from empc_cli.studies.auv import native
+
+    if not any(native.NATIVE_CACHE.glob("auv_plant_step_*.so")):
+        pytest.skip("no compiled AUV functions: 'empc warm' compiles them")
+    assert "casadi" not in imported_after(auv_run(str(tmp_path / "b"))), first
 
 
 def test_a_quiet_run_imports_no_progress_bar(tmp_path):

@@ -53,12 +53,13 @@ import casadi as ca
 import numpy as np
 
 from empc_cli.control import condensed
-from empc_cli.core.compiled import casadi_cache_dir
 from empc_cli.core.files import atomic_write
 from empc_cli.errors import EmpcError
 from empc_cli.estimation.ekf import predicted_covariance, update_equations
 
 from . import model as auv
+from . import native as light  # (this module's native() is the VM's function compiled)
+from .native import Evaluator, KernelQp  # noqa: F401  (re-exported: the functions' users)
 
 Array = np.ndarray
 
@@ -289,46 +290,6 @@ def affine_models_cost(
     return ca.Function("auv_affine_models_cost", [x0, plan], [ca.densify(out)], {"cse": True})
 
 
-class KernelQp:
-    """(x0 (6), plan (Np) or beta, R) -> [vec H; g; const] of :func:`ltv_condensed_qp` (or
-    :func:`held_condensed_qp`): the models by :func:`affine_models` (or
-    :func:`affine_models_cost`, whose last output J(U) :meth:`evaluate` returns), condensed by
-    the C kernel ``condensed.condense_backward``. Not thread safe: one per controller."""
-
-    def __init__(self, models: ca.Function, horizon: int, weights: tuple[tuple, tuple]) -> None:
-        self._models = Evaluator(models)
-        flat = self._models.output
-        held = models.nnz_in(1) == 1
-        count = 1 if held else horizon  # models in the output
-        A = flat[: count * NZ * NZ]
-        B = flat[count * NZ * NZ : count * NZ * (NZ + 1)]
-        c = flat[count * NZ * (NZ + 1) : count * NZ * (NZ + 2)]
-        self._A, self._B, self._c = (
-            (A, B, c)
-            if held
-            else (A.reshape(count, NZ, NZ), B.reshape(count, NZ), c.reshape(count, NZ))
-        )
-        self._z0 = self._models.inputs[0][1:]
-        self._Q, self._S = (np.ascontiguousarray(W, dtype=float) for W in weights)
-        self._size = horizon * horizon + horizon + 1
-
-    def evaluate(self, x0: Array, plan: Array | float) -> Array:
-        """The models at these inputs, kept for :meth:`condense`: the models function's
-        output buffer (overwritten by every call)."""
-        return self._models.evaluate(x0, plan)
-
-    def condense(self, R: float) -> Array:
-        """The flat QP of the last :meth:`evaluate`'s models (a fresh array)."""
-        out = np.empty(self._size)
-        condensed.condense_backward(self._A, self._B, self._c, self._z0, self._Q, self._S, R, out)
-        return out
-
-    def __call__(self, x0: Array, plan: Array | float, R: float) -> Array:
-        """The flat QP for these inputs (a fresh array)."""
-        self.evaluate(x0, plan)
-        return self.condense(R)
-
-
 class IterateQp:
     """C7's evaluations at an SQP iterate U: :meth:`cost` J(U) (:func:`rollout_cost`) and
     :meth:`qp` the condensed LTV QP along the same U (:func:`ltv_condensed_qp`). With the C
@@ -399,12 +360,12 @@ def held_qp(
 # values (tests/test_auv_casadi.py). Beside the libraries, ``index/`` names the library of
 # each (builder, arguments, empc's sources, CasADi, numpy) seen compiled (:func:`native_of`),
 # so that a run loads it without building the function or hashing its C code.
-NATIVE_CACHE = casadi_cache_dir(Path(__file__).resolve().parent / "__pycache__" / "casadi")
-NATIVE_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
+NATIVE_CACHE = light.NATIVE_CACHE
+NATIVE_FLAGS = light.NATIVE_FLAGS
 COMPILE_MISSING = False  # True (empc warm): compile a function missing from the cache
 # id(VM function) -> (it, native) (:func:`native`); index key -> (None, native) (native_of)
 _native: dict[int | str, tuple[ca.Function | None, ca.Function]] = {}
-PACKAGE = Path(__file__).resolve().parents[2]  # empc_cli/
+PACKAGE = light.PACKAGE  # empc_cli/
 
 
 def _probe(function: ca.Function) -> str:
@@ -476,25 +437,11 @@ def native(function: ca.Function) -> ca.Function:
 
 
 def _sources_sha256() -> str | None:
-    """The digest of every empc source file (``empc_cli/**/*.py``, ~2 ms), taken when this
-    module is imported, with the code the process runs: an index entry of :func:`native_of`
-    holds for this code only (after an edit anywhere, each entry is rebuilt once). None when
-    a source cannot be read (no index then)."""
-    files = []
-    for folder, subfolders, names in os.walk(PACKAGE):
-        subfolders[:] = [name for name in subfolders if name != "__pycache__"]
-        files += [os.path.join(folder, name) for name in names if name.endswith(".py")]
-    digest = hashlib.sha256()
-    try:
-        for path in sorted(files):
-            with open(path, "rb") as source:
-                digest.update(os.path.relpath(path, PACKAGE).encode() + b"\0" + source.read())
-    except OSError:
-        return None
-    return digest.hexdigest()
+    """The digest of every empc source (:func:`light.sources_sha256` of :data:`PACKAGE`)."""
+    return light.sources_sha256(PACKAGE)
 
 
-SOURCES_SHA256 = _sources_sha256()
+SOURCES_SHA256 = light.SOURCES_SHA256  # (taken once, when native.py is imported)
 
 
 def index_entry(builder: Callable[..., ca.Function], args: tuple) -> Path | None:
@@ -504,16 +451,9 @@ def index_entry(builder: Callable[..., ca.Function], args: tuple) -> Path | None
     None without the sources' digest."""
     if SOURCES_SHA256 is None:
         return None
-    parts = (
-        f"{builder.__module__}.{builder.__qualname__}",
-        repr(args),
-        SOURCES_SHA256,
-        ca.__version__,
-        np.__version__,
-        *NATIVE_FLAGS,
-    )
-    digest = hashlib.sha256("\0".join(parts).encode()).hexdigest()[:32]
-    return NATIVE_CACHE / "index" / digest
+    builder_name = f"{builder.__module__}.{builder.__qualname__}"
+    name = light.entry_name(builder_name, args, SOURCES_SHA256, ca.__version__, NATIVE_FLAGS)
+    return NATIVE_CACHE / "index" / name
 
 
 def _indexed(entry: Path) -> ca.Function | None:
@@ -555,44 +495,6 @@ def native_of(builder: Callable[..., ca.Function], *args: Hashable) -> ca.Functi
 def is_native(function: ca.Function) -> bool:
     """True for a function :func:`native` loaded from compiled C."""
     return function.class_name() == "External"
-
-
-class Evaluator:
-    """A CasADi Function with one dense output, evaluated into preallocated numpy buffers
-    (CasADi's buffer interface: no DM conversion, ~1 us of call overhead instead of ~10 us
-    per argument). Not thread safe: one per controller or plant."""
-
-    def __init__(self, function: ca.Function) -> None:
-        self.function = function  # the evaluated function (compiled or the VM's)
-        self._buffer, self._evaluate = function.buffer()
-        self._args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self._out = np.zeros(function.nnz_out(0))
-        if self._out.size != function.numel_out(0):
-            raise ValueError(f"{function.name()}: output must be dense")
-        for i, arg in enumerate(self._args):
-            self._buffer.set_arg(i, memoryview(arg))
-        self._buffer.set_res(0, memoryview(self._out))
-
-    @property
-    def inputs(self) -> list[Array]:
-        """The input buffers (the last call's inputs)."""
-        return self._args
-
-    @property
-    def output(self) -> Array:
-        """The output buffer (overwritten by every call)."""
-        return self._out
-
-    def evaluate(self, *args: object) -> Array:
-        """The output for these inputs, in the output buffer (not a copy)."""
-        for buffer, value in zip(self._args, args, strict=True):
-            buffer[...] = value  # (not [:]: ~0.1-0.2 us less per input)
-        self._evaluate()
-        return self._out
-
-    def __call__(self, *args: object) -> Array:
-        """The output for these inputs (a fresh array)."""
-        return self.evaluate(*args).copy()
 
 
 @functools.cache
