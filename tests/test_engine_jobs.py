@@ -125,3 +125,34 @@ def test_workers_are_warmed_with_each_study_run_module():
     modules = study_modules(["auv", "pbr", "pe-mpc", "unobservable"])
     for package in ("auv", "pbr", "pe_mpc", "unobservable"):
         assert f"empc_cli.studies.{package}.run" in modules
+
+
+def test_a_deferred_study_callable_ships_by_its_names():
+    """A study's run or claims (core/deferred.py) pickles by module and attribute name, also
+    after a call (not the imported function), names its module for the warm-up, and a fresh
+    process that unpickles it imports that module on the first call only."""
+    import pickle
+    import subprocess
+    import sys
+
+    from empc_cli.core.engine import run_batch
+    from empc_cli.core.runner import EXPERIMENTS
+
+    exp = EXPERIMENTS["unobservable"]
+    assert (exp.run.__module__, exp.claims.__module__) == (
+        "empc_cli.studies.unobservable.run",
+        "empc_cli.studies.unobservable.claims",
+    )
+    shipped = pickle.dumps((exp.claims, ()))
+    ids = [claim.id for claim in exp.claims()]
+    assert pickle.dumps((exp.claims, ())) == shipped  # the call cached nothing that ships
+    [(ok, claims)] = run_batch([pickle.loads(shipped)])
+    assert ok and [claim.id for claim in claims] == ids and claims is not exp.claims()
+    code = (
+        "import pickle, sys\n"
+        f"fn, _ = pickle.loads({shipped!r})\n"
+        f"before = {exp.claims.__module__!r} in sys.modules\n"
+        "print(before, len(fn()), fn.__module__ in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.split() == ["False", str(len(ids)), "True"], out.stderr

@@ -9,16 +9,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from empc_cli.core.deferred import Deferred
 from empc_cli.core.options import Option
 from empc_cli.errors import EmpcError
 
 if TYPE_CHECKING:
-    from pathlib import Path
-
-    from empc_cli.claims import Claim
-    from empc_cli.core.loop import StepHook
     from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.core.trace import Trace
 
 NAME = "auv"
 TITLE = "AUV bottom following, MPC C1-C6 with state-dependent input weight (chapter 3)"
@@ -94,52 +90,22 @@ def experiment() -> Experiment:
     return Experiment(
         name=NAME,
         title=TITLE,
-        run=_run,
+        run=Deferred(f"{__name__}.run", "run"),
         case_of=cases.case_of,
         cases={**cases.thesis_cases(), **cases.nmpc_cases(), **cases.reading_cases()},
         figures=cases.FIGURES,
         steps_of=cases.steps_of,
         figure_specs=_figure_specs,
-        tables=_tables,
-        claims=_claims,
+        tables=Deferred(f"{__name__}.tables", "write"),
+        claims=Deferred(f"{__name__}.claims", "CLAIMS", list),
         sweep_points=_sweep_points,
         sweep_figure="figS3_1",
         benchmark=_benchmark,
-        derive=_derive,
-        invalid=_invalid,
+        derive=Deferred(f"{__name__}.robustness", "derive"),
+        invalid=Deferred(f"{__name__}.robustness", "invalid"),
         captions=_captions,
         warm=_warm,
     )
-
-
-def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
-    from . import run
-
-    return run.run(config, hooks)
-
-
-def _derive(config: dict[str, Any]) -> dict[str, Any]:
-    from . import robustness
-
-    return robustness.derive(config)
-
-
-def _invalid(config: dict[str, Any]) -> str:
-    from . import robustness
-
-    return robustness.invalid(config)
-
-
-def _tables(results: Path, out: Path) -> list[Path]:
-    from . import tables
-
-    return tables.write(results, out)
-
-
-def _claims() -> list[Claim]:
-    from . import claims
-
-    return list(claims.CLAIMS)
 
 
 def _sweep_points(seeds: int | None) -> list[dict[str, Any]]:

@@ -10,14 +10,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from empc_cli.core.deferred import Deferred
 from empc_cli.core.options import Option, plain_cases
 from empc_cli.errors import EmpcError
 
 if TYPE_CHECKING:
-    from empc_cli.claims import Claim
-    from empc_cli.core.loop import StepHook
     from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.core.trace import Trace
 
 NAME = "pbr"
 TITLE = "Photobioreactor biomass, EKF vs UKF (+ mu_max) vs particle filter (section 5.3)"
@@ -91,58 +89,22 @@ def experiment() -> Experiment:
         name=NAME,
         title=TITLE,
         numba_kernels=True,
-        invalid=_invalid,
+        invalid=Deferred(f"{__name__}.robustness", "invalid"),
         captions=lambda: dict(captions.CAPTIONS),
-        run=_run,
+        run=Deferred(f"{__name__}.run", "run"),
         case_of=case_of,
         cases=CASES,
         figures=FIGURES,
         steps_of=steps_of,
         figure_specs=_figure_specs,
-        tables=_tables,
-        claims=_claims,
-        sweep_points=_sweep_points,
+        tables=Deferred(f"{__name__}.tables", "write"),
+        claims=Deferred(f"{__name__}.claims", "CLAIMS", list),
+        sweep_points=Deferred(f"{__name__}.run", "pbr_grid"),
         sweep_figure="figS5_1",
-        prepare=_with_data_hash,
+        prepare=Deferred(f"{__name__}.run", "with_data_hash"),
         benchmark=_benchmark,
         export_data=_export,
     )
-
-
-def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
-    from . import run
-
-    return run.run(config, hooks)
-
-
-def _with_data_hash(config: dict[str, Any]) -> dict[str, Any]:
-    from . import run
-
-    return run.with_data_hash(config)
-
-
-def _sweep_points(seeds: int | None) -> list[dict[str, Any]]:
-    from . import run
-
-    return run.pbr_grid(seeds)
-
-
-def _invalid(config: dict[str, Any]) -> str:
-    from . import robustness
-
-    return robustness.invalid(config)
-
-
-def _tables(results: Path, out: Path) -> list[Path]:
-    from . import tables
-
-    return tables.write(results, out)
-
-
-def _claims() -> list[Claim]:
-    from . import claims
-
-    return list(claims.CLAIMS)
 
 
 def _benchmark(overrides: dict[str, Any], spec: Path | None) -> str:

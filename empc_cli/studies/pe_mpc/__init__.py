@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from empc_cli.core.deferred import Deferred
 from empc_cli.core.options import Option
 from empc_cli.core.schema import STEPS_MAX
 from empc_cli.errors import EmpcError
@@ -15,12 +16,7 @@ from empc_cli.errors import EmpcError
 from .scenarios import CASES, FIGURES, SCENARIOS, case_name, steps_of
 
 if TYPE_CHECKING:
-    from pathlib import Path
-
-    from empc_cli.claims import Claim
-    from empc_cli.core.loop import StepHook
     from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.core.trace import Trace
 
 NAME = "pe-mpc"
 TITLE = "Persistently exciting MPC with RLS adaptation, FIR and state space (chapter 4)"
@@ -71,40 +67,16 @@ def experiment() -> Experiment:
         derive=robustness.derive,
         invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
-        run=_run,
+        run=Deferred(f"{__name__}.run", "run"),
         case_of=case_name,
         cases=CASES,
         figures=FIGURES,
         steps_of=steps_of,
         figure_specs=_figure_specs,
-        tables=_tables,
-        caption_note=_caption_note,
-        claims=_claims,
+        tables=Deferred(f"{__name__}.sensitivity", "write"),
+        caption_note=Deferred(f"{__name__}.sensitivity", "caption_note"),
+        claims=Deferred(f"{__name__}.claims", "CLAIMS", list),
     )
-
-
-def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
-    from . import run
-
-    return run.run(config, hooks)
-
-
-def _tables(results: Path, out: Path) -> list[Path]:
-    from . import sensitivity
-
-    return sensitivity.write(results, out)
-
-
-def _caption_note(results: Path, fig_id: str) -> str:
-    from . import sensitivity
-
-    return sensitivity.caption_note(results, fig_id)
-
-
-def _claims() -> list[Claim]:
-    from . import claims
-
-    return list(claims.CLAIMS)
 
 
 def _figure_specs() -> dict[str, FigureSpec]:

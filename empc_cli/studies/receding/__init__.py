@@ -6,13 +6,13 @@ cases, figures). Light to import: the run module is imported by a run only.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from empc_cli.core.deferred import Deferred
 
 if TYPE_CHECKING:
-    from empc_cli.core.loop import StepHook
     from empc_cli.core.options import Option
     from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.core.trace import Trace
 
 NAME = "receding"
 TITLE = "Receding-horizon principle on a two-lag plant, condensed-QP MPC (Figure 2.1)"
@@ -30,19 +30,13 @@ def experiment() -> Experiment:
         name=NAME,
         title=TITLE,
         captions=lambda: dict(captions.CAPTIONS),
-        run=_run,
+        run=Deferred(f"{__name__}.run", "run"),
         case_of=lambda c: "horizon",
         cases={"horizon": {}},
         figures={"horizon": ("fig2_01",)},
         steps_of=lambda c: int(c["run"]["steps"]),
         figure_specs=_figure_specs,
     )
-
-
-def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
-    from . import run
-
-    return run.run(config, hooks)
 
 
 def _figure_specs() -> dict[str, FigureSpec]:

@@ -8,16 +8,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from empc_cli.core.deferred import Deferred
 from empc_cli.core.options import Option
 from empc_cli.core.schema import STEPS_MAX
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from empc_cli.claims import Claim
-    from empc_cli.core.loop import StepHook
     from empc_cli.core.runner import Experiment, FigureSpec
-    from empc_cli.core.trace import Trace
 
 NAME = "unobservable"
 TITLE = "Weakly unobservable system, EKF vs UKF vs PF in an NMPC loop (section 5.4)"
@@ -51,22 +49,16 @@ def experiment() -> Experiment:
         derive=robustness.derive,
         invalid=robustness.invalid,
         captions=lambda: dict(captions.CAPTIONS),
-        run=_run,
+        run=Deferred(f"{__name__}.run", "run"),
         case_of=lambda c: c["estimator"]["filter"],
         cases={f: {"estimator.filter": f} for f in FILTERS},
         figures={"ekf": ("fig5_06",), "ukf": ("fig5_07",)},
         steps_of=lambda c: int(c["run"]["steps"]),
         figure_specs=_figure_specs,
-        tables=_tables,
-        claims=_claims,
+        tables=Deferred(f"{__name__}.tables", "write"),
+        claims=Deferred(f"{__name__}.claims", "CLAIMS", list),
         benchmark=_benchmark,
     )
-
-
-def _run(config: dict[str, Any], hooks: list[StepHook] | None) -> Trace:
-    from . import run
-
-    return run.run(config, hooks)
 
 
 def _figure_specs() -> dict[str, FigureSpec]:
@@ -79,18 +71,6 @@ def _figure_specs() -> dict[str, FigureSpec]:
         "fig5_07": FigureSpec("fig5_07", NAME, ("ukf",), figures.draw),
         "figS5_2": FigureSpec("figS5_2", NAME, FILTERS, figures.draw_filters),
     }
-
-
-def _tables(results: Path, out: Path) -> list[Path]:
-    from . import tables
-
-    return tables.write(results, out)
-
-
-def _claims() -> list[Claim]:
-    from . import claims
-
-    return list(claims.CLAIMS)
 
 
 def _benchmark(overrides: dict[str, Any], spec: Path | None) -> str:
