@@ -94,3 +94,25 @@ def test_a_seed_run_resolves_as_the_whole_spec_does(name: str):
     for bad in (-1, 1.5, True, "3", 2**64):
         with pytest.raises(EmpcError, match="run.seed"):
             resolve_config(name, {**exp.cases[case], "run.seed": bad})
+
+
+def test_the_key_patterns_match_as_fnmatch_does():
+    """schema.matches is fnmatch.fnmatchcase on every pattern of the schema's tables and
+    every key of every spec (and on edge cases of '*': empty, repeated, overlapping)."""
+    import fnmatch
+
+    from empc_cli.core import schema
+    from empc_cli.core.config import load_spec
+    from empc_cli.core.overrides import flat_keys
+
+    patterns = {p for table in (schema.RULES, schema.SHAPES) for e, p, _ in table}
+    patterns |= {e for table in (schema.RULES, schema.SHAPES) for e, _, _ in table}
+    patterns |= {r.left for r in schema.RELATIONS} | {r.experiment for r in schema.RELATIONS}
+    patterns |= {"*", "**", "a*a", "*a*a*", "ab*ba", "x", "", "*?", "[ab]*"}
+    names = {"", "a", "aa", "aba", "abba", "aXa", *EXPERIMENTS}
+    for name in EXPERIMENTS:
+        names |= set(flat_keys(load_spec(spec_path(name))))
+    wrong = [
+        (n, p) for n in names for p in patterns if schema.matches(n, p) != fnmatch.fnmatchcase(n, p)
+    ]
+    assert not wrong, wrong[:5]

@@ -347,9 +347,30 @@ def _notes(text: str) -> dict[str, str]:
     return {k: " ".join(p for p in v if p) for k, v in notes.items()}
 
 
+def matches(name: str, pattern: str) -> bool:
+    """``fnmatch.fnmatchcase(name, pattern)``, without compiling a regular expression for a
+    pattern whose only wildcard is ``*`` (every table's here: the first ``schema()`` of a
+    process compiled ~50, ~5 ms of a run's start-up; tests/test_schema.py checks it against
+    fnmatch on every key and pattern)."""
+    if "?" in pattern or "[" in pattern:
+        return fnmatch.fnmatchcase(name, pattern)
+    if "*" not in pattern:
+        return name == pattern
+    first, *middle, last = pattern.split("*")
+    start, end = len(first), len(name) - len(last)
+    if end < start or not name.startswith(first) or not name.endswith(last):
+        return False
+    for part in middle:  # leftmost first: '*' matches any characters in between
+        found = name.find(part, start, end)
+        if found < 0:
+            return False
+        start = found + len(part)
+    return True
+
+
 def rule_of(experiment: str, path: str) -> Rule:
     for exp, pattern, rule in RULES:
-        if fnmatch.fnmatchcase(experiment, exp) and fnmatch.fnmatchcase(path, pattern):
+        if matches(experiment, exp) and matches(path, pattern):
             return rule
     return FINITE
 
@@ -463,7 +484,7 @@ def _length(flat: dict[str, Any], key: str, spec: int | str) -> tuple[int | None
 @cache  # SHAPES is a constant table; validating a config asks ~130 keys (~2 ms unmemoised)
 def shape_of(experiment: str, path: str) -> Shape | None:
     for exp, pattern, shape in SHAPES:
-        if fnmatch.fnmatchcase(experiment, exp) and fnmatch.fnmatchcase(path, pattern):
+        if matches(experiment, exp) and matches(path, pattern):
             return shape
     return None
 
@@ -525,11 +546,11 @@ def relation_problems(experiment: str, flat: dict[str, Any], where: str) -> None
     """Every :data:`RELATIONS` rule of ``experiment`` that the flat config ``flat`` has the
     keys of; a broken one is a one-line :class:`EmpcError` naming both sides and the rule."""
     for rel in RELATIONS:
-        if not fnmatch.fnmatchcase(experiment, rel.experiment):
+        if not matches(experiment, rel.experiment):
             continue
         if "*" in rel.left:
             head, tail = rel.left.split("*", 1)
-            prefixes = [k[len(head) : -len(tail)] for k in flat if fnmatch.fnmatchcase(k, rel.left)]
+            prefixes = [k[len(head) : -len(tail)] for k in flat if matches(k, rel.left)]
         else:
             prefixes = [""]
         for prefix in prefixes:
@@ -641,7 +662,7 @@ def markdown(names: Iterable[str]) -> str:
             lines.append(
                 f"| `{p.path}` | {p.kind} | `{default}` | {accepted} | {p.unit} | {note} |"
             )
-        rules = [r for r in RELATIONS if fnmatch.fnmatchcase(name, r.experiment)]
+        rules = [r for r in RELATIONS if matches(name, r.experiment)]
         if rules:
             lines += ["", "Rules between parameters (`schema.RELATIONS`):", ""]
             for r in rules:
