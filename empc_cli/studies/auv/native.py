@@ -15,6 +15,7 @@ cache folder, ``COMPILE_MISSING``) are then the ones in force. :class:`Evaluator
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import sys
@@ -159,6 +160,16 @@ class _Buffer:
 
 
 _loaded: dict[str, CFunction] = {}  # index entry -> its loaded function
+
+
+@functools.cache
+def _casadi_version() -> str:
+    """The installed CasADi's version, as ``casadi.__version__`` (its distribution's
+    metadata: importlib.metadata, which a command has imported already for typer's pydantic;
+    looked up once, ~1-2 ms a lookup)."""
+    from importlib.metadata import version
+
+    return version("casadi")
 
 
 def _indexed(builder: str, args: tuple) -> CFunction | None:
