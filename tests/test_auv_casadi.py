@@ -451,11 +451,11 @@ def test_native_of_loads_the_indexed_library_without_building(spec: dict, tmp_pa
     reason="no C compiler",
 )
 def test_indexed_libraries_load_without_casadi_with_its_values(spec: dict, tmp_path, monkeypatch):
-    """native.compiled loads an indexed library by ctypes while model_casadi is not imported
+    """functions.compiled loads an indexed library by ctypes while model_casadi is not imported
     (a run's start-up without CasADi): the same sizes and bitwise the outputs of
     casadi.external on that library and of the VM; with model_casadi imported it is
     native_of's function; other parameters (no entry) find no library."""
-    from empc_cli.studies.auv import native
+    from empc_cli.studies.auv import functions, native
 
     for module in (auv_casadi, native):
         monkeypatch.setattr(module, "NATIVE_CACHE", tmp_path)
@@ -473,10 +473,10 @@ def test_indexed_libraries_load_without_casadi_with_its_values(spec: dict, tmp_p
     rng = np.random.default_rng(17)
     for (name, args), (function, draw) in zip(builders, run_functions(spec), strict=True):
         external = auv_casadi.native_of(getattr(auv_casadi, name), *args)  # compiled, indexed
-        assert auv_casadi.is_native(external) and native.compiled(name, *args) is external
+        assert auv_casadi.is_native(external) and functions.compiled(name, *args) is external
         with monkeypatch.context() as without:
             without.delitem(sys.modules, native.HEAVY)
-            light = native.compiled(name, *args)
+            light = functions.compiled(name, *args)
         assert isinstance(light, native.CFunction) and auv_casadi.is_native(light)
         assert light.n_in() == external.n_in()
         assert [light.nnz_in(i) for i in range(light.n_in())] == [
@@ -492,4 +492,4 @@ def test_indexed_libraries_load_without_casadi_with_its_values(spec: dict, tmp_p
             assert np.array_equal(ours(*inputs), theirs(*inputs))
             assert np.array_equal(ours(*inputs), vm(*inputs))
     drawn = dataclasses.replace(p, mass_kg=p.mass_kg * 1.01)
-    assert native._indexed("plant_step", (drawn, DT, spec["run"]["substeps"])) is None
+    assert native.indexed("plant_step", (drawn, DT, spec["run"]["substeps"])) is None

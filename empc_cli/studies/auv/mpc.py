@@ -351,15 +351,15 @@ class AuvMpc:
         self._hessians: list[Array] = []  # H of every step (LTV, LTV-LTI), views, no copies
         self._active: np.ndarray | None = None  # optimal active bounds of the previous QP
         self._daqp = DaqpBoxQP(self.lb, self.ub) if s.qp_solver == "daqp" else None
-        from . import native
+        from . import functions
 
         # Compiled condensed QP (studies/auv/model_casadi.py: CasADi models + the C kernel,
-        # or all CasADi; native.condensed_qp: no CasADi where the models are indexed) for
+        # or all CasADi; functions.condensed_qp: no CasADi where the models are indexed) for
         # LTV, LTV-LTI; the numpy ltv_along_plan / affine_at + condense are its test oracle.
         self._compiled = None
         weights = tuple(tuple(map(tuple, W)) for W in (self.Q, self.S))
         if s.model in ("ltv", "ltv-lti"):
-            self._compiled = native.condensed_qp(s.model, p, s.sample_time_s, s.horizon, weights)
+            self._compiled = functions.condensed_qp(s.model, p, s.sample_time_s, s.horizon, weights)
 
     def input_weight(self, kappa_hat: float) -> float:
         """R(k): R_c, or a kappa_hat_k^2 + b (3.34)."""

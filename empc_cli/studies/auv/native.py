@@ -4,12 +4,9 @@ called through CasADi's C interface, so a run with the spec's parameters imports
 (~50 ms of a C4 run's start-up, docs/performance.md). The same machine code on the same
 inputs: bitwise the values of ``casadi.external`` on that library (tests/test_auv_casadi.py).
 
-:func:`compiled` is what the run's objects ask for; it takes the path of
-``model_casadi.native_of`` (CasADi imported, the function built or found as before) when
-there is no index entry, when the library does not load, or when ``model_casadi`` is
-already imported (a test, ``empc warm``, a C7 run, a robustness draw): its settings (the
-cache folder, ``COMPILE_MISSING``) are then the ones in force. :class:`Evaluator` and
-:class:`KernelQp` evaluate either kind of function into preallocated numpy buffers.
+:func:`indexed` finds such a library (``functions.compiled``, what the run's objects ask
+for, falls back to ``model_casadi`` without one); :class:`Evaluator` and :class:`KernelQp`
+evaluate either kind of function into preallocated numpy buffers.
 """
 
 from __future__ import annotations
@@ -18,8 +15,6 @@ import ctypes
 import functools
 import hashlib
 import os
-import sys
-from collections.abc import Hashable
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +29,7 @@ NZ = 5  # prediction state [w, q, theta, kappa, x_f] (model_casadi.NZ)
 NATIVE_CACHE = casadi_cache_dir(Path(__file__).resolve().parent / "__pycache__" / "casadi")
 NATIVE_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
 PACKAGE = Path(__file__).resolve().parents[2]  # empc_cli/
-HEAVY = f"{__package__}.model_casadi"
+HEAVY = f"{__package__}.model_casadi"  # (functions.py: its path once it is imported)
 
 
 def sources_sha256(package: Path) -> str | None:
@@ -172,7 +167,7 @@ def _casadi_version() -> str:
     return version("casadi")
 
 
-def _indexed(builder: str, args: tuple) -> CFunction | None:
+def indexed(builder: str, args: tuple) -> CFunction | None:
     """The library the index names for ``model_casadi.<builder>(*args)``, loaded without
     CasADi; None without an entry or a loadable library."""
     try:
@@ -197,18 +192,6 @@ def _indexed(builder: str, args: tuple) -> CFunction | None:
         return known
     except (OSError, AttributeError, ValueError, ImportError):
         return None
-
-
-def compiled(builder: str, *args: Hashable) -> Any:
-    """``model_casadi.native_of(model_casadi.<builder>, *args)``: the indexed library by
-    ctypes while CasADi is not imported, else (or without one) that call."""
-    if HEAVY not in sys.modules:
-        found = _indexed(builder, args)
-        if found is not None:
-            return found
-    from . import model_casadi
-
-    return model_casadi.native_of(getattr(model_casadi, builder), *args)
 
 
 class Evaluator:
@@ -287,18 +270,3 @@ class KernelQp:
         """The flat QP for these inputs (a fresh array)."""
         self.evaluate(x0, plan)
         return self.condense(R)
-
-
-def condensed_qp(
-    model: str, p: Any, dt: float, horizon: int, weights: tuple[tuple, tuple]
-) -> Evaluator | KernelQp:
-    """The condensed QP of C3-C6 as (x0, plan or beta, R) -> flat: ``model_casadi.ltv_qp``
-    (``model`` "ltv") or ``held_qp`` ("ltv-lti"); with the C kernel built, its models by
-    :func:`compiled` (no CasADi where they are indexed)."""
-    if condensed.BACKWARD_KERNEL_BUILT:
-        models = compiled("affine_models", p, dt, horizon if model == "ltv" else 0)
-        return KernelQp(models, horizon, weights)
-    from . import model_casadi
-
-    qps = {"ltv": model_casadi.ltv_qp, "ltv-lti": model_casadi.held_qp}
-    return qps[model](p, dt, horizon, weights)

@@ -127,12 +127,12 @@ class AuvPlant:
         self.p, self.dt, self.substeps, self.xi = p, dt, substeps, xi
         self.pose = np.zeros(3)  # x_c, z_c, theta_c
         self.position = np.full((xi.size, 3), np.nan)
-        from . import native
+        from . import functions
 
         # rk4_step_with_position as a CasADi function (studies/auv/model_casadi.py; the numpy
-        # one is its oracle), compiled C where `empc warm` built it (native.compiled: loaded
-        # without CasADi when indexed)
-        self._rk4 = native.Evaluator(native.compiled("plant_step", p, dt, substeps))
+        # one is its oracle), compiled C where `empc warm` built it (functions.compiled:
+        # loaded without CasADi when indexed)
+        self._rk4 = functions.Evaluator(functions.compiled("plant_step", p, dt, substeps))
 
     def measure(self, x: Array, k: int, rng: np.random.Generator) -> Array:
         """y_k = kappa_k + eta_k (3.17)."""
@@ -198,12 +198,12 @@ class AuvEkf:
         )
         self._update = self._predict = None
         if compiled:
-            from . import native  # (CasADi's functions, compiled: native.compiled)
+            from . import functions  # (CasADi's functions, compiled)
 
             update = (tuple(c[0]), float(s.measurement_noise_var))
             predict = (p, dt, tuple(s.process_noise_var))
-            self._update = native.Evaluator(native.compiled("ekf_update", *update))
-            self._predict = native.Evaluator(native.compiled("ekf_predict", *predict))
+            self._update = functions.Evaluator(functions.compiled("ekf_update", *update))
+            self._predict = functions.Evaluator(functions.compiled("ekf_predict", *predict))
         self.step_time_s = 0.0  # predict(beta_{k-1}) + update(y_k)
 
     @property
