@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import inspect
 import math
 import os
@@ -87,34 +88,87 @@ app = _group(
 )
 
 
-class _RunCommands(Mapping[str, Any]):
-    """The subcommands of ``empc run``: ``run <study>`` for every study, made when it is first
-    looked up (its options read and converted then: ``empc run auv`` makes one command and
-    looks up no other study, not even the installed plug-ins), then the group's own."""
+class _Made(Mapping[str, Any]):
+    """Subcommands made (click commands from the Typer ones, their flags plain) when first
+    looked up: a command converts only the subcommands it runs, not every option of every
+    command (start-up, docs/performance.md); listing them (help, docs) makes them all."""
 
-    def __init__(self, own: Mapping[str, Any]) -> None:
-        self._own = dict(own)
+    def __init__(self) -> None:
         self._made: dict[str, Any] = {}
 
+    def _names(self) -> list[str]:
+        raise NotImplementedError
+
+    def _has(self, name: str) -> bool:
+        return name in self._names()
+
+    def _make(self, name: str) -> Any:
+        raise NotImplementedError
+
     def __getitem__(self, name: str) -> Any:
-        if name in self._own:
-            return self._own[name]
         if name not in self._made:
-            if name not in EXPERIMENTS:
+            if not self._has(name):
                 raise KeyError(name)
-            one = typer.Typer(add_completion=False, rich_markup_mode=None)
-            one.command(name)(_run_command(name, EXPERIMENTS.study(name)))
-            self._made[name] = _plain_flags(typer.main.get_command(one))
+            self._made[name] = _plain_tree(self._make(name))
         return self._made[name]
 
     def __contains__(self, name: object) -> bool:
-        return name in self._own or name in EXPERIMENTS
+        return isinstance(name, str) and (name in self._made or self._has(name))
 
     def __iter__(self) -> Iterator[str]:
-        return iter([*(n for n in EXPERIMENTS if n not in self._own), *self._own])
+        return iter(self._names())
 
     def __len__(self) -> int:
-        return len(list(iter(self)))
+        return len(self._names())
+
+
+class _RootCommands(_Made):
+    """The subcommands of ``empc``: ``app``'s commands, then its groups, as Typer orders them."""
+
+    def __init__(self, typer_app: typer.Typer) -> None:
+        super().__init__()
+        self._commands = {
+            info.name or info.callback.__name__.lower().replace("_", "-"): info
+            for info in typer_app.registered_commands
+            if info.callback is not None
+        }
+        self._groups = {info.name: info for info in typer_app.registered_groups if info.name}
+
+    def _names(self) -> list[str]:
+        return [*self._commands, *self._groups]
+
+    def _has(self, name: str) -> bool:
+        return name in self._commands or name in self._groups
+
+    def _make(self, name: str) -> Any:
+        one = typer.Typer(add_completion=False, rich_markup_mode=None)
+        if name in self._commands:
+            one.registered_commands.append(self._commands[name])
+            return typer.main.get_command(one)
+        one.registered_groups.append(self._groups[name])
+        return typer.main.get_command(one).commands[name]  # type: ignore[attr-defined]
+
+
+class _RunCommands(_Made):
+    """The subcommands of ``empc run``: ``run <study>`` for every study (its options read
+    and converted when it is looked up: ``empc run auv`` looks up no other study, not even
+    the installed plug-ins), then the group's own."""
+
+    def __init__(self, own: Mapping[str, Any]) -> None:
+        super().__init__()
+        self._own = list(own)
+        self._made.update({name: _plain_tree(cmd) for name, cmd in own.items()})
+
+    def _names(self) -> list[str]:
+        return [*(n for n in EXPERIMENTS if n not in self._own), *self._own]
+
+    def _has(self, name: str) -> bool:
+        return name in self._own or name in EXPERIMENTS
+
+    def _make(self, name: str) -> Any:
+        one = typer.Typer(add_completion=False, rich_markup_mode=None)
+        one.command(name)(_run_command(name, EXPERIMENTS.study(name)))
+        return typer.main.get_command(one)
 
 
 class _RunGroup(TyperGroup):
@@ -1088,28 +1142,29 @@ def version() -> None:
     typer.echo(__version__)
 
 
-def _plain_flags(cmd: Any) -> Any:
-    """``cmd`` with no value placeholder on its flags (Typer's ``<bool>``)."""
+def _plain_tree(cmd: Any) -> Any:
+    """``cmd`` and its subcommands with no value placeholder on a flag (Typer's
+    ``<bool>``); those of a :class:`_Made` mapping are made so."""
     help_option = cmd.get_help_option(typer.Context(cmd, info_name=cmd.name))
     for param in [*cmd.params, help_option]:
         if getattr(param, "is_flag", False):
             param.metavar = ""
+    commands = getattr(cmd, "commands", {})
+    if not isinstance(commands, _Made):
+        for sub in commands.values():
+            _plain_tree(sub)
     return cmd
 
 
 def command() -> Any:
-    """The command tree of ``app`` as printed by ``--help`` (and docs/cli.md): a flag shows
-    no value placeholder. The study commands of ``empc run`` are made when looked up
-    (:class:`_RunCommands`: ``commands`` of that group is a mapping that makes them)."""
-    root = typer.main.get_command(app)
-    todo = [root]
-    while todo:
-        cmd = todo.pop()
-        _plain_flags(cmd)
-        commands = getattr(cmd, "commands", {})
-        if not isinstance(commands, _RunCommands):  # those are made with plain flags
-            todo.extend(commands.values())
-    return root
+    """The command tree of ``app`` as printed by ``--help`` (and docs/cli.md); each
+    subcommand is made when it is looked up (:class:`_Made`: the ``commands`` of the root
+    and of ``empc run`` are mappings that make them)."""
+    shell = copy.copy(app)  # the root group alone: its options, callback and help
+    shell.registered_commands, shell.registered_groups = [], []
+    root = typer.main.get_command(shell)
+    root.commands = _RootCommands(app)  # type: ignore[attr-defined]
+    return _plain_tree(root)
 
 
 def _interrupted(exc: BaseException | None) -> bool:
