@@ -271,3 +271,13 @@ def test_the_api_is_listed_by_dir_and_all():
     names = {"run", "load", "check", "sweep", "diff", "resolved_config"}
     assert names <= set(empc_cli.__all__) and names <= set(dir(empc_cli))
     assert all(callable(getattr(empc_cli, n)) for n in names)
+
+
+def test_the_progress_bar_shows_a_trace_name_as_written(tmp_path):
+    # a bar's description is the trace's name, not rich markup ("[bold]" was eaten)
+    out = tmp_path / "a[bold]b.h5"
+    res = empc_process(
+        "run", "auv", "--controller=C4", "--offset=100", "--duration=1", f"--out={out}"
+    )
+    assert res.returncode == 0, res.stderr
+    assert "auv a[bold]b " in res.stdout
