@@ -149,7 +149,10 @@ class _Buffer:
     def set_res(self, i: int, view: memoryview) -> None:
         self.res[i] = self._address(view)
 
-    def _address(self, view: memoryview) -> int:
+    def _address(self, view: memoryview) -> int | None:
+        """The address of ``view``'s first double (NULL for an empty one, as CasADi has)."""
+        if view.nbytes == 0:
+            return None
         self._views.append(view)
         return ctypes.addressof(ctypes.c_double.from_buffer(view))
 
