@@ -2,20 +2,21 @@
 
 from __future__ import annotations
 
+import copy
 import inspect
 import math
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from enum import StrEnum
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from typer.core import TyperGroup
 
-from empc_cli import __version__
 from empc_cli.core.config import BASELINE_FILE, CLAIMS_FILE, get
 from empc_cli.core.files import check_folder, check_output_file, probe_folder
 from empc_cli.core.options import Option, plain_cases
@@ -62,6 +63,8 @@ def _group(help_text: str, **options: object) -> typer.Typer:
 
 def _print_version(value: bool) -> None:
     if value:
+        from empc_cli import __version__  # looked up here: no other command needs it
+
         typer.echo(f"empc {__version__}")
         raise typer.Exit(0)
 
@@ -83,7 +86,100 @@ app = _group(
     pretty_exceptions_enable=False,
     callback=_root,
 )
-run_app = _group("Run one experiment case and write its trace.")
+
+
+class _Made(Mapping[str, Any]):
+    """Subcommands made (click commands from the Typer ones, their flags plain) when first
+    looked up: a command converts only the subcommands it runs, not every option of every
+    command (start-up, docs/performance.md); listing them (help, docs) makes them all."""
+
+    def __init__(self) -> None:
+        self._made: dict[str, Any] = {}
+
+    def _names(self) -> list[str]:
+        raise NotImplementedError
+
+    def _has(self, name: str) -> bool:
+        return name in self._names()
+
+    def _make(self, name: str) -> Any:
+        raise NotImplementedError
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in self._made:
+            if not self._has(name):
+                raise KeyError(name)
+            self._made[name] = _plain_tree(self._make(name))
+        return self._made[name]
+
+    def __contains__(self, name: object) -> bool:
+        return isinstance(name, str) and (name in self._made or self._has(name))
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+
+class _RootCommands(_Made):
+    """The subcommands of ``empc``: ``app``'s commands, then its groups, as Typer orders them."""
+
+    def __init__(self, typer_app: typer.Typer) -> None:
+        super().__init__()
+        self._commands = {
+            info.name or info.callback.__name__.lower().replace("_", "-"): info
+            for info in typer_app.registered_commands
+            if info.callback is not None
+        }
+        self._groups = {info.name: info for info in typer_app.registered_groups if info.name}
+
+    def _names(self) -> list[str]:
+        return [*self._commands, *self._groups]
+
+    def _has(self, name: str) -> bool:
+        return name in self._commands or name in self._groups
+
+    def _make(self, name: str) -> Any:
+        one = typer.Typer(add_completion=False, rich_markup_mode=None)
+        if name in self._commands:
+            one.registered_commands.append(self._commands[name])
+            return typer.main.get_command(one)
+        one.registered_groups.append(self._groups[name])
+        return typer.main.get_command(one).commands[name]  # type: ignore[attr-defined]
+
+
+class _RunCommands(_Made):
+    """The subcommands of ``empc run``: ``run <study>`` for every study (its options read
+    and converted when it is looked up: ``empc run auv`` looks up no other study, not even
+    the installed plug-ins), then the group's own."""
+
+    def __init__(self, own: Mapping[str, Any]) -> None:
+        super().__init__()
+        self._own = list(own)
+        self._made.update({name: _plain_tree(cmd) for name, cmd in own.items()})
+
+    def _names(self) -> list[str]:
+        return [*(n for n in EXPERIMENTS if n not in self._own), *self._own]
+
+    def _has(self, name: str) -> bool:
+        return name in self._own or name in EXPERIMENTS
+
+    def _make(self, name: str) -> Any:
+        one = typer.Typer(add_completion=False, rich_markup_mode=None)
+        one.command(name)(_run_command(name, EXPERIMENTS.study(name)))
+        return typer.main.get_command(one)
+
+
+class _RunGroup(TyperGroup):
+    """``empc run``: its study commands made on first use (:class:`_RunCommands`)."""
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        self.commands = _RunCommands(self.commands)  # type: ignore[assignment]
+
+
+run_app = _group("Run one experiment case and write its trace.", cls=_RunGroup)
 app.add_typer(run_app, name="run")
 bench_app = _group("Step-time benchmarks.")
 app.add_typer(bench_app, name="bench")
@@ -347,11 +443,6 @@ def _run_command(name: str, study: ModuleType) -> Callable[..., None]:
     command.__doc__ = getattr(study, "HELP", study.TITLE)
     command.__name__ = f"run_{name.replace('-', '_')}"
     return command
-
-
-for _name in EXPERIMENTS:
-    _study = EXPERIMENTS.study(_name)
-    run_app.command(_name)(_run_command(_name, _study))
 
 
 data_app = _group("Data sets of the experiments.")
@@ -1046,22 +1137,34 @@ def warm(quiet: Quiet = False) -> None:
 @app.command()
 def version() -> None:
     """Print the empc version."""
+    from empc_cli import __version__
+
     typer.echo(__version__)
 
 
+def _plain_tree(cmd: Any) -> Any:
+    """``cmd`` and its subcommands with no value placeholder on a flag (Typer's
+    ``<bool>``); those of a :class:`_Made` mapping are made so."""
+    help_option = cmd.get_help_option(typer.Context(cmd, info_name=cmd.name))
+    for param in [*cmd.params, help_option]:
+        if getattr(param, "is_flag", False):
+            param.metavar = ""
+    commands = getattr(cmd, "commands", {})
+    if not isinstance(commands, _Made):
+        for sub in commands.values():
+            _plain_tree(sub)
+    return cmd
+
+
 def command() -> Any:
-    """The command tree of ``app`` as printed by ``--help`` (and docs/cli.md): a flag shows
-    no value placeholder (Typer's ``<bool>``)."""
-    root = typer.main.get_command(app)
-    todo = [root]
-    while todo:
-        cmd = todo.pop()
-        help_option = cmd.get_help_option(typer.Context(cmd, info_name=cmd.name))
-        for param in [*cmd.params, help_option]:
-            if getattr(param, "is_flag", False):
-                param.metavar = ""
-        todo.extend(getattr(cmd, "commands", {}).values())
-    return root
+    """The command tree of ``app`` as printed by ``--help`` (and docs/cli.md); each
+    subcommand is made when it is looked up (:class:`_Made`: the ``commands`` of the root
+    and of ``empc run`` are mappings that make them)."""
+    shell = copy.copy(app)  # the root group alone: its options, callback and help
+    shell.registered_commands, shell.registered_groups = [], []
+    root = typer.main.get_command(shell)
+    root.commands = _RootCommands(app)  # type: ignore[attr-defined]
+    return _plain_tree(root)
 
 
 def _interrupted(exc: BaseException | None) -> bool:

@@ -215,13 +215,14 @@ def test_runs_and_claims_do_not_import_the_reference_solver():
 def test_in_process_runner_shows_an_escaped_exception(monkeypatch):
     # the in-process empc() of the tests can fail: an exception escaping main is exit 1 with
     # its traceback on stderr (as the interpreter prints it), not a silent pass
-    import empc_cli.cli
+    import empc_cli
 
     class Broken:
         def __str__(self) -> str:
             raise RuntimeError("broken version")
 
-    monkeypatch.setattr(empc_cli.cli, "__version__", Broken())
+    # the command looks the version up when it prints it (empc_cli.__version__)
+    monkeypatch.setattr(empc_cli, "__version__", Broken(), raising=False)
     res = empc("version")
     assert res.returncode == 1 and "Traceback" in res.stderr
     assert "RuntimeError: broken version" in res.stderr
@@ -270,3 +271,13 @@ def test_the_api_is_listed_by_dir_and_all():
     names = {"run", "load", "check", "sweep", "diff", "resolved_config"}
     assert names <= set(empc_cli.__all__) and names <= set(dir(empc_cli))
     assert all(callable(getattr(empc_cli, n)) for n in names)
+
+
+def test_the_progress_bar_shows_a_trace_name_as_written(tmp_path):
+    # a bar's description is the trace's name, not rich markup ("[bold]" was eaten)
+    out = tmp_path / "a[bold]b.h5"
+    res = empc_process(
+        "run", "auv", "--controller=C4", "--offset=100", "--duration=1", f"--out={out}"
+    )
+    assert res.returncode == 0, res.stderr
+    assert "auv a[bold]b " in res.stdout
