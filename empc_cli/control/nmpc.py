@@ -12,16 +12,30 @@ implementation: :meth:`ShootingNMPC.cost_and_grad` runs it in Python on the mode
 callables; a model may pass ``cost_and_grad``, the same source compiled with numba along its
 own rollout (studies/unobservable/run.py), which takes the per-iteration cost from ~200 us of
 interpreter work to a few us.
+
+:func:`lbfgsb` is scipy's ``minimize(..., method="L-BFGS-B", jac=True)`` for a box: the same
+L-BFGS-B routine of scipy (``setulb``) driven by the same reverse-communication loop, the same
+arguments and the same evaluations, without the wrappers around them (``ScalarFunction``,
+``MemoizeJac``, the bounds' conversions: ~1.4 ms of a ~2 ms solve of the section 5.4 NMPC, a
+few us of work per iteration). Bitwise scipy's result (tests/test_nmpc_lbfgsb.py); scipy's
+``minimize`` runs where the routine is not found, for an all-fixed box and as the tests'
+reference.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numba.extending import register_jitable
 from scipy.optimize import Bounds, minimize
+
+try:  # scipy's L-BFGS-B routine, called by lbfgsb as scipy's _minimize_lbfgsb calls it
+    from scipy.optimize import _lbfgsb
+except ImportError:  # another scipy layout: lbfgsb runs scipy's minimize
+    _lbfgsb = None
 
 from empc_cli.control.status import Status, StepResult
 
@@ -80,6 +94,90 @@ def cost_and_adjoint(
     return cost, grad.ravel()
 
 
+# scipy's defaults of minimize(method="L-BFGS-B") (scipy.optimize._lbfgsb_py._minimize_lbfgsb)
+LBFGSB_MAXCOR, LBFGSB_MAXLS = 10, 20
+LBFGSB_FACTR = 2.2204460492503131e-09 / np.finfo(float).eps  # ftol / eps
+LBFGSB_PGTOL = 1e-5  # gtol
+LBFGSB_MAXITER = LBFGSB_MAXFUN = 15000
+_CONVERGED = 4  # setulb's task codes: 1 new iteration, 3 evaluate f and g at x, 4 converged
+_NEW_X, _FG = 1, 3
+
+
+class LbfgsbResult(NamedTuple):
+    """What :meth:`ShootingNMPC.control` reads of scipy's ``OptimizeResult``."""
+
+    x: np.ndarray
+    fun: float
+    nit: int
+    success: bool
+
+
+def lbfgsb(
+    fun_and_grad: CostAndGrad,
+    x0: np.ndarray,
+    x_arg: np.ndarray,
+    bounds: Bounds,
+) -> LbfgsbResult:
+    """``minimize(fun_and_grad, x0, args=(x_arg,), jac=True, method="L-BFGS-B",
+    bounds=bounds)`` with scipy's default options, bitwise: x0 clipped to the box, f and g
+    evaluated at it, then ``setulb`` called in a loop with the same workspace; f and g are
+    evaluated again when it asks at a point that differs from the last one evaluated (the
+    memo of scipy's ``ScalarFunction``; the same count of evaluations for ``maxfun``)."""
+    lb, ub = np.asarray(bounds.lb, dtype=float), np.asarray(bounds.ub, dtype=float)
+    x0 = np.asarray(x0, dtype=float).ravel()
+    n = x0.size
+    if _lbfgsb is None or lb.shape != (n,) or ub.shape != (n,) or np.all(lb == ub):
+        res = minimize(fun_and_grad, x0, args=(x_arg,), jac=True, method="L-BFGS-B", bounds=bounds)
+        # an all-fixed box: scipy's result has no iteration count (none was made)
+        return LbfgsbResult(res.x, res.fun, int(res.get("nit", 0)), bool(res.success))
+    if np.any(lb > ub):
+        raise ValueError("LBFGSB - one of the lower bounds is greater than an upper bound.")
+    m = LBFGSB_MAXCOR
+    low, up = np.where(np.isinf(lb), 0.0, lb), np.where(np.isinf(ub), 0.0, ub)
+    # nbd: 0 unbounded, 1 lower only, 2 both, 3 upper only (scipy's bounds_map)
+    nbd = np.where(np.isinf(lb), np.where(np.isinf(ub), 0, 3), np.where(np.isinf(ub), 1, 2))
+    nbd = nbd.astype(np.int32)
+
+    def evaluate(point: np.ndarray) -> tuple[float, np.ndarray]:
+        value, grad = fun_and_grad(np.copy(point), x_arg)  # scipy passes a copy
+        if not np.isscalar(value):
+            value = np.asarray(value).item()
+        return value, np.atleast_1d(grad)
+
+    x_eval = np.array(np.clip(x0, lb, ub), dtype=float)  # ScalarFunction's x, a copy
+    f_eval, g_eval = evaluate(x_eval)  # its initial evaluation
+    nfev = 1
+    x = np.array(x_eval, dtype=np.float64)
+    f: float | np.ndarray = np.array(0.0)
+    g = np.zeros(n)
+    wa = np.zeros(2 * m * n + 5 * n + 11 * m * m + 8 * m)
+    iwa = np.zeros(3 * n, dtype=np.int32)
+    task, ln_task = np.zeros(2, dtype=np.int32), np.zeros(2, dtype=np.int32)
+    lsave, isave = np.zeros(4, dtype=np.int32), np.zeros(44, dtype=np.int32)
+    dsave = np.zeros(29)
+    iterations = 0
+    setulb = _lbfgsb.setulb
+    while True:
+        g = g.astype(np.float64)
+        setulb(m, x, low, up, nbd, f, g, LBFGSB_FACTR, LBFGSB_PGTOL, wa, iwa, task, lsave,
+               isave, dsave, LBFGSB_MAXLS, ln_task)  # fmt: skip
+        if task[0] == _FG:
+            if not np.array_equal(x, x_eval):
+                x_eval = np.array(x, dtype=float)
+                f_eval, g_eval = evaluate(x_eval)
+                nfev += 1
+            f, g = f_eval, g_eval
+        elif task[0] == _NEW_X:
+            iterations += 1
+            if iterations >= LBFGSB_MAXITER:
+                task[0], task[1] = 5, 504
+            elif nfev > LBFGSB_MAXFUN:
+                task[0], task[1] = 5, 502
+        else:
+            break
+    return LbfgsbResult(x, f, iterations, bool(task[0] == _CONVERGED))  # type: ignore[arg-type]
+
+
 class ShootingNMPC:
     """NMPC (2.16) for a model ``f(x, u)`` with Jacobians ``jac_x``, ``jac_u``.
 
@@ -126,14 +224,7 @@ class ShootingNMPC:
     def control(self, x_hat: np.ndarray, k: int) -> tuple[np.ndarray, dict[str, object]]:
         warm = np.vstack([self.plan[1:], self.plan[-1:]])  # shifted previous solution
         start = time.perf_counter()
-        res = minimize(
-            self._objective,
-            warm.ravel(),
-            args=(np.asarray(x_hat, float),),
-            jac=True,
-            method="L-BFGS-B",
-            bounds=self.bounds,
-        )
+        res = lbfgsb(self._objective, warm.ravel(), np.asarray(x_hat, float), self.bounds)
         elapsed = time.perf_counter() - start
         if np.all(np.isfinite(res.x)) and np.isfinite(res.fun):
             self.plan = res.x.reshape(self.horizon, self.m)
