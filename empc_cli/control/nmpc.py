@@ -142,7 +142,9 @@ def lbfgsb(
         value, grad = fun_and_grad(np.copy(point), x_arg)  # scipy passes a copy
         if not np.isscalar(value):
             value = np.asarray(value).item()
-        return value, np.atleast_1d(grad)
+        if type(grad) is not np.ndarray or not grad.ndim:  # np.atleast_1d, without its call
+            grad = np.atleast_1d(grad)
+        return value, grad
 
     x_eval = np.array(np.clip(x0, lb, ub), dtype=float)  # ScalarFunction's x, a copy
     f_eval, g_eval = evaluate(x_eval)  # its initial evaluation
@@ -162,7 +164,8 @@ def lbfgsb(
         setulb(m, x, low, up, nbd, f, g, LBFGSB_FACTR, LBFGSB_PGTOL, wa, iwa, task, lsave,
                isave, dsave, LBFGSB_MAXLS, ln_task)  # fmt: skip
         if task[0] == _FG:
-            if not np.array_equal(x, x_eval):
+            # np.array_equal(x, x_eval) (same shape: the elementwise test), without its call
+            if not (x == x_eval).all():
                 x_eval = np.array(x, dtype=float)
                 f_eval, g_eval = evaluate(x_eval)
                 nfev += 1
