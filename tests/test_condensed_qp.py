@@ -334,3 +334,46 @@ def test_daqp_box_qp_non_finite_solution_is_status_4():
         res = solver.solve(np.eye(n), np.ones(n), warm)
         assert res.status == Status.NON_FINITE and np.isnan(res.u).all() and res.active is None
         assert solver.solve(np.eye(n), np.ones(n)).ok  # cold: the optimum
+
+
+@pytest.mark.skipif(not daqp_kernel(), reason="DaqpBoxQP's C kernel not built or another daqp")
+def test_solve_box_qp_kernel_is_its_python_path_bitwise(monkeypatch, ltv_qp):
+    """solve_box_qp(method="daqp") by the C kernel (a new state per call) gives bitwise the
+    results of its Python path (daqp.solve and the Python checks) on: the AUV QP, new g,
+    warm starts right and wrong, scalar and infinite bounds, a non-convex H, NaN and inf
+    data, a NaN bound, lb > ub (infeasible, warm then cold), a solution at an infinite bound
+    (non-finite), and the PE-MPC's small QPs on random data."""
+    _, qp = ltv_qp
+    nu = qp.g.size
+    cold = solve_box_qp(qp.H, qp.g, qp.lb, qp.ub)
+    wrong = np.where(cold.active == 1, 3, 1).astype(np.intc)
+    nan_g, nan_lb, crossed = qp.g.copy(), qp.lb.copy(), qp.lb.copy()
+    nan_g[2], nan_lb[3], crossed[1] = np.nan, np.nan, 1.0
+    inf = np.full(nu, np.inf)
+    calls = [
+        (qp.H, qp.g, qp.lb, qp.ub, None),
+        (qp.H, 0.5 * qp.g, qp.lb, qp.ub, cold.active),
+        (qp.H, 0.7 * qp.g, qp.lb, qp.ub, wrong),
+        (qp.H, qp.g, -0.1, 0.1, None),
+        (qp.H, qp.g, -inf, inf, None),
+        (qp.H, qp.g, -inf, qp.ub, wrong),
+        (-np.eye(nu), qp.g, qp.lb, qp.ub, None),
+        (qp.H, nan_g, qp.lb, qp.ub, None),
+        (np.full((nu, nu), np.inf), qp.g, qp.lb, qp.ub, None),
+        (qp.H, qp.g, nan_lb, qp.ub, None),
+        (qp.H, qp.g, crossed, -crossed, cold.active),
+        (np.eye(nu), np.ones(nu), -np.ones(nu), inf, np.ones(nu, dtype=np.intc)),
+    ]
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 5):
+        for _ in range(20):
+            M = rng.normal(size=(n, n))
+            H = M @ M.T + 0.1 * np.eye(n)
+            calls.append((H, rng.normal(size=n) * 3, -rng.random(n), rng.random(n), None))
+    kernel = [solve_box_qp(H, g, lb, ub, active=a) for H, g, lb, ub, a in calls]
+    monkeypatch.setattr(qp_module, "daqp_kernel", lambda: False)
+    python = [solve_box_qp(H, g, lb, ub, active=a) for H, g, lb, ub, a in calls]
+    for k, (a, b) in enumerate(zip(kernel, python, strict=True)):
+        assert _same_result(a, b), f"call {k}: {a} != {b}"
+    statuses = {r.status for r in python}
+    assert {Status.OPTIMAL, Status.NON_FINITE, Status.INFEASIBLE, Status.SOLVER_ERROR} <= statuses

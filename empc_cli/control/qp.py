@@ -278,6 +278,8 @@ def solve_box_qp(
     if method not in _SOLVERS:
         raise ValueError(f"method must be one of {sorted(_SOLVERS)}, got {method!r}")
     H, g, lb, ub = _prepare(H, g, lb, ub)
+    if method == "daqp" and daqp_kernel():
+        return _solve_daqp_kernel(H, g, lb, ub, active, t0)
     if not _data_finite(H, g, lb, ub):
         return _result(H, g, lb, ub, None, Status.NON_FINITE, t0, 0)
     try:
@@ -291,6 +293,27 @@ def solve_box_qp(
     except Exception:  # any solver-side failure becomes a status, never an exception
         return _result(H, g, lb, ub, None, Status.SOLVER_ERROR, t0, 0)
     return _result(H, g, lb, ub, u, status, t0, iterations, optimum)
+
+
+def _solve_daqp_kernel(
+    H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray, active: IntArray | None, t0: float
+) -> QPResult:
+    """:func:`solve_box_qp` by DAQP from the C kernel of :class:`DaqpBoxQP`, a new state per
+    call (so H is always new: DAQP's one-shot solve, what ``daqp.solve`` calls, on the same
+    data): the same checks, cold retry, clip, active set and objective as the Python path,
+    bitwise (tests/test_condensed_qp.py), without its ~25 us of Python bookkeeping per call
+    (the PE-MPC solves one or two QPs per step). ``H``, ``g``, ``lb``, ``ub``: from
+    :func:`_prepare` (own C-contiguous float copies)."""
+    nu = g.shape[0]
+    u, optimum = np.empty(nu), np.empty(nu, dtype=np.intc)
+    warm = None if active is None else np.ascontiguousarray(active, dtype=np.intc)
+    state = _condense.daqp_box_new(lb, ub)
+    status, iterations = _condense.daqp_box(state, H, g, warm, u, optimum)
+    if status:  # as _result: no solution, no objective, no active set
+        nan = np.full(nu, np.nan)
+        return QPResult(nan, Status(status), time.perf_counter() - t0, iterations, math.nan)
+    obj = float((0.5 * u).dot(H).dot(u)) + float(g.dot(u))  # as _result (the same BLAS calls)
+    return QPResult(u, Status.OPTIMAL, time.perf_counter() - t0, iterations, obj, optimum)
 
 
 class DaqpBoxQP:
