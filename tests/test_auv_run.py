@@ -220,3 +220,44 @@ def test_cli_run_writes_the_trace_and_keeps_it(tmp_path) -> None:
     assert trace.steps == 10 and trace.seed == 3 and trace.x.col("kappa")[0] == 30.0
     again = empc(*args, "--seed", "3", "--results", str(tmp_path))
     assert "kept" in again.stdout
+
+
+def _results(metrics: dict) -> dict:
+    """The metrics that are results (wall times left out)."""
+    return {k: v for k, v in metrics.items() if not k.endswith("time_s")}
+
+
+@pytest.mark.parametrize("controller", ["C1", "C3", "C7"])
+def test_a_metrics_only_run_takes_cond_over_the_transient_with_the_same_metrics(controller):
+    """Inside core.runner.metrics_only (a sweep row) cond(H) is computed over the transient
+    only, NaN after it, and every metric is the same number as in the full run."""
+    from empc_cli.core.runner import metrics_only
+    from empc_cli.studies.auv.metrics import transient_steps
+
+    config = short_config(controller, **{"run.duration_s": 40.0, "run.offset_m": 10.0})
+    full = auv_run.run(config)
+    with metrics_only():
+        part = auv_run.run(config)
+    transient = transient_steps(full.t, full.x.col("kappa"))
+    assert 0 < transient.sum() < transient.size  # settled inside the run: a part is left out
+    cond_full = full.groups["controller"]["cond_hessian"]
+    cond_part = part.groups["controller"]["cond_hessian"]
+    np.testing.assert_array_equal(cond_part[transient], cond_full[transient])
+    assert np.isnan(cond_part[~transient]).all() and np.isfinite(cond_full).all()
+    assert _results(part.metrics) == _results(full.metrics)
+    np.testing.assert_array_equal(part.u.values, full.u.values)
+
+
+def test_a_sweep_row_is_a_metrics_only_run(monkeypatch):
+    """core.sweep.metric_row runs inside metrics_only (and the full runs outside it)."""
+    from empc_cli.core import runner
+    from empc_cli.core.sweep import metric_row
+
+    seen = []
+    monkeypatch.setattr(
+        auv_run, "auv_metrics", lambda trace: seen.append(runner.for_metrics_only()) or {}
+    )
+    config = short_config("C1", **{"run.duration_s": 1.0})
+    metric_row("auv", {"mpc.controller": "C1"}, config)
+    auv_run.run(config)
+    assert seen == [True, False]

@@ -16,6 +16,7 @@ import pkgutil
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -268,6 +269,27 @@ def _parsed_spec(name: str, path: Path, digest: bytes | None) -> dict[str, Any]:
     if key is not None:
         _SPECS[key] = pickle.dumps(spec)
     return spec
+
+
+# Set while a run is made for its metrics alone (a sweep row: its trace is not kept).
+_METRICS_ONLY: ContextVar[bool] = ContextVar("empc_metrics_only", default=False)
+
+
+@contextmanager
+def metrics_only() -> Iterator[None]:
+    """Runs started inside are made for their metrics alone (``core.sweep.metric_row``): a
+    study's run may then leave out per-step diagnostics that none of its metrics reads (the
+    AUV's cond(H) after the transient); its metrics stay the same numbers."""
+    token = _METRICS_ONLY.set(True)
+    try:
+        yield
+    finally:
+        _METRICS_ONLY.reset(token)
+
+
+def for_metrics_only() -> bool:
+    """Inside :func:`metrics_only`: the run's trace will not be kept, only its metrics."""
+    return _METRICS_ONLY.get()
 
 
 def trace_path(results: Path, name: str, case: str, seed: int | None = None) -> Path:

@@ -21,7 +21,14 @@ from empc_cli.core.config import config_sha256, load_spec, spec_path
 from empc_cli.core.engine import Engine, Task, run_cost, run_jobs
 from empc_cli.core.files import atomic_write, locked
 from empc_cli.core.overrides import dotted_key, flat_keys
-from empc_cli.core.runner import EXPERIMENTS, Job, Outcome, experiment, resolve_config
+from empc_cli.core.runner import (
+    EXPERIMENTS,
+    Job,
+    Outcome,
+    experiment,
+    metrics_only,
+    resolve_config,
+)
 from empc_cli.core.schema import validate_overrides
 from empc_cli.errors import EmpcError, note
 
@@ -199,7 +206,8 @@ def metric_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict
     row: dict[str, Any] = {**point, "config_sha256": config_sha256(config)}
     start = time.perf_counter()
     try:
-        metrics = experiment(name).run(config, None).metrics
+        with metrics_only():  # no trace kept: a run may skip what no metric reads
+            metrics = experiment(name).run(config, None).metrics
         row.update(status="ok", error="")
     except Exception as exc:  # a failed run is a row, the sweep goes on
         metrics = {}

@@ -105,6 +105,13 @@ def error_over_spread(estimate: np.ndarray, truth: np.ndarray) -> float:
     return float(np.sqrt(np.mean((estimate - truth) ** 2))) / spread
 
 
+def transient_steps(t: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+    """The samples of the transient: up to the settling time (every sample if the run never
+    settles), where the cond(H) metrics are taken."""
+    settling = settling_time(t, kappa)
+    return np.ones(t.size, dtype=bool) if np.isnan(settling) else t <= settling
+
+
 def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
     """The metrics above for one AUV trace."""
     t = trace.t
@@ -116,7 +123,7 @@ def auv_metrics(trace: Trace) -> dict[str, float | int | bool]:
     window = t >= t[-1] + dt - CONVERGED_WINDOW_S
     converged = bool(np.all(np.abs(kappa[window]) < CONVERGED_BAND_M)) and not looped
     settling = settling_time(t, kappa)
-    transient = np.ones(t.size, dtype=bool) if np.isnan(settling) else t <= settling
+    transient = transient_steps(t, kappa)
     moves = np.abs(np.diff(beta))
     cond = ctl["cond_hessian"][transient]
     late = t >= EKF_SKIP_S

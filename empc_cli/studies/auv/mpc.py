@@ -274,6 +274,18 @@ def printed_input_matrix(flat: Array, R: float, horizon: int) -> Array:
     return out
 
 
+def conditions_of(hessians: list[Array], steps: np.ndarray | None) -> Array:
+    """``cond_hessians`` of the list (no stack is formed), or of the matrices where the mask
+    ``steps`` is True (NaN at the others: each matrix's value is computed on its own, so the
+    chosen ones are the same numbers)."""
+    if steps is None:
+        return cond_hessians(hessians)
+    out = np.full(len(hessians), np.nan)
+    chosen = np.flatnonzero(steps)
+    out[chosen] = cond_hessians([hessians[i] for i in chosen])
+    return out
+
+
 def shifted(values: np.ndarray) -> np.ndarray:
     """``values`` shifted by one with 0 appended, as the plan (3.35) (np.append's result,
     without its overhead): the warm start of the next step (plan, or DAQP's active bounds)."""
@@ -400,11 +412,13 @@ class AuvMpc:
             return self._daqp.solve(qp.H, qp.g, active)
         return solve_box_qp(qp.H, qp.g, qp.lb, qp.ub, method=self.s.qp_solver)
 
-    def hessian_conditions(self) -> Array:
-        """cond(H) (3.40) of the QP of every ``control`` call so far, in call order."""
-        if self._lti is not None:
-            return np.array([self._lti.cond(R) for R in self._weights])
-        return cond_hessians(self._hessians)  # the list itself: no stack is formed
+    def hessian_conditions(self, steps: np.ndarray | None = None) -> Array:
+        """cond(H) (3.40) of the QP of every ``control`` call so far, in call order; with
+        ``steps`` (a mask over the calls) those calls' only, NaN at the others."""
+        if self._lti is not None:  # from R alone: every call's (a few us)
+            values = np.array([self._lti.cond(R) for R in self._weights])
+            return values if steps is None else np.where(steps, values, np.nan)
+        return conditions_of(self._hessians, steps)
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""

@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from empc_cli.control.condensed import CondensedQP, cond_hessians, condensed_from_flat
+from empc_cli.control.condensed import CondensedQP, condensed_from_flat
 from empc_cli.control.qp import DaqpBoxQP
 from empc_cli.control.status import Status, StepResult
 
@@ -63,6 +63,7 @@ from .mpc import (
     Array,
     AuvMpc,
     MpcSettings,
+    conditions_of,
     shifted,
     stage_weight,
     terminal_weight,
@@ -148,9 +149,10 @@ class AuvNmpc:
     # the configured solver on a QP (DAQP: one DaqpBoxQP for the run, warm started), as C3's
     solve_qp = AuvMpc.solve_qp
 
-    def hessian_conditions(self) -> Array:
-        """cond(H) (3.40) of the first QP of every ``control`` call so far, in call order."""
-        return cond_hessians(self._hessians)  # the list as it is: no stack of 1,000 H
+    def hessian_conditions(self, steps: np.ndarray | None = None) -> Array:
+        """cond(H) (3.40) of the first QP of every ``control`` call so far, in call order;
+        with ``steps`` (a mask over the calls) those calls' only, NaN at the others."""
+        return conditions_of(self._hessians, steps)  # the list as it is: no stack of 1,000 H
 
     def control(self, x_hat: ArrayLike, k: int) -> tuple[Array, dict[str, float | int]]:
         """Rudder angle beta_k (1,) and the step's ``info``; never raises on solver failure."""

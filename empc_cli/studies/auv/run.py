@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from empc_cli.core.loop import Recorder, StepHook, simulate
+from empc_cli.core.runner import for_metrics_only
 from empc_cli.core.trace import Signal, Trace
 from empc_cli.errors import EmpcError
 from empc_cli.estimation.ekf import ExtendedKalmanFilter
@@ -35,7 +36,7 @@ from empc_cli.estimation.ekf import ExtendedKalmanFilter
 from . import CONTROLLERS, ESTIMATORS, NONLINEAR_CONTROLLER
 from . import model as auv
 from .cases import case_name, steps_of
-from .metrics import auv_metrics
+from .metrics import auv_metrics, transient_steps
 
 Array = NDArray[np.float64]
 
@@ -302,9 +303,13 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
     names = list(auv.STATE_NAMES)
     groups = {"controller": res.rec.group("controller")}
     # cond(H) of every step, after the loop in one batch (a diagnostic the control does
-    # not need: studies/auv/mpc.py); its time spread evenly over the steps.
+    # not need: studies/auv/mpc.py); its time spread evenly over the steps. A run made for
+    # its metrics alone (a sweep row) takes it over the transient only, where the metrics
+    # read it (NaN after; the same metrics).
     t_cond = time.perf_counter()
-    groups["controller"]["cond_hessian"] = controller.hessian_conditions()
+    t = dt * np.arange(steps)
+    transient = transient_steps(t, res.x[:, auv.KAPPA]) if for_metrics_only() else None
+    groups["controller"]["cond_hessian"] = controller.hessian_conditions(transient)
     groups["controller"]["cond_time_s"] = np.full(steps, (time.perf_counter() - t_cond) / steps)
     if estimator is not None:
         groups["estimator"] = res.rec.group("estimator")
@@ -313,7 +318,7 @@ def run(config: dict[str, Any], hooks: list[StepHook] | None = None) -> Trace:
         case=case_name(mpc_settings.controller, rs.offset_m),
         config=config,
         seed=rs.seed,
-        t=dt * np.arange(steps),
+        t=t,
         t_units="s",
         x=Signal(res.x, names, STATE_UNITS),
         u=Signal(res.u, ["beta"], ["rad"]),
