@@ -91,3 +91,19 @@ def test_lbfgsb_stops_on_the_projected_gradient_as_scipy() -> None:
     for scale in (3e-6, 3e-2):  # stopped at the start by gtol; iterated
         _assert_same(_flat_bowl, np.zeros(5), np.array([scale]), bounds)
     assert nmpc.lbfgsb(_flat_bowl, np.zeros(5), np.array([3e-6]), bounds).nit == 0
+
+
+@pytest.mark.skipif(nmpc._lbfgsb is None, reason="another scipy than LBFGSB_SCIPY: minimize")
+def test_lbfgsb_drives_the_routine_itself(monkeypatch) -> None:
+    # under the pinned scipy the comparisons above compare the driver, not minimize twice
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("scipy's minimize called")
+
+    monkeypatch.setattr(nmpc, "minimize", refuse)
+    bounds = Bounds(np.full(10, -10.0), np.full(10, 10.0))
+    assert nmpc.lbfgsb(_section_54, np.zeros(10), np.array([0.8]), bounds).success
+
+
+def test_lbfgsb_runs_scipy_under_another_scipy_version() -> None:
+    assert nmpc._lbfgsb_routine("1.99.0") is None and nmpc._lbfgsb_routine("1.16.2") is None
+    assert nmpc._lbfgsb_routine(nmpc.LBFGSB_SCIPY + "0") is not None

@@ -17,8 +17,10 @@ interpreter work to a few us.
 L-BFGS-B routine of scipy (``setulb``) driven by the same reverse-communication loop, the same
 arguments and the same evaluations, without the wrappers around them (``ScalarFunction``,
 ``MemoizeJac``, the bounds' conversions: ~1.4 ms of a ~2 ms solve of the section 5.4 NMPC, a
-few us of work per iteration). Bitwise scipy's result (tests/test_nmpc_lbfgsb.py); scipy's
-``minimize`` runs where the routine is not found, for an all-fixed box and as the tests'
+few us of work per iteration). Bitwise scipy's result (tests/test_nmpc_lbfgsb.py). The
+routine is private to scipy: it is called only under the scipy version whose loop this
+repeats (:data:`LBFGSB_SCIPY`, the version requirements.lock pins); scipy's ``minimize``
+runs with any other, where the routine is not found, for an all-fixed box, and as the tests'
 reference.
 """
 
@@ -26,18 +28,34 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
+import scipy
 from numba.extending import register_jitable
 from scipy.optimize import Bounds, minimize
 
-try:  # scipy's L-BFGS-B routine, called by lbfgsb as scipy's _minimize_lbfgsb calls it
-    from scipy.optimize import _lbfgsb
-except ImportError:  # another scipy layout: lbfgsb runs scipy's minimize
-    _lbfgsb = None
-
 from empc_cli.control.status import Status, StepResult
+
+# The scipy whose _minimize_lbfgsb loop lbfgsb repeats (its C L-BFGS-B of 1.15 on, the
+# setulb arguments of 1.17): with any other version lbfgsb runs scipy's minimize itself.
+LBFGSB_SCIPY = "1.17."
+
+
+def _lbfgsb_routine(version: str) -> ModuleType | None:
+    """scipy's module of the L-BFGS-B routine (``setulb``) under :data:`LBFGSB_SCIPY`; None
+    under another version or where it is not found."""
+    if not version.startswith(LBFGSB_SCIPY):
+        return None
+    try:
+        from scipy.optimize import _lbfgsb
+    except ImportError:
+        return None
+    return _lbfgsb
+
+
+_lbfgsb = _lbfgsb_routine(scipy.__version__)
 
 Dynamics = Callable[[np.ndarray, np.ndarray], np.ndarray]
 Jacobian = Callable[[np.ndarray, np.ndarray], np.ndarray]
