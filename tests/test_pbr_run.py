@@ -314,3 +314,37 @@ def test_compiled_ekf_equals_the_generic_ekf(mode):
             atol = 1e-12 * abs(want).max()
             np.testing.assert_allclose(getattr(fast, name), want, rtol=1e-12, atol=atol)
     assert 0 < updates < data.t.size or mode == "batch"
+
+
+def _fields(data: pbr_data.PbrData) -> dict:
+    return {name: np.asarray(getattr(data, name)) for name in pbr_data.PbrData.__dataclass_fields__}
+
+
+def _same(a: pbr_data.PbrData, b: pbr_data.PbrData) -> bool:
+    fa, fb = _fields(a), _fields(b)
+    return all(np.array_equal(fa[k], fb[k], equal_nan=fa[k].dtype.kind == "f") for k in fa)
+
+
+def test_the_surrogate_is_drawn_once_per_inputs_and_handed_out_as_a_copy(monkeypatch):
+    """A data set is drawn once for its exact inputs (the filters' own keys, the filter and
+    the measurement handling are not among them) and each caller gets its own arrays; the
+    same numbers as a fresh draw; another seed or data key, another data set."""
+    pbr_data._DATA.clear()
+    base = _config(**{"estimator.filter": "ekf"})
+    first = pbr_data.surrogate(base, 7)
+    first.tic[:] = 0.0  # a caller writing into its copy changes no other's
+    other = _config(**{"estimator.filter": "ukf", "continuous.X_hat0": 2.5,
+                       "continuous.sd_X0": 0.7, "run.measurement": "zoh"})  # fmt: skip
+    calls = []
+    monkeypatch.setattr(pbr_data, "_surrogate", lambda *a: calls.append(a) or None)
+    shared = pbr_data.surrogate(other, 7)  # from the cache: no draw
+    assert calls == []
+    monkeypatch.undo()
+    pbr_data._DATA.clear()
+    fresh = pbr_data.surrogate(base, 7)
+    assert _same(shared, fresh) and np.isfinite(fresh.tic).any()
+    assert not _same(pbr_data.surrogate(base, 8), fresh)
+    sd = 3.0 * base["continuous"]["tic_sd"]
+    noisier = pbr_data.surrogate(_config(**{"continuous.tic_sd": sd}), 7)
+    assert not _same(noisier, fresh)
+    assert set(pbr_data.SURROGATE_KEYS) < set(base["continuous"])

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -108,11 +108,47 @@ def _true_trajectory(
     return x.copy()
 
 
+# The keys of the mode's table that the surrogate reads. Only these reach _surrogate (a key
+# read there but not listed here fails at once, never a stale data set): the filters' own
+# keys (X_hat0, sd_X0) are not among them, so the rows of the pbr sweep that differ only in
+# those, the filter or the measurement handling share one data set per seed, as do the
+# claims' seed runs of every filter (~1 ms a run to draw again).
+SURROGATE_KEYS = (
+    "duration_h", "X0", "TIC0", "mu_max_true", "tic_gap_h", "tic_sd", "count_gaps_h",
+    "count_cv", "F_levels", "F_switch_h", "I_in", "pH", "PCO2",
+)  # fmt: skip
+_DATA: dict[str, PbrData] = {}
+_DATA_MAX = 64
+
+
 def surrogate(config: dict[str, Any], seed: int) -> PbrData:
-    """The synthetic data set of ``seed`` for ``run.mode`` (same seed = same data)."""
+    """The synthetic data set of ``seed`` for ``run.mode`` (same seed = same data): drawn
+    once per process for its exact inputs (the mode's :data:`SURROGATE_KEYS`, the model,
+    ``run.dt_h``, ``run.substeps``, the seed), each caller given its own copy."""
     mode_cfg = config[config["run"]["mode"]]
-    p = model.PbrParams.from_config(config["model"])
-    dt, substeps = float(config["run"]["dt_h"]), int(config["run"]["substeps"])
+    inputs = {key: mode_cfg[key] for key in SURROGATE_KEYS}
+    model_cfg, run = config["model"], config["run"]
+    key = repr((int(seed), inputs, sorted(model_cfg.items()), run["dt_h"], run["substeps"]))
+    data = _DATA.get(key)
+    if data is None:
+        if len(_DATA) >= _DATA_MAX:
+            _DATA.clear()
+        data = _DATA[key] = _surrogate(inputs, model_cfg, run["dt_h"], run["substeps"], seed)
+    return _copy(data)
+
+
+def _copy(data: PbrData) -> PbrData:
+    """A data set with its own arrays (a caller may write into its copy)."""
+    arrays = ("t", "u", "tic", "t_offline", "X_offline", "x_true")
+    return replace(data, **{name: np.copy(getattr(data, name)) for name in arrays})
+
+
+def _surrogate(
+    mode_cfg: dict[str, Any], model_cfg: dict[str, Any], dt_h: Any, substeps: Any, seed: int
+) -> PbrData:
+    """The surrogate of :func:`surrogate`, drawn from these inputs only."""
+    p = model.PbrParams.from_config(model_cfg)
+    dt, substeps = float(dt_h), int(substeps)
     T = int(round(float(mode_cfg["duration_h"]) / dt))
     t = np.arange(T) * dt
     u = input_profile(mode_cfg, t)
