@@ -50,6 +50,8 @@ def test_lbfgsb_is_scipy_bitwise_on_mixed_bounds(seed: int) -> None:
     lb = np.array([-np.inf, -0.5, 0.2, -np.inf, -2.0, 0.0])
     ub = np.array([np.inf, np.inf, 0.9, 0.3, 2.0, 0.0])  # the last one fixed
     _assert_same(_rosenbrock, rng.normal(size=6) * 2, rng.normal(size=6) * 0.3, Bounds(lb, ub))
+    lb[0], ub[3] = np.nan, np.nan  # scipy reads a NaN bound as none
+    _assert_same(_rosenbrock, rng.normal(size=6) * 2, rng.normal(size=6) * 0.3, Bounds(lb, ub))
 
 
 def test_lbfgsb_counts_iterations_as_scipy_at_the_limit(monkeypatch) -> None:

@@ -148,6 +148,8 @@ def lbfgsb(
         res = minimize(fun_and_grad, x0, args=(x_arg,), jac=True, method="L-BFGS-B", bounds=bounds)
         # an all-fixed box: scipy's result has no iteration count (none was made)
         return LbfgsbResult(res.x, res.fun, int(res.get("nit", 0)), bool(res.success))
+    # scipy's round trip through old-style bounds: a NaN bound is no bound (None, then inf)
+    lb, ub = np.where(lb > -np.inf, lb, -np.inf), np.where(ub < np.inf, ub, np.inf)
     if np.any(lb > ub):
         raise ValueError("LBFGSB - one of the lower bounds is greater than an upper bound.")
     m = LBFGSB_MAXCOR
