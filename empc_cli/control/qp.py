@@ -3,7 +3,8 @@
     minimize 1/2 U' H U + g' U   subject to   lb <= U <= ub
 
 :func:`solve_box_qp` calls DAQP (dual active set, dense) or Clarabel (interior point) through
-their own Python APIs (:class:`ClarabelBoxQP` keeps one Clarabel solver and updates its
+their own Python APIs, DAQP by the C kernel of :class:`DaqpBoxQP` where it is built (the same
+DAQP calls, bitwise; :class:`ClarabelBoxQP` keeps one Clarabel solver and updates its
 data). DAQP is the default, chosen by measurement (``python benchmarks/bench_qp.py``): on
 the 30-variable AUV QP it takes ~27 us, ~18x less than Clarabel (~13x with ``update``),
 ~70x less than cvxpy with DPP and ~200x less than rebuilding the cvxpy problem, and it
