@@ -1,6 +1,6 @@
-"""Drawing the figures: python benchmarks/bench_draw.py RESULTS [WORKERS] [--old DIR ...]
+"""Drawing the figures: python benchmarks/bench_draw.py RESULTS [WORKERS] [--old DIR [--claims]]
 
-RESULTS is a finished ``empc all`` folder (traces and sweeps). Two modes:
+RESULTS is a finished ``empc all`` folder (traces and sweeps). Modes:
 
 - without ``--old``: every figure drawn twice into scratch folders (build/bench-draw-
   {here,pool}, emptied first): once in this process (``draw_figures(..., engine=None)``)
@@ -14,6 +14,13 @@ RESULTS is a finished ``empc all`` folder (traces and sweeps). Two modes:
   the same: every PNG and PDF compared byte for byte (the children run with
   ``SOURCE_DATE_EPOCH=0``, so a PDF's creation date is the same too). ``--only ID,ID``
   draws only those figures.
+- ``--old DIR --claims``: the other work of the build's figures phase instead, the claims
+  and the tables (``evaluate_claims`` over ``--seeds`` seeds, default 50, then
+  ``write_tables``, inside ``trace.shared_reads()`` as ``empc all`` runs them, after the
+  robustness summaries the figure discovery computes first), in one fresh process per
+  round, old and new alternating, into build/bench-claims-{old,new}. Prints the medians of
+  the claims' and the tables' CPU time and the wall time, the old/new ratios, and whether
+  claims.json (every record) and every table file are the same.
 """
 
 import argparse
@@ -39,6 +46,86 @@ wall, cpu = time.perf_counter() - start, time.process_time() - cpu
 print(json.dumps({"wall": wall, "cpu": cpu, "files": len(drawn.written),
                   "failed": drawn.failed}))
 """
+
+
+CLAIMS_CHILD = """
+import json, sys, time
+from pathlib import Path
+from empc_cli.core import robustness
+from empc_cli.core.engine import Engine
+from empc_cli.core.trace import shared_reads
+from empc_cli.report.catalogue import write_tables
+from empc_cli.report.ledger import evaluate_claims, write_claims
+results, out, seeds = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+start = time.perf_counter()
+for name in robustness.ROBUST_CASES:  # as draw_figures finds the robustness figures' rows
+    robustness.summarise(results, name)
+with Engine(workers=0) as engine, shared_reads():
+    cpu = time.process_time()
+    rows = evaluate_claims(results, seeds, engine, None)
+    claims = time.process_time() - cpu
+    write_tables(results, out)
+    tables = time.process_time() - cpu - claims
+write_claims(rows, out / "claims.json")
+print(json.dumps({"claims": claims, "tables": tables, "wall": time.perf_counter() - start}))
+"""
+
+
+def claims_in_child(tree: Path, results: Path, out: Path, seeds: int) -> dict:
+    """One round: the claims and the tables by the source tree ``tree``, a fresh process."""
+    shutil.rmtree(out, ignore_errors=True)
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run(
+        [sys.executable, "-c", CLAIMS_CHILD, str(results), str(out), str(seeds)],
+        env=env,
+        cwd=tree,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def differing_outputs(old: Path, new: Path) -> list[str]:
+    """Table files that are not byte-identical, and the claims.json records that differ
+    (the same traces give the same records, the timing claims too: their step times are
+    the traces' own)."""
+    names = {p.name for d in (old, new) for p in (d / "tables").glob("*")}
+    diff = sorted(
+        n
+        for n in names
+        if not (old / "tables" / n).is_file()
+        or not (new / "tables" / n).is_file()
+        or (old / "tables" / n).read_bytes() != (new / "tables" / n).read_bytes()
+    )
+    records = [json.loads((d / "claims.json").read_text()) for d in (old, new)]
+    if len(records[0]) != len(records[1]):
+        return [*diff, "claims.json (number of claims)"]
+    for a, b in zip(*records, strict=True):
+        if json.dumps(a, sort_keys=True) != json.dumps(b, sort_keys=True):
+            diff.append(f"claims.json {a['id']}")
+    return diff
+
+
+def compare_claims(results: Path, old_tree: Path, rounds: int, seeds: int) -> None:
+    """Interleaved rounds old, new, old, new ... of the claims and tables: medians, ratios."""
+    times: dict[str, list[dict]] = {"old": [], "new": []}
+    for r in range(rounds):
+        for name, tree in (("old", old_tree), ("new", HERE)):
+            out = Path(f"build/bench-claims-{name}").absolute()
+            row = claims_in_child(tree, results, out, seeds)
+            times[name].append(row)
+            print(
+                f"round {r + 1} {name}: claims {row['claims']:.1f} s CPU, tables "
+                f"{row['tables']:.1f} s CPU, {row['wall']:.1f} s wall",
+                flush=True,
+            )
+    for what in ("claims", "tables", "wall"):
+        old = statistics.median(t[what] for t in times["old"])
+        new = statistics.median(t[what] for t in times["new"])
+        print(f"median {what}: old {old:.2f} s, new {new:.2f} s, old/new {old / new:.2f}")
+    diff = differing_outputs(Path("build/bench-claims-old"), Path("build/bench-claims-new"))
+    print("claims.json and tables identical" if not diff else f"differ: {diff}")
 
 
 def draw_in_child(tree: Path, results: Path, out: Path, only: str) -> dict:
@@ -137,8 +224,14 @@ def main() -> None:
     parser.add_argument("--old", type=Path, help="source tree to compare against")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--only", default="", help="comma-separated figure ids")
+    parser.add_argument("--claims", action="store_true", help="the claims and tables (--old)")
+    parser.add_argument("--seeds", type=int, default=50, help="seeds of the claims (--claims)")
     args = parser.parse_args()
-    if args.old is not None:
+    if args.claims:
+        if args.old is None:
+            parser.error("--claims needs --old DIR")
+        compare_claims(args.results.absolute(), args.old.absolute(), args.rounds, args.seeds)
+    elif args.old is not None:
         compare(args.results.absolute(), args.old.absolute(), args.rounds, args.only)
     else:
         here_vs_pool(args.results, args.workers)
