@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from empc_cli.studies.unobservable.grid_bayes import grid_bayes_filter
+from empc_cli.studies.unobservable.grid_bayes import KERNEL_SDS, _predict, grid_bayes_filter
 
 
 def _kalman(a, b, c, var_w, var_v, m0, p0, u, y):
@@ -87,3 +87,45 @@ def test_the_banded_predict_kernel_gives_the_full_kernel_posterior():
     reference = _full_kernel_filter(f, h, var_w, var_v, 0.0, 1.0, u, y, grid)
     assert np.max(np.abs(reference)) > 0.5  # a posterior that moves
     np.testing.assert_allclose(mean, reference, rtol=0, atol=1e-13)
+
+
+def _every_column_predict(grid, centres, var_w, p):
+    """The predict step computed on every column, those with p_j = 0 too (grid_bayes.py
+    before it left them out): the bitwise reference of :func:`_predict`."""
+    reach = KERNEL_SDS * np.sqrt(var_w)
+    first = np.searchsorted(grid, centres - reach)
+    width = int(np.max(np.searchsorted(grid, centres + reach) - first, initial=0))
+    rows = first[:, None] + np.arange(width)
+    on_grid = rows < grid.size
+    rows = np.minimum(rows, grid.size - 1)
+    kernel = np.where(on_grid, np.exp(-0.5 * (grid[rows] - centres[:, None]) ** 2 / var_w), 0.0)
+    total = kernel.sum(axis=1, keepdims=True)
+    total[total == 0.0] = np.inf
+    weights = kernel * (p[:, None] / total)
+    return np.bincount(rows.ravel(), weights=weights.ravel(), minlength=grid.size)
+
+
+def test_leaving_out_the_columns_without_mass_changes_no_bit():
+    """Section 5.4's grid and noise: posteriors with most of the grid at exactly 0 (as the
+    filter's are after an update), centres near and beyond the grid's ends, a column band
+    wider than a column's own reach (the band width is every column's): the predict step
+    without the zero columns is bitwise the one over every column."""
+    rng = np.random.default_rng(3)
+    grid = np.linspace(-5.0, 5.0, 401)
+    var_w = 0.01
+    for trial in range(200):
+        centre = rng.uniform(-6.0, 6.0)
+        spread = rng.uniform(0.05, 3.0)
+        p = np.exp(-0.5 * ((grid - centre) / spread) ** 2 * rng.uniform(1.0, 400.0))
+        p[rng.random(grid.size) < 0.2] = 0.0
+        if not p.any():
+            continue
+        p /= p.sum()
+        u = rng.normal(0.0, 1.0)
+        centres = grid + (0.1 * grid + 1.0) * u * rng.uniform(0.1, 2.0) * (trial % 3)
+        new, reference = (
+            _predict(grid, centres, var_w, p),
+            _every_column_predict(grid, centres, var_w, p),
+        )
+        assert np.mean(p == 0.0) > 0.1
+        np.testing.assert_array_equal(new, reference)

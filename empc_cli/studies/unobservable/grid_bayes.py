@@ -70,10 +70,16 @@ def grid_bayes_filter(
 def _predict(grid: FloatArray, centres: FloatArray, var_w: float, p: FloatArray) -> FloatArray:
     """p(x_{k+1}) on the grid: sum_j N(x; centres_j, var_w) p_j, each column j the kernel
     around ``centres[j]`` normalised over the grid points within KERNEL_SDS sd of it (a
-    column with no point there loses its mass: it left the grid)."""
+    column with no point there loses its mass: it left the grid).
+
+    Only the columns with mass (p_j > 0; about half of section 5.4's, the rest underflow to
+    exactly 0) are computed: a column with p_j = 0 adds exact zeros to its rows, so leaving
+    it out gives the same sums, bit for bit (tests/test_grid_bayes.py)."""
     reach = KERNEL_SDS * np.sqrt(var_w)
     first = np.searchsorted(grid, centres - reach)  # first grid point of each column's band
     width = int(np.max(np.searchsorted(grid, centres + reach) - first, initial=0))
+    live = np.flatnonzero(p)  # the band width above is still every column's
+    first, centres, p = first[live], centres[live], p[live]
     rows = first[:, None] + np.arange(width)  # (column, band): grid rows of each column
     on_grid = rows < grid.size
     rows = np.minimum(rows, grid.size - 1)
