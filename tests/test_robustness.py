@@ -295,3 +295,22 @@ def test_a_study_resumes_from_its_exported_rows(tmp_path):
     with Engine(workers=0) as engine:
         _, (ran, kept, failed) = rb.run_robustness("pe-mpc", 4, 2, tmp_path, engine, None)
     assert (ran, kept, failed) == (0, 8, 0)
+
+
+def test_a_summary_is_worked_out_once_per_rows_file(tmp_path, monkeypatch):
+    """``empc all`` asks for a study's summary three times (figure, table, ledger labels):
+    the second call is the first's frame, not worked out again (a copy: a caller's edit
+    stays its own), and a rewritten rows file is summarised anew."""
+    _planted_study(tmp_path)
+    claims = rb.experiment_claims
+    calls = []
+    monkeypatch.setattr(rb, "experiment_claims", lambda name: calls.append(name) or claims(name))
+    first = rb.summarise(tmp_path, "pe-mpc")
+    first["sets"] = -1
+    calls.clear()
+    again = rb.summarise(tmp_path, "pe-mpc")
+    assert calls == [] and (again["sets"] == 4).all()
+    rows = rb.rows_path(tmp_path, "pe-mpc")
+    frame = rb._read_rows(rows)
+    frame[frame["set"] != 3].to_csv(rows, index=False)
+    assert (rb.summarise(tmp_path, "pe-mpc")["sets"] == 3).all() and calls

@@ -701,13 +701,20 @@ def study_status(results: Path, name: str) -> Status | None:
     return None if found is None else found[2]
 
 
-def _outcomes_of(results: Path, name: str) -> tuple[Design, pd.DataFrame | None, Status] | None:
+def _stamp(results: Path, name: str) -> tuple[Path, tuple[int, int]] | None:
+    """The folder the study's rows are read from and the rows file's (size, mtime): the
+    memos' key (None: no study recorded)."""
     results = recorded(results, name)
     path = rows_path(results, name)
     if not path.is_file():
         return None
     stat = path.stat()
-    return _outcomes(results, name, (stat.st_size, stat.st_mtime_ns))
+    return results, (stat.st_size, stat.st_mtime_ns)
+
+
+def _outcomes_of(results: Path, name: str) -> tuple[Design, pd.DataFrame | None, Status] | None:
+    key = _stamp(results, name)
+    return None if key is None else _outcomes(key[0], name, key[1])
 
 
 def outcomes(results: Path, name: str) -> tuple[Design, pd.DataFrame] | None:
@@ -728,13 +735,23 @@ def outcomes(results: Path, name: str) -> tuple[Design, pd.DataFrame] | None:
 
 def summarise(results: Path, name: str) -> pd.DataFrame | None:
     """One row per claim: sets evaluated, share of sets where the thesis's statement holds,
-    Wilson 95 % interval, label, deciding parameters; None until the study has rows."""
+    Wilson 95 % interval, label, deciding parameters; None until the study has rows.
+
+    Worked out once per rows file (its size and modification time), a copy returned:
+    ``empc all`` asks for it for the figure, the table and the ledger's labels."""
+    key = _stamp(results, name)
+    frame = None if key is None else _summary(key[0], name, key[1])
+    return None if frame is None else frame.copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _summary(results: Path, name: str, stamp: tuple[int, int]) -> pd.DataFrame | None:
     from scipy.stats import spearmanr
 
-    found = outcomes(results, name)
-    if found is None:
+    found = _outcomes(results, name, stamp)
+    if found is None or found[1] is None:
         return None
-    des, long = found
+    des, long = found[0], found[1]
     rows = []
     for claim in experiment_claims(name):
         mine = long[long["claim"] == claim.id]
