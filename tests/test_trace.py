@@ -184,6 +184,18 @@ def test_a_lazy_trace_replaced_before_its_data_are_read_is_refused(
         lazy.x  # noqa: B018
 
 
+def test_a_lazy_traces_per_step_read_still_checks_the_file(tmp_path, short_unobservable_trace):
+    """The per-step read does not validate the header again, but the file's checksum and
+    its datasets still are: a byte altered after the header was read is refused."""
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
+    lazy = read_trace(path, lazy=True)
+    data = bytearray(path.read_bytes())
+    data[-100] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(EmpcError, match="checksum"):
+        lazy.x  # noqa: B018
+
+
 def test_shared_reads_read_a_file_once(tmp_path, short_unobservable_trace):
     from empc_cli.core.trace import shared_reads
 

@@ -411,10 +411,11 @@ class LazyTrace(Trace):
     groups = _ReadOnUse()
 
     def read_per_step(self) -> None:
+        """Read (and validate) the per-step data; the header is not validated again, only
+        checked to be the same run's (its config hash and creation time)."""
         assert self.path is not None
-        full = _read_trace(self.path, self.experiment)
-        if (full.config_sha256, full.created_utc) != (self.config_sha256, self.created_utc):
-            raise BadTrace(f"trace {self.path} was replaced while it was being read: read again")
+        with _open(self.path) as h5:
+            full = _read_open(h5, self.path, self.experiment, head=self)
         arrays = [full.t, *(s.values for s in (full.u, full.y, full.x, full.x_hat) if s)]
         arrays += [s.values for s in full.extra.values()]
         arrays += [a for group in full.groups.values() for a in group.values()]
@@ -497,8 +498,26 @@ def _metrics(group: h5py.Group) -> dict[str, Any]:
     return metrics
 
 
-def _read_open(h5: h5py.File, path: Path, expected: str | None) -> Trace:
-    root, config, metrics = _head(h5, expected)
+def _read_open(
+    h5: h5py.File, path: Path, expected: str | None, head: LazyTrace | None = None
+) -> Trace:
+    """The trace of an open file; ``head``: its header as a :class:`LazyTrace` read from
+    this path (the per-step data of that trace: its header is not validated again)."""
+    if head is None:
+        root, config, metrics = _head(h5, expected)
+    else:
+        stamp = (_attr(h5.attrs.get("config_sha256")), _attr(h5.attrs.get("created_utc")))
+        if stamp != (head.config_sha256, head.created_utc):
+            raise BadTrace("was replaced while it was being read: read again")
+        config, metrics = head.config, head.metrics
+        root = {
+            "experiment": head.experiment,
+            "case": head.case,
+            "config_sha256": head.config_sha256,
+            "seed": head.seed,
+            "empc_version": head.empc_version,
+            "created_utc": head.created_utc,
+        }
     experiment, sha = root["experiment"], root["config_sha256"]
     objects = dict(h5.items())
     for name in ("t", "u", "y", *REQUIRED.get(experiment, ())):
