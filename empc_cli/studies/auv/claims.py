@@ -9,7 +9,7 @@ from __future__ import annotations
 from empc_cli.claims import Claim, run_metrics, trivial_estimate
 from empc_cli.core.trace import Trace
 
-from .metrics import UNMEASURED_STATES, auv_metrics, closed_loop_cost
+from .metrics import UNMEASURED_STATES, auv_metrics
 
 OFFSETS = (20, 50, 100)
 OSCILLATION_RATIO = 5.0  # "far above": total variation at least 5x the C4 run's
@@ -75,7 +75,7 @@ def _c3_oscillates(traces: dict[str, Trace]) -> tuple[bool, float]:
 def _c4_benefit_share(traces: dict[str, Trace]) -> tuple[bool, float]:
     shares = []
     for o in (50, 100):
-        j3, j4, j7 = (closed_loop_cost(traces[case(c, o)]) for c in ("C3", "C4", "C7"))
+        j3, j4, j7 = (_metric(traces, c, o, "closed_loop_cost") for c in ("C3", "C4", "C7"))
         shares.append((j3 - j4) / (j3 - j7) if j3 > j7 else float("nan"))
     worst = min(shares)  # NaN (C7 no better than C3) compares False
     return bool(worst >= BENEFIT_SHARE), worst
