@@ -157,7 +157,7 @@ def _wrap_to(text: Text, width_px: float, renderer, fig: Figure) -> None:
     while text.get_window_extent(renderer).width > width_px and chars > 20:
         chars = int(chars * 0.9)
         text.set_text("\n".join(textwrap.fill(line, chars) for line in lines))
-        fig.draw_without_rendering()
+        lay_out(fig)
 
 
 def line_points_covered(legend: Legend, line: Line2D) -> float:
@@ -186,6 +186,21 @@ def legend_covers_data(ax: Axes) -> bool:
     return any(line_points_covered(legend, line) > LEGEND_MAX_SHARE for line in ax.lines)
 
 
+def lay_out(fig: Figure) -> None:
+    """Lay the figure out for its current texts: its layout engine's pass, the one a draw
+    starts with, without the draw (a draw's artists would be drawn into a renderer that
+    keeps nothing; the files are each drawn once more anyway). A figure without an engine
+    is drawn (its texts' and legends' places are fixed by a draw)."""
+    engine = fig.get_layout_engine()
+    if engine is None or not fig.axes:
+        fig.draw_without_rendering()
+        return
+    try:
+        engine.execute(fig)
+    except ValueError:  # as Figure.draw: a layout that cannot be made leaves the last one
+        pass
+
+
 def finish(fig: Figure) -> Figure:
     """Apply the layout rules of the module docstring to a drawn figure.
 
@@ -194,7 +209,7 @@ def finish(fig: Figure) -> Figure:
     layout; a legend placed by ``loc="best"`` is placed anew at every draw, so the check is
     repeated after each move until nothing moves.
     """
-    fig.draw_without_rendering()
+    lay_out(fig)
     renderer = fig.canvas.get_renderer()
     if fig._suptitle is not None:
         _wrap_to(fig._suptitle, 0.98 * fig.bbox.width, renderer, fig)
@@ -203,8 +218,8 @@ def finish(fig: Figure) -> Figure:
             if t.get_text():
                 _wrap_to(t, ax.bbox.width, renderer, fig)
     for attempt in range(3):
-        if attempt:  # the layout after a move (the first check sees the last draw above)
-            fig.draw_without_rendering()
+        if attempt:  # the layout after a move (the first check sees the last layout above)
+            lay_out(fig)
         covering = [ax for ax in fig.axes if legend_covers_data(ax)]
         if not covering:
             break
