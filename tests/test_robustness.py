@@ -314,3 +314,30 @@ def test_a_summary_is_worked_out_once_per_rows_file(tmp_path, monkeypatch):
     frame = rb._read_rows(rows)
     frame[frame["set"] != 3].to_csv(rows, index=False)
     assert (rb.summarise(tmp_path, "pe-mpc")["sets"] == 3).all() and calls
+
+
+def test_the_washout_rule_stops_at_the_deciding_level():
+    """pbr's rule asks whether max(growth) over the biomass levels is above 0; stopping at
+    the first level that decides it gives the same answer on every list, NaN first, NaN
+    later, all negative, one positive at the end, and evaluates no level after it."""
+    from empc_cli.studies.pbr.robustness import _grows_somewhere
+
+    rng = np.random.default_rng(0)
+    nan = float("nan")
+    lists = [[nan, -1.0], [-1.0, nan], [-1.0, nan, 2.0], [-2.0, -1.0], [-1.0, 0.0], [0.0, 1e-300]]
+    for _ in range(300):
+        values = rng.normal(-1.0, 1.0, rng.integers(1, 8)).tolist()
+        values = [nan if rng.random() < 0.15 else v for v in values]
+        lists.append(values)
+    for values in lists:
+        asked: list[int] = []
+
+        def growth(x: int, values: list[float] = values, asked: list[int] = asked) -> float:
+            asked.append(x)
+            return values[x]
+
+        got = _grows_somewhere(growth, list(range(len(values))))
+        assert got == (not max(values) <= 0.0), values
+        assert asked == list(range(len(asked))) and (not got or len(asked) <= len(values))
+        if got and not math.isnan(values[0]):
+            assert values[asked[-1]] > 0.0  # stopped at the first level above 0
