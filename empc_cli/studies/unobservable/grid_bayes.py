@@ -81,9 +81,12 @@ def _predict(grid: FloatArray, centres: FloatArray, var_w: float, p: FloatArray)
     live = np.flatnonzero(p)  # the band width above is still every column's
     first, centres, p = first[live], centres[live], p[live]
     rows = first[:, None] + np.arange(width)  # (column, band): grid rows of each column
-    on_grid = rows < grid.size
-    rows = np.minimum(rows, grid.size - 1)
-    kernel = np.where(on_grid, np.exp(-0.5 * (grid[rows] - centres[:, None]) ** 2 / var_w), 0.0)
+    if int(first.max(initial=0)) + width <= grid.size:  # every band inside the grid
+        kernel = np.exp(-0.5 * (grid[rows] - centres[:, None]) ** 2 / var_w)
+    else:
+        on_grid = rows < grid.size
+        rows = np.minimum(rows, grid.size - 1)
+        kernel = np.where(on_grid, np.exp(-0.5 * (grid[rows] - centres[:, None]) ** 2 / var_w), 0.0)
     total = kernel.sum(axis=1, keepdims=True)
     total[total == 0.0] = np.inf  # no grid point near the centre: that mass left the grid
     weights = kernel * (p[:, None] / total)
