@@ -188,3 +188,29 @@ def test_the_rules_catch_a_clipped_title_and_a_legend_over_data() -> None:
     assert len(layout_problems(fig)) == 2
     assert not layout_problems(style.finish(fig))
     assert ax.get_legend().get_bbox_to_anchor() is not ax.bbox  # moved outside by rule
+
+
+def test_the_layout_pass_lays_out_as_a_draw_does() -> None:
+    """``style.lay_out`` (the layout engine's pass, no draw) leaves every axes, title and
+    legend where a whole draw without rendering puts them, on a figure whose texts make the
+    constrained layout move things (a long y label, a wrapped title, a legend below)."""
+
+    def figure() -> Figure:
+        fig, axes = style.new_figure(2, 2)
+        for i, ax in enumerate(axes):
+            ax.plot(range(10), np.arange(10) ** (i + 1), label=f"line {i}")
+            ax.set_ylabel("a long label\non two lines [unit]" if i % 2 else "y")
+            ax.set_title(f"({'abcd'[i]}) panel {i}", loc="left")
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center")
+        fig.suptitle("Figure 3.2: a title\nof two lines")
+        return fig
+
+    drawn, laid_out = figure(), figure()
+    with style.rc_context():
+        drawn.draw_without_rendering()
+        style.lay_out(laid_out)
+    before = [ax.get_position().bounds for ax in figure().axes]
+    assert [ax.get_position().bounds for ax in laid_out.axes] != before  # it did lay out
+    for a, b in zip(drawn.axes, laid_out.axes, strict=True):
+        assert a.get_position().bounds == b.get_position().bounds
+    assert drawn._suptitle.get_position() == laid_out._suptitle.get_position()
