@@ -172,6 +172,28 @@ def test_a_lazy_trace_reads_its_per_step_data_on_first_use(tmp_path, short_unobs
         lazy.u.values[0, 0] = 1.0  # one lazy trace serves several readers
 
 
+def test_a_lazy_trace_reads_its_groups_only_when_they_are_used(tmp_path, short_unobservable_trace):
+    """The root datasets and the groups are two parts: a claim that reads x and x_hat reads
+    no group; the groups, read later, are the eager read's (and read-only), and a file
+    replaced in between is refused."""
+    from dataclasses import replace
+
+    path = write_trace(tmp_path / "t.h5", short_unobservable_trace)
+    eager, lazy = read_trace(path), read_trace(path, lazy=True)
+    assert eager.groups  # the case has groups to leave unread
+    np.testing.assert_array_equal(lazy.x.values, eager.x.values)
+    assert "groups" not in vars(lazy) and "extra" in vars(lazy)
+    assert pickle.dumps(lazy.groups) == pickle.dumps(eager.groups)
+    group = next(iter(lazy.groups.values()))
+    with pytest.raises(ValueError, match="read-only"):
+        next(iter(group.values()))[0] = 1.0
+    other = read_trace(path, lazy=True)
+    other.x  # noqa: B018
+    write_trace(path, replace(short_unobservable_trace, created_utc=""))  # a rerun
+    with pytest.raises(EmpcError, match="replaced"):
+        other.groups  # noqa: B018
+
+
 def test_a_lazy_trace_replaced_before_its_data_are_read_is_refused(
     tmp_path, short_unobservable_trace
 ):

@@ -386,7 +386,7 @@ class _ReadOnUse:
         if trace is None:
             return self
         if self.name not in trace.__dict__:
-            trace.read_per_step()
+            trace.read_per_step(self.name)
         return trace.__dict__[self.name]
 
     def __set__(self, trace: LazyTrace, value: Any) -> None:
@@ -395,11 +395,13 @@ class _ReadOnUse:
 
 class LazyTrace(Trace):
     """A trace whose header, config and metrics were read (and validated) without its
-    per-step data: ``t``, ``u``, ``y``, ``x``, ``x_hat``, ``extra`` and ``groups`` are read
-    (and validated, as :func:`read_trace` does) on the first use of any of them, their arrays
+    per-step data: the root datasets (``t``, ``u``, ``y``, ``x``, ``x_hat``, ``extra``) are
+    read (and validated, as :func:`read_trace` does) on the first use of any of them, the
+    groups (controller, estimator, ... datasets) on the first use of ``groups``; their arrays
     read-only (one LazyTrace serves several readers: a writer fails instead of changing
     another's data). In ``empc all --seeds 50`` the claims and tables never need the
-    per-step data of 820 of the 1,580 traces they read (docs/performance.md)."""
+    per-step data of 820 of the 1,580 traces they read, and most of the others only their
+    root datasets (docs/performance.md)."""
 
     t = _ReadOnUse()
     t_units = _ReadOnUse()
@@ -410,19 +412,30 @@ class LazyTrace(Trace):
     extra = _ReadOnUse()
     groups = _ReadOnUse()
 
-    def read_per_step(self) -> None:
-        """Read (and validate) the per-step data; the header is not validated again, only
-        checked to be the same run's (its config hash and creation time)."""
+    def read_per_step(self, name: str = "t") -> None:
+        """Read (and validate) the part of the per-step data that holds field ``name``: the
+        root datasets, or the groups. The header is not validated again, only checked to be
+        the same run's (its config hash and creation time)."""
         assert self.path is not None
         with _open(self.path) as h5:
-            full = _read_open(h5, self.path, self.experiment, head=self)
-        arrays = [full.t, *(s.values for s in (full.u, full.y, full.x, full.x_hat) if s)]
-        arrays += [s.values for s in full.extra.values()]
-        arrays += [a for group in full.groups.values() for a in group.values()]
+            stamp = (_attr(h5.attrs.get("config_sha256")), _attr(h5.attrs.get("created_utc")))
+            if stamp != (self.config_sha256, self.created_utc):
+                raise BadTrace("was replaced while it was being read: read again")
+            objects = _objects(h5, self.experiment)
+            if name == "groups":
+                fields: dict[str, Any] = {"groups": _groups(objects)}
+                arrays = [a for group in fields["groups"].values() for a in group.values()]
+            else:
+                t, t_units, signals = _signals(objects)
+                fields = {"t": t, "t_units": t_units, "u": signals.pop("u"), "y": signals.pop("y")}
+                fields |= {"x": signals.pop("x", None), "x_hat": signals.pop("x_hat", None)}
+                fields["extra"] = signals
+                arrays = [t, *(fields[k].values for k in ("u", "y", "x", "x_hat") if fields[k])]
+                arrays += [sig.values for sig in signals.values()]
         for a in arrays:
             a.flags.writeable = False
-        for name in PER_STEP:
-            self.__dict__.setdefault(name, getattr(full, name))
+        for field_name, value in fields.items():
+            self.__dict__.setdefault(field_name, value)
 
 
 def _read_head(path: Path, experiment: str | None) -> LazyTrace:
@@ -498,27 +511,34 @@ def _metrics(group: h5py.Group) -> dict[str, Any]:
     return metrics
 
 
-def _read_open(
-    h5: h5py.File, path: Path, expected: str | None, head: LazyTrace | None = None
-) -> Trace:
-    """The trace of an open file; ``head``: its header as a :class:`LazyTrace` read from
-    this path (the per-step data of that trace: its header is not validated again)."""
-    if head is None:
-        root, config, metrics = _head(h5, expected)
-    else:
-        stamp = (_attr(h5.attrs.get("config_sha256")), _attr(h5.attrs.get("created_utc")))
-        if stamp != (head.config_sha256, head.created_utc):
-            raise BadTrace("was replaced while it was being read: read again")
-        config, metrics = head.config, head.metrics
-        root = {
-            "experiment": head.experiment,
-            "case": head.case,
-            "config_sha256": head.config_sha256,
-            "seed": head.seed,
-            "empc_version": head.empc_version,
-            "created_utc": head.created_utc,
-        }
-    experiment, sha = root["experiment"], root["config_sha256"]
+def _read_open(h5: h5py.File, path: Path, expected: str | None) -> Trace:
+    root, config, metrics = _head(h5, expected)
+    objects = _objects(h5, root["experiment"])
+    t, t_units, signals = _signals(objects)
+    return Trace(
+        experiment=root["experiment"],
+        case=root["case"],
+        config=config,
+        seed=int(root["seed"]),
+        t=t,
+        t_units=t_units,
+        u=signals.pop("u"),
+        y=signals.pop("y"),
+        x=signals.pop("x", None),
+        x_hat=signals.pop("x_hat", None),
+        extra=signals,
+        groups=_groups(objects),
+        metrics=metrics,
+        config_sha256=root["config_sha256"],
+        empc_version=root["empc_version"],
+        created_utc=root["created_utc"],
+        path=path,
+    )
+
+
+def _objects(h5: h5py.File, experiment: str) -> dict[str, Any]:
+    """The root objects of an open trace but its metrics, each of its kind (a group or a
+    dataset), the datasets the experiment always writes present."""
     objects = dict(h5.items())
     for name in ("t", "u", "y", *REQUIRED.get(experiment, ())):
         if name not in objects:
@@ -529,7 +549,13 @@ def _read_open(
                 raise BadTrace(f"{name} must be a group, is a dataset")
         elif not isinstance(obj, h5py.Dataset):
             raise BadTrace(f"{name} must be a dataset, is a group")
-    t_ds = objects.pop("t")
+    objects.pop("metrics", None)  # read by _head
+    return objects
+
+
+def _signals(objects: dict[str, Any]) -> tuple[np.ndarray, str, dict[str, Signal]]:
+    """``t``, its units and every other root dataset as a :class:`Signal` of ``T`` rows."""
+    t_ds = objects["t"]
     t = _numeric(t_ds, "t")
     if t.ndim != 1:
         raise BadTrace(f"t must be 1-D, is {t.ndim}-D")
@@ -541,36 +567,25 @@ def _read_open(
     t_units = _attr(t_ds.attrs.get("units", ""))
     if not isinstance(t_units, str):
         raise BadTrace("t.units must be text")
-    objects.pop("metrics", None)  # read by _head
-    signals, groups = {}, {}
+    signals = {
+        name: _read_signal(obj, name, T)
+        for name, obj in objects.items()
+        if name != "t" and isinstance(obj, h5py.Dataset)
+    }
+    return t, t_units, signals
+
+
+def _groups(objects: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
+    """Every group's datasets (numbers)."""
+    groups: dict[str, dict[str, np.ndarray]] = {}
     for name, obj in objects.items():
-        if isinstance(obj, h5py.Dataset):
-            signals[name] = _read_signal(obj, name, T)
-        else:
+        if isinstance(obj, h5py.Group):
             groups[name] = {}
             for d, ds in obj.items():
                 if not isinstance(ds, h5py.Dataset):
                     raise BadTrace(f"{name}/{d} must be a dataset, is a group")
                 groups[name][d] = _numeric(ds, f"{name}/{d}")
-    return Trace(
-        experiment=experiment,
-        case=root["case"],
-        config=config,
-        seed=int(root["seed"]),
-        t=t,
-        t_units=t_units,
-        u=signals.pop("u"),
-        y=signals.pop("y"),
-        x=signals.pop("x", None),
-        x_hat=signals.pop("x_hat", None),
-        extra=signals,
-        groups=groups,
-        metrics=metrics,
-        config_sha256=sha,
-        empc_version=root["empc_version"],
-        created_utc=root["created_utc"],
-        path=path,
-    )
+    return groups
 
 
 def trace_header_problem(path: Path, experiment: str | None = None) -> str:
