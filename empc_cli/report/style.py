@@ -204,10 +204,11 @@ def lay_out(fig: Figure) -> None:
 def finish(fig: Figure) -> Figure:
     """Apply the layout rules of the module docstring to a drawn figure.
 
-    Titles are wrapped first (that changes the layout; :func:`_wrap_to` draws after each
-    change, so the figure is laid out for its final texts), then legends are checked on that
-    layout; a legend placed by ``loc="best"`` is placed anew at every draw, so the check is
-    repeated after each move until nothing moves.
+    The figure is laid out (:func:`lay_out`), titles are wrapped (that changes the layout;
+    :func:`_wrap_to` lays out again after each change, so the figure is laid out for its
+    final texts), then legends are checked on that layout; a legend placed by
+    ``loc="best"`` is placed anew for every layout, so the check is repeated after each move
+    until nothing moves.
     """
     lay_out(fig)
     renderer = fig.canvas.get_renderer()
@@ -253,8 +254,8 @@ def save(fig: Figure, out_dir: Path, fig_id: str, look: Look = DEFAULT_LOOK) -> 
         fig._suptitle = None
     with rc_context(look):
         finish(fig)
-    # finish's last draw laid the figure out; keep that layout for every file. No layout
-    # engine at all (not "none", whose placeholder engine makes savefig draw the figure once
+    # finish's last layout pass laid the figure out; keep that layout for every file. No
+    # layout engine at all (not "none", whose placeholder engine makes savefig draw the figure once
     # more before printing it): each file is one draw (docs/performance.md, fifth pass).
     # Each file through the guarded writer (core/files.py): drawn into memory, then written
     # atomically, so a killed or failed report never leaves a torn figure (not fsynced: a
