@@ -295,3 +295,49 @@ def test_a_study_resumes_from_its_exported_rows(tmp_path):
     with Engine(workers=0) as engine:
         _, (ran, kept, failed) = rb.run_robustness("pe-mpc", 4, 2, tmp_path, engine, None)
     assert (ran, kept, failed) == (0, 8, 0)
+
+
+def test_a_summary_is_worked_out_once_per_rows_file(tmp_path, monkeypatch):
+    """``empc all`` asks for a study's summary three times (figure, table, ledger labels):
+    the second call is the first's frame, not worked out again (a copy: a caller's edit
+    stays its own), and a rewritten rows file is summarised anew."""
+    _planted_study(tmp_path)
+    claims = rb.experiment_claims
+    calls = []
+    monkeypatch.setattr(rb, "experiment_claims", lambda name: calls.append(name) or claims(name))
+    first = rb.summarise(tmp_path, "pe-mpc")
+    first["sets"] = -1
+    calls.clear()
+    again = rb.summarise(tmp_path, "pe-mpc")
+    assert calls == [] and (again["sets"] == 4).all()
+    rows = rb.rows_path(tmp_path, "pe-mpc")
+    frame = rb._read_rows(rows)
+    frame[frame["set"] != 3].to_csv(rows, index=False)
+    assert (rb.summarise(tmp_path, "pe-mpc")["sets"] == 3).all() and calls
+
+
+def test_the_washout_rule_stops_at_the_deciding_level():
+    """pbr's rule asks whether max(growth) over the biomass levels is above 0; stopping at
+    the first level that decides it gives the same answer on every list, NaN first, NaN
+    later, all negative, one positive at the end, and evaluates no level after it."""
+    from empc_cli.studies.pbr.robustness import _grows_somewhere
+
+    rng = np.random.default_rng(0)
+    nan = float("nan")
+    lists = [[nan, -1.0], [-1.0, nan], [-1.0, nan, 2.0], [-2.0, -1.0], [-1.0, 0.0], [0.0, 1e-300]]
+    for _ in range(300):
+        values = rng.normal(-1.0, 1.0, rng.integers(1, 8)).tolist()
+        values = [nan if rng.random() < 0.15 else v for v in values]
+        lists.append(values)
+    for values in lists:
+        asked: list[int] = []
+
+        def growth(x: int, values: list[float] = values, asked: list[int] = asked) -> float:
+            asked.append(x)
+            return values[x]
+
+        got = _grows_somewhere(growth, list(range(len(values))))
+        assert got == (not max(values) <= 0.0), values
+        assert asked == list(range(len(asked))) and (not got or len(asked) <= len(values))
+        if got and not math.isnan(values[0]):
+            assert values[asked[-1]] > 0.0  # stopped at the first level above 0

@@ -157,7 +157,7 @@ def _wrap_to(text: Text, width_px: float, renderer, fig: Figure) -> None:
     while text.get_window_extent(renderer).width > width_px and chars > 20:
         chars = int(chars * 0.9)
         text.set_text("\n".join(textwrap.fill(line, chars) for line in lines))
-        fig.draw_without_rendering()
+        lay_out(fig)
 
 
 def line_points_covered(legend: Legend, line: Line2D) -> float:
@@ -186,15 +186,31 @@ def legend_covers_data(ax: Axes) -> bool:
     return any(line_points_covered(legend, line) > LEGEND_MAX_SHARE for line in ax.lines)
 
 
+def lay_out(fig: Figure) -> None:
+    """Lay the figure out for its current texts: its layout engine's pass, the one a draw
+    starts with, without the draw (a draw's artists would be drawn into a renderer that
+    keeps nothing; the files are each drawn once more anyway). A figure without an engine
+    is drawn (its texts' and legends' places are fixed by a draw)."""
+    engine = fig.get_layout_engine()
+    if engine is None or not fig.axes:
+        fig.draw_without_rendering()
+        return
+    try:
+        engine.execute(fig)
+    except ValueError:  # as Figure.draw: a layout that cannot be made leaves the last one
+        pass
+
+
 def finish(fig: Figure) -> Figure:
     """Apply the layout rules of the module docstring to a drawn figure.
 
-    Titles are wrapped first (that changes the layout; :func:`_wrap_to` draws after each
-    change, so the figure is laid out for its final texts), then legends are checked on that
-    layout; a legend placed by ``loc="best"`` is placed anew at every draw, so the check is
-    repeated after each move until nothing moves.
+    The figure is laid out (:func:`lay_out`), titles are wrapped (that changes the layout;
+    :func:`_wrap_to` lays out again after each change, so the figure is laid out for its
+    final texts), then legends are checked on that layout; a legend placed by
+    ``loc="best"`` is placed anew for every layout, so the check is repeated after each move
+    until nothing moves.
     """
-    fig.draw_without_rendering()
+    lay_out(fig)
     renderer = fig.canvas.get_renderer()
     if fig._suptitle is not None:
         _wrap_to(fig._suptitle, 0.98 * fig.bbox.width, renderer, fig)
@@ -203,8 +219,8 @@ def finish(fig: Figure) -> Figure:
             if t.get_text():
                 _wrap_to(t, ax.bbox.width, renderer, fig)
     for attempt in range(3):
-        if attempt:  # the layout after a move (the first check sees the last draw above)
-            fig.draw_without_rendering()
+        if attempt:  # the layout after a move (the first check sees the last layout above)
+            lay_out(fig)
         covering = [ax for ax in fig.axes if legend_covers_data(ax)]
         if not covering:
             break
@@ -238,8 +254,8 @@ def save(fig: Figure, out_dir: Path, fig_id: str, look: Look = DEFAULT_LOOK) -> 
         fig._suptitle = None
     with rc_context(look):
         finish(fig)
-    # finish's last draw laid the figure out; keep that layout for every file. No layout
-    # engine at all (not "none", whose placeholder engine makes savefig draw the figure once
+    # finish's last layout pass laid the figure out; keep that layout for every file. No
+    # layout engine at all (not "none", whose placeholder engine makes savefig draw the figure once
     # more before printing it): each file is one draw (docs/performance.md, fifth pass).
     # Each file through the guarded writer (core/files.py): drawn into memory, then written
     # atomically, so a killed or failed report never leaves a torn figure (not fsynced: a
