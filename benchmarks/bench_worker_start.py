@@ -2,10 +2,12 @@
 python benchmarks/bench_worker_start.py [--old DIR] [--rounds N] [--study auv]
 
 Each round, in a fresh process per (tree, method): a new Engine of 2 workers starts, its
-workers import the study (the engine's preload and worker plugin) and run one empty task
-each; printed: seconds until then, and to close. Methods: ``spawn`` (distributed's default)
-and ``forkserver`` (the engine's WORKER_START_METHOD since issue 30); ``--old DIR`` adds that
-tree (first on PYTHONPATH) with its own engine, interleaved with the current one.
+workers import the study and run one empty task each; printed: seconds until then, and to
+close. The current tree's local cluster runs in processes of its own (method ``launcher``,
+empc_cli/core/local_cluster.py); a tree with the engine's WORKER_START_METHOD (a LocalCluster
+on the client's event loop, as the issue-30 first round) also runs with ``spawn`` and
+``forkserver``; ``--old DIR`` adds that tree (first on PYTHONPATH) with its own engine,
+interleaved with the current one.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ PROBE = """
 import sys, time
 start = time.perf_counter()
 from empc_cli.core import engine
-if hasattr(engine, "WORKER_START_METHOD") and sys.argv[1] != "default":
+if hasattr(engine, "WORKER_START_METHOD") and sys.argv[1] in ("spawn", "forkserver"):
     engine.WORKER_START_METHOD = sys.argv[1]
 from empc_cli.core.runner import experiment
 experiment(sys.argv[2])
@@ -41,7 +43,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--study", default="auv")
     opts = parser.parse_args()
-    runs = [("new", HERE, "spawn"), ("new", HERE, "forkserver")]
+    runs = [("new", HERE, "launcher")]
     if opts.old:
         runs.insert(0, ("old", opts.old.resolve(), "default"))
     times: dict[tuple[str, str], list[tuple[float, float]]] = {(t, m): [] for t, _, m in runs}

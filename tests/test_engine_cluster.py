@@ -163,9 +163,11 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
     table = tmp_path / "t.h5"
     args = ["sweep", "auv", "--grid", "controller=C7", "--grid", "offset=10:160:10"]
     args += ["--seeds", "12", "--metrics-only", "--out", str(table), "--workers", "2"]
+    marker = f"EMPC_TEST_CTRL_C={os.getpid()}-{time.time_ns()}"  # in every process it starts
+    env = {**os.environ, "PYTHONPATH": str(ROOT), marker.split("=")[0]: marker.split("=")[1]}
     proc = subprocess.Popen(
         [sys.executable, "-m", "empc_cli", *args],
-        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+        cwd=ROOT, env=env, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, start_new_session=True,
     )  # fmt: skip
     assert proc.stderr is not None
@@ -178,6 +180,24 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "empc: interrupted"
     assert time.monotonic() - started < 20  # not the rest of the sweep
+    deadline = time.monotonic() + 10
+    while (left := _processes_with(marker)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert left == [], "the cluster's processes outlived the command"
+
+
+def _processes_with(variable: str) -> list[int]:
+    """The processes whose environment holds ``variable`` (NAME=VALUE), by /proc (Linux)."""
+    if not Path("/proc/self/environ").exists():
+        return []
+    pids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and variable.encode() in (entry / "environ").read_bytes():
+                pids.append(int(entry.name))
+        except OSError:  # ended meanwhile, or not ours
+            pass
+    return pids
 
 
 def pid_after_a_pause(i: int, client_pid: int) -> tuple[int, int]:
@@ -190,6 +210,9 @@ def pid_after_a_pause(i: int, client_pid: int) -> tuple[int, int]:
 def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_the_rest():
     """Overlap: the first (dearest) tasks run in this process until the workers are up and
     warm, the rest on the workers; each task delivered once, in queue order here."""
+    import multiprocessing.forkserver
+
+    preload = list(multiprocessing.forkserver._forkserver._preload_modules)
     here, got = os.getpid(), {}
     tasks = [
         Task(pid_after_a_pause, (i, here), lambda f: got.setdefault(*f.result()), 1.0 - i / 1e3)
@@ -202,3 +225,6 @@ def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_t
     ran_here = [i for i, pid in got.items() if pid == here]
     assert ran_here and ran_here == list(range(len(ran_here)))  # the front of the queue
     assert set(got.values()) - {here} <= workers and len(ran_here) < 400  # then the workers
+    assert here not in workers  # the cluster runs in processes of its own
+    # a library: this process's forkserver preload list is the caller's
+    assert multiprocessing.forkserver._forkserver._preload_modules == preload

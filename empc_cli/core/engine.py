@@ -16,20 +16,20 @@ so that Dask's per-task overhead is a small part of it; each run's result is del
 its own as its batch completes (a run that raises fails its own row, a killed worker its
 own batch). Workers import the studies when they start (a worker plugin), not in their
 first task. With the default workers a measured cost model chooses between this process and
-a local cluster (:meth:`Engine.on_workers`). A local cluster starts in a thread of its own
-while this process runs the first tasks of the queue; its workers are forked warm from a
-forkserver, and killed once every result is in (:func:`dask_client`).
+a local cluster (:meth:`Engine.on_workers`). A local cluster runs in processes of its own
+(:mod:`empc_cli.core.local_cluster`: its workers forked warm, no part of it on this
+process's event loop) and starts while this process runs the first tasks of the queue; it is
+killed once every result is in (:func:`dask_client`).
 """
 
 from __future__ import annotations
 
 import concurrent.futures
-import logging
 import math
 import os
 import signal
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import ExitStack, contextmanager
 from functools import partial
 from pathlib import Path
@@ -76,56 +76,18 @@ def _scheduler_answers(address: str) -> None:
 
 
 @contextmanager
-def _workers_ignore_sigint() -> Iterator[None]:
-    """SIGINT blocked while the local cluster starts its processes, which inherit the mask
-    (and so never see a Ctrl-C): Ctrl-C at the terminal reaches the whole process group, and
-    only this process must handle it (one line, the cluster closed), where each worker printed
-    a traceback. Unblocked at once here: a Ctrl-C during the start is delivered then, not
-    lost."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
-
-# How a local cluster starts its worker processes (distributed's default is "spawn": each
-# worker a fresh interpreter that imports numpy, distributed and the studies itself).
-# "forkserver": one single-threaded server process, started once per client process, imports
-# them (its preload) and forks each worker from itself, warm. "fork" would copy this
-# threaded client process, which is unsafe.
-WORKER_START_METHOD = "forkserver"
-PRELOAD = ("numpy", "scipy.linalg", "distributed", "empc_cli.core.runner", "empc_cli.core.trace")
-
-
-def _forkserver_preload(modules: Sequence[str]) -> None:
-    """The modules the forkserver imports once, before it forks any worker. Set here, not by
-    distributed (which would import each of its optional packages into this process first to
-    build its own list); takes effect only when the server starts (once per process)."""
-    import multiprocessing
-
-    import distributed.utils
-
-    multiprocessing.get_context("forkserver").set_forkserver_preload(list(modules))
-    distributed.utils._forkserver_preload_set = True
-
-
-@contextmanager
 def dask_client(
-    workers: int | None, scheduler: str | None, preload: Sequence[str] = ()
+    workers: int | None, scheduler: str | None, names: Sequence[str] = ()
 ) -> Iterator[Client]:
     """A client of the cluster at ``scheduler``, else of a new local cluster of processes.
 
-    The local cluster has ``workers`` single-threaded worker processes (default: one per
-    core), started by :data:`WORKER_START_METHOD` (``preload``: modules the worker processes
-    import before they start, besides :data:`PRELOAD`), and gives up on a task whose worker
-    died instead of retrying it elsewhere.
+    The local cluster (:mod:`empc_cli.core.local_cluster`) runs in processes of its own:
+    ``workers`` single-threaded worker processes (default: one per core), forked warm with
+    the studies ``names`` imported, and a scheduler that gives up on a task whose worker
+    died instead of retrying it elsewhere. It is killed when the client closes (every result
+    is in and the traces are synced, or an exception such as Ctrl-C ends the command).
     """
-    import dask
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler is not None:
         _scheduler_answers(scheduler)
@@ -136,48 +98,52 @@ def dask_client(
         with client:
             yield client
         return
-    if WORKER_START_METHOD == "forkserver":
-        _forkserver_preload([*PRELOAD, *preload])
-    settings = {
-        "distributed.scheduler.allowed-failures": 0,
-        "distributed.worker.multiprocessing-method": WORKER_START_METHOD,
-        # not distributed's 64 kB (memory back to the system at once): our runs allocate and
-        # free small arrays all the time; measured (sweep96, under load): the runs' summed
-        # wall_s on 1 worker 25.0-25.4 s with it, 17.7 s without; in-process 18.2 s, 20.9 s
-        # with MALLOC_TRIM_THRESHOLD_=65536 set
-        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-    }
-    with dask.config.set(settings), _workers_ignore_sigint():
-        cluster = LocalCluster(
-            n_workers=workers or os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",  # any free port: never collides with another cluster
-            silence_logs=logging.ERROR,
-        )
-        with cluster:
-            client = Client(cluster)  # not its context: that may be entered in another thread
-            try:
-                yield client
-                _stop_workers(cluster)  # every result is in: close in ~0.1 s, not 1-3 s
-            finally:
-                client.close()
+    count = workers or os.cpu_count() or 1
+    with _launched(count, names) as address:
+        client = Client(address, timeout=f"{LOCAL_CLUSTER_TIMEOUT_S:g}s")
+        try:
+            client.wait_for_workers(count, timeout=LOCAL_CLUSTER_TIMEOUT_S)
+            yield client
+        finally:
+            client.close()
 
 
-def _stop_workers(cluster: Any) -> None:
-    """Kill the local cluster's worker processes (their nannies told not to restart them):
-    called once every result is in and the traces are synced, when the workers hold nothing,
-    so the cluster then closes at once instead of through each worker's graceful shutdown
-    (2.3-3.1 s measured for 2 warm workers under load). A command that ends by an exception
-    (Ctrl-C) closes the cluster the graceful way."""
-    for nanny in list(cluster.workers.values()):
-        nanny.auto_restart = False
-        pid = getattr(getattr(nanny.process, "process", None), "pid", None)
-        if pid:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+LOCAL_CLUSTER_TIMEOUT_S = 60.0  # for a local cluster's scheduler and workers to come up
+
+
+@contextmanager
+def _launched(workers: int, names: Sequence[str]) -> Iterator[str]:
+    """The launcher of a local cluster (:mod:`empc_cli.core.local_cluster`) started, its
+    scheduler's address; its whole session killed on exit."""
+    import json
+    import subprocess
+    import sys
+
+    from empc_cli.core.local_cluster import LAUNCHER, THREAD_VARIABLES
+
+    env = {**os.environ, **{name: "1" for name in THREAD_VARIABLES}}
+    command = [sys.executable, "-c", LAUNCHER, json.dumps(sys.path), str(workers), *names]
+    proc = subprocess.Popen(
+        command,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        env=env,
+        start_new_session=True,  # a Ctrl-C at the terminal is this process's alone
+    )
+    assert proc.stdout is not None and proc.stdin is not None
+    try:
+        address = proc.stdout.readline().decode().strip()
+        if not address:
+            raise EmpcError(f"the local Dask cluster did not start (exit code {proc.wait()})")
+        yield address
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # nothing of theirs is kept: no graceful close
+        except ProcessLookupError:
+            pass
+        proc.wait()
+        proc.stdin.close()
+        proc.stdout.close()
 
 
 class Task(NamedTuple):
@@ -193,7 +159,7 @@ class Task(NamedTuple):
 def run_tasks(
     client: Client,
     fn: Callable[..., Any] | None,
-    args: Sequence[tuple[Any, ...]],
+    args: Iterable[tuple[Any, ...]],
     done: Callable[[int, Future], None],
     batch: int | None = None,
 ) -> None:
@@ -284,6 +250,7 @@ def run_cost(job: Job) -> float:
 # rerun of these scripts replaces these figures. A wrong value costs time, never a result:
 # both ways make the same rows.
 BATCH_S = 1.0
+MIN_BATCH_S = 0.2  # the shortest batch at a stream's end: TASK_OVERHEAD_S is 10 % of it
 SCHEDULER_SHARE = 0.1
 CLUSTER_START_S = 2.9
 OVERLAP_SHARE = 0.42
@@ -448,29 +415,24 @@ class Engine:
 
     def start(self, names: Sequence[str] = ()) -> Client:
         """The cluster's client, started now unless it is up; a new local cluster's worker
-        processes import the modules of the studies ``names`` before they start."""
+        processes import the studies ``names`` before they start."""
         if self._client is None and self._starting is not None:
             starting, self._starting = self._starting, None
             self._client = starting.result()
         if self._client is None:
-            preload = study_modules(names)
-            client = dask_client(self.workers, self.scheduler, preload)
+            client = dask_client(self.workers, self.scheduler, names)
             self._client = self._stack.enter_context(client)
         return self._client
 
     def _start_in_background(self, names: Sequence[str]) -> concurrent.futures.Future:
         """The local cluster started (its workers warm with ``names``) by a thread of its own
-        while this one goes on; the future's result is the client."""
+        while this one goes on; the future's result is the client, once its workers are up."""
         if self._starting is None:
             starting: concurrent.futures.Future = concurrent.futures.Future()
-            preload = study_modules(names)
 
             def start() -> None:
-                # as _workers_ignore_sigint in the main thread: a Ctrl-C is this process's
-                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
                 try:
-                    client = dask_client(self.workers, self.scheduler, preload)
-                    up = self._stack.enter_context(client)
+                    up = self._stack.enter_context(dask_client(self.workers, None, names))
                     self._warm_on(up, names)
                 except BaseException as exc:  # noqa: BLE001 - raised where it is waited for
                     starting.set_exception(exc)
@@ -565,40 +527,171 @@ class Engine:
     def _run(self, tasks: Sequence[Task]) -> None:
         order = sorted(range(len(tasks)), key=lambda i: -tasks[i].cost)  # stable for ties
         work = sum(t.cost if t.cost > 0 else UNKNOWN_TASK_S for t in tasks)
-        queue = [tasks[i] for i in order]
+        queue = _Queue([tasks[i] for i in order])
         if not self.on_workers(len(tasks), work):
-            for task in queue:
+            while (task := queue.take()) is not None:
                 _run_here(task)
             return
         names = sorted({t.experiment for t in tasks if t.experiment})
         if self._client is None and self.scheduler is None:
-            # overlap: this process runs tasks from the front of the queue while the local
-            # cluster starts, and hands the rest to the workers once they are up and warm
+            # overlap: a local cluster starts (in processes of its own) while this process
+            # runs tasks from the front of the queue, one at a time, until the workers are
+            # up; from then on a thread hands the rest to the workers, in batches, and this
+            # process takes no new task (2 workers on 2 cores: a third busy process slows
+            # them as much as it adds)
             starting = self._start_in_background(names)
-            here = 0
-            while here < len(queue) and not starting.done():
-                _run_here(queue[here])
-                here += 1
-            queue = queue[here:]
-            if not queue:
+        else:
+            self.start(names)
+            self.warm(names)
+            starting = None
+        stream = _Stream(queue, starting or _done_future(self.client))
+        try:
+            while starting is not None and not starting.done():
+                task = queue.take()
+                if task is None:
+                    break
+                _run_here(task)
+                stream.deliver(block=False)
+            if stream.idle():
                 return  # all done here; the cluster (still starting) serves the next stream
+            stream.deliver(block=True)
+        finally:
+            stream.stop.set()
         self.start(names)
-        self.warm(names)
-        threads = sum(self.client.nthreads().values())
-        groups = batches(queue, batch_seconds(threads))
-        calls = [(run_batch, [(t.fn, t.args) for t in group]) for group in groups]
+
+
+class _Queue:
+    """The tasks of a stream, dearest first, taken from the front by this process (one at a
+    time) and by the thread that feeds the workers (a batch at a time), under a lock."""
+
+    def __init__(self, tasks: list[Task]) -> None:
+        self.tasks, self.next, self.lock = tasks, 0, threading.Lock()
+        self.left = sum(t.cost for t in tasks if t.cost > 0)  # expected seconds not taken
+        self.batches = 0  # taken by the feeding thread
+
+    def take(self) -> Task | None:
+        with self.lock:
+            if self.next >= len(self.tasks):
+                return None
+            task = self.tasks[self.next]
+            self.next += 1
+            self.left -= max(task.cost, 0.0)
+            return task
+
+    def take_batch(self, seconds: float, workers: int) -> list[Task]:
+        """The next tasks of at least ``seconds`` expected work together (fewer once the
+        work left is short: the last batches end together on every worker, as
+        :func:`tail_batch_seconds`); a task without a cost alone."""
+        with self.lock:
+            size = tail_batch_seconds(seconds, self.left, workers)
+            group: list[Task] = []
+            total = 0.0
+            while self.next < len(self.tasks):
+                task = self.tasks[self.next]
+                if task.cost <= 0 and group:
+                    break
+                group.append(task)
+                self.next += 1
+                self.left -= max(task.cost, 0.0)
+                total += max(task.cost, 0.0)
+                if task.cost <= 0 or total >= size:
+                    break
+            if group:
+                self.batches += 1
+            return group
+
+
+class _Stream:
+    """A thread that feeds ``queue``'s tasks to the cluster (once ``starting`` gives its
+    client) in batches, one per worker thread in flight, and hands each batch's results to
+    the thread that calls :meth:`deliver`, which calls each task's ``done``."""
+
+    def __init__(self, queue: _Queue, starting: concurrent.futures.Future) -> None:
+        import queue as queues
+
+        self.queue, self.starting = queue, starting
+        self.results: queues.Queue = queues.Queue()
+        self.stop = threading.Event()
+        self.ended = False
+        self.thread = threading.Thread(target=self._feed, name="empc-stream", daemon=True)
+        self.thread.start()
+
+    def idle(self) -> bool:
+        """Every task taken by this process and none by the feeding thread: nothing to wait
+        for (the feeding thread stops)."""
+        with self.queue.lock:
+            if self.queue.next >= len(self.queue.tasks) and self.queue.batches == 0:
+                self.stop.set()
+                return True
+        return False
+
+    def deliver(self, block: bool) -> None:
+        """Each task's ``done`` with its result, for the batches in so far; ``block``: until
+        the stream ends (an error of the feeding thread raised here)."""
+        import queue as queues
+
+        while not self.ended:
+            try:
+                item = self.results.get(block=block)
+            except queues.Empty:
+                return
+            if item is None:
+                self.ended = True
+            elif isinstance(item, BaseException):
+                self.ended = True
+                raise item
+            else:
+                group, results = item
+                for task, (ok, value) in zip(group, results, strict=True):
+                    task.done(_settled(ok, value))
+
+    def _feed(self) -> None:
+        try:
+            client = self.starting.result()
+            if not self.stop.is_set():
+                self._stream(client)
+        except BaseException as exc:  # noqa: BLE001 - raised in the delivering thread
+            self.results.put(exc)
+        finally:
+            self.results.put(None)
+
+    def _stream(self, client: Client) -> None:
+        threads = max(1, sum(client.nthreads().values()))
+        seconds = batch_seconds(threads)
+        groups: dict[int, list[Task]] = {}
+
+        def calls() -> Iterator[tuple[Any, ...]]:
+            while not self.stop.is_set():
+                group = self.queue.take_batch(seconds, threads)
+                if not group:
+                    return
+                groups[len(groups)] = group
+                yield (run_batch, [(t.fn, t.args) for t in group])
 
         def done(j: int, future: Future) -> None:
+            group = groups[j]
             try:
                 results = future.result()
             except Exception as exc:  # the batch was lost (its worker died): each run fails
-                results = [(False, exc)] * len(groups[j])
-            for task, (ok, value) in zip(groups[j], results, strict=True):
-                task.done(_settled(ok, value))
+                results = [(False, exc)] * len(group)
+            self.results.put((group, results))
 
         # one batch per worker thread in flight: a worker holds only the batch it runs, so
         # one that dies loses that batch alone (Dask fails every task a dead worker held)
-        run_tasks(self.client, None, calls, done, batch=max(1, threads))
+        run_tasks(client, None, calls(), done, batch=threads)
+
+
+def _done_future(value: Any) -> concurrent.futures.Future:
+    future: concurrent.futures.Future = concurrent.futures.Future()
+    future.set_result(value)
+    return future
+
+
+def tail_batch_seconds(seconds: float, left: float, workers: int) -> float:
+    """The expected seconds of the next batch: ``seconds``, or less once the work ``left``
+    is under ``2 x workers`` such batches (a batch of a quarter of the work left per worker,
+    at least :data:`MIN_BATCH_S`), so the workers' last batches end close together."""
+    return max(MIN_BATCH_S, min(seconds, left / (2 * max(1, workers))))
 
 
 def _run_here(task: Task) -> None:
