@@ -30,6 +30,7 @@ if hasattr(engine, "WORKER_START_METHOD") and sys.argv[1] in ("spawn", "forkserv
 from empc_cli.core.runner import experiment
 experiment(sys.argv[2])
 with engine.Engine(workers=2) as e:
+    e.start([sys.argv[2]]) if hasattr(e, "_start_in_background") else e.client  # no overlap
     e.run([engine.Task(int, (i,), lambda f: f.result(), 0.6, sys.argv[2]) for i in range(2)])
     up = time.perf_counter() - start
     t = time.perf_counter()
