@@ -96,51 +96,70 @@ def test_separately_started_scheduler_and_two_workers_give_the_in_process_rows(
     assert len(ran) == 2 and all(count >= 1 for count in ran.values())  # both workers ran
 
 
+ROWS_SEEN = "EMPC_TEST_ROWS_SEEN"  # a folder where each row says when it starts and ends
+
+
 def slow_row(name: str, point: dict, config: dict) -> dict:
-    """A sweep row without a run: a fixed sleep, so a worker is mid-batch when killed."""
+    """A sweep row without a run: a fixed sleep, between a start and an end marker file (the
+    process that runs it, by pid), so the test sees which worker is mid-batch."""
     from empc_cli.core.config import config_sha256
 
+    seen = Path(os.environ[ROWS_SEEN])
+    (seen / f"{point['run.seed']}.start").write_text(str(os.getpid()))
     time.sleep(0.15)
+    (seen / f"{point['run.seed']}.end").write_text(str(os.getpid()))
     return {**point, "config_sha256": config_sha256(config), "status": "ok", "error": ""}
 
 
 ROW_COST_S = 0.25  # expected seconds given to each row: four rows per 1 s batch
 
 
-class KillOnRow:
-    """A progress bar that kills a busy worker's process (SIGKILL) when ``at`` rows are
-    done (the worker that has just delivered them waits for its next batch)."""
+def running_row_pid(seen: Path, timeout_s: float = 60.0) -> int:
+    """The process of a row that has started and not ended (a worker mid-batch), waited for
+    by its marker files."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for start in sorted(seen.glob("*.start")):
+            if not start.with_suffix(".end").exists() and start.read_text():
+                return int(start.read_text())
+        time.sleep(0.005)
+    raise AssertionError(f"no row running within {timeout_s:g} s")
 
-    def __init__(self, engine: Engine, at: int) -> None:
-        self.engine, self.at, self.done, self.killed = engine, at, 0, None
+
+class KillOnRow:
+    """A progress bar that kills a worker's process (SIGKILL) once ``at`` rows are done,
+    when that worker is seen mid-row (its batch then lost)."""
+
+    def __init__(self, seen: Path, at: int) -> None:
+        self.seen, self.at, self.done, self.killed = seen, at, 0, None
 
     def add_task(self, label: str, total: int) -> int:
         return 0
 
     def advance(self, bar: int, count: int = 1) -> None:
         self.done += count
-        if self.done == self.at and self.killed is None:
-            client = self.engine.client
-            busy = [w for w, keys in client.processing().items() if keys]  # mid-batch
-            address = sorted(busy)[0]
-            os.kill(client.run(os.getpid, workers=[address])[address], signal.SIGKILL)
-            self.killed = address
+        if self.done >= self.at and self.killed is None:
+            self.killed = running_row_pid(self.seen)
+            os.kill(self.killed, signal.SIGKILL)
 
 
-def test_killed_worker_loses_its_own_batch_and_the_next_call_reruns_it(tmp_path):
+def test_killed_worker_loses_its_own_batch_and_the_next_call_reruns_it(tmp_path, monkeypatch):
     points = [{"run.seed": s} for s in range(32)]
-    table = tmp_path / "t.h5"
+    table, seen = tmp_path / "t.h5", tmp_path / "rows"
+    seen.mkdir()
+    monkeypatch.setenv(ROWS_SEEN, str(seen))  # before the cluster starts: its workers see it
     rows_per_batch = len(
         batches([Task(str, (), print, ROW_COST_S)] * 8, batch_seconds(2))[0]
     )  # how the engine cuts this sweep: 4 rows of 0.25 s per task
     with Engine(2) as engine:
-        engine.client.wait_for_workers(2)
-        bar = KillOnRow(engine, at=2 * rows_per_batch)
+        engine.client.wait_for_workers(2)  # up: no row runs in this process
+        workers = set(engine.client.run(os.getpid).values())
+        bar = KillOnRow(seen, at=2 * rows_per_batch)
         ran, kept, failed = run_metrics_sweep(
             "receding", points, table, engine, bar, task=slow_row, flush_every=1,
             cost=lambda name, config: ROW_COST_S,
         )  # fmt: skip
-    assert bar.killed is not None
+    assert bar.killed in workers
     rows = read_table(table)
     assert (ran, kept) == (32, 0) and len(rows) == 32  # every row arrived, ok or failed
     lost = rows[rows["status"] == "failed"]
