@@ -744,7 +744,6 @@ def check(
     share still contains that share is NOT RESOLVED (too few seeds; exit 0). With
     --baseline, exit 1 also when a run's config hash or a metric drifted.
     """
-    from empc_cli.core.engine import run_jobs
     from empc_cli.core.machine import describe as describe_machine
     from empc_cli.core.machine import machine
     from empc_cli.report.ledger import (
@@ -768,9 +767,9 @@ def check(
     jobs = [*flat_jobs(claim_jobs(results, seeds, only)), *extra]
     typer.echo(_plan(jobs, seeds, results, json_out))
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
-        # the claim and baseline runs in one stream (no batch ends on a tail with a worker idle)
-        run_jobs(jobs, engine, bar, "runs")
-        rows = evaluate_claims(results, seeds, engine, bar, only)
+        # the claim and baseline runs in one stream (no batch ends on a tail with a worker
+        # idle), each claim evaluated here as soon as its runs are in (no tail of claims)
+        rows = evaluate_claims(results, seeds, engine, bar, only, extra=extra, label="runs")
         current = current_metrics(results, engine, bar) if reference is not None else None
     counts = _print_claims(rows, _robustness(results), results)
     if json_out:

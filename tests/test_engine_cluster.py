@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from empc_cli.core.engine import Engine, Task, batch_seconds, batches
+from empc_cli.core.engine import Engine, Task, TaskQueue, batch_seconds
 from empc_cli.core.sweep import read_table, run_metrics_sweep
 from tests.helpers import empc
 
@@ -149,8 +149,8 @@ def test_killed_worker_loses_its_own_batch_and_the_next_call_reruns_it(tmp_path,
     seen.mkdir()
     monkeypatch.setenv(ROWS_SEEN, str(seen))  # before the cluster starts: its workers see it
     rows_per_batch = len(
-        batches([Task(str, (), print, ROW_COST_S)] * 8, batch_seconds(2))[0]
-    )  # how the engine cuts this sweep: 4 rows of 0.25 s per task
+        TaskQueue([Task(str, (), print, ROW_COST_S)] * 32).take_batch(batch_seconds(2), 2)
+    )  # how the engine cuts this sweep: 4 rows of 0.25 s per task (fewer at the end)
     with Engine(2) as engine:
         engine.client.wait_for_workers(2)  # up: no row runs in this process
         workers = set(engine.client.run(os.getpid).values())

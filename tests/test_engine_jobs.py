@@ -93,12 +93,33 @@ def test_seeded_case_jobs_are_the_resolved_seed_configs(tmp_path):
 
 
 def test_batches_carry_the_batch_cost_and_unknown_costs_go_alone():
-    from empc_cli.core.engine import Task, batches
+    from empc_cli.core.engine import Task, TaskQueue
 
-    tasks = [Task(str, (i,), print, cost) for i, cost in enumerate((0.6, 0.5, 0.3, 0.0, 0.3, 0.9))]
-    groups = [[t.args[0] for t in g] for g in batches(tasks, 1.0)]
-    assert groups == [[0, 1], [3], [2, 4, 5]]
-    assert [[t.args[0] for t in g] for g in batches(tasks, 0.1)] == [[0], [1], [2], [3], [4], [5]]
+    def cut(costs, seconds, workers=1):
+        queue = TaskQueue([Task(str, (i,), print, c) for i, c in enumerate(costs)])
+        out = []
+        while group := queue.take_batch(seconds, workers):
+            out.append([t.args[0] for t in group])
+        return out
+
+    costs = (0.6, 0.5, 0.3, 0.0, 0.3, 0.9, 2.0, 2.0)
+    assert cut(costs, 1.0) == [[0, 1], [2], [3], [4, 5], [6], [7]]  # a costless task alone
+    assert cut(costs, 0.1) == [[i] for i in range(8)]
+
+
+def test_batches_shrink_as_the_work_left_runs_short():
+    """The last batches carry a quarter of the work left per worker (at least MIN_BATCH_S),
+    so both workers end close together; each task once, in order."""
+    from empc_cli.core.engine import MIN_BATCH_S, Task, TaskQueue
+
+    queue = TaskQueue([Task(str, (i,), print, 0.05) for i in range(80)])  # 4 s of work
+    sizes, order = [], []
+    while group := queue.take_batch(1.0, 2):
+        sizes.append(sum(t.cost for t in group))
+        order += [t.args[0] for t in group]
+    assert order == list(range(80))
+    assert sizes[0] >= 1.0 - 1e-9 and sizes == sorted(sizes, reverse=True)
+    assert MIN_BATCH_S - 0.05 < sizes[-2] < 0.5  # short ones at the end, not 1 s
 
 
 def test_a_failing_call_fails_its_own_result_only():

@@ -150,3 +150,35 @@ def test_claims_read_the_metrics_their_run_recorded(tmp_path, short_unobservable
     zero = trivial_estimate(("ukf",))({"ukf": lazy})["ukf"]
     computed = run_metrics(zero, unobservable_metrics)
     assert computed == unobservable_metrics(zero) != recorded
+
+
+def test_each_claim_is_evaluated_as_soon_as_its_runs_are_in(tmp_path, monkeypatch):
+    """evaluate_claims: a claim is evaluated once its own runs are in, while the engine has
+    the other claims' runs still to do (no serial tail of claims after every run), and gives
+    what it gives with every trace already there."""
+    from empc_cli.core import runner
+    from empc_cli.core.engine import Engine
+    from empc_cli.report import ledger
+    from empc_cli.studies.unobservable.claims import CLAIMS
+
+    chosen = [c for c in CLAIMS if c.id in ("unobs-ekf-control-zero", "unobs-pf-regulates")]
+    monkeypatch.setattr(runner, "claims", lambda experiments=None: chosen)
+    traces_then: dict[str, int] = {}
+    evaluate = ledger.evaluate
+
+    def recording(claim, per_seed):
+        traces_then[claim.id] = len(list(tmp_path.rglob("*.h5")))
+        return evaluate(claim, per_seed)
+
+    monkeypatch.setattr(ledger, "evaluate", recording)
+    with Engine(0) as engine:  # dearest first: the PF runs, then the EKF runs
+        rows = ledger.evaluate_claims(tmp_path, 2, engine, None)
+        assert traces_then == {"unobs-pf-regulates": 2, "unobs-ekf-control-zero": 4}
+        again = ledger.evaluate_claims(tmp_path, 2, engine, None)  # every trace kept
+    assert [r.claim.id for r in rows] == [c.id for c in chosen]  # in the claims' order
+    for row, kept in zip(rows, again, strict=True):
+        assert (row.passed, row.fraction, repr(row.values)) == (
+            kept.passed,
+            kept.fraction,
+            repr(kept.values),
+        )

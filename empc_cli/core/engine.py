@@ -265,26 +265,6 @@ def batch_seconds(workers: int) -> float:
     return max(BATCH_S, workers * SCHEDULER_TASK_S / SCHEDULER_SHARE)
 
 
-def batches(tasks: Sequence[Task], seconds: float = BATCH_S) -> list[list[Task]]:
-    """``tasks`` (in their order) cut into consecutive batches of at least ``seconds`` of
-    expected work each (the last one may be less); a task without a cost is a batch alone."""
-    out: list[list[Task]] = []
-    current: list[Task] = []
-    total = 0.0
-    for task in tasks:
-        if task.cost <= 0:
-            out.append([task])
-            continue
-        current.append(task)
-        total += task.cost
-        if total >= seconds:
-            out.append(current)
-            current, total = [], 0.0
-    if current:
-        out.append(current)
-    return out
-
-
 def run_batch(calls: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]]) -> list[Any]:
     """On a worker: ``fn(*args)`` for each call, one after another; per call ``(True,
     result)`` or ``(False, exception)``, so one failing run fails its own row only."""
@@ -527,7 +507,7 @@ class Engine:
     def _run(self, tasks: Sequence[Task]) -> None:
         order = sorted(range(len(tasks)), key=lambda i: -tasks[i].cost)  # stable for ties
         work = sum(t.cost if t.cost > 0 else UNKNOWN_TASK_S for t in tasks)
-        queue = _Queue([tasks[i] for i in order])
+        queue = TaskQueue([tasks[i] for i in order])
         if not self.on_workers(len(tasks), work):
             while (task := queue.take()) is not None:
                 _run_here(task)
@@ -560,7 +540,7 @@ class Engine:
         self.start(names)
 
 
-class _Queue:
+class TaskQueue:
     """The tasks of a stream, dearest first, taken from the front by this process (one at a
     time) and by the thread that feeds the workers (a batch at a time), under a lock."""
 
@@ -606,7 +586,7 @@ class _Stream:
     client) in batches, one per worker thread in flight, and hands each batch's results to
     the thread that calls :meth:`deliver`, which calls each task's ``done``."""
 
-    def __init__(self, queue: _Queue, starting: concurrent.futures.Future) -> None:
+    def __init__(self, queue: TaskQueue, starting: concurrent.futures.Future) -> None:
         import queue as queues
 
         self.queue, self.starting = queue, starting
@@ -728,13 +708,15 @@ def job_tasks(
     progress: Progress | None,
     label: str,
     force: bool = False,
+    arrived: Callable[[list[Path]], None] | None = None,
 ) -> tuple[dict[Path, Outcome], list[Task]]:
     """The tasks of the jobs whose trace is missing or stale, and the outcome per trace path
     (kept traces now, the others filled in as their tasks complete). Jobs with the same path
     run once; so do jobs with the same experiment and config under different paths (a
     figure run and the claims' seed run with the spec's own seed: 26 of the 1,343 traces of
     `empc all`): the trace is the same, so it is copied to the other paths (or copied at once
-    from a current one). One progress bar (``label``) counts completed runs."""
+    from a current one). One progress bar (``label``) counts completed runs;
+    ``arrived(paths)`` is told the trace paths of each completed task once they are written."""
     from empc_cli.core.trace import stored_config_sha256
 
     unique = {job.path: job for job in jobs}
@@ -768,6 +750,8 @@ def job_tasks(
             outcomes[job.path] = Outcome(job.path, False, 0.0)
         if progress is not None and bar is not None:
             progress.advance(bar, len(group))
+        if arrived is not None:
+            arrived([job.path for job in group])
 
     tasks = [
         Task(

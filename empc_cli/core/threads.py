@@ -5,8 +5,8 @@ machine (scipy's L-BFGS-B of the section 5.4 NMPC: 51 ms per iteration with 2 th
 with 1; docs/performance.md). The limit is set at run time with threadpoolctl around empc's
 own work (an :class:`~empc_cli.core.engine.Engine`, an API run), never through environment
 variables at import: a caller's process keeps its thread settings. The ``empc`` command's
-own process sets the variables before numpy loads (``empc_cli/__main__.py``), and Dask's
-local workers start with one thread each (distributed's ``pre-spawn-environ``).
+own process sets the variables before numpy loads (``empc_cli/__main__.py``), and the local
+Dask cluster's processes start with them set (``core/local_cluster.py``).
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -91,14 +92,19 @@ def evaluate_claims(
     engine: Engine,
     progress: Progress | None,
     experiments: list[str] | None = None,
+    extra: Sequence[Job] = (),
+    label: str = "claim runs",
 ) -> list[ClaimResult]:
     """Every registered claim (of ``experiments`` only, when given) on the traces under
-    ``results``; missing runs run on ``engine``."""
+    ``results``; missing runs run on ``engine`` (with the ``extra`` jobs, in one stream, one
+    progress bar ``label``). Each claim is evaluated as soon as its last trace is in, in
+    this process while the engine runs the others (no serial tail of claims after the
+    runs); the claims whose traces were all kept, with the first arrival (or at once)."""
     from empc_cli.core import runner
+    from empc_cli.core.engine import job_tasks
 
     CLAIMS = runner.claims(experiments)
     per_claim = claim_jobs(results, seeds, experiments)
-    run_jobs(flat_jobs(per_claim), engine, progress, "claim runs")
     cache: dict[Path, Trace] = {}  # each trace is read once, however many claims use it
 
     def load(path: Path) -> Trace:
@@ -106,10 +112,31 @@ def evaluate_claims(
             cache[path] = read_trace(path, lazy=True)  # per-step data read if used
         return cache[path]
 
-    return [
-        evaluate(claim, [{case: load(j.path) for case, j in b.items()} for b in batches])
-        for claim, batches in zip(CLAIMS, per_claim, strict=True)
-    ]
+    rows: list[ClaimResult | None] = [None] * len(CLAIMS)
+    missing: dict[int, set[Path]] = {}  # per claim, its traces not in yet
+
+    def evaluate_now(i: int) -> None:
+        batches = per_claim[i]
+        rows[i] = evaluate(
+            CLAIMS[i], [{case: load(j.path) for case, j in b.items()} for b in batches]
+        )
+
+    def arrived(paths: list[Path]) -> None:
+        for i, left in list(missing.items()):
+            left.difference_update(paths)
+            if not left:
+                del missing[i]
+                evaluate_now(i)
+
+    outcomes, tasks = job_tasks([*flat_jobs(per_claim), *extra], progress, label, arrived=arrived)
+    for i, batches in enumerate(per_claim):
+        missing[i] = {j.path for b in batches for j in b.values()} - set(outcomes)
+    arrived([])  # the claims whose traces are all in
+    engine.run(tasks)
+    if missing:  # a run that failed leaves its claim to fail here, as it did after the runs
+        for i in sorted(missing):
+            evaluate_now(i)
+    return [row for row in rows if row is not None]
 
 
 def _number(value: float) -> float | None:
