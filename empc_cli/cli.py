@@ -764,12 +764,15 @@ def check(
     seeds = QUICK_SEEDS if quick else (50 if seeds is None else seeds)
     reference = read_baseline(baseline_file) if baseline else None
     extra = list(baseline_jobs(results).values()) if reference is not None else []
-    jobs = [*flat_jobs(claim_jobs(results, seeds, only)), *extra]
+    per_claim = claim_jobs(results, seeds, only)
+    jobs = [*flat_jobs(per_claim), *extra]
     typer.echo(_plan(jobs, seeds, results, json_out))
     with _engine(workers, scheduler) as engine, progress_bar(quiet) as bar:
         # the claim and baseline runs in one stream (no batch ends on a tail with a worker
         # idle), each claim evaluated here as soon as its runs are in (no tail of claims)
-        rows = evaluate_claims(results, seeds, engine, bar, only, extra=extra, label="runs")
+        rows = evaluate_claims(
+            results, seeds, engine, bar, only, extra=extra, label="runs", per_claim=per_claim
+        )
         current = current_metrics(results, engine, bar) if reference is not None else None
     counts = _print_claims(rows, _robustness(results), results)
     if json_out:

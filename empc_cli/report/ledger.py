@@ -94,17 +94,20 @@ def evaluate_claims(
     experiments: list[str] | None = None,
     extra: Sequence[Job] = (),
     label: str = "claim runs",
+    per_claim: list[list[dict[str, Job]]] | None = None,
 ) -> list[ClaimResult]:
     """Every registered claim (of ``experiments`` only, when given) on the traces under
     ``results``; missing runs run on ``engine`` (with the ``extra`` jobs, in one stream, one
     progress bar ``label``). Each claim is evaluated as soon as its last trace is in, in
     this process while the engine runs the others (no serial tail of claims after the
-    runs); the claims whose traces were all kept, with the first arrival (or at once)."""
+    runs); the claims whose traces were all kept, with the first arrival (or at once).
+    ``per_claim``: :func:`claim_jobs` of the same arguments, if the caller has it."""
     from empc_cli.core import runner
     from empc_cli.core.engine import job_tasks
 
     CLAIMS = runner.claims(experiments)
-    per_claim = claim_jobs(results, seeds, experiments)
+    if per_claim is None:
+        per_claim = claim_jobs(results, seeds, experiments)
     cache: dict[Path, Trace] = {}  # each trace is read once, however many claims use it
 
     def load(path: Path) -> Trace:
@@ -133,9 +136,8 @@ def evaluate_claims(
         missing[i] = {j.path for b in batches for j in b.values()} - set(outcomes)
     arrived([])  # the claims whose traces are all in
     engine.run(tasks)
-    if missing:  # a run that failed leaves its claim to fail here, as it did after the runs
-        for i in sorted(missing):
-            evaluate_now(i)
+    for i in sorted(missing):  # none expected (a failed run raises in engine.run): never
+        evaluate_now(i)  # a claim left out; a trace that is missing raises here
     return [row for row in rows if row is not None]
 
 
