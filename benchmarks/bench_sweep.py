@@ -6,8 +6,10 @@ Each round runs the command once per engine (``--workers 0``: in this process; `
 1`` and ``--workers 2``: a new LocalCluster) in a fresh process on an empty results folder,
 for the current tree and, with ``--old DIR``, for that source tree first on PYTHONPATH
 (e.g. the before-s9 worktree), interleaved: old, new, old, new ... per engine. Prints the
-median wall time of each (tree, engine), the speed-up of 2 workers over in-process per tree
-(the issue-30 target: >= 1.8x on 2 idle cores) and the old/new ratio per engine.
+median wall time of each (tree, engine) and its CPU time (all its processes: on a shared
+machine CPU / 2 bounds what 2 idle cores could do), the speed-up of 2 workers over
+in-process per tree (the issue-30 target: >= 1.8x on 2 idle cores) and the old/new ratio
+per engine.
 
 Commands (the issue measured the first two with 16 offsets x 2 and x 6 seeds):
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -39,18 +42,23 @@ COMMANDS = {
 }
 
 
-def timed(tree: Path, command: str, workers: int) -> float:
-    """Wall seconds of ``empc COMMAND --workers N`` from ``tree`` on an empty results folder."""
+def timed(tree: Path, command: str, workers: int) -> tuple[float, float]:
+    """Wall seconds of ``empc COMMAND --workers N`` from ``tree`` on an empty results folder,
+    and the CPU seconds of its processes (those it waited for: a local cluster of the current
+    tree is reaped by its launcher; an old tree's workers may be missing)."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as results:
         args = [sys.executable, "-m", "empc_cli", *command.split()]
         args += ["--workers", str(workers), "--results", results, "--quiet"]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         out = subprocess.run(args, env=env, cwd=results, capture_output=True, text=True)
         wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     if out.returncode not in (0, 1):  # check exits 1 on a FAIL: still a full measurement
         raise SystemExit(f"{tree}: {' '.join(args)}\n{out.stderr}")
-    return wall
+    return wall, cpu
 
 
 def main() -> None:
@@ -65,18 +73,25 @@ def main() -> None:
     trees = {"new": HERE, **({"old": opts.old.resolve()} if opts.old else {})}
     order = [t for t in ("old", "new") if t in trees]
     times: dict[tuple[str, int], list[float]] = {(t, w): [] for t in order for w in engines}
+    cpus: dict[tuple[str, int], list[float]] = {(t, w): [] for t in order for w in engines}
     print(f"empc {command}; cores {os.cpu_count()}; {opts.rounds} rounds, order {order}")
     for r in range(opts.rounds):
         for workers in engines:
             for tree in order:
-                wall = timed(trees[tree], command, workers)
+                wall, cpu = timed(trees[tree], command, workers)
                 times[(tree, workers)].append(wall)
-                print(f"round {r + 1} {tree:>3} --workers {workers}: {wall:6.1f} s", flush=True)
-    print(f"\n{'tree':<5}{'engine':<14}{'median s':>9}{'runs s':>20}")
+                cpus[(tree, workers)].append(cpu)
+                print(
+                    f"round {r + 1} {tree:>3} --workers {workers}: {wall:6.1f} s "
+                    f"(CPU {cpu:6.1f} s, load {os.getloadavg()[0]:.1f})",
+                    flush=True,
+                )
+    print(f"\n{'tree':<5}{'engine':<14}{'median s':>9}{'CPU s':>7}{'runs s':>20}")
     for (tree, workers), walls in times.items():
         label = "in-process" if workers == 0 else f"{workers} worker(s)"
         runs = " ".join(f"{w:.1f}" for w in walls)
-        print(f"{tree:<5}{label:<14}{statistics.median(walls):>9.1f}{runs:>20}")
+        cpu = statistics.median(cpus[(tree, workers)])
+        print(f"{tree:<5}{label:<14}{statistics.median(walls):>9.1f}{cpu:>7.1f}{runs:>20}")
     median = {k: statistics.median(v) for k, v in times.items()}
     for tree in order if {0, 2} <= set(engines) else ():
         print(f"{tree}: 2 workers {median[(tree, 0)] / median[(tree, 2)]:.2f}x in-process")

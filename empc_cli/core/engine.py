@@ -109,6 +109,7 @@ def dask_client(
 
 
 LOCAL_CLUSTER_TIMEOUT_S = 60.0  # for a local cluster's scheduler and workers to come up
+LAUNCHER_CLOSE_S = 5.0  # for the launcher to end its workers and itself, else killed
 
 
 @contextmanager
@@ -137,12 +138,16 @@ def _launched(workers: int, names: Sequence[str]) -> Iterator[str]:
             raise EmpcError(f"the local Dask cluster did not start (exit code {proc.wait()})")
         yield address
     finally:
+        proc.stdin.close()  # the launcher kills its workers and exits (no graceful close)
         try:
-            os.killpg(proc.pid, signal.SIGKILL)  # nothing of theirs is kept: no graceful close
-        except ProcessLookupError:
+            proc.wait(timeout=LAUNCHER_CLOSE_S)
+        except subprocess.TimeoutExpired:
+            pass
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # whatever of the session is left
+        except (ProcessLookupError, PermissionError):
             pass
         proc.wait()
-        proc.stdin.close()
         proc.stdout.close()
 
 

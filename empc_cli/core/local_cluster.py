@@ -10,10 +10,10 @@ LocalCluster's scheduler and nannies run there: it came up in ~10 s instead of ~
 client ran tasks; docs/performance.md).
 
 The launcher is the leader of a session of its own: a Ctrl-C at the terminal reaches the
-client alone, which then ends the cluster. Everything ends when the client kills the session
-or closes the launcher's standard input (also when the client dies): the launcher kills its
-workers; a worker whose launcher dies is killed by the kernel (Linux) or leaves when it loses
-the scheduler.
+client alone, which then ends the cluster. Everything ends when the client closes the
+launcher's standard input (also when the client dies): the launcher kills and reaps its
+workers and exits; the client kills the whole session if it does not. A worker whose
+launcher dies is killed by the kernel (Linux) or leaves when it loses the scheduler.
 """
 
 from __future__ import annotations
@@ -71,12 +71,21 @@ def launch(workers: int, names: Sequence[str]) -> None:
     try:
         asyncio.run(_scheduler(pipes))
     finally:
-        for pid in pids:
-            try:
-                os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-            except (ProcessLookupError, ChildProcessError):
-                pass
+        _end(pids)
+
+
+def _end(pids: Sequence[int]) -> None:
+    """The workers killed (they hold nothing the client needs once it closes) and reaped,
+    so that the client's resource usage counts them (benchmarks/bench_sweep.py); then this
+    process ends at once, without the scheduler's graceful close."""
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        except (ProcessLookupError, ChildProcessError):
+            pass
+    sys.stdout.flush()
+    os._exit(0)
 
 
 async def _scheduler(pipes: Sequence[int]) -> None:
