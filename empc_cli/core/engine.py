@@ -234,34 +234,39 @@ def run_cost(job: Job) -> float:
 # next task (TASK_OVERHEAD_S, a round trip: one task per worker thread is in flight) is a
 # small share of a task, and a killed worker loses one batch; on a large cluster a batch
 # also lasts workers x SCHEDULER_TASK_S / SCHEDULER_SHARE, so the scheduler, which handles
-# tasks one at a time, is busy at most that share of the time (100 workers: 7 s batches).
+# tasks one at a time, is busy at most that share of the time (100 workers: 2.1 s batches).
 # With the default workers (no --workers, no --scheduler) a command's runs go to a local
 # cluster only when its start-up plus the work shared by the workers (plus the wait of
 # each batch) is expected to take less than the work in this process; while the cluster
 # starts this process does OVERLAP_SHARE x CLUSTER_START_S of the work itself (overlap):
 #     CLUSTER_START_S + ((work - here) / PARALLEL_EFFICIENCY + batches * TASK_OVERHEAD_S)
 #         / workers < work,   here = min(work, OVERLAP_SHARE * CLUSTER_START_S)
-# provenance: CLUSTER_START_S: benchmarks/bench_worker_start.py (2 rounds under load,
-# 2026-12-25, forkserver workers: a command's process until 2 workers have warmed the AUV
-# study and run a task, 2.69 and 3.08 s; spawn: 3.48 and 3.56 s); OVERLAP_SHARE:
-# benchmarks/bench_overlap.py (2 rounds under load 6-8: 0.35 and 0.49, median 0.42);
-# benchmarks/bench_cluster.py 2 on the 2 cores shared with other jobs (load
-# 4-5, 2026-12-25; docs/performance.md, "Dask workers"): an empty batch 22 ms
-# in the engine's stream (TASK_OVERHEAD_S) and 6.7 ms with 400 in flight (SCHEDULER_TASK_S);
-# PARALLEL_EFFICIENCY: 2 workers' speed-up / 2, the lower end of the 1.7-2.1x measured on the
-# idle machine before issue 30 (docs/performance.md, "The engine"); under load 4-5
-# benchmarks/bench_sweep.py gave 0.36 on the 96-row C7 sweep (in-process / (2 x (2-worker
-# time - CLUSTER_START_S)), one round), where the cluster does not pay off at all. The idle
-# rerun of these scripts replaces these figures. A wrong value costs time, never a result:
-# both ways make the same rows.
+# provenance (2026-12-25, the local cluster in processes of its own, core/local_cluster.py;
+# all measured UNDER LOAD 2-5 from other jobs on the 2 cores, so preliminary: the lead's idle
+# rerun of these scripts replaces them):
+# - CLUSTER_START_S: benchmarks/bench_overlap.py, 3 rounds at load 3.3-4.1: the cluster up
+#   and warm while this process runs tasks 4.29, 3.21 and 1.57 s (median 3.21); with this
+#   process idle benchmarks/bench_worker_start.py gives 1.19 and 1.64 s (medians of 3);
+# - OVERLAP_SHARE: the same bench_overlap.py rounds, this process's speed meanwhile against
+#   its speed alone: 0.68, 0.97, 0.72 (median 0.72);
+# - TASK_OVERHEAD_S and SCHEDULER_TASK_S: bench_cluster.py's overhead(), 2 rounds at load
+#   2.3: an empty batch 8.80 / 8.65 ms in the engine's stream, 2.50 / 1.72 ms each with 400
+#   in flight (the scheduler's cost per task; median 2.1 ms);
+# - PARALLEL_EFFICIENCY: benchmarks/bench_sweep.py --command sweep96 --engines 0,2, 3
+#   interleaved rounds at load 3.8-4.6: CPU seconds of the whole command (all its processes)
+#   in-process 24.4 s against 33.1 s on 2 workers (medians): the work costs 1/0.74 as much
+#   CPU on the workers (Dask's share, and two busy processes contending on the shared
+#   cores); the wall-time form in-process / (2 x (2-worker time - CLUSTER_START_S)) gave
+#   0.43 there, load-bound.
+# A wrong value costs time, never a result: both ways make the same rows.
 BATCH_S = 1.0
-MIN_BATCH_S = 0.2  # the shortest batch at a stream's end: TASK_OVERHEAD_S is 10 % of it
+MIN_BATCH_S = 0.2  # the shortest batch at a stream's end: TASK_OVERHEAD_S is 5 % of it
 SCHEDULER_SHARE = 0.1
-CLUSTER_START_S = 2.9
-OVERLAP_SHARE = 0.42
-TASK_OVERHEAD_S = 0.02
-SCHEDULER_TASK_S = 0.007
-PARALLEL_EFFICIENCY = 0.85
+CLUSTER_START_S = 3.2
+OVERLAP_SHARE = 0.72
+TASK_OVERHEAD_S = 0.009
+SCHEDULER_TASK_S = 0.0021
+PARALLEL_EFFICIENCY = 0.74
 UNKNOWN_TASK_S = 1.0  # a task without an expected cost (Task.cost 0), for the choice only
 
 
