@@ -25,6 +25,7 @@ killed once every result is in (:func:`dask_client`).
 from __future__ import annotations
 
 import concurrent.futures
+import itertools
 import math
 import os
 import signal
@@ -649,17 +650,18 @@ class _Stream:
         threads = max(1, sum(client.nthreads().values()))
         seconds = batch_seconds(threads)
         groups: dict[int, list[Task]] = {}
+        index = itertools.count()
 
         def calls() -> Iterator[tuple[Any, ...]]:
             while not self.stop.is_set():
                 group = self.queue.take_batch(seconds, threads)
                 if not group:
                     return
-                groups[len(groups)] = group
+                groups[next(index)] = group
                 yield (run_batch, [(t.fn, t.args) for t in group])
 
         def done(j: int, future: Future) -> None:
-            group = groups[j]
+            group = groups.pop(j)  # only the batches in flight are held here
             try:
                 results = future.result()
             except Exception as exc:  # the batch was lost (its worker died): each run fails
