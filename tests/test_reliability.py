@@ -239,15 +239,23 @@ def test_ctrl_c_is_one_line_exit_130_and_nothing_partial(tmp_path, delay_s):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_local_workers_start_with_sigint_blocked():
-    """The local Dask cluster's processes inherit a blocked SIGINT (a Ctrl-C reaches only
-    this process), and it is unblocked again after the start."""
-    from empc_cli.core.engine import _workers_ignore_sigint
+def test_local_cluster_processes_are_apart_from_a_ctrl_c():
+    """The local Dask cluster's processes run in a session of their own and ignore SIGINT,
+    so a Ctrl-C at the terminal reaches only this process (which then ends the cluster);
+    this process's own SIGINT handling is untouched."""
+    from empc_cli.core.engine import Engine
 
-    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
-    with _workers_ignore_sigint():
-        assert signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])
-    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    if not Path("/proc/self/status").exists():
+        pytest.skip("reads /proc (Linux)")
+    handler = signal.getsignal(signal.SIGINT)
+    with Engine(2) as engine:
+        pids = list(engine.client.run(os.getpid).values())
+        for pid in pids:
+            assert os.getsid(pid) != os.getsid(0)
+            lines = Path(f"/proc/{pid}/status").read_text().splitlines()
+            (mask,) = [line.split()[1] for line in lines if line.startswith("SigIgn:")]
+            assert int(mask, 16) & (1 << (signal.SIGINT - 1)), pid
+    assert len(pids) == 2 and signal.getsignal(signal.SIGINT) is handler
 
 
 def test_closed_or_full_stdout_is_an_error():
