@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from empc_cli.core.engine import Engine, Task, batch_seconds, batches
+from empc_cli.core.engine import Engine, Task, TaskQueue, batch_seconds
 from empc_cli.core.sweep import read_table, run_metrics_sweep
 from tests.helpers import empc
 
@@ -96,51 +96,70 @@ def test_separately_started_scheduler_and_two_workers_give_the_in_process_rows(
     assert len(ran) == 2 and all(count >= 1 for count in ran.values())  # both workers ran
 
 
+ROWS_SEEN = "EMPC_TEST_ROWS_SEEN"  # a folder where each row says when it starts and ends
+
+
 def slow_row(name: str, point: dict, config: dict) -> dict:
-    """A sweep row without a run: a fixed sleep, so a worker is mid-batch when killed."""
+    """A sweep row without a run: a fixed sleep, between a start and an end marker file (the
+    process that runs it, by pid), so the test sees which worker is mid-batch."""
     from empc_cli.core.config import config_sha256
 
+    seen = Path(os.environ[ROWS_SEEN])
+    (seen / f"{point['run.seed']}.start").write_text(str(os.getpid()))
     time.sleep(0.15)
+    (seen / f"{point['run.seed']}.end").write_text(str(os.getpid()))
     return {**point, "config_sha256": config_sha256(config), "status": "ok", "error": ""}
 
 
 ROW_COST_S = 0.25  # expected seconds given to each row: four rows per 1 s batch
 
 
-class KillOnRow:
-    """A progress bar that kills a busy worker's process (SIGKILL) when ``at`` rows are
-    done (the worker that has just delivered them waits for its next batch)."""
+def running_row_pid(seen: Path, timeout_s: float = 60.0) -> int:
+    """The process of a row that has started and not ended (a worker mid-batch), waited for
+    by its marker files."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for start in sorted(seen.glob("*.start")):
+            if not start.with_suffix(".end").exists() and start.read_text():
+                return int(start.read_text())
+        time.sleep(0.005)
+    raise AssertionError(f"no row running within {timeout_s:g} s")
 
-    def __init__(self, engine: Engine, at: int) -> None:
-        self.engine, self.at, self.done, self.killed = engine, at, 0, None
+
+class KillOnRow:
+    """A progress bar that kills a worker's process (SIGKILL) once ``at`` rows are done,
+    when that worker is seen mid-row (its batch then lost)."""
+
+    def __init__(self, seen: Path, at: int) -> None:
+        self.seen, self.at, self.done, self.killed = seen, at, 0, None
 
     def add_task(self, label: str, total: int) -> int:
         return 0
 
     def advance(self, bar: int, count: int = 1) -> None:
         self.done += count
-        if self.done == self.at and self.killed is None:
-            client = self.engine.client
-            busy = [w for w, keys in client.processing().items() if keys]  # mid-batch
-            address = sorted(busy)[0]
-            os.kill(client.run(os.getpid, workers=[address])[address], signal.SIGKILL)
-            self.killed = address
+        if self.done >= self.at and self.killed is None:
+            self.killed = running_row_pid(self.seen)
+            os.kill(self.killed, signal.SIGKILL)
 
 
-def test_killed_worker_loses_its_own_batch_and_the_next_call_reruns_it(tmp_path):
+def test_killed_worker_loses_its_own_batch_and_the_next_call_reruns_it(tmp_path, monkeypatch):
     points = [{"run.seed": s} for s in range(32)]
-    table = tmp_path / "t.h5"
+    table, seen = tmp_path / "t.h5", tmp_path / "rows"
+    seen.mkdir()
+    monkeypatch.setenv(ROWS_SEEN, str(seen))  # before the cluster starts: its workers see it
     rows_per_batch = len(
-        batches([Task(str, (), print, ROW_COST_S)] * 8, batch_seconds(2))[0]
-    )  # how the engine cuts this sweep: 4 rows of 0.25 s per task
+        TaskQueue([Task(str, (), print, ROW_COST_S)] * 32).take_batch(batch_seconds(2), 2)
+    )  # how the engine cuts this sweep: 4 rows of 0.25 s per task (fewer at the end)
     with Engine(2) as engine:
-        engine.client.wait_for_workers(2)
-        bar = KillOnRow(engine, at=2 * rows_per_batch)
+        engine.client.wait_for_workers(2)  # up: no row runs in this process
+        workers = set(engine.client.run(os.getpid).values())
+        bar = KillOnRow(seen, at=2 * rows_per_batch)
         ran, kept, failed = run_metrics_sweep(
             "receding", points, table, engine, bar, task=slow_row, flush_every=1,
             cost=lambda name, config: ROW_COST_S,
         )  # fmt: skip
-    assert bar.killed is not None
+    assert bar.killed in workers
     rows = read_table(table)
     assert (ran, kept) == (32, 0) and len(rows) == 32  # every row arrived, ok or failed
     lost = rows[rows["status"] == "failed"]
@@ -163,9 +182,11 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
     table = tmp_path / "t.h5"
     args = ["sweep", "auv", "--grid", "controller=C7", "--grid", "offset=10:160:10"]
     args += ["--seeds", "12", "--metrics-only", "--out", str(table), "--workers", "2"]
+    marker = f"EMPC_TEST_CTRL_C={os.getpid()}-{time.time_ns()}"  # in every process it starts
+    env = {**os.environ, "PYTHONPATH": str(ROOT), marker.split("=")[0]: marker.split("=")[1]}
     proc = subprocess.Popen(
         [sys.executable, "-m", "empc_cli", *args],
-        cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE,
+        cwd=ROOT, env=env, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, start_new_session=True,
     )  # fmt: skip
     assert proc.stderr is not None
@@ -178,6 +199,24 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "empc: interrupted"
     assert time.monotonic() - started < 20  # not the rest of the sweep
+    deadline = time.monotonic() + 10
+    while (left := _processes_with(marker)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert left == [], "the cluster's processes outlived the command"
+
+
+def _processes_with(variable: str) -> list[int]:
+    """The processes whose environment holds ``variable`` (NAME=VALUE), by /proc (Linux)."""
+    if not Path("/proc/self/environ").exists():
+        return []
+    pids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and variable.encode() in (entry / "environ").read_bytes():
+                pids.append(int(entry.name))
+        except OSError:  # ended meanwhile, or not ours
+            pass
+    return pids
 
 
 def pid_after_a_pause(i: int, client_pid: int) -> tuple[int, int]:
@@ -190,6 +229,9 @@ def pid_after_a_pause(i: int, client_pid: int) -> tuple[int, int]:
 def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_the_rest():
     """Overlap: the first (dearest) tasks run in this process until the workers are up and
     warm, the rest on the workers; each task delivered once, in queue order here."""
+    import multiprocessing.forkserver
+
+    preload = list(multiprocessing.forkserver._forkserver._preload_modules)
     here, got = os.getpid(), {}
     tasks = [
         Task(pid_after_a_pause, (i, here), lambda f: got.setdefault(*f.result()), 1.0 - i / 1e3)
@@ -202,3 +244,6 @@ def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_t
     ran_here = [i for i, pid in got.items() if pid == here]
     assert ran_here and ran_here == list(range(len(ran_here)))  # the front of the queue
     assert set(got.values()) - {here} <= workers and len(ran_here) < 400  # then the workers
+    assert here not in workers  # the cluster runs in processes of its own
+    # a library: this process's forkserver preload list is the caller's
+    assert multiprocessing.forkserver._forkserver._preload_modules == preload
