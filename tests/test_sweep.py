@@ -112,8 +112,16 @@ def test_two_worker_cluster_matches_a_sequential_loop(tmp_path, cluster):
 
 
 def _dies_on_c5(name, point, config):
-    """A task whose worker process dies on C5 points (a crashed worker, not an exception)."""
+    """A task whose worker process dies on C5 points (a crashed worker, not an exception);
+    in the test's own process (the engine's overlap runs tasks here while the cluster
+    starts) it raises instead, so the test fails rather than killing pytest."""
     if point["mpc.controller"] == "C5":
+        from distributed import get_worker
+
+        try:
+            get_worker()
+        except ValueError:  # not on a Dask worker
+            raise RuntimeError("the dying task ran in the test's own process") from None
         os._exit(1)
     return metric_row(name, point, config)
 
@@ -158,6 +166,7 @@ def test_killed_worker_is_a_failed_row(tmp_path, cluster):
     # compare metrics have run, and a later one would get the restarted worker)
     table = tmp_path / "auv.h5"
     points = _short(["C1", "C5"], seeds=1)
+    cluster.start(["auv"])  # up first: no task of this stream runs in this process
     ran, kept, failed = run_metrics_sweep("auv", points, table, cluster, None, task=_dies_on_c5)
     rows = read_table(table).set_index("mpc.controller")
     assert (ran, kept) == (2, 0) and failed >= 1
