@@ -156,3 +156,20 @@ def test_a_deferred_study_callable_ships_by_its_names():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.stdout.split() == ["False", str(len(ids)), "True"], out.stderr
+
+
+def test_a_deferred_naming_a_missing_module_or_attribute_is_one_line():
+    """A plug-in's Deferred naming a module or attribute it lacks: empc's one-line error
+    naming it (exit code 2), not an ImportError's traceback; the callable it names works."""
+    import pytest
+
+    from empc_cli.core.deferred import Deferred
+    from empc_cli.errors import EmpcError
+
+    for module, name, missing in (
+        ("empc_cli.studies.unobservable.nowhere", "run", "No module named"),
+        ("empc_cli.studies.unobservable.claims", "NOPE", "has no attribute 'NOPE'"),
+    ):
+        with pytest.raises(EmpcError, match=f"{module}.{name} cannot be loaded: .*{missing}"):
+            Deferred(module, name)()
+    assert Deferred("empc_cli.studies.unobservable.claims", "CLAIMS", list)()

@@ -9,6 +9,8 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
+from empc_cli.errors import EmpcError
+
 
 def _call(function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
     return function(*args, **kwargs)
@@ -17,6 +19,7 @@ def _call(function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
 class Deferred:
     """``via(module.name, *args)`` on every call, ``module`` imported on the first; ``via``
     calls the attribute unless given (``list``: a fresh list of a module's ``CLAIMS``).
+    A module or attribute that cannot be loaded is an :class:`EmpcError` naming both.
 
     Its ``__module__`` is ``module``, as for the attribute itself: the engine warms its
     workers with the modules of a study's run and claims by that name
@@ -30,7 +33,12 @@ class Deferred:
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         if self._target is None:
-            self._target = getattr(importlib.import_module(self.__module__), self._name)
+            try:  # a plug-in naming a module or attribute it lacks: one line, exit code 2
+                self._target = getattr(importlib.import_module(self.__module__), self._name)
+            except (ImportError, AttributeError) as exc:
+                raise EmpcError(
+                    f"study callable {self.__module__}.{self._name} cannot be loaded: {exc}"
+                ) from None
         return self._via(self._target, *args, **kwargs)
 
     def __reduce__(self) -> tuple[type[Deferred], tuple[str, str, Callable[..., Any]]]:
