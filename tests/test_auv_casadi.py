@@ -7,6 +7,7 @@ Every compiled function must agree with the numpy code it replaces at run time t
 from __future__ import annotations
 
 import dataclasses
+import os
 import shutil
 import sys
 import sysconfig
@@ -493,3 +494,62 @@ def test_indexed_libraries_load_without_casadi_with_its_values(spec: dict, tmp_p
             assert np.array_equal(ours(*inputs), vm(*inputs))
     drawn = dataclasses.replace(p, mass_kg=p.mass_kg * 1.01)
     assert native.indexed("plant_step", (drawn, DT, spec["run"]["substeps"])) is None
+
+
+@pytest.mark.skipif(
+    shutil.which((sysconfig.get_config_var("CC") or "cc").split()[0]) is None,
+    reason="no C compiler",
+)
+def test_a_damaged_or_misnamed_library_is_never_loaded(spec: dict, tmp_path, monkeypatch):
+    """A library whose bytes are not those compiled (one byte altered, truncated: loading a
+    truncated one is a SIGBUS; another function's copied over it), or an index entry naming
+    another function's library, loads by neither path (ctypes, casadi.external): the VM's
+    function, the same values; `empc warm` (COMPILE_MISSING) compiles the library again."""
+    from empc_cli.studies.auv import native
+
+    for module in (auv_casadi, native):
+        monkeypatch.setattr(module, "NATIVE_CACHE", tmp_path)
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", True)
+    p = auv.AuvParams.from_spec(spec)
+    step, update = (p, DT, spec["run"]["substeps"]), (tuple(auv.MEASUREMENT_MATRIX[1:]), 1.0)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    for builder, args in (("plant_step", step), ("ekf_update", update)):
+        assert auv_casadi.is_native(auv_casadi.native_of(getattr(auv_casadi, builder), *args))
+    entry = auv_casadi.index_entry(auv_casadi.plant_step, step)
+    other = auv_casadi.index_entry(auv_casadi.ekf_update, update)
+    library, pristine = tmp_path / entry.read_text(), (tmp_path / entry.read_text()).read_bytes()
+
+    def put(path: Path, data: bytes) -> None:  # a new file, as _compile (a loaded library
+        path.with_suffix(".tmp").write_bytes(data)  # written in place would crash this one)
+        os.replace(path.with_suffix(".tmp"), path)
+
+    def loads() -> bool:
+        monkeypatch.setattr(native, "_loaded", {})
+        monkeypatch.setattr(auv_casadi, "_native", {})
+        monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", False)
+        light = native.indexed("plant_step", step)
+        function = auv_casadi.native_of(auv_casadi.plant_step, *step)
+        assert (light is None) == (not auv_casadi.is_native(function))
+        return light is not None
+
+    assert loads()
+    altered = bytearray(pristine)
+    altered[-1] ^= 1  # the section headers' last byte: loadable, other bytes
+    for damage in (bytes(altered), pristine[:1000], (tmp_path / other.read_text()).read_bytes()):
+        put(library, damage)
+        assert not loads()
+    put(library, pristine)
+    assert loads()
+    entry.write_text(other.read_text())  # the index names ekf_update's library: not
+    monkeypatch.setattr(native, "_loaded", {})  # loaded; its own found by its code's hash
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    assert native.indexed("plant_step", step) is None
+    function = auv_casadi.native_of(auv_casadi.plant_step, *step)
+    assert function.name() == "auv_plant_step" and auv_casadi.is_native(function)
+    assert entry.read_text() == library.name  # the entry written again
+    monkeypatch.setattr(auv_casadi, "COMPILE_MISSING", True)
+    put(library, pristine[:1000])
+    entry.write_text(library.name)
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    assert auv_casadi.is_native(auv_casadi.native_of(auv_casadi.plant_step, *step))
+    assert library.read_bytes() == pristine and loads()  # compiled again: the same bytes

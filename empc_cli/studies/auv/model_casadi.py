@@ -390,8 +390,9 @@ def native_library(function: ca.Function) -> Path:
 
 
 def _compile(function: ca.Function, library: Path) -> None:
-    """CasADi's C code of ``function`` compiled into ``library`` (written atomically: Dask
-    workers may compile the same function at once)."""
+    """CasADi's C code of ``function`` compiled into ``library`` and the SHA-256 of its bytes
+    beside it (:func:`light.digest_path`, checked before every load), each written
+    atomically (Dask workers may compile the same function at once)."""
     library.parent.mkdir(parents=True, exist_ok=True)
     compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
@@ -401,6 +402,9 @@ def _compile(function: ca.Function, library: Path) -> None:
         source.write_text(generator.dump())
         command = [compiler, *NATIVE_FLAGS, str(source), "-o", str(shared)]
         subprocess.run(command, check=True, capture_output=True)
+        digest = Path(tmp) / "sha256"
+        digest.write_text(hashlib.sha256(shared.read_bytes()).hexdigest())
+        os.replace(digest, light.digest_path(library))
         os.replace(shared, library)
 
 
@@ -414,9 +418,9 @@ def _load(function: ca.Function) -> tuple[ca.Function, Path | None]:
         ):  # no library can match: no hash of the code (a robustness draw)
             return function, None
         library = native_library(function)
-        if not library.is_file() and COMPILE_MISSING:
+        if not light.intact(library) and COMPILE_MISSING:
             _compile(function, library)
-        if library.is_file():
+        if light.intact(library):
             return ca.external(function.name(), str(library)), library
     except (OSError, RuntimeError, subprocess.CalledProcessError):
         pass
@@ -456,14 +460,16 @@ def index_entry(builder: Callable[..., ca.Function], args: tuple) -> Path | None
     return NATIVE_CACHE / "index" / name
 
 
-def _indexed(entry: Path) -> ca.Function | None:
-    """The compiled function the index ``entry`` names (a library's file name, as written by
-    :func:`native_of`), None without a usable one (no entry, a torn one, its library gone or
-    not loadable)."""
+def _indexed(entry: Path, function_name: str) -> ca.Function | None:
+    """The compiled function ``function_name`` the index ``entry`` names (a library's file
+    name, as written by :func:`native_of`), None without a usable one (no entry, a torn one,
+    its library gone, not :func:`light.intact`, another function's or not loadable)."""
     try:
         name = entry.read_text()
         library = NATIVE_CACHE / name
-        return ca.external(name.rsplit("_", 2)[0], str(library)) if library.is_file() else None
+        if name.rsplit("_", 2)[0] != function_name or not light.intact(library):
+            return None
+        return ca.external(function_name, str(library))
     except (OSError, RuntimeError, UnicodeDecodeError):
         return None
 
@@ -480,7 +486,8 @@ def native_of(builder: Callable[..., ca.Function], *args: Hashable) -> ca.Functi
     known = _native.get(key)
     if known is not None:
         return known[1]
-    result = None if entry is None or COMPILE_MISSING else _indexed(entry)
+    function_name = f"auv_{builder.__name__}"  # (every builder's function is so named)
+    result = None if entry is None or COMPILE_MISSING else _indexed(entry, function_name)
     if result is None:
         result, library = _load(builder(*args))
         if entry is not None and library is not None:

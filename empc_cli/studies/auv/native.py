@@ -157,6 +157,23 @@ class _Buffer:
         return ctypes.addressof(ctypes.c_double.from_buffer(view))
 
 
+def digest_path(library: Path) -> Path:
+    """The file beside ``library`` holding the SHA-256 of its bytes, written when it was
+    compiled (``model_casadi._compile``)."""
+    return library.with_name(f"{library.name}.sha256")
+
+
+def intact(library: Path) -> bool:
+    """``library`` holds the bytes it was compiled with (its :func:`digest_path`): a
+    truncated, altered or replaced library is never loaded (loading a truncated one kills
+    the process with SIGBUS; an altered one could compute other numbers); ~0.1 ms."""
+    try:
+        expected = digest_path(library).read_text()
+        return hashlib.sha256(library.read_bytes()).hexdigest() == expected
+    except (OSError, ValueError):
+        return False
+
+
 _loaded: dict[str, CFunction] = {}  # index entry -> its loaded function
 
 
@@ -172,7 +189,8 @@ def _casadi_version() -> str:
 
 def indexed(builder: str, args: tuple) -> CFunction | None:
     """The library the index names for ``model_casadi.<builder>(*args)``, loaded without
-    CasADi; None without an entry or a loadable library."""
+    CasADi; None without an entry or a loadable library: one that is not :func:`intact` or
+    whose function is not ``auv_<builder>`` (model_casadi's names) is not loaded."""
     try:
         from importlib.metadata import version  # (a command has it: typer's pydantic)
 
@@ -189,7 +207,7 @@ def indexed(builder: str, args: tuple) -> CFunction | None:
         if known is None:
             name = entry.read_text()
             library = NATIVE_CACHE / name
-            if not library.is_file():
+            if name.rsplit("_", 2)[0] != f"auv_{builder}" or not intact(library):
                 return None
             known = _loaded[str(entry)] = CFunction(library, name.rsplit("_", 2)[0])
         return known
