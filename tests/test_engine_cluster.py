@@ -202,3 +202,23 @@ def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_t
     ran_here = [i for i, pid in got.items() if pid == here]
     assert ran_here and ran_here == list(range(len(ran_here)))  # the front of the queue
     assert set(got.values()) - {here} <= workers and len(ran_here) < 400  # then the workers
+
+
+def test_a_local_cluster_leaves_the_callers_environment_and_forkserver_preload():
+    """An API caller's process after a local cluster (api.sweep(workers=...)): os.environ as
+    before (distributed's nannies write OMP_NUM_THREADS=1, PYTHONHASHSEED, ... into it) and
+    its forkserver preload and distributed's flag as before; the workers had the variables."""
+    import multiprocessing.forkserver
+
+    import distributed.utils
+
+    from empc_cli.core.engine import dask_client
+
+    environ = dict(os.environ)
+    preload = list(multiprocessing.forkserver._forkserver._preload_modules)
+    flag = getattr(distributed.utils, "_forkserver_preload_set", False)
+    with dask_client(1, None) as client:
+        assert client.submit(os.environ.get, "OMP_NUM_THREADS").result() == "1"
+    assert dict(os.environ) == environ
+    assert multiprocessing.forkserver._forkserver._preload_modules == preload
+    assert getattr(distributed.utils, "_forkserver_preload_set", False) == flag

@@ -124,8 +124,7 @@ def dask_client(
     import before they start, besides :data:`PRELOAD`), and gives up on a task whose worker
     died instead of retrying it elsewhere.
     """
-    import dask
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler is not None:
         _scheduler_answers(scheduler)
@@ -136,6 +135,40 @@ def dask_client(
         with client:
             yield client
         return
+    with _caller_state_kept():
+        yield from _local_client(workers, preload)
+
+
+@contextmanager
+def _caller_state_kept() -> Iterator[None]:
+    """This process's environment and forkserver preload as they were once the block ends: a
+    local cluster's nannies write their pre-spawn variables (``OMP_NUM_THREADS=1``, ...,
+    ``PYTHONHASHSEED``, ``__DASK_PARENT_PID``) into ``os.environ``, and
+    :func:`_forkserver_preload` sets the process's preload; an API caller keeps its own."""
+    import multiprocessing.forkserver
+
+    import distributed.utils
+
+    environ = dict(os.environ)
+    preload = list(getattr(multiprocessing.forkserver._forkserver, "_preload_modules", []))
+    preload_set = getattr(distributed.utils, "_forkserver_preload_set", False)
+    try:
+        yield
+    finally:
+        for key in set(os.environ) - set(environ):
+            del os.environ[key]
+        for key, value in environ.items():
+            if os.environ.get(key) != value:
+                os.environ[key] = value
+        multiprocessing.forkserver.set_forkserver_preload(preload)
+        distributed.utils._forkserver_preload_set = preload_set
+
+
+def _local_client(workers: int | None, preload: Sequence[str]) -> Iterator[Client]:
+    """A client of a new local cluster (:func:`dask_client`)."""
+    import dask
+    from distributed import Client, LocalCluster
+
     if WORKER_START_METHOD == "forkserver":
         _forkserver_preload([*PRELOAD, *preload])
     settings = {
