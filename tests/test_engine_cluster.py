@@ -207,7 +207,9 @@ def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_t
 def test_a_local_cluster_leaves_the_callers_environment_and_forkserver_preload():
     """An API caller's process after a local cluster (api.sweep(workers=...)): os.environ as
     before (distributed's nannies write OMP_NUM_THREADS=1, PYTHONHASHSEED, ... into it) and
-    its forkserver preload and distributed's flag as before; the workers had the variables."""
+    its forkserver preload, distributed's flag and the default start method (unset) as before;
+    the workers had the variables."""
+    import multiprocessing
     import multiprocessing.forkserver
 
     import distributed.utils
@@ -217,8 +219,10 @@ def test_a_local_cluster_leaves_the_callers_environment_and_forkserver_preload()
     environ = dict(os.environ)
     preload = list(multiprocessing.forkserver._forkserver._preload_modules)
     flag = getattr(distributed.utils, "_forkserver_preload_set", False)
+    start_method = multiprocessing.get_start_method(allow_none=True)
     with dask_client(1, None) as client:
         assert client.submit(os.environ.get, "OMP_NUM_THREADS").result() == "1"
     assert dict(os.environ) == environ
     assert multiprocessing.forkserver._forkserver._preload_modules == preload
     assert getattr(distributed.utils, "_forkserver_preload_set", False) == flag
+    assert multiprocessing.get_start_method(allow_none=True) == start_method

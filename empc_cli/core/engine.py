@@ -144,7 +144,10 @@ def _caller_state_kept() -> Iterator[None]:
     """This process's environment and forkserver preload as they were once the block ends: a
     local cluster's nannies write their pre-spawn variables (``OMP_NUM_THREADS=1``, ...,
     ``PYTHONHASHSEED``, ``__DASK_PARENT_PID``) into ``os.environ``, and
-    :func:`_forkserver_preload` sets the process's preload; an API caller keeps its own."""
+    :func:`_forkserver_preload` sets the process's preload, and starting a worker fixes the
+    default start method (multiprocessing's preparation data asks for it: a caller's own
+    ``set_start_method`` would then fail); an API caller keeps its own."""
+    import multiprocessing.context
     import multiprocessing.forkserver
 
     import distributed.utils
@@ -152,6 +155,8 @@ def _caller_state_kept() -> Iterator[None]:
     environ = dict(os.environ)
     preload = list(getattr(multiprocessing.forkserver._forkserver, "_preload_modules", []))
     preload_set = getattr(distributed.utils, "_forkserver_preload_set", False)
+    default = multiprocessing.context._default_context
+    start_method = default._actual_context  # None: not chosen yet
     try:
         yield
     finally:
@@ -162,6 +167,7 @@ def _caller_state_kept() -> Iterator[None]:
                 os.environ[key] = value
         multiprocessing.forkserver.set_forkserver_preload(preload)
         distributed.utils._forkserver_preload_set = preload_set
+        default._actual_context = start_method
 
 
 def _local_client(workers: int | None, preload: Sequence[str]) -> Iterator[Client]:
