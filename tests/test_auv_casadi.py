@@ -553,3 +553,21 @@ def test_a_damaged_or_misnamed_library_is_never_loaded(spec: dict, tmp_path, mon
     monkeypatch.setattr(auv_casadi, "_native", {})
     assert auv_casadi.is_native(auv_casadi.native_of(auv_casadi.plant_step, *step))
     assert library.read_bytes() == pristine and loads()  # compiled again: the same bytes
+
+
+def test_the_index_key_takes_casadis_version_once_per_process(monkeypatch):
+    """native.indexed keys entries by the installed CasADi's version (casadi.__version__, as
+    model_casadi's keys), read from its metadata once per process, not on every lookup."""
+    import importlib.metadata
+
+    import casadi
+
+    from empc_cli.studies.auv import native
+
+    lookups = []
+    real = importlib.metadata.version
+    monkeypatch.setattr(importlib.metadata, "version", lambda d: lookups.append(d) or real(d))
+    native._casadi_version.cache_clear()
+    for horizon in (3, 4):
+        native.indexed("affine_models", (None, 0.2, horizon))
+    assert lookups == ["casadi"] and native._casadi_version() == casadi.__version__

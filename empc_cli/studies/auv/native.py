@@ -192,15 +192,9 @@ def indexed(builder: str, args: tuple) -> CFunction | None:
     CasADi; None without an entry or a loadable library: one that is not :func:`intact` or
     whose function is not ``auv_<builder>`` (model_casadi's names) is not loaded."""
     try:
-        from importlib.metadata import version  # (a command has it: typer's pydantic)
-
-        entry = (
-            NATIVE_CACHE
-            / "index"
-            / entry_name(
-                f"{HEAVY}.{builder}", args, SOURCES_SHA256 or "", version("casadi"), NATIVE_FLAGS
-            )
-        )
+        version = _casadi_version()
+        name = entry_name(f"{HEAVY}.{builder}", args, SOURCES_SHA256 or "", version, NATIVE_FLAGS)
+        entry = NATIVE_CACHE / "index" / name
         if SOURCES_SHA256 is None or not entry.is_file():
             return None
         known = _loaded.get(str(entry))
