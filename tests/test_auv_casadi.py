@@ -571,3 +571,24 @@ def test_the_index_key_takes_casadis_version_once_per_process(monkeypatch):
     for horizon in (3, 4):
         native.indexed("affine_models", (None, 0.2, horizon))
     assert lookups == ["casadi"] and native._casadi_version() == casadi.__version__
+
+
+def test_warm_says_when_the_functions_could_not_be_compiled(tmp_path, monkeypatch, capsys):
+    """`empc warm`'s AUV step with a cache folder that cannot be made (a file in its place):
+    the runs work in the VM and one note names the functions and the folder; none when every
+    function was compiled (or loaded)."""
+    from empc_cli.core.runner import EXPERIMENTS
+
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    monkeypatch.setattr(auv_casadi, "NATIVE_CACHE", blocked / "casadi")
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    EXPERIMENTS["auv"].warm()
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("empc: note: the AUV's CasADi functions auv_affine_models, ")
+    assert f"could not be compiled into {blocked / 'casadi'} (not writable" in line
+    assert all(not auv_casadi.is_native(f) for _, f in auv_casadi._native.values())
+    monkeypatch.setattr(auv_casadi, "NATIVE_CACHE", tmp_path / "casadi")
+    monkeypatch.setattr(auv_casadi, "_native", {})
+    EXPERIMENTS["auv"].warm()
+    assert capsys.readouterr().err == ""

@@ -120,8 +120,11 @@ def _warm() -> None:
     short run of each model that has its own: C3 (LTV: the models along the plan; also the
     plant's RK4 step and the EKF's update and predict, which every controller shares), C5
     (LTV-LTI: the model at one point) and C7 (its SQP's two). Runs with other parameters
-    (the robustness draws) use CasADi's virtual machine, with the same values."""
+    (the robustness draws) use CasADi's virtual machine, with the same values. A function
+    that could not be compiled (a cache folder that cannot be written, no C compiler) is
+    said in one note: the runs still work, in the VM."""
     from empc_cli.core.runner import resolve_config
+    from empc_cli.errors import note
 
     from . import model_casadi, run
     from .cases import nmpc_cases, thesis_cases
@@ -133,6 +136,15 @@ def _warm() -> None:
             run.run(resolve_config(NAME, {**case, "run.duration_s": 0.4}), None)
     finally:
         model_casadi.COMPILE_MISSING = False
+    missing = sorted(
+        {f.name() for _, f in model_casadi._native.values() if not model_casadi.is_native(f)}
+    )
+    if missing:
+        note(
+            f"the AUV's CasADi functions {', '.join(missing)} could not be compiled into "
+            f"{model_casadi.NATIVE_CACHE} (not writable, or no C compiler): AUV runs evaluate "
+            "them in CasADi's virtual machine (the same numbers, slower)"
+        )
 
 
 def _captions() -> dict[str, str]:
