@@ -249,6 +249,12 @@ def test_the_client_runs_tasks_while_the_local_cluster_starts_then_the_workers_t
     assert multiprocessing.forkserver._forkserver._preload_modules == preload
 
 
+def environment_variable(name: str) -> str | None:
+    """The variable in the process this runs in (``os.environ.get`` itself would ship the
+    caller's mapping, pickled by value)."""
+    return os.environ.get(name)
+
+
 def test_a_local_cluster_leaves_the_callers_environment_and_forkserver_preload():
     """An API caller's process after a local cluster (api.sweep(workers=...)): os.environ as
     before (distributed's nannies, when they ran in this process, wrote OMP_NUM_THREADS=1,
@@ -266,7 +272,7 @@ def test_a_local_cluster_leaves_the_callers_environment_and_forkserver_preload()
     flag = getattr(distributed.utils, "_forkserver_preload_set", False)
     start_method = multiprocessing.get_start_method(allow_none=True)
     with dask_client(1, None) as client:
-        assert client.submit(os.environ.get, "OMP_NUM_THREADS").result() == "1"
+        assert client.submit(environment_variable, "OMP_NUM_THREADS").result() == "1"
     assert dict(os.environ) == environ
     assert multiprocessing.forkserver._forkserver._preload_modules == preload
     assert getattr(distributed.utils, "_forkserver_preload_set", False) == flag
