@@ -141,7 +141,7 @@ def test_a_failing_call_fails_its_own_result_only():
 def test_workers_are_warmed_with_each_study_run_module():
     """A study declares its run lazily (studies/<name>/__init__.py imports .run on the first
     call), so the worker warm-up and the forkserver preload must name the run module itself."""
-    from empc_cli.core.engine import study_modules
+    from empc_cli.core.warm import study_modules
 
     modules = study_modules(["auv", "pbr", "pe-mpc", "unobservable"])
     for package in ("auv", "pbr", "pe_mpc", "unobservable"):

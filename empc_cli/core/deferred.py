@@ -23,7 +23,7 @@ class Deferred:
 
     Its ``__module__`` is ``module``, as for the attribute itself: the engine warms its
     workers with the modules of a study's run and claims by that name
-    (``core/engine.py``, ``study_modules``). Pickled by its names (Dask ships the tasks
+    (``core/warm.py``, ``study_modules``). Pickled by its names (Dask ships the tasks
     that carry it)."""
 
     def __init__(self, module: str, name: str, via: Callable[..., Any] = _call) -> None:

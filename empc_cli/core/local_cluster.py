@@ -46,7 +46,7 @@ def launch(workers: int, names: Sequence[str]) -> None:
     import dask
     import distributed  # noqa: F401 - imported once, before the forks
 
-    from empc_cli.core.engine import warm_process
+    from empc_cli.core.warm import warm_process
 
     dask.config.set(SETTINGS)
     logging.getLogger("distributed").setLevel(logging.ERROR)
