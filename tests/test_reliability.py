@@ -229,8 +229,8 @@ def test_ctrl_c_is_one_line_exit_130_and_nothing_partial(tmp_path, delay_s):
     NMPC's compiled cost (the UKF case): one line, exit 130, no trace and no temporary file."""
     out = tmp_path / "u.h5"
     proc = _empc_process(
-        "run", "unobservable", "--filter", "ukf", "--steps", "5000", "--out", str(out), "--quiet"
-    )
+        "run", "unobservable", "--filter", "ukf", "--steps", "50000", "--out", str(out), "--quiet"
+    )  # 5000 steps ended before the 3 s signal once the section 5.4 NMPC got ~2x faster
     time.sleep(delay_s)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
