@@ -20,6 +20,11 @@ Commands (the issue measured the first two with 16 offsets x 2 and x 6 seeds):
 
 The parallel efficiency of the engine's cost model (``PARALLEL_EFFICIENCY``) is printed for
 the new tree: in-process / (2 x (2-worker time - CLUSTER_START_S)).
+
+``--pair``: no Dask at all: per round the command in this process (``--workers 0``) alone,
+then two copies of it at once (each on its own results folder), for the current tree. On 2
+cores the pair's wall time over one alone is what a second busy core costs each process
+(shared caches, memory, clock): 2 x alone / pair bounds what any 2 workers can reach.
 """
 
 from __future__ import annotations
@@ -61,13 +66,47 @@ def timed(tree: Path, command: str, workers: int) -> tuple[float, float]:
     return wall, cpu
 
 
+def pair(command: str, rounds: int) -> None:
+    """``--pair``: the command alone and two copies at once, in this tree (docstring)."""
+    env = {**os.environ, "PYTHONPATH": str(HERE)}
+    alone: list[float] = []
+    pairs: list[float] = []
+    for r in range(rounds):
+        alone.append(timed(HERE, command, 0)[0])
+        with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+            start = time.perf_counter()
+            procs = [
+                subprocess.Popen(
+                    [sys.executable, "-m", "empc_cli", *command.split(), "--workers", "0"]
+                    + ["--results", folder, "--quiet"],
+                    env=env,
+                    cwd=folder,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+                for folder in (a, b)
+            ]
+            codes = [p.wait() for p in procs]
+            pairs.append(time.perf_counter() - start)
+        if any(c not in (0, 1) for c in codes):
+            raise SystemExit(f"a copy of empc {command} failed: exit codes {codes}")
+        print(f"round {r + 1}: alone {alone[-1]:.1f} s, two at once {pairs[-1]:.1f} s", flush=True)
+    one, two = statistics.median(alone), statistics.median(pairs)
+    print(f"median: alone {one:.1f} s, two at once {two:.1f} s (each {two / one:.2f}x slower)")
+    print(f"bound for 2 workers on these cores: {2 * one / two:.2f}x in-process")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--old", type=Path, help="a source tree to compare (first on PYTHONPATH)")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--command", choices=COMMANDS, default="sweep96")
     parser.add_argument("--engines", default="0,1,2", help="--workers values, e.g. 0,2")
+    parser.add_argument("--pair", action="store_true", help="alone vs two copies at once")
     opts = parser.parse_args()
+    if opts.pair:
+        pair(COMMANDS[opts.command], opts.rounds)
+        return
     engines = tuple(int(w) for w in opts.engines.split(","))
     command = COMMANDS[opts.command]
     trees = {"new": HERE, **({"old": opts.old.resolve()} if opts.old else {})}
