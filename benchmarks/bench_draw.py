@@ -31,6 +31,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parents[1]
@@ -107,23 +108,42 @@ def differing_outputs(old: Path, new: Path) -> list[str]:
     return diff
 
 
-def compare_claims(results: Path, old_tree: Path, rounds: int, seeds: int) -> None:
-    """Interleaved rounds old, new, old, new ... of the claims and tables: medians, ratios."""
+def interleaved(
+    rounds: int, old_tree: Path, child: Callable[[Path, str], dict], line: Callable[[dict], str]
+) -> dict[str, list[dict]]:
+    """Rounds old, new, old, new ...: ``child(tree, name)`` measures one, ``line`` says it."""
     times: dict[str, list[dict]] = {"old": [], "new": []}
     for r in range(rounds):
         for name, tree in (("old", old_tree), ("new", HERE)):
-            out = Path(f"build/bench-claims-{name}").absolute()
-            row = claims_in_child(tree, results, out, seeds)
-            times[name].append(row)
-            print(
-                f"round {r + 1} {name}: claims {row['claims']:.1f} s CPU, tables "
-                f"{row['tables']:.1f} s CPU, {row['wall']:.1f} s wall",
-                flush=True,
-            )
-    for what in ("claims", "tables", "wall"):
+            times[name].append(child(tree, name))
+            print(f"round {r + 1} {name}: {line(times[name][-1])}", flush=True)
+    return times
+
+
+def print_medians(times: dict[str, list[dict]], whats: tuple[str, ...], digits: int) -> None:
+    for what in whats:
         old = statistics.median(t[what] for t in times["old"])
         new = statistics.median(t[what] for t in times["new"])
-        print(f"median {what}: old {old:.2f} s, new {new:.2f} s, old/new {old / new:.2f}")
+        print(
+            f"median {what}: old {old:.{digits}f} s, new {new:.{digits}f} s, "
+            f"old/new {old / new:.2f}"
+        )
+
+
+def compare_claims(results: Path, old_tree: Path, rounds: int, seeds: int) -> None:
+    """Interleaved rounds old, new, old, new ... of the claims and tables: medians, ratios."""
+    times = interleaved(
+        rounds,
+        old_tree,
+        lambda tree, name: claims_in_child(
+            tree, results, Path(f"build/bench-claims-{name}").absolute(), seeds
+        ),
+        lambda row: (
+            f"claims {row['claims']:.1f} s CPU, tables {row['tables']:.1f} s CPU, "
+            f"{row['wall']:.1f} s wall"
+        ),
+    )
+    print_medians(times, ("claims", "tables", "wall"), 2)
     diff = differing_outputs(Path("build/bench-claims-old"), Path("build/bench-claims-new"))
     print("claims.json and tables identical" if not diff else f"differ: {diff}")
 
@@ -162,21 +182,15 @@ def differing_files(old: Path, new: Path) -> list[str]:
 
 def compare(results: Path, old_tree: Path, rounds: int, only: str) -> None:
     """Interleaved rounds old, new, old, new ...: medians, ratios, identical files."""
-    times: dict[str, list[dict]] = {"old": [], "new": []}
-    for r in range(rounds):
-        for name, tree in (("old", old_tree), ("new", HERE)):
-            out = Path(f"build/bench-draw-{name}").absolute()
-            row = draw_in_child(tree, results, out, only)
-            times[name].append(row)
-            print(
-                f"round {r + 1} {name}: {row['wall']:.1f} s wall, {row['cpu']:.1f} s CPU, "
-                f"{row['files']} files",
-                flush=True,
-            )
-    for what in ("wall", "cpu"):
-        old = statistics.median(t[what] for t in times["old"])
-        new = statistics.median(t[what] for t in times["new"])
-        print(f"median {what}: old {old:.1f} s, new {new:.1f} s, old/new {old / new:.2f}")
+    times = interleaved(
+        rounds,
+        old_tree,
+        lambda tree, name: draw_in_child(
+            tree, results, Path(f"build/bench-draw-{name}").absolute(), only
+        ),
+        lambda row: f"{row['wall']:.1f} s wall, {row['cpu']:.1f} s CPU, {row['files']} files",
+    )
+    print_medians(times, ("wall", "cpu"), 1)
     diff = differing_files(Path("build/bench-draw-old"), Path("build/bench-draw-new"))
     print("files identical (PNG and PDF bytes)" if not diff else f"files differ: {diff}")
 
