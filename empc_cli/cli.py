@@ -32,7 +32,7 @@ from empc_cli.core.runner import (
     trace_path,
 )
 from empc_cli.core.schema import SEED_MAX, STEPS_MAX
-from empc_cli.errors import EmpcError, RunFailed
+from empc_cli.errors import EmpcError, RunFailed, interrupted
 
 MAX_RUNS = 1_000_000  # runs of one sweep grid unless --max-runs raises it
 
@@ -1169,17 +1169,6 @@ def command() -> Any:
     return _plain_tree(root)
 
 
-def _interrupted(exc: BaseException | None) -> bool:
-    """``exc`` is, or was caused by, a Ctrl-C (typer's Exit(130), numba's SystemError)."""
-    seen: set[int] = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
-
-
 def _flush_stdout() -> str:
     """Flush standard output; why it failed ("" when it did not: also when closed)."""
     try:
@@ -1222,7 +1211,7 @@ def main() -> None:
     try:
         code = command().main(prog_name="empc", standalone_mode=False)
     except typer.Exit as exc:
-        code = 130 if _interrupted(exc) else exc.exit_code
+        code = 130 if interrupted(exc) else exc.exit_code
     except typer.TyperException as exc:  # usage errors: unknown option, bad choice, ...
         message = " ".join(exc.format_message().split())
         typer.echo(f"empc: error: {message}", err=True)
@@ -1238,7 +1227,7 @@ def main() -> None:
         typer.echo(f"empc: error: {where}{exc.strerror or exc}", err=True)
         code = 2
     except BaseException as exc:
-        if not _interrupted(exc):
+        if not interrupted(exc):
             raise
         code = 130
     if code == 130:

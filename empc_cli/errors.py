@@ -16,3 +16,16 @@ class RunFailed(Exception):
 def note(message: str) -> None:
     """One line on stderr that does not stop the command (a shifted time axis, outliers)."""
     print(f"empc: note: {message}", file=sys.stderr)
+
+
+def interrupted(exc: BaseException | None) -> bool:
+    """``exc`` is, or was caused by, a Ctrl-C: a KeyboardInterrupt, or an exception raised
+    from one (typer's Exit(130); a SystemError when the signal tripped inside compiled code,
+    numba's or a C extension's), which must stop the command, not count as a failed run."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

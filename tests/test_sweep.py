@@ -356,3 +356,26 @@ def test_resolved_configs_are_copies_and_follow_an_edited_spec(tmp_path):
     spec.write_text(spec.read_text().replace("dt_h = ", "dt_h = 0.25 # was ", 1))
     assert resolve_config("pbr", {"run.seed": 3}, spec)["run"]["dt_h"] == 0.25
     assert resolve_config("pbr", {"run.seed": 3})["run"]["dt_h"] == 0.5
+
+
+def test_a_ctrl_c_inside_compiled_code_stops_the_sweep_instead_of_failing_a_row(monkeypatch):
+    """A SIGINT that trips inside compiled code surfaces as another exception raised from
+    the KeyboardInterrupt (a SystemError): metric_row must re-raise it, not write a failed
+    row and go on (the sweep then ignored the Ctrl-C and ended with exit 0)."""
+    import empc_cli.core.sweep as sweep
+
+    def run(config, out):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("a compiled function returned with an error set") from exc
+
+    monkeypatch.setattr(sweep, "experiment", lambda name: type("E", (), {"run": staticmethod(run)}))
+    with pytest.raises(SystemError):
+        sweep.metric_row("auv", {"mpc.controller": "C1"}, {})
+
+    def broken(config, out):
+        raise ValueError("singular")
+
+    monkeypatch.setattr(sweep, "experiment", lambda n: type("E", (), {"run": staticmethod(broken)}))
+    assert sweep.metric_row("auv", {"mpc.controller": "C1"}, {})["status"] == "failed"

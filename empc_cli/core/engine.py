@@ -41,7 +41,7 @@ from empc_cli.core.files import atomic_write
 from empc_cli.core.runner import Job, Outcome, compile_notice, execute, experiment
 from empc_cli.core.threads import one_blas_thread
 from empc_cli.core.warm import warm_process
-from empc_cli.errors import EmpcError
+from empc_cli.errors import EmpcError, interrupted
 
 if TYPE_CHECKING:
     from distributed import Client, Future
@@ -652,6 +652,8 @@ def _run_here(task: Task) -> None:
     try:
         future.set_result(task.fn(*task.args))
     except Exception as exc:  # delivered through the future, as Dask does
+        if interrupted(exc):  # a Ctrl-C inside compiled code: the command stops
+            raise
         future.set_exception(exc)
     task.done(future)
 

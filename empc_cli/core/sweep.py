@@ -30,7 +30,7 @@ from empc_cli.core.runner import (
     resolve_config,
 )
 from empc_cli.core.schema import validate_overrides
-from empc_cli.errors import EmpcError, note
+from empc_cli.errors import EmpcError, interrupted, note
 
 if TYPE_CHECKING:  # pandas and PyTables (~0.5 s to import) only where a table is read or written
     import pandas as pd
@@ -210,6 +210,8 @@ def metric_row(name: str, point: dict[str, Any], config: dict[str, Any]) -> dict
             metrics = experiment(name).run(config, None).metrics
         row.update(status="ok", error="")
     except Exception as exc:  # a failed run is a row, the sweep goes on
+        if interrupted(exc):  # a Ctrl-C inside compiled code: the sweep stops
+            raise
         metrics = {}
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:ERROR_CHARS])
     row["wall_s"] = time.perf_counter() - start
