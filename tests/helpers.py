@@ -95,3 +95,12 @@ def bare_claim(expected: bool = True, seeded: bool = True, min_fraction: float =
         min_fraction=min_fraction,
         expected=expected,
     )
+
+
+def sigint_as_at_a_terminal() -> None:
+    """``preexec_fn`` of a child that a test interrupts: SIGINT at its default, as a shell at
+    a terminal starts a command (a shell that runs the suite as a background job, ``make test
+    &``, starts it with SIGINT ignored, which Python and so the child would keep)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

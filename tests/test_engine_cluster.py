@@ -17,7 +17,7 @@ import pytest
 
 from empc_cli.core.engine import Engine, Task, TaskQueue, batch_seconds
 from empc_cli.core.sweep import read_table, run_metrics_sweep
-from tests.helpers import empc
+from tests.helpers import empc, sigint_as_at_a_terminal
 
 ROOT = Path(__file__).resolve().parents[1]
 QUIET = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
@@ -188,6 +188,7 @@ def test_ctrl_c_stops_a_sweep_on_local_workers(tmp_path):
         [sys.executable, "-m", "empc_cli", *args],
         cwd=ROOT, env=env, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=sigint_as_at_a_terminal,
     )  # fmt: skip
     assert proc.stderr is not None
     line = proc.stderr.readline()  # the engine's choice: the cluster is about to start

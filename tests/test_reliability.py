@@ -19,6 +19,7 @@ from empc_cli.core.engine import Engine
 from empc_cli.core.files import atomic_write, remove_stale_tmp
 from empc_cli.core.sweep import _read_rows, read_table, run_metrics_sweep, table_files
 from empc_cli.errors import EmpcError
+from tests.helpers import sigint_as_at_a_terminal
 from tests.test_bad_inputs import run_cli
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -219,6 +220,7 @@ def _empc_process(*args: str, **kwargs) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group: the SIGINT a terminal would send
+        preexec_fn=sigint_as_at_a_terminal,
         **kwargs,
     )
 
