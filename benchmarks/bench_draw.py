@@ -72,19 +72,24 @@ print(json.dumps({"claims": claims, "tables": tables, "wall": time.perf_counter(
 """
 
 
-def claims_in_child(tree: Path, results: Path, out: Path, seeds: int) -> dict:
-    """One round: the claims and the tables by the source tree ``tree``, a fresh process."""
-    shutil.rmtree(out, ignore_errors=True)
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+def in_child(tree: Path, code: str, *args: str, **env: str) -> dict:
+    """One round: ``code`` run by the source tree ``tree`` in a fresh process, its last
+    line read as JSON."""
     done = subprocess.run(
-        [sys.executable, "-c", CLAIMS_CHILD, str(results), str(out), str(seeds)],
-        env=env,
+        [sys.executable, "-c", code, *args],
+        env={**os.environ, "PYTHONPATH": str(tree), **env},
         cwd=tree,
         capture_output=True,
         text=True,
         check=True,
     )
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def claims_in_child(tree: Path, results: Path, out: Path, seeds: int) -> dict:
+    """One round: the claims and the tables by the source tree ``tree``, a fresh process."""
+    shutil.rmtree(out, ignore_errors=True)
+    return in_child(tree, CLAIMS_CHILD, str(results), str(out), str(seeds))
 
 
 def differing_outputs(old: Path, new: Path) -> list[str]:
@@ -151,16 +156,7 @@ def compare_claims(results: Path, old_tree: Path, rounds: int, seeds: int) -> No
 def draw_in_child(tree: Path, results: Path, out: Path, only: str) -> dict:
     """One round: the figures drawn by the source tree ``tree`` in a fresh process."""
     shutil.rmtree(out, ignore_errors=True)
-    env = {**os.environ, "PYTHONPATH": str(tree), "SOURCE_DATE_EPOCH": "0"}
-    done = subprocess.run(
-        [sys.executable, "-c", CHILD, str(results), str(out), only],
-        env=env,
-        cwd=tree,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return in_child(tree, CHILD, str(results), str(out), only, SOURCE_DATE_EPOCH="0")
 
 
 def differing_files(old: Path, new: Path) -> list[str]:
