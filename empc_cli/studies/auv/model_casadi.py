@@ -418,9 +418,11 @@ def _load(function: ca.Function) -> tuple[ca.Function, Path | None]:
         ):  # no library can match: no hash of the code (a robustness draw)
             return function, None
         library = native_library(function)
-        if not light.intact(library) and COMPILE_MISSING:
+        intact = light.intact(library)
+        if not intact and COMPILE_MISSING:
             _compile(function, library)
-        if light.intact(library):
+            intact = light.intact(library)  # the new library checked as any other
+        if intact:
             return ca.external(function.name(), str(library)), library
     except (OSError, RuntimeError, subprocess.CalledProcessError):
         pass
