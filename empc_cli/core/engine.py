@@ -659,7 +659,8 @@ def _run_here(task: Task) -> None:
 
 
 def len_batches(count: int, work: float) -> int:
-    """About how many batches :func:`batches` makes of ``count`` tasks of ``work`` seconds."""
+    """About how many batches the stream makes (:meth:`TaskQueue.take_batch`) of ``count``
+    tasks of ``work`` seconds."""
     return max(1, min(count, math.ceil(work / BATCH_S)))
 
 
